@@ -1,0 +1,23 @@
+"""kinskel: kinematic skeletons and rigs from mesh animations.
+
+The method is Tierny, Vandeborre and Daoudi, "Fast and precise kinematic skeleton extraction of 3D
+dynamic meshes" (ICPR 2008). The main entry points:
+
+- :func:`extract` computes the kinematic skeleton of arrays ``vertices`` (T, n, 3), ``faces`` (m, 3);
+- :func:`load` reads an animation from a file.
+"""
+
+from ._version import __version__
+from .animation import Animation
+from .errors import FormatError, InputError, KinskelError, OutputError
+from .exchange import load
+from .skeleton import Skeleton, SkeletonNode
+
+__all__ = ["__version__", "Animation", "load", "Skeleton", "SkeletonNode",
+           "KinskelError", "InputError", "FormatError", "OutputError"]
+
+try:  # the pipeline module lands with the extraction work
+    from .pipeline import ExtractParams, ExtractionResult, extract  # noqa: F401
+    __all__ += ["extract", "ExtractParams", "ExtractionResult"]
+except ImportError:  # pragma: no cover
+    pass

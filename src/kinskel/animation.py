@@ -1,0 +1,177 @@
+"""The mesh-animation model: one triangle mesh whose vertex positions change over T frames.
+
+An :class:`Animation` holds ``vertices`` (T, n, 3) and ``faces`` (m, 3); its topology (edges, the faces of
+each edge, boundary edges) is computed once, on first use, and cached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["Animation", "as_animation", "mesh_edges"]
+
+
+def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges of a triangle mesh and the edge of every face side.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+
+    Returns
+    -------
+    edges : (E, 2) int64, each row sorted (``edges[:, 0] < edges[:, 1]``)
+    face_edges : (m, 3) int64, ``face_edges[f, k]`` is the edge from corner k to corner k+1 of face f
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
+    sides.sort(axis=1)
+    edges, inverse = np.unique(sides, axis=0, return_inverse=True)
+    return edges, inverse.reshape(-1, 3)
+
+
+@dataclass(eq=False)
+class Animation:
+    """A triangle mesh with constant connectivity and T frames of vertex positions.
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float
+        Vertex positions, one row of n vertices per frame.
+    faces : (m, 3) int
+        Triangles, 0-based indices into the n vertices, the same for every frame.
+    source : str
+        Where the animation came from (a file name), used in error messages and provenance.
+    times : (T,) float, optional
+        Time of every frame in seconds, when the source had a clock.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    source: str = "<arrays>"
+    times: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.vertices, self.faces = validate(self.vertices, self.faces, self.source)
+        if self.times is not None:
+            self.times = np.asarray(self.times, dtype=np.float64).reshape(-1)
+            if len(self.times) != self.n_frames:
+                raise InputError(
+                    f"{self.source}: {len(self.times)} frame times for {self.n_frames} frames")
+
+    @property
+    def n_frames(self) -> int:
+        return self.vertices.shape[0]
+
+    @property
+    def n_vertices(self) -> int:
+        return self.vertices.shape[1]
+
+    @property
+    def n_faces(self) -> int:
+        return self.faces.shape[0]
+
+    @property
+    def rest(self) -> np.ndarray:
+        """(n, 3) float64 positions of frame 0, on which the topology of f is computed."""
+        return self.vertices[0].astype(np.float64)
+
+    @cached_property
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        return mesh_edges(self.faces)
+
+    @property
+    def edges(self) -> np.ndarray:
+        """(E, 2) int64 unique undirected edges, rows sorted."""
+        return self._edges[0]
+
+    @property
+    def face_edges(self) -> np.ndarray:
+        """(m, 3) int64 edge index of each face side (corner k to corner k+1)."""
+        return self._edges[1]
+
+    @cached_property
+    def edge_face_count(self) -> np.ndarray:
+        """(E,) number of faces on each edge: 1 on a boundary, 2 inside, more where non-manifold."""
+        return np.bincount(self.face_edges.ravel(), minlength=len(self.edges))
+
+    @cached_property
+    def boundary_edges(self) -> np.ndarray:
+        """(B, 2) the edges that belong to a single face."""
+        return self.edges[self.edge_face_count == 1]
+
+    @property
+    def bbox_diagonal(self) -> float:
+        """Diagonal of frame 0's bounding box."""
+        rest = self.rest
+        return float(np.linalg.norm(rest.max(0) - rest.min(0)))
+
+    def summary(self) -> dict:
+        """A small JSON-friendly description of the input (for provenance)."""
+        return {
+            "source": self.source,
+            "frames": int(self.n_frames),
+            "vertices": int(self.n_vertices),
+            "faces": int(self.n_faces),
+            "boundary_edges": int(len(self.boundary_edges)),
+        }
+
+
+def validate(vertices, faces, source: str = "<arrays>") -> tuple[np.ndarray, np.ndarray]:
+    """Check and normalise the arrays of an animation; raise :class:`InputError` naming what is wrong.
+
+    Returns ``vertices`` as a float (T, n, 3) array (a single (n, 3) frame becomes T = 1; float16 is
+    promoted to float32) and ``faces`` as int64 (m, 3).
+    """
+    try:
+        vertices = np.asarray(vertices)
+        faces = np.asarray(faces)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{source}: vertices or faces are not numeric arrays ({exc})") from None
+    if vertices.ndim == 2:
+        vertices = vertices[None]
+    if vertices.ndim != 3 or vertices.shape[2] != 3:
+        raise InputError(f"{source}: vertices must have shape (T, n, 3), got {vertices.shape}")
+    if not np.issubdtype(vertices.dtype, np.number) or np.iscomplexobj(vertices):
+        raise InputError(f"{source}: vertices must be real numbers, got dtype {vertices.dtype}")
+    if vertices.dtype not in (np.float32, np.float64):
+        vertices = vertices.astype(np.float64 if vertices.dtype != np.float16 else np.float32)
+    T, n, _ = vertices.shape
+    if T == 0 or n == 0:
+        raise InputError(f"{source}: no vertices ({T} frames of {n} vertices)")
+    finite = np.isfinite(vertices).all(axis=2)
+    if not finite.all():
+        frame, vertex = np.argwhere(~finite)[0]
+        raise InputError(f"{source}: frame {frame}, vertex {vertex} has a NaN or infinite coordinate "
+                         f"{vertices[frame, vertex].tolist()}")
+    if faces.size == 0:
+        raise InputError(f"{source}: the mesh has no faces")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise InputError(f"{source}: faces must have shape (m, 3) (triangles), got {faces.shape}")
+    if not np.issubdtype(faces.dtype, np.integer):
+        if np.issubdtype(faces.dtype, np.floating) and np.all(np.mod(faces, 1) == 0):
+            faces = faces.astype(np.int64)
+        else:
+            raise InputError(f"{source}: face indices must be integers, got dtype {faces.dtype}")
+    faces = faces.astype(np.int64, copy=False)
+    bad = (faces < 0) | (faces >= n)
+    if bad.any():
+        face, corner = np.argwhere(bad)[0]
+        raise InputError(f"{source}: face {face} refers to vertex {faces[face, corner]}, "
+                         f"out of range for {n} vertices")
+    return vertices, faces
+
+
+def as_animation(vertices, faces=None, source: str = "<arrays>") -> Animation:
+    """An :class:`Animation` from arrays, or the argument itself when it already is one."""
+    if isinstance(vertices, Animation):
+        return vertices
+    if faces is None:
+        raise InputError(f"{source}: faces are required with a vertex array")
+    return Animation(vertices, faces, source=source)

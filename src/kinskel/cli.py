@@ -1,0 +1,53 @@
+"""The ``kinskel`` command line: a thin layer over the Python API.
+
+Each sub-command lives in a module that exposes ``add_parser(subparsers)``; the parser it adds sets
+``func`` to a function of the parsed arguments that returns an exit code. Errors that kinskel raises on
+purpose (:class:`~kinskel.errors.KinskelError`) are printed as one line, with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+from .errors import KinskelError
+
+# Modules that define sub-commands, in the order --help lists them.
+COMMAND_MODULES = (
+    "kinskel.commands.demo",
+    "kinskel.commands.extract",
+    "kinskel.commands.evaluate",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="kinskel",
+        description="Kinematic skeletons and rigs from mesh animations.")
+    parser.add_argument("--version", action="version", version=f"kinskel {__version__}")
+    subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).add_parser(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 1
+    try:
+        return int(args.func(args) or 0)
+    except KinskelError as exc:
+        print(f"kinskel: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("kinskel: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
