@@ -1,0 +1,96 @@
+"""Distances on the surface.
+
+Two methods, chosen for what each does best (the evidence is in ``bench/geodesic_methods.py``):
+
+- :func:`dijkstra_distances` on the graph of mesh edges: exact shortest paths along edges, so it
+  overestimates surface distance (by a few percent, more along directions that cut across edges), but it
+  is fast, has exactly one minimum per source and no other, and costs O(n log n). kinskel uses it where only
+  the ranking of far points matters: the geodesic diameter and the feature points.
+- :class:`HeatGeodesics`, the heat method (Crane et al. 2013) through potpourri3d: a smooth approximation
+  of the true surface distance whose level lines are round cross-sections of the limbs, not the polygons
+  that edge paths give. kinskel uses it for f, whose level lines are the contours of the method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+__all__ = ["edge_graph", "dijkstra_distances", "farthest_point_sweeps", "HeatGeodesics"]
+
+
+def edge_graph(vertices: np.ndarray, edges: np.ndarray, n_vertices: int | None = None) -> sp.csr_matrix:
+    """Symmetric sparse (n, n) matrix of edge lengths.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    edges : (E, 2) int
+    """
+    n = len(vertices) if n_vertices is None else n_vertices
+    lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    # Zero-length edges (duplicate vertices) would vanish from a sparse matrix; keep them tiny instead.
+    lengths = np.maximum(lengths, 1e-12 * max(float(lengths.max(initial=0.0)), 1e-300))
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    return sp.csr_matrix((np.concatenate([lengths, lengths]), (i, j)), shape=(n, n))
+
+
+def dijkstra_distances(graph: sp.csr_matrix, sources, limit: float = np.inf,
+                       min_only: bool = False) -> np.ndarray:
+    """Shortest edge-path distances from ``sources``.
+
+    Returns (k, n) distances from each of the k sources, or (n,) distances to the nearest source when
+    ``min_only``. Vertices farther than ``limit`` (or unreachable) get ``inf``.
+    """
+    sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+    return dijkstra(graph, directed=False, indices=sources, limit=limit, min_only=min_only)
+
+
+def farthest_point_sweeps(graph: sp.csr_matrix, start: int = 0, max_sweeps: int = 8):
+    """Approximate the geodesic diameter by repeated farthest-point sweeps.
+
+    From ``start``, jump to the farthest vertex, then to the farthest from it, until the distance stops
+    growing. Returns ``(a, b, dist_a, dist_b)``: the two ends and their (n,) distance maps, restricted to
+    the connected piece of ``start`` (other vertices are ``inf``).
+    """
+    current = int(start)
+    dist_current = dijkstra_distances(graph, current)[0]
+    best = -1.0
+    previous, dist_previous = current, dist_current
+    for _ in range(max_sweeps):
+        finite = np.where(np.isfinite(dist_current), dist_current, -1.0)
+        far = int(np.argmax(finite))
+        if finite[far] <= best * (1 + 1e-9):
+            break
+        best = finite[far]
+        previous, dist_previous = current, dist_current
+        current = far
+        dist_current = dijkstra_distances(graph, current)[0]
+    return previous, current, dist_previous, dist_current
+
+
+class HeatGeodesics:
+    """Heat-method distances on one triangle mesh (potpourri3d); the factorisation is done once.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    t_coef : float
+        Diffusion time as a multiple of the squared mean edge length (1 is the method's recommendation).
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, t_coef: float = 1.0):
+        import potpourri3d as pp3d
+
+        self._solver = pp3d.MeshHeatMethodDistanceSolver(
+            np.ascontiguousarray(vertices, dtype=np.float64),
+            np.ascontiguousarray(faces, dtype=np.int64), t_coef=t_coef)
+
+    def distances(self, sources) -> np.ndarray:
+        """(n,) distance to the nearest of ``sources`` (vertex indices)."""
+        sources = [int(s) for s in np.atleast_1d(sources)]
+        d = self._solver.compute_distance_multisource(sources)
+        return np.asarray(d, dtype=np.float64)
