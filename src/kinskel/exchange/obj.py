@@ -1,0 +1,203 @@
+"""Wavefront OBJ: a fast vectorised reader of one mesh, and writers (plain, and one group per segment).
+
+Only ``v`` and ``f`` records matter for an animation frame: texture and normal indices
+(``f 1/1/1 2/2/2 3/3/3``) are dropped, polygons are split into fans, negative (relative) indices are
+resolved, and ``#`` comments are ignored.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..animation import Animation
+from ..errors import FormatError, InputError, OutputError
+from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
+
+__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "face_labels"]
+
+
+def read_bytes(path) -> bytes:
+    """The bytes of ``path``, or :class:`InputError` when it cannot be read."""
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+def parse(buffer: bytes, source: str = "<obj>") -> tuple[np.ndarray, np.ndarray]:
+    """The vertices and triangles of OBJ text.
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64, 0-based
+    """
+    lines = split_lines(buffer)
+    if b"#" in buffer:
+        lines.blank_from(ord("#"))
+    is_v = lines.keyword(b"v")
+    is_f = lines.keyword(b"f")
+    if not is_v.any():
+        raise FormatError(f"{source}: no vertices ('v' lines) in this OBJ file")
+    if not is_f.any():
+        raise FormatError(f"{source}: no faces ('f' lines) in this OBJ file")
+    tokens = lines.token_counts()
+    lines.blank_keywords(is_v | is_f, 1)
+    vertices = _parse_vertices(lines, is_v, tokens[is_v] - 1, source)
+    faces = _parse_faces(lines, is_v, is_f, tokens[is_f] - 1, len(vertices), source)
+    return vertices, faces
+
+
+def _parse_vertices(lines, is_v, counts, source) -> np.ndarray:
+    short = counts < 3
+    if short.any():
+        line = np.flatnonzero(is_v)[np.argmax(short)]
+        raise FormatError(f"{source}: line {line + 1}: a vertex with {counts[np.argmax(short)]} "
+                          "coordinates (need 3)")
+    flat = parse_numbers(lines.select(is_v), np.float64, int(counts.sum()), f"{source}: vertex lines")
+    if np.all(counts == 3):
+        return flat.reshape(-1, 3)
+    offsets, _ = ragged_rows(counts)  # 'v x y z w' or 'v x y z r g b': keep x y z
+    return flat[offsets[:, None] + np.arange(3)]
+
+
+def _parse_faces(lines, is_v, is_f, counts, n_vertices, source) -> np.ndarray:
+    face_lines = np.flatnonzero(is_f)
+    short = counts < 3
+    if short.any():
+        line = face_lines[np.argmax(short)]
+        raise FormatError(f"{source}: line {line + 1}: a face with {counts[np.argmax(short)]} corners")
+    text = lines.select(is_f)
+    slash = text == ord("/")
+    if slash.any():
+        # keep the vertex index of each 'v/vt/vn' corner: blank from a '/' to the next blank
+        index = np.arange(len(text))
+        blank = (text == 32) | (text == 9) | (text == 10) | (text == 13)
+        last_slash = np.maximum.accumulate(np.where(slash, index, -1))
+        last_blank = np.maximum.accumulate(np.where(blank, index, -1))
+        text[last_slash > last_blank] = 32
+    flat = parse_numbers(text, np.int64, int(counts.sum()), f"{source}: face lines")
+    if (flat <= 0).any():
+        zero = flat == 0
+        if zero.any():
+            line = np.repeat(face_lines, counts)[np.argmax(zero)]
+            raise FormatError(f"{source}: line {line + 1}: a face refers to vertex 0 (OBJ counts from 1)")
+        # negative indices count back from the last vertex defined before the face
+        defined = np.cumsum(is_v)[face_lines]
+        flat = np.where(flat > 0, flat - 1, np.repeat(defined, counts) + flat)
+    else:
+        flat = flat - 1
+    bad = (flat < 0) | (flat >= n_vertices)
+    if bad.any():
+        k = np.argmax(bad)
+        line = np.repeat(face_lines, counts)[k]
+        raise FormatError(f"{source}: line {line + 1}: a face refers to a vertex that does not exist "
+                          f"({n_vertices} vertices)")
+    offsets, _ = ragged_rows(counts)
+    return fan_triangulate(flat, offsets, counts)
+
+
+def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (n, 3) float64 and triangles (m, 3) int64 of an OBJ file."""
+    return parse(read_bytes(path), str(path))
+
+
+def load(path, **_options) -> Animation:
+    """A one-frame :class:`Animation` from an OBJ file (a folder or pattern of frames: see ``frames``)."""
+    vertices, faces = read_mesh(path)
+    return Animation(vertices, faces, source=str(path))
+
+
+def _number_format(vertices: np.ndarray) -> str:
+    # enough digits that reading the text back gives the same floats
+    return "%.9g" if vertices.dtype == np.float32 else "%.17g"
+
+
+def _vertex_text(vertices: np.ndarray) -> str:
+    fmt = _number_format(vertices)
+    line = f"v {fmt} {fmt} {fmt}\n"
+    return (line * len(vertices)) % tuple(vertices.ravel().tolist())
+
+
+def _face_text(faces: np.ndarray) -> str:
+    return ("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())
+
+
+def _write(path, text: str) -> None:
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+
+
+def _mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    vertices = np.asarray(vertices)
+    if not np.issubdtype(vertices.dtype, np.floating):
+        vertices = vertices.astype(np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise InputError(f"vertices must have shape (n, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise InputError(f"faces must have shape (m, 3), got {faces.shape}")
+    return vertices, faces
+
+
+def export_mesh(path, vertices, faces) -> None:
+    """Write one triangle mesh as OBJ (``v`` and ``f`` records, floats written to round-trip exactly).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int, 0-based
+    """
+    vertices, faces = _mesh_arrays(vertices, faces)
+    _write(path, _vertex_text(vertices) + _face_text(faces))
+
+
+def export(animation: Animation, path, frame: int = 0) -> None:
+    """Write one frame of ``animation`` as OBJ (all frames: :func:`kinskel.exchange.frames.export`)."""
+    export_mesh(path, animation.vertices[frame], animation.faces)
+
+
+def face_labels(faces, labels) -> np.ndarray:
+    """(m,) the segment of each face from per-vertex ``labels``: the label two or three corners share,
+    else the first corner's."""
+    faces = np.asarray(faces, dtype=np.int64)
+    corner = np.asarray(labels)[faces]
+    return np.where(corner[:, 1] == corner[:, 2], corner[:, 1], corner[:, 0])
+
+
+def export_segmented_obj(path, vertices, faces, labels) -> None:
+    """Write a mesh as OBJ with one group ``g segment_k`` per segment.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+        Segment of every vertex; a face goes to the segment of the majority of its corners.
+        Negative labels (no segment) go to the group ``unassigned``.
+
+    Examples
+    --------
+    >>> export_segmented_obj("segments.obj", V, F, labels)  # doctest: +SKIP
+    """
+    vertices, faces = _mesh_arrays(vertices, faces)
+    labels = np.asarray(labels)
+    if labels.shape != (len(vertices),):
+        raise InputError(f"labels must have shape ({len(vertices)},) (one per vertex), got {labels.shape}")
+    per_face = face_labels(faces, labels)
+    order = np.argsort(per_face, kind="stable")
+    groups, starts = np.unique(per_face[order], return_index=True)
+    stops = np.append(starts[1:], len(order))
+    parts = [_vertex_text(vertices)]
+    for group, begin, stop in zip(groups, starts, stops):  # one loop step per segment
+        name = f"segment_{int(group)}" if group >= 0 else "unassigned"
+        parts.append(f"g {name}\n")
+        parts.append(_face_text(faces[order[begin:stop]]))
+    _write(path, "".join(parts))
