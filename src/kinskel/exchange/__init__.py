@@ -1,16 +1,36 @@
 """Reading and writing files: one module per format, each with ``load`` and/or ``export``.
 
-:func:`load` picks the reader from the path (a folder of frames, a glob pattern, or a file's extension).
+:func:`load` picks the reader from the path: a folder of frames or a glob pattern (:mod:`.frames`), else
+the file's extension.
+
+========================  ==========================================================
+``.npz`` / ``.npy``       :mod:`.npz` (an ``.npy`` of vertices takes ``mesh=`` for faces)
+``.obj .ply .off .stl``   one mesh, a one-frame animation (:mod:`.obj`, :mod:`.ply`, ...)
+folder, ``frames/*.obj``  one mesh file per frame (:mod:`.frames`)
+``.pc2`` / ``.mdd``       point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`)
+``.gltf`` / ``.glb``      skinned and morph-target animations (:mod:`.gltf`)
+``.abc .fbx .blend``      through Blender's ``bpy`` in its own environment (:mod:`.blender`)
+========================  ==========================================================
 """
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 from ..animation import Animation
 from ..errors import FormatError, InputError
 
-__all__ = ["load"]
+__all__ = ["load", "READERS"]
+
+READERS = {
+    ".npz": "npz", ".npy": "npz",
+    ".obj": "obj", ".ply": "ply", ".off": "off", ".stl": "stl",
+    ".pc2": "pc2", ".mdd": "mdd",
+    ".gltf": "gltf", ".glb": "gltf",
+    ".abc": "blender", ".fbx": "blender", ".blend": "blender",
+}
+"""The module (in :mod:`kinskel.exchange`) that reads each file extension."""
 
 
 def load(path, **options) -> Animation:
@@ -19,20 +39,32 @@ def load(path, **options) -> Animation:
     Parameters
     ----------
     path : str or Path
-        An ``.npz``/``.npy`` file, or another format that :mod:`kinskel.exchange` reads.
+        A file whose extension is in :data:`READERS`, a folder of mesh frames, or a glob pattern of frames
+        (``"walk/*.obj"``).
     **options
-        Format-specific options (for example ``mesh=`` for point caches).
+        Format-specific options (for example ``mesh=`` for point caches, ``fps=`` and ``animation=``
+        for glTF).
 
     Raises
     ------
     InputError
-        With a one-line message naming the file and what is wrong.
+        With a one-line message naming the file and what is wrong (:class:`FormatError` when the file is
+        not what its format says).
     """
+    from . import frames
+
+    text = str(path)
     path = Path(path)
+    if path.is_dir() or (frames.is_pattern(text) and not path.exists()):
+        return frames.load(text, **options)
     suffix = path.suffix.lower()
-    if suffix in (".npz", ".npy"):
-        from . import npz
-        return npz.load(path, **options)
+    if suffix not in READERS:
+        if not path.exists():
+            raise InputError(f"{path}: no such file or folder")
+        known = " ".join(sorted(READERS))
+        raise FormatError(f"{path}: unknown animation format {suffix or '(no extension)'!r} "
+                          f"(kinskel reads {known}, folders and glob patterns of frames)")
     if not path.exists():
-        raise InputError(f"{path}: no such file or folder")
-    raise FormatError(f"{path}: unknown animation format {suffix or '(no extension)'!r}")
+        raise InputError(f"{path}: no such file")
+    module = importlib.import_module(f".{READERS[suffix]}", __name__)
+    return module.load(path, **options)

@@ -18,7 +18,7 @@ from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
 from . import obj, off, ply, stl
 
-__all__ = ["load", "export", "frame_files", "natural_key", "MESH_FORMATS", "is_pattern"]
+__all__ = ["load", "export", "read_mesh", "frame_files", "natural_key", "MESH_FORMATS", "is_pattern"]
 
 MESH_FORMATS = {".obj": obj, ".ply": ply, ".off": off, ".stl": stl}
 """The modules that read one mesh frame, by file extension."""
@@ -143,3 +143,22 @@ def export(animation: Animation, folder, format: str = "obj", name: str = "frame
         module.export_mesh(target, animation.vertices[index], animation.faces)
         paths.append(target)
     return paths
+
+
+def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (n, 3) and triangles (m, 3) of one mesh file, of any format kinskel reads as a mesh
+    (``.obj``, ``.ply``, ``.off``, ``.stl``; an ``.npz`` animation gives its frame 0).
+
+    Used for the base mesh of point caches.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        from . import npz
+        animation = npz.load(path)
+        return animation.vertices[0], animation.faces
+    if suffix not in MESH_FORMATS:
+        raise FormatError(f"{path}: not a mesh format kinskel reads ({', '.join(MESH_FORMATS)}, .npz)")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    return MESH_FORMATS[suffix].read_mesh(path)

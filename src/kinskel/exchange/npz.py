@@ -13,11 +13,14 @@ from ..errors import FormatError, InputError
 __all__ = ["load", "export"]
 
 
-def load(path, **_options) -> Animation:
-    """Read an ``.npz`` holding ``vertices`` and ``faces`` (optionally ``times``)."""
+def load(path, mesh=None, faces=None, **_options) -> Animation:
+    """Read an ``.npz`` holding ``vertices`` and ``faces`` (optionally ``times``), or an ``.npy`` of
+    vertices (T, n, 3) whose faces come from a base ``mesh`` file or a ``faces`` array."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
+    if path.suffix.lower() == ".npy":
+        return _load_npy(path, mesh, faces)
     try:
         with np.load(path, allow_pickle=False) as data:
             if isinstance(data, np.ndarray):
@@ -33,6 +36,23 @@ def load(path, **_options) -> Animation:
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise FormatError(f"{path}: not a readable .npz archive ({exc})") from None
     return Animation(vertices, faces, source=str(path), times=times)
+
+
+def _load_npy(path: Path, mesh, faces) -> Animation:
+    from ._cache import base_faces
+
+    try:
+        vertices = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise FormatError(f"{path}: not a readable .npy array ({exc})") from None
+    if not isinstance(vertices, np.ndarray) or vertices.ndim not in (2, 3) or vertices.shape[-1] != 3:
+        raise FormatError(f"{path}: an .npy animation must hold vertices (T, n, 3), got "
+                          f"{getattr(vertices, 'shape', type(vertices).__name__)}")
+    if mesh is None and faces is None:
+        raise InputError(f"{path}: a bare .npy array has no faces; give the base mesh "
+                         "(load(path, mesh='base.obj'), or --mesh) or use an .npz with 'vertices' and 'faces'")
+    faces = base_faces(path, mesh, faces, vertices.shape[-2])
+    return Animation(vertices, faces, source=str(path))
 
 
 def export(animation: Animation, path) -> None:
