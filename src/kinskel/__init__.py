@@ -11,13 +11,8 @@ from ._version import __version__
 from .animation import Animation
 from .errors import FormatError, InputError, KinskelError, OutputError
 from .exchange import load
+from .pipeline import ExtractionResult, ExtractParams, extract
 from .skeleton import Skeleton, SkeletonNode
 
-__all__ = ["__version__", "Animation", "load", "Skeleton", "SkeletonNode",
-           "KinskelError", "InputError", "FormatError", "OutputError"]
-
-try:  # the pipeline module lands with the extraction work
-    from .pipeline import ExtractParams, ExtractionResult, extract  # noqa: F401
-    __all__ += ["extract", "ExtractParams", "ExtractionResult"]
-except ImportError:  # pragma: no cover
-    pass
+__all__ = ["__version__", "Animation", "load", "extract", "ExtractParams", "ExtractionResult",
+           "Skeleton", "SkeletonNode", "KinskelError", "InputError", "FormatError", "OutputError"]

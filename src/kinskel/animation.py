@@ -31,7 +31,9 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     faces = np.asarray(faces, dtype=np.int64)
     sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
     sides.sort(axis=1)
-    edges, inverse = np.unique(sides, axis=0, return_inverse=True)
+    n = int(faces.max(initial=-1)) + 1
+    keys, inverse = np.unique(sides[:, 0] * n + sides[:, 1], return_inverse=True)
+    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
     return edges, inverse.reshape(-1, 3)
 
 

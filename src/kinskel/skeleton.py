@@ -78,3 +78,65 @@ class Skeleton:
     def counts(self) -> dict:
         return {"nodes": len(self.nodes), "motion": len(self.motion_nodes),
                 "topological": len(self.topological_nodes), "edges": int(len(self.edges))}
+
+
+def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray):
+    """Place the skeleton in every frame and label every vertex with its skeleton edge.
+
+    Topological nodes sit at the barycenter of their critical contour (a tip: the vertex itself); motion
+    nodes at the barycenter of their motion boundary; each Reeb arc is subdivided at its motion nodes.
+
+    Parameters
+    ----------
+    reeb : ReebGraph
+    boundaries : (B,) int, contour indices of the motion boundaries
+    positions : (T, n, 3) float
+    f : (n,) float
+
+    Returns
+    -------
+    skeleton : Skeleton
+    segments : (n,) int64, skeleton edge of every vertex (-1 for vertices in no face)
+    """
+    from .reeb import SADDLE
+
+    positions = np.asarray(positions, dtype=np.float64)
+    n_frames = positions.shape[0]
+    nodes: list[SkeletonNode] = []
+    saddle_centres = reeb.node_contours.barycenters(positions)  # (T, N, 3)
+    saddle_length = reeb.node_contours.lengths(positions[:1])[0]
+    for i, (vertex, kind, value) in enumerate(zip(reeb.node_vertex, reeb.node_kind, reeb.node_f)):
+        if kind == SADDLE and saddle_length[i] > 0:
+            pos = saddle_centres[:, i]
+        else:
+            pos = positions[:, vertex]
+        nodes.append(SkeletonNode(i, "topological", pos.copy(), critical=str(kind), vertex=int(vertex),
+                                  f=float(value)))
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    centres = reeb.contours.subset(boundaries).barycenters(positions) if len(boundaries) else \
+        np.zeros((n_frames, 0, 3))
+    b_arc = reeb.contour_arc[boundaries]
+    b_f = reeb.contour_f[boundaries]
+    for j, contour in enumerate(boundaries):
+        nodes.append(SkeletonNode(len(nodes), "motion", centres[:, j].copy(), f=float(b_f[j]),
+                                  arc=int(b_arc[j])))
+    motion_ids = np.arange(len(reeb.node_vertex), len(nodes))
+    edges = []
+    edge_base = np.zeros(len(reeb.arcs) + 1, dtype=np.int64)
+    for arc, (down, up) in enumerate(reeb.arcs):  # a loop over arcs
+        on_arc = motion_ids[b_arc == arc]
+        on_arc = on_arc[np.argsort(b_f[b_arc == arc], kind="stable")]
+        chain = [int(down), *on_arc.tolist(), int(up)]
+        edges.extend(zip(chain[:-1], chain[1:]))
+        edge_base[arc + 1] = len(edges)
+    # Segment of a vertex: its arc's first edge plus the number of the arc's boundaries below it.
+    n = len(f)
+    segments = np.full(n, -1, dtype=np.int64)
+    ok = reeb.vertex_arc >= 0
+    key_scale = 4.0 * (np.abs(f).max() + np.abs(b_f).max(initial=0.0) + 1.0)
+    b_key = np.sort(b_arc * key_scale + b_f)
+    v_arc = reeb.vertex_arc[ok]
+    below = np.searchsorted(b_key, v_arc * key_scale + f[ok], side="right") \
+        - np.searchsorted(b_key, v_arc * key_scale - 0.5 * key_scale)
+    segments[ok] = edge_base[v_arc] + below
+    return Skeleton(nodes, np.array(edges, dtype=np.int64).reshape(-1, 2)), segments
