@@ -44,7 +44,7 @@ SHAPES = ("hand", "humanoid", "quadruped", "snake", "ring")
 # Marching-cubes triangles per unit of area at unit grid spacing (measured on the creatures: about 2.0),
 # used for the first guess of the grid spacing; a second pass corrects the remaining error.
 _FACES_PER_AREA_AT_UNIT_SPACING = 2.0
-_SKIN_FALLOFF_POWER = 6.0
+_SKIN_FALLOFF_POWER = 4.0
 _MIN_SKIN_WEIGHT = 1e-3
 _MAX_INFLUENCES = 4
 
@@ -93,6 +93,27 @@ class Primitive:
         if self.kind == "box":
             return float(p["rounding"])
         return float(p["minor_radius"])
+
+    def skin_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...,) distance of points (..., 3) outside the primitive, in units of its thickness.
+
+        For a capsule it is the radial excess over the local radius plus the axial overshoot past
+        either end (not the Euclidean distance to the end cap): it then grows linearly, not
+        quadratically, past a joint, so that the skin weights of two bones meeting there cross with
+        their steepest slope at the joint itself and the stretching of the skin peaks there.
+        """
+        if self.kind != "capsule":
+            return np.maximum(self.sdf(points), 0.0) / self.scale
+        p = self.params
+        a, b = p["a"], p["b"]
+        ab = b - a
+        length = float(np.linalg.norm(ab))
+        t = ((points - a) @ ab) / (length * length)
+        clipped = np.clip(t, 0.0, 1.0)
+        radius = p["radius_a"] + clipped * (p["radius_b"] - p["radius_a"])
+        radial = np.linalg.norm(points - a - t[..., None] * ab, axis=-1)
+        overshoot = np.abs(t - clipped) * length
+        return (np.maximum(radial - radius, 0.0) + overshoot) / radius
 
     def sdf(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (approximate for tapered capsules and ellipsoids) of points (..., 3)."""
@@ -564,14 +585,14 @@ def mesh_creature(creature: Creature, faces: int = 10000) -> tuple[np.ndarray, n
 # ----------------------------------------------------------------------------------------- skinning
 
 def segment_distances(creature: Creature, points: np.ndarray) -> np.ndarray:
-    """(n, J) normalised distance ``1 + sdf / thickness`` from each point to each segment's primitives.
+    """(n, J) normalised distance ``1 + skin_distance`` from each point to each segment's primitives.
 
     ``inf`` for joints that own no primitive. On the body surface the values are >= about 1 and equal
     1 on the segment's own skin.
     """
     distances = np.full((len(points), creature.n_joints), np.inf)
     for prim in creature.primitives:
-        q = 1.0 + np.maximum(prim.sdf(points), 0.0) / prim.scale
+        q = 1.0 + prim.skin_distance(points)
         distances[:, prim.segment] = np.minimum(distances[:, prim.segment], q)
     return distances
 
@@ -582,8 +603,9 @@ def skin_weights(creature: Creature, vertices: np.ndarray, falloff_power: float 
 
     A vertex is influenced by its nearest segment and that segment's neighbours in the skeleton (its
     parent's segment and its children's), with weights proportional to ``q ** -falloff_power``
-    (``q`` from :func:`segment_distances`), which blends over about one limb radius on either side
-    of a joint. Weights below 1e-3 are dropped, so that most vertices follow a single segment exactly.
+    (``q`` from :func:`segment_distances`), which blends over about half a limb radius on either
+    side of a joint, steepest at the joint. Weights below 1e-3 are dropped, so that most vertices
+    follow a single segment exactly.
 
     Returns
     -------
