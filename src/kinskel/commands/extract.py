@@ -1,0 +1,62 @@
+"""``kinskel extract INPUT -o OUT``: the kinematic skeleton of a mesh animation."""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from pathlib import Path
+
+from ._common import Progress, add_param_flags, now, params_from_args, summary_lines, write_result
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "extract", help="compute the kinematic skeleton of a mesh animation",
+        description="Compute the kinematic skeleton of a mesh animation and write OUT/skeleton.json "
+                    "(nodes, edges, per-frame positions), OUT/fields.npz (per-vertex L_d, f, segment "
+                    "labels) and the segmentation as meshes (segments.ply, segments.obj, "
+                    "deviation.ply).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("input", help="an .npz (vertices, faces), a folder or glob of .obj/.ply/.off/.stl "
+                                 "frames, a .pc2/.mdd cache (with --mesh), a .gltf/.glb, ...")
+    p.add_argument("-o", "--output", help="output folder (default: INPUT's name + '-skeleton')")
+    p.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
+    p.add_argument("--fps", type=float, help="sample a glTF animation at this rate (default: its keys)")
+    p.add_argument("--animation", help="name or index of the glTF animation to read")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing result in OUT")
+    p.add_argument("--figures", action="store_true", help="also draw the figures into OUT/figures")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_param_flags(p)
+    p.set_defaults(func=run)
+
+
+def load_input(args):
+    from ..exchange import load
+
+    options = {k: getattr(args, k) for k in ("mesh", "fps", "animation") if getattr(args, k, None)}
+    return load(args.input, **options)
+
+
+def run(args) -> int:
+    from .._output import atomic_output_dir, check_output_dir
+    from ..pipeline import extract
+
+    source = Path(args.input.rstrip("/"))
+    out = check_output_dir(args.output or f"{source.with_suffix('')}-skeleton", args.overwrite)
+    params = params_from_args(args)
+    progress = Progress(args.quiet)
+    start = now()
+    with progress.task(f"extracting {source.name}") as step:
+        animation = load_input(args)
+        step("read")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = extract(animation, params=params, progress=step)
+        with atomic_output_dir(out) as tmp:
+            files = write_result(tmp, animation, result)
+            if args.figures:
+                from ..render import render_figures
+                files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
+    for line in summary_lines(result, out, files, now() - start):
+        progress.say(line)
+    return 0
