@@ -44,7 +44,7 @@ SHAPES = ("hand", "humanoid", "quadruped", "snake", "ring")
 # Marching-cubes triangles per unit of area at unit grid spacing (measured on the creatures: about 2.0),
 # used for the first guess of the grid spacing; a second pass corrects the remaining error.
 _FACES_PER_AREA_AT_UNIT_SPACING = 2.0
-_SKIN_FALLOFF_POWER = 4.0
+_SKIN_FALLOFF = 5.0
 _MIN_SKIN_WEIGHT = 1e-3
 _MAX_INFLUENCES = 4
 
@@ -365,9 +365,9 @@ def _quadruped() -> Creature:
 def _snake(n_bones: int = 12) -> Creature:
     """A long tapering chain standing along y (so that y is its height), head at the top."""
     b = _CreatureBuilder("snake", blend=0.02)
-    length = 3.0
+    length = 3.6
     ys = np.linspace(length, 0.0, n_bones + 1)
-    radii = np.linspace(0.085, 0.035, n_bones + 1)
+    radii = np.linspace(0.075, 0.03, n_bones + 1)
     names = ["head"] + [f"spine_{k}" for k in range(1, n_bones)] + ["tail_tip"]
     points = np.stack([np.zeros_like(ys), ys, np.zeros_like(ys)], axis=1)
     chain = []
@@ -379,7 +379,7 @@ def _snake(n_bones: int = 12) -> Creature:
             b.bone(index, radii[k - 1], radii[k])
         chain.append(index)
         parent = index
-    b.ellipsoid(chain[0], [0.0, length + 0.02, 0.03], [0.11, 0.16, 0.13])
+    b.ellipsoid(chain[0], [0.0, length + 0.02, 0.03], [0.1, 0.15, 0.12])
     return b.build()
 
 
@@ -597,14 +597,14 @@ def segment_distances(creature: Creature, points: np.ndarray) -> np.ndarray:
     return distances
 
 
-def skin_weights(creature: Creature, vertices: np.ndarray, falloff_power: float = _SKIN_FALLOFF_POWER,
+def skin_weights(creature: Creature, vertices: np.ndarray, falloff: float = _SKIN_FALLOFF,
                  max_influences: int = _MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
     """Skin weights of rest-pose vertices: at most ``max_influences`` segments per vertex.
 
     A vertex is influenced by its nearest segment and that segment's neighbours in the skeleton (its
-    parent's segment and its children's), with weights proportional to ``q ** -falloff_power``
-    (``q`` from :func:`segment_distances`), which blends over about half a limb radius on either
-    side of a joint, steepest at the joint. Weights below 1e-3 are dropped, so that most vertices
+    parent's segment and its children's), with weights proportional to ``exp(-falloff q)``
+    (``q`` from :func:`segment_distances`): a logistic blend over about one limb radius across a
+    joint, steepest at the joint. Weights below 1e-3 are dropped, so that most vertices
     follow a single segment exactly.
 
     Returns
@@ -619,7 +619,7 @@ def skin_weights(creature: Creature, vertices: np.ndarray, falloff_power: float 
     neighbours[child, creature.joint_parents[child]] = True
     neighbours[creature.joint_parents[child], child] = True
     nearest = np.argmin(q, axis=1)
-    raw = np.where(neighbours[nearest], q, np.inf) ** -falloff_power
+    raw = np.exp(-falloff * (np.where(neighbours[nearest], q, np.inf) - q.min(axis=1, keepdims=True)))
     order = np.argsort(-raw, axis=1)[:, :max_influences]
     weights = np.take_along_axis(raw, order, axis=1)
     weights /= weights.sum(axis=1, keepdims=True)
