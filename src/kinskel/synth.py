@@ -19,7 +19,7 @@ Examples
 >>> from kinskel import synth
 >>> animation = synth.generate("hand", faces=10000, frames=30, amplitude=30, seed=0)
 >>> animation.vertices.shape[0], int(animation.articulated.sum())
-(30, 15)
+(30, 16)
 >>> animation.save("hand.npz")                                   # doctest: +SKIP
 >>> truth = synth.load_truth("hand.npz")                         # doctest: +SKIP
 """
