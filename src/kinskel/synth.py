@@ -281,7 +281,7 @@ def _hand() -> Creature:
                "ring": (-0.11, -0.03, 1.0), "little": (-0.33, -0.08, 0.82)}
     for name, (x, tilt, scale) in fingers.items():
         direction = _unit([np.sin(2.2 * tilt + 0.35 * x), 1.0, 0.0])
-        base = np.array([x, 0.50, 0.0])
+        base = np.array([x, 0.56, 0.0])  # knuckles just past the palm, in the finger tubes
         offsets = np.concatenate([[0.0], np.cumsum(lengths * scale)])
         points = base + offsets[:, None] * direction
         axis = np.cross(direction, [0.0, 0.0, 1.0])
@@ -289,7 +289,7 @@ def _hand() -> Creature:
         b.chain([f"{name}_mcp", f"{name}_pip", f"{name}_dip", f"{name}_tip"], points, wrist, radii,
                 axis=axis)
     thumb_dir = _unit([1.0, 0.9, 0.25])
-    thumb_base = np.array([0.46, -0.10, 0.03])
+    thumb_base = np.array([0.46, -0.10, 0.03]) + 0.05 * thumb_dir
     offsets = np.concatenate([[0.0], np.cumsum([0.30, 0.26, 0.21])])
     b.chain(["thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip"],
             thumb_base + offsets[:, None] * thumb_dir, wrist, [0.078, 0.074, 0.068, 0.062],
@@ -313,15 +313,15 @@ def _humanoid() -> Creature:
     b.ellipsoid(neck, [0.0, 1.74, 0.01], [0.085, 0.11, 0.095])
     for side in (1.0, -1.0):
         s = "l" if side > 0 else "r"
-        shoulder = b.joint(f"shoulder_{s}", [0.21 * side, 1.46, 0.0], chest, axis=[0, 0, 1])
+        shoulder = b.joint(f"shoulder_{s}", [0.23 * side, 1.46, 0.0], chest, axis=[0, 0, 1])
         b.bone(shoulder, 0.055)
         direction = _unit([0.77 * side, -0.64, 0.0])
         offsets = np.cumsum([0.30, 0.27, 0.19])
-        points = np.array([0.21 * side, 1.46, 0.0]) + offsets[:, None] * direction
+        points = np.array([0.23 * side, 1.46, 0.0]) + offsets[:, None] * direction
         elbow, _, _ = b.chain([f"elbow_{s}", f"wrist_{s}", f"hand_{s}"], points, shoulder,
                                    [0.05, 0.042, 0.036], axis=[0.3, 0.3, 1.0])
         b.bone(elbow, 0.05, 0.045)
-        hip = b.joint(f"hip_{s}", [0.10 * side, 0.92, 0.0], pelvis, axis=[1, 0, 0.2 * side])
+        hip = b.joint(f"hip_{s}", [0.10 * side, 0.85, 0.0], pelvis, axis=[1, 0, 0.2 * side])
         b.bone(hip, 0.07)
         knee = b.joint(f"knee_{s}", [0.15 * side, 0.52, 0.0], hip, axis=[1, 0, 0])
         b.bone(knee, 0.07, 0.055)
@@ -340,19 +340,19 @@ def _quadruped() -> Creature:
     b.bone(chest, 0.15, 0.16)
     neck = b.joint("neck", [0.60, 0.86, 0.0], chest, axis=[0, 0, 1])
     b.bone(neck, 0.075)
-    head = b.joint("head", [0.78, 1.12, 0.0], neck, axis=[0, 0, 1])
+    head = b.joint("head", [0.76, 1.10, 0.0], neck, axis=[0, 0, 1])
     b.bone(head, 0.07, 0.065)
-    snout = b.joint("snout", [1.06, 1.06, 0.0], head)
+    snout = b.joint("snout", [1.10, 1.07, 0.0], head)
     b.bone(snout, 0.075, 0.05)
-    b.ellipsoid(head, [0.84, 1.14, 0.0], [0.12, 0.095, 0.09])
+    b.ellipsoid(head, [0.93, 1.12, 0.0], [0.12, 0.09, 0.085])
     for side in (1.0, -1.0):
         s = "l" if side > 0 else "r"
         b.chain([f"shoulder_{s}", f"elbow_{s}", f"wrist_{s}", f"paw_front_{s}"],
-                [[0.40, 0.62, 0.09 * side], [0.42, 0.36, 0.11 * side], [0.41, 0.12, 0.13 * side],
+                [[0.40, 0.58, 0.09 * side], [0.42, 0.36, 0.11 * side], [0.41, 0.12, 0.13 * side],
                  [0.52, 0.05, 0.13 * side]], chest, [0.06, 0.05, 0.042, 0.036], axis=[0, 0, 1])
         b.bone(b.names.index(f"shoulder_{s}"), 0.06)
         b.chain([f"hip_{s}", f"knee_{s}", f"hock_{s}", f"paw_back_{s}"],
-                [[-0.45, 0.60, 0.09 * side], [-0.40, 0.36, 0.11 * side], [-0.47, 0.12, 0.13 * side],
+                [[-0.45, 0.57, 0.09 * side], [-0.40, 0.36, 0.11 * side], [-0.47, 0.12, 0.13 * side],
                  [-0.36, 0.05, 0.13 * side]], pelvis, [0.065, 0.05, 0.042, 0.036], axis=[0, 0, 1])
         b.bone(b.names.index(f"hip_{s}"), 0.065)
     tail = b.chain(["tail_1", "tail_2", "tail_3", "tail_tip"],
