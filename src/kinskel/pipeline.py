@@ -48,6 +48,10 @@ class ExtractParams:
     fold_maxima : bool
         Fold the Reeb graph's leaves that end at a maximum of f: every tip of the shape is a feature
         point, hence a minimum of f, so a maximum is only where the fronts from several tips die out.
+    refine_joints : bool
+        Fit a joint centre to every motion node from the rigid motions of the two segments it joins and
+        store it as the node's ``joint_positions`` (see :mod:`kinskel.joints`); the contour
+        barycenters stay in ``positions``.
     """
 
     feature_radius: float = 0.03
@@ -57,6 +61,7 @@ class ExtractParams:
     persistence: float = 0.01
     boundary_prominence: float = 0.1
     fold_maxima: bool = True
+    refine_joints: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -191,6 +196,11 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
 
     skeleton, segments = embed(reeb, boundaries, animation.vertices, f)
     clock.lap("embedding")
+
+    if params.refine_joints:
+        from .joints import refine_joints
+        refine_joints(skeleton, segments, animation.vertices, f)
+    clock.lap("joints")
 
     for note in notes:
         warnings.warn(f"{animation.source}: {note}", stacklevel=2)

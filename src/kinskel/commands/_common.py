@@ -21,6 +21,7 @@ PARAM_HELP = {
     "persistence": "fold Reeb leaves and loops shorter than this fraction of the diameter",
     "boundary_prominence": "prominence of a motion boundary, fraction of the range of contour deviation",
     "fold_maxima": "fold Reeb leaves that end at a maximum of f (1 or 0)",
+    "refine_joints": "fit joint centres to the two segments' rigid motions at each motion node (1 or 0)",
 }
 
 
