@@ -69,6 +69,8 @@ def _header(buffer: bytes, source: str) -> tuple[str, list[_Element], int]:
                     elements[-1].properties.append((words[4], _TYPES[words[3]], _TYPES[words[2]]))
                 else:
                     elements[-1].properties.append((words[2], _TYPES[words[1]], None))
+        except FormatError:
+            raise
         except (IndexError, KeyError, ValueError):
             raise FormatError(f"{source}: header line {number} is malformed: {raw.strip()!r}") from None
     if fmt is None:
@@ -158,13 +160,15 @@ def _binary_faces(buffer, offset, order, face, source):
     record = np.dtype(before + [("n", count_type), ("i", index_type, (corners,))] + after)
     size = record.itemsize * face.count
     if offset + size > len(buffer):
-        raise FormatError(f"{source}: truncated: {face.count} faces need {size} bytes, "
-                          f"{len(buffer) - offset} remain")
+        # too short for faces all the size of the first: truncated, or polygons of several sizes
+        truncated = (f"{source}: truncated: {face.count} faces of {corners} corners need {size} bytes, "
+                     f"{len(buffer) - offset} remain")
+        return _binary_faces_mixed(buffer, offset, order, face, truncated)
     table = np.frombuffer(buffer, dtype=record, count=face.count, offset=offset)
     other = table["n"] != corners
     if other.any():
         # mixed polygon sizes: records have no fixed size, fall back to a sequential reader
-        return _binary_faces_mixed(buffer, offset, order, face, source)
+        return _binary_faces_mixed(buffer, offset, order, face, f"{source}: the faces cannot be read")
     if corners < 3:
         raise FormatError(f"{source}: faces with {corners} corners")
     flat = table["i"].reshape(-1).astype(np.int64)
@@ -172,13 +176,60 @@ def _binary_faces(buffer, offset, order, face, source):
     return fan_triangulate(flat, offsets, np.full(face.count, corners)), offset + size
 
 
-def _binary_faces_mixed(buffer, offset, order, face, source):
-    import trimesh  # rare layout (binary PLY with polygons of several sizes): let trimesh walk it
-    try:
-        mesh = trimesh.load(trimesh.util.wrap_as_stream(buffer), file_type="ply", process=False)
-    except Exception as exc:  # noqa: BLE001 - any failure of the fallback is a malformed file
-        raise FormatError(f"{source}: the faces cannot be read ({exc})") from None
-    return np.asarray(mesh.faces, dtype=np.int64), len(buffer)
+def _binary_faces_mixed(buffer, offset, order, face, failure: str):
+    """Faces of several polygon sizes, whose records have no fixed size: walk the records (compiled),
+    then gather every corner index at once. ``failure`` is the error when the records run off the end."""
+    before, count_type, index_type, after = 0, None, None, 0
+    for _, kind, count in face.properties:
+        if count is not None:
+            count_type, index_type = np.dtype(order + count), np.dtype(order + kind)
+        elif count_type is None:
+            before += np.dtype(kind).itemsize
+        else:
+            after += np.dtype(kind).itemsize
+    data = np.frombuffer(buffer, dtype=np.uint8)
+    starts, corners, end = _walk_records(data, offset, face.count, before, count_type.itemsize,
+                                         order == ">", index_type.itemsize, after)
+    if end < 0:
+        raise FormatError(failure)
+    if (corners < 3).any():
+        raise FormatError(f"{failure.split(': ')[0]}: face {int(np.argmax(corners < 3))} has fewer than 3 "
+                          "corners")
+    rows, total = ragged_rows(corners)
+    corner = np.arange(total) - np.repeat(rows, corners)
+    positions = np.repeat(starts, corners) + corner * index_type.itemsize
+    raw = data[positions[:, None] + np.arange(index_type.itemsize)]
+    flat = raw.copy().view(index_type).reshape(-1).astype(np.int64)
+    return fan_triangulate(flat, rows, corners), end
+
+
+def _walk_records(data, offset, count, before, count_size, big_endian, index_size, after):
+    from numba import njit
+
+    global _walk_records_compiled
+    if _walk_records_compiled is None:
+        @njit(cache=True)
+        def walk(data, pos, n, before, count_size, big_endian, index_size, after):
+            starts = np.empty(n, dtype=np.int64)
+            corners = np.empty(n, dtype=np.int64)
+            for f in range(n):
+                p = pos + before
+                if p + count_size > len(data):
+                    return starts, corners, -1
+                c = 0
+                for b in range(count_size):
+                    c = (c << 8) | data[p + (b if big_endian else count_size - 1 - b)]
+                starts[f] = p + count_size
+                corners[f] = c
+                pos = p + count_size + c * index_size + after
+                if pos > len(data):
+                    return starts, corners, -1
+            return starts, corners, pos
+        _walk_records_compiled = walk
+    return _walk_records_compiled(data, offset, count, before, count_size, big_endian, index_size, after)
+
+
+_walk_records_compiled = None
 
 
 def _parse_ascii(buffer, body, elements, vertex, face, source):

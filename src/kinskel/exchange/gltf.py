@@ -1,0 +1,607 @@
+"""glTF 2.0 (``.gltf`` with embedded or external buffers, ``.glb``): skinned and morph-target animations
+sampled to frames.
+
+The reader evaluates what a viewer would show: node TRS channels sampled with LINEAR (quaternion slerp),
+STEP or CUBICSPLINE interpolation, world matrices down the node tree, morph targets weighted by the
+``weights`` channel, then linear blend skinning (joint world matrix x inverse bind matrix, weighted by
+``JOINTS_n``/``WEIGHTS_n``). As the specification says, a skinned mesh takes only its joints' transforms;
+an unskinned one takes its node's world transform. Every mesh primitive of the scene that draws triangles
+becomes part of one surface.
+
+Files split vertices along UV seams and normal creases; the reader welds vertices that are at the same
+position (within ``weld_tolerance`` x the bounding-box diagonal) in every frame, so the surface is
+connected, and keeps the map back: ``meta['vertex_map'][i]`` is the welded vertex of the file's vertex i
+(file vertices numbered through the primitives in order).
+"""
+
+from __future__ import annotations
+
+import base64
+import urllib.parse
+from pathlib import Path
+
+import numpy as np
+
+from ..animation import Animation
+from ..errors import FormatError, InputError
+
+__all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position"]
+
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
+               5126: np.float32}
+_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_NORMALISE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}
+_TRIANGLES, _STRIP, _FAN = 4, 5, 6
+
+
+# ----------------------------------------------------------------------------------------- file access
+class _File:
+    """A parsed glTF document and lazy access to its buffers and accessors."""
+
+    def __init__(self, path: Path):
+        import pygltflib
+
+        self.path = path
+        try:
+            self.doc = pygltflib.GLTF2().load(str(path))
+        except Exception as exc:  # noqa: BLE001 - pygltflib raises many kinds on malformed input
+            raise FormatError(f"{path}: not a readable glTF file ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'malformed'})") from None
+        if self.doc is None:
+            raise FormatError(f"{path}: not a readable glTF file")
+        version = getattr(self.doc.asset, "version", None) if self.doc.asset else None
+        if version is None or not str(version).startswith("2"):
+            raise FormatError(f"{path}: glTF version {version!r}; only glTF 2.0 is read")
+        required = set(self.doc.extensionsRequired or [])
+        unsupported = required - {"KHR_mesh_quantization", "KHR_materials_unlit", "KHR_texture_transform"}
+        if unsupported:
+            raise FormatError(f"{path}: needs the glTF extension(s) {', '.join(sorted(unsupported))}, which "
+                              "kinskel does not read")
+        self._buffers: dict[int, bytes] = {}
+
+    def buffer(self, index: int) -> bytes:
+        if index in self._buffers:
+            return self._buffers[index]
+        try:
+            info = self.doc.buffers[index]
+        except (IndexError, TypeError):
+            raise FormatError(f"{self.path}: buffer {index} does not exist") from None
+        uri = info.uri
+        if uri is None:
+            data = self.doc.binary_blob()
+            if data is None:
+                raise FormatError(f"{self.path}: buffer {index} has no uri and the file no binary chunk")
+        elif uri.startswith("data:"):
+            try:
+                data = base64.b64decode(uri.split(",", 1)[1], validate=False)
+            except (IndexError, ValueError):
+                raise FormatError(f"{self.path}: buffer {index} has a malformed data URI") from None
+        else:
+            external = self.path.parent / urllib.parse.unquote(uri)
+            try:
+                data = external.read_bytes()
+            except OSError:
+                raise FormatError(f"{self.path}: buffer {index}: external file {external.name!r} cannot be "
+                                  "read") from None
+        if info.byteLength is not None and len(data) < info.byteLength:
+            raise FormatError(f"{self.path}: buffer {index} is truncated: {len(data)} bytes of "
+                              f"{info.byteLength}")
+        self._buffers[index] = bytes(data)
+        return self._buffers[index]
+
+    def accessor(self, index: int) -> np.ndarray:
+        """(count, width) array of an accessor (floats for normalised integers), sparse values applied."""
+        try:
+            acc = self.doc.accessors[index]
+        except (IndexError, TypeError):
+            raise FormatError(f"{self.path}: accessor {index} does not exist") from None
+        where = f"{self.path}: accessor {index}"
+        if acc.componentType not in _COMPONENTS or acc.type not in _WIDTHS:
+            raise FormatError(f"{where}: unknown component type {acc.componentType} or type {acc.type!r}")
+        dtype = np.dtype(_COMPONENTS[acc.componentType]).newbyteorder("<")
+        width = _WIDTHS[acc.type]
+        count = int(acc.count)
+        if acc.bufferView is None:
+            values = np.zeros((count, width), dtype=dtype)
+        else:
+            values = self._view(acc.bufferView, acc.byteOffset or 0, dtype, count, width, where)
+        if acc.sparse is not None and acc.sparse.count:
+            values = values.copy()
+            sparse = acc.sparse
+            k = int(sparse.count)
+            rows = self._view(sparse.indices.bufferView, sparse.indices.byteOffset or 0,
+                              np.dtype(_COMPONENTS[sparse.indices.componentType]).newbyteorder("<"), k, 1,
+                              where + " sparse indices").reshape(-1).astype(np.int64)
+            if rows.max(initial=0) >= count:
+                raise FormatError(f"{where}: sparse index out of range")
+            values[rows] = self._view(sparse.values.bufferView, sparse.values.byteOffset or 0, dtype, k,
+                                      width, where + " sparse values")
+        if acc.normalized and dtype.type in _NORMALISE:
+            return np.maximum(values.astype(np.float64) / _NORMALISE[dtype.type], -1.0)
+        return values
+
+    def _view(self, view_index, offset, dtype, count, width, where) -> np.ndarray:
+        try:
+            view = self.doc.bufferViews[view_index]
+        except (IndexError, TypeError):
+            raise FormatError(f"{where}: buffer view {view_index} does not exist") from None
+        data = self.buffer(view.buffer)
+        element = dtype.itemsize * width
+        stride = view.byteStride or element
+        start = (view.byteOffset or 0) + offset
+        needed = 0 if count == 0 else stride * (count - 1) + element
+        if offset + needed > view.byteLength or start + needed > len(data):
+            raise FormatError(f"{where}: reads past the end of its buffer (truncated file?)")
+        if count == 0:
+            return np.zeros((0, width), dtype=dtype)
+        array = np.ndarray((count, width), dtype=dtype, buffer=data, offset=start,
+                           strides=(stride, dtype.itemsize))
+        return array.copy()
+
+    def node(self, index: int):
+        try:
+            return self.doc.nodes[index]
+        except (IndexError, TypeError):
+            raise FormatError(f"{self.path}: node {index} does not exist") from None
+
+
+# ----------------------------------------------------------------------------------------- sampling
+def quaternion_matrices(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of unit quaternions ``q`` (..., 4) in glTF order (x, y, z, w)."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    dot = np.sum(a * b, axis=-1)
+    b = np.where(dot[:, None] < 0, -b, b)  # the shorter way round
+    dot = np.abs(dot)
+    close = dot > 0.9995
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(theta)
+    safe = np.where(close, 1.0, sin)
+    wa = np.where(close, 1 - u, np.sin((1 - u) * theta) / safe)
+    wb = np.where(close, u, np.sin(u * theta) / safe)
+    out = wa[:, None] * a + wb[:, None] * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def sample_channel(key_times, values, interpolation: str, times, rotation: bool = False) -> np.ndarray:
+    """Sample one animation channel at ``times``.
+
+    Parameters
+    ----------
+    key_times : (K,) float
+        The sampler's input, increasing.
+    values : (K, c) or, for CUBICSPLINE, (3K, c) float
+        The sampler's output (for CUBICSPLINE: in-tangent, value, out-tangent of every key).
+    interpolation : {'LINEAR', 'STEP', 'CUBICSPLINE'}
+    times : (T,) float
+        Before the first key the first value holds, after the last the last.
+    rotation : bool
+        Quaternions: LINEAR becomes slerp and results are normalised.
+
+    Returns
+    -------
+    (T, c) float64
+    """
+    key_times = np.asarray(key_times, dtype=np.float64).reshape(-1)
+    values = np.asarray(values, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    cubic = interpolation == "CUBICSPLINE"
+    if cubic:
+        tangent_in, points, tangent_out = values[0::3], values[1::3], values[2::3]
+    else:
+        points = values
+    K = len(key_times)
+    if K == 1:
+        return np.repeat(points[:1], len(times), axis=0)
+    k = np.clip(np.searchsorted(key_times, times, side="right") - 1, 0, K - 2)
+    span = key_times[k + 1] - key_times[k]
+    u = np.clip((times - key_times[k]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    if interpolation == "STEP":
+        out = points[np.where(times >= key_times[k + 1], k + 1, k)]
+    elif cubic:
+        u2, u3 = u * u, u * u * u
+        h00, h10 = 2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u
+        h01, h11 = -2 * u3 + 3 * u2, u3 - u2
+        out = (h00[:, None] * points[k] + (h10 * span)[:, None] * tangent_out[k]
+               + h01[:, None] * points[k + 1] + (h11 * span)[:, None] * tangent_in[k + 1])
+    elif rotation:
+        out = _slerp(points[k], points[k + 1], u)
+    else:
+        out = (1 - u)[:, None] * points[k] + u[:, None] * points[k + 1]
+    if rotation:
+        out = out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return out
+
+
+def _trs_matrices(translation, rotation, scale) -> np.ndarray:
+    """(T, 4, 4) local matrices T @ R @ S of (T, 3), (T, 4), (T, 3) arrays."""
+    out = np.zeros((len(translation), 4, 4))
+    out[:, :3, :3] = quaternion_matrices(rotation) * scale[:, None, :]
+    out[:, :3, 3] = translation
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def _choose_animation(file: _File, animation):
+    animations = file.doc.animations or []
+    if not animations:
+        if animation is not None:
+            raise InputError(f"{file.path}: has no animations (asked for {animation!r})")
+        return None, None
+    if animation is None:
+        return 0, animations[0]
+    names = [a.name for a in animations]
+    if isinstance(animation, str) and not animation.lstrip("-").isdigit():
+        if animation not in names:
+            raise InputError(f"{file.path}: no animation named {animation!r} (it has "
+                             f"{', '.join(repr(n) for n in names)})")
+        index = names.index(animation)
+    else:
+        index = int(animation)
+        if not 0 <= index < len(animations):
+            raise InputError(f"{file.path}: animation index {index} out of range ({len(animations)} "
+                             "animations)")
+    return index, animations[index]
+
+
+def _key_times(file: _File, anim, fps) -> np.ndarray:
+    if anim is None:
+        return np.zeros(1)
+    inputs = sorted({s.input for s in anim.samplers})
+    keys = np.unique(np.concatenate([file.accessor(i).reshape(-1).astype(np.float64) for i in inputs]))
+    if fps is not None:
+        if not fps > 0:
+            raise InputError(f"{file.path}: fps must be positive, got {fps}")
+        count = int(np.floor((keys[-1] - keys[0]) * fps + 1e-6)) + 1
+        return keys[0] + np.arange(count) / float(fps)
+    # the union of the samplers' inputs; float noise can make one key two, keep them 1e-6 s apart
+    keep = np.ones(len(keys), dtype=bool)
+    keep[1:] = np.diff(keys) > 1e-6
+    return keys[keep]
+
+
+def _node_tracks(file: _File, anim, times) -> dict[tuple[int, str], np.ndarray]:
+    tracks: dict[tuple[int, str], np.ndarray] = {}
+    if anim is None:
+        return tracks
+    for number, channel in enumerate(anim.channels):  # a loop over channels, each sampled at all times
+        target = channel.target
+        if target is None or target.node is None or target.path not in ("translation", "rotation", "scale",
+                                                                         "weights"):
+            continue
+        try:
+            sampler = anim.samplers[channel.sampler]
+        except (IndexError, TypeError):
+            raise FormatError(f"{file.path}: animation channel {number} refers to a missing sampler") from None
+        key_times = file.accessor(sampler.input).reshape(-1).astype(np.float64)
+        values = file.accessor(sampler.output).astype(np.float64)
+        interpolation = sampler.interpolation or "LINEAR"
+        if interpolation not in ("LINEAR", "STEP", "CUBICSPLINE"):
+            raise FormatError(f"{file.path}: animation sampler {channel.sampler}: unknown interpolation "
+                              f"{interpolation!r}")
+        per_key = 3 if interpolation == "CUBICSPLINE" else 1
+        if len(key_times) == 0 or np.any(np.diff(key_times) < 0):
+            raise FormatError(f"{file.path}: animation sampler {channel.sampler}: key times are empty or "
+                              "decrease")
+        if target.path == "weights":
+            if values.size % (len(key_times) * per_key):
+                raise FormatError(f"{file.path}: animation sampler {channel.sampler}: {values.size} weights "
+                                  f"for {len(key_times)} keys")
+            values = values.reshape(len(key_times) * per_key, -1)
+        elif len(values) != len(key_times) * per_key:
+            raise FormatError(f"{file.path}: animation sampler {channel.sampler}: {len(values)} values for "
+                              f"{len(key_times)} keys")
+        tracks[(target.node, target.path)] = sample_channel(key_times, values, interpolation, times,
+                                                            rotation=target.path == "rotation")
+    return tracks
+
+
+def _world_matrices(file: _File, roots, tracks, n_times) -> tuple[dict[int, np.ndarray], list[int]]:
+    """(T, 4, 4) world matrix of every node under ``roots``, and the nodes in tree order."""
+    world: dict[int, np.ndarray] = {}
+    order: list[int] = []
+    stack = [(root, None) for root in reversed(roots)]
+    while stack:  # a walk over the node tree (tens of nodes), every step vectorised over frames
+        index, parent = stack.pop()
+        if index in world:
+            raise FormatError(f"{file.path}: node {index} appears twice in the scene tree")
+        node = file.node(index)
+        if node.matrix is not None and not any((index, p) in tracks for p in ("translation", "rotation",
+                                                                              "scale")):
+            local = np.broadcast_to(np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T,
+                                    (n_times, 4, 4))
+        else:
+            t = tracks.get((index, "translation"), np.broadcast_to(node.translation or [0.0, 0.0, 0.0],
+                                                                   (n_times, 3)))
+            r = tracks.get((index, "rotation"), np.broadcast_to(node.rotation or [0.0, 0.0, 0.0, 1.0],
+                                                                (n_times, 4)))
+            s = tracks.get((index, "scale"), np.broadcast_to(node.scale or [1.0, 1.0, 1.0], (n_times, 3)))
+            local = _trs_matrices(np.asarray(t, float), np.asarray(r, float), np.asarray(s, float))
+        world[index] = local if parent is None else world[parent] @ local
+        order.append(index)
+        stack.extend((child, index) for child in reversed(node.children or []))
+    return world, order
+
+
+# ----------------------------------------------------------------------------------------- geometry
+def _triangles(file: _File, primitive, n_vertices: int, where: str) -> np.ndarray | None:
+    mode = _TRIANGLES if primitive.mode is None else primitive.mode
+    if mode not in (_TRIANGLES, _STRIP, _FAN):
+        return None  # points and lines have no surface
+    if primitive.indices is None:
+        corners = np.arange(n_vertices, dtype=np.int64)
+    else:
+        corners = file.accessor(primitive.indices).reshape(-1).astype(np.int64)
+    if mode == _TRIANGLES:
+        if len(corners) % 3:
+            raise FormatError(f"{where}: {len(corners)} indices is not a whole number of triangles")
+        faces = corners.reshape(-1, 3)
+    elif mode == _STRIP:
+        k = np.arange(len(corners) - 2)
+        faces = np.stack([corners[k], corners[k + 1 + k % 2], corners[k + 2 - k % 2]], axis=1)
+    else:
+        k = np.arange(1, len(corners) - 1)
+        faces = np.stack([np.full(len(k), corners[0]), corners[k], corners[k + 1]], axis=1)
+    if len(faces) and (faces.min() < 0 or faces.max() >= n_vertices):
+        raise FormatError(f"{where}: an index refers to a vertex that does not exist ({n_vertices} vertices)")
+    return faces
+
+
+def _morph_weights(file: _File, mesh, node_index, node, n_targets, tracks, n_times, where) -> np.ndarray:
+    animated = tracks.get((node_index, "weights"))
+    if animated is not None:
+        if animated.shape[1] != n_targets:
+            raise FormatError(f"{where}: the weights channel has {animated.shape[1]} weights for "
+                              f"{n_targets} morph targets")
+        return animated
+    default = node.weights if node.weights is not None else mesh.weights
+    default = np.zeros(n_targets) if default is None else np.asarray(default, dtype=np.float64)
+    if len(default) != n_targets:
+        raise FormatError(f"{where}: {len(default)} default weights for {n_targets} morph targets")
+    return np.broadcast_to(default, (n_times, n_targets))
+
+
+def _skin_matrices(file: _File, node, world, n_times, where) -> tuple[np.ndarray, int]:
+    try:
+        skin = file.doc.skins[node.skin]
+    except (IndexError, TypeError):
+        raise FormatError(f"{where}: skin {node.skin} does not exist") from None
+    joints = list(skin.joints or [])
+    if not joints:
+        raise FormatError(f"{where}: skin {node.skin} has no joints")
+    missing = [j for j in joints if j not in world]
+    if missing:
+        raise FormatError(f"{where}: joint node {missing[0]} is not in the scene")
+    if skin.inverseBindMatrices is None:
+        inverse_bind = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
+    else:
+        ibm = file.accessor(skin.inverseBindMatrices)
+        if ibm.shape != (len(joints), 16):
+            raise FormatError(f"{where}: {len(ibm)} inverse bind matrices for {len(joints)} joints")
+        inverse_bind = ibm.astype(np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)  # column-major
+    joint_world = np.stack([world[j] for j in joints], axis=1)  # (T, J, 4, 4)
+    return joint_world @ inverse_bind, len(joints)
+
+
+def _influences(file: _File, attributes, n_vertices, n_joints, where) -> tuple[np.ndarray, np.ndarray]:
+    joint_sets, weight_sets = [], []
+    for k in range(8):
+        j, w = getattr(attributes, f"JOINTS_{k}", None), getattr(attributes, f"WEIGHTS_{k}", None)
+        if j is None or w is None:
+            break
+        joint_sets.append(file.accessor(j).astype(np.int64))
+        weight_sets.append(file.accessor(w).astype(np.float64))
+    if not joint_sets:
+        raise FormatError(f"{where}: a skinned mesh without JOINTS_0/WEIGHTS_0")
+    joints, weights = np.concatenate(joint_sets, axis=1), np.concatenate(weight_sets, axis=1)
+    if len(joints) != n_vertices or len(weights) != n_vertices:
+        raise FormatError(f"{where}: joints or weights for {len(joints)} vertices, POSITION has {n_vertices}")
+    used = weights != 0
+    if np.any(used & ((joints < 0) | (joints >= n_joints))):
+        raise FormatError(f"{where}: a vertex weight refers to joint {int(joints[used].max())} of a skin of "
+                          f"{n_joints}")
+    joints = np.where(used, joints, 0)
+    total = weights.sum(axis=1, keepdims=True)
+    weights = np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
+    return joints, weights
+
+
+def _primitive_frames(file, mesh_index, primitive, node_index, node, world, tracks, times, where):
+    """(T, n, 3) positions of one primitive in every frame, and its triangles."""
+    attributes = primitive.attributes
+    if attributes is None or attributes.POSITION is None:
+        raise FormatError(f"{where}: no POSITION attribute")
+    positions = file.accessor(attributes.POSITION).astype(np.float64)
+    if positions.shape[1] != 3:
+        raise FormatError(f"{where}: POSITION is not VEC3")
+    n = len(positions)
+    faces = _triangles(file, primitive, n, where)
+    if faces is None:
+        return None, None
+    T = len(times)
+    mesh = file.doc.meshes[mesh_index]
+    targets = [t for t in (primitive.targets or [])]
+    deltas = []
+    for k, target in enumerate(targets):
+        index = target.get("POSITION") if isinstance(target, dict) else getattr(target, "POSITION", None)
+        delta = np.zeros((n, 3)) if index is None else file.accessor(index).astype(np.float64)
+        if delta.shape != (n, 3):
+            raise FormatError(f"{where}: morph target {k} moves {len(delta)} vertices, POSITION has {n}")
+        deltas.append(delta)
+    weights = _morph_weights(file, mesh, node_index, node, len(deltas), tracks, T, where) if deltas else None
+    skinned = node.skin is not None
+    if skinned:
+        skin, n_joints = _skin_matrices(file, node, world, T, where)
+        joints, joint_weights = _influences(file, attributes, n, n_joints, where)
+    frames = np.empty((T, n, 3), dtype=np.float64)
+    homogeneous = np.ones((n, 4))
+    for t in range(T):  # one vectorised evaluation of all vertices per frame
+        rest = positions if weights is None else positions + np.tensordot(weights[t], np.stack(deltas), 1)
+        homogeneous[:, :3] = rest
+        if skinned:
+            affine = skin[t][:, :3, :]  # (J, 3, 4)
+            out = np.zeros((n, 3))
+            for k in range(joints.shape[1]):  # 4 (or 8) influences per vertex
+                out += joint_weights[:, k, None] * np.einsum("vij,vj->vi", affine[joints[:, k]], homogeneous)
+            frames[t] = out
+        else:
+            frames[t] = homogeneous @ world[node_index][t][:3, :].T
+    return frames, faces
+
+
+# ----------------------------------------------------------------------------------------- welding
+def weld_by_position(vertices: np.ndarray, tolerance: float) -> np.ndarray:
+    """Merge vertices that stay within ``tolerance`` of each other in every frame.
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float
+    tolerance : float
+        Absolute distance; 0 merges exact duplicates only.
+
+    Returns
+    -------
+    (n,) int64 ``vertex_map``: the welded index of every vertex. Welded vertices are numbered in the
+    order of their first file vertex.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = vertices.shape[1]
+    if tolerance > 0:
+        pairs = cKDTree(vertices[0]).query_pairs(tolerance, output_type="ndarray")
+    else:
+        _, inverse = np.unique(vertices[0], axis=0, return_inverse=True)
+        order = np.argsort(inverse.reshape(-1), kind="stable")
+        same = inverse.reshape(-1)[order][1:] == inverse.reshape(-1)[order][:-1]
+        pairs = np.stack([order[:-1][same], order[1:][same]], axis=1)
+    if len(pairs) and len(vertices) > 1:
+        apart = np.linalg.norm(vertices[:, pairs[:, 0]] - vertices[:, pairs[:, 1]], axis=2).max(axis=0)
+        pairs = pairs[apart <= tolerance]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) \
+        else coo_matrix((n, n))
+    _, component = connected_components(graph, directed=False)
+    first = np.full(component.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, component, np.arange(n))
+    rank = np.empty_like(first)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[component].astype(np.int64)
+
+
+# ----------------------------------------------------------------------------------------- reader
+def read(path, animation=None, fps: float | None = None, scene: int | None = None):
+    """Evaluate a glTF file's meshes over an animation, without welding.
+
+    Returns
+    -------
+    vertices : (T, N, 3) float64, every file vertex of every drawn triangle primitive
+    faces : (m, 3) int64
+    times : (T,) float64 seconds
+    info : dict with the animation's ``index`` and ``name`` and the ``animations`` names
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    file = _File(path)
+    doc = file.doc
+    index, anim = _choose_animation(file, animation)
+    times = _key_times(file, anim, fps)
+    tracks = _node_tracks(file, anim, times)
+    scenes = doc.scenes or []
+    if scene is None:
+        scene = doc.scene if doc.scene is not None else 0
+    if scenes:
+        if not 0 <= scene < len(scenes):
+            raise InputError(f"{path}: scene {scene} out of range ({len(scenes)} scenes)")
+        roots = list(scenes[scene].nodes or [])
+    else:
+        children = {c for n in doc.nodes for c in (n.children or [])}
+        roots = [i for i in range(len(doc.nodes)) if i not in children]
+    world, order = _world_matrices(file, roots, tracks, len(times))
+    parts, faces, offset = [], [], 0
+    for node_index in order:
+        node = doc.nodes[node_index]
+        if node.mesh is None:
+            continue
+        try:
+            mesh = doc.meshes[node.mesh]
+        except (IndexError, TypeError):
+            raise FormatError(f"{path}: node {node_index} refers to mesh {node.mesh}, which does not exist") \
+                from None
+        for p, primitive in enumerate(mesh.primitives or []):
+            if primitive.extensions and "KHR_draco_mesh_compression" in primitive.extensions:
+                raise FormatError(f"{path}: mesh {node.mesh} is Draco-compressed, which kinskel does not read")
+            where = f"{path}: mesh {node.mesh} primitive {p}"
+            frames, triangles = _primitive_frames(file, node.mesh, primitive, node_index, node, world,
+                                                  tracks, times, where)
+            if frames is None:
+                continue
+            parts.append(frames)
+            faces.append(triangles + offset)
+            offset += frames.shape[1]
+    if not parts:
+        raise FormatError(f"{path}: the scene has no triangle meshes")
+    vertices = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+    info = {"index": index, "name": None if anim is None else anim.name,
+            "animations": [a.name for a in doc.animations or []]}
+    return vertices, np.concatenate(faces), times, info
+
+
+def load(path, animation=None, fps: float | None = None, weld: bool = True, weld_tolerance: float = 1e-7,
+         scene: int | None = None, **_options) -> Animation:
+    """Read a glTF 2.0 animation as frames.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.gltf`` (embedded or external buffers) or ``.glb``.
+    animation : str or int, optional
+        The animation to sample, by name or index (default: the first). A file without animations gives
+        its rest pose as one frame.
+    fps : float, optional
+        Sample at this rate from the first key time to the last; default: at the file's own key times
+        (the union of the animation's sampler inputs).
+    weld : bool
+        Merge vertices split for seams and normals (same position in every frame).
+    weld_tolerance : float
+        Relative to the bounding-box diagonal of frame 0.
+    scene : int, optional
+        Default: the file's default scene.
+
+    Returns
+    -------
+    Animation with ``times`` and ``meta``: ``vertex_map`` (file vertex -> welded vertex), ``animation``
+    (name), ``animation_index``, ``animations`` (all names).
+
+    Examples
+    --------
+    >>> walk = load("CesiumMan.gltf")  # doctest: +SKIP
+    >>> walk.vertices.shape, walk.meta["vertex_map"].shape  # doctest: +SKIP
+    ((49, 2338, 3), (3273,))
+    """
+    vertices, faces, times, info = read(path, animation=animation, fps=fps, scene=scene)
+    n = vertices.shape[1]
+    if weld:
+        diagonal = float(np.linalg.norm(vertices[0].max(axis=0) - vertices[0].min(axis=0)))
+        vertex_map = weld_by_position(vertices, weld_tolerance * diagonal)
+    else:
+        vertex_map = np.arange(n, dtype=np.int64)
+    n_welded = int(vertex_map.max()) + 1
+    representative = np.full(n_welded, n, dtype=np.int64)
+    np.minimum.at(representative, vertex_map, np.arange(n))
+    faces = vertex_map[faces]
+    degenerate = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    result = Animation(vertices[:, representative].astype(np.float32), faces[~degenerate],
+                       source=str(path), times=times)
+    result.meta.update({"vertex_map": vertex_map, "animation": info["name"],
+                        "animation_index": info["index"], "animations": info["animations"]})
+    return result
