@@ -10,8 +10,37 @@ from .reeb import ReebGraph
 __all__ = ["motion_boundaries"]
 
 
+def _continuation(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upward: bool,
+                  min_length: int = 4, depth: int = 3) -> np.ndarray:
+    """The profile that continues ``arc`` through ``node``: along the arcs that leave ``node`` on the
+    far side (upward: arcs starting at ``node``; downward: arcs ending there), ordered away from the node.
+
+    An arc with fewer than ``min_length`` contours (two saddles close together) is followed through its
+    own far node, up to ``depth`` arcs away. Several continuing arcs are combined by their element-wise
+    maximum over their common length: a peak inside ``arc`` must stand out against all of them.
+    """
+    side = 0 if upward else 1
+    profiles = []
+    for other in np.flatnonzero(reeb.arcs[:, side] == node):  # the few arcs at one node
+        if other == arc:
+            continue
+        ids = reeb.arc_contours(int(other))
+        profile = root[ids] if upward else root[ids[::-1]]
+        if len(profile) < min_length and depth > 0:
+            far = int(reeb.arcs[other, 1 - side])
+            if far != node:
+                profile = np.concatenate([profile, _continuation(reeb, root, far, int(other), upward,
+                                                                 min_length, depth - 1)])
+        if len(profile):
+            profiles.append(profile)
+    if not profiles:
+        return np.zeros(0)
+    length = min(len(p) for p in profiles)
+    return np.max([p[:length] for p in profiles], axis=0)
+
+
 def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence: float = 0.1,
-                      ) -> np.ndarray:
+                      through_nodes: bool = True) -> np.ndarray:
     """Contours that locally maximise the mean deviation along their arc (paper section 3.1).
 
     Along each arc, the contours in order of f form a profile of mean L_d; its local maxima are the
@@ -21,11 +50,18 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     mean L_d (an RMS length change). Noise on a rigid part
     makes bumps far below that, and the measure does not depend on the units or the frame count.
 
+    An articulation next to a saddle of f (a knuckle where a finger meets the palm) peaks at the very
+    end of its arc, where a profile cut at the arc's end shows no peak at all. With ``through_nodes``,
+    each arc's profile is therefore extended past both of its end nodes by the arcs that continue it on
+    the far side (see :func:`_continuation`); peaks are looked for on the extended profile and kept when
+    they fall on the arc's own contours, so that each is found once, on the arc where it is highest.
+
     Parameters
     ----------
     reeb : ReebGraph
     contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
     prominence : float, fraction of the range of ``contour_deviation`` over live contours
+    through_nodes : bool, extend the profiles through the arcs' end nodes (default True)
 
     Returns
     -------
@@ -44,8 +80,16 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     found = []
     for arc in range(len(reeb.arcs)):  # a loop over the few arcs of the graph
         ids = reeb.arc_contours(arc)
-        if len(ids) < 3:
+        if through_nodes:
+            below = _continuation(reeb, root, int(reeb.arcs[arc, 0]), arc, upward=False)
+            above = _continuation(reeb, root, int(reeb.arcs[arc, 1]), arc, upward=True)
+        else:
+            below = above = np.zeros(0)
+        if len(ids) + len(below) + len(above) < 3 or len(ids) == 0:
             continue
-        peaks, _ = find_peaks(root[ids], prominence=prominence * spread)
+        profile = np.concatenate([below[::-1], root[ids], above])
+        peaks, _ = find_peaks(profile, prominence=prominence * spread)
+        peaks = peaks - len(below)
+        peaks = peaks[(peaks >= 0) & (peaks < len(ids))]
         found.append(ids[peaks])
     return np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
