@@ -1,0 +1,42 @@
+import numpy as np
+
+from kinskel.animation import mesh_edges
+from kinskel.deviation import edge_length_deviation, edge_lengths
+from meshes import bending_tube, random_rigid, torus
+
+
+def test_rigid_motion_has_zero_deviation():
+    V, F = torus()
+    edges, _ = mesh_edges(F)
+    frames = []
+    for t in range(5):
+        R, x = random_rigid(t)
+        frames.append(V @ R.T + x)
+    dev, edge_dev = edge_length_deviation(np.stack(frames), edges)
+    assert dev.shape == (len(V),) and edge_dev.shape == (len(edges),)
+    assert dev.max() < 1e-20
+
+
+def test_deviation_is_largest_at_the_bending_joint():
+    V, F = bending_tube()
+    edges, _ = mesh_edges(F)
+    dev, _ = edge_length_deviation(V, edges)
+    z = V[0, :, 2]
+    joint = np.abs(z) < 0.25
+    rigid = np.abs(z) > 0.6
+    assert dev[joint].mean() > 100 * max(dev[rigid].max(), 1e-30)
+    assert abs(z[np.argmax(dev)]) < 0.25
+
+
+def test_matches_equation_one_on_a_single_edge():
+    V = np.array([[[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [3, 0, 0]], [[0, 0, 0], [2, 0, 0]]], float)
+    dev, edge_dev = edge_length_deviation(V, np.array([[0, 1]]))
+    # (1 - 3)^2 + (3 - 2)^2 = 5, one neighbour each
+    assert np.allclose(dev, 5.0) and np.allclose(edge_dev, 5.0)
+    assert np.allclose(edge_lengths(V, np.array([[0, 1]]))[:, 0], [1, 3, 2])
+
+
+def test_single_frame_gives_zero():
+    V, F = torus()
+    dev, _ = edge_length_deviation(V[None], mesh_edges(F)[0])
+    assert np.all(dev == 0)
