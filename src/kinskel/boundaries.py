@@ -39,6 +39,32 @@ def _continuation(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upward
     return np.max([p[:length] for p in profiles], axis=0)
 
 
+def _split_at_node(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upward: bool,
+                   height: float) -> list:
+    """Boundaries for a peak whose hill straddles ``node``, where two or more branches meet.
+
+    A contour just past a saddle where branches merge (the pelvis above both legs) encircles all of
+    them: a peak there stands for an articulation of each branch (both hips), which the Reeb graph can
+    only place at the branches' ends. Each branch whose profile rises by ``height`` to its end at
+    ``node`` gets its end contour; none qualifying leaves the peak where it is (returns []).
+    """
+    # the branches: the other arcs on the node's far side (upward: starting at it; else ending at it)
+    branches = [int(a) for a in np.flatnonzero(reeb.arcs[:, 0 if upward else 1] == node) if a != arc]
+    if len(branches) < 2:
+        return []
+    ends = []
+    for branch in branches:
+        ids = reeb.arc_contours(branch)
+        if len(ids) < 2:
+            continue
+        profile = root[ids] if not upward else root[ids[::-1]]  # toward the node
+        tail = profile[-3:]
+        if profile[-1] >= tail.max() and profile[-1] > profile[-2] and \
+                profile[-1] - profile.min() >= height:
+            ends.append(int(ids[-1] if not upward else ids[0]))
+    return ends
+
+
 def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence: float = 0.1,
                       through_nodes: bool = True) -> np.ndarray:
     """Contours that locally maximise the mean deviation along their arc (paper section 3.1).
@@ -88,8 +114,20 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
         if len(ids) + len(below) + len(above) < 3 or len(ids) == 0:
             continue
         profile = np.concatenate([below[::-1], root[ids], above])
-        peaks, _ = find_peaks(profile, prominence=prominence * spread)
-        peaks = peaks - len(below)
-        peaks = peaks[(peaks >= 0) & (peaks < len(ids))]
-        found.append(ids[peaks])
-    return np.concatenate(found).astype(np.int64) if found else np.zeros(0, dtype=np.int64)
+        peaks, props = find_peaks(profile, prominence=prominence * spread)
+        inside = (peaks >= len(below)) & (peaks < len(below) + len(ids))
+        for peak, left, right in zip(peaks[inside], props["left_bases"][inside],
+                                     props["right_bases"][inside]):
+            moved = []
+            if through_nodes and left < len(below):
+                moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 0]), arc, False,
+                                       prominence * spread)
+            if through_nodes and not moved and right >= len(below) + len(ids):
+                moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 1]), arc, True,
+                                       prominence * spread)
+            found.append(np.array(moved if moved else [ids[peak - len(below)]], dtype=np.int64))
+    if not found:
+        return np.zeros(0, dtype=np.int64)
+    found = np.unique(np.concatenate(found).astype(np.int64))
+    order = np.lexsort((reeb.contour_f[found], reeb.contour_arc[found]))
+    return found[order]
