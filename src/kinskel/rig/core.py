@@ -1,0 +1,251 @@
+"""The rig: hierarchy, bone motion and skin weights from a kinematic skeleton, and skinning with it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .hierarchy import bone_hierarchy
+from .motion import local_rotations, rigid_fit
+from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
+
+__all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices"]
+
+MIN_SEGMENT_VERTICES = 4
+"""A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
+
+
+def translation_matrices(offsets: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) translations by ``offsets`` (..., 3)."""
+    offsets = np.asarray(offsets, dtype=np.float64)
+    M = np.broadcast_to(np.eye(4), offsets.shape[:-1] + (4, 4)).copy()
+    M[..., :3, 3] = offsets
+    return M
+
+
+def skin(rest: np.ndarray, indices: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
+    """Linear blend skinning: (T, n, 3) positions of ``rest`` (n, 3) under bone ``transforms``
+    (T, K, 4, 4, from the rest pose), with influences ``indices``, ``weights`` (n, k)."""
+    rest = np.asarray(rest, dtype=np.float64)
+    blended = np.einsum("nc,tncab->tnab", weights, transforms[:, indices, :3, :])  # (T, n, 3, 4)
+    return np.einsum("tnab,nb->tna", blended[..., :3], rest) + blended[..., 3]
+
+
+@dataclass
+class Rig:
+    """A skinned skeleton with the motion of an animation.
+
+    Joints are bones: joint j starts at skeleton node ``heads[j]`` (its pivot), ends at ``tails[j]``, and
+    moves the vertices of segment j (see :mod:`kinskel.rig.hierarchy` for the root rule).
+
+    Attributes
+    ----------
+    joint_names : list of str
+    parents : (J,) int64, -1 for the root
+    heads, tails : (J,) int64 skeleton node ids
+    rest_positions : (J, 3) float64, pivot of every joint in the rest pose (frame 0)
+    tail_positions : (J, 3) float64, end of every bone in the rest pose
+    transforms : (T, J, 4, 4) float64, rigid motion of every bone from frame 0 (skinning matrices)
+    local_rotations : (T, J, 3, 3) float64, rotation of every joint relative to its parent (the root's:
+        relative to the world), from the rest pose
+    joint_positions : (T, J, 3) float64, every pivot carried by its bone's motion
+    indices, weights : (n, 4) int64 / float64 influences (weights >= 0, summing to 1)
+    rest_vertices : (n, 3) float64, faces : (m, 3) int64
+    times : (T,) float64 seconds
+    segments : (n,) int64, the bone that owns every vertex
+    notes : list of str, what was approximated (loops cut, segments too small to fit)
+    timings : dict, seconds per stage
+    """
+
+    joint_names: list
+    parents: np.ndarray
+    heads: np.ndarray
+    tails: np.ndarray
+    rest_positions: np.ndarray
+    tail_positions: np.ndarray
+    transforms: np.ndarray
+    local_rotations: np.ndarray
+    joint_positions: np.ndarray
+    indices: np.ndarray
+    weights: np.ndarray
+    rest_vertices: np.ndarray
+    faces: np.ndarray
+    times: np.ndarray
+    segments: np.ndarray
+    root: int = 0
+    notes: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.parents)
+
+    @property
+    def n_frames(self) -> int:
+        return self.transforms.shape[0]
+
+    @property
+    def order(self) -> np.ndarray:
+        """(J,) joint indices with every parent before its children."""
+        order, done = [], np.zeros(self.n_joints, bool)
+        while len(order) < self.n_joints:
+            ready = np.flatnonzero(~done & ((self.parents < 0) | done[np.maximum(self.parents, 0)]))
+            order.extend(ready.tolist())
+            done[ready] = True
+        return np.asarray(order, dtype=np.int64)
+
+    @property
+    def rest_offsets(self) -> np.ndarray:
+        """(J, 3) pivot of every joint relative to its parent's pivot (the root's: to the origin)."""
+        parent_pos = np.where((self.parents < 0)[:, None], 0.0, self.rest_positions[np.maximum(self.parents, 0)])
+        return self.rest_positions - parent_pos
+
+    @property
+    def world_matrices(self) -> np.ndarray:
+        """(T, J, 4, 4) world matrix of every joint (its pivot frame; rest orientation = world axes)."""
+        return self.transforms @ translation_matrices(self.rest_positions)
+
+    @property
+    def local_matrices(self) -> np.ndarray:
+        """(T, J, 4, 4) every joint's matrix relative to its parent's (what a node hierarchy animates)."""
+        world = self.world_matrices
+        parent = np.where((self.parents < 0)[None, :, None, None], np.eye(4),
+                          world[:, np.maximum(self.parents, 0)])
+        return np.linalg.solve(parent, world)
+
+    def skin(self, frames=None) -> np.ndarray:
+        """(T, n, 3) the rest mesh skinned by the rig's motion (``frames``: indices or a slice)."""
+        transforms = self.transforms if frames is None else self.transforms[frames]
+        if transforms.ndim == 3:
+            transforms = transforms[None]
+        return skin(self.rest_vertices, self.indices, self.weights, transforms)
+
+
+def _animation_arrays(animation_or_vertices, faces):
+    from ..animation import as_animation
+
+    animation = as_animation(animation_or_vertices, faces)
+    return animation, np.asarray(animation.vertices, dtype=np.float64)
+
+
+def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
+              refine: bool = True, smoothing: int = 8, ridge: float = 1e-3, fps: float = 24.0) -> Rig:
+    """The rig of an animation from its kinematic skeleton.
+
+    Parameters
+    ----------
+    animation_or_vertices : Animation or (T, n, 3) float
+    faces : (m, 3) int, when vertices are given as an array
+    result : ExtractionResult (or anything with ``skeleton`` and ``segments``); or give ``skeleton``
+        and ``segments`` (n,) directly
+    refine : bool
+        Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
+        the blended segmentation); otherwise keep the blended segmentation.
+    smoothing : int
+        Averaging steps of the segment indicators over the mesh graph (width of the blend, in rings).
+    ridge : float
+        Pull of the least-squares weights toward the blended segmentation (relative).
+    fps : float
+        Frame rate when the animation has no times.
+
+    Returns
+    -------
+    Rig
+
+    Examples
+    --------
+    >>> import kinskel, kinskel.rig                                     # doctest: +SKIP
+    >>> result = kinskel.extract(anim)                                 # doctest: +SKIP
+    >>> rig = kinskel.rig.build_rig(anim, result=result)               # doctest: +SKIP
+    >>> kinskel.rig.reconstruction_error(rig, anim.vertices)           # doctest: +SKIP
+    """
+    clock = time.perf_counter()
+    timings = {}
+    animation, frames = _animation_arrays(animation_or_vertices, faces)
+    if result is not None:
+        skeleton, segments = result.skeleton, result.segments
+    if skeleton is None or segments is None:
+        raise ValueError("build_rig needs an extraction result, or a skeleton and segments")
+    segments = np.asarray(segments, dtype=np.int64)
+    rest = frames[0]
+    n, K = len(rest), len(skeleton.edges)
+    sizes = np.bincount(segments[segments >= 0], minlength=K)
+    hierarchy = bone_hierarchy(skeleton.edges, sizes)
+    notes = []
+    if hierarchy.loop_closures:
+        notes.append(f"the skeleton has {len(hierarchy.loop_closures)} loop(s); cut at bone(s) "
+                     f"{', '.join(map(str, hierarchy.loop_closures))}, whose tail is shared with another bone")
+    segments = np.where(segments >= 0, segments, hierarchy.root)
+    timings["hierarchy"] = time.perf_counter() - clock
+
+    dense = diffused_weights(segments, K, animation.edges, steps=smoothing)
+    timings["blend"] = time.perf_counter() - clock - sum(timings.values())
+
+    T = len(frames)
+    transforms = np.empty((T, K, 4, 4))
+    core = dense[np.arange(n), segments] ** 2  # trust a segment's interior more than its blended rim
+    for j in hierarchy.order:  # a loop over bones, parents first
+        members = np.flatnonzero(segments == j)
+        flat = True
+        if len(members) >= MIN_SEGMENT_VERTICES:
+            spread = np.linalg.svd(rest[members] - rest[members].mean(0), compute_uv=False)
+            flat = spread[1] <= 1e-6 * max(spread[0], 1e-300)
+        if flat:
+            parent = hierarchy.parents[j]
+            transforms[:, j] = transforms[:, parent] if parent >= 0 else rigid_fit(rest, frames)
+            notes.append(f"bone {j}: segment of {len(members)} vertices too small or flat to fit; it "
+                         "follows its parent")
+            continue
+        transforms[:, j] = rigid_fit(rest[members], frames[:, members], core[members])
+    timings["motion"] = time.perf_counter() - clock - sum(timings.values())
+
+    indices, weights = top_influences(dense, MAX_INFLUENCES)
+    if refine and T > 1:
+        weights = refine_weights(rest, frames, transforms, indices, weights, ridge=ridge)
+    # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
+    order = np.argsort(-weights, axis=1, kind="stable")
+    indices = np.take_along_axis(indices, order, axis=1)
+    weights = np.take_along_axis(weights, order, axis=1)
+    timings["weights"] = time.perf_counter() - clock - sum(timings.values())
+
+    node_rest = np.stack([_pivot(node) for node in skeleton.nodes])
+    heads, tails = hierarchy.heads, hierarchy.tails
+    rest_positions = node_rest[heads]
+    joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
+                                np.append(rest_positions, np.ones((K, 1)), axis=1))
+    rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
+    times = animation.times if animation.times is not None else np.arange(T) / float(fps)
+    names = [("root" if j == hierarchy.root else "bone") + f"{j:02d}_{heads[j]}_{tails[j]}" for j in range(K)]
+    timings["total"] = time.perf_counter() - clock
+    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, node_rest[tails], transforms,
+               rotations, joint_positions, indices, weights, rest, animation.faces.copy(),
+               np.asarray(times, dtype=np.float64), segments, hierarchy.root, notes, timings)
+
+
+def _pivot(node) -> np.ndarray:
+    """Rest position of a node: the fitted joint centre of a motion node when there is one."""
+    if getattr(node, "joint_positions", None) is not None and np.all(np.isfinite(node.joint_positions[0])):
+        return np.asarray(node.joint_positions[0], dtype=np.float64)
+    return np.asarray(node.positions[0], dtype=np.float64)
+
+
+def reconstruction_error(rig: Rig, vertices) -> dict:
+    """Error of the rig's skinning against an animation, in % of frame 0's bounding-box diagonal.
+
+    Parameters
+    ----------
+    rig : Rig
+    vertices : (T, n, 3) float, the animation the rig was built from (or an Animation)
+
+    Returns
+    -------
+    dict with ``rms`` (root mean square of the vertex distances over all frames) and ``max``, in % of the
+    diagonal, and ``diagonal``
+    """
+    vertices = np.asarray(getattr(vertices, "vertices", vertices), dtype=np.float64)
+    diagonal = float(np.linalg.norm(vertices[0].max(0) - vertices[0].min(0)))
+    error = np.linalg.norm(rig.skin() - vertices, axis=-1)
+    return {"rms": 100.0 * float(np.sqrt(np.mean(error ** 2))) / diagonal,
+            "max": 100.0 * float(error.max()) / diagonal, "diagonal": diagonal}
