@@ -362,7 +362,8 @@ def _morph_weights(file: _File, mesh, node_index, node, n_targets, tracks, n_tim
             raise FormatError(f"{where}: the weights channel has {animated.shape[1]} weights for "
                               f"{n_targets} morph targets")
         return animated
-    default = node.weights if node.weights is not None else mesh.weights
+    node_weights = getattr(node, "weights", None)  # pygltflib drops it; read it when there
+    default = node_weights if node_weights is not None else mesh.weights
     default = np.zeros(n_targets) if default is None else np.asarray(default, dtype=np.float64)
     if len(default) != n_targets:
         raise FormatError(f"{where}: {len(default)} default weights for {n_targets} morph targets")
