@@ -96,7 +96,7 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-3):
 
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-3,
-                  max_shift: float = 2.0, min_points: int = 12) -> int:
+                  max_shift: float = 1.0, min_points: int = 12) -> int:
     """Fit a joint centre to every motion node of ``skeleton`` and set its ``joint_positions``.
 
     Parameters
