@@ -1,0 +1,280 @@
+"""The figures of an extraction, as PNG files (the paper's Figs. 1-4, the segmentation, a strip of frames).
+
+Everything is drawn with matplotlib's Agg canvas (no pyplot, no display, no GPU), so it runs headless.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .camera import View, widest_side_view
+from .surface import Scene
+
+__all__ = ["render_figures", "FIGURES", "strip_frames", "face_labels", "draw_skeleton",
+           "TOPOLOGICAL_COLOR", "MOTION_COLOR"]
+
+TOPOLOGICAL_COLOR = "#1f4fe0"
+MOTION_COLOR = "#e0201b"
+SURFACE_GREY = np.array([0.80, 0.80, 0.80])
+DPI = 100
+
+FIGURES = ("1-deviation", "2-feature-points-and-levels", "3-motion-boundaries", "4-skeleton",
+           "5-segmentation", "6-frames")
+"""The file stems of the figures :func:`render_figures` writes, in order."""
+
+
+def strip_frames(vertices: np.ndarray, count: int = 5) -> list[int]:
+    """``count`` frames whose poses differ most, in time order, frame 0 first.
+
+    Evenly spaced frames of a cyclic motion (a gallop) can all show the same phase; farthest-point
+    sampling on the centred vertex positions (T, n, 3) picks distinct poses instead.
+    """
+    n_frames = len(vertices)
+    if n_frames <= count:
+        return list(range(n_frames))
+    step = max(1, vertices.shape[1] // 2000)  # a subsample of the vertices is enough to compare poses
+    poses = np.asarray(vertices[:, ::step], dtype=np.float64)
+    poses = (poses - poses.mean(axis=1, keepdims=True)).reshape(n_frames, -1)
+    chosen = [0]
+    distance = np.linalg.norm(poses - poses[0], axis=1)
+    while len(chosen) < count:
+        nxt = int(np.argmax(distance))
+        if distance[nxt] <= 0:
+            break
+        chosen.append(nxt)
+        distance = np.minimum(distance, np.linalg.norm(poses - poses[nxt], axis=1))
+    return sorted(chosen)
+
+
+def face_labels(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) label of each face: the one most of its three vertices carry (the first corner's on a tie)."""
+    l0, l1, l2 = (np.asarray(labels)[faces[:, k]] for k in range(3))
+    return np.where(l1 == l2, l1, l0)
+
+
+def _figure(width_in: float, height_in: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _single(scene: Scene, title: str, width_px: int = 900, colorbar: bool = False,
+            legend: bool = False):
+    """A figure with one axes fitted to the mesh, a title, and room for a colour bar on the right and
+    a legend below."""
+    extent = np.maximum(scene.hi - scene.lo, 1e-12)
+    aspect = float(np.clip(extent[1] / extent[0], 0.3, 3.0))
+    bar = 0.16 if colorbar else 0.0
+    below = 0.4 if legend else 0.0
+    width_in = width_px / DPI
+    height_in = width_in * (1.0 - bar) * aspect / 0.94 + 0.45 + below
+    fig = _figure(width_in, height_in)
+    top = 1.0 - (0.45 + below) / height_in
+    ax = fig.add_axes((0.0, below / height_in, 1.0 - bar, top))
+    scene.setup_axes(ax)
+    fig.text(0.5, 1.0 - 0.22 / height_in, title, ha="center", va="center", fontsize=13)
+    cax = fig.add_axes((1.0 - bar + 0.02, 0.12, 0.03, top - 0.24)) if colorbar else None
+    return fig, ax, cax
+
+
+def _legend_below(fig, ax) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=11, frameon=False,
+                   scatterpoints=1, bbox_to_anchor=(0.5, 0.0))
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI, facecolor="white")
+    return path
+
+
+def draw_skeleton(ax, scene: Scene, positions: np.ndarray, edges: np.ndarray, kinds,
+                  scale: float = 1.0, zorder: float = 5.0) -> None:
+    """Skeleton edges in black, topological nodes blue, motion nodes red; ``positions`` (N, 3)."""
+    from matplotlib.collections import LineCollection
+
+    xy = scene.project2d(positions)
+    if len(edges):
+        ax.add_collection(LineCollection(xy[np.asarray(edges)], colors="black", linewidths=2.4 * scale,
+                                         zorder=zorder, capstyle="round"))
+    kinds = np.asarray(kinds)
+    for kind, color, size in (("topological", TOPOLOGICAL_COLOR, 46), ("motion", MOTION_COLOR, 58)):
+        mask = kinds == kind
+        if mask.any():
+            ax.scatter(xy[mask, 0], xy[mask, 1], s=size * scale ** 2, c=color, edgecolors="white",
+                       linewidths=1.0 * scale, zorder=zorder + 1, label=f"{kind} node")
+
+
+def _colormap_rgb(values: np.ndarray, cmap: str, vmin: float, vmax: float) -> np.ndarray:
+    from matplotlib import colormaps
+
+    scaled = np.clip((values - vmin) / max(vmax - vmin, 1e-300), 0.0, 1.0)
+    return colormaps[cmap](scaled)[:, :3]
+
+
+def _colorbar(fig, cax, cmap: str, vmin: float, vmax: float, label: str) -> None:
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    bar = fig.colorbar(ScalarMappable(Normalize(vmin, vmax), colormaps[cmap]), cax=cax)
+    bar.set_label(label, fontsize=11)
+
+
+def _surface_lines(ax, scene: Scene, p1: np.ndarray, p2: np.ndarray, color, width: float,
+                   zorder: float = 3.0) -> int:
+    """Draw the segments (S, 3)-(S, 3) that lie on the surface where it does not hide them."""
+    from matplotlib.collections import LineCollection
+
+    if len(p1) == 0:
+        return 0
+    seen = scene.visible(0.5 * (p1 + p2))
+    lines = np.stack([scene.project2d(p1[seen]), scene.project2d(p2[seen])], axis=1)
+    ax.add_collection(LineCollection(lines, colors=color, linewidths=width, zorder=zorder,
+                                     capstyle="round"))
+    return int(seen.sum())
+
+
+# --- the figures ---------------------------------------------------------------------------------
+
+def figure_deviation(scene: Scene, result, path: Path) -> Path:
+    """Fig. 1: sqrt(L_d) as a colour map on frame 0."""
+    root = np.sqrt(np.maximum(np.asarray(result.deviation, dtype=np.float64), 0.0))
+    finite = root[np.isfinite(root)]
+    vmax = float(np.percentile(finite, 99.0)) if len(finite) else 1.0
+    vmax = vmax if vmax > 0 else float(finite.max(initial=1.0)) or 1.0
+    face_value = root[scene.faces].mean(axis=1)
+    fig, ax, cax = _single(scene, "Edge-length deviation $L_d$ (frame 0)", colorbar=True)
+    scene.draw_mesh(ax, _colormap_rgb(face_value, "YlOrRd", 0.0, vmax))
+    _colorbar(fig, cax, "YlOrRd", 0.0, vmax, r"$\sqrt{L_d}$, clipped at its 99th percentile")
+    return _save(fig, path)
+
+
+def figure_levels(scene: Scene, animation, result, path: Path, n_levels: int = 15) -> Path:
+    """Fig. 2: f as pale colours, its level lines, and the feature points."""
+    from .levels import level_segments
+
+    f = np.asarray(result.f, dtype=np.float64)
+    fmax = float(np.nanmax(f)) if len(f) else 1.0
+    fig, ax, cax = _single(scene, f"Feature points ({len(result.feature_points)}) and "
+                                  f"{n_levels} level lines of f", colorbar=True, legend=True)
+    pale = 0.45 + 0.55 * _colormap_rgb(f[scene.faces].mean(axis=1), "viridis", 0.0, fmax)
+    scene.draw_mesh(ax, pale)
+    levels = np.linspace(0.0, fmax, n_levels + 2)[1:-1]
+    p1, p2, _, _ = level_segments(animation.vertices[0], scene.faces, f, levels)
+    _surface_lines(ax, scene, p1, p2, "#202020", 1.1)
+    points = animation.vertices[0][np.asarray(result.feature_points, dtype=np.int64)]
+    xy = scene.project2d(points)
+    seen = scene.visible(points, tolerance=3.0)
+    ax.scatter(xy[seen, 0], xy[seen, 1], s=120, c=MOTION_COLOR, edgecolors="black", linewidths=1.3,
+               zorder=6, label="feature point")
+    if (~seen).any():
+        ax.scatter(xy[~seen, 0], xy[~seen, 1], s=120, facecolors="none", edgecolors=MOTION_COLOR,
+                   linewidths=1.6, zorder=6, label="feature point behind the surface")
+    _legend_below(fig, ax)
+    _colorbar(fig, cax, "viridis", 0.0, fmax, "f: geodesic distance to the nearest feature point")
+    return _save(fig, path)
+
+
+def figure_boundaries(scene: Scene, animation, result, path: Path) -> Path:
+    """Fig. 3: the motion boundaries as thick red lines on the grey surface."""
+    boundaries = np.asarray(result.boundaries, dtype=np.int64)
+    fig, ax, _ = _single(scene, f"Motion boundaries ({len(boundaries)})")
+    scene.draw_mesh(ax, SURFACE_GREY)
+    if len(boundaries):
+        p1, p2 = result.reeb.contours.subset(boundaries).points(animation.vertices[0])
+        _surface_lines(ax, scene, p1, p2, MOTION_COLOR, 3.6)
+    return _save(fig, path)
+
+
+def figure_skeleton(scene: Scene, result, path: Path) -> Path:
+    """Fig. 4: the kinematic skeleton over a translucent surface."""
+    skeleton = result.skeleton
+    counts = skeleton.counts()
+    fig, ax, _ = _single(scene, f"Kinematic skeleton: {counts['topological']} topological (blue), "
+                                f"{counts['motion']} motion (red) nodes", legend=True)
+    scene.draw_mesh(ax, SURFACE_GREY * 0.95, alpha=0.22)
+    if skeleton.nodes:
+        draw_skeleton(ax, scene, skeleton.positions[0], skeleton.edges, skeleton.kinds)
+        _legend_below(fig, ax)
+    return _save(fig, path)
+
+
+def figure_segments(scene: Scene, result, path: Path) -> Path:
+    """Fig. 5: the segmentation, one colour per skeleton edge."""
+    from ..exchange.colors import segment_colors
+
+    labels = face_labels(np.asarray(result.segments, dtype=np.int64), scene.faces)
+    n_segments = len(np.unique(labels[labels >= 0]))
+    fig, ax, _ = _single(scene, f"Segmentation: {n_segments} segments, one per skeleton edge")
+    scene.draw_mesh(ax, segment_colors(labels) / 255.0)
+    return _save(fig, path)
+
+
+def figure_frames(view: View, animation, result, path: Path, frames=None) -> Path:
+    """Fig. 6: a strip of frames, each with the skeleton where it is in that frame."""
+    from ..exchange.colors import segment_colors
+
+    frames = strip_frames(animation.vertices) if frames is None else [int(t) for t in frames]
+    scenes = [Scene(view, animation.vertices[t], animation.faces) for t in frames]
+    lo = np.min([s.lo for s in scenes], axis=0)
+    hi = np.max([s.hi for s in scenes], axis=0)
+    extent = np.maximum(hi - lo, 1e-12)
+    panel_w = max(2.2, min(4.0, 18.0 / len(frames)))
+    panel_h = panel_w * float(np.clip(extent[1] / extent[0], 0.3, 3.0))
+    fig = _figure(panel_w * len(frames), panel_h + 0.8)
+    face_rgb = segment_colors(face_labels(np.asarray(result.segments, dtype=np.int64),
+                                          scenes[0].faces)) / 255.0
+    skeleton = result.skeleton
+    positions = skeleton.positions if skeleton.nodes else None
+    height = panel_h + 0.8
+    for k, (t, scene) in enumerate(zip(frames, scenes)):
+        ax = fig.add_axes((k / len(frames), 0.3 / height, 1.0 / len(frames), panel_h / height))
+        scene.setup_axes(ax, lo=lo, hi=hi)
+        scene.draw_mesh(ax, face_rgb, alpha=0.35)
+        if positions is not None:
+            draw_skeleton(ax, scene, positions[t], skeleton.edges, skeleton.kinds, scale=0.7)
+        ax.text(0.5, -0.02, f"frame {t}", transform=ax.transAxes, ha="center", va="top", fontsize=11)
+    fig.text(0.5, 1.0 - 0.25 / height, f"The skeleton following the motion ({len(frames)} of "
+                                       f"{animation.n_frames} frames)", ha="center", va="center",
+             fontsize=13)
+    return _save(fig, path)
+
+
+def render_figures(folder, animation, result, frames=None) -> list[Path]:
+    """Draw the figures of an extraction into ``folder/figures/``.
+
+    Parameters
+    ----------
+    folder : path, the result folder (``figures/`` is created in it)
+    animation : Animation
+    result : ExtractionResult
+    frames : list of int, optional, the frames of the strip (default: 5 spread over the sequence)
+
+    Returns
+    -------
+    list of Path, the PNG files written, in the order of :data:`FIGURES`
+
+    Examples
+    --------
+    >>> import kinskel, kinskel.synth, kinskel.render                     # doctest: +SKIP
+    >>> anim = kinskel.synth.generate("snake", faces=3000, frames=6).animation()  # doctest: +SKIP
+    >>> kinskel.render.render_figures("out", anim, kinskel.extract(anim))  # doctest: +SKIP
+    """
+    out = Path(folder) / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    view = widest_side_view(animation.vertices[0][np.unique(animation.faces)])
+    scene = Scene(view, animation.vertices[0], animation.faces)
+    names = [out / f"{stem}.png" for stem in FIGURES]
+    return [figure_deviation(scene, result, names[0]),
+            figure_levels(scene, animation, result, names[1]),
+            figure_boundaries(scene, animation, result, names[2]),
+            figure_skeleton(scene, result, names[3]),
+            figure_segments(scene, result, names[4]),
+            figure_frames(view, animation, result, names[5], frames)]
