@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["edge_lengths", "edge_length_deviation"]
@@ -26,6 +27,27 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("tek,tek->te", d, d, dtype=np.float64))
 
 
+@numba.njit(cache=True, nogil=True)
+def _edge_deviation(vertices, edges):  # pragma: no cover - compiled
+    """Sum over frames of squared frame-to-frame length changes, one pass, no temporaries."""
+    n_frames = vertices.shape[0]
+    n_edges = edges.shape[0]
+    out = np.zeros(n_edges)
+    previous = np.zeros(n_edges)
+    for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
+        frame = vertices[t]
+        for e in range(n_edges):
+            a, b = edges[e, 0], edges[e, 1]
+            dx = np.float64(frame[a, 0]) - frame[b, 0]
+            dy = np.float64(frame[a, 1]) - frame[b, 1]
+            dz = np.float64(frame[a, 2]) - frame[b, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if t > 0:
+                out[e] += (length - previous[e]) ** 2
+            previous[e] = length
+    return out
+
+
 def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
                           n_vertices: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Quadratic edge-length deviation L_d of every vertex (paper Eq. 1).
@@ -33,7 +55,7 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     L_d(v) = sum over frames t and neighbours u of v of (|p_t(v) p_t(u)| - |p_{t+1}(v) p_{t+1}(u)|)^2
     / |N(v)|, the sum of frame-to-frame squared changes of the lengths of v's edges, averaged over them.
     It is zero for any rigid motion and largest where the surface stretches: at the articulations.
-    Cost O(n T), with no loop in Python.
+    Cost O(n T) in one compiled pass over the edges (numba), with no (T, E, 3) temporary.
 
     Parameters
     ----------
@@ -55,8 +77,9 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     """
     vertices = np.asarray(vertices)
     n = vertices.shape[-2] if n_vertices is None else n_vertices
-    lengths = edge_lengths(vertices, edges)
-    edge_dev = np.square(np.diff(lengths, axis=0)).sum(axis=0)
+    if vertices.ndim == 2:
+        vertices = vertices[None]
+    edge_dev = _edge_deviation(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
     ends = edges.ravel()
     total = np.bincount(ends, weights=np.repeat(edge_dev, 2), minlength=n)
     degree = np.bincount(ends, minlength=n)
