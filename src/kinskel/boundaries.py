@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from .reeb import ReebGraph
@@ -66,7 +67,7 @@ def _split_at_node(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upwar
 
 
 def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence: float = 0.1,
-                      through_nodes: bool = True) -> np.ndarray:
+                      through_nodes: bool = True, smoothing: float = 0.0) -> np.ndarray:
     """Contours that locally maximise the mean deviation along their arc (paper section 3.1).
 
     Along each arc, the contours in order of f form a profile of mean L_d; its local maxima are the
@@ -88,6 +89,8 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
     prominence : float, fraction of the range of ``contour_deviation`` over live contours
     through_nodes : bool, extend the profiles through the arcs' end nodes (default True)
+    smoothing : float, standard deviation in contours of a Gaussian smoothing of each (extended)
+        profile before the peaks are looked for; 0 (default) for none
 
     Returns
     -------
@@ -114,6 +117,8 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
         if len(ids) + len(below) + len(above) < 3 or len(ids) == 0:
             continue
         profile = np.concatenate([below[::-1], root[ids], above])
+        if smoothing > 0:
+            profile = gaussian_filter1d(profile, smoothing, mode="nearest")
         peaks, props = find_peaks(profile, prominence=prominence * spread)
         inside = (peaks >= len(below)) & (peaks < len(below) + len(ids))
         for peak, left, right in zip(peaks[inside], props["left_bases"][inside],

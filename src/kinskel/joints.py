@@ -9,9 +9,9 @@ Kirk, O'Brien & Forsyth, CVPR 2005, the paper's ref. [3]):
 1. for each of the two segments, the rigid transform (R_t, t_t) from frame 0 to frame t is fitted to
    the segment's vertices that lie away from its ends (the bending zones), by a Kabsch fit batched over
    the frames, refitted once on the vertices that follow it best (trimmed least squares);
-2. the centre c (frame-0 coordinates) solves ``(R1_t - R2_t) c = t2_t - t1_t`` stacked over the frames,
-   plus a small Tikhonov term ``lambda ||c - c0||^2`` toward the contour barycenter c0: a hinge leaves c
-   free along its axis, where the barycenter is the natural choice;
+2. the centre c (frame-0 coordinates) solves ``(R1_t - R2_t) c = t2_t - t1_t`` stacked over the frames
+   in least squares, in the subspace the motion determines; a hinge leaves c free along its axis, where
+   it keeps the contour barycenter c0's coordinate;
 3. the joint position in frame t is the mean of ``R1_t c + t1_t`` and ``R2_t c + t2_t``.
 
 A centre that lands far from its contour (a segment that is not rigid, a missed articulation inside
@@ -69,12 +69,13 @@ def _robust_motions(rest, moving, keep: float = 0.7):
     return R, trans
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-3):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
     """The point carried to the same place by both rigid motions, in least squares.
 
-    Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2 + lam ||c - c0||^2`` with ``lam`` the
-    ``regularization`` fraction of the largest eigenvalue of the normal matrix, so that it only decides
-    the directions the motion leaves undetermined (a hinge's axis).
+    Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
+    (eigenvalues of the normal matrix above the ``regularization`` fraction of the largest) and keeps
+    the coordinates of ``c0`` in the others (a hinge's axis): the limit of a Tikhonov term
+    ``lambda ||c - c0||^2`` confined to them, without its bias on the determined directions.
 
     Returns
     -------
@@ -84,18 +85,21 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-3):
     """
     A = (R1 - R2).reshape(-1, 3)
     b = (t2 - t1).reshape(-1)
-    normal = A.T @ A
-    eig = np.linalg.eigvalsh(normal)
-    top = max(float(eig[-1]), 1e-300)
-    lam = regularization * top
     c0 = np.asarray(c0, dtype=np.float64)
-    c = np.linalg.solve(normal + lam * np.eye(3), A.T @ b + lam * c0)
+    normal = A.T @ A
+    eig, basis = np.linalg.eigh(normal)
+    top = max(float(eig[-1]), 1e-300)
+    # in the eigenbasis: determined directions are solved exactly, the others (eigenvalue below the
+    # ``regularization`` fraction of the largest: a hinge's axis) keep the barycenter's coordinate
+    strong = eig > regularization * top
+    rhs = basis.T @ (A.T @ b - normal @ c0)
+    c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
     positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
     return c, positions, float(eig[0] / top)
 
 
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
-                  margin: float = 1.0, band: float = 3.0, regularization: float = 1e-3,
+                  margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
                   max_shift: float = 1.0, min_points: int = 12) -> int:
     """Fit a joint centre to every motion node of ``skeleton`` and set its ``joint_positions``.
 

@@ -1,0 +1,88 @@
+"""Joint centres fitted to the rigid motions of the two segments at a motion node."""
+
+import numpy as np
+import pytest
+
+import kinskel
+from kinskel import synth
+from kinskel.evaluate import evaluate
+from kinskel.joints import joint_centre, rigid_motions
+
+
+def _rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _two_bones(axes, pivot, frames=12, seed=0):
+    """Bone 1 moves by a global rigid motion; bone 2 also rotates about ``pivot`` by axes[t]."""
+    rng = np.random.default_rng(seed)
+    bone1 = rng.normal(size=(200, 3)) * [0.1, 0.1, 0.5] + pivot - [0, 0, 0.6]
+    bone2 = rng.normal(size=(200, 3)) * [0.1, 0.1, 0.5] + pivot + [0, 0, 0.6]
+    g_rot = [_rotation([1, 2, 3], 0.05 * t) for t in range(frames)]
+    g_trans = [np.array([0.1, -0.2, 0.05]) * t for t in range(frames)]
+    A = np.stack([bone1 @ R.T + d for R, d in zip(g_rot, g_trans)])
+    B = []
+    for t in range(frames):
+        local = _rotation(axes[t], 0.6 * np.sin(0.7 * t)) if t else np.eye(3)
+        moved = (bone2 - pivot) @ local.T + pivot
+        B.append(moved @ g_rot[t].T + g_trans[t])
+    return bone1, A, bone2, np.stack(B)
+
+
+def test_rigid_motions_recover_a_known_transform():
+    rng = np.random.default_rng(1)
+    rest = rng.normal(size=(50, 3))
+    R = np.stack([_rotation([0, 1, 1], a) for a in (0.0, 0.3, -1.2)])
+    trans = np.array([[0, 0, 0], [1, 2, 3], [-1, 0, 0.5]], float)
+    moving = np.einsum("tij,nj->tni", R, rest) + trans[:, None]
+    R_fit, t_fit = rigid_motions(rest, moving)
+    assert np.allclose(R_fit, R, atol=1e-10) and np.allclose(t_fit, trans, atol=1e-10)
+
+
+def test_ball_joint_pivot_recovered():
+    pivot = np.array([0.3, -0.1, 0.7])
+    rng = np.random.default_rng(2)
+    axes = rng.normal(size=(12, 3))
+    rest1, A, rest2, B = _two_bones(axes, pivot)
+    R1, t1 = rigid_motions(rest1, A)
+    R2, t2 = rigid_motions(rest2, B)
+    c, positions, _ = joint_centre(R1, t1, R2, t2, c0=pivot + [0.05, 0.05, 0.05])
+    assert np.linalg.norm(c - pivot) < 1e-3 * 0.06
+    # the pivot's place in every frame is where the first bone carries it
+    assert np.allclose(positions, np.einsum("tij,j->ti", R1, pivot) + t1, atol=1e-4)
+
+
+def test_hinge_pivot_recovered_off_its_axis():
+    pivot = np.array([0.3, -0.1, 0.7])
+    axis = np.array([1.0, 0.0, 0.0])
+    rest1, A, rest2, B = _two_bones(np.tile(axis, (12, 1)), pivot)
+    R1, t1 = rigid_motions(rest1, A)
+    R2, t2 = rigid_motions(rest2, B)
+    c0 = pivot + [0.08, 0.0, 0.0]  # off along the axis only: the fit keeps that component
+    c, _, conditioning = joint_centre(R1, t1, R2, t2, c0=c0)
+    assert conditioning < 1e-8  # a hinge leaves its axis undetermined
+    off_axis = (c - pivot) - np.dot(c - pivot, axis) * axis
+    assert np.linalg.norm(off_axis) < 1e-9
+    assert np.linalg.norm(c - c0) < 1e-6 + 0.08
+
+
+@pytest.mark.parametrize("shape", ["snake", "hand"])
+def test_refined_centres_closer_than_barycenters(shape):
+    anim = synth.generate(shape, faces=3000, frames=8, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    fitted = [n for n in result.skeleton.motion_nodes if n.joint_positions is not None]
+    assert fitted and all(n.joint_positions.shape == n.positions.shape for n in fitted)
+    ev = evaluate(result.skeleton, anim.truth())
+    assert ev.joint_positions is not None
+    assert ev.joint_positions.recall >= ev.positions.recall
+    assert ev.joint_positions.mean_distance_error < ev.positions.mean_distance_error
+    assert ev.joint_positions.mean_distance_error < 0.6
+
+
+def test_refinement_can_be_switched_off():
+    anim = synth.generate("snake", faces=3000, frames=8, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces, refine_joints=False)
+    assert all(n.joint_positions is None for n in result.skeleton.motion_nodes)
+    assert "joints" in result.timings
