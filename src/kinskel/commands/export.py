@@ -1,0 +1,91 @@
+"""``kinskel export OUT --format glb|bvh``: the rig of an extraction result as glTF 2.0 binary or BVH."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+DESCRIPTION = """\
+Build the rig of the animation that `kinskel extract` read into OUT (its skeleton.json names the input
+file; --input reads another copy): a joint per skeleton edge, rooted at the edge with the largest segment,
+each bone's rigid motion fitted to its segment, skin weights blended across the motion boundaries and
+fitted to the animation (at most 4 per vertex). Write it as a .glb (mesh, skin, animation; Blender,
+three.js and game engines load it) or a .bvh (the skeleton's motion alone), and print how well the rig
+reproduces the animation."""
+
+
+def add_rig_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--input", help="read the animation from here instead of skeleton.json's source")
+    parser.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
+    parser.add_argument("--no-refine", dest="refine", action="store_false",
+                        help="keep the blended segmentation as skin weights (no least-squares fit)")
+    parser.add_argument("--smoothing", type=int, default=8,
+                        help="averaging steps of the segment indicators (width of the blend, in rings)")
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("export", help="write the rig of an extraction result as .glb or .bvh",
+                              description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", metavar="OUT", help="a folder written by `kinskel extract`")
+    p.add_argument("--format", choices=("glb", "bvh"), default="glb", help="file format (default glb)")
+    p.add_argument("-o", "--output", help="file to write (default OUT/rig.glb or OUT/rig.bvh)")
+    add_rig_flags(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def load_rig(args):
+    """The animation and the :class:`~kinskel.rig.Rig` of the extraction result in ``args.out``."""
+    from ..exchange import load
+    from ..exchange.skeleton_json import load_skeleton
+    from ..rig import build_rig
+
+    out = Path(args.out)
+    if not (out / "skeleton.json").is_file():
+        raise InputError(f"{out}: no skeleton.json (not a folder written by `kinskel extract`)")
+    skeleton, doc = load_skeleton(out / "skeleton.json")
+    source = args.input or (doc.get("input") or {}).get("source")
+    if not source or source.startswith("<"):
+        raise InputError(f"{out}/skeleton.json: the input was {source or 'not recorded'}; give it with --input")
+    options = {"mesh": args.mesh} if getattr(args, "mesh", None) else {}
+    animation = load(source, **options)
+    if (out / "fields.npz").is_file():
+        with np.load(out / "fields.npz") as fields:
+            segments = fields["segments"]
+    else:
+        from ..pipeline import extract
+
+        segments = extract(animation, **(doc.get("parameters") or {})).segments
+    if len(segments) != animation.n_vertices:
+        raise InputError(f"{source}: {animation.n_vertices} vertices, but {out} segments "
+                         f"{len(segments)}: not the animation the skeleton was extracted from")
+    if doc.get("frames") and doc["frames"] != animation.n_frames:
+        raise InputError(f"{source}: {animation.n_frames} frames, but {out} has {doc['frames']}")
+    rig = build_rig(animation, skeleton=skeleton, segments=segments, refine=args.refine,
+                    smoothing=args.smoothing)
+    return animation, rig
+
+
+def run(args) -> int:
+    from ..rig import bvh, glb, reconstruction_error
+
+    animation, rig = load_rig(args)
+    target = Path(args.output or Path(args.out) / f"rig.{args.format}")
+    try:
+        (glb if args.format == "glb" else bvh).export(rig, target)
+    except OSError as exc:
+        from ..errors import OutputError
+
+        raise OutputError(f"{target}: cannot be written ({exc.strerror or exc})") from None
+    if not args.quiet:
+        error = reconstruction_error(rig, animation.vertices)
+        print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "
+              f"max {error['max']:.3f}% of the bbox diagonal; {rig.timings['total']:.2f} s")
+        for note in rig.notes:
+            print(f"note: {note}")
+        print(f"wrote {target}")
+    return 0

@@ -1,0 +1,107 @@
+"""``kinskel pose OUT POSES.json -o NEW``: re-animate a shape with new joint rotations (paper Fig. 7)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..errors import InputError, OutputError
+from .export import add_rig_flags, load_rig
+
+DESCRIPTION = """\
+Re-animate the shape of an extraction result OUT with keyframed joint rotations and write the new mesh
+animation. POSES.json:
+
+  {"frames": 48,                      (optional; default: the last keyframe + 1)
+   "fps": 24,                         (optional)
+   "relative": false,                 (true: add the rotations to the recovered motion)
+   "keyframes": [
+     {"frame": 0,  "rotations": {"bone03_5_6": {"axis_angle": [0, 0, 30]}}},
+     {"frame": 47, "rotations": {"3": {"euler": [10, 0, 45], "order": "ZXY"}},
+      "root_translation": [0, 0.1, 0]}]}
+
+Joints are named as `kinskel export` writes them (or given by index, or "root"); rotations are local
+(relative to the parent bone, from the rest pose = frame 0), in degrees: axis_angle is the axis times the
+angle, or {"axis": [...], "angle": a}, or Euler angles with scipy's order string. Between keys a joint is
+slerped; a joint never keyed stays at rest. NEW's extension picks the format: .npz, .pc2, .mdd, .glb
+(the re-posed rig), .bvh; anything else is a folder of frames (--frame-format)."""
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("pose", help="re-animate a shape with new joint rotations",
+                              description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", metavar="OUT", help="a folder written by `kinskel extract`")
+    p.add_argument("poses", metavar="POSES.json", help="keyframes of joint rotations")
+    p.add_argument("-o", "--output", required=True, metavar="NEW", help="the new animation")
+    p.add_argument("--frame-format", default="obj", choices=("obj", "ply", "off", "stl"),
+                   help="format of the frames when NEW is a folder (default obj)")
+    add_rig_flags(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def read_poses(path) -> dict:
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a readable JSON file ({exc})") from None
+    if isinstance(doc, list):
+        doc = {"keyframes": doc}
+    if not isinstance(doc, dict) or not isinstance(doc.get("keyframes"), list) or not doc["keyframes"]:
+        raise InputError(f"{path}: needs a non-empty \"keyframes\" list")
+    return doc
+
+
+def write_animation(animation, rig, transforms, target: Path, frame_format: str) -> list:
+    from ..exchange import frames, mdd, npz, pc2
+    from ..rig import bvh, glb
+
+    suffix = target.suffix.lower()
+    fps = 1.0 / float(animation.times[1] - animation.times[0]) if animation.times is not None \
+        and len(animation.times) > 1 else 24.0
+    if suffix == ".npz":
+        npz.export(animation, target)
+    elif suffix == ".pc2":
+        pc2.export(animation, target)
+    elif suffix == ".mdd":
+        mdd.export(animation, target, fps=fps)
+    elif suffix == ".glb":
+        glb.export(rig, target, transforms=transforms, times=animation.times)
+    elif suffix == ".bvh":
+        bvh.export(rig, target, transforms=transforms, frame_time=1.0 / fps)
+    else:
+        return frames.export(animation, target, format=frame_format)
+    return [target]
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..animation import Animation
+    from ..rig import keyframe_rotations, pose_transforms, skin
+
+    doc = read_poses(args.poses)
+    _, rig = load_rig(args)
+    try:
+        rotations, translations = keyframe_rotations(rig, doc["keyframes"], doc.get("frames"),
+                                                     relative=bool(doc.get("relative", False)))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{args.poses}: {exc}") from None
+    transforms = pose_transforms(rig, rotations, translations)
+    vertices = skin(rig.rest_vertices, rig.indices, rig.weights, transforms)
+    fps = float(doc.get("fps", 24.0))
+    animation = Animation(vertices.astype(np.float32), rig.faces, source=str(args.poses),
+                          times=np.arange(len(vertices)) / fps)
+    target = Path(args.output)
+    try:
+        written = write_animation(animation, rig, transforms, target, args.frame_format)
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot be written ({exc.strerror or exc})") from None
+    if not args.quiet:
+        print(f"posed {rig.n_joints} joints over {len(vertices)} frames; wrote "
+              f"{target if len(written) == 1 else f'{len(written)} frames to {target}/'}")
+    return 0
