@@ -1,0 +1,249 @@
+"""Tests of kinskel.rig: hierarchy, bone motion, skin weights, reconstruction, re-posing, glb/BVH export.
+
+The glb test runs the Khronos glTF Validator through ``tools/gltf_validate.mjs``; it is skipped (with the
+reason) when node or the npm package is missing. CI installs it with ``npm ci --prefix tools`` (or
+``npm install --prefix tools``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import shutil
+import subprocess
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import kinskel
+import kinskel.rig as kr
+from kinskel.rig import bvh, glb
+from kinskel.rig.compare import rotation_errors
+from kinskel.synth import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+VALIDATOR = ROOT / "tools" / "gltf_validate.mjs"
+
+
+@pytest.fixture(scope="module", params=["quadruped", "ring"])
+def rigged(request):
+    creature = generate(request.param, faces=3000, frames=8, seed=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(creature.vertices, creature.faces)
+    return creature, result, kr.build_rig(creature.vertices, creature.faces, result)
+
+
+def diagonal(vertices) -> float:
+    return float(np.linalg.norm(vertices[0].max(0) - vertices[0].min(0)))
+
+
+# ------------------------------------------------------------------------------------------ pieces
+def test_rigid_fit_recovers_a_rigid_motion():
+    rng = np.random.default_rng(0)
+    rest = rng.normal(size=(50, 3))
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(5, random_state=1).as_matrix()
+    t = rng.normal(size=(5, 3))
+    frames = np.einsum("tab,nb->tna", R, rest) + t[:, None]
+    M = kr.rigid_fit(rest, frames, rng.uniform(0.5, 1.0, 50))
+    np.testing.assert_allclose(M[:, :3, :3], R, atol=1e-10)
+    np.testing.assert_allclose(M[:, :3, 3], t, atol=1e-10)
+
+
+def test_refined_weights_recover_true_skinning():
+    creature = generate("snake", faces=2000, frames=6, seed=3)
+    prior = np.where(creature.skin_weights > 0, 0.25, 0.0)
+    prior[:, 0] = np.maximum(prior[:, 0], 1e-3)
+    rest, transforms = creature.rest_vertices, creature.transforms  # the true rest and bone motion
+    w = kr.refine_weights(rest, creature.vertices, transforms, creature.skin_indices, prior, ridge=1e-9)
+    skinned = kr.skin(rest, creature.skin_indices, w, transforms)
+    assert np.abs(skinned - creature.vertices).max() < 1e-6 * diagonal(creature.vertices)
+
+
+def test_hierarchy_root_is_the_largest_segment_and_parents_form_a_tree():
+    edges = np.array([[0, 1], [1, 2], [2, 3], [1, 4], [4, 5], [5, 2]])  # a loop 1-2-5-4
+    h = kr.bone_hierarchy(edges, np.array([5, 50, 7, 3, 4, 6]))
+    assert h.root == 1 and h.parents[1] == -1
+    assert np.sum(h.parents < 0) == 1
+    assert len(h.loop_closures) == 1
+    for j in range(len(edges)):  # every bone reaches the root, and shares its head with its parent
+        seen, k = set(), j
+        while h.parents[k] >= 0:
+            assert k not in seen
+            seen.add(k)
+            assert h.heads[k] in edges[h.parents[k]]
+            k = h.parents[k]
+        assert k == h.root
+
+
+# ------------------------------------------------------------------------------------------ the rig
+def test_weights_are_at_most_four_normalised_influences(rigged):
+    _, _, rig = rigged
+    assert rig.indices.shape == rig.weights.shape == (len(rig.rest_vertices), 4)
+    assert np.all(rig.weights >= 0)
+    np.testing.assert_allclose(rig.weights.sum(axis=1), 1.0, atol=1e-9)
+    assert rig.indices.min() >= 0 and rig.indices.max() < rig.n_joints
+    used = rig.weights > 0
+    for a in range(4):  # a bone appears at most once among a vertex's used influences
+        for b in range(a + 1, 4):
+            assert not np.any(used[:, a] & used[:, b] & (rig.indices[:, a] == rig.indices[:, b]))
+
+
+def test_skinning_reproduces_the_animation(rigged):
+    creature, _, rig = rigged
+    error = kr.reconstruction_error(rig, creature.vertices)
+    assert error["rms"] < 1.0, error
+    assert error["max"] < 5.0, error
+
+
+def test_recovered_rotations_match_the_true_ones(rigged):
+    creature, _, rig = rigged
+    errors = rotation_errors(rig, creature.transforms, creature.joint_parents, creature.skin_indices,
+                             creature.skin_weights)
+    assert errors["global_mean"] < 1.0, errors
+    assert errors["local_joints"] >= 5
+    assert errors["local_mean"] < 2.0, errors
+
+
+def test_rig_shapes_and_rest(rigged):
+    creature, _, rig = rigged
+    T, J = creature.n_frames, rig.n_joints
+    assert rig.transforms.shape == (T, J, 4, 4) and rig.local_rotations.shape == (T, J, 3, 3)
+    assert rig.joint_positions.shape == (T, J, 3)
+    np.testing.assert_allclose(rig.transforms[0], np.broadcast_to(np.eye(4), (J, 4, 4)), atol=1e-6)
+    assert np.sum(rig.parents < 0) == 1 and rig.parents[rig.root] == -1
+
+
+def test_pose_identity_is_rest_and_a_root_turn_is_rigid(rigged):
+    _, _, rig = rigged
+    rest = np.tile(np.eye(3), (1, rig.n_joints, 1, 1))
+    np.testing.assert_allclose(kr.pose(rig, rest)[0], rig.rest_vertices, atol=1e-10)
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_rotvec([0.0, 0.0, 1.2]).as_matrix()
+    rotations = rest.copy()
+    rotations[0, rig.root] = turn
+    pivot = rig.rest_positions[rig.root]
+    expected = (rig.rest_vertices - pivot) @ turn.T + pivot
+    np.testing.assert_allclose(kr.pose(rig, rotations)[0], expected, atol=1e-9)
+
+
+def test_keyframes_interpolate(rigged):
+    _, _, rig = rigged
+    joint = int(np.flatnonzero(rig.parents >= 0)[0])
+    keys = [{"frame": 0, "rotations": {str(joint): {"axis_angle": [0, 0, 0]}}},
+            {"frame": 4, "rotations": {rig.joint_names[joint]: {"axis": [1, 0, 0], "angle": 80}}}]
+    R, translations = kr.keyframe_rotations(rig, keys)
+    assert R.shape == (5, rig.n_joints, 3, 3) and translations.shape == (5, 3)
+    np.testing.assert_allclose(kr.rotation_angles(R[:, joint]), [0, 20, 40, 60, 80], atol=1e-9)
+    others = np.delete(np.arange(rig.n_joints), joint)
+    np.testing.assert_allclose(R[:, others], np.broadcast_to(np.eye(3), R[:, others].shape))
+
+
+# ------------------------------------------------------------------------------------------ files
+def _validator_or_skip():
+    if shutil.which("node") is None:
+        pytest.skip("node is not installed (the glTF validator runs on node)")
+    probe = subprocess.run(["node", "-e", "require.resolve('gltf-validator')"], cwd=VALIDATOR.parent,
+                           capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip("the npm package gltf-validator is not installed: npm install --prefix tools")
+
+
+def test_glb_passes_the_khronos_validator(rigged, tmp_path):
+    _validator_or_skip()
+    _, _, rig = rigged
+    path = glb.export(rig, tmp_path / "rig.glb")
+    run = subprocess.run(["node", str(VALIDATOR), str(path)], capture_output=True, text=True, timeout=60)
+    assert run.returncode in (0, 1), run.stderr
+    report = json.loads(run.stdout)
+    assert report["errors"] == 0, report["messages"]
+
+
+def test_glb_round_trips_through_the_gltf_reader(rigged, tmp_path):
+    gltf = pytest.importorskip("kinskel.exchange.gltf", reason="kinskel.exchange.gltf (the reader) is missing")
+    _, _, rig = rigged
+    path = glb.export(rig, tmp_path / "rig.glb")
+    animation = gltf.load(path)
+    expected = rig.skin()
+    assert animation.vertices.shape == expected.shape
+    np.testing.assert_array_equal(animation.faces, rig.faces)
+    np.testing.assert_allclose(animation.times, rig.times, atol=1e-6)
+    assert np.abs(animation.vertices - expected).max() < 1e-4 * diagonal(expected)
+
+
+def parse_bvh(text: str) -> dict:
+    """A tiny BVH reader: joint names, channel counts, and the motion table."""
+    lines = [line.strip() for line in text.splitlines()]
+    motion = lines.index("MOTION")
+    joints, channels = [], []
+    for line in lines[:motion]:
+        word = line.split()[0] if line else ""
+        if word in ("ROOT", "JOINT"):
+            joints.append(line.split()[1])
+        elif word == "CHANNELS":
+            channels.append(int(line.split()[1]))
+            assert len(line.split()) == 2 + channels[-1]
+    frames = int(lines[motion + 1].split(":")[1])
+    frame_time = float(lines[motion + 2].split(":")[1])
+    table = np.array([[float(x) for x in line.split()] for line in lines[motion + 3:] if line])
+    return {"joints": joints, "channels": channels, "frames": frames, "frame_time": frame_time,
+            "table": table}
+
+
+def test_bvh_parses_back(rigged, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    _, _, rig = rigged
+    parsed = parse_bvh(bvh.export(rig, tmp_path / "rig.bvh").read_text())
+    assert sorted(parsed["joints"]) == sorted(rig.joint_names)
+    assert parsed["channels"][0] == 6 and set(parsed["channels"][1:]) == {3}
+    assert parsed["frames"] == rig.n_frames
+    assert parsed["table"].shape == (rig.n_frames, sum(parsed["channels"]))
+    assert parsed["frame_time"] == pytest.approx(rig.times[1] - rig.times[0], abs=1e-6)
+    # the Euler angles of a joint give back its rotation relative to the parent
+    j = rig.joint_names.index(parsed["joints"][1])
+    angles = parsed["table"][:, 6:9]
+    R = Rotation.from_euler("ZXY", angles, degrees=True).as_matrix()
+    local = rig.local_matrices[:, j, :3, :3]
+    assert kr.rotation_angles(np.swapaxes(R, 1, 2) @ local).max() < 1e-3
+
+
+def _cli(*argv):
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    for name in ("extract", "export", "pose"):
+        importlib.import_module(f"kinskel.commands.{name}").add_parser(sub)
+    args = parser.parse_args([str(a) for a in argv])
+    return args.func(args)
+
+
+def test_cli_export_and_pose(tmp_path):
+    from kinskel.exchange import npz
+
+    creature = generate("snake", faces=2000, frames=6, seed=4)
+    source = tmp_path / "snake.npz"
+    npz.export(creature.animation(), source)
+    out = tmp_path / "snake-skeleton"
+    assert _cli("extract", source, "-o", out, "-q") == 0
+    assert _cli("export", out, "--format", "glb", "-q") == 0
+    assert (out / "rig.glb").stat().st_size > 0
+    assert _cli("export", out, "--format", "bvh", "-o", tmp_path / "snake.bvh", "-q") == 0
+    assert parse_bvh((tmp_path / "snake.bvh").read_text())["frames"] == 6
+    poses = tmp_path / "poses.json"
+    poses.write_text(json.dumps({"frames": 5, "keyframes": [
+        {"frame": 0, "rotations": {"root": {"euler": [0, 0, 0]}, "1": [0, 0, 0]}, "root_translation": [0, 0, 0]},
+        {"frame": 4, "rotations": {"1": {"axis_angle": [0, 0, 45]}}, "root_translation": [0, 0.1, 0]}]}))
+    assert _cli("pose", out, poses, "-o", tmp_path / "posed.npz", "-q") == 0
+    posed = kinskel.load(tmp_path / "posed.npz")
+    assert posed.vertices.shape == (5, creature.vertices.shape[1], 3)
+    np.testing.assert_allclose(posed.vertices[0], creature.vertices[0], atol=1e-5)
+    assert _cli("pose", out, poses, "-o", tmp_path / "frames", "-q") == 0
+    assert len(list((tmp_path / "frames").glob("*.obj"))) == 5
+    with pytest.raises(kinskel.InputError):
+        _cli("pose", out, tmp_path / "missing.json", "-o", tmp_path / "x.npz")
