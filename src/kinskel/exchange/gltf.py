@@ -438,6 +438,7 @@ def _primitive_frames(file, mesh_index, primitive, node_index, node, world, trac
             raise FormatError(f"{where}: morph target {k} moves {len(delta)} vertices, POSITION has {n}")
         deltas.append(delta)
     weights = _morph_weights(file, mesh, node_index, node, len(deltas), tracks, T, where) if deltas else None
+    deltas = np.stack(deltas) if deltas else None
     skinned = node.skin is not None
     if skinned:
         skin, n_joints = _skin_matrices(file, node, world, T, where)
@@ -445,7 +446,11 @@ def _primitive_frames(file, mesh_index, primitive, node_index, node, world, trac
     frames = np.empty((T, n, 3), dtype=np.float64)
     homogeneous = np.ones((n, 4))
     for t in range(T):  # one vectorised evaluation of all vertices per frame
-        rest = positions if weights is None else positions + np.tensordot(weights[t], np.stack(deltas), 1)
+        if weights is None:
+            rest = positions
+        else:
+            active = np.flatnonzero(weights[t])  # often few targets are on at a time
+            rest = positions + np.tensordot(weights[t][active], deltas[active], 1)
         homogeneous[:, :3] = rest
         if skinned:
             affine = skin[t][:, :3, :]  # (J, 3, 4)
