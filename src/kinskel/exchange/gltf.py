@@ -415,18 +415,23 @@ def _influences(file: _File, attributes, n_vertices, n_joints, where) -> tuple[n
     return joints, weights
 
 
-def _primitive_frames(file, mesh_index, primitive, node_index, node, world, tracks, times, where):
-    """(T, n, 3) positions of one primitive in every frame, and its triangles."""
+def _primitive_triangles(file, primitive, where) -> tuple[np.ndarray, np.ndarray] | None:
+    """The POSITION (n, 3) and triangles of a primitive, or None when it draws no triangles."""
     attributes = primitive.attributes
     if attributes is None or attributes.POSITION is None:
         raise FormatError(f"{where}: no POSITION attribute")
     positions = file.accessor(attributes.POSITION).astype(np.float64)
     if positions.shape[1] != 3:
         raise FormatError(f"{where}: POSITION is not VEC3")
+    faces = _triangles(file, primitive, len(positions), where)
+    return None if faces is None else (positions, faces)
+
+
+def _primitive_frames(file, mesh_index, primitive, positions, node_index, node, world, tracks, times, where,
+                      frames):
+    """Write the positions of one primitive in every frame into ``frames`` (T, n, 3)."""
+    attributes = primitive.attributes
     n = len(positions)
-    faces = _triangles(file, primitive, n, where)
-    if faces is None:
-        return None, None
     T = len(times)
     mesh = file.doc.meshes[mesh_index]
     targets = [t for t in (primitive.targets or [])]
@@ -443,7 +448,6 @@ def _primitive_frames(file, mesh_index, primitive, node_index, node, world, trac
     if skinned:
         skin, n_joints = _skin_matrices(file, node, world, T, where)
         joints, joint_weights = _influences(file, attributes, n, n_joints, where)
-    frames = np.empty((T, n, 3), dtype=np.float64)
     homogeneous = np.ones((n, 4))
     for t in range(T):  # one vectorised evaluation of all vertices per frame
         if weights is None:
@@ -460,7 +464,6 @@ def _primitive_frames(file, mesh_index, primitive, node_index, node, world, trac
             frames[t] = out
         else:
             frames[t] = homogeneous @ world[node_index][t][:3, :].T
-    return frames, faces
 
 
 # ----------------------------------------------------------------------------------------- welding
@@ -504,12 +507,12 @@ def weld_by_position(vertices: np.ndarray, tolerance: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------- reader
-def read(path, animation=None, fps: float | None = None, scene: int | None = None):
+def read(path, animation=None, fps: float | None = None, scene: int | None = None, dtype=np.float64):
     """Evaluate a glTF file's meshes over an animation, without welding.
 
     Returns
     -------
-    vertices : (T, N, 3) float64, every file vertex of every drawn triangle primitive
+    vertices : (T, N, 3) ``dtype``, every file vertex of every drawn triangle primitive
     faces : (m, 3) int64
     times : (T,) float64 seconds
     info : dict with the animation's ``index`` and ``name`` and the ``animations`` names
@@ -533,7 +536,7 @@ def read(path, animation=None, fps: float | None = None, scene: int | None = Non
         children = {c for n in doc.nodes for c in (n.children or [])}
         roots = [i for i in range(len(doc.nodes)) if i not in children]
     world, order = _world_matrices(file, roots, tracks, len(times))
-    parts, faces, offset = [], [], 0
+    drawn = []  # (node, mesh, primitive, positions, triangles) of every triangle primitive in the scene
     for node_index in order:
         node = doc.nodes[node_index]
         if node.mesh is None:
@@ -547,16 +550,20 @@ def read(path, animation=None, fps: float | None = None, scene: int | None = Non
             if primitive.extensions and "KHR_draco_mesh_compression" in primitive.extensions:
                 raise FormatError(f"{path}: mesh {node.mesh} is Draco-compressed, which kinskel does not read")
             where = f"{path}: mesh {node.mesh} primitive {p}"
-            frames, triangles = _primitive_frames(file, node.mesh, primitive, node_index, node, world,
-                                                  tracks, times, where)
-            if frames is None:
-                continue
-            parts.append(frames)
-            faces.append(triangles + offset)
-            offset += frames.shape[1]
-    if not parts:
+            geometry = _primitive_triangles(file, primitive, where)
+            if geometry is not None:
+                drawn.append((node_index, node, primitive, *geometry, where))
+    if not drawn:
         raise FormatError(f"{path}: the scene has no triangle meshes")
-    vertices = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+    # one array for all frames of all primitives, each primitive evaluated into its columns
+    vertices = np.empty((len(times), sum(len(d[3]) for d in drawn), 3), dtype=dtype)
+    faces, offset = [], 0
+    for node_index, node, primitive, positions, triangles, where in drawn:
+        n = len(positions)
+        _primitive_frames(file, node.mesh, primitive, positions, node_index, node, world, tracks, times,
+                          where, vertices[:, offset:offset + n])
+        faces.append(triangles + offset)
+        offset += n
     info = {"index": index, "name": None if anim is None else anim.name,
             "animations": [a.name for a in doc.animations or []]}
     return vertices, np.concatenate(faces), times, info
@@ -594,7 +601,7 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
     >>> walk.vertices.shape, walk.meta["vertex_map"].shape  # doctest: +SKIP
     ((49, 2338, 3), (3273,))
     """
-    vertices, faces, times, info = read(path, animation=animation, fps=fps, scene=scene)
+    vertices, faces, times, info = read(path, animation=animation, fps=fps, scene=scene, dtype=np.float32)
     n = vertices.shape[1]
     if weld:
         diagonal = float(np.linalg.norm(vertices[0].max(axis=0) - vertices[0].min(axis=0)))
@@ -606,7 +613,9 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
     np.minimum.at(representative, vertex_map, np.arange(n))
     faces = vertex_map[faces]
     degenerate = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
-    result = Animation(vertices[:, representative].astype(np.float32), faces[~degenerate],
+    if weld and n_welded < n:
+        vertices = vertices[:, representative]
+    result = Animation(vertices, faces[~degenerate],
                        source=str(path), times=times)
     result.meta.update({"vertex_map": vertex_map, "animation": info["name"],
                         "animation_index": info["index"], "animations": info["animations"]})
