@@ -19,6 +19,8 @@ COMMAND_MODULES = (
     "kinskel.commands.demo",
     "kinskel.commands.extract",
     "kinskel.commands.evaluate",
+    "kinskel.commands.render",
+    "kinskel.commands.view",
     "kinskel.commands.export",
     "kinskel.commands.pose",
 )

@@ -68,11 +68,13 @@ def _single(scene: Scene, title: str, width_px: int = 900, colorbar: bool = Fals
     """A figure with one axes fitted to the mesh, a title, and room for a colour bar on the right and
     a legend below."""
     extent = np.maximum(scene.hi - scene.lo, 1e-12)
-    aspect = float(np.clip(extent[1] / extent[0], 0.3, 3.0))
+    aspect = float(np.clip(extent[1] / extent[0], 0.3, 4.0))
     bar = 0.16 if colorbar else 0.0
     below = 0.4 if legend else 0.0
-    width_in = width_px / DPI
-    height_in = width_in * (1.0 - bar) * aspect / 0.94 + 0.45 + below
+    # The drawing fits a square of width_px: a tall shape makes a narrow picture, not a long one.
+    plot_w = width_px / DPI if aspect <= 1.0 else max(width_px / DPI / aspect, 3.2)
+    width_in = plot_w / (1.0 - bar)
+    height_in = plot_w * aspect / 0.94 + 0.45 + below
     fig = _figure(width_in, height_in)
     top = 1.0 - (0.45 + below) / height_in
     ax = fig.add_axes((0.0, below / height_in, 1.0 - bar, top))
@@ -90,7 +92,7 @@ def _legend_below(fig, ax) -> None:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI, facecolor="white")
+    fig.savefig(path, dpi=DPI, facecolor="white", pil_kwargs={"compress_level": 3})
     return path
 
 
@@ -226,8 +228,11 @@ def figure_frames(view: View, animation, result, path: Path, frames=None) -> Pat
     lo = np.min([s.lo for s in scenes], axis=0)
     hi = np.max([s.hi for s in scenes], axis=0)
     extent = np.maximum(hi - lo, 1e-12)
-    panel_w = max(2.2, min(4.0, 18.0 / len(frames)))
-    panel_h = panel_w * float(np.clip(extent[1] / extent[0], 0.3, 3.0))
+    aspect = float(np.clip(extent[1] / extent[0], 0.3, 4.0))
+    panel_w = max(1.6, min(4.0, 18.0 / len(frames)))
+    if panel_w * aspect > 5.0:  # tall shapes: narrower panels, the strip stays at most 5 in high
+        panel_w = max(5.0 / aspect, 1.6)
+    panel_h = panel_w * aspect
     fig = _figure(panel_w * len(frames), panel_h + 0.8)
     face_rgb = segment_colors(face_labels(np.asarray(result.segments, dtype=np.int64),
                                           scenes[0].faces)) / 255.0

@@ -1,0 +1,46 @@
+"""``kinskel view OUT``: one self-contained HTML file to explore a result in a browser."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ._common import Progress, now
+from .render import add_input_flags, load_output
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "view", help="write an interactive HTML viewer of a result folder",
+        description="Write OUT/viewer.html: the animated mesh coloured by L_d or by segment, the "
+                    "skeleton on top, a frame slider, play/pause and layer toggles. One file, its own "
+                    "WebGL renderer and data inline: it opens in any browser with no network. The "
+                    "animation is read from --input, else OUT/animation.npz, else the source named in "
+                    "OUT/skeleton.json.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("output", metavar="OUT", help="a folder written by 'kinskel extract'")
+    add_input_flags(p)
+    p.add_argument("-o", "--html", help="the file to write (default OUT/viewer.html)")
+    p.add_argument("--fps", type=float, default=12.0, help="playback rate")
+    p.add_argument("--max-mb", type=float, default=40.0,
+                   help="subsample frames so that vertex data stays under this many MB")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..render.viewer import write_viewer
+
+    out = Path(args.output)
+    progress = Progress(args.quiet)
+    start = now()
+    with progress.task(f"viewer of {out.name}") as step:
+        animation, result, _ = load_output(out, args.input, args.mesh, contours=False)
+        step("read")
+        target = Path(args.html) if args.html else out / "viewer.html"
+        write_viewer(target, animation, result.deviation, result.segments, result.skeleton,
+                     title=f"kinskel: {out.name}", fps=args.fps, max_bytes=args.max_mb * 1e6)
+    size = target.stat().st_size / 1e6
+    progress.say(f"wrote {target} ({size:.1f} MB, {animation.n_frames} frames); "
+                 f"open it in a browser; {now() - start:.1f} s")
+    return 0
