@@ -130,15 +130,19 @@ def _colorbar(fig, cax, cmap: str, vmin: float, vmax: float, label: str) -> None
 
 
 def _surface_lines(ax, scene: Scene, p1: np.ndarray, p2: np.ndarray, color, width: float,
-                   zorder: float = 3.0) -> int:
-    """Draw the segments (S, 3)-(S, 3) that lie on the surface where it does not hide them."""
+                   zorder: float = 3.0, hidden_alpha: float = 0.0) -> int:
+    """Draw the segments (S, 3)-(S, 3) that lie on the surface where it does not hide them; with
+    ``hidden_alpha`` > 0, the hidden ones too, faint and thin, over the surface."""
     from matplotlib.collections import LineCollection
 
     if len(p1) == 0:
         return 0
     seen = scene.visible(0.5 * (p1 + p2))
-    lines = np.stack([scene.project2d(p1[seen]), scene.project2d(p2[seen])], axis=1)
-    ax.add_collection(LineCollection(lines, colors=color, linewidths=width, zorder=zorder,
+    lines = np.stack([scene.project2d(p1), scene.project2d(p2)], axis=1)
+    if hidden_alpha > 0 and (~seen).any():
+        ax.add_collection(LineCollection(lines[~seen], colors=color, linewidths=0.45 * width,
+                                         alpha=hidden_alpha, zorder=zorder - 0.5, capstyle="round"))
+    ax.add_collection(LineCollection(lines[seen], colors=color, linewidths=width, zorder=zorder,
                                      capstyle="round"))
     return int(seen.sum())
 
@@ -187,11 +191,11 @@ def figure_levels(scene: Scene, animation, result, path: Path, n_levels: int = 1
 def figure_boundaries(scene: Scene, animation, result, path: Path) -> Path:
     """Fig. 3: the motion boundaries as thick red lines on the grey surface."""
     boundaries = np.asarray(result.boundaries, dtype=np.int64)
-    fig, ax, _ = _single(scene, f"Motion boundaries ({len(boundaries)})")
+    fig, ax, _ = _single(scene, f"Motion boundaries ({len(boundaries)}; pale: behind the surface)")
     scene.draw_mesh(ax, SURFACE_GREY)
     if len(boundaries):
         p1, p2 = result.reeb.contours.subset(boundaries).points(animation.vertices[0])
-        _surface_lines(ax, scene, p1, p2, MOTION_COLOR, 3.6)
+        _surface_lines(ax, scene, p1, p2, MOTION_COLOR, 3.6, hidden_alpha=0.45)
     return _save(fig, path)
 
 
