@@ -23,7 +23,7 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
     parser.add_argument("--no-refine", dest="refine", action="store_false",
                         help="keep the blended segmentation as skin weights (no least-squares fit)")
-    parser.add_argument("--smoothing", type=int, default=8,
+    parser.add_argument("--smoothing", type=int, default=16,
                         help="averaging steps of the segment indicators (width of the blend, in rings)")
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .hierarchy import bone_hierarchy
-from .motion import local_rotations, rigid_fit
+from .motion import local_rotations, refit_transforms, rigid_fit
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices"]
@@ -28,8 +28,14 @@ def translation_matrices(offsets: np.ndarray) -> np.ndarray:
 def skin(rest: np.ndarray, indices: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
     """Linear blend skinning: (T, n, 3) positions of ``rest`` (n, 3) under bone ``transforms``
     (T, K, 4, 4, from the rest pose), with influences ``indices``, ``weights`` (n, k)."""
+    import scipy.sparse as sp
+
     rest = np.asarray(rest, dtype=np.float64)
-    blended = np.einsum("nc,tncab->tnab", weights, transforms[:, indices, :3, :])  # (T, n, 3, 4)
+    n, T, K = len(rest), transforms.shape[0], transforms.shape[1]
+    W = sp.csr_matrix((np.ravel(weights), (np.repeat(np.arange(n), indices.shape[1]), np.ravel(indices))),
+                      shape=(n, K))
+    rows = np.ascontiguousarray(np.moveaxis(transforms[:, :, :3, :], 1, 0)).reshape(K, T * 12)
+    blended = np.moveaxis(np.asarray(W @ rows).reshape(n, T, 3, 4), 1, 0)  # (T, n, 3, 4)
     return np.einsum("tnab,nb->tna", blended[..., :3], rest) + blended[..., 3]
 
 
@@ -131,7 +137,8 @@ def _animation_arrays(animation_or_vertices, faces):
 
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
-              refine: bool = True, smoothing: int = 8, ridge: float = 1e-3, fps: float = 24.0) -> Rig:
+              refine: bool = True, iterations: int = 4, smoothing: int = 16, ridge: float = 1e-5,
+              fps: float = 24.0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -143,6 +150,9 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     refine : bool
         Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
         the blended segmentation); otherwise keep the blended segmentation.
+    iterations : int
+        With ``refine``: rounds of alternating updates of the bone motion (rigid, under the fitted
+        weights) and the weights (0: the segments' own rigid fits and one weight fit).
     smoothing : int
         Averaging steps of the segment indicators over the mesh graph (width of the blend, in rings).
     ridge : float
@@ -203,7 +213,11 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
 
     indices, weights = top_influences(dense, MAX_INFLUENCES)
     if refine and T > 1:
-        weights = refine_weights(rest, frames, transforms, indices, weights, ridge=ridge)
+        prior = weights
+        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge)
+        for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
+            transforms = refit_transforms(rest, frames, transforms, indices, weights, hierarchy.order)
+            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)

@@ -54,3 +54,48 @@ def rotation_angles(R: np.ndarray) -> np.ndarray:
     """Angle in degrees of rotation matrices (..., 3, 3)."""
     cos = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray, indices: np.ndarray,
+                     weights: np.ndarray, order=None, min_vertices: int = 4) -> np.ndarray:
+    """Bone transforms refitted to the animation under fixed skin weights (one pass, bone by bone).
+
+    With the other bones fixed, bone j's best rigid motion minimises
+    ``sum_i |w_ij M_j p_i - q_i|^2`` with ``q_i = y_i - sum_{k != j} w_ik M_k p_i``: a weighted Procrustes
+    of the rest points onto ``q_i / w_ij`` with weights ``w_ij^2`` (the transformation update of Le &
+    Deng's SSDR, as Dem Bones does it), over the vertices that bone j influences.
+
+    Parameters
+    ----------
+    rest : (n, 3), frames : (T, n, 3), transforms : (T, K, 4, 4)
+    indices, weights : (n, k) influences
+    order : bones in the order to update (default 0..K-1)
+
+    Returns
+    -------
+    (T, K, 4, 4) the updated transforms (a new array)
+    """
+    from .core import skin
+
+    rest = np.asarray(rest, dtype=np.float64)
+    transforms = np.array(transforms, dtype=np.float64)
+    n, K = len(rest), transforms.shape[1]
+    dense = np.zeros((n, K))
+    np.add.at(dense, (np.arange(n)[:, None], indices), weights)
+    predicted = skin(rest, indices, weights, transforms)
+    rest_h = np.append(rest, np.ones((n, 1)), axis=1)
+    for j in (range(K) if order is None else order):  # a loop over bones
+        support = np.flatnonzero(dense[:, j] > 1e-6)
+        if len(support) < min_vertices:
+            continue
+        spread = np.linalg.svd(rest[support] - rest[support].mean(0), compute_uv=False)
+        if spread[1] <= 1e-6 * max(spread[0], 1e-300):
+            continue
+        w = dense[support, j]
+        old = np.einsum("tab,mb->tma", transforms[:, j, :3, :], rest_h[support])
+        target = (frames[:, support] - predicted[:, support]) / w[:, None] + old
+        new_transform = rigid_fit(rest[support], target, w ** 2)
+        new = np.einsum("tab,mb->tma", new_transform[:, :3, :], rest_h[support])
+        predicted[:, support] += w[:, None] * (new - old)
+        transforms[:, j] = new_transform
+    return transforms
