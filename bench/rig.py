@@ -1,0 +1,113 @@
+"""Rig benchmark: how well the rig's skinning reproduces the animation, and how fast, side by side with
+Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
+
+    /work/venv/bin/python bench/rig.py [--quick] [--dem-iterations 30] [--no-dem]
+
+Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
+kinskel's time is split into the extraction (skeleton, segmentation) and the rig (motion + weights);
+the generated creatures also report the angle error of the recovered bone rotations against the truth
+(global: world rotation per true bone; local: relative to the parent bone).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+import kinskel  # noqa: E402
+import kinskel.rig as kr  # noqa: E402
+from kinskel.rig.compare import rotation_errors  # noqa: E402
+from kinskel.synth import generate  # noqa: E402
+
+DATA = ROOT.parent / "shared" / "data"
+
+
+def cases(quick: bool):
+    for name in ("horse-gallop", "cat-poses"):
+        path = DATA / f"{name}.npz"
+        if path.exists():
+            with np.load(path) as d:
+                yield name, np.asarray(d["vertices"], np.float64), d["faces"], None
+    faces, frames = (3000, 8) if quick else (8000, 24)
+    for shape in ("hand", "humanoid", "quadruped", "snake", "ring"):
+        creature = generate(shape, faces=faces, frames=frames, seed=1)
+        yield f"synth-{shape}", creature.vertices, creature.faces, creature
+
+
+def dem_bones(vertices, faces, bones: int, iterations: int):
+    """RMS/max error (% diag), time and bone count of Dem Bones' decomposition, or the reason it failed."""
+    try:
+        import py_dem_bones
+    except ImportError as exc:
+        return {"error": f"py_dem_bones not importable ({exc})"}
+    start = time.perf_counter()
+    try:
+        result = py_dem_bones.solve_skinning(vertices[0], vertices, bones, faces=faces, max_influences=4,
+                                             iterations=iterations)
+    except Exception as exc:  # noqa: BLE001 - report whatever the native solver raises
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    seconds = time.perf_counter() - start
+    W = np.asarray(result.weights, dtype=np.float64)           # (B, n)
+    M = np.asarray(result.transforms, dtype=np.float64)        # (T, B, 4, 4)
+    rest_h = np.append(vertices[0], np.ones((len(vertices[0]), 1)), axis=1)
+    blended = np.einsum("bn,tbij->tnij", W, M[:, :, :3, :])
+    skinned = np.einsum("tnij,nj->tni", blended, rest_h)
+    diag = np.linalg.norm(vertices[0].max(0) - vertices[0].min(0))
+    err = np.linalg.norm(skinned - vertices, axis=-1)
+    used = int(np.sum(W.max(axis=1) > 0))
+    return {"rms": 100 * np.sqrt(np.mean(err ** 2)) / diag, "max": 100 * err.max() / diag, "time": seconds,
+            "bones": int(W.shape[0]), "used": used,
+            "influences": int((W > 0).sum(axis=0).max())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="small generated creatures (3000 faces, 8 frames)")
+    parser.add_argument("--dem-iterations", type=int, default=30)
+    parser.add_argument("--no-dem", action="store_true")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    header = (f"{'case':<16}{'n':>6}{'T':>4}{'bones':>6} | {'kinskel rms%':>12}{'max%':>7}{'extract s':>10}"
+              f"{'rig s':>7} | {'rot° glob':>9}{'loc':>6}{'max':>6} | {'dem rms%':>9}{'max%':>7}{'time s':>8}"
+              f"{'bones':>8} | {'speed-up':>8}")
+    print(header)
+    print("-" * len(header))
+    for name, vertices, faces, creature in cases(args.quick):
+        start = time.perf_counter()
+        result = kinskel.extract(vertices, faces)
+        t_extract = time.perf_counter() - start
+        start = time.perf_counter()
+        rig = kr.build_rig(vertices, faces, result)
+        t_rig = time.perf_counter() - start
+        error = kr.reconstruction_error(rig, vertices)
+        rot = "" .join([f"{'':>9}{'':>6}{'':>6}"])
+        if creature is not None:
+            e = rotation_errors(rig, creature.transforms, creature.joint_parents, creature.skin_indices,
+                                creature.skin_weights)
+            rot = f"{e['global_mean']:>9.2f}{e['local_mean']:>6.2f}{e['global_max']:>6.1f}"
+        line = (f"{name:<16}{vertices.shape[1]:>6}{vertices.shape[0]:>4}{rig.n_joints:>6} | "
+                f"{error['rms']:>12.3f}{error['max']:>7.2f}{t_extract:>10.2f}{t_rig:>7.2f} | {rot} | ")
+        if args.no_dem:
+            print(line + "(skipped)")
+            continue
+        dem = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
+        if "error" in dem:
+            print(line + dem["error"])
+            continue
+        speed = dem["time"] / (t_extract + t_rig)
+        print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{dem['time']:>8.2f}{dem['used']:>4}/{dem['bones']:<3} | "
+              f"{speed:>7.1f}x", flush=True)
+    print("\nbones: Dem Bones' bones with non-zero weight / returned, for the bone count kinskel found; "
+          "speed-up: Dem Bones' time / kinskel's (extract + rig).")
+
+
+if __name__ == "__main__":
+    main()
