@@ -88,8 +88,10 @@ PAGE = r"""<!DOCTYPE html>
     "void main() { vec3 L = normalize(vec3(-0.35, 0.55, 1.0));" +
     "  float d = abs(dot(normalize(vn), L)); gl_FragColor = vec4(vc * (0.38 + 0.62 * d), 1.0); }");
   const lineProg = program(
-    "attribute vec3 pos; attribute vec3 col; uniform mat4 mvp; uniform float size; varying vec3 vc;" +
-    "void main() { gl_Position = mvp * vec4(pos, 1.0); gl_PointSize = size; vc = col; }",
+    "attribute vec3 pos; attribute vec3 col; uniform mat4 mvp; uniform float size; uniform vec2 offset;" +
+    "varying vec3 vc;" +
+    "void main() { gl_Position = mvp * vec4(pos, 1.0); gl_Position.xy += offset * gl_Position.w;" +
+    "  gl_PointSize = size; vc = col; }",
     "precision mediump float; varying vec3 vc; uniform float round;" +
     "void main() { if (round > 0.5) { vec2 c = gl_PointCoord - 0.5; float r = length(c);" +
     "  if (r > 0.5) discard; if (r > 0.36) { gl_FragColor = vec4(1.0); return; } }" +
@@ -189,7 +191,13 @@ PAGE = r"""<!DOCTYPE html>
       gl.uniform1f(gl.getUniformLocation(lineProg, "size"), 11.0 * dpr);
       gl.uniform1f(gl.getUniformLocation(lineProg, "round"), 0.0);
       used.push(attrib(lineProg, "pos", buf.lines), attrib(lineProg, "col", buf.lineCol));
-      gl.drawArrays(gl.LINES, 0, edges.length * 2);
+      // WebGL draws 1-pixel lines only: thicken them by drawing them shifted by up to a pixel.
+      const offLoc = gl.getUniformLocation(lineProg, "offset");
+      for (const [ox, oy] of [[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1], [1, -1], [-1, 1]]) {
+        gl.uniform2f(offLoc, ox * dpr * 2 / w, oy * dpr * 2 / h);
+        gl.drawArrays(gl.LINES, 0, edges.length * 2);
+      }
+      gl.uniform2f(offLoc, 0, 0);
       used.forEach(l => gl.disableVertexAttribArray(l)); used.length = 0;
       gl.uniform1f(gl.getUniformLocation(lineProg, "round"), 1.0);
       used.push(attrib(lineProg, "pos", buf.nodes), attrib(lineProg, "col", buf.nodeCol));

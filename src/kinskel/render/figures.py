@@ -79,7 +79,8 @@ def _single(scene: Scene, title: str, width_px: int = 900, colorbar: bool = Fals
     top = 1.0 - (0.45 + below) / height_in
     ax = fig.add_axes((0.0, below / height_in, 1.0 - bar, top))
     scene.setup_axes(ax)
-    fig.text(0.5, 1.0 - 0.22 / height_in, title, ha="center", va="center", fontsize=13)
+    fig.text(0.5, 1.0 - 0.22 / height_in, title, ha="center", va="center",
+             fontsize=_title_size(title, width_in))
     cax = fig.add_axes((1.0 - bar + 0.02, 0.12, 0.03, top - 0.24)) if colorbar else None
     return fig, ax, cax
 
@@ -89,6 +90,11 @@ def _legend_below(fig, ax) -> None:
     if handles:
         fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=11, frameon=False,
                    scatterpoints=1, bbox_to_anchor=(0.5, 0.0))
+
+
+def _title_size(title: str, width_in: float) -> float:
+    """A font size at which ``title`` fits the width (a character is about 0.55 em wide)."""
+    return float(np.clip(0.92 * width_in * 72.0 / (0.55 * max(len(title), 1)), 8.0, 13.0))
 
 
 def _save(fig, path: Path) -> Path:
@@ -252,7 +258,8 @@ def figure_frames(view: View, animation, result, path: Path, frames=None) -> Pat
         ax.text(0.5, -0.02, f"frame {t}", transform=ax.transAxes, ha="center", va="top", fontsize=11)
     fig.text(0.5, 1.0 - 0.25 / height, f"The skeleton following the motion ({len(frames)} of "
                                        f"{animation.n_frames} frames)", ha="center", va="center",
-             fontsize=13)
+             fontsize=_title_size("The skeleton following the motion (5 of 50 frames)",
+                                  panel_w * len(frames)))
     return _save(fig, path)
 
 
