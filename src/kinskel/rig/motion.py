@@ -21,13 +21,21 @@ def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None =
     -------
     (T, 4, 4) float64 transforms M with M @ [rest, 1] ~ frames (least squares, rotation det +1)
     """
-    rest = np.asarray(rest, dtype=np.float64)
     frames = np.asarray(frames, dtype=np.float64)
-    w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
+    return _rigid_fit_rows(rest, frames.transpose(1, 0, 2), weights)
+
+
+def _rigid_fit_rows(rest, tracks, weights=None) -> np.ndarray:
+    """:func:`rigid_fit` of point tracks laid out (m, T, 3), one row per point (BLAS-friendly)."""
+    rest = np.asarray(rest, dtype=np.float64)
+    m, T = tracks.shape[:2]
+    w = np.ones(m) if weights is None else np.asarray(weights, dtype=np.float64)
     w = w / max(w.sum(), 1e-300)
+    flat = np.reshape(tracks, (m, T * 3))
     cx = w @ rest                                   # (3,)
-    cy = np.einsum("m,tma->ta", w, frames)          # (T, 3)
-    H = np.einsum("m,ma,tmb->tab", w, rest - cx, frames - cy[:, None])
+    cy = (w @ flat).reshape(T, 3)                   # (T, 3)
+    # sum_m w (x - cx)(y - cy)^T = sum_m w (x - cx) y^T, since sum_m w (x - cx) = 0: (T, 3, 3)
+    H = (((rest - cx) * w[:, None]).T @ flat).reshape(3, T, 3).transpose(1, 0, 2)
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.matmul(U, Vt)))
     d = np.where(d == 0, 1.0, d)
@@ -35,7 +43,7 @@ def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None =
     D[:, 0, 0] = D[:, 1, 1] = 1.0
     D[:, 2, 2] = d
     R = np.matmul(np.swapaxes(Vt, 1, 2), np.matmul(D, np.swapaxes(U, 1, 2)))
-    M = np.zeros((len(frames), 4, 4))
+    M = np.zeros((T, 4, 4))
     M[:, :3, :3] = R
     M[:, :3, 3] = cy - R @ cx
     M[:, 3, 3] = 1.0
@@ -82,7 +90,9 @@ def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarra
     n, K = len(rest), transforms.shape[1]
     dense = np.zeros((n, K))
     np.add.at(dense, (np.arange(n)[:, None], indices), weights)
-    predicted = skin(rest, indices, weights, transforms)
+    predicted = np.ascontiguousarray(skin(rest, indices, weights, transforms).transpose(1, 0, 2))  # (n, T, 3)
+    tracks = np.ascontiguousarray(np.asarray(frames, dtype=np.float64).transpose(1, 0, 2))
+    T = tracks.shape[1]
     rest_h = np.append(rest, np.ones((n, 1)), axis=1)
     for j in (range(K) if order is None else order):  # a loop over bones
         support = np.flatnonzero(dense[:, j] > 1e-6)
@@ -92,10 +102,11 @@ def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarra
         if spread[1] <= 1e-6 * max(spread[0], 1e-300):
             continue
         w = dense[support, j]
-        old = np.einsum("tab,mb->tma", transforms[:, j, :3, :], rest_h[support])
-        target = (frames[:, support] - predicted[:, support]) / w[:, None] + old
-        new_transform = rigid_fit(rest[support], target, w ** 2)
-        new = np.einsum("tab,mb->tma", new_transform[:, :3, :], rest_h[support])
-        predicted[:, support] += w[:, None] * (new - old)
+        points = rest_h[support]                                       # (m, 4)
+        old = (points @ transforms[:, j, :3, :].transpose(2, 0, 1).reshape(4, T * 3)).reshape(-1, T, 3)
+        target = (tracks[support] - predicted[support]) / w[:, None, None] + old
+        new_transform = _rigid_fit_rows(rest[support], target, w ** 2)
+        new = (points @ new_transform[:, :3, :].transpose(2, 0, 1).reshape(4, T * 3)).reshape(-1, T, 3)
+        predicted[support] += w[:, None, None] * (new - old)
         transforms[:, j] = new_transform
     return transforms

@@ -93,6 +93,7 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
     """
     rest = np.asarray(rest, dtype=np.float64)
     n, k = indices.shape
+    T = transforms.shape[0]
     masks = _subset_masks(k)
     out = np.empty((n, k))
     rest_h = np.concatenate([rest, np.ones((n, 1))], axis=1)
@@ -100,10 +101,16 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
         sl = slice(start, min(start + chunk, n))
         idx, w0 = indices[sl], weights[sl]
         m = len(w0)
-        P = np.einsum("tmcab,mb->tmca", transforms[:, idx, :3, :], rest_h[sl])   # (T, m, k, 3)
-        Y = np.asarray(frames[:, sl], dtype=np.float64)
-        G = np.einsum("tmca,tmda->mcd", P, P)
-        h = np.einsum("tmca,tma->mc", P, Y)
+        # P[i, c] = M_{idx[i, c]}(t) p_i over all frames, as (m, k, T * 3), bone by bone with BLAS
+        P = np.empty((m, k, T, 3))
+        flat_idx = idx.ravel()
+        for b in np.unique(flat_idx):  # a loop over bones
+            rows, slots = np.divmod(np.flatnonzero(flat_idx == b), k)
+            P[rows, slots] = np.matmul(transforms[:, b, :3, :], rest_h[sl][rows].T).transpose(2, 0, 1)
+        P = P.reshape(m, k, T * 3)
+        Y = np.asarray(frames[:, sl], dtype=np.float64).transpose(1, 0, 2).reshape(m, T * 3, 1)
+        G = np.matmul(P, P.transpose(0, 2, 1))
+        h = np.matmul(P, Y)[..., 0]
         mu = ridge * np.trace(G, axis1=1, axis2=2) / k + 1e-12
         G = G + mu[:, None, None] * np.eye(k)
         h = h + mu[:, None] * w0
@@ -111,19 +118,21 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
         best_f = np.full(m, np.inf)
         best_w = np.zeros((m, k))
         best_w[np.arange(m), np.argmax(w0, axis=1)] = 1.0
-        for mask in masks:  # 2^k - 1 subsets, each batched over vertices
-            ok = np.all(allowed[:, mask], axis=1)
-            A = np.zeros((m, k + 1, k + 1))
-            A[:, :k, :k] = np.where(mask[:, None] & mask[None, :], G, 0.0)
+        for mask in masks:  # 2^k - 1 subsets, each batched over the vertices that may use it
+            rows = np.flatnonzero(np.all(allowed[:, mask], axis=1))
+            if len(rows) == 0:
+                continue
+            Gr, hr = G[rows], h[rows]
+            A = np.zeros((len(rows), k + 1, k + 1))
+            A[:, :k, :k] = np.where(mask[:, None] & mask[None, :], Gr, 0.0)
             A[:, :k, :k] += np.diag(~mask).astype(float)
             A[:, :k, k] = A[:, k, :k] = mask
-            rhs = np.concatenate([np.where(mask, h, 0.0), np.ones((m, 1))], axis=1)
-            sol = np.linalg.solve(A, rhs[..., None])[..., 0]
-            w = sol[:, :k]
-            f = np.einsum("mc,mcd,md->m", w, G, w) - 2.0 * np.einsum("mc,mc->m", h, w)
-            better = ok & np.all(w >= -1e-9, axis=1) & (f < best_f)
-            best_f = np.where(better, f, best_f)
-            best_w[better] = w[better]
+            rhs = np.concatenate([np.where(mask, hr, 0.0), np.ones((len(rows), 1))], axis=1)
+            w = np.linalg.solve(A, rhs[..., None])[..., :k, 0]
+            f = np.einsum("mc,mcd,md->m", w, Gr, w) - 2.0 * np.einsum("mc,mc->m", hr, w)
+            better = np.all(w >= -1e-9, axis=1) & (f < best_f[rows])
+            best_f[rows[better]] = f[better]
+            best_w[rows[better]] = w[better]
         best_w = np.clip(best_w, 0.0, None)
         out[sl] = best_w / best_w.sum(axis=1, keepdims=True)
     return out
