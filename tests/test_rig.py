@@ -247,3 +247,50 @@ def test_cli_export_and_pose(tmp_path):
     assert len(list((tmp_path / "frames").glob("*.obj"))) == 5
     with pytest.raises(kinskel.InputError):
         _cli("pose", out, tmp_path / "missing.json", "-o", tmp_path / "x.npz")
+
+
+BLENDER_SCRIPT = '''
+import sys, json
+import bpy, numpy as np
+path, out, n_frames = sys.argv[1], sys.argv[2], int(sys.argv[3])
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=path)
+armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+mesh = max((o for o in bpy.data.objects if o.type == "MESH"), key=lambda o: len(o.data.vertices))
+scene = bpy.context.scene
+start = int(round(bpy.data.actions[0].frame_range[0]))
+frames = []
+for f in range(start, start + n_frames):
+    scene.frame_set(f)
+    evaluated = mesh.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    data = evaluated.to_mesh()
+    co = np.empty(len(data.vertices) * 3)
+    data.vertices.foreach_get("co", co)
+    world = np.array(evaluated.matrix_world)
+    frames.append(co.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3])
+    evaluated.to_mesh_clear()
+np.save(out, np.array(frames))
+print("KINSKEL", json.dumps({"armatures": len(armatures), "bones": len(armatures[0].data.bones)}))
+'''
+
+
+def test_blender_imports_the_glb(rigged, tmp_path):
+    from kinskel.exchange.blender import INSTALL_HINT, bpy_python
+
+    python = bpy_python()
+    if python is None:
+        pytest.skip(f"no Python with bpy: {INSTALL_HINT}")
+    _, _, rig = rigged
+    path = glb.export(rig, tmp_path / "rig.glb")
+    script = tmp_path / "import_glb.py"
+    script.write_text(BLENDER_SCRIPT)
+    run = subprocess.run([python, str(script), str(path), str(tmp_path / "frames.npy"), str(rig.n_frames)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    info = json.loads(run.stdout.split("KINSKEL", 1)[1].splitlines()[0])
+    assert info == {"armatures": 1, "bones": rig.n_joints}
+    blender = np.load(tmp_path / "frames.npy")
+    blender = np.stack([blender[..., 0], blender[..., 2], -blender[..., 1]], axis=-1)  # Z-up to glTF's Y-up
+    expected = rig.skin()
+    assert blender.shape == expected.shape
+    assert np.abs(blender - expected).max() < 1e-4 * diagonal(expected)
