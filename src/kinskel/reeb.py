@@ -490,13 +490,6 @@ class _Graph:
                 if up != down:
                     self._merge_chain(down, up)
 
-    def kind(self, node: int) -> str:
-        if not self.node_down[node]:
-            return MIN
-        if not self.node_up[node]:
-            return MAX
-        return SADDLE
-
     def node_list(self) -> list[int]:
         nodes = [v for v in self.node_up if self.node_up[v] or self.node_down[v]]
         return sorted(nodes, key=lambda v: self.rank[v])
