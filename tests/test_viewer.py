@@ -80,6 +80,8 @@ def test_viewer_loads_draws_and_steps_frames(browser, page_file):
     assert drawn.mean() > 0.01, f"only {drawn.mean():.1%} of the canvas is drawn"
     assert len(np.unique(first.reshape(-1, 3), axis=0)) > 100
     assert page.inner_text("#frame-label").startswith("frame 0 ")
+    legend = page.inner_text("#legend")
+    assert "fitted joint centre" in legend and "contour barycenter" in legend
 
     page.locator("#frame").fill("3")
     page.wait_for_function("window.kinskelViewer.state.frame === 3")

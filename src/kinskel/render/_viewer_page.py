@@ -20,7 +20,9 @@ PAGE = r"""<!DOCTYPE html>
   #view { display: block; width: 100%; flex: 1 1 auto; min-height: 0; cursor: grab; touch-action: none; }
   #legend { position: absolute; right: 12px; bottom: 12px; background: rgba(255,255,255,.85);
             padding: 6px 10px; border-radius: 4px; line-height: 1.6; }
-  .dot { display: inline-block; width: 10px; height: 10px; border-radius: 50%; margin-right: 5px; }
+  .dot { display: inline-block; width: 10px; height: 10px; border-radius: 50%; margin-right: 5px;
+         box-sizing: border-box; vertical-align: -1px; }
+  .ring { background: #fff; border: 3px solid #e0201b; }
   #message { position: absolute; left: 20px; top: 70px; color: #a00; }
 </style>
 </head>
@@ -38,7 +40,8 @@ PAGE = r"""<!DOCTYPE html>
 </div>
 <canvas id="view"></canvas>
 <div id="legend"><span class="dot" style="background:#1f4fe0"></span>topological node<br>
-  <span class="dot" style="background:#e0201b"></span>motion node</div>
+  <span class="dot" style="background:#e0201b"></span>fitted joint centre<br>
+  <span class="dot ring"></span>motion node at its contour barycenter</div>
 <div id="message"></div>
 <script id="kinskel-data" type="application/json">__DATA__</script>
 <script>
@@ -54,9 +57,19 @@ PAGE = r"""<!DOCTYPE html>
   const faces = new Uint32Array(bytes(D.faces).buffer);
   const q = new Uint16Array(bytes(D.positions).buffer);          // (T, n, 3) quantized
   const colors = { deviation: bytes(D.colors.deviation), segments: bytes(D.colors.segments) };
-  const nodePos = new Float32Array(bytes(D.skeleton.positions).buffer);  // (T, N, 3)
+  const nodePos = new Float32Array(bytes(D.skeleton.positions).buffer);  // (T, N, 3), as drawn
+  const baryPos = new Float32Array(bytes(D.skeleton.barycenters).buffer);  // (T, N, 3), contours
   const N = D.skeleton.kinds.length;
   const edges = D.skeleton.edges;
+  // Dots: topological nodes and fitted joint centres; rings: every motion node's contour barycenter,
+  // tied to its fitted centre by a red line where there is one.
+  const motion = [], dots = [], ties = [];
+  for (let i = 0; i < N; i++) {
+    const isMotion = D.skeleton.kinds[i] === "motion";
+    if (isMotion) motion.push(i);
+    if (!isMotion || D.skeleton.fitted[i]) dots.push(i);
+    if (isMotion && D.skeleton.fitted[i]) ties.push(i);
+  }
   const lo = D.lo, step = D.step;
 
   const canvas = document.getElementById("view");
@@ -94,24 +107,36 @@ PAGE = r"""<!DOCTYPE html>
     "  gl_PointSize = size; vc = col; }",
     "precision mediump float; varying vec3 vc; uniform float round;" +
     "void main() { if (round > 0.5) { vec2 c = gl_PointCoord - 0.5; float r = length(c);" +
-    "  if (r > 0.5) discard; if (r > 0.36) { gl_FragColor = vec4(1.0); return; } }" +
+    "  if (r > 0.5) discard;" +
+    "  if (round > 1.5) { if (r < 0.26) { gl_FragColor = vec4(1.0); return; } }" +  // a ring
+    "  else if (r > 0.36) { gl_FragColor = vec4(1.0); return; } }" +               // a dot, white rim
     "  gl_FragColor = vec4(vc, 1.0); }");
 
   const index = bigIndex ? faces : new Uint16Array(faces);
   const buf = { pos: gl.createBuffer(), nrm: gl.createBuffer(), idx: gl.createBuffer(),
                 deviation: gl.createBuffer(), segments: gl.createBuffer(),
                 nodes: gl.createBuffer(), nodeCol: gl.createBuffer(), lines: gl.createBuffer(),
-                lineCol: gl.createBuffer() };
+                lineCol: gl.createBuffer(), rings: gl.createBuffer(), ringCol: gl.createBuffer(),
+                ties: gl.createBuffer(), tieCol: gl.createBuffer() };
   gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, buf.idx); gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, index, gl.STATIC_DRAW);
   for (const key of ["deviation", "segments"]) {
     const c = new Float32Array(n * 3);
     for (let i = 0; i < n * 3; i++) c[i] = colors[key][i] / 255;
     gl.bindBuffer(gl.ARRAY_BUFFER, buf[key]); gl.bufferData(gl.ARRAY_BUFFER, c, gl.STATIC_DRAW);
   }
-  const nodeColors = new Float32Array(N * 3);
-  for (let i = 0; i < N; i++) nodeColors.set(D.skeleton.kinds[i] === "motion" ? [0.88, 0.125, 0.106] : [0.12, 0.31, 0.88], 3 * i);
+  const RED = [0.88, 0.125, 0.106], BLUE = [0.12, 0.31, 0.88];
+  function solid(count, rgb) { const c = new Float32Array(count * 3); for (let i = 0; i < count; i++) c.set(rgb, 3 * i); return c; }
+  const nodeColors = new Float32Array(dots.length * 3);
+  dots.forEach((i, k) => nodeColors.set(D.skeleton.kinds[i] === "motion" ? RED : BLUE, 3 * k));
   gl.bindBuffer(gl.ARRAY_BUFFER, buf.nodeCol); gl.bufferData(gl.ARRAY_BUFFER, nodeColors, gl.STATIC_DRAW);
   gl.bindBuffer(gl.ARRAY_BUFFER, buf.lineCol); gl.bufferData(gl.ARRAY_BUFFER, new Float32Array(edges.length * 6), gl.STATIC_DRAW);
+  gl.bindBuffer(gl.ARRAY_BUFFER, buf.ringCol); gl.bufferData(gl.ARRAY_BUFFER, solid(motion.length, RED), gl.STATIC_DRAW);
+  gl.bindBuffer(gl.ARRAY_BUFFER, buf.tieCol); gl.bufferData(gl.ARRAY_BUFFER, solid(2 * ties.length, RED), gl.STATIC_DRAW);
+  function gather(source, ids) {
+    const out = new Float32Array(ids.length * 3);
+    ids.forEach((i, k) => out.set(source.subarray(3 * i, 3 * i + 3), 3 * k));
+    return out;
+  }
 
   const P = new Float32Array(n * 3), Nrm = new Float32Array(n * 3);
   function loadFrame(k) {
@@ -128,7 +153,12 @@ PAGE = r"""<!DOCTYPE html>
     gl.bindBuffer(gl.ARRAY_BUFFER, buf.pos); gl.bufferData(gl.ARRAY_BUFFER, P, gl.DYNAMIC_DRAW);
     gl.bindBuffer(gl.ARRAY_BUFFER, buf.nrm); gl.bufferData(gl.ARRAY_BUFFER, Nrm, gl.DYNAMIC_DRAW);
     const nodes = nodePos.subarray(k * N * 3, (k + 1) * N * 3);
-    gl.bindBuffer(gl.ARRAY_BUFFER, buf.nodes); gl.bufferData(gl.ARRAY_BUFFER, nodes, gl.DYNAMIC_DRAW);
+    const bary = baryPos.subarray(k * N * 3, (k + 1) * N * 3);
+    gl.bindBuffer(gl.ARRAY_BUFFER, buf.nodes); gl.bufferData(gl.ARRAY_BUFFER, gather(nodes, dots), gl.DYNAMIC_DRAW);
+    gl.bindBuffer(gl.ARRAY_BUFFER, buf.rings); gl.bufferData(gl.ARRAY_BUFFER, gather(bary, motion), gl.DYNAMIC_DRAW);
+    const tie = new Float32Array(ties.length * 6);
+    ties.forEach((i, e) => { tie.set(bary.subarray(3 * i, 3 * i + 3), 6 * e); tie.set(nodes.subarray(3 * i, 3 * i + 3), 6 * e + 3); });
+    gl.bindBuffer(gl.ARRAY_BUFFER, buf.ties); gl.bufferData(gl.ARRAY_BUFFER, tie, gl.DYNAMIC_DRAW);
     const seg = new Float32Array(edges.length * 6);
     edges.forEach(([i, j], e) => { seg.set(nodes.subarray(3 * i, 3 * i + 3), 6 * e); seg.set(nodes.subarray(3 * j, 3 * j + 3), 6 * e + 3); });
     gl.bindBuffer(gl.ARRAY_BUFFER, buf.lines); gl.bufferData(gl.ARRAY_BUFFER, seg, gl.DYNAMIC_DRAW);
@@ -199,9 +229,23 @@ PAGE = r"""<!DOCTYPE html>
       }
       gl.uniform2f(offLoc, 0, 0);
       used.forEach(l => gl.disableVertexAttribArray(l)); used.length = 0;
-      gl.uniform1f(gl.getUniformLocation(lineProg, "round"), 1.0);
+      if (ties.length) {
+        used.push(attrib(lineProg, "pos", buf.ties), attrib(lineProg, "col", buf.tieCol));
+        gl.drawArrays(gl.LINES, 0, ties.length * 2);
+        used.forEach(l => gl.disableVertexAttribArray(l)); used.length = 0;
+      }
+      const roundLoc = gl.getUniformLocation(lineProg, "round");
+      if (motion.length) {
+        gl.uniform1f(roundLoc, 2.0);
+        gl.uniform1f(gl.getUniformLocation(lineProg, "size"), 10.0 * dpr);
+        used.push(attrib(lineProg, "pos", buf.rings), attrib(lineProg, "col", buf.ringCol));
+        gl.drawArrays(gl.POINTS, 0, motion.length);
+        used.forEach(l => gl.disableVertexAttribArray(l)); used.length = 0;
+      }
+      gl.uniform1f(roundLoc, 1.0);
+      gl.uniform1f(gl.getUniformLocation(lineProg, "size"), 11.0 * dpr);
       used.push(attrib(lineProg, "pos", buf.nodes), attrib(lineProg, "col", buf.nodeCol));
-      gl.drawArrays(gl.POINTS, 0, N);
+      gl.drawArrays(gl.POINTS, 0, dots.length);
       used.forEach(l => gl.disableVertexAttribArray(l));
     }
     state.draws++;

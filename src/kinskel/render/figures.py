@@ -12,8 +12,8 @@ import numpy as np
 from .camera import View, widest_side_view
 from .surface import Scene
 
-__all__ = ["render_figures", "FIGURES", "strip_frames", "face_labels", "draw_skeleton",
-           "TOPOLOGICAL_COLOR", "MOTION_COLOR"]
+__all__ = ["render_figures", "draw_figures", "FIGURES", "strip_frames", "face_labels", "joint_centres",
+           "draw_skeleton", "draw_frame_skeleton", "skeleton_pieces", "TOPOLOGICAL_COLOR", "MOTION_COLOR"]
 
 TOPOLOGICAL_COLOR = "#1f4fe0"
 MOTION_COLOR = "#e0201b"
@@ -88,8 +88,11 @@ def _single(scene: Scene, title: str, width_px: int = 900, colorbar: bool = Fals
 def _legend_below(fig, ax) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=11, frameon=False,
-                   scatterpoints=1, bbox_to_anchor=(0.5, 0.0))
+        # One row, at a size at which it fits the width (a character about 0.55 em, a marker 3 em).
+        width_pt = fig.get_figwidth() * 72.0 * 0.96
+        size = float(np.clip(width_pt / (0.55 * sum(map(len, labels)) + 3.2 * len(labels)), 7.0, 11.0))
+        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=size, frameon=False,
+                   scatterpoints=1, bbox_to_anchor=(0.5, 0.0), handletextpad=0.3, columnspacing=1.2)
 
 
 def _title_size(title: str, width_in: float) -> float:
@@ -102,9 +105,43 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def joint_centres(skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Where the figures draw each node: a motion node's fitted joint centre where there is one
+    (:mod:`kinskel.joints`), else its contour barycenter.
+
+    Parameters
+    ----------
+    skeleton : Skeleton (any number of connected pieces)
+
+    Returns
+    -------
+    positions : (T, N, 3) float, the drawn position of every node in every frame
+    fitted : (N,) bool, the motion nodes whose position is a fitted joint centre
+    """
+    n_nodes = len(skeleton.nodes)
+    if n_nodes == 0:
+        return np.zeros((0, 0, 3)), np.zeros(0, dtype=bool)
+    positions = np.array(skeleton.positions, dtype=np.float64)
+    fitted = np.zeros(n_nodes, dtype=bool)
+    for i, node in enumerate(skeleton.nodes):
+        joint = getattr(node, "joint_positions", None)
+        if joint is not None and np.shape(joint) == positions[:, i].shape and np.isfinite(joint).all():
+            positions[:, i] = joint
+            fitted[i] = True
+    return positions, fitted
+
+
 def draw_skeleton(ax, scene: Scene, positions: np.ndarray, edges: np.ndarray, kinds,
-                  scale: float = 1.0, zorder: float = 5.0) -> None:
-    """Skeleton edges in black, topological nodes blue, motion nodes red; ``positions`` (N, 3)."""
+                  scale: float = 1.0, zorder: float = 5.0, barycenters: np.ndarray | None = None,
+                  fitted: np.ndarray | None = None) -> None:
+    """The skeleton of one frame: edges black, topological nodes blue, motion nodes red.
+
+    ``positions`` (N, 3) are where the nodes are drawn (see :func:`joint_centres`). With ``barycenters``
+    (N, 3) and ``fitted`` (N,) bool, a motion node whose position is a fitted joint centre is a filled
+    red dot, and its contour barycenter a small hollow red ring tied to it by a thin red line; a motion
+    node with no fitted centre is a hollow red ring at its barycenter. Without them every motion node is
+    a filled red dot.
+    """
     from matplotlib.collections import LineCollection
 
     xy = scene.project2d(positions)
@@ -112,11 +149,36 @@ def draw_skeleton(ax, scene: Scene, positions: np.ndarray, edges: np.ndarray, ki
         ax.add_collection(LineCollection(xy[np.asarray(edges)], colors="black", linewidths=2.4 * scale,
                                          zorder=zorder, capstyle="round"))
     kinds = np.asarray(kinds)
-    for kind, color, size in (("topological", TOPOLOGICAL_COLOR, 46), ("motion", MOTION_COLOR, 58)):
-        mask = kinds == kind
-        if mask.any():
-            ax.scatter(xy[mask, 0], xy[mask, 1], s=size * scale ** 2, c=color, edgecolors="white",
-                       linewidths=1.0 * scale, zorder=zorder + 1, label=f"{kind} node")
+    motion = kinds == "motion"
+    fitted = motion.copy() if fitted is None else np.asarray(fitted, dtype=bool) & motion
+    topological = kinds == "topological"
+    if topological.any():
+        ax.scatter(xy[topological, 0], xy[topological, 1], s=46 * scale ** 2, c=TOPOLOGICAL_COLOR,
+                   edgecolors="white", linewidths=1.0 * scale, zorder=zorder + 1, label="topological node")
+    if barycenters is not None and motion.any():
+        bxy = scene.project2d(barycenters)
+        if fitted.any():
+            ties = np.stack([bxy[fitted], xy[fitted]], axis=1)
+            ax.add_collection(LineCollection(ties, colors=MOTION_COLOR, linewidths=1.1 * scale,
+                                             zorder=zorder + 0.5))
+        ax.scatter(bxy[motion, 0], bxy[motion, 1], s=34 * scale ** 2, facecolors="white",
+                   edgecolors=MOTION_COLOR, linewidths=1.6 * scale, zorder=zorder + 1,
+                   label="motion node at its contour barycenter")
+    if fitted.any():
+        ax.scatter(xy[fitted, 0], xy[fitted, 1], s=58 * scale ** 2, c=MOTION_COLOR, edgecolors="black",
+                   linewidths=0.8 * scale, zorder=zorder + 2,
+                   label="fitted joint centre" if barycenters is not None else "motion node")
+
+
+def draw_frame_skeleton(ax, scene: Scene, skeleton, frame: int, scale: float = 1.0,
+                        centres=None) -> None:
+    """:func:`draw_skeleton` of ``skeleton`` in ``frame``, through its fitted joint centres;
+    ``centres`` is :func:`joint_centres` of it, when already computed."""
+    if not skeleton.nodes:
+        return
+    positions, fitted = joint_centres(skeleton) if centres is None else centres
+    draw_skeleton(ax, scene, positions[frame], skeleton.edges, skeleton.kinds, scale=scale,
+                  barycenters=skeleton.positions[frame], fitted=fitted)
 
 
 def _colormap_rgb(values: np.ndarray, cmap: str, vmin: float, vmax: float) -> np.ndarray:
@@ -205,15 +267,33 @@ def figure_boundaries(scene: Scene, animation, result, path: Path) -> Path:
     return _save(fig, path)
 
 
+def skeleton_pieces(skeleton) -> int:
+    """Number of connected pieces of the skeleton's graph (a mesh of several parts has several)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n_nodes = len(skeleton.nodes)
+    if n_nodes == 0:
+        return 0
+    edges = np.asarray(skeleton.edges, dtype=np.int64).reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_nodes, n_nodes))
+    return int(connected_components(graph, directed=False)[0])
+
+
 def figure_skeleton(scene: Scene, result, path: Path) -> Path:
-    """Fig. 4: the kinematic skeleton over a translucent surface."""
+    """Fig. 4: the kinematic skeleton over a translucent surface, drawn through the fitted joint
+    centres (filled red) where there are some; hollow red rings are the motion contours' barycenters."""
     skeleton = result.skeleton
     counts = skeleton.counts()
-    fig, ax, _ = _single(scene, f"Kinematic skeleton: {counts['topological']} topological (blue), "
-                                f"{counts['motion']} motion (red) nodes", legend=True)
+    centres = joint_centres(skeleton)
+    pieces = skeleton_pieces(skeleton)
+    title = (f"Kinematic skeleton: {counts['topological']} topological (blue), {counts['motion']} motion "
+             f"(red) nodes, {int(centres[1].sum())} at fitted joint centres"
+             + (f"; {pieces} pieces" if pieces > 1 else ""))
+    fig, ax, _ = _single(scene, title, legend=True)
     scene.draw_mesh(ax, SURFACE_GREY * 0.95, alpha=0.22)
     if skeleton.nodes:
-        draw_skeleton(ax, scene, skeleton.positions[0], skeleton.edges, skeleton.kinds)
+        draw_frame_skeleton(ax, scene, skeleton, 0, centres=centres)
         _legend_below(fig, ax)
     return _save(fig, path)
 
@@ -247,14 +327,13 @@ def figure_frames(view: View, animation, result, path: Path, frames=None) -> Pat
     face_rgb = segment_colors(face_labels(np.asarray(result.segments, dtype=np.int64),
                                           scenes[0].faces)) / 255.0
     skeleton = result.skeleton
-    positions = skeleton.positions if skeleton.nodes else None
+    centres = joint_centres(skeleton)
     height = panel_h + 0.8
     for k, (t, scene) in enumerate(zip(frames, scenes)):
         ax = fig.add_axes((k / len(frames), 0.3 / height, 1.0 / len(frames), panel_h / height))
         scene.setup_axes(ax, lo=lo, hi=hi)
         scene.draw_mesh(ax, face_rgb, alpha=0.35)
-        if positions is not None:
-            draw_skeleton(ax, scene, positions[t], skeleton.edges, skeleton.kinds, scale=0.7)
+        draw_frame_skeleton(ax, scene, skeleton, t, scale=0.7, centres=centres)
         ax.text(0.5, -0.02, f"frame {t}", transform=ax.transAxes, ha="center", va="top", fontsize=11)
     fig.text(0.5, 1.0 - 0.25 / height, f"The skeleton following the motion ({len(frames)} of "
                                        f"{animation.n_frames} frames)", ha="center", va="center",
@@ -263,7 +342,7 @@ def figure_frames(view: View, animation, result, path: Path, frames=None) -> Pat
     return _save(fig, path)
 
 
-def render_figures(folder, animation, result, frames=None) -> list[Path]:
+def render_figures(folder, animation, result, frames=None, progress=None) -> list[Path]:
     """Draw the figures of an extraction into ``folder/figures/``.
 
     Parameters
@@ -271,7 +350,8 @@ def render_figures(folder, animation, result, frames=None) -> list[Path]:
     folder : path, the result folder (``figures/`` is created in it)
     animation : Animation
     result : ExtractionResult
-    frames : list of int, optional, the frames of the strip (default: 5 spread over the sequence)
+    frames : list of int, optional, the frames of the strip (default: 5 distinct poses)
+    progress : callable(name), optional, called after each figure with its file name
 
     Returns
     -------
@@ -283,14 +363,24 @@ def render_figures(folder, animation, result, frames=None) -> list[Path]:
     >>> anim = kinskel.synth.generate("snake", faces=3000, frames=6).animation()  # doctest: +SKIP
     >>> kinskel.render.render_figures("out", anim, kinskel.extract(anim))  # doctest: +SKIP
     """
-    out = Path(folder) / "figures"
+    return draw_figures(Path(folder) / "figures", animation, result, frames=frames, progress=progress)
+
+
+def draw_figures(directory, animation, result, frames=None, progress=None) -> list[Path]:
+    """:func:`render_figures`, but into ``directory`` itself (created if needed)."""
+    out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     view = widest_side_view(animation.vertices[0][np.unique(animation.faces)])
     scene = Scene(view, animation.vertices[0], animation.faces)
-    names = [out / f"{stem}.png" for stem in FIGURES]
-    return [figure_deviation(scene, result, names[0]),
-            figure_levels(scene, animation, result, names[1]),
-            figure_boundaries(scene, animation, result, names[2]),
-            figure_skeleton(scene, result, names[3]),
-            figure_segments(scene, result, names[4]),
-            figure_frames(view, animation, result, names[5], frames)]
+    steps = (lambda path: figure_deviation(scene, result, path),
+             lambda path: figure_levels(scene, animation, result, path),
+             lambda path: figure_boundaries(scene, animation, result, path),
+             lambda path: figure_skeleton(scene, result, path),
+             lambda path: figure_segments(scene, result, path),
+             lambda path: figure_frames(view, animation, result, path, frames))
+    written = []
+    for stem, draw in zip(FIGURES, steps):
+        written.append(draw(out / f"{stem}.png"))
+        if progress is not None:
+            progress(written[-1].name)
+    return written

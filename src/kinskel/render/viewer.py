@@ -1,7 +1,8 @@
 """The interactive viewer: one self-contained HTML file with the animated mesh and its skeleton.
 
 The page carries its own small WebGL 1 renderer (per-vertex colours, two-sided Lambert shading, orbit
-drag, lines and round points for the skeleton) and the data inline as base64, so it opens from disk
+drag, lines and round points for the skeleton: topological nodes blue, fitted joint centres red dots,
+motion nodes' contour barycenters red rings) and the data inline as base64, so it opens from disk
 with no network. Vertex positions are quantized to 16 bits per coordinate over the bounding box of the
 sequence (an error below 1/65535 of its size); long sequences are subsampled to keep the file small.
 """
@@ -17,6 +18,7 @@ import numpy as np
 
 from ._viewer_page import PAGE
 from .camera import widest_side_view
+from .figures import joint_centres
 
 __all__ = ["viewer_data", "viewer_html", "write_viewer"]
 
@@ -34,7 +36,9 @@ def viewer_data(animation, deviation, segments, skeleton, fps: float = 12.0,
     animation : Animation
     deviation : (n,) float, L_d per vertex (shown as sqrt(L_d), clipped at its 99th percentile)
     segments : (n,) int, skeleton edge per vertex
-    skeleton : Skeleton
+    skeleton : Skeleton; its nodes are drawn through the fitted joint centres where there are some
+        (``positions``, see :func:`~kinskel.render.figures.joint_centres`), and the motion nodes'
+        contour barycenters (``barycenters``) as rings
     fps : float, playback rate
     max_bytes : float, frames are subsampled evenly so that the positions take at most this much
 
@@ -60,16 +64,20 @@ def viewer_data(animation, deviation, segments, skeleton, fps: float = 12.0,
     centre = 0.5 * (vertices[frames].reshape(-1, 3).min(axis=0) + vertices[frames].reshape(-1, 3).max(axis=0))
     radius = float(np.linalg.norm(vertices[frames] - centre, axis=-1).max()) * 1.02 or 1.0
     if skeleton.nodes:
-        node_positions = skeleton.positions[frames].astype("<f4")
+        drawn, fitted = joint_centres(skeleton)
+        node_positions = drawn[frames].astype("<f4")
+        barycenters = skeleton.positions[frames].astype("<f4")
     else:
-        node_positions = np.zeros((len(frames), 0, 3), dtype="<f4")
+        node_positions = barycenters = np.zeros((len(frames), 0, 3), dtype="<f4")
+        fitted = np.zeros(0, dtype=bool)
     return {
         "n_vertices": int(n), "n_frames_total": int(n_frames - 1), "frames": frames.tolist(),
         "fps": float(fps), "faces": _b64(np.asarray(animation.faces, dtype="<u4")),
         "positions": _b64(quantized), "lo": lo.tolist(), "step": step.tolist(),
         "colors": {"deviation": _b64(scalar_colors(root, "YlOrRd", 0.0, vmax if vmax > 0 else None)),
                    "segments": _b64(segment_colors(np.asarray(segments, dtype=np.int64)))},
-        "skeleton": {"positions": _b64(node_positions), "kinds": [str(k) for k in skeleton.kinds],
+        "skeleton": {"positions": _b64(node_positions), "barycenters": _b64(barycenters),
+                     "fitted": [bool(x) for x in fitted], "kinds": [str(k) for k in skeleton.kinds],
                      "edges": np.asarray(skeleton.edges, dtype=int).tolist()},
         "view": view.matrix.ravel().tolist(), "centre": centre.tolist(), "radius": radius,
     }
