@@ -12,8 +12,11 @@ import kinskel
 from kinskel import synth
 from kinskel.cli import main
 from kinskel.render import FIGURES, level_segments, render_figures, widest_side_view
-from kinskel.render.figures import face_labels, strip_frames
-from kinskel.render.movie import render_movie
+from kinskel.errors import OutputError
+from kinskel.render import figures
+from kinskel.render.figures import draw_skeleton, face_labels, joint_centres, skeleton_pieces, strip_frames
+from kinskel.render.movie import render_movie, require_encoder
+from kinskel.skeleton import Skeleton, SkeletonNode
 from kinskel.render.viewer import viewer_data, viewer_html
 
 from conftest import shared_file
@@ -151,6 +154,14 @@ def test_viewer_data_round_trips(snake):
     small = viewer_data(animation, result.deviation, result.segments, result.skeleton,
                         max_bytes=3 * animation.n_vertices * 2 * 2)
     assert small["frames"] == [0, animation.n_frames - 1]
+    fitted = joint_centres(result.skeleton)[1]
+    assert data["skeleton"]["fitted"] == fitted.tolist() and fitted.any()
+    drawn = np.frombuffer(base64.b64decode(data["skeleton"]["positions"]), dtype="<f4").reshape(
+        len(data["frames"]), -1, 3)
+    bary = np.frombuffer(base64.b64decode(data["skeleton"]["barycenters"]), dtype="<f4").reshape(drawn.shape)
+    i = int(np.flatnonzero(fitted)[0])
+    assert np.allclose(drawn[:, i], result.skeleton.nodes[i].joint_positions[data["frames"]], atol=1e-5)
+    assert np.allclose(bary[:, i], result.skeleton.nodes[i].positions[data["frames"]], atol=1e-5)
     page = viewer_html(data, title="a </script> title")
     assert "http://" not in page and "https://" not in page  # nothing fetched from the network
     assert page.count("</script>") == 2
@@ -180,3 +191,222 @@ def test_render_command_without_its_animation(snake, tmp_path, capsys):
     source.unlink()
     assert main(["render", str(out), "-q"]) == 2
     assert "--input" in capsys.readouterr().err
+
+
+# --- fitted joint centres ----------------------------------------------------------------------------
+
+def _two_piece_skeleton(n_frames: int = 3) -> Skeleton:
+    """Two disconnected chains tip - motion - tip; the first motion node has a fitted joint centre
+    away from its barycenter, the second none."""
+    t = np.arange(n_frames, dtype=np.float64)[:, None]
+
+    def at(x, y):
+        return np.hstack([np.full((n_frames, 1), x), np.full((n_frames, 1), y) + 0.1 * t,
+                          np.zeros((n_frames, 1))])
+
+    nodes = [SkeletonNode(0, "topological", at(0, 0)), SkeletonNode(1, "motion", at(1, 0),
+                                                                    joint_positions=at(1, 0.5)),
+             SkeletonNode(2, "topological", at(2, 0)), SkeletonNode(3, "topological", at(0, 3)),
+             SkeletonNode(4, "motion", at(1, 3)), SkeletonNode(5, "topological", at(2, 3))]
+    return Skeleton(nodes, np.array([[0, 1], [1, 2], [3, 4], [4, 5]]))
+
+
+def test_joint_centres_replace_the_barycenters_where_fitted():
+    skeleton = _two_piece_skeleton()
+    positions, fitted = joint_centres(skeleton)
+    assert fitted.tolist() == [False, True, False, False, False, False]
+    assert np.allclose(positions[:, 1], skeleton.nodes[1].joint_positions)
+    assert np.allclose(positions[:, 4], skeleton.nodes[4].positions)  # not fitted: its barycenter
+    assert np.allclose(np.delete(positions, 1, axis=1), np.delete(skeleton.positions, 1, axis=1))
+    assert skeleton_pieces(skeleton) == 2
+    assert joint_centres(Skeleton())[0].shape == (0, 0, 3) and skeleton_pieces(Skeleton()) == 0
+
+
+def test_skeleton_drawing_marks_the_fitted_centres_and_the_barycenters():
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    from kinskel.render.camera import View
+    from kinskel.render.surface import Scene
+
+    skeleton = _two_piece_skeleton()
+    view = View(right=np.array([1.0, 0.0, 0.0]), up=np.array([0.0, 1.0, 0.0]),
+                toward=np.array([0.0, 0.0, 1.0]))
+    vertices = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 3.0, 0.0]])
+    scene = Scene(view, vertices, np.array([[0, 1, 2]]))
+    ax = Figure().add_subplot()
+    positions, fitted = joint_centres(skeleton)
+    draw_skeleton(ax, scene, positions[2], skeleton.edges, skeleton.kinds,
+                  barycenters=skeleton.positions[2], fitted=fitted)
+    marks = {c.get_label(): c.get_offsets() for c in ax.collections if not c.get_label().startswith("_")}
+    assert np.allclose(marks["fitted joint centre"], scene.project2d(positions[2][[1]]))
+    assert np.allclose(marks["motion node at its contour barycenter"],
+                       scene.project2d(skeleton.positions[2][[1, 4]]))
+    assert len(marks["topological node"]) == 4
+    # The edges run through the fitted centre, not through the barycenter.
+    edges = [c for c in ax.collections if isinstance(c, LineCollection) and len(c.get_segments()) == 4][0]
+    assert np.allclose(edges.get_segments()[0][1], scene.project2d(positions[2][1]))
+
+
+def test_figures_of_a_skeleton_in_two_pieces(snake, tmp_path):
+    import dataclasses
+
+    _, animation, result = snake
+    n_frames = animation.n_frames
+    two = _two_piece_skeleton(n_frames)
+    scale = np.ptp(animation.vertices[0], axis=0).max()
+    for node in two.nodes:  # inside the snake's box
+        node.positions = node.positions * 0.2 * scale + animation.vertices[0].mean(axis=0)
+        if node.joint_positions is not None:
+            node.joint_positions = node.joint_positions * 0.2 * scale + animation.vertices[0].mean(axis=0)
+    paths = render_figures(tmp_path, animation, dataclasses.replace(result, skeleton=two))
+    for path in paths:
+        assert_real_picture(path)
+
+
+def test_skeleton_figure_draws_the_fitted_centres(snake, tmp_path):
+    """Fig. 4 has filled red dots (fitted centres) edged in black, which the barycenter rings lack."""
+    from matplotlib.image import imread
+
+    _, animation, result = snake
+    assert joint_centres(result.skeleton)[1].any()
+    rgb = imread(render_figures(tmp_path, animation, result)[3])[..., :3]
+    red = (rgb[..., 0] > 0.8) & (rgb[..., 1] < 0.25) & (rgb[..., 2] < 0.25)
+    assert red.sum() > 100
+
+
+# --- the movie as MP4 ---------------------------------------------------------------------------
+
+def test_movie_is_an_mp4_that_decodes(snake, tmp_path):
+    pytest.importorskip("imageio_ffmpeg", reason="MP4 needs imageio-ffmpeg (pip install 'kinskel[video]')")
+    iio = pytest.importorskip("imageio.v3", reason="reading the MP4 back needs imageio")
+    _, animation, result = snake
+    path = render_movie(tmp_path / "movie.mp4", animation, result, width_px=320)
+    assert path.read_bytes()[4:8] == b"ftyp"
+    frames = iio.imread(path, plugin="FFMPEG")
+    assert frames.shape[0] == animation.n_frames
+    assert frames.shape[1] % 16 == 0 and frames.shape[2] % 16 == 0 and frames.shape[3] == 3
+    for picture in (frames[0], frames[-1]):
+        drawn = np.any(picture < 235, axis=-1).mean()
+        assert 0.02 < drawn < 0.95, f"{drawn:.1%} of the picture is drawn"
+        assert len(np.unique(picture.reshape(-1, 3), axis=0)) > 50
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.5  # the snake moves
+
+
+def test_mp4_without_its_encoder_is_a_one_line_error(snake, tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # import fails as if not installed
+    with pytest.raises(OutputError, match=r"kinskel\[video\]"):
+        require_encoder("mp4")
+    require_encoder("gif")
+    example, _, _ = snake
+    source = tmp_path / "snake.npz"
+    example.save(source)
+    out = tmp_path / "out"
+    assert main(["extract", str(source), "-o", str(out), "-q"]) == 0
+    assert main(["render", str(out), "--movie-format", "mp4", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "imageio-ffmpeg" in err and len(err.strip().splitlines()) == 1
+    assert not (out / "figures").exists()  # failed before any work
+
+
+def test_render_command_writes_an_mp4(snake, tmp_path, capsys):
+    pytest.importorskip("imageio_ffmpeg", reason="MP4 needs imageio-ffmpeg (pip install 'kinskel[video]')")
+    example, _, _ = snake
+    source = tmp_path / "snake.npz"
+    example.save(source)
+    out = tmp_path / "out"
+    assert main(["extract", str(source), "-o", str(out), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["render", str(out), "--movie-format", "mp4"]) == 0
+    assert (out / "figures" / "movie.mp4").stat().st_size > 1000
+    assert not (out / "figures" / "movie.gif").exists()
+    printed = capsys.readouterr()
+    assert printed.err == ""  # no progress bar when stderr is not a terminal
+    assert "fitted joint centres" in printed.out and "movie.mp4" in printed.out
+    assert "time: " in printed.out and str(out / "figures") in printed.out
+
+
+# --- atomic output ------------------------------------------------------------------------------
+
+def _snapshot(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_render_keeps_the_old_figures_when_it_fails(snake, tmp_path, monkeypatch, capsys):
+    example, _, _ = snake
+    source = tmp_path / "snake.npz"
+    example.save(source)
+    out = tmp_path / "out"
+    assert main(["extract", str(source), "-o", str(out), "-q"]) == 0
+    assert main(["render", str(out), "-q", "--frames", "0,3"]) == 0
+    before = _snapshot(out)
+    assert len([p for p in before if p.parts[0] == "figures"]) == len(FIGURES)
+
+    # Without --overwrite: a one-line error before any work.
+    assert main(["render", str(out), "-q"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert _snapshot(out) == before
+
+    # A figure that fails half-way: nothing of the new run lands, nothing is left behind.
+    def broken(*args, **kwargs):
+        raise RuntimeError("drawing failed")
+
+    monkeypatch.setattr(figures, "figure_segments", broken)
+    with pytest.raises(RuntimeError, match="drawing failed"):
+        main(["render", str(out), "-q", "--overwrite", "--movie"])
+    assert _snapshot(out) == before
+    assert sorted(p.name for p in out.iterdir()) == sorted({p.parts[0] for p in before})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "snake.npz"]
+
+    monkeypatch.undo()
+    assert main(["render", str(out), "-q", "--overwrite", "--movie"]) == 0
+    after = _snapshot(out)
+    assert set(after) == set(before) | {out.joinpath("figures", "movie.gif").relative_to(out)}
+    assert after[next(p for p in after if p.name == "6-frames.png")] != \
+        before[next(p for p in before if p.name == "6-frames.png")]  # 5 frames now, not 2
+
+
+def test_view_keeps_the_old_page_when_it_fails(snake, tmp_path, monkeypatch, capsys):
+    from kinskel.render import viewer
+
+    example, _, _ = snake
+    source = tmp_path / "snake.npz"
+    example.save(source)
+    out = tmp_path / "out"
+    assert main(["extract", str(source), "-o", str(out), "-q"]) == 0
+    page = tmp_path / "pages" / "snake.html"
+    assert main(["view", str(out), "-q", "-o", str(page)]) == 0
+    old = page.read_bytes()
+    assert main(["view", str(out), "-q", "-o", str(page)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("page failed")
+
+    monkeypatch.setattr(viewer, "viewer_html", broken)
+    with pytest.raises(RuntimeError, match="page failed"):
+        main(["view", str(out), "-q", "-o", str(page), "--overwrite"])
+    assert page.read_bytes() == old
+    assert [p.name for p in page.parent.iterdir()] == ["snake.html"]
+    monkeypatch.undo()
+    assert main(["view", str(out), "-q", "-o", str(page), "--overwrite", "--fps", "5"]) == 0
+    assert page.read_bytes() != old
+
+
+# --- progress -----------------------------------------------------------------------------------
+
+def test_progress_bar_counts_its_steps(capsys):
+    from kinskel.commands._common import Progress
+
+    progress = Progress(quiet=False)
+    progress.enabled = True  # as on a terminal
+    with progress.task("work", total=3) as step:
+        for stage in ("a", "b", "c"):
+            step(stage)
+    quiet = Progress(quiet=True)
+    with quiet.task("work", total=3) as step:
+        step("a")
+    quiet.say("not shown")
+    assert "not shown" not in capsys.readouterr().out

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .errors import OutputError
 
-__all__ = ["check_output_dir", "atomic_output_dir"]
+__all__ = ["check_output_dir", "atomic_output_dir", "atomic_output_file"]
 
 
 def check_output_dir(out, overwrite: bool, marker: str = "skeleton.json") -> Path:
@@ -45,5 +45,21 @@ def atomic_output_dir(out):
                 os.replace(item, target)
     except OSError as exc:
         raise OutputError(f"{out}: could not write the result ({exc})") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def atomic_output_file(path):
+    """Yield a path in a temporary folder beside ``path``: on success the file written there replaces
+    ``path``, on failure it is discarded."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        yield tmp / path.name
+        os.replace(tmp / path.name, path)
+    except OSError as exc:
+        raise OutputError(f"{path}: could not write it ({exc})") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -54,15 +54,26 @@ class Progress:
         self._status = None
 
     @contextmanager
-    def task(self, label: str):
+    def task(self, label: str, total: int | None = None):
+        """Yield ``step(stage)``, to call after each stage: a spinner that names the last stage done,
+        or with ``total`` (the number of calls to come) a progress bar."""
         if not self.enabled:
             yield lambda stage: None
             return
         from rich.console import Console
 
         console = Console(stderr=True)
-        with console.status(label) as status:
-            yield lambda stage: status.update(f"{label}: {stage} done")
+        if total is None:
+            with console.status(label) as status:
+                yield lambda stage: status.update(f"{label}: {stage} done")
+            return
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn,
+                                   TimeElapsedColumn)
+
+        with Bar(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                 TimeElapsedColumn(), console=console, transient=True) as bar:
+            task = bar.add_task(label, total=total)
+            yield lambda stage: bar.update(task, advance=1, description=f"{label}: {stage} done")
 
     def say(self, text: str) -> None:
         if not self.quiet:
