@@ -40,3 +40,38 @@ def test_single_frame_gives_zero():
     V, F = torus()
     dev, _ = edge_length_deviation(V[None], mesh_edges(F)[0])
     assert np.all(dev == 0)
+
+
+def test_variance_measure_on_a_single_edge():
+    V = np.array([[[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [3, 0, 0]], [[0, 0, 0], [2, 0, 0]]], float)
+    dev, edge_dev = edge_length_deviation(V, np.array([[0, 1]]), measure="variance")
+    # lengths 1, 3, 2 around their mean 2: 1 + 1 + 0
+    assert np.allclose(dev, 2.0) and np.allclose(edge_dev, 2.0)
+
+
+def test_variance_measure_is_zero_for_rigid_motion_and_peaks_at_the_joint():
+    V, F = torus()
+    edges, _ = mesh_edges(F)
+    frames = [V @ random_rigid(t)[0].T + random_rigid(t)[1] for t in range(5)]
+    assert edge_length_deviation(np.stack(frames), edges, measure="variance")[0].max() < 1e-20
+    V, F = bending_tube()
+    dev, _ = edge_length_deviation(V, mesh_edges(F)[0], measure="variance")
+    z = V[0, :, 2]
+    assert dev[np.abs(z) < 0.25].mean() > 100 * max(dev[np.abs(z) > 0.6].max(), 1e-30)
+
+
+def test_variance_measure_keeps_a_slow_bend_above_the_noise():
+    # a joint that bends slowly over many frames, with per-vertex noise: Eq. 1 sees mostly the noise
+    V, F = bending_tube(n_frames=40)
+    rng = np.random.default_rng(0)
+    scale = np.ptp(V[0], axis=0).max()
+    noisy = V + rng.normal(scale=2e-4 * scale, size=V.shape)
+    edges, _ = mesh_edges(F)
+    z = V[0, :, 2]
+    joint, rigid = np.abs(z) < 0.25, np.abs(z) > 0.6
+
+    def contrast(measure):
+        dev, _ = edge_length_deviation(noisy, edges, measure=measure)
+        return dev[joint].mean() / dev[rigid].mean()
+
+    assert contrast("variance") > 3 * contrast("paper")

@@ -82,6 +82,14 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     each arc's profile is therefore extended past both of its end nodes by the arcs that continue it on
     the far side (see :func:`_continuation`); peaks are looked for on the extended profile and kept when
     they fall on the arc's own contours, so that each is found once, on the arc where it is highest.
+    An arc whose upper end has no continuation (a maximum of f, where the fronts from several tips
+    meet, as they do at a shoulder between the arm's and the head's) ends its profile with a zero, so
+    that a profile still rising at that end peaks there. The lower ends are tips of the shape, where
+    the profile starts from the tip's own (rigid, low) contours.
+
+    Noise on the vertices makes narrow bumps in the profiles, one or two contours wide, where an
+    articulation's bending zone spans about a limb's width: ``smoothing`` (a Gaussian along the
+    profile, applied before the peaks are looked for) removes the former and keeps the latter.
 
     Parameters
     ----------
@@ -106,7 +114,7 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     spread = float(values.max() - values.min())
     if not np.isfinite(spread) or spread <= 0:
         return np.zeros(0, dtype=np.int64)
-    found = []
+    profiles = []
     for arc in range(len(reeb.arcs)):  # a loop over the few arcs of the graph
         ids = reeb.arc_contours(arc)
         if through_nodes:
@@ -119,18 +127,27 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
         profile = np.concatenate([below[::-1], root[ids], above])
         if smoothing > 0:
             profile = gaussian_filter1d(profile, smoothing, mode="nearest")
+        if through_nodes and len(above) == 0:
+            profile = np.append(profile, 0.0)  # a dead end: the profile may peak at its last contour
+        profiles.append((arc, ids, len(below), profile))
+    if smoothing > 0 and profiles:
+        # the range that prominences are measured against, on the smoothed values as the peaks are
+        own = np.concatenate([p[b:b + len(i)] for _, i, b, p in profiles])
+        spread = float(own.max() - min(own.min(), values.min()))
+    found = []
+    for arc, ids, n_below, profile in profiles:
         peaks, props = find_peaks(profile, prominence=prominence * spread)
-        inside = (peaks >= len(below)) & (peaks < len(below) + len(ids))
+        inside = (peaks >= n_below) & (peaks < n_below + len(ids))
         for peak, left, right in zip(peaks[inside], props["left_bases"][inside],
                                      props["right_bases"][inside]):
             moved = []
-            if through_nodes and left < len(below):
+            if through_nodes and left < n_below:
                 moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 0]), arc, False,
                                        prominence * spread)
-            if through_nodes and not moved and right >= len(below) + len(ids):
+            if through_nodes and not moved and right >= n_below + len(ids):
                 moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 1]), arc, True,
                                        prominence * spread)
-            found.append(np.array(moved if moved else [ids[peak - len(below)]], dtype=np.int64))
+            found.append(np.array(moved if moved else [ids[peak - n_below]], dtype=np.int64))
     if not found:
         return np.zeros(0, dtype=np.int64)
     found = np.unique(np.concatenate(found).astype(np.int64))

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["edge_lengths", "edge_length_deviation"]
+__all__ = ["edge_lengths", "edge_length_deviation", "MEASURES"]
+
+MEASURES = ("variance", "paper")
 
 
 def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -48,8 +50,31 @@ def _edge_deviation(vertices, edges):  # pragma: no cover - compiled
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _edge_variance(vertices, edges):  # pragma: no cover - compiled
+    """Sum over frames of squared departures of each length from its mean over the frames, in one
+    pass (Welford's running mean and sum of squares, stable for long sequences)."""
+    n_frames = vertices.shape[0]
+    n_edges = edges.shape[0]
+    mean = np.zeros(n_edges)
+    out = np.zeros(n_edges)
+    for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
+        frame = vertices[t]
+        for e in range(n_edges):
+            a, b = edges[e, 0], edges[e, 1]
+            dx = np.float64(frame[a, 0]) - frame[b, 0]
+            dy = np.float64(frame[a, 1]) - frame[b, 1]
+            dz = np.float64(frame[a, 2]) - frame[b, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            delta = length - mean[e]
+            mean[e] += delta / (t + 1)
+            out[e] += delta * (length - mean[e])
+    return out
+
+
 def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
-                          n_vertices: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                          n_vertices: int | None = None, measure: str = "paper"
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """Quadratic edge-length deviation L_d of every vertex (paper Eq. 1).
 
     L_d(v) = sum over frames t and neighbours u of v of (|p_t(v) p_t(u)| - |p_{t+1}(v) p_{t+1}(u)|)^2
@@ -62,11 +87,20 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     vertices : (T, n, 3) float
     edges : (E, 2) int, unique undirected edges
     n_vertices : int, optional (default ``vertices.shape[1]``)
+    measure : {"paper", "variance"}
+        ``"paper"``: Eq. 1, squared changes between consecutive frames. ``"variance"``: squared
+        departures of each edge's length from its mean over the sequence, sum_t (l_t - mean l)^2, also
+        zero for rigid motion and largest at the articulations. Per-vertex noise of deviation s adds
+        about 4 s^2 per frame to Eq. 1 and 2 s^2 to the variance, but Eq. 1 sees a smooth motion only through its small
+        frame-to-frame steps (a signal of order A^2 / T for a length that swings by A over T frames)
+        where the variance sees its whole swing (order A^2 T): on noisy captures it keeps the
+        articulations far above the noise (``bench/accuracy.py``). :func:`kinskel.extract` uses it by
+        default.
 
     Returns
     -------
     vertex_deviation : (n,) float64, L_d per vertex (units: length squared); 0 for a single frame
-    edge_deviation : (E,) float64, the inner sum of Eq. 1 for each edge
+    edge_deviation : (E,) float64, the inner sum of the measure for each edge
 
     Examples
     --------
@@ -79,7 +113,10 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     n = vertices.shape[-2] if n_vertices is None else n_vertices
     if vertices.ndim == 2:
         vertices = vertices[None]
-    edge_dev = _edge_deviation(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
+    if measure not in MEASURES:
+        raise ValueError(f"measure must be one of {MEASURES}, not {measure!r}")
+    kernel = _edge_deviation if measure == "paper" else _edge_variance
+    edge_dev = kernel(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
     ends = edges.ravel()
     total = np.bincount(ends, weights=np.repeat(edge_dev, 2), minlength=n)
     degree = np.bincount(ends, minlength=n)

@@ -21,6 +21,8 @@ it, too little relative motion) is rejected and the node keeps only its barycent
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 __all__ = ["rigid_motions", "joint_centre", "refine_joints"]
 
@@ -98,10 +100,39 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
     return c, positions, float(eig[0] / top)
 
 
+def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.ndarray]:
+    """For each skeleton edge at motion node ``node``: the edges whose segments move with it.
+
+    Between motion boundaries the surface moves rigidly, whatever topological nodes (saddles, tips)
+    lie in it. The side of incident edge (node, other) is therefore the edge itself when ``other`` is a
+    motion node, else every edge touching the piece of the skeleton that holds ``other`` once all
+    motion nodes are removed.
+    """
+    n_nodes = len(motion)
+    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]]
+    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
+                          shape=(n_nodes, n_nodes))
+    _, piece = connected_components(graph, directed=False)
+    sides = []
+    for edge in np.flatnonzero((edges == node).any(axis=1)):
+        other = edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1]
+        if motion[other]:
+            sides.append(np.array([edge]))
+            continue
+        touch = (~motion[edges] & (piece[edges] == piece[other])).any(axis=1)
+        sides.append(np.flatnonzero(touch))
+    return sides
+
+
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
-                  max_shift: float = 1.0, min_points: int = 12) -> int:
+                  max_shift: float = 1.5, min_points: int = 12) -> int:
     """Fit a joint centre to every motion node of ``skeleton`` and set its ``joint_positions``.
+
+    The two rigid parts are the surface on either side of the node's boundary up to the next motion
+    boundaries (:func:`_rigid_sides`: through topological nodes, so a joint next to a saddle, a shoulder
+    where the arm meets the torso, sees the torso as one part), within ``margin + band`` contour radii
+    of the node and outside every motion node's bending zone.
 
     Parameters
     ----------
@@ -110,17 +141,17 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     vertices : (T, n, 3) float
     f : (n,) float
     margin : float
-        Vertices closer in f to a segment's end than ``margin`` times the boundary contour's radius are
-        in the bending zone and are not used for the fit.
+        Vertices closer in f to a motion node than ``margin`` times its boundary contour's radius are in
+        its bending zone and are not used for the fit.
     band : float
-        Only vertices within ``margin + band`` radii of the node (in f) are used: the part of the
-        segment next to the joint, which a missed articulation farther along does not disturb.
+        Only vertices within ``margin + band`` radii of the node (in 3D, frame 0) are used: the part of
+        each side next to the joint, which a missed articulation farther along does not disturb.
     regularization : float
         See :func:`joint_centre`.
     max_shift : float
         A centre farther than this many contour radii from the barycenter is rejected.
     min_points : int
-        Fewest vertices a segment needs for its fit.
+        Fewest vertices a side needs for its fit.
 
     Returns
     -------
@@ -129,39 +160,43 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     vertices = np.asarray(vertices, dtype=np.float64)
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
-    if vertices.shape[0] < 2:
+    if vertices.shape[0] < 2 or not skeleton.motion_nodes:
         return 0
     rest = vertices[0]
     edges = np.asarray(skeleton.edges)
-    node_f = np.array([node.f for node in skeleton.nodes])
-    fitted = 0
-    for node in skeleton.motion_nodes:  # a loop over the few motion nodes
-        incident = np.flatnonzero((edges == node.id).any(axis=1))
-        if len(incident) != 2:
-            continue
-        c0 = node.positions[0]
-        # radius of the boundary contour: distance from the barycenter to the vertices nearest its level
-        near = np.isin(segments, incident)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
+    # radius of every boundary contour: distance from its barycenter to the vertices nearest its level
+    radius = {}
+    for node in skeleton.motion_nodes:
+        near = np.isin(segments, incident[node.id])
         if near.sum() < 2 * min_points:
             continue
         df = np.abs(f - node.f)
         close = near & (df <= np.quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
-        radius = float(np.linalg.norm(rest[close] - c0, axis=1).mean())
-        if not radius > 0:
+        value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
+        if value > 0:
+            radius[node.id] = value
+    # bending zones: vertices of a motion node's two segments within ``margin`` radii of it in f
+    bending = np.zeros(len(rest), dtype=bool)
+    for node_id, rho in radius.items():
+        bending |= np.isin(segments, incident[node_id]) & \
+            (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
+    fitted = 0
+    for node in skeleton.motion_nodes:  # a loop over the few motion nodes
+        if node.id not in radius or len(incident[node.id]) != 2:
             continue
+        rho = radius[node.id]
+        c0 = node.positions[0]
+        ball = np.linalg.norm(rest - c0, axis=1) <= (margin + band) * rho
         motions = []
-        for edge in incident:
-            members = segments == edge
-            other = edges[edge, 0] if edges[edge, 1] == node.id else edges[edge, 1]
-            # distance in f from this node and from the segment's other end
-            d_here = np.abs(f - node.f)
-            d_other = np.abs(f - node_f[other]) if skeleton.nodes[other].kind == "motion" else np.inf
-            use = members & (d_here >= margin * radius) & (d_here <= (margin + band) * radius) \
-                & (d_other >= margin * radius)
-            if use.sum() < min_points:  # a short segment: take what is away from this node's zone
-                use = members & (d_here >= 0.5 * margin * radius)
+        for side in _rigid_sides(edges, motion, node.id):
+            members = np.isin(segments, side)
+            use = members & ball & ~bending
+            if use.sum() < min_points:  # a short side: take what is outside this node's zone
+                use = members & ball & (np.abs(f - node.f) >= 0.5 * margin * rho)
             if use.sum() < min_points:
-                use = members
+                use = members & ball
             if use.sum() < min_points:
                 break
             motions.append(_robust_motions(rest[use], vertices[:, use]))
@@ -169,7 +204,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
             continue
         (R1, t1), (R2, t2) = motions
         c, positions, _ = joint_centre(R1, t1, R2, t2, c0, regularization)
-        if not np.isfinite(positions).all() or np.linalg.norm(c - c0) > max_shift * radius:
+        if not np.isfinite(positions).all() or np.linalg.norm(c - c0) > max_shift * rho:
             continue
         node.joint_positions = positions
         fitted += 1
