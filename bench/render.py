@@ -1,9 +1,10 @@
 """Time of drawing all figures of the Horse (kinskel.render.render_figures); the target is <= 5 s.
 
-    python bench/render.py [--runs 5] [--data ../shared/data/horse-gallop.npz]
+    python bench/render.py [--runs 5] [--data ../shared/data/horse-gallop.npz] [--movie]
 
-Prints the per-figure times of one run and the median of the whole over several runs. The extraction
-itself is not timed.
+Prints the per-figure times of one run and the median of the whole over several runs; with --movie,
+also the time of one GIF and one MP4 of every frame (the MP4 when imageio-ffmpeg is installed). The
+extraction itself is not timed.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "horse-gallop.npz"))
+    parser.add_argument("--movie", action="store_true", help="also time the GIF and MP4 movies")
     args = parser.parse_args()
     data = np.load(args.data)
     animation = kinskel.Animation(data["vertices"], data["faces"])
@@ -38,7 +40,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         F.render_figures(out, animation, result)  # warm-up: imports, fonts
-        view = widest_side_view(animation.vertices[0])
+        view = widest_side_view(animation.vertices[0][np.unique(animation.faces)])
         scene = Scene(view, animation.vertices[0], animation.faces)
         steps = [("1 deviation", lambda: F.figure_deviation(scene, result, out / "1.png")),
                  ("2 levels", lambda: F.figure_levels(scene, animation, result, out / "2.png")),
@@ -58,8 +60,22 @@ def main() -> None:
             start = time.perf_counter()
             F.render_figures(out, animation, result)
             totals.append(time.perf_counter() - start)
+        movies = []
+        if args.movie:
+            from kinskel.render.movie import render_movie
+
+            for fmt in ("gif", "mp4"):
+                try:
+                    start = time.perf_counter()
+                    path = render_movie(out / f"movie.{fmt}", animation, result, fmt=fmt)
+                    movies.append(f"{fmt} {time.perf_counter() - start:.1f} s "
+                                  f"({path.stat().st_size / 1e6:.1f} MB)")
+                except kinskel.errors.KinskelError as exc:
+                    movies.append(f"{fmt}: {exc}")
     print(f"render_figures, all 6: median {statistics.median(totals):.2f} s over {args.runs} runs "
           f"(min {min(totals):.2f}, max {max(totals):.2f}); target <= 5 s")
+    if movies:
+        print(f"movie of all {animation.n_frames} frames, 640 px wide: " + "; ".join(movies))
 
 
 if __name__ == "__main__":
