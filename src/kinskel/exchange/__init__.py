@@ -19,7 +19,7 @@ import importlib
 from pathlib import Path
 
 from ..animation import Animation
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, KinskelError
 
 __all__ = ["load", "READERS"]
 
@@ -55,8 +55,20 @@ def load(path, **options) -> Animation:
 
     text = str(path)
     path = Path(path)
-    if path.is_dir() or (frames.is_pattern(text) and not path.exists()):
-        return frames.load(text, **options)
+    try:
+        if path.is_dir() or (frames.is_pattern(text) and not path.exists()):
+            return frames.load(text, **options)
+        return _load_file(path, options)
+    except KinskelError:
+        raise
+    except OSError as exc:  # permissions, a file that vanished, an I/O error, in any reader
+        where = exc.filename or path
+        raise InputError(f"{where}: cannot be read ({exc.strerror or exc})") from None
+    except MemoryError:
+        raise InputError(f"{path}: the animation does not fit in memory") from None
+
+
+def _load_file(path: Path, options: dict) -> Animation:
     suffix = path.suffix.lower()
     if suffix not in READERS:
         if not path.exists():

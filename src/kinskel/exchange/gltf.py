@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..animation import Animation
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, KinskelError
 
 __all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position"]
 
@@ -521,7 +521,19 @@ def read(path, animation=None, fps: float | None = None, scene: int | None = Non
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     file = _File(path)
-    doc = file.doc
+    try:
+        return _read(file, animation, fps, scene, dtype)
+    except KinskelError:
+        raise
+    except (AttributeError, TypeError, KeyError, IndexError, ValueError, OverflowError) as exc:
+        # pygltflib takes the JSON as it is: a field of the wrong type or a null where an object belongs
+        # surfaces as one of these wherever it is used
+        detail = str(exc).splitlines()[0] if str(exc) else "malformed"
+        raise FormatError(f"{path}: malformed glTF document ({type(exc).__name__}: {detail})") from None
+
+
+def _read(file: _File, animation, fps, scene, dtype):
+    path, doc = file.path, file.doc
     index, anim = _choose_animation(file, animation)
     times = _key_times(file, anim, fps)
     tracks = _node_tracks(file, anim, times)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -22,19 +21,26 @@ def load(path, mesh=None, faces=None, **_options) -> Animation:
     if path.suffix.lower() == ".npy":
         return _load_npy(path, mesh, faces)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if isinstance(data, np.ndarray):
-                raise FormatError(f"{path}: a bare .npy array has no faces; use an .npz with "
-                                  "'vertices' and 'faces'")
-            missing = [k for k in ("vertices", "faces") if k not in data.files]
-            if missing:
-                raise FormatError(f"{path}: missing array(s) {', '.join(missing)} "
-                                  f"(found {', '.join(data.files) or 'none'})")
-            vertices = data["vertices"]
-            faces = data["faces"]
-            times = data["times"] if "times" in data.files else None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise FormatError(f"{path}: not a readable .npz archive ({exc})") from None
+        data = np.load(path, allow_pickle=False)
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser raises many kinds on damaged files
+        raise FormatError(f"{path}: not a readable .npz archive ({_one_line(exc)})") from None
+    with data:
+        if isinstance(data, np.ndarray):
+            raise FormatError(f"{path}: a bare .npy array has no faces; use an .npz with "
+                              "'vertices' and 'faces'")
+        missing = [k for k in ("vertices", "faces") if k not in data.files]
+        if missing:
+            raise FormatError(f"{path}: missing array(s) {', '.join(missing)} "
+                              f"(found {', '.join(data.files) or 'none'})")
+        arrays = {}
+        for name in ("vertices", "faces", "times"):
+            if name not in data.files:
+                continue
+            try:
+                arrays[name] = data[name]
+            except Exception as exc:  # noqa: BLE001 - zlib, zipfile and numpy errors of a damaged member
+                raise FormatError(f"{path}: array {name!r} cannot be read ({_one_line(exc)})") from None
+    vertices, faces, times = arrays["vertices"], arrays["faces"], arrays.get("times")
     return Animation(vertices, faces, source=str(path), times=times)
 
 
@@ -42,9 +48,10 @@ def _load_npy(path: Path, mesh, faces) -> Animation:
     from ._cache import base_faces
 
     try:
-        vertices = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise FormatError(f"{path}: not a readable .npy array ({exc})") from None
+        # memory-mapped: a long animation is paged in as the stages read it, never copied
+        vertices = np.load(path, allow_pickle=False, mmap_mode="r")
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser raises many kinds on damaged files
+        raise FormatError(f"{path}: not a readable .npy array ({_one_line(exc)})") from None
     if not isinstance(vertices, np.ndarray) or vertices.ndim not in (2, 3) or vertices.shape[-1] != 3:
         raise FormatError(f"{path}: an .npy animation must hold vertices (T, n, 3), got "
                           f"{getattr(vertices, 'shape', type(vertices).__name__)}")
@@ -53,6 +60,12 @@ def _load_npy(path: Path, mesh, faces) -> Animation:
                          "(load(path, mesh='base.obj'), or --mesh) or use an .npz with 'vertices' and 'faces'")
     faces = base_faces(path, mesh, faces, vertices.shape[-2])
     return Animation(vertices, faces, source=str(path))
+
+
+def _one_line(exc: Exception) -> str:
+    """The first line of an exception's message (numpy's header errors span several)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def export(animation: Animation, path) -> None:

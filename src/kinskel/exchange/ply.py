@@ -62,6 +62,9 @@ def _header(buffer: bytes, source: str) -> tuple[str, list[_Element], int]:
                     raise FormatError(f"{source}: unknown PLY format {fmt!r}")
             elif words[0] == "element":
                 elements.append(_Element(words[1], int(words[2])))
+                if elements[-1].count < 0:
+                    raise FormatError(f"{source}: header line {number}: element {words[1]!r} has a negative "
+                                      f"count {words[2]}")
             elif words[0] == "property":
                 if not elements:
                     raise FormatError(f"{source}: header line {number}: a property before any element")
@@ -107,8 +110,9 @@ def parse(buffer: bytes, source: str = "<ply>") -> tuple[np.ndarray, np.ndarray]
     bad = (faces < 0) | (faces >= len(vertices))
     if bad.any():
         index = int(np.argmax(bad.any(axis=1)))
-        raise FormatError(f"{source}: face {index} refers to a vertex that does not exist "
-                          f"({len(vertices)} vertices)")
+        vertex = int(faces[index][bad[index]][0])
+        raise FormatError(f"{source}: triangle {index} refers to a vertex that does not exist "
+                          f"(vertex {vertex} of {len(vertices)})")
     return vertices, faces
 
 
@@ -157,6 +161,8 @@ def _binary_faces(buffer, offset, order, face, source):
     if offset + lead.itemsize + np.dtype(count_type).itemsize > len(buffer):
         raise FormatError(f"{source}: truncated: the file ends before the first face")
     corners = int(np.frombuffer(buffer, dtype=count_type, count=1, offset=offset + lead.itemsize)[0])
+    if corners < 3:
+        raise FormatError(f"{source}: face 0 has {corners} corners")
     record = np.dtype(before + [("n", count_type), ("i", index_type, (corners,))] + after)
     size = record.itemsize * face.count
     if offset + size > len(buffer):
@@ -169,8 +175,6 @@ def _binary_faces(buffer, offset, order, face, source):
     if other.any():
         # mixed polygon sizes: records have no fixed size, fall back to a sequential reader
         return _binary_faces_mixed(buffer, offset, order, face, f"{source}: the faces cannot be read")
-    if corners < 3:
-        raise FormatError(f"{source}: faces with {corners} corners")
     flat = table["i"].reshape(-1).astype(np.int64)
     offsets = np.arange(face.count, dtype=np.int64) * corners
     return fan_triangulate(flat, offsets, np.full(face.count, corners)), offset + size
@@ -187,6 +191,9 @@ def _binary_faces_mixed(buffer, offset, order, face, failure: str):
             before += np.dtype(kind).itemsize
         else:
             after += np.dtype(kind).itemsize
+    smallest = before + count_type.itemsize + 3 * index_type.itemsize + after  # a triangle's record
+    if face.count * smallest > len(buffer) - offset:
+        raise FormatError(failure)
     data = np.frombuffer(buffer, dtype=np.uint8)
     starts, corners, end = _walk_records(data, offset, face.count, before, count_type.itemsize,
                                          order == ">", index_type.itemsize, after)
