@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Animation", "as_animation", "mesh_edges"]
+__all__ = ["Animation", "as_animation", "mesh_edges", "validate", "check_coordinates", "LARGEST_COORDINATE"]
 
 
 def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +129,12 @@ def validate(vertices, faces, source: str = "<arrays>") -> tuple[np.ndarray, np.
     """Check and normalise the arrays of an animation; raise :class:`InputError` naming what is wrong.
 
     Returns ``vertices`` as a float (T, n, 3) array (a single (n, 3) frame becomes T = 1; float16 is
-    promoted to float32) and ``faces`` as int64 (m, 3).
+    promoted to float32, integers to float64; float32 and float64 arrays are kept, not copied, so a
+    memory-mapped cache stays mapped) and ``faces`` as int64 (m, 3).
+
+    Raises :class:`InputError` naming the first frame and vertex whose coordinate is NaN, infinite or
+    beyond :data:`LARGEST_COORDINATE`, the first face whose index is out of range, or a mesh whose
+    vertices are all at one point.
     """
     try:
         vertices = np.asarray(vertices)
@@ -147,11 +152,7 @@ def validate(vertices, faces, source: str = "<arrays>") -> tuple[np.ndarray, np.
     T, n, _ = vertices.shape
     if T == 0 or n == 0:
         raise InputError(f"{source}: no vertices ({T} frames of {n} vertices)")
-    finite = np.isfinite(vertices).all(axis=2)
-    if not finite.all():
-        frame, vertex = np.argwhere(~finite)[0]
-        raise InputError(f"{source}: frame {frame}, vertex {vertex} has a NaN or infinite coordinate "
-                         f"{vertices[frame, vertex].tolist()}")
+    check_coordinates(vertices, source)
     if faces.size == 0:
         raise InputError(f"{source}: the mesh has no faces")
     if faces.ndim != 2 or faces.shape[1] != 3:
@@ -167,7 +168,39 @@ def validate(vertices, faces, source: str = "<arrays>") -> tuple[np.ndarray, np.
         face, corner = np.argwhere(bad)[0]
         raise InputError(f"{source}: face {face} refers to vertex {faces[face, corner]}, "
                          f"out of range for {n} vertices")
+    extent = vertices[0].max(axis=0) - vertices[0].min(axis=0)
+    if not np.any(extent > 0):
+        raise InputError(f"{source}: all {n} vertices of frame 0 are at one point {vertices[0, 0].tolist()}: "
+                         "the mesh has no extent")
     return vertices, faces
+
+
+LARGEST_COORDINATE = 1e30
+"""Coordinates must be finite and at most this in magnitude: the stages square lengths (areas, the heat
+method's time step) and multiply those, which must stay far from float64's overflow."""
+
+
+def check_coordinates(vertices: np.ndarray, source: str = "<arrays>", first_frame: int = 0,
+                      chunk: int = 1 << 22) -> None:
+    """Raise :class:`InputError` naming the first frame and vertex of ``vertices`` (T, n, 3) with a NaN,
+    infinite or too large (beyond :data:`LARGEST_COORDINATE`) coordinate; frames are numbered from
+    ``first_frame``.
+
+    Checked a block of frames at a time, so that a long animation needs no (T, n, 3) temporary.
+    """
+    per_block = max(1, chunk // max(vertices.shape[1] * 3, 1))
+    for begin in range(0, len(vertices), per_block):  # a few blocks, each one vectorised check
+        block = vertices[begin:begin + per_block]
+        ok = np.abs(block) <= LARGEST_COORDINATE  # False for NaN too
+        if ok.all():
+            continue
+        frame, vertex = (int(k) for k in np.argwhere(~ok.all(axis=2))[0])
+        value = block[frame, vertex]
+        where = f"{source}: frame {first_frame + begin + frame}, vertex {vertex}"
+        if not np.isfinite(value).all():
+            raise InputError(f"{where} has a NaN or infinite coordinate {value.tolist()}")
+        raise InputError(f"{where} has a coordinate beyond {LARGEST_COORDINATE:g} {value.tolist()} "
+                         "(too large to compute lengths and areas with)")
 
 
 def as_animation(vertices, faces=None, source: str = "<arrays>") -> Animation:

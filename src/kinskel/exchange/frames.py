@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..animation import Animation
+from ..animation import Animation, check_coordinates
 from ..errors import FormatError, InputError, OutputError
 from . import obj, off, ply, stl
 
@@ -75,6 +75,11 @@ def _check_frame(file: Path, index: int, first: Path, n: int, faces0: np.ndarray
                           f"({first.name}) it is {tuple(faces0[face].tolist())}")
 
 
+def _check_finite(file: Path, index: int, vertices: np.ndarray) -> None:
+    """Before a frame goes into the (float32) animation: name the file of a NaN or huge coordinate."""
+    check_coordinates(vertices[None], str(file), first_frame=index)
+
+
 def load(path, dtype=np.float32, fps: float | None = None, **_options) -> Animation:
     """Read an animation from a folder or glob pattern of mesh frames.
 
@@ -101,13 +106,15 @@ def load(path, dtype=np.float32, fps: float | None = None, **_options) -> Animat
     else:
         first_vertices, faces = module.read_mesh(files[0])
     vertices = np.empty((len(files), len(first_vertices), 3), dtype=dtype)
+    _check_finite(files[0], 0, first_vertices)
     vertices[0] = first_vertices
     for index, file in enumerate(files[1:], start=1):  # one vectorised parse per frame file
         if module is stl:
-            vertices[index] = weld.vertices(stl.read_corners(file), f"{file} (frame {index})")
-            continue
-        frame_vertices, frame_faces = module.read_mesh(file)
-        _check_frame(file, index, files[0], len(first_vertices), faces, frame_vertices, frame_faces)
+            frame_vertices = weld.vertices(stl.read_corners(file), f"{file} (frame {index})")
+        else:
+            frame_vertices, frame_faces = module.read_mesh(file)
+            _check_frame(file, index, files[0], len(first_vertices), faces, frame_vertices, frame_faces)
+        _check_finite(file, index, frame_vertices)
         vertices[index] = frame_vertices
     times = None if fps is None else np.arange(len(files)) / float(fps)
     animation = Animation(vertices, faces, source=str(path), times=times)

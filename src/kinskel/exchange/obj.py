@@ -97,7 +97,7 @@ def _parse_faces(lines, is_v, is_f, counts, n_vertices, source) -> np.ndarray:
         k = np.argmax(bad)
         line = np.repeat(face_lines, counts)[k]
         raise FormatError(f"{source}: line {line + 1}: a face refers to a vertex that does not exist "
-                          f"({n_vertices} vertices)")
+                          f"(vertex {int(flat[k]) + 1} of {n_vertices}, counting from 1)")
     offsets, _ = ragged_rows(counts)
     return fan_triangulate(flat, offsets, counts)
 

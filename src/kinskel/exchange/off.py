@@ -81,10 +81,20 @@ def parse(buffer: bytes, source: str = "<off>") -> tuple[np.ndarray, np.ndarray]
         if np.any(faces != exact):
             raise FormatError(f"{source}: a face index is not an integer")
         faces = exact
-    bad = (faces < 0) | (faces >= n_vertices)
+    corners_flat = flat[_corner_positions(offsets, corners)].astype(np.int64)
+    bad = (corners_flat < 0) | (corners_flat >= n_vertices)
     if bad.any():
-        raise FormatError(f"{source}: a face refers to a vertex that does not exist ({n_vertices} vertices)")
+        k = int(np.argmax(bad))
+        face = int(np.searchsorted(np.cumsum(corners), k, side="right"))
+        raise FormatError(f"{source}: face {face} refers to a vertex that does not exist "
+                          f"(vertex {corners_flat[k]} of {n_vertices})")
     return vertices, faces
+
+
+def _corner_positions(offsets: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Flat positions of every polygon's corner indices (after its count) in the parsed numbers."""
+    rows, total = ragged_rows(corners)
+    return np.repeat(offsets + 1 - rows, corners) + np.arange(total)
 
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:

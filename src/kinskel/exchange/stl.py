@@ -103,7 +103,9 @@ class Weld:
             raise FormatError(f"{source}: {len(flat) // 3} triangles, frame 0 has "
                               f"{len(self.corner_vertex) // 3}")
         vertices = flat[self.representative]
-        apart = np.any(flat != vertices[self.corner_vertex], axis=1)
+        shared = vertices[self.corner_vertex]
+        # NaN corners are left for the caller's check of the coordinates, which names the vertex
+        apart = np.any((flat != shared) & ~(np.isnan(flat) & np.isnan(shared)), axis=1)
         if apart.any():
             corner = int(np.argmax(apart))
             raise FormatError(f"{source}: triangle {corner // 3} corner {corner % 3} is not at the vertex it "
