@@ -11,30 +11,63 @@ from pathlib import Path
 
 from .errors import OutputError
 
-__all__ = ["check_output_dir", "atomic_output_dir", "atomic_output_file"]
+__all__ = ["check_output_dir", "check_output_file", "atomic_output_dir", "atomic_output_file"]
 
 
-def check_output_dir(out, overwrite: bool, marker: str = "skeleton.json") -> Path:
-    """Fail early (before any work) when ``out`` cannot be written or holds a result already."""
+def _check_writable(target: Path) -> None:
+    """Fail when ``target`` (a file or folder to be made) could not be created: its nearest existing
+    ancestor must be a folder in which a file can be created (tried, not guessed from permission bits:
+    root, read-only mounts and ACLs all answer truly)."""
+    ancestor = target.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"{target}: cannot be created, {ancestor} is a file, not a folder")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".kinskel-probe.", dir=ancestor)
+    except OSError as exc:
+        raise OutputError(f"{target}: the folder {ancestor} is not writable ({exc.strerror or exc})") from None
+    os.close(handle)
+    os.unlink(probe)
+
+
+def check_output_dir(out, overwrite: bool, marker: str | None = "skeleton.json") -> Path:
+    """Fail early (before any work) when ``out`` cannot be written or holds a result already.
+
+    ``marker`` is the file whose presence means a result (``None``: any file in the folder).
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
-    if (out / marker).exists() and not overwrite:
-        raise OutputError(f"{out}: already holds a result ({marker}); pass --overwrite to replace it")
-    parent = out if out.exists() else out.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: the folder {parent} is not writable")
+    if out.is_dir() and not overwrite:
+        if marker is None and any(out.iterdir()):
+            raise OutputError(f"{out}: already holds files; pass --overwrite to replace them")
+        if marker is not None and (out / marker).exists():
+            raise OutputError(f"{out}: already holds a result ({marker}); pass --overwrite to replace it")
+    _check_writable(out / "result")
     return out
+
+
+def check_output_file(path, overwrite: bool) -> Path:
+    """Fail early (before any work) when the file ``path`` cannot be written or exists already."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder, not a file")
+    if path.exists() and not overwrite:
+        raise OutputError(f"{path}: already there; pass --overwrite to replace it")
+    _check_writable(path)
+    return path
 
 
 @contextmanager
 def atomic_output_dir(out):
     """Yield a temporary folder; on success its files are moved into ``out``, on failure discarded."""
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot be created ({exc.strerror or exc})") from None
     try:
         yield tmp
         out.mkdir(parents=True, exist_ok=True)
@@ -54,8 +87,11 @@ def atomic_output_file(path):
     """Yield a path in a temporary folder beside ``path``: on success the file written there replaces
     ``path``, on failure it is discarded."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be created ({exc.strerror or exc})") from None
     try:
         yield tmp / path.name
         os.replace(tmp / path.name, path)

@@ -25,6 +25,7 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
                         help="keep the blended segmentation as skin weights (no least-squares fit)")
     parser.add_argument("--smoothing", type=int, default=16,
                         help="averaging steps of the segment indicators (width of the blend, in rings)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output")
 
 
 def add_parser(subparsers) -> None:
@@ -71,16 +72,13 @@ def load_rig(args):
 
 
 def run(args) -> int:
+    from .._output import atomic_output_file, check_output_file
     from ..rig import bvh, glb, reconstruction_error
 
+    target = check_output_file(args.output or Path(args.out) / f"rig.{args.format}", args.overwrite)
     animation, rig = load_rig(args)
-    target = Path(args.output or Path(args.out) / f"rig.{args.format}")
-    try:
-        (glb if args.format == "glb" else bvh).export(rig, target)
-    except OSError as exc:
-        from ..errors import OutputError
-
-        raise OutputError(f"{target}: cannot be written ({exc.strerror or exc})") from None
+    with atomic_output_file(target) as tmp:
+        (glb if args.format == "glb" else bvh).export(rig, tmp)
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
         print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..errors import InputError, OutputError
+from ..errors import InputError
 from .export import add_rig_flags, load_rig
 
 DESCRIPTION = """\
@@ -84,6 +84,14 @@ def run(args) -> int:
     from ..animation import Animation
     from ..rig import keyframe_rotations, pose_transforms, skin
 
+    from .._output import atomic_output_dir, atomic_output_file, check_output_dir, check_output_file
+
+    target = Path(args.output)
+    as_file = target.suffix.lower() in (".npz", ".pc2", ".mdd", ".glb", ".bvh")
+    if as_file:
+        check_output_file(target, args.overwrite)
+    else:
+        check_output_dir(target, args.overwrite, marker=None)
     doc = read_poses(args.poses)
     _, rig = load_rig(args)
     try:
@@ -96,11 +104,9 @@ def run(args) -> int:
     fps = float(doc.get("fps", 24.0))
     animation = Animation(vertices.astype(np.float32), rig.faces, source=str(args.poses),
                           times=np.arange(len(vertices)) / fps)
-    target = Path(args.output)
-    try:
-        written = write_animation(animation, rig, transforms, target, args.frame_format)
-    except OSError as exc:
-        raise OutputError(f"{target}: cannot be written ({exc.strerror or exc})") from None
+    atomic = atomic_output_file if as_file else atomic_output_dir
+    with atomic(target) as tmp:
+        written = write_animation(animation, rig, transforms, tmp, args.frame_format)
     if not args.quiet:
         print(f"posed {rig.n_joints} joints over {len(vertices)} frames; wrote "
               f"{target if len(written) == 1 else f'{len(written)} frames to {target}/'}")

@@ -31,14 +31,13 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from .._output import atomic_output_file
+    from .._output import atomic_output_file, check_output_file
     from ..render.figures import joint_centres
     from ..render.viewer import write_viewer
-    from .render import existing_outputs
 
     out = Path(args.output)
     target = Path(args.html) if args.html else out / "viewer.html"
-    existing_outputs([target], args.overwrite)
+    check_output_file(target, args.overwrite)  # exists already, or cannot be written: before any work
     progress = Progress(args.quiet)
     start = now()
     with progress.task(f"viewer of {out.name}", total=2) as step:
