@@ -60,9 +60,49 @@ def test_refined_weights_recover_true_skinning():
     prior = np.where(creature.skin_weights > 0, 0.25, 0.0)
     prior[:, 0] = np.maximum(prior[:, 0], 1e-3)
     rest, transforms = creature.rest_vertices, creature.transforms  # the true rest and bone motion
-    w = kr.refine_weights(rest, creature.vertices, transforms, creature.skin_indices, prior, ridge=1e-9)
+    w = kr.refine_weights(rest, creature.vertices, transforms, creature.skin_indices, prior, ridge=1e-11)
     skinned = kr.skin(rest, creature.skin_indices, w, transforms)
     assert np.abs(skinned - creature.vertices).max() < 1e-6 * diagonal(creature.vertices)
+
+
+def test_simplex_least_squares_matches_every_subset():
+    from kinskel.rig.weights import _on_plane, _simplex_least_squares, _subset_masks
+
+    rng = np.random.default_rng(5)
+    r, k = 500, 4
+    X = rng.normal(size=(r, k, 6))
+    G = X @ np.swapaxes(X, 1, 2) + 1e-3 * np.eye(k)
+    h = rng.normal(size=(r, k)) * 2.0
+    allowed = rng.random((r, k)) < 0.8
+    allowed[:, 0] = True
+    best, brute = np.full(r, np.inf), np.zeros((r, k))
+    for mask in _subset_masks(k):
+        rows = np.flatnonzero(np.all(allowed[:, mask], axis=1))
+        w = _on_plane(G[rows], h[rows], mask)
+        f = np.einsum("mc,mcd,md->m", w, G[rows], w) - 2 * np.einsum("mc,mc->m", h[rows], w)
+        better = np.all(w >= -1e-9, axis=1) & (f < best[rows])
+        best[rows[better]], brute[rows[better]] = f[better], w[better]
+    np.testing.assert_allclose(_simplex_least_squares(G, h, allowed), brute, atol=1e-7)
+
+
+def test_refit_transforms_keeps_the_true_motion_and_improves_a_perturbed_one():
+    from scipy.spatial.transform import Rotation
+
+    from kinskel.rig.motion import refit_transforms
+
+    creature = generate("snake", faces=2000, frames=6, seed=3)
+    rest, idx, w = creature.rest_vertices, creature.skin_indices, creature.skin_weights
+    true = creature.transforms
+    kept = refit_transforms(rest, creature.vertices, true, idx, w)
+    np.testing.assert_allclose(kept, true, atol=1e-8)
+    shaken = true.copy()
+    turn = Rotation.from_rotvec(np.full((shaken.shape[1], 3), 0.02)).as_matrix()
+    shaken[1:, :, :3, :3] = turn @ true[1:, :, :3, :3]
+
+    def error(transforms):
+        return np.abs(kr.skin(rest, idx, w, transforms) - creature.vertices).max()
+
+    assert error(refit_transforms(rest, creature.vertices, shaken, idx, w, sweeps=3)) < 0.2 * error(shaken)
 
 
 def test_hierarchy_root_is_the_largest_segment_and_parents_form_a_tree():
@@ -79,6 +119,31 @@ def test_hierarchy_root_is_the_largest_segment_and_parents_form_a_tree():
             assert h.heads[k] in edges[h.parents[k]]
             k = h.parents[k]
         assert k == h.root
+
+
+def test_root_is_the_most_central_node_of_the_largest_rigid_body():
+    # a torso in three edges joined at topological nodes 1, 2 (areas 4 + 4 + 4), a neck+head edge of
+    # area 10 beyond motion node 4, legs beyond motion nodes 5, 6; nodes 0..3 on a line
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 7], [1, 5], [5, 8], [2, 6], [6, 9]])
+    areas = np.array([4, 4, 4, 1, 10, 1, 2, 1, 2], dtype=float)
+    motion = np.zeros(10, bool)
+    motion[[4, 5, 6]] = True
+    positions = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [3.5, 0, 0], [1, -1, 0], [2, -1, 0],
+                          [4.5, 0, 0], [1, -2, 0], [2, -2, 0]], dtype=float)
+    assert kr.bone_hierarchy(edges, areas).root == 4             # without kinds: the largest segment
+    h = kr.bone_hierarchy(edges, areas, motion, positions)
+    assert h.root in (1, 2) and h.heads[h.root] in (1, 2)          # the torso's middle, not the head
+    assert np.sum(h.parents < 0) == 1
+
+
+def test_hierarchy_of_a_skeleton_in_pieces_is_one_tree():
+    edges = np.array([[0, 1], [1, 2], [2, 3], [10, 11], [11, 12], [12, 13]])
+    h = kr.bone_hierarchy(edges, np.array([1.0, 5.0, 1.0, 1.0, 2.0, 1.0]))
+    assert h.root == 1 and np.sum(h.parents < 0) == 1
+    assert h.parents[4] == 1                                       # the other piece's root hangs from it
+    assert h.parents[3] == 4 and h.parents[5] == 4                 # and its bones from that root
+    position = {int(j): i for i, j in enumerate(h.order)}
+    assert all(position[int(p)] < position[j] for j, p in enumerate(h.parents) if p >= 0)
 
 
 # ------------------------------------------------------------------------------------------ the rig

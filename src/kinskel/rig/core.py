@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .hierarchy import bone_hierarchy
-from .motion import local_rotations, refit_transforms, rigid_fit
+from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
 
-__all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices"]
+__all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -129,6 +129,14 @@ class Rig:
         return skin(self.rest_vertices, self.indices, self.weights, transforms)
 
 
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n,) a third of the area of the triangles around every vertex (they sum to the surface area)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=len(v))
+
+
 def _animation_arrays(animation_or_vertices, faces):
     from ..animation import as_animation
 
@@ -137,8 +145,8 @@ def _animation_arrays(animation_or_vertices, faces):
 
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
-              refine: bool = True, iterations: int = 4, smoothing: int = 16, ridge: float = 1e-5,
-              fps: float = 24.0) -> Rig:
+              refine: bool = True, iterations: int = 8, sweeps: int = 1, smoothing: int = 16,
+              ridge: float = 1e-8, anchor: float = 1e-2, fps: float = 24.0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -151,12 +159,22 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int
-        With ``refine``: rounds of alternating updates of the bone motion (rigid, under the fitted
-        weights) and the weights (0: the segments' own rigid fits and one weight fit).
+        With ``refine``: rounds of alternating updates of the bone motion (rigid, a Gauss-Seidel pass
+        over the bones against the skinning objective under the fitted weights) and the weights (0: the
+        segments' own rigid fits and one weight fit). Starting from the segmentation's rigid fits, a
+        few rounds do what Dem Bones needs its clustering and 30 rounds for.
+    sweeps : int
+        Passes over the bones per bone-motion update.
     smoothing : int
         Averaging steps of the segment indicators over the mesh graph (width of the blend, in rings).
     ridge : float
-        Pull of the least-squares weights toward the blended segmentation (relative).
+        Pull of the least-squares weights toward the blended segmentation, in units of
+        ``T * diagonal^2`` (see :func:`kinskel.rig.refine_weights`).
+    anchor : float
+        Weight of every bone's own segment (its rigid fit to the segment's core) in the bone-motion
+        update, relative to the skinning objective: a bone whose vertices the weights hand to its
+        neighbours keeps its segment's motion instead of drifting (which no vertex would show, but its
+        joint rotation would).
     fps : float
         Frame rate when the animation has no times.
 
@@ -181,12 +199,17 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     segments = np.asarray(segments, dtype=np.int64)
     rest = frames[0]
     n, K = len(rest), len(skeleton.edges)
-    sizes = np.bincount(segments[segments >= 0], minlength=K)
-    hierarchy = bone_hierarchy(skeleton.edges, sizes)
+    labelled = segments >= 0
+    areas = np.bincount(segments[labelled], weights=vertex_areas(rest, animation.faces)[labelled],
+                        minlength=K)
+    node_rest = np.stack([_pivot(node) for node in skeleton.nodes])
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    hierarchy = bone_hierarchy(skeleton.edges, areas, motion, node_rest)
     notes = []
     if hierarchy.loop_closures:
         notes.append(f"the skeleton has {len(hierarchy.loop_closures)} loop(s); cut at bone(s) "
-                     f"{', '.join(map(str, hierarchy.loop_closures))}, whose tail is shared with another bone")
+                     f"{', '.join(map(str, hierarchy.loop_closures))}, whose tail is shared with another "
+                     "bone")
     segments = np.where(segments >= 0, segments, hierarchy.root)
     timings["hierarchy"] = time.perf_counter() - clock
 
@@ -214,17 +237,20 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     indices, weights = top_influences(dense, MAX_INFLUENCES)
     if refine and T > 1:
         prior = weights
-        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge)
+        tracks = track_rows(frames)
+        own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
+        anchored = (anchor * own_Q, anchor * own_A)
+        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
         for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
-            transforms = refit_transforms(rest, frames, transforms, indices, weights, hierarchy.order)
-            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge)
+            transforms = refit_transforms(rest, frames, transforms, indices, weights, hierarchy.order,
+                                          sweeps=sweeps, tracks=tracks, anchor=anchored)
+            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)
     weights = np.take_along_axis(weights, order, axis=1)
     timings["weights"] = time.perf_counter() - clock - sum(timings.values())
 
-    node_rest = np.stack([_pivot(node) for node in skeleton.nodes])
     heads, tails = hierarchy.heads, hierarchy.tails
     rest_positions = node_rest[heads]
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
