@@ -1,0 +1,486 @@
+"""Mesh repair before extraction: the faces that the method can work on, and how they map to the input.
+
+Real meshes carry faults that break a Reeb graph or a heat-method solve. :func:`repair_mesh` makes a
+*working* mesh from the input's faces, in this order, each step vectorised:
+
+1. **Duplicate vertices** -- referenced vertices whose positions agree to within ``weld_tolerance``
+   (1e-6 of the bounding-box diagonal of frame 0) in *every* frame are one point of the surface (a seam
+   split by a file format); their faces are redirected to the lowest index of the group. Vertices that
+   meet in frame 0 only (lips that part, a contact) stay apart: they move apart, so the surface is cut.
+2. **Degenerate faces** with a repeated vertex index (including those that welding creates) have no
+   surface: they are dropped. **Zero-area faces** with three distinct vertices (a sliver, a T-junction
+   fix) are kept and counted: dropping them would open a slit in the surface, and both the heat method
+   (with its intrinsic mollification) and the piecewise-linear topology cope with them.
+3. **Duplicate faces** -- the same three vertices, in either orientation: the first one is kept.
+4. **Non-manifold edges** (more than two faces): on each such edge the faces are paired, a face that
+   runs along the edge one way with a face that runs the other way, lowest face indices first; paired
+   faces stay joined across the edge, every other face is cut off along it (the edge becomes a
+   boundary of that face's sheet).
+5. **Non-manifold vertices** (the faces around a vertex form several fans, as where two cones touch at
+   their apex, or after step 4): each fan but the one of the vertex's first face gets its own copy of
+   the vertex, as trimesh and libigl do. Faces that would still share an edge with more than one other
+   face after the split (a cut sheet that closes around both ends of its edge) are dropped.
+6. **Unreferenced vertices** (in no face) are left alone: they take part in nothing, and their
+   per-vertex outputs are the "none" values (segment -1).
+
+The working vertices are the input's vertices ``0..n-1`` followed by the copies of step 5, so that a
+per-vertex array of the working mesh maps back to the input with :meth:`RepairedMesh.to_input` (a
+welded duplicate takes its representative's value, a split vertex that of its first fan). On a clean mesh
+the working faces are the input's faces and nothing is copied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .animation import mesh_edges
+
+__all__ = ["Repairs", "RepairedMesh", "repair_mesh", "duplicate_vertices", "face_fans", "Pieces",
+           "mesh_pieces", "MIN_PIECE_FACES"]
+
+WELD_TOLERANCE = 1e-6
+ZERO_AREA = 1e-9
+MIN_PIECE_FACES = 20
+
+
+@dataclass
+class Repairs:
+    """What :func:`repair_mesh` found and did (counts).
+
+    Attributes
+    ----------
+    welded_vertices : vertices merged into another one at the same place in every frame
+    degenerate_faces : faces with a repeated vertex index, dropped
+    zero_area_faces : faces of zero area in frame 0 with three distinct vertices, kept
+    duplicate_faces : faces with the vertices of an earlier face, dropped
+    non_manifold_edges : edges with more than two faces, cut apart
+    non_manifold_vertices : vertices whose faces formed several fans, split
+    vertex_copies : copies that the split added
+    dropped_faces : faces on an edge that stayed non-manifold after the split, dropped
+    unreferenced_vertices : vertices in no face (left alone)
+    """
+
+    welded_vertices: int = 0
+    degenerate_faces: int = 0
+    zero_area_faces: int = 0
+    duplicate_faces: int = 0
+    non_manifold_edges: int = 0
+    non_manifold_vertices: int = 0
+    vertex_copies: int = 0
+    dropped_faces: int = 0
+    unreferenced_vertices: int = 0
+
+    def to_dict(self) -> dict:
+        return {k: int(v) for k, v in asdict(self).items()}
+
+    @property
+    def changed(self) -> bool:
+        """Whether the working mesh differs from the input's faces."""
+        return any((self.welded_vertices, self.degenerate_faces, self.duplicate_faces,
+                    self.non_manifold_edges, self.non_manifold_vertices, self.dropped_faces))
+
+    def describe(self) -> str:
+        """One line: the faults found and what was done, or "none"."""
+        words = {"welded_vertices": "duplicate vertices welded",
+                 "degenerate_faces": "degenerate faces dropped",
+                 "zero_area_faces": "zero-area faces kept",
+                 "duplicate_faces": "duplicate faces dropped",
+                 "non_manifold_edges": "non-manifold edges cut",
+                 "non_manifold_vertices": "non-manifold vertices split",
+                 "vertex_copies": "vertex copies added",
+                 "dropped_faces": "faces on unresolvable edges dropped",
+                 "unreferenced_vertices": "unreferenced vertices ignored"}
+        parts = [f"{v} {words[k]}" for k, v in self.to_dict().items() if v]
+        return ", ".join(parts) if parts else "none"
+
+
+@dataclass
+class RepairedMesh:
+    """The working mesh of :func:`repair_mesh`.
+
+    Attributes
+    ----------
+    faces : (m', 3) int64, triangles on the working vertices
+    origin : (n',) int64, input vertex of every working vertex (``origin[:n]`` is ``0..n-1``)
+    representative : (n,) int64, working vertex that carries each input vertex's values
+    face_origin : (m',) int64, input face of every working face
+    face_area : (m',) float64, area of every working face in frame 0
+    repairs : Repairs
+    """
+
+    faces: np.ndarray
+    origin: np.ndarray
+    representative: np.ndarray
+    face_origin: np.ndarray
+    face_area: np.ndarray
+    repairs: Repairs = field(default_factory=Repairs)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.origin)
+
+    @property
+    def has_copies(self) -> bool:
+        return len(self.origin) > len(self.representative)
+
+    def positions(self, vertices: np.ndarray) -> np.ndarray:
+        """Working positions (..., n', 3) from the input's (..., n, 3) (the same array without copies)."""
+        return vertices[..., self.origin, :] if self.has_copies else vertices
+
+    def to_input(self, values: np.ndarray) -> np.ndarray:
+        """A per-vertex array of the working mesh (n', ...) as one of the input (n, ...)."""
+        values = np.asarray(values)
+        if not self.has_copies and not self.repairs.welded_vertices:
+            return values
+        return values[self.representative]
+
+
+def duplicate_vertices(vertices: np.ndarray, candidates: np.ndarray, tolerance: float) -> np.ndarray:
+    """Representative of every vertex: the lowest index of the vertices within ``tolerance`` of it in
+    every frame (chains of close vertices are one group).
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float
+    candidates : (n,) bool, the vertices that may be welded
+    tolerance : float
+
+    Returns
+    -------
+    (n,) int64 (``rep[v] == v`` for a vertex with no duplicate)
+    """
+    n = vertices.shape[1]
+    rep = np.arange(n, dtype=np.int64)
+    ids = np.flatnonzero(candidates)
+    if len(ids) < 2:
+        return rep
+    rest = vertices[0, ids].astype(np.float64)
+    # Close points are close along any direction: sort along one and compare within the window.
+    direction = np.array([0.5773502, 0.5773503, 0.5773503]) + np.array([1e-3, -2e-3, 1e-3])
+    key = rest @ direction
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    reach = np.searchsorted(key, key + tolerance, side="right") - np.arange(len(key)) - 1
+    if not reach.any():
+        return rep
+    if reach.sum() > 20 * len(key):  # a mesh flat across the direction: a k-d tree instead
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(rest).query_pairs(tolerance, output_type="ndarray")
+        first, second = pairs[:, 0], pairs[:, 1]
+    else:
+        first = np.repeat(np.arange(len(key)), reach)
+        second = first + 1 + (np.arange(len(first)) - np.repeat(np.cumsum(reach) - reach, reach))
+        first, second = order[first], order[second]
+    a, b = ids[first], ids[second]
+    close = np.ones(len(a), dtype=bool)
+    for frame in range(vertices.shape[0]):  # a loop over frames, each a vectorised test of the pairs
+        d = vertices[frame, a[close]].astype(np.float64) - vertices[frame, b[close]]
+        close[np.flatnonzero(close)[np.einsum("ij,ij->i", d, d) > tolerance ** 2]] = False
+        if not close.any():
+            return rep
+    a, b = a[close], b[close]
+    graph = sp.coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    lowest = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(lowest, label, np.arange(n))
+    return lowest[label]
+
+
+def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> tuple[np.ndarray, int]:
+    """The side (3 f + k) joined to every face side across its edge (-1: none), and the number of
+    non-manifold edges.
+
+    An edge with two faces joins them; on an edge with more, the faces that run along it one way are
+    paired with those that run the other way, lowest face indices first (see the module docstring).
+    """
+    side_edge = face_edges.ravel()
+    n_sides = len(side_edge)
+    count = np.bincount(side_edge, minlength=n_edges)
+    first = np.empty(n_edges, dtype=np.int64)
+    first[side_edge[::-1]] = np.arange(n_sides - 1, -1, -1)
+    last = np.empty(n_edges, dtype=np.int64)
+    last[side_edge] = np.arange(n_sides)
+    two = count == 2
+    partner = np.full(n_sides, -1, dtype=np.int64)
+    partner[first[two]] = last[two]
+    partner[last[two]] = first[two]
+    n_bad = int((count > 2).sum())
+    if not n_bad:
+        return partner, 0
+    sides = np.flatnonzero(count[side_edge] > 2)  # in face order
+    f, k = np.divmod(sides, 3)
+    forward = faces[f, k] < faces[f, (k + 1) % 3]
+    edge = side_edge[sides]
+    grouped = np.lexsort((sides, ~forward, edge))
+    edge, forward, sides = edge[grouped], forward[grouped], sides[grouped]
+    start = np.flatnonzero(np.r_[True, (edge[1:] != edge[:-1]) | (forward[1:] != forward[:-1])])
+    rank = np.arange(len(sides)) - np.repeat(start, np.diff(np.r_[start, len(sides)]))
+    key = edge * (len(sides) + 1) + rank
+    fw, bw = np.flatnonzero(forward), np.flatnonzero(~forward)
+    _, i_fw, i_bw = np.intersect1d(key[fw], key[bw], assume_unique=True, return_indices=True)
+    partner[sides[fw[i_fw]]] = sides[bw[i_bw]]
+    partner[sides[bw[i_bw]]] = sides[fw[i_fw]]
+    return partner, n_bad
+
+
+def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    """(3 m,) fan label of every corner (3 f + k): the corners of one vertex whose faces are joined,
+    side by side, around it share a label.
+
+    ``partner`` (3 m,) is the side joined to each side (-1: none), as from :func:`_glued_sides`.
+    """
+    n_corners = 3 * len(faces)
+    corner_vertex = faces.ravel()
+    corners = np.arange(n_corners, dtype=np.int64)
+    following = corners.reshape(-1, 3)[:, [1, 2, 0]].ravel()  # side k runs from corner k to this one
+    neighbours = []
+    # A corner's two sides: the one that starts at it (side k) and the one that ends at it (side k - 1).
+    for side in (partner, partner.reshape(-1, 3)[:, [2, 0, 1]].ravel()):
+        other = np.maximum(side, 0)
+        across = np.where(corner_vertex[other] == corner_vertex, other, following[other])
+        neighbours.append(np.where(side >= 0, across, corners))
+    graph = sp.csr_matrix((np.ones(2 * n_corners), np.stack(neighbours, axis=1).ravel(),
+                           np.arange(0, 2 * n_corners + 1, 2)), shape=(n_corners, n_corners))
+    return connected_components(graph, directed=False)[1]
+
+
+def _face_areas(rest: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Twice the area of every face in frame 0, and whether it is zero: at most ``ZERO_AREA`` times
+    the squared longest side."""
+    p = [rest[faces[:, k]].astype(np.float64) for k in range(3)]
+    u, v = p[1] - p[0], p[2] - p[0]
+    cross = np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                      u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]])
+    sides = np.stack([np.einsum("ij,ij->i", w, w) for w in (u, v, v - u)])
+    squared = np.einsum("ij,ij->j", cross, cross)
+    return np.sqrt(squared), squared <= ZERO_AREA ** 2 * sides.max(axis=0) ** 2
+
+
+def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> np.ndarray:
+    """(m,) bool: faces with the same three vertices as a face of lower index (either orientation).
+
+    Two such faces share all three edges: on an edge of two faces they are its two faces with the same
+    opposite vertex; edges of more faces (few) are sorted.
+    """
+    side_edge = face_edges.ravel()
+    n_sides = len(side_edge)
+    count = np.bincount(side_edge, minlength=n_edges)
+    opposite = faces[:, [2, 0, 1]].ravel()  # the vertex opposite side k is corner k + 2
+    first = np.empty(n_edges, dtype=np.int64)
+    first[side_edge[::-1]] = np.arange(n_sides - 1, -1, -1)
+    last = np.empty(n_edges, dtype=np.int64)
+    last[side_edge] = np.arange(n_sides)
+    two = np.flatnonzero(count == 2)
+    same = opposite[first[two]] == opposite[last[two]]
+    duplicate = np.zeros(len(faces), dtype=bool)
+    duplicate[last[two[same]] // 3] = True
+    many = np.flatnonzero(count[side_edge] > 2)
+    if len(many):
+        key = side_edge[many] * (int(faces.max()) + 1) + opposite[many]
+        order = np.lexsort((many, key))
+        repeat = key[order][1:] == key[order][:-1]
+        duplicate[many[order][1:][repeat] // 3] = True
+    return duplicate
+
+
+def _split_fans(faces: np.ndarray, n_vertices: int, edges=None, face_edges=None):
+    """Split non-manifold edges and vertices; returns (faces, origin of new vertices, counts)."""
+    if edges is None:
+        edges, face_edges = mesh_edges(faces)
+    partner, n_bad_edges = _glued_sides(faces, face_edges, len(edges))
+    fan = face_fans(faces, partner)
+    corner_vertex = faces.ravel()
+    n_fans = int(fan.max()) + 1
+    fan_vertex = np.empty(n_fans, dtype=np.int64)
+    fan_vertex[fan] = corner_vertex
+    fans_per_vertex = np.bincount(fan_vertex, minlength=n_vertices)
+    if n_bad_edges == 0 and not (fans_per_vertex > 1).any():
+        return faces, np.zeros(0, dtype=np.int64), 0, 0
+    # The fan of a vertex's first corner keeps the vertex; every other fan gets a copy.
+    first_corner = np.full(n_vertices, len(corner_vertex), dtype=np.int64)
+    np.minimum.at(first_corner, corner_vertex, np.arange(len(corner_vertex)))
+    primary = np.zeros(n_fans, dtype=bool)
+    referenced = first_corner < len(corner_vertex)
+    primary[fan[first_corner[referenced]]] = True
+    extra = np.flatnonzero(~primary)
+    fan_new = fan_vertex.copy()
+    fan_new[extra] = n_vertices + np.arange(len(extra))
+    n_split = int((fans_per_vertex > 1).sum())
+    return fan_new[fan].reshape(-1, 3), fan_vertex[extra], n_bad_edges, n_split
+
+
+def repair_mesh(vertices: np.ndarray, faces: np.ndarray, edges=None, face_edges=None,
+                weld_tolerance: float = WELD_TOLERANCE) -> RepairedMesh:
+    """The working mesh of an animation: see the module docstring for the rules.
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float
+    faces : (m, 3) int64, indices in range
+    edges, face_edges : optional, :func:`~kinskel.animation.mesh_edges` of ``faces`` when known
+    weld_tolerance : float, fraction of frame 0's bounding-box diagonal
+
+    Returns
+    -------
+    RepairedMesh
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    n = vertices.shape[1]
+    m = len(faces)
+    repairs = Repairs()
+    face_origin = np.arange(m, dtype=np.int64)
+    referenced = np.zeros(n, dtype=bool)
+    referenced[faces.ravel()] = True
+    repairs.unreferenced_vertices = int(n - referenced.sum())
+    rest = vertices[0]
+    diagonal = float(np.linalg.norm(rest.max(0).astype(np.float64) - rest.min(0)))
+
+    rep = duplicate_vertices(vertices, referenced, weld_tolerance * diagonal)
+    welded = rep != np.arange(n)
+    if welded.any():
+        repairs.welded_vertices = int(welded.sum())
+        faces = rep[faces]
+
+    degenerate = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    if degenerate.any():
+        repairs.degenerate_faces = int(degenerate.sum())
+        faces, face_origin = faces[~degenerate], face_origin[~degenerate]
+
+    twice_area, zero = _face_areas(rest, faces)
+    repairs.zero_area_faces = int(zero.sum())
+
+    if edges is None or face_edges is None or repairs.changed:
+        edges, face_edges = mesh_edges(faces)
+    duplicate = _duplicate_faces(faces, face_edges, len(edges))
+    if duplicate.any():
+        repairs.duplicate_faces = int(duplicate.sum())
+        faces, face_origin, twice_area = faces[~duplicate], face_origin[~duplicate], twice_area[~duplicate]
+        edges, face_edges = mesh_edges(faces)
+
+    faces, copies, repairs.non_manifold_edges, repairs.non_manifold_vertices = \
+        _split_fans(faces, n, edges, face_edges)
+    if repairs.non_manifold_edges:
+        # A cut face still on an edge with two others (its sheet closes around both ends of the edge):
+        # drop the highest faces of such edges, then split the vertices that this leaves pinched.
+        edges, face_edges = mesh_edges(faces)
+        count = np.bincount(face_edges.ravel(), minlength=len(edges))
+        if (count > 2).any():
+            side_edge = face_edges.ravel()
+            over = np.flatnonzero(count[side_edge] > 2)
+            over = over[np.lexsort((-(over // 3), side_edge[over]))]
+            edge = side_edge[over]
+            start = np.flatnonzero(np.r_[True, edge[1:] != edge[:-1]])
+            rank = np.arange(len(edge)) - np.repeat(start, np.diff(np.r_[start, len(edge)]))
+            drop = np.zeros(len(faces), dtype=bool)
+            drop[over[rank < count[edge] - 2] // 3] = True
+            repairs.dropped_faces = int(drop.sum())
+            faces, face_origin, twice_area = faces[~drop], face_origin[~drop], twice_area[~drop]
+            faces, more, _, _ = _split_fans(faces, n + len(copies))
+            copies = np.concatenate([copies, np.concatenate([np.arange(n), copies])[more]])
+    origin = np.concatenate([np.arange(n, dtype=np.int64), copies])
+    repairs.vertex_copies = int(len(copies))
+    return RepairedMesh(faces, origin, rep, face_origin, 0.5 * twice_area, repairs)
+
+
+@dataclass
+class Pieces:
+    """The connected pieces of a mesh, largest first, and which of them are analysed.
+
+    A piece is kept when it has at least ``min_area`` of the total surface area (frame 0) and at least
+    :data:`MIN_PIECE_FACES` faces; when no piece is, the largest one is kept. The vertices of the other pieces
+    (separate eyes, teeth, specks) take part in nothing: segment -1, f 0.
+
+    Attributes
+    ----------
+    vertex_piece : (n,) int64, piece of every vertex (-1: in no face)
+    faces, vertices : (P,) int64, size of every piece
+    area : (P,) float64, fraction of the total surface area
+    kept : (P,) bool
+    diameter : (P,) float64, geodesic diameter (edge paths) of every kept piece, 0 for the others
+    min_area : float
+    """
+
+    vertex_piece: np.ndarray
+    faces: np.ndarray
+    vertices: np.ndarray
+    area: np.ndarray
+    kept: np.ndarray
+    diameter: np.ndarray
+    min_area: float = 0.01
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def n_kept(self) -> int:
+        return int(self.kept.sum())
+
+    def left_out(self) -> dict:
+        """Count, faces and vertices of the pieces left out."""
+        out = ~self.kept
+        return {"count": int(out.sum()), "faces": int(self.faces[out].sum()),
+                "vertices": int(self.vertices[out].sum())}
+
+    def to_dict(self) -> dict:
+        kept = np.flatnonzero(self.kept)
+        return {"count": self.n_pieces, "kept": self.n_kept, "min_area": self.min_area,
+                "min_faces": MIN_PIECE_FACES, "left_out": self.left_out(),
+                "pieces": [{"id": int(p), "faces": int(self.faces[p]), "vertices": int(self.vertices[p]),
+                            "area": round(float(self.area[p]), 6),
+                            "diameter": round(float(self.diameter[p]), 9)} for p in kept]}
+
+    def describe(self) -> str | None:
+        """A one-line note on the pieces left out, or None."""
+        out = self.left_out()
+        if not out["count"]:
+            return None
+        return (f"left out {out['count']} piece(s) under {self.min_area:.2%} of the surface area or "
+                f"{MIN_PIECE_FACES} faces ({out['faces']} faces, {out['vertices']} vertices): their "
+                f"vertices have segment -1")
+
+
+def mesh_pieces(faces: np.ndarray, face_area: np.ndarray, n_vertices: int, min_area: float = 0.01,
+                edges: np.ndarray | None = None) -> Pieces:
+    """The connected pieces of a mesh (vertices joined by edges), largest area first, and which are kept
+    (see :class:`Pieces`).
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    face_area : (m,) float, area of every face
+    n_vertices : int
+    min_area : float, fraction of the total area below which a piece is left out
+    edges : (E, 2) int, optional, the mesh's edges when known
+    """
+    if edges is None:
+        edges = mesh_edges(faces)[0]
+    referenced = np.zeros(n_vertices, dtype=bool)
+    referenced[faces.ravel()] = True
+    graph = sp.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
+                          shape=(n_vertices, n_vertices))
+    n_labels, label = connected_components(graph, directed=False)
+    face_label = label[faces[:, 0]]
+    area = np.bincount(face_label, face_area, minlength=n_labels)
+    n_faces = np.bincount(face_label, minlength=n_labels)
+    n_verts = np.bincount(label[referenced], minlength=n_labels)
+    used = np.flatnonzero(n_faces > 0)
+    # Largest area first; ties by the piece's lowest vertex, so that the order is the same every time.
+    first_vertex = np.full(n_labels, n_vertices, dtype=np.int64)
+    np.minimum.at(first_vertex, label, np.arange(n_vertices))
+    order = used[np.lexsort((first_vertex[used], -area[used]))]
+    piece_of_label = np.full(n_labels, -1, dtype=np.int64)
+    piece_of_label[order] = np.arange(len(order))
+    total = float(area.sum())
+    fraction = area[order] / total if total > 0 else np.full(len(order), 1.0 / max(len(order), 1))
+    kept = (fraction >= min_area) & (n_faces[order] >= MIN_PIECE_FACES)
+    if not kept.any():
+        kept[0] = True
+    vertex_piece = np.where(referenced, piece_of_label[label], -1)
+    return Pieces(vertex_piece, n_faces[order].astype(np.int64), n_verts[order].astype(np.int64), fraction,
+                  kept, np.zeros(len(order)), float(min_area))
