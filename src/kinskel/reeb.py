@@ -260,9 +260,10 @@ def reeb_graph(faces: np.ndarray, f: np.ndarray, levels: np.ndarray | None = Non
     levels : (L,) float, optional
         Values of f at which to extract contours along the arcs (every connected component of every
         level set); levels outside the range of f are ignored.
-    persistence : float
+    persistence : float or (n,) float
         Leaf arcs and loops whose extent in f is below this are folded into their neighbours (0 keeps
-        the exact Reeb graph of f).
+        the exact Reeb graph of f). Per vertex, the threshold of an arc is that of its lower node: each
+        connected piece of a mesh can have its own.
     fold_maxima : bool
         Also fold every leaf arc that ends at a maximum of f, whatever its length (for f a distance to
         the tips of the shape, maxima are not parts of it).
@@ -366,7 +367,8 @@ def reeb_graph(faces: np.ndarray, f: np.ndarray, levels: np.ndarray | None = Non
     for p in range(n_prearcs):
         graph.add_arc(p, int(prearc_down[p]), int(prearc_up[p]))
     graph.remove_regular_nodes()
-    removed = graph.simplify(persistence, upper == 0) if fold_maxima or persistence > 0 else \
+    persistence = np.asarray(persistence, dtype=np.float64)
+    removed = graph.simplify(persistence, upper == 0) if fold_maxima or np.any(persistence > 0) else \
         {"leaves": 0, "loops": 0}
 
     nodes = graph.node_list()
@@ -500,33 +502,39 @@ class _Graph:
     def extent(self, a: int) -> float:
         return float(self.f[self.up[a]] - self.f[self.down[a]])
 
-    def simplify(self, threshold: float, is_maximum: np.ndarray | None = None) -> dict:
-        """Fold leaf arcs and double arcs shorter than ``threshold`` in f, shortest first.
+    def simplify(self, threshold, is_maximum: np.ndarray | None = None) -> dict:
+        """Fold leaf arcs and double arcs shorter than ``threshold`` in f (a float, or per vertex: the
+        value at an arc's lower node), shortest first.
 
         Leaves that end at a vertex of ``is_maximum`` are folded whatever their length: with f the
         distance to the feature points, every tip is a minimum, and a maximum is where fronts from
         several tips die out on a body, not a part of the shape.
         """
         removed = {"leaves": 0, "loops": 0}
+        threshold = np.asarray(threshold, dtype=np.float64)
+        per_vertex = threshold.ndim > 0
+        if not per_vertex:
+            threshold = float(threshold)
         while True:
             best, best_kind, best_key = None, None, (np.inf, np.inf)
             for a in self.arc_list():
                 down, up = self.down[a], self.up[a]
                 ext = self.extent(a)
+                limit = float(threshold[down]) if per_vertex else threshold
                 min_leaf = not self.node_down[down] and len(self.node_up[down]) == 1 \
                     and len(self.node_down[up]) + len(self.node_up[up]) >= 2
                 max_leaf = not self.node_up[up] and len(self.node_down[up]) == 1 \
                     and len(self.node_down[down]) + len(self.node_up[down]) >= 2
                 if max_leaf and is_maximum is not None and is_maximum[up]:
                     key = (0, ext)
-                elif (min_leaf or max_leaf) and ext < threshold:
+                elif (min_leaf or max_leaf) and ext < limit:
                     key = (1, ext)
                 else:
                     key = None
                 if key is not None and key < best_key:
                     best, best_kind, best_key = a, "leaf", key
                     continue
-                if ext < threshold and (1, ext) < best_key and \
+                if ext < limit and (1, ext) < best_key and \
                         any(b != a and self.up[b] == up for b in self.node_up[down]):
                     best, best_kind, best_key = a, "loop", (1, ext)
             if best is None:

@@ -5,8 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
-__all__ = ["SkeletonNode", "Skeleton"]
+__all__ = ["SkeletonNode", "Skeleton", "embed", "boundary_loops"]
 
 
 @dataclass
@@ -33,6 +35,9 @@ class SkeletonNode:
     joint_positions : (T, 3) float64 or None
         For a motion node, the joint centre fitted to the rigid motions of the two segments it joins
         (see :mod:`kinskel.joints`), where it could be fitted.
+    piece : int
+        The connected piece of the mesh that the node belongs to (see
+        :attr:`kinskel.pipeline.ExtractionResult.pieces`); each kept piece has a connected skeleton.
     """
 
     id: int
@@ -43,6 +48,7 @@ class SkeletonNode:
     f: float = 0.0
     arc: int | None = None
     joint_positions: np.ndarray | None = None
+    piece: int = 0
 
     @property
     def position(self) -> np.ndarray:
@@ -63,6 +69,11 @@ class Skeleton:
         return np.stack([node.positions for node in self.nodes], axis=1)
 
     @property
+    def pieces(self) -> np.ndarray:
+        """(N,) int64 the mesh piece of each node."""
+        return np.array([node.piece for node in self.nodes], dtype=np.int64)
+
+    @property
     def kinds(self) -> np.ndarray:
         """(N,) str kind of each node."""
         return np.array([node.kind for node in self.nodes])
@@ -80,11 +91,41 @@ class Skeleton:
                 "topological": len(self.topological_nodes), "edges": int(len(self.edges))}
 
 
-def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray):
+def boundary_loops(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, "ContourSet"]:
+    """The boundary loops of a (manifold) triangle mesh.
+
+    Returns
+    -------
+    vertex_loop : (n,) int64, loop of every vertex (-1: not on the boundary)
+    loops : ContourSet, loop k as a closed curve (its barycenters are those of the loops as curves)
+    """
+    from .animation import mesh_edges
+    from .reeb import ContourSet
+
+    edges, face_edges = mesh_edges(faces)
+    rim = edges[np.bincount(face_edges.ravel(), minlength=len(edges)) == 1]
+    vertex_loop = np.full(n_vertices, -1, dtype=np.int64)
+    if len(rim) == 0:
+        return vertex_loop, ContourSet(*(np.zeros(0, dtype=np.int64),) * 7, n_contours=0)
+    graph = sp.coo_matrix((np.ones(len(rim)), (rim[:, 0], rim[:, 1])), shape=(n_vertices,) * 2)
+    label = connected_components(graph, directed=False)[1]
+    on_rim = np.unique(rim)
+    ids, compact = np.unique(label[on_rim], return_inverse=True)
+    vertex_loop[on_rim] = compact
+    zero = np.zeros(len(rim))
+    loops = ContourSet(vertex_loop[rim[:, 0]], rim[:, 0], rim[:, 0], zero, rim[:, 1], rim[:, 1], zero,
+                       len(ids))
+    return vertex_loop, loops
+
+
+def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
+          vertex_piece: np.ndarray | None = None, faces: np.ndarray | None = None):
     """Place the skeleton in every frame and label every vertex with its skeleton edge.
 
-    Topological nodes sit at the barycenter of their critical contour (a tip: the vertex itself); motion
-    nodes at the barycenter of their motion boundary; each Reeb arc is subdivided at its motion nodes.
+    Topological nodes sit at the barycenter of their critical contour (a tip: the vertex itself; a tip on
+    the rim of an open end, a boundary loop that lies wholly in the tip's arc: the rim's barycenter);
+    motion nodes at the barycenter of their motion boundary; each Reeb arc is subdivided at its motion
+    nodes.
 
     Parameters
     ----------
@@ -92,6 +133,9 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray):
     boundaries : (B,) int, contour indices of the motion boundaries
     positions : (T, n, 3) float
     f : (n,) float
+    vertex_piece : (n,) int, optional, the mesh piece of every vertex (stored on the nodes)
+    faces : (m, 3) int, optional, the mesh the Reeb graph was built on: tips on its boundary loops are
+        placed at the loops' barycenters
 
     Returns
     -------
@@ -105,21 +149,27 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray):
     nodes: list[SkeletonNode] = []
     saddle_centres = reeb.node_contours.barycenters(positions)  # (T, N, 3)
     saddle_length = reeb.node_contours.lengths(positions[:1])[0]
+    rim_centres, node_rim = _rim_tips(reeb, positions, faces)
+    if vertex_piece is None:
+        vertex_piece = np.zeros(len(f), dtype=np.int64)
     for i, (vertex, kind, value) in enumerate(zip(reeb.node_vertex, reeb.node_kind, reeb.node_f)):
         if kind == SADDLE and saddle_length[i] > 0:
             pos = saddle_centres[:, i]
+        elif node_rim[i] >= 0:
+            pos = rim_centres[:, node_rim[i]]
         else:
             pos = positions[:, vertex]
         nodes.append(SkeletonNode(i, "topological", pos.copy(), critical=str(kind), vertex=int(vertex),
-                                  f=float(value)))
+                                  f=float(value), piece=int(vertex_piece[vertex])))
     boundaries = np.asarray(boundaries, dtype=np.int64)
     centres = reeb.contours.subset(boundaries).barycenters(positions) if len(boundaries) else \
         np.zeros((n_frames, 0, 3))
     b_arc = reeb.contour_arc[boundaries]
     b_f = reeb.contour_f[boundaries]
     for j, contour in enumerate(boundaries):
+        down_vertex = reeb.node_vertex[reeb.arcs[b_arc[j], 0]]
         nodes.append(SkeletonNode(len(nodes), "motion", centres[:, j].copy(), f=float(b_f[j]),
-                                  arc=int(b_arc[j])))
+                                  arc=int(b_arc[j]), piece=int(vertex_piece[down_vertex])))
     motion_ids = np.arange(len(reeb.node_vertex), len(nodes))
     edges = []
     edge_base = np.zeros(len(reeb.arcs) + 1, dtype=np.int64)
@@ -140,3 +190,32 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray):
         - np.searchsorted(b_key, v_arc * key_scale - 0.5 * key_scale)
     segments[ok] = edge_base[v_arc] + below
     return Skeleton(nodes, np.array(edges, dtype=np.int64).reshape(-1, 2)), segments
+
+
+def _rim_tips(reeb, positions: np.ndarray, faces: np.ndarray | None):
+    """Barycenters (T, L, 3) of the boundary loops, and for every Reeb node the loop it stands for (-1:
+    none): a leaf minimum on a loop whose vertices all lie on the node's one arc (an open end; a loop
+    that spreads over several arcs, the rim of a sheet, is no tip)."""
+    n_nodes = len(reeb.node_vertex)
+    none = np.full(n_nodes, -1, dtype=np.int64)
+    if faces is None or n_nodes == 0 or len(reeb.arcs) == 0:
+        return np.zeros((positions.shape[0], 0, 3)), none
+    vertex_loop, loops = boundary_loops(faces, positions.shape[1])
+    if loops.n_contours == 0:
+        return np.zeros((positions.shape[0], 0, 3)), none
+    loop = vertex_loop[reeb.node_vertex]
+    degree = np.bincount(reeb.arcs.ravel(), minlength=n_nodes)
+    leaf_arc = np.full(n_nodes, -1, dtype=np.int64)
+    leaf_arc[reeb.arcs[:, 0]] = np.arange(len(reeb.arcs))
+    on_loop = vertex_loop >= 0
+    arc_lo = np.full(loops.n_contours, np.iinfo(np.int64).max)
+    arc_hi = np.full(loops.n_contours, -1)
+    np.minimum.at(arc_lo, vertex_loop[on_loop], reeb.vertex_arc[on_loop])
+    np.maximum.at(arc_hi, vertex_loop[on_loop], reeb.vertex_arc[on_loop])
+    single = arc_lo == arc_hi
+    tip = (loop >= 0) & (reeb.node_kind == "minimum") & (degree == 1)
+    tip &= single[np.maximum(loop, 0)] & (arc_lo[np.maximum(loop, 0)] == leaf_arc)
+    node_rim = np.where(tip, loop, -1)
+    if not tip.any():
+        return np.zeros((positions.shape[0], 0, 3)), none
+    return loops.barycenters(positions), node_rim
