@@ -11,12 +11,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .animation import Animation, as_animation
+from .animation import Animation, as_animation, mesh_edges
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation
 from .features import FeaturePoints, feature_points
 from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
-from .reeb import ReebGraph, reeb_graph
+from .reeb import ContourSet, ReebGraph, reeb_graph
+from .repair import Pieces, RepairedMesh, Repairs, mesh_pieces, repair_mesh
 from .skeleton import Skeleton, embed
 
 __all__ = ["ExtractParams", "ExtractionResult", "extract"]
@@ -29,6 +30,11 @@ class ExtractParams:
 
     Attributes
     ----------
+    deviation : {"variance", "paper"}
+        The measure of non-rigid motion per vertex (see :func:`kinskel.deviation.edge_length_deviation`):
+        each edge's squared departures from its mean length over the sequence (default), or the
+        paper's Eq. 1, squared changes between consecutive frames, which per-vertex noise swamps on a
+        slow motion.
     feature_radius : float
         A feature point is the farthest point of a geodesic ball of this radius (see
         :func:`kinskel.features.feature_points`).
@@ -45,6 +51,10 @@ class ExtractParams:
     boundary_prominence : float
         A motion boundary's peak of mean L_d must stand out by this fraction of the range of contour
         means (see :func:`kinskel.boundaries.motion_boundaries`).
+    boundary_smoothing : float
+        Width (standard deviation, as a fraction of the geodesic diameter) of the Gaussian that smooths
+        each profile of contour deviation before its peaks are looked for: noise makes bumps a contour or
+        two wide, an articulation's bending zone is about a limb wide. 0 for none.
     fold_maxima : bool
         Fold the Reeb graph's leaves that end at a maximum of f: every tip of the shape is a feature
         point, hence a minimum of f, so a maximum is only where the fronts from several tips die out.
@@ -52,16 +62,23 @@ class ExtractParams:
         Fit a joint centre to every motion node from the rigid motions of the two segments it joins and
         store it as the node's ``joint_positions`` (see :mod:`kinskel.joints`); the contour
         barycenters stay in ``positions``.
+    min_piece_area : float
+        A connected piece of the mesh with less than this fraction of the total surface area (or fewer
+        than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
+        gets its own skeleton (see :class:`kinskel.repair.Pieces`).
     """
 
+    deviation: str = "variance"
     feature_radius: float = 0.03
     feature_tolerance: float = 0.15
     geodesic: str = "heat"
     contour_spacing: float = 0.5
     persistence: float = 0.01
     boundary_prominence: float = 0.1
+    boundary_smoothing: float = 0.006
     fold_maxima: bool = True
     refine_joints: bool = True
+    min_piece_area: float = 0.01
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -75,16 +92,19 @@ class ExtractionResult:
     ----------
     skeleton : Skeleton
     deviation : (n,) float64, L_d per vertex (paper Eq. 1)
-    f : (n,) float64, geodesic distance to the nearest feature point on frame 0
-    segments : (n,) int64, skeleton edge of each vertex (-1: a vertex in no face)
-    features : FeaturePoints
-    reeb : ReebGraph
+    f : (n,) float64, geodesic distance to the nearest feature point of its piece on frame 0 (0 for a
+        vertex in no face or on a piece left out)
+    segments : (n,) int64, skeleton edge of each vertex (-1: a vertex in no face or on a piece left out)
+    features : FeaturePoints (of every kept piece; the diameter is that of the largest)
+    reeb : ReebGraph, on the repaired mesh, with its vertex indices those of the input
     boundaries : (B,) int64, contour indices (in ``reeb``) of the motion boundaries
     contour_deviation : (C,) float64, mean L_d of every contour of ``reeb``
     params : ExtractParams
     timings : dict, seconds per stage
     warnings : list of str
     input : dict, summary of the input animation
+    repairs : Repairs, what :func:`kinskel.repair.repair_mesh` found and did
+    pieces : Pieces, the connected pieces of the repaired mesh and which were analysed
     """
 
     skeleton: Skeleton
@@ -99,6 +119,8 @@ class ExtractionResult:
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     input: dict = field(default_factory=dict)
+    repairs: Repairs = field(default_factory=Repairs)
+    pieces: Pieces | None = None
 
     @property
     def feature_points(self) -> np.ndarray:
@@ -150,59 +172,164 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         params = ExtractParams(**{**params.to_dict(), **overrides})
     if params.geodesic not in ("heat", "dijkstra"):
         raise ValueError(f"geodesic must be 'heat' or 'dijkstra', not {params.geodesic!r}")
+    if params.deviation not in ("variance", "paper"):
+        raise ValueError(f"deviation must be 'variance' or 'paper', not {params.deviation!r}")
     clock = _Clock(progress)
     notes: list[str] = []
-    rest = animation.rest
-    edges = animation.edges
+    mesh = repair_mesh(animation.vertices, animation.faces, animation.edges, animation.face_edges)
+    if mesh.repairs.changed:
+        positions = mesh.positions(animation.vertices)
+        faces = mesh.faces
+        edges = mesh_edges(faces)[0]
+    else:
+        positions, faces, edges = animation.vertices, animation.faces, animation.edges
+    n = positions.shape[1]
+    rest = positions[0].astype(np.float64)
+    pieces = mesh_pieces(faces, mesh.face_area, n, params.min_piece_area, edges)
+    kept_piece = np.flatnonzero(pieces.kept)
+    if pieces.n_kept < pieces.n_pieces:
+        faces = faces[pieces.kept[pieces.vertex_piece[faces[:, 0]]]]
+        notes.append(pieces.describe())
     clock.lap("topology")
 
     if animation.n_frames < 2:
         notes.append("a single frame has no motion: the skeleton is the topological one alone")
-    deviation, _ = edge_length_deviation(animation.vertices, edges, animation.n_vertices)
+    deviation, _ = edge_length_deviation(positions, edges, n, measure=params.deviation)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
     clock.lap("deviation")
 
-    graph = edge_graph(rest, edges, animation.n_vertices)
-    start = int(animation.faces[0, 0])
-    features = feature_points(rest, edges, graph, radius=params.feature_radius,
-                              tolerance=params.feature_tolerance, start=start)
+    graph = edge_graph(rest, edges, n)
+    features, piece_features = _feature_points(rest, edges, graph, faces, pieces, kept_piece, params)
     clock.lap("features")
 
-    if params.geodesic == "heat":
-        f = HeatGeodesics(rest, animation.faces).distances(features.vertices)
-    else:
-        f = dijkstra_distances(graph, features.vertices, min_only=True)
-    f = np.where(np.isfinite(f), f, np.nan)
-    if np.isnan(f).any():
-        # Pieces of the mesh that no feature point reaches keep their own edge-path distance field.
-        other = np.isnan(f)
-        f[other] = dijkstra_distances(graph, np.flatnonzero(other)[:1], min_only=True)[other]
-        f = np.nan_to_num(f, nan=0.0, posinf=0.0)
-    f = np.maximum(f, 0.0)
+    f = _distance_field(rest, faces, graph, features.vertices, pieces, params.geodesic)
     clock.lap("geodesic")
 
-    mean_edge = float(np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1).mean())
+    kept_edges = edges if pieces.n_kept == pieces.n_pieces else \
+        edges[pieces.kept[pieces.vertex_piece[edges[:, 0]]]]
+    mean_edge = float(np.linalg.norm(rest[kept_edges[:, 0]] - rest[kept_edges[:, 1]], axis=1).mean())
     spacing = max(params.contour_spacing * mean_edge, 1e-12)
     levels = np.arange(spacing * 0.5, f.max(), spacing)
-    reeb = reeb_graph(animation.faces, f, levels=levels,
-                      persistence=params.persistence * features.diameter,
-                      fold_maxima=params.fold_maxima)
+    persistence = params.persistence * pieces.diameter[np.maximum(pieces.vertex_piece, 0)]
+    reeb = reeb_graph(faces, f, levels=levels, persistence=persistence, fold_maxima=params.fold_maxima)
     clock.lap("reeb")
 
     contour_deviation = reeb.contours.mean(rest, deviation)
-    boundaries = motion_boundaries(reeb, contour_deviation, prominence=params.boundary_prominence)
+    boundaries = _motion_boundaries(reeb, contour_deviation, pieces, deviation,
+                                    1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2,
+                                    params.boundary_prominence, params.boundary_smoothing / spacing)
     clock.lap("boundaries")
 
-    skeleton, segments = embed(reeb, boundaries, animation.vertices, f)
+    skeleton, segments = embed(reeb, boundaries, positions, f, vertex_piece=pieces.vertex_piece,
+                               faces=faces)
     clock.lap("embedding")
 
     if params.refine_joints:
         from .joints import refine_joints
-        refine_joints(skeleton, segments, animation.vertices, f)
+        refine_joints(skeleton, segments, positions, f)
     clock.lap("joints")
 
+    if mesh.repairs.changed:
+        deviation, f, segments = (mesh.to_input(a) for a in (deviation, f, segments))
+        reeb = _reeb_on_input(reeb, mesh)
+        pieces.vertex_piece = mesh.to_input(pieces.vertex_piece)
+        for node in skeleton.nodes:
+            if node.vertex is not None:
+                node.vertex = int(mesh.origin[node.vertex])
+        features = FeaturePoints(mesh.origin[features.vertices], mesh.origin[features.diameter_ends],
+                                 features.diameter)
     for note in notes:
         warnings.warn(f"{animation.source}: {note}", stacklevel=2)
     return ExtractionResult(skeleton, deviation, f, segments, features, reeb, boundaries,
-                            contour_deviation, params, clock.timings, notes, animation.summary())
+                            contour_deviation, params, clock.timings, notes, animation.summary(),
+                            mesh.repairs, pieces)
+
+
+def _feature_points(rest, edges, graph, faces, pieces: Pieces, kept_piece, params: ExtractParams):
+    """Feature points of every kept piece (largest first); sets ``pieces.diameter``."""
+    first_face = np.full(pieces.n_pieces, len(faces), dtype=np.int64)
+    np.minimum.at(first_face, pieces.vertex_piece[faces[:, 0]], np.arange(len(faces)))
+    per_piece = []
+    for piece in kept_piece:  # a loop over the (few) kept pieces
+        found = feature_points(rest, edges, graph, radius=params.feature_radius,
+                               tolerance=params.feature_tolerance, start=int(faces[first_face[piece], 0]))
+        pieces.diameter[piece] = found.diameter
+        per_piece.append(found)
+    largest = per_piece[0]
+    if len(per_piece) == 1:
+        return largest, per_piece
+    vertices = np.concatenate([p.vertices for p in per_piece])
+    return FeaturePoints(vertices, largest.diameter_ends, largest.diameter), per_piece
+
+
+def _distance_field(rest, faces, graph, sources, pieces: Pieces, method: str) -> np.ndarray:
+    """f: distance to the nearest feature point of the same piece; 0 off the kept pieces.
+
+    The heat method runs once on the kept faces (vertices in no kept face are left out of its mesh). Its
+    Poisson step fixes f only up to one constant per connected piece, and potpourri3d shifts the whole
+    mesh by one (the mean over all sources), so every piece is shifted to make the mean of f over its own
+    feature points 0, as it is for a piece alone; the pieces share no edge, so nothing else leaks
+    between them.
+    """
+    n = len(rest)
+    used = np.zeros(n, dtype=bool)
+    used[faces.ravel()] = True
+    f = np.zeros(n)
+    if method == "heat":
+        if used.all():
+            f = HeatGeodesics(rest, faces).distances(sources)
+        else:
+            local = np.cumsum(used) - 1
+            f[used] = HeatGeodesics(rest[used], local[faces]).distances(local[sources])
+    else:
+        f = dijkstra_distances(graph, sources, min_only=True)
+    bad = used & ~np.isfinite(f)
+    if bad.any():  # the heat method failed somewhere: edge-path distances there
+        f[bad] = dijkstra_distances(graph, sources, min_only=True)[bad]
+    f = np.where(used & np.isfinite(f), f, 0.0)
+    if pieces.n_kept > 1 and method == "heat":
+        source_piece = pieces.vertex_piece[sources]
+        count = np.bincount(source_piece, minlength=pieces.n_pieces)
+        shift = np.bincount(source_piece, f[sources], minlength=pieces.n_pieces) / np.maximum(count, 1)
+        f = np.where(used, f - shift[np.maximum(pieces.vertex_piece, 0)], 0.0)
+    return np.maximum(f, 0.0)
+
+
+def _motion_boundaries(reeb: ReebGraph, contour_deviation, pieces: Pieces, deviation, still: float,
+                       prominence: float, smoothing: float) -> np.ndarray:
+    """Motion boundaries of every kept piece on its own: a prominence is a fraction of the range of
+    contour deviation over the piece, the smoothing (per unit of f, times the piece's diameter) is
+    that piece's, and a piece whose L_d stays below ``still`` (a rigid eye) has none.
+    """
+    if pieces.n_kept == 1:
+        return motion_boundaries(reeb, contour_deviation, prominence=prominence,
+                                 smoothing=smoothing * pieces.diameter[0])
+    from dataclasses import replace
+
+    arc_piece = pieces.vertex_piece[reeb.node_vertex[reeb.arcs[:, 0]]]
+    contour_piece = np.where(reeb.contour_arc >= 0, arc_piece[np.maximum(reeb.contour_arc, 0)], -1)
+    largest = np.zeros(pieces.n_pieces)
+    on_piece = pieces.vertex_piece >= 0
+    np.maximum.at(largest, pieces.vertex_piece[on_piece], deviation[on_piece])
+    found = [np.zeros(0, dtype=np.int64)]
+    for piece in np.flatnonzero(pieces.kept & (largest > still)):  # a loop over the kept pieces
+        alone = replace(reeb, contour_arc=np.where(contour_piece == piece, reeb.contour_arc, -1))
+        found.append(motion_boundaries(alone, contour_deviation, prominence=prominence,
+                                       smoothing=smoothing * pieces.diameter[piece]))
+    boundaries = np.concatenate(found)
+    return boundaries[np.lexsort((reeb.contour_f[boundaries], reeb.contour_arc[boundaries]))]
+
+
+def _reeb_on_input(reeb: ReebGraph, mesh: RepairedMesh) -> ReebGraph:
+    """The Reeb graph with its vertex indices those of the input mesh (a copy of a split vertex is at
+    the same place as its original, so contours and barycenters do not change)."""
+    from dataclasses import replace
+
+    origin = mesh.origin
+
+    def contours(c: ContourSet) -> ContourSet:
+        return replace(c, a1=origin[c.a1], b1=origin[c.b1], a2=origin[c.a2], b2=origin[c.b2])
+
+    return replace(reeb, node_vertex=origin[reeb.node_vertex], vertex_arc=mesh.to_input(reeb.vertex_arc),
+                   contours=contours(reeb.contours), node_contours=contours(reeb.node_contours))

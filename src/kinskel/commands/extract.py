@@ -59,4 +59,19 @@ def run(args) -> int:
                 files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
     for line in summary_lines(result, out, files, now() - start):
         progress.say(line)
+    for line in mesh_lines(result):
+        progress.say(line)
     return 0
+
+
+def mesh_lines(result) -> list[str]:
+    """Summary lines on the mesh: what was repaired, and the pieces analysed (when not one)."""
+    lines = []
+    if any(result.repairs.to_dict().values()):
+        lines.append(f"mesh repairs: {result.repairs.describe()}")
+    pieces = result.pieces
+    if pieces is not None and pieces.n_pieces > 1:
+        out = pieces.left_out()
+        lines.append(f"mesh pieces: {pieces.n_pieces}, {pieces.n_kept} with a skeleton of their own"
+                     + (f", {out['count']} left out ({out['faces']} faces)" if out["count"] else ""))
+    return lines

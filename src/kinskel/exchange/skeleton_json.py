@@ -8,12 +8,17 @@ Schema of ``skeleton.json`` (``schema_version`` 1; see docs/skeleton-json.md):
 - ``frames``: T
 - ``nodes``: list of ``{"id", "kind": "motion" | "topological", "position": [x, y, z] (frame 0),
   "positions": [[x, y, z], ...] (one per frame), "f", "critical": "minimum" | "saddle" | "maximum" |
-  null, "vertex": int | null, "arc": int | null}``; motion nodes may also carry ``"joint_position"`` and
-  ``"joint_positions"`` (a joint centre fitted to the rigid motion of the two segments they join)
+  null, "vertex": int | null, "arc": int | null, "piece": int}``; motion nodes may also carry
+  ``"joint_position"`` and ``"joint_positions"`` (a joint centre fitted to the rigid motion of the two
+  segments they join). ``piece`` is the connected piece of the mesh the node belongs to
 - ``edges``: ``[[id, id], ...]``; edge k owns the surface segment of the vertices labelled k in
   ``fields.npz``
 - ``feature_points``: vertex indices; ``reeb``: node and arc counts; ``timings``: seconds per stage
 - ``warnings``: list of strings
+- ``repairs``: counts of what :func:`kinskel.repair.repair_mesh` found and did (welded vertices, dropped
+  degenerate and duplicate faces, cut non-manifold edges, split non-manifold vertices, ...)
+- ``pieces``: ``{"count", "kept", "min_area", "min_faces", "left_out": {"count", "faces", "vertices"},
+  "pieces": [{"id", "faces", "vertices", "area", "diameter"}, ...] (the kept ones)}``
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ def skeleton_to_dict(skeleton: Skeleton) -> dict:
     for node in skeleton.nodes:
         entry = {"id": node.id, "kind": node.kind, "position": _round(node.positions[0]),
                  "positions": _round(node.positions), "f": round(float(node.f), 9),
-                 "critical": node.critical, "vertex": node.vertex, "arc": node.arc}
+                 "critical": node.critical, "vertex": node.vertex, "arc": node.arc, "piece": node.piece}
         if node.joint_positions is not None:
             entry["joint_position"] = _round(node.joint_positions[0])
             entry["joint_positions"] = _round(node.joint_positions)
@@ -61,6 +66,9 @@ def result_to_dict(result, timings: bool = True) -> dict:
     doc["feature_points"] = np.asarray(result.feature_points).tolist()
     doc["reeb"] = result.reeb.counts()
     doc["warnings"] = list(result.warnings)
+    doc["repairs"] = result.repairs.to_dict()
+    if result.pieces is not None:
+        doc["pieces"] = result.pieces.to_dict()
     if timings:
         doc["timings"] = {k: round(v, 6) for k, v in result.timings.items()}
     return doc
@@ -89,6 +97,7 @@ def load_skeleton(path) -> tuple[Skeleton, dict]:
             nodes.append(SkeletonNode(int(entry["id"]), str(entry["kind"]), positions.reshape(-1, 3),
                                       critical=entry.get("critical"), vertex=entry.get("vertex"),
                                       f=float(entry.get("f", 0.0)), arc=entry.get("arc"),
+                                      piece=int(entry.get("piece") or 0),
                                       joint_positions=None if joint is None else
                                       np.asarray(joint, dtype=np.float64).reshape(-1, 3)))
         edges = np.asarray(doc["edges"], dtype=np.int64).reshape(-1, 2)
