@@ -147,8 +147,13 @@ def validate(vertices, faces, source: str = "<arrays>") -> tuple[np.ndarray, np.
         raise InputError(f"{source}: vertices must have shape (T, n, 3), got {vertices.shape}")
     if not np.issubdtype(vertices.dtype, np.number) or np.iscomplexobj(vertices):
         raise InputError(f"{source}: vertices must be real numbers, got dtype {vertices.dtype}")
-    if vertices.dtype not in (np.float32, np.float64):
-        vertices = vertices.astype(np.float64 if vertices.dtype != np.float16 else np.float32)
+    if vertices.dtype.kind == "f" and vertices.dtype.itemsize in (4, 8):
+        if not vertices.dtype.isnative:  # a big-endian file: one native copy, in the same precision
+            vertices = vertices.astype(vertices.dtype.newbyteorder("="))
+    elif vertices.dtype == np.float16:
+        vertices = vertices.astype(np.float32)
+    else:  # integers, long double
+        vertices = vertices.astype(np.float64)
     T, n, _ = vertices.shape
     if T == 0 or n == 0:
         raise InputError(f"{source}: no vertices ({T} frames of {n} vertices)")
@@ -181,7 +186,7 @@ method's time step) and multiply those, which must stay far from float64's overf
 
 
 def check_coordinates(vertices: np.ndarray, source: str = "<arrays>", first_frame: int = 0,
-                      chunk: int = 1 << 22) -> None:
+                      chunk: int = 1 << 18) -> None:
     """Raise :class:`InputError` naming the first frame and vertex of ``vertices`` (T, n, 3) with a NaN,
     infinite or too large (beyond :data:`LARGEST_COORDINATE`) coordinate; frames are numbered from
     ``first_frame``.

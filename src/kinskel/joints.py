@@ -39,14 +39,15 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     trans : (T, 3)
     """
     rest = np.asarray(rest, dtype=np.float64)
-    moving = np.asarray(moving, dtype=np.float64)
+    moving = np.asarray(moving)  # float32 or float64: einsum accumulates in float64, without a copy
     w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
     w = w / max(w.sum(), 1e-300)
     p0 = w @ rest                                     # (3,)
     q0 = np.einsum("n,tnk->tk", w, moving)            # (T, 3)
     P = rest - p0
-    Q = moving - q0[:, None]
-    H = np.einsum("n,ni,tnj->tij", w, P, Q)           # (T, 3, 3) cross-covariance
+    # cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T; the q0 term vanishes since sum_n w_n P_n = 0, so no
+    # centred (T, n, 3) copy of the frames is needed
+    H = np.einsum("n,ni,tnj->tij", w, P, moving)      # (T, 3, 3)
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
     d = np.where(d == 0, 1.0, d)
@@ -57,13 +58,20 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     return R, trans
 
 
+_FRAMES_PER_BLOCK = 256
+
+
 def _robust_motions(rest, moving, keep: float = 0.7):
     """Rigid motions fitted twice: on all points, then on the ``keep`` fraction that fit best."""
     R, trans = rigid_motions(rest, moving)
     if len(rest) < 8 or keep >= 1.0:
         return R, trans
-    predicted = np.einsum("tij,nj->tni", R, rest) + trans[:, None]
-    residual = np.linalg.norm(predicted - moving, axis=2).mean(axis=0)  # (n,)
+    residual = np.zeros(len(rest))
+    for begin in range(0, len(moving), _FRAMES_PER_BLOCK):  # blocks of frames: no (T, n, 3) temporaries
+        block = slice(begin, begin + _FRAMES_PER_BLOCK)
+        predicted = np.einsum("tij,nj->tni", R[block], rest) + trans[block, None]
+        residual += np.linalg.norm(predicted - moving[block], axis=2).sum(axis=0)
+    residual /= len(moving)  # (n,) mean distance to the fitted motion
     threshold = np.quantile(residual, keep)
     inliers = residual <= threshold
     if inliers.sum() >= 4:
@@ -157,12 +165,12 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     -------
     int, the number of motion nodes that received a joint centre
     """
-    vertices = np.asarray(vertices, dtype=np.float64)
+    vertices = np.asarray(vertices)  # in its own precision: a long float32 animation is not copied
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
     if vertices.shape[0] < 2 or not skeleton.motion_nodes:
         return 0
-    rest = vertices[0]
+    rest = vertices[0].astype(np.float64)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
-from ._cache import base_faces, check_sizes, read_floats
+from ._cache import base_faces, check_sizes
 
 __all__ = ["load", "export", "read_header", "MAGIC"]
 
@@ -54,7 +54,8 @@ def load(path, mesh=None, faces=None, fps: float | None = None, **_options) -> A
 
     Returns
     -------
-    Animation (float32 vertices) with ``meta['frame_numbers']``, the scene frame of every sample.
+    Animation (float32 vertices, memory-mapped from the file) with ``meta['frame_numbers']``, the scene
+    frame of every sample.
     """
     path = Path(path)
     if not path.is_file():
@@ -70,7 +71,9 @@ def load(path, mesh=None, faces=None, fps: float | None = None, **_options) -> A
                               f"file has {size} ({(size - _HEADER.itemsize) // (12 * n)} whole samples)")
         if size > expected:
             raise FormatError(f"{path}: {size - expected} bytes after the {t} samples the header declares")
-        vertices = read_floats(file, path, "<f4", 3 * n * t, f"{t} samples").reshape(t, n, 3)
+    # memory-mapped: a long cache is paged in as the stages read it, never copied (float32 little-endian
+    # is the native layout of the machines kinskel runs on; elsewhere validation makes one native copy)
+    vertices = np.memmap(path, dtype="<f4", mode="r", offset=_HEADER.itemsize, shape=(t, n, 3))
     frame_numbers = header["start"] + header["rate"] * np.arange(t)
     times = None if fps is None else frame_numbers / float(fps)
     animation = Animation(vertices, faces, source=str(path), times=times)
