@@ -1,12 +1,17 @@
 """Rig benchmark: how well the rig's skinning reproduces the animation, and how fast, side by side with
 Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
 
-    /work/venv/bin/python bench/rig.py [--quick] [--dem-iterations 30] [--no-dem]
+    /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem]
 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
 kinskel's time is split into the extraction (skeleton, segmentation) and the rig (motion + weights);
 the generated creatures also report the angle error of the recovered bone rotations against the truth
 (global: world rotation per true bone; local: relative to the parent bone).
+
+Fairness: Dem Bones gets the same rest pose (frame 0), frames and faces, the bone count kinskel found,
+at most 4 influences (as kinskel) and its own defaults otherwise (30 iterations, as ``solve_skinning``).
+Each case runs both ``--repeat`` times, interleaved, and the times are medians (the machine may be
+shared); the speed-up is the ratio of the medians.
 """
 
 from __future__ import annotations
@@ -71,7 +76,8 @@ def dem_bones(vertices, faces, bones: int, iterations: int):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="small generated creatures (3000 faces, 8 frames)")
-    parser.add_argument("--dem-iterations", type=int, default=30)
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each case (median times)")
+    parser.add_argument("--dem-iterations", type=int, default=30, help="Dem Bones' default")
     parser.add_argument("--no-dem", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -80,15 +86,24 @@ def main() -> None:
               f"{'bones':>8} | {'speed-up':>8}")
     print(header)
     print("-" * len(header))
+    met = []
     for name, vertices, faces, creature in cases(args.quick):
-        start = time.perf_counter()
-        result = kinskel.extract(vertices, faces)
-        t_extract = time.perf_counter() - start
-        start = time.perf_counter()
-        rig = kr.build_rig(vertices, faces, result)
-        t_rig = time.perf_counter() - start
+        t_extract, t_rig, t_dem, dem = [], [], [], None
+        for _ in range(max(1, args.repeat)):  # interleaved, so both see the same load
+            start = time.perf_counter()
+            result = kinskel.extract(vertices, faces)
+            t_extract.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            rig = kr.build_rig(vertices, faces, result)
+            t_rig.append(time.perf_counter() - start)
+            if not args.no_dem:
+                dem = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
+                if "error" in dem:
+                    break
+                t_dem.append(dem["time"])
+        t_extract, t_rig = float(np.median(t_extract)), float(np.median(t_rig))
         error = kr.reconstruction_error(rig, vertices)
-        rot = "" .join([f"{'':>9}{'':>6}{'':>6}"])
+        rot = f"{'':>9}{'':>6}{'':>6}"
         if creature is not None:
             e = rotation_errors(rig, creature.transforms, creature.joint_parents, creature.skin_indices,
                                 creature.skin_weights)
@@ -96,17 +111,19 @@ def main() -> None:
         line = (f"{name:<16}{vertices.shape[1]:>6}{vertices.shape[0]:>4}{rig.n_joints:>6} | "
                 f"{error['rms']:>12.3f}{error['max']:>7.2f}{t_extract:>10.2f}{t_rig:>7.2f} | {rot} | ")
         if args.no_dem:
-            print(line + "(skipped)")
+            print(line + "(skipped)", flush=True)
             continue
-        dem = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
         if "error" in dem:
-            print(line + dem["error"])
+            print(line + dem["error"], flush=True)
             continue
-        speed = dem["time"] / (t_extract + t_rig)
-        print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{dem['time']:>8.2f}{dem['used']:>4}/{dem['bones']:<3} | "
+        speed = float(np.median(t_dem)) / (t_extract + t_rig)
+        met.append((name, error["rms"] <= dem["rms"], speed >= 5.0))
+        print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{np.median(t_dem):>8.2f}{dem['used']:>4}/{dem['bones']:<3} | "
               f"{speed:>7.1f}x", flush=True)
-    print("\nbones: Dem Bones' bones with non-zero weight / returned, for the bone count kinskel found; "
-          "speed-up: Dem Bones' time / kinskel's (extract + rig).")
+    print("\nbones: Dem Bones' bones with non-zero weight / returned, for the bone count kinskel found "
+          "(it may return fewer); speed-up: Dem Bones' median time / kinskel's (extract + rig).")
+    for name, rms_ok, speed_ok in met:
+        print(f"{name:<16} rms no worse: {'yes' if rms_ok else 'NO'}   >= 5x faster: {'yes' if speed_ok else 'NO'}")
 
 
 if __name__ == "__main__":
