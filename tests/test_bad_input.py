@@ -419,3 +419,24 @@ def test_a_failed_write_leaves_no_partial_output(result, capsys, monkeypatch, na
     after = {p: p.read_bytes() for p in target.parent.rglob("*") if p.is_file()}
     assert after == before, "a failed run changed the output"
     assert not [p for p in target.parent.iterdir() if p.name.startswith(f".{target.name}.")]
+
+
+def test_even_a_bug_is_one_line_on_the_command_line(tmp_path):
+    """An exception that is not kinskel's (a bug) still prints one line, exit code 3, no traceback, from
+    the console; KINSKEL_DEBUG=1 (and main(argv) called from Python) let it through."""
+    import subprocess
+    import sys
+
+    script = ("import sys, kinskel.exchange as exchange\n"
+              "def broken(*args, **kwargs):\n    raise ValueError('first line\\nsecond line')\n"
+              "exchange.load = broken\n"
+              "from kinskel.cli import main\n"
+              f"sys.argv = ['kinskel', 'extract', 'x.npz', '-o', {str(tmp_path / 'out')!r}, '-q']\n"
+              "sys.exit(main())\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == ("kinskel: internal error: ValueError: first line second line (a bug in "
+                                   "kinskel; KINSKEL_DEBUG=1 shows the traceback)")
+    debug = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           env={**os.environ, "KINSKEL_DEBUG": "1"})
+    assert debug.returncode == 1 and "Traceback" in debug.stderr
