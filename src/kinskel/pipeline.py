@@ -14,6 +14,7 @@ import numpy as np
 from .animation import Animation, as_animation, mesh_edges
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation
+from .errors import InputError
 from .features import FeaturePoints, feature_points
 from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
 from .reeb import ContourSet, ReebGraph, reeb_graph
@@ -177,6 +178,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     mesh = repair_mesh(animation.vertices, animation.faces, animation.edges, animation.face_edges)
+    if len(mesh.faces) == 0:
+        raise InputError(f"{animation.source}: no face is left to work on after repair "
+                         f"({mesh.repairs.describe()})")
     if mesh.repairs.changed:
         positions = mesh.positions(animation.vertices)
         faces = mesh.faces

@@ -67,7 +67,7 @@ class ContourSet:
     def _sums(self, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
         """Per-contour sums of ``weights * values``; weights (..., S), values (..., S, k)."""
         lead = weights.shape[:-1]
-        w = (weights[..., None] * values).reshape(-1, weights.shape[-1], values.shape[-1])
+        w = (weights[..., None] * values).reshape(int(np.prod(lead)), weights.shape[-1], values.shape[-1])
         out = np.zeros((w.shape[0], self.n_contours, values.shape[-1]))
         for frame in range(w.shape[0]):  # frames of a handful of contours: a short loop of bincounts
             for k in range(values.shape[-1]):

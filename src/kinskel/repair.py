@@ -290,6 +290,8 @@ def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) ->
 
 def _split_fans(faces: np.ndarray, n_vertices: int, edges=None, face_edges=None):
     """Split non-manifold edges and vertices; returns (faces, origin of new vertices, counts)."""
+    if len(faces) == 0:
+        return faces, np.zeros(0, dtype=np.int64), 0, 0
     if edges is None:
         edges, face_edges = mesh_edges(faces)
     partner, n_bad_edges = _glued_sides(faces, face_edges, len(edges))
