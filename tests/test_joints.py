@@ -86,3 +86,38 @@ def test_refinement_can_be_switched_off():
     result = kinskel.extract(anim.vertices, anim.faces, refine_joints=False)
     assert all(n.joint_positions is None for n in result.skeleton.motion_nodes)
     assert "joints" in result.timings
+
+
+def test_rigid_sides_reach_through_topological_nodes():
+    from kinskel.joints import _rigid_sides
+
+    # chain 0 -m1- 1(topological) -2- ... : node 3 (motion) sits between a branching topological node
+    # 1 (with a leaf 2) and motion node 4
+    edges = np.array([[0, 1], [1, 2], [1, 3], [3, 4], [4, 5]])
+    motion = np.array([False, False, False, True, True, False])
+    sides = _rigid_sides(edges, motion, 3)
+    assert sorted(map(sorted, map(list, sides))) == [[0, 1, 2], [3]]
+
+
+def test_joints_next_to_a_saddle_are_fitted():
+    # the humanoid's shoulders and hips sit where a limb's arc meets the torso's at a saddle of f
+    anim = synth.generate("humanoid", faces=8000, frames=12, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    ev = evaluate(result.skeleton, anim.truth())
+    by_name = {score.name: score for score in ev.joint_positions.joints}
+    roots = [by_name[name] for name in ("shoulder_l", "shoulder_r", "hip_l", "hip_r")]
+    found = [score for score in roots if score.node is not None]
+    assert len(found) >= 3
+    assert np.mean([score.distance_error for score in found]) < 1.0
+
+
+def test_noise_does_not_make_spurious_motion_nodes():
+    # Gaussian noise of 0.1% of the diagonal per vertex and frame (the accuracy benchmark's level)
+    anim = synth.generate("snake", faces=8000, frames=20, noise=0.001, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    ev = evaluate(result.skeleton, anim.truth())
+    assert ev.joint_positions.recall >= 0.9
+    assert ev.joint_positions.precision >= 0.8  # the snake is the suite's hardest case under noise
+    # the paper's measure (squared frame-to-frame changes) drowns in the same noise
+    paper = kinskel.extract(anim.vertices, anim.faces, deviation="paper", boundary_smoothing=0.0)
+    assert len(paper.skeleton.motion_nodes) > 1.5 * len(result.skeleton.motion_nodes)
