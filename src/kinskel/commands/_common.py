@@ -14,14 +14,17 @@ import numpy as np
 from ..pipeline import ExtractParams
 
 PARAM_HELP = {
+    "deviation": "motion measure: variance (each edge's length about its mean; robust to noise) or paper (Eq. 1)",
     "feature_radius": "tip neighbourhood, fraction of the geodesic diameter",
     "feature_tolerance": "distance between the two maps' maxima at one tip, fraction of the diameter",
     "geodesic": "method for f: heat or dijkstra",
     "contour_spacing": "contour spacing along the arcs, in mean edge lengths",
     "persistence": "fold Reeb leaves and loops shorter than this fraction of the diameter",
     "boundary_prominence": "prominence of a motion boundary, fraction of the range of contour deviation",
+    "boundary_smoothing": "smoothing of the deviation profiles before peak finding, fraction of the diameter",
     "fold_maxima": "fold Reeb leaves that end at a maximum of f (1 or 0)",
     "refine_joints": "fit joint centres to the two segments' rigid motions at each motion node (1 or 0)",
+    "min_piece_area": "leave out mesh pieces with less than this fraction of the surface area",
 }
 
 
