@@ -1,0 +1,413 @@
+"""``kinskel batch INPUTS... -o OUTDIR``: the skeletons of many animations, one result folder each.
+
+The inputs are expanded into a list of animations (:func:`find_inputs`), each given a stable result
+folder name (:func:`result_names`); each is extracted as ``kinskel extract`` does (:func:`run_one`), in
+this process or in ``--jobs`` worker processes, and a failing input is a row of the summary table
+(``OUTDIR/batch.csv``, ``OUTDIR/batch.json``), not the end of the batch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import hashlib
+import io
+import json
+import os
+import sys
+import warnings
+from collections import deque
+from contextlib import closing, contextmanager
+from pathlib import Path
+
+from ._common import Progress, add_param_flags, now, params_from_args, write_result
+
+ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")
+"""Files that hold a whole animation: in a folder, each is one input."""
+CACHE_SUFFIXES = (".pc2", ".mdd", ".npy")
+"""Point caches: their faces come from --mesh, else from a mesh file of the same name beside them."""
+COLUMNS = ("input", "output", "status", "frames", "vertices", "faces", "nodes", "topological", "motion",
+           "edges", "warnings", "seconds", "error")
+"""The columns of ``batch.csv`` (and the keys of each row of ``batch.json``)."""
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+"""Thread pools a worker process would otherwise size to the whole machine."""
+WORKER_DIED = "the worker process died (killed, or out of memory) while extracting it"
+
+EPILOG = """\
+inputs:
+  FILE         one animation (any format 'kinskel extract' reads)
+  FOLDER       a folder of mesh frames (.obj/.ply/.off/.stl, and no animation files) is one
+               animation, as for 'kinskel extract'. Any other folder is searched, subfolders
+               included: each animation file in it (.npz .npy .pc2 .mdd .gltf .glb .abc .fbx
+               .blend) is one input, and each frame folder below it is one input. Mesh files beside
+               animation files are not inputs (they are the base meshes of point caches). Hidden
+               files and folders, OUTDIR and folders holding a skeleton.json are left out.
+  'PATTERN'    a quoted glob pattern (for lists too long for the shell): every file or folder it
+               matches is taken as if given by name. ('kinskel extract' reads a pattern as the
+               frames of one animation; here, give the folder of the frames.)
+  A point cache (.pc2, .mdd, .npy) takes its faces from --mesh, else from the mesh file of the same
+  name beside it (walk.pc2 and walk.obj).
+
+results:
+  OUTDIR/NAME/ holds what 'kinskel extract -o' writes. NAME is the input's name without its
+  extension, under the folder it was found in (OUTDIR mirrors the layout of a searched folder:
+  dataset/subject1/walk.npz gives OUTDIR/subject1/walk/). Inputs that would share a name keep their
+  extension (walk-npz, walk-glb), then 8 hex digits of a hash of their path. The same inputs always give the
+  same names, so a rerun finds its results: an input whose OUTDIR/NAME/skeleton.json exists is
+  skipped (whatever parameters made it) unless --overwrite. Each result is written atomically, so an
+  interrupted batch leaves no half result.
+
+summary:
+  OUTDIR/batch.csv and OUTDIR/batch.json: one row per input (input, output, status done / skipped /
+  failed, frames, vertices, faces, node counts, warnings, seconds, error), written atomically at
+  the end, also after Ctrl-C (inputs not reached: status 'not run'). A failed input is also
+  reported as it happens, in one line on stderr.
+
+exit status:
+  0  every input done or skipped
+  1  some inputs failed (the others' results are written)
+  2  the batch could not start (no inputs found, OUTDIR not writable, bad option)
+"""
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "batch", help="compute the skeletons of many animations, one result folder each",
+        description="Compute the kinematic skeleton of every animation among INPUTS, each into its "
+                    "own folder of OUTDIR (the files of 'kinskel extract -o'), with a summary table "
+                    "OUTDIR/batch.csv. A failing input is reported and the batch goes on; results "
+                    "already in OUTDIR are kept, so an interrupted batch resumes where it stopped.",
+        epilog=EPILOG, formatter_class=BatchHelpFormatter)
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="animation files, folders, or quoted glob patterns (see 'inputs' below)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder of the results")
+    p.add_argument("-j", "--jobs", type=int, default=1,
+                   help="worker processes (0: one per CPU core); each works on one input at a time")
+    p.add_argument("--mesh", help="base mesh that gives the faces of every point cache (.pc2, .mdd)")
+    p.add_argument("--fps", type=float, help="sample glTF animations at this rate (default: their keys)")
+    p.add_argument("--animation", help="name or index of the glTF animation to read")
+    p.add_argument("--overwrite", action="store_true", help="redo inputs whose result is in OUTDIR")
+    p.add_argument("--figures", action="store_true", help="also draw the figures into each result")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar and no summary; failed inputs are still reported on stderr")
+    add_param_flags(p)
+    p.set_defaults(func=run)
+
+
+class BatchHelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The epilog's layout kept; an option's default shown when it has one its help does not give."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default not in (None, False, argparse.SUPPRESS) and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
+# ------------------------------------------------------------------------------------------ inputs
+
+def find_inputs(arguments, exclude=()) -> list[tuple[Path, Path]]:
+    """The animations named by ``arguments`` (files, folders, glob patterns; see ``EPILOG``).
+
+    Returns
+    -------
+    list of (path, base): ``path`` an animation (a file or a folder of frames), ``base`` the folder
+    its result name is taken relative to (the argument's parent, or the searched folder). In the
+    order of the arguments, a folder's content in natural order; each animation once. A path that
+    does not exist is kept, so that its extraction fails with the reader's message.
+    """
+    from ..exchange.frames import is_pattern, natural_key
+
+    excluded = {Path(p).resolve() for p in exclude}
+    found, seen = [], set()
+
+    def add(path: Path, base: Path) -> None:
+        key = path.resolve()
+        if key not in seen and key not in excluded:
+            seen.add(key)
+            found.append((path, base))
+
+    for argument in arguments:
+        if is_pattern(argument) and not Path(argument).exists():
+            matches = sorted(glob.glob(argument), key=natural_key) or [argument]
+        else:
+            matches = [argument]
+        for match in matches:
+            path = Path(match.rstrip("/") or "/")
+            if path.is_dir() and not _is_frame_folder(path):
+                for item in _search(path, excluded):
+                    add(item, path)
+            else:
+                add(path, path.parent)
+    return found
+
+
+def _is_frame_folder(folder: Path) -> bool:
+    """Whether ``folder`` is one animation: mesh frames in it, and no animation files."""
+    from ..exchange.frames import MESH_FORMATS
+
+    try:
+        suffixes = {p.suffix.lower() for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")}
+    except OSError:
+        return False
+    return bool(suffixes & set(MESH_FORMATS)) and not suffixes & set(ANIMATION_SUFFIXES)
+
+
+def _search(folder: Path, excluded: set) -> list[Path]:
+    """The animation files and frame folders in ``folder`` and below, in natural order."""
+    from ..exchange.frames import natural_key
+
+    try:
+        items = sorted(folder.iterdir(), key=lambda p: natural_key(p.name))
+    except OSError:
+        return [folder]  # unreadable: an input that fails with the reader's message
+    found = []
+    for item in items:
+        if item.name.startswith(".") or item.resolve() in excluded:
+            continue
+        if item.is_dir():
+            if (item / "skeleton.json").exists():
+                continue  # a result folder, not an input
+            found += [item] if _is_frame_folder(item) else _search(item, excluded)
+        elif item.suffix.lower() in ANIMATION_SUFFIXES:
+            found.append(item)
+    return found
+
+
+def result_names(inputs: list[tuple[Path, Path]]) -> list[str]:
+    """The result folder name (a relative path, '/'-separated) of every ``(path, base)`` of
+    :func:`find_inputs`: the path under its base without the extension; names that coincide (case
+    aside) keep their extension, then a hash of the resolved path. A function of the inputs alone."""
+    def clash(names):
+        keys = [n.lower() for n in names]
+        return [keys.count(k) > 1 for k in keys]
+
+    relative = [path.relative_to(base) for path, base in inputs]
+    suffixes = ["" if path.is_dir() else r.suffix for r, (path, _) in zip(relative, inputs)]
+    names = [r.as_posix()[:len(r.as_posix()) - len(s)] for r, s in zip(relative, suffixes)]
+    names = [f"{n}-{s[1:]}" if c and s else n for n, s, c in zip(names, suffixes, clash(names))]
+    return [f"{n}-{hashlib.sha1(str(p.resolve()).encode()).hexdigest()[:8]}" if c else n
+            for n, (p, _), c in zip(names, inputs, clash(names))]
+
+
+def load_options(path: Path, mesh: str | None, fps: float | None, animation: str | None) -> dict:
+    """The reader options for ``path``: the flags, and for a point cache with no --mesh the mesh file
+    of the same name beside it."""
+    from ..exchange.frames import MESH_FORMATS
+
+    options = {k: v for k, v in (("mesh", mesh), ("fps", fps), ("animation", animation)) if v}
+    if "mesh" not in options and path.suffix.lower() in CACHE_SUFFIXES:
+        beside = [path.with_suffix(s) for s in MESH_FORMATS if path.with_suffix(s).is_file()]
+        if beside:
+            options["mesh"] = str(beside[0])
+    return options
+
+
+# ---------------------------------------------------------------------------------------- one input
+
+def run_one(task: dict) -> dict:
+    """Extract one input into its result folder; the row of the summary table (nothing is kept).
+
+    ``task`` holds ``input``, ``output``, ``options`` (reader options), ``params`` (ExtractParams as
+    a dict) and ``figures``. Every error is caught: a :class:`~kinskel.errors.KinskelError` gives its
+    one-line message, anything else its type and first line (a bug to report, not a bad input).
+    """
+    from .._output import atomic_output_dir
+    from ..errors import KinskelError
+    from ..exchange import load
+    from ..pipeline import ExtractParams, extract
+
+    start = now()
+    row = {"input": task["input"], "output": task["output"]}
+    try:
+        animation = load(task["input"], **task["options"])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = extract(animation, params=ExtractParams(**task["params"]))
+        with atomic_output_dir(task["output"]) as tmp:
+            write_result(tmp, animation, result)
+            if task["figures"]:
+                from ..render import render_figures
+                render_figures(tmp, animation, result)
+    except KinskelError as exc:
+        return {**row, "status": "failed", "error": _one_line(exc)}
+    except Exception as exc:  # noqa: BLE001 - one input's fault must not end the batch
+        return {**row, "status": "failed",
+                "error": f"internal error (a bug in kinskel): {type(exc).__name__}: {_one_line(exc)}"}
+    return {**row, "status": "done", **_row_counts(result.input, result.skeleton.counts()),
+            "warnings": len(result.warnings), "seconds": round(now() - start, 3)}
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or type(exc).__name__
+
+
+def _row_counts(summary: dict, counts: dict) -> dict:
+    return {**{k: summary.get(k) for k in ("frames", "vertices", "faces")},
+            **{k: counts.get(k) for k in ("nodes", "topological", "motion", "edges")}}
+
+
+def existing_row(task: dict) -> dict | None:
+    """The row of an input whose result is already there (None when there is none)."""
+    marker = Path(task["output"]) / "skeleton.json"
+    if not marker.exists():
+        return None
+    try:
+        doc = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        doc = {}
+    doc = doc if isinstance(doc, dict) else {}
+    return {"input": task["input"], "output": task["output"], "status": "skipped",
+            **_row_counts(doc.get("input") or {}, doc.get("counts") or {}),
+            "warnings": len(doc.get("warnings") or [])}
+
+
+# ---------------------------------------------------------------------------------- worker processes
+
+@contextmanager
+def worker_environment(jobs: int):
+    """Size the thread pools of worker processes (BLAS, OpenMP, numba) to their share of the CPU
+    cores, unless the user set them: ``jobs`` processes each with a machine-wide pool oversubscribe.
+    Spawned workers read the variables when they start; this process's own pools are already made."""
+    threads = str(max(1, (os.cpu_count() or 1) // jobs))
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update({name: threads for name, value in saved.items() if value is None})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+
+
+def run_in_workers(tasks, jobs: int, worker=run_one):
+    """Yield the row of every task, as workers finish them: ``jobs`` spawned processes running
+    ``worker`` (a module-level function, :func:`run_one`), at most one task in flight each. When a worker dies (killed, out of memory) the pool is lost with every task
+    in flight: those are run again one at a time at the end, so the one that kills its worker is
+    told apart from the others (its row says so)."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+    from multiprocessing import get_context
+
+    pending, suspects = deque(tasks), []
+    while pending:
+        with worker_environment(jobs):  # workers are spawned as tasks are submitted
+            pool = ProcessPoolExecutor(jobs, mp_context=get_context("spawn"))
+            finished = False
+            try:
+                running, broken = {}, False
+                while running or (pending and not broken):
+                    while pending and not broken and len(running) < jobs:
+                        task = pending.popleft()
+                        running[pool.submit(worker, task)] = task
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        task = running.pop(future)
+                        try:
+                            row = future.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            if jobs > 1:
+                                suspects.append(task)
+                                continue
+                            row = {"input": task["input"], "output": task["output"], "status": "failed",
+                                   "error": f"{task['input']}: {WORKER_DIED}"}
+                        yield row
+                finished = True
+            finally:  # on Ctrl-C or an error, do not wait for the tasks in flight
+                pool.shutdown(wait=finished, cancel_futures=not finished)
+        if not pending and suspects:
+            pending, suspects, jobs = deque(suspects), [], 1
+
+
+# -------------------------------------------------------------------------------------------- batch
+
+def run(args) -> int:
+    from .._output import check_output_dir
+    from ..errors import InputError
+
+    if args.jobs < 0:
+        raise InputError(f"--jobs {args.jobs}: give a number of processes, or 0 for one per core")
+    jobs = args.jobs or os.cpu_count() or 1
+    outdir = check_output_dir(args.output, overwrite=True)  # writable; results are checked one by one
+    params = params_from_args(args)
+    inputs = find_inputs(args.inputs, exclude=[outdir])
+    if not inputs:
+        raise InputError(f"{' '.join(args.inputs)}: no animations found (see 'kinskel batch --help')")
+    tasks = [{"input": str(path), "output": str(outdir / name), "params": params.to_dict(),
+              "options": load_options(path, args.mesh, args.fps, args.animation), "figures": args.figures}
+             for (path, _), name in zip(inputs, result_names(inputs))]
+
+    progress = Progress(args.quiet)
+    start = now()
+    rows: dict[str, dict] = {}
+    try:
+        with progress.task("batch", total=len(tasks)) as step:
+            def record(row: dict) -> None:
+                rows[row["output"]] = row
+                if row["status"] == "failed":
+                    error = row["error"]
+                    where = "" if row["input"] in error else f"{row['input']}: "
+                    print(f"kinskel: error: {where}{error}", file=sys.stderr)
+                step(Path(row["output"]).relative_to(outdir).as_posix())
+
+            todo = []
+            for task in tasks:
+                row = None if args.overwrite else existing_row(task)
+                if row is None:
+                    todo.append(task)
+                else:
+                    record(row)
+            jobs = min(jobs, len(todo)) or 1
+            with closing(run_in_workers(todo, jobs) if jobs > 1 else (run_one(t) for t in todo)) as results:
+                for row in results:
+                    record(row)
+    finally:  # also after Ctrl-C: the table says what was done
+        table = [rows.get(task["output"]) or {"input": task["input"], "output": task["output"],
+                                              "status": "not run"} for task in tasks]
+        write_tables(outdir, table, params, jobs, now() - start)
+    for line in summary_lines(table, outdir, jobs, now() - start):
+        progress.say(line)
+    return 1 if any(row["status"] == "failed" for row in table) else 0
+
+
+def write_tables(outdir: Path, table: list[dict], params, jobs: int, seconds: float) -> None:
+    """``batch.csv`` (one row per input, :data:`COLUMNS`) and ``batch.json`` (the same rows, with the
+    parameters, jobs and total time), each written atomically."""
+    from .._output import atomic_output_file
+    from .._version import __version__
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(table)
+    doc = {"format": "kinskel-batch", "kinskel_version": __version__, "parameters": params.to_dict(),
+           "jobs": jobs, "seconds": round(seconds, 3), "counts": status_counts(table),
+           "inputs": [{key: row.get(key) for key in COLUMNS} for row in table]}
+    with atomic_output_file(outdir / "batch.csv") as path:
+        path.write_text(text.getvalue())
+    with atomic_output_file(outdir / "batch.json") as path:
+        path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def status_counts(table: list[dict]) -> dict:
+    statuses = [row["status"] for row in table]
+    return {status: statuses.count(status) for status in ("done", "skipped", "failed", "not run")}
+
+
+def summary_lines(table: list[dict], outdir: Path, jobs: int, seconds: float) -> list[str]:
+    counts = status_counts(table)
+    done = [row["seconds"] for row in table if row["status"] == "done"]
+    lines = [f"batch: {len(table)} inputs: {counts['done']} done, {counts['skipped']} skipped, "
+             f"{counts['failed']} failed; {seconds:.1f} s with {jobs} job{'s' * (jobs > 1)}"
+             + (f", {sum(done) / len(done):.2f} s per input extracted" if done else "")]
+    if counts["skipped"]:
+        lines.append(f"skipped {counts['skipped']} input{'s' * (counts['skipped'] > 1)} whose result was "
+                     f"already in {outdir} "
+                     "(kept as they were; --overwrite redoes them)")
+    if counts["failed"]:
+        lines.append(f"failed: {counts['failed']} input{'s' * (counts['failed'] > 1)}, the errors are in "
+                     f"{outdir}/batch.csv")
+    lines.append(f"wrote {outdir}/: {counts['done']} result folders, batch.csv, batch.json")
+    return lines
