@@ -17,7 +17,7 @@ import json
 import os
 import sys
 import warnings
-from collections import deque
+from collections import Counter, deque
 from contextlib import closing, contextmanager
 from pathlib import Path
 
@@ -180,8 +180,8 @@ def result_names(inputs: list[tuple[Path, Path]]) -> list[str]:
     :func:`find_inputs`: the path under its base without the extension; names that coincide (case
     aside) keep their extension, then a hash of the resolved path. A function of the inputs alone."""
     def clash(names):
-        keys = [n.lower() for n in names]
-        return [keys.count(k) > 1 for k in keys]
+        uses = Counter(n.lower() for n in names)
+        return [uses[n.lower()] > 1 for n in names]
 
     relative = [path.relative_to(base) for path, base in inputs]
     suffixes = ["" if path.is_dir() else r.suffix for r, (path, _) in zip(relative, inputs)]
@@ -315,10 +315,25 @@ def run_in_workers(tasks, jobs: int, worker=run_one):
                                    "error": f"{task['input']}: {WORKER_DIED}"}
                         yield row
                 finished = True
-            finally:  # on Ctrl-C or an error, do not wait for the tasks in flight
+            finally:
+                if not finished:  # Ctrl-C or an error here: stop the tasks in flight too
+                    _interrupt_workers(pool)
                 pool.shutdown(wait=finished, cancel_futures=not finished)
         if not pending and suspects:
             pending, suspects, jobs = deque(suspects), [], 1
+
+
+def _interrupt_workers(pool) -> None:
+    """Send SIGINT to the pool's workers (a Ctrl-C in a terminal reaches them anyway): each drops the
+    result it was writing, as an interrupted ``kinskel extract`` does. The executor has no public list
+    of its processes before Python 3.14 (``terminate_workers``)."""
+    import signal
+
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            os.kill(process.pid, signal.SIGINT)
+        except (OSError, TypeError):  # gone already, or not started
+            pass
 
 
 # -------------------------------------------------------------------------------------------- batch
