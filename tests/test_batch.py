@@ -137,3 +137,20 @@ def test_a_worker_that_dies_fails_its_input_only(tmp_path):
     assert sorted(rows) == ["a", "b", "c", "die"]
     assert rows["die"]["status"] == "failed" and WORKER_DIED in rows["die"]["error"]
     assert all(rows[name]["status"] == "done" for name in "abc")
+
+
+def test_point_cache_beside_its_mesh_and_a_frame_folder(dataset, tmp_path):
+    from kinskel.exchange import frames, load, obj, pc2
+
+    animation = load(dataset / "snake.npz")
+    data = tmp_path / "data"
+    data.mkdir()
+    pc2.export(animation, data / "walk.pc2")
+    obj.export(animation, data / "walk.obj")
+    frames.export(animation, data / "walk-frames")
+    out = tmp_path / "out"
+    assert main(["batch", str(data), "-o", str(out), "-q"]) == 0
+    rows = read_rows(out)
+    assert sorted(rows) == ["walk", "walk-frames"] and {r["status"] for r in rows.values()} == {"done"}
+    docs = skeleton_docs(out)
+    assert docs["walk"]["counts"] == docs["walk-frames"]["counts"]
