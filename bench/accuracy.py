@@ -9,6 +9,7 @@ articulations, precision = matched / motion nodes, errors = mean over all matche
 
     python bench/accuracy.py            # full suite (a few minutes)
     python bench/accuracy.py --quick    # one seed, 5k and 20k faces
+    python bench/accuracy.py --quick --param deviation=paper --param boundary_smoothing=0  # the paper's
 """
 
 from __future__ import annotations
@@ -79,7 +80,14 @@ def main(argv=None) -> int:
     parser.add_argument("--shapes", nargs="*", default=list(synth.SHAPES))
     parser.add_argument("--no-real", action="store_true", help="skip the rigged sets of ../shared/data")
     parser.add_argument("--verbose", action="store_true", help="per-joint table of the rigged sets")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="an ExtractParams field to change, e.g. --param deviation=paper")
     args = parser.parse_args(argv)
+    params = {}
+    for item in args.param:
+        name, _, value = item.partition("=")
+        kind = type(getattr(kinskel.ExtractParams(), name))
+        params[name] = value.lower() in ("1", "true") if kind is bool else kind(value)
     seeds = [0] if args.quick else [0, 1, 2]
     resolutions = [5000, 20000] if args.quick else [5000, 20000, 50000]
     noises = [0.0, NOISE]
@@ -92,7 +100,7 @@ def main(argv=None) -> int:
             for noise in noises:
                 for seed in seeds:
                     anim = synth.generate(shape, faces=faces, frames=args.frames, noise=noise, seed=seed)
-                    case = run_case(anim.vertices, anim.faces, anim.truth())
+                    case = run_case(anim.vertices, anim.faces, anim.truth(), **params)
                     print(_row(shape, faces, noise, seed, case), flush=True)
                     groups[f"noise {noise:g}"].append(case)
                     groups[f"noise {noise:g}, {faces} faces"].append(case)
@@ -105,7 +113,7 @@ def main(argv=None) -> int:
                 print(f"{name:<22} (missing: {path})")
                 continue
             anim = kinskel.load(path)
-            case = run_case(anim.vertices, anim.faces, str(path))
+            case = run_case(anim.vertices, anim.faces, str(path), **params)
             real.append((name, case))
             groups["rigged sets"].append(case)
             print(_row(name, anim.n_faces if hasattr(anim, "n_faces") else len(anim.faces), 0.0, 0,
