@@ -21,7 +21,10 @@ from .reeb import ContourSet, ReebGraph, reeb_graph
 from .repair import Pieces, RepairedMesh, Repairs, mesh_pieces, repair_mesh
 from .skeleton import Skeleton, embed
 
-__all__ = ["ExtractParams", "ExtractionResult", "extract"]
+__all__ = ["ExtractParams", "ExtractionResult", "extract", "STAGES"]
+
+#: The stages of :func:`extract`, in order; its ``progress`` callback is called once after each.
+STAGES = ("topology", "deviation", "features", "geodesic", "reeb", "boundaries", "embedding", "joints")
 
 
 @dataclass

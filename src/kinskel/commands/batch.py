@@ -16,12 +16,11 @@ import io
 import json
 import os
 import sys
-import warnings
 from collections import Counter, deque
 from contextlib import closing, contextmanager
 from pathlib import Path
 
-from ._common import Progress, add_param_flags, now, params_from_args, write_result
+from ._common import Progress, add_param_flags, now, params_from_args
 
 ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")
 """Files that hold a whole animation: in a folder, each is one input."""
@@ -213,23 +212,17 @@ def run_one(task: dict) -> dict:
     a dict) and ``figures``. Every error is caught: a :class:`~kinskel.errors.KinskelError` gives its
     one-line message, anything else its type and first line (a bug to report, not a bad input).
     """
-    from .._output import atomic_output_dir
     from ..errors import KinskelError
     from ..exchange import load
-    from ..pipeline import ExtractParams, extract
+    from ..pipeline import ExtractParams
+    from .extract import extract_into
 
     start = now()
     row = {"input": task["input"], "output": task["output"]}
     try:
         animation = load(task["input"], **task["options"])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = extract(animation, params=ExtractParams(**task["params"]))
-        with atomic_output_dir(task["output"]) as tmp:
-            write_result(tmp, animation, result)
-            if task["figures"]:
-                from ..render import render_figures
-                render_figures(tmp, animation, result)
+        result, _ = extract_into(Path(task["output"]), animation, ExtractParams(**task["params"]),
+                                 task["figures"])
     except KinskelError as exc:
         return {**row, "status": "failed", "error": _one_line(exc)}
     except Exception as exc:  # noqa: BLE001 - one input's fault must not end the batch

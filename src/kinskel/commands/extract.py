@@ -37,26 +37,36 @@ def load_input(args):
     return load(args.input, **options)
 
 
-def run(args) -> int:
-    from .._output import atomic_output_dir, check_output_dir
+def extract_into(out: Path, animation, params, figures: bool = False, progress=None):
+    """Extract ``animation`` and write the result folder ``out`` atomically (nothing is left there if
+    anything fails); ``progress(stage)`` is called after each stage. Returns (result, files written)."""
+    from .._output import atomic_output_dir
     from ..pipeline import extract
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = extract(animation, params=params, progress=progress)
+    with atomic_output_dir(out) as tmp:
+        files = write_result(tmp, animation, result)
+        if figures:
+            from ..render import render_figures
+            files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
+    return result, files
+
+
+def run(args) -> int:
+    from .._output import check_output_dir
+    from ..pipeline import STAGES
 
     source = Path(args.input.rstrip("/"))
     out = check_output_dir(args.output or f"{source.with_suffix('')}-skeleton", args.overwrite)
     params = params_from_args(args)
     progress = Progress(args.quiet)
     start = now()
-    with progress.task(f"extracting {source.name}") as step:
+    with progress.task(f"extracting {source.name}", total=1 + len(STAGES)) as step:
         animation = load_input(args)
         step("read")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = extract(animation, params=params, progress=step)
-        with atomic_output_dir(out) as tmp:
-            files = write_result(tmp, animation, result)
-            if args.figures:
-                from ..render import render_figures
-                files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
+        result, files = extract_into(out, animation, params, args.figures, progress=step)
     for line in summary_lines(result, out, files, now() - start):
         progress.say(line)
     for line in mesh_lines(result):

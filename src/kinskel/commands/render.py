@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..render.movie import MOVIE_FORMATS
+from ..pipeline import STAGES
 from ._common import Progress, now
 
-RERUN_STAGES = 8
-"""How many stages :func:`kinskel.extract` reports (the length of the progress bar's re-run part)."""
 MAX_MOVIE_FRAMES = 200
 """Longer sequences are subsampled evenly to this many movie frames."""
 
@@ -81,7 +80,7 @@ def load_output(out, given_input: str | None = None, mesh: str | None = None,
     doc : dict, skeleton.json
 
     ``progress`` (callable(stage), optional) is called once the files are read, then after each stage
-    of the re-run (see :data:`RERUN_STAGES`).
+    of the re-run (see :data:`kinskel.pipeline.STAGES`).
     """
     from types import SimpleNamespace
 
@@ -164,7 +163,7 @@ def run(args) -> int:
     start = now()
     seconds = {}
     movie_steps = min(_recorded_frames(out), MAX_MOVIE_FRAMES) if movie else 0
-    with progress.task(f"rendering {out.name}", total=1 + RERUN_STAGES + len(FIGURES) + movie_steps) \
+    with progress.task(f"rendering {out.name}", total=1 + len(STAGES) + len(FIGURES) + movie_steps) \
             as step:
         animation, result, _ = load_output(out, args.input, args.mesh, progress=step)
         seconds["read and contours"] = now() - start
