@@ -578,11 +578,10 @@ def test_joint_refinement_makes_no_copy_of_the_frames():
     assert peak < 2.0 * vertices.nbytes
 
 
-@pytest.mark.xfail(strict=False, reason="skeleton.embed casts the frames to float64 and the contour "
-                   "barycenters build (T, S, 3) temporaries: about 3.7x the float32 input (bench/memory.py)")
 def test_extract_needs_little_more_than_the_frames_themselves():
     vertices, faces = _long_tube(3000)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        kinskel.extract(vertices[:3], faces)  # compiled kernels and caches load once per process
         _, peak = _traced_peak(kinskel.extract, vertices, faces)
     assert peak < 1.5 * vertices.nbytes

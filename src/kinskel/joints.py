@@ -61,21 +61,31 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
 _FRAMES_PER_BLOCK = 256
 
 
-def _robust_motions(rest, moving, keep: float = 0.7):
-    """Rigid motions fitted twice: on all points, then on the ``keep`` fraction that fit best."""
-    R, trans = rigid_motions(rest, moving)
-    if len(rest) < 8 or keep >= 1.0:
+def _blockwise_motions(rest: np.ndarray, vertices: np.ndarray, index: np.ndarray):
+    """:func:`rigid_motions` of the points ``index`` from ``rest`` (n, 3) to every frame of ``vertices``
+    (T, n, 3), gathered a block of frames at a time: no (T, len(index), 3) copy of the frames."""
+    fits = [rigid_motions(rest[index], vertices[begin:begin + _FRAMES_PER_BLOCK][:, index])
+            for begin in range(0, len(vertices), _FRAMES_PER_BLOCK)]  # blocks of frames, not frames
+    return np.concatenate([R for R, _ in fits]), np.concatenate([t for _, t in fits])
+
+
+def _robust_motions(rest, vertices, index, keep: float = 0.7):
+    """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
+    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3)."""
+    R, trans = _blockwise_motions(rest, vertices, index)
+    if len(index) < 8 or keep >= 1.0:
         return R, trans
-    residual = np.zeros(len(rest))
-    for begin in range(0, len(moving), _FRAMES_PER_BLOCK):  # blocks of frames: no (T, n, 3) temporaries
+    points = rest[index]
+    residual = np.zeros(len(index))
+    for begin in range(0, len(vertices), _FRAMES_PER_BLOCK):  # blocks of frames: no (T, n, 3) temporaries
         block = slice(begin, begin + _FRAMES_PER_BLOCK)
-        predicted = np.einsum("tij,nj->tni", R[block], rest) + trans[block, None]
-        residual += np.linalg.norm(predicted - moving[block], axis=2).sum(axis=0)
-    residual /= len(moving)  # (n,) mean distance to the fitted motion
+        predicted = np.einsum("tij,nj->tni", R[block], points) + trans[block, None]
+        residual += np.linalg.norm(predicted - vertices[block][:, index], axis=2).sum(axis=0)
+    residual /= len(vertices)  # mean distance of each point to the fitted motion
     threshold = np.quantile(residual, keep)
     inliers = residual <= threshold
     if inliers.sum() >= 4:
-        R, trans = rigid_motions(rest[inliers], moving[:, inliers])
+        R, trans = _blockwise_motions(rest, vertices, index[inliers])
     return R, trans
 
 
@@ -207,7 +217,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                 use = members & ball
             if use.sum() < min_points:
                 break
-            motions.append(_robust_motions(rest[use], vertices[:, use]))
+            motions.append(_robust_motions(rest, vertices, np.flatnonzero(use)))
         if len(motions) != 2:
             continue
         (R1, t1), (R2, t2) = motions

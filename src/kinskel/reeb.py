@@ -36,6 +36,7 @@ from .animation import mesh_edges
 __all__ = ["ReebGraph", "reeb_graph", "critical_points", "ContourSet"]
 
 MIN, SADDLE, MAX = "minimum", "saddle", "maximum"
+FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
 
 
 @dataclass
@@ -57,43 +58,64 @@ class ContourSet:
     n_contours: int
 
     def points(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Segment end points: two (..., S, 3) arrays for positions (..., n, 3)."""
+        """Segment end points: two (..., S, 3) float64 arrays for positions (..., n, 3)."""
         t1 = self.t1[:, None]
         t2 = self.t2[:, None]
         p1 = (1 - t1) * positions[..., self.a1, :] + t1 * positions[..., self.b1, :]
         p2 = (1 - t2) * positions[..., self.a2, :] + t2 * positions[..., self.b2, :]
         return p1, p2
 
-    def _sums(self, weights: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """Per-contour sums of ``weights * values``; weights (..., S), values (..., S, k)."""
-        lead = weights.shape[:-1]
-        w = (weights[..., None] * values).reshape(int(np.prod(lead)), weights.shape[-1], values.shape[-1])
-        out = np.zeros((w.shape[0], self.n_contours, values.shape[-1]))
-        for frame in range(w.shape[0]):  # frames of a handful of contours: a short loop of bincounts
-            for k in range(values.shape[-1]):
-                out[frame, :, k] = np.bincount(self.segment_contour, w[frame, :, k],
-                                               minlength=self.n_contours)
-        return out.reshape(*lead, self.n_contours, values.shape[-1])
+    def _matrix(self) -> sp.csr_matrix:
+        """(C, S) sparse indicator of the contour of every segment."""
+        matrix = getattr(self, "_indicator", None)
+        if matrix is None or matrix.shape[1] != len(self.segment_contour):
+            n_segments = len(self.segment_contour)
+            matrix = sp.csr_matrix((np.ones(n_segments), (self.segment_contour, np.arange(n_segments))),
+                                   shape=(self.n_contours, n_segments))
+            self._indicator = matrix
+        return matrix
+
+    def _sums(self, values: np.ndarray) -> np.ndarray:
+        """Per-contour sums over segments: (F, C, k) for values (F, S, k), one sparse product."""
+        F, S, k = values.shape
+        flat = np.ascontiguousarray(values.transpose(1, 0, 2)).reshape(S, F * k)
+        return np.asarray(self._matrix() @ flat).reshape(self.n_contours, F, k).transpose(1, 0, 2)
+
+    def _per_frame(self, positions: np.ndarray, compute) -> np.ndarray:
+        """``compute(block)`` on blocks of frames of ``positions`` (..., n, 3), concatenated: the (block,
+        S, 3) temporaries stay small on long sequences (a loop over blocks of frames, not frames)."""
+        positions = np.asarray(positions)
+        if positions.ndim == 2:
+            return compute(positions[None])[0]
+        lead = positions.shape[:-2]
+        frames = positions.reshape(-1, *positions.shape[-2:])
+        blocks = [compute(frames[i:i + FRAME_BLOCK]) for i in range(0, len(frames), FRAME_BLOCK)]
+        out = np.concatenate(blocks) if blocks else compute(frames)
+        return out.reshape(*lead, *out.shape[1:])
 
     def lengths(self, positions: np.ndarray) -> np.ndarray:
         """(..., C) length of each contour."""
-        p1, p2 = self.points(positions)
-        seg = np.linalg.norm(p2 - p1, axis=-1)
-        return self._sums(seg, np.ones(seg.shape + (1,)))[..., 0]
+        def compute(block):
+            p1, p2 = self.points(block)
+            return self._sums(np.linalg.norm(p2 - p1, axis=-1)[..., None])[..., 0]
+        return self._per_frame(positions, compute)
 
     def barycenters(self, positions: np.ndarray) -> np.ndarray:
         """(..., C, 3) barycenter of each contour as a curve (segments weighted by length).
 
         A contour of zero length (a single point) gives the mean of its points.
         """
-        p1, p2 = self.points(positions)
-        seg = np.linalg.norm(p2 - p1, axis=-1)
-        mid = 0.5 * (p1 + p2)
-        num = self._sums(seg, mid)
-        den = self._sums(seg, np.ones(seg.shape + (1,)))
         count = np.bincount(self.segment_contour, minlength=self.n_contours)
-        plain = self._sums(np.ones_like(seg), mid) / np.maximum(count, 1)[:, None]
-        return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
+
+        def compute(block):
+            p1, p2 = self.points(block)
+            seg = np.linalg.norm(p2 - p1, axis=-1)[..., None]
+            mid = 0.5 * (p1 + p2)
+            num = self._sums(seg * mid)
+            den = self._sums(seg)
+            plain = self._sums(mid) / np.maximum(count, 1)[:, None]
+            return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
+        return self._per_frame(positions, compute)
 
     def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
         """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""

@@ -144,7 +144,7 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
     """
     from .reeb import SADDLE
 
-    positions = np.asarray(positions, dtype=np.float64)
+    positions = np.asarray(positions)  # float32 stays float32: what is gathered from it is float64
     n_frames = positions.shape[0]
     nodes: list[SkeletonNode] = []
     saddle_centres = reeb.node_contours.barycenters(positions)  # (T, N, 3)
@@ -158,7 +158,7 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
         elif node_rim[i] >= 0:
             pos = rim_centres[:, node_rim[i]]
         else:
-            pos = positions[:, vertex]
+            pos = positions[:, vertex].astype(np.float64)
         nodes.append(SkeletonNode(i, "topological", pos.copy(), critical=str(kind), vertex=int(vertex),
                                   f=float(value), piece=int(vertex_piece[vertex])))
     boundaries = np.asarray(boundaries, dtype=np.int64)
