@@ -75,3 +75,15 @@ def test_variance_measure_keeps_a_slow_bend_above_the_noise():
         return dev[joint].mean() / dev[rigid].mean()
 
     assert contrast("variance") > 3 * contrast("paper")
+
+
+def test_frame_changes_are_zero_for_rigid_steps_only():
+    from kinskel.deviation import frame_changes
+
+    V, F = bending_tube(n_frames=4)
+    edges, _ = mesh_edges(F)
+    R, x = random_rigid(3)
+    frames = np.concatenate([V, (V[-1] @ R.T + x)[None]])  # three bends, then one rigid step
+    changes = frame_changes(frames, edges)
+    assert changes.shape == (4,)
+    assert np.all(changes[:3] > 1e-4) and changes[3] < 1e-12

@@ -125,3 +125,19 @@ def test_bad_arrays_raise_input_errors(quadruped):
         kinskel.extract(V, np.zeros((0, 3), int))
     with pytest.raises(kinskel.InputError, match="shape"):
         kinskel.extract(V[..., :2], F)
+
+
+def test_motion_in_only_a_few_frames_is_used_and_reported(quadruped, quadruped_result):
+    # the first two frames of the animation, then 18 frames holding the second pose
+    T = 20
+    held = np.concatenate([quadruped.vertices[:2], np.repeat(quadruped.vertices[1:2], T - 2, axis=0)])
+    with pytest.warns(UserWarning, match="bends in only 1 of 19 steps"):
+        r = kinskel.extract(held, quadruped.faces)
+    assert any("bends in only" in note for note in r.warnings)
+    # what bends between those two frames still gives motion nodes
+    assert len(r.skeleton.motion_nodes) >= 3
+    # a rigid move in the held frames changes nothing of the kind
+    moved = held.copy()
+    moved[5:] += np.array([0.3, 0.0, 0.1])
+    with pytest.warns(UserWarning, match="bends in only 1 of 19 steps"):
+        kinskel.extract(moved, quadruped.faces)

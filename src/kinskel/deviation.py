@@ -5,7 +5,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["edge_lengths", "edge_length_deviation", "MEASURES"]
+__all__ = ["edge_lengths", "edge_length_deviation", "frame_changes", "MEASURES"]
 
 MEASURES = ("variance", "paper")
 
@@ -122,3 +122,32 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     degree = np.bincount(ends, minlength=n)
     vertex_dev = np.divide(total, degree, out=np.zeros(n), where=degree > 0)
     return vertex_dev, edge_dev
+
+
+@numba.njit(cache=True, nogil=True)
+def _frame_changes(vertices, edges):  # pragma: no cover - compiled
+    n_frames = vertices.shape[0]
+    n_edges = edges.shape[0]
+    out = np.zeros(max(n_frames - 1, 0))
+    previous = np.zeros(n_edges)
+    for t in range(n_frames):
+        frame = vertices[t]
+        for e in range(n_edges):
+            a, b = edges[e, 0], edges[e, 1]
+            dx = np.float64(frame[a, 0]) - frame[b, 0]
+            dy = np.float64(frame[a, 1]) - frame[b, 1]
+            dz = np.float64(frame[a, 2]) - frame[b, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if t > 0:
+                out[t - 1] += (length - previous[e]) ** 2
+            previous[e] = length
+    return np.sqrt(out / max(n_edges, 1))
+
+
+def frame_changes(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(T - 1,) RMS change of the edge lengths from each frame to the next: zero for a step that moves
+    the mesh rigidly (or not at all). One compiled pass, no (T, E) array."""
+    vertices = np.asarray(vertices)
+    if vertices.ndim == 2 or len(edges) == 0:
+        return np.zeros(max(vertices.shape[0] - 1, 0) if vertices.ndim == 3 else 0)
+    return _frame_changes(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))

@@ -13,7 +13,7 @@ import numpy as np
 
 from .animation import Animation, as_animation, mesh_edges
 from .boundaries import motion_boundaries
-from .deviation import edge_length_deviation
+from .deviation import edge_length_deviation, frame_changes
 from .errors import InputError
 from .features import FeaturePoints, feature_points
 from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
@@ -204,6 +204,10 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     deviation, _ = edge_length_deviation(positions, edges, n, measure=params.deviation)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
+    elif animation.n_frames >= 3:
+        note = _few_moving_frames(frame_changes(positions, edges), animation.bbox_diagonal)
+        if note:
+            notes.append(note)
     clock.lap("deviation")
 
     graph = edge_graph(rest, edges, n)
@@ -301,6 +305,16 @@ def _distance_field(rest, faces, graph, sources, pieces: Pieces, method: str) ->
         shift = np.bincount(source_piece, f[sources], minlength=pieces.n_pieces) / np.maximum(count, 1)
         f = np.where(used, f - shift[np.maximum(pieces.vertex_piece, 0)], 0.0)
     return np.maximum(f, 0.0)
+
+
+def _few_moving_frames(changes: np.ndarray, diagonal: float, fraction: float = 0.25) -> str | None:
+    """A warning when the mesh bends in fewer than ``fraction`` of the steps between frames (an RMS edge
+    length change above 1e-6 of the diagonal): only the articulations that bend in them can be found."""
+    moving = np.flatnonzero(changes > 1e-6 * diagonal)
+    if len(moving) == 0 or len(moving) >= fraction * len(changes):
+        return None
+    return (f"the mesh bends in only {len(moving)} of {len(changes)} steps between frames (from frame "
+            f"{moving[0]} to {moving[-1] + 1}): articulations that do not bend there cannot be found")
 
 
 def _motion_boundaries(reeb: ReebGraph, contour_deviation, pieces: Pieces, deviation, still: float,
