@@ -12,8 +12,9 @@ from ..errors import InputError
 DESCRIPTION = """\
 Build the rig of the animation that `kinskel extract` read into OUT (its skeleton.json names the input
 file; --input reads another copy): a joint per skeleton edge, rooted at the most central node of the
-largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy), each bone's rigid motion fitted to its segment, skin weights blended across the motion boundaries and
-fitted to the animation (at most 4 per vertex). Write it as a .glb (mesh, skin, animation; Blender,
+largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy), each bone's rigid
+motion fitted to its segment, skin weights blended across the motion boundaries and fitted to the
+animation (at most 4 per vertex). Write it as a .glb (mesh, skin, animation; Blender,
 three.js and game engines load it) or a .bvh (the skeleton's motion alone), and print how well the rig
 reproduces the animation."""
 
