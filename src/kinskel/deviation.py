@@ -29,6 +29,15 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("tek,tek->te", d, d, dtype=np.float64))
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _edge_length(frame, a, b):  # pragma: no cover - compiled
+    """Length of the edge (a, b) in one frame, in float64 whatever the frames' precision."""
+    dx = np.float64(frame[a, 0]) - frame[b, 0]
+    dy = np.float64(frame[a, 1]) - frame[b, 1]
+    dz = np.float64(frame[a, 2]) - frame[b, 2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 @numba.njit(cache=True, nogil=True)
 def _edge_deviation(vertices, edges):  # pragma: no cover - compiled
     """Sum over frames of squared frame-to-frame length changes, one pass, no temporaries."""
@@ -39,11 +48,7 @@ def _edge_deviation(vertices, edges):  # pragma: no cover - compiled
     for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
         frame = vertices[t]
         for e in range(n_edges):
-            a, b = edges[e, 0], edges[e, 1]
-            dx = np.float64(frame[a, 0]) - frame[b, 0]
-            dy = np.float64(frame[a, 1]) - frame[b, 1]
-            dz = np.float64(frame[a, 2]) - frame[b, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            length = _edge_length(frame, edges[e, 0], edges[e, 1])
             if t > 0:
                 out[e] += (length - previous[e]) ** 2
             previous[e] = length
@@ -61,11 +66,7 @@ def _edge_variance(vertices, edges):  # pragma: no cover - compiled
     for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
         frame = vertices[t]
         for e in range(n_edges):
-            a, b = edges[e, 0], edges[e, 1]
-            dx = np.float64(frame[a, 0]) - frame[b, 0]
-            dy = np.float64(frame[a, 1]) - frame[b, 1]
-            dz = np.float64(frame[a, 2]) - frame[b, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            length = _edge_length(frame, edges[e, 0], edges[e, 1])
             delta = length - mean[e]
             mean[e] += delta / (t + 1)
             out[e] += delta * (length - mean[e])
@@ -133,11 +134,7 @@ def _frame_changes(vertices, edges):  # pragma: no cover - compiled
     for t in range(n_frames):
         frame = vertices[t]
         for e in range(n_edges):
-            a, b = edges[e, 0], edges[e, 1]
-            dx = np.float64(frame[a, 0]) - frame[b, 0]
-            dy = np.float64(frame[a, 1]) - frame[b, 1]
-            dz = np.float64(frame[a, 2]) - frame[b, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            length = _edge_length(frame, edges[e, 0], edges[e, 1])
             if t > 0:
                 out[t - 1] += (length - previous[e]) ** 2
             previous[e] = length
