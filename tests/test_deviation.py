@@ -87,3 +87,34 @@ def test_frame_changes_are_zero_for_rigid_steps_only():
     changes = frame_changes(frames, edges)
     assert changes.shape == (4,)
     assert np.all(changes[:3] > 1e-4) and changes[3] < 1e-12
+
+
+def test_ring_pairs_of_a_path_and_a_triangle_strip():
+    from kinskel.deviation import ring_pairs
+
+    path = np.array([[0, 1], [1, 2], [2, 3]])
+    assert ring_pairs(path, 4, 1).tolist() == [[0, 1], [1, 2], [2, 3]]
+    assert ring_pairs(path, 4, 2).tolist() == [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]
+    assert len(ring_pairs(path, 4, 3)) == 6  # every pair of the four vertices
+    V, F = torus()
+    edges, _ = mesh_edges(F)
+    pairs = ring_pairs(edges, len(V), 2)
+    assert len(pairs) > 2 * len(edges) and (pairs[:, 0] < pairs[:, 1]).all()
+    assert len(np.unique(pairs, axis=0)) == len(pairs)
+
+
+def test_two_ring_distances_keep_a_joint_above_stronger_noise():
+    from kinskel.deviation import ring_pairs
+
+    V, F = bending_tube(n_frames=20)
+    rng = np.random.default_rng(1)
+    noisy = V + rng.normal(scale=1e-3 * np.ptp(V[0], axis=0).max(), size=V.shape)
+    edges, _ = mesh_edges(F)
+    z = V[0, :, 2]
+    joint, rigid = np.abs(z) < 0.25, np.abs(z) > 0.6
+
+    def contrast(pairs):
+        dev, _ = edge_length_deviation(noisy, pairs, len(V[0]), measure="variance")
+        return dev[joint].mean() / dev[rigid].mean()
+
+    assert contrast(ring_pairs(edges, len(V[0]), 2)) > 1.5 * contrast(edges)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import scipy.sparse as sp
 
-__all__ = ["edge_lengths", "edge_length_deviation", "frame_changes", "MEASURES"]
+__all__ = ["edge_lengths", "edge_length_deviation", "frame_changes", "ring_pairs", "MEASURES"]
 
 MEASURES = ("variance", "paper")
 
@@ -148,3 +149,27 @@ def frame_changes(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     if vertices.ndim == 2 or len(edges) == 0:
         return np.zeros(max(vertices.shape[0] - 1, 0) if vertices.ndim == 3 else 0)
     return _frame_changes(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
+
+
+def ring_pairs(edges: np.ndarray, n_vertices: int, rings: int = 2) -> np.ndarray:
+    """Every pair of vertices at most ``rings`` edges apart, once each: (P, 2) int64, sorted.
+
+    Their distances are as rigid-invariant as the edges' lengths, but span ``rings`` edges: a joint's
+    strain changes them ``rings`` times as much, and its square ``rings**2`` times, while per-vertex noise
+    changes any distance by the same amount. ``rings=1`` gives the edges themselves.
+    """
+    edges = np.asarray(edges, dtype=np.int64)
+    if rings <= 1 or len(edges) == 0:
+        pairs = np.sort(edges, axis=1)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    adjacency = sp.coo_matrix((np.ones(2 * len(edges), dtype=np.float32),
+                               (edges.ravel(), edges[:, ::-1].ravel())), shape=(n_vertices, n_vertices)).tocsr()
+    reach = adjacency.copy()
+    frontier = adjacency
+    for _ in range(rings - 1):  # a loop over the (few) rings
+        frontier = frontier @ adjacency
+        frontier.data[:] = 1.0
+        reach = reach + frontier
+    pairs = sp.triu(reach, k=1).tocoo()
+    order = np.lexsort((pairs.col, pairs.row))
+    return np.stack([pairs.row[order], pairs.col[order]], axis=1).astype(np.int64)

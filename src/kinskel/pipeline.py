@@ -13,7 +13,7 @@ import numpy as np
 
 from .animation import Animation, as_animation, mesh_edges
 from .boundaries import motion_boundaries
-from .deviation import edge_length_deviation, frame_changes
+from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
 from .features import FeaturePoints, feature_points
 from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
@@ -39,6 +39,12 @@ class ExtractParams:
         each edge's squared departures from its mean length over the sequence (default), or the
         paper's Eq. 1, squared changes between consecutive frames, which per-vertex noise swamps on a
         slow motion.
+    deviation_rings : int
+        L_d is measured on the distances between vertices at most this many edges apart (see
+        :func:`kinskel.deviation.ring_pairs`). 1 (default): the edges, as in the paper. 2 quadruples a
+        joint's signal against per-vertex noise, which matters most on fine meshes, whose edges are short:
+        the choice for noisy captures (``bench/accuracy.py``); on clean animations it loses weak, spread-out
+        bends (the Cat's tail, the Horse's neck).
     feature_radius : float
         A feature point is the farthest point of a geodesic ball of this radius (see
         :func:`kinskel.features.feature_points`).
@@ -73,6 +79,7 @@ class ExtractParams:
     """
 
     deviation: str = "variance"
+    deviation_rings: int = 1
     feature_radius: float = 0.03
     feature_tolerance: float = 0.15
     geodesic: str = "heat"
@@ -201,7 +208,8 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
 
     if animation.n_frames < 2:
         notes.append("a single frame has no motion: the skeleton is the topological one alone")
-    deviation, _ = edge_length_deviation(positions, edges, n, measure=params.deviation)
+    pairs = ring_pairs(edges, n, params.deviation_rings)
+    deviation, _ = edge_length_deviation(positions, pairs, n, measure=params.deviation)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
     elif animation.n_frames >= 3:

@@ -15,6 +15,7 @@ from ..pipeline import ExtractParams
 
 PARAM_HELP = {
     "deviation": "motion measure: variance (each edge's length about its mean; robust to noise) or paper (Eq. 1)",
+    "deviation_rings": "measure L_d on vertex pairs at most this many edges apart (1: the edges, as the paper)",
     "feature_radius": "tip neighbourhood, fraction of the geodesic diameter",
     "feature_tolerance": "distance between the two maps' maxima at one tip, fraction of the diameter",
     "geodesic": "method for f: heat or dijkstra",
@@ -34,6 +35,8 @@ def add_param_flags(parser: argparse.ArgumentParser) -> None:
         flag = "--" + fld.name.replace("_", "-")
         if fld.type in ("float", float):
             kind = float
+        elif fld.type in ("int", int):
+            kind = int
         elif fld.type in ("bool", bool):
             kind = lambda s: s.lower() in ("1", "true", "yes", "on")  # noqa: E731
         else:
