@@ -208,7 +208,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
 
     if animation.n_frames < 2:
         notes.append("a single frame has no motion: the skeleton is the topological one alone")
-    pairs = ring_pairs(edges, n, params.deviation_rings)
+    pairs = ring_pairs(edges, n, params.deviation_rings) if params.deviation_rings > 1 else edges
     deviation, _ = edge_length_deviation(positions, pairs, n, measure=params.deviation)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
