@@ -66,7 +66,7 @@ def test_refined_weights_recover_true_skinning():
 
 
 def test_simplex_least_squares_matches_every_subset():
-    from kinskel.rig.weights import _on_plane, _simplex_least_squares, _subset_masks
+    from kinskel.rig.weights import _simplex_least_squares
 
     rng = np.random.default_rng(5)
     r, k = 500, 4
@@ -76,9 +76,16 @@ def test_simplex_least_squares_matches_every_subset():
     allowed = rng.random((r, k)) < 0.8
     allowed[:, 0] = True
     best, brute = np.full(r, np.inf), np.zeros((r, k))
-    for mask in _subset_masks(k):
+    for code in range(1, 2 ** k):  # every subset: its optimum on the plane sum w = 1 (a KKT system)
+        mask = (code >> np.arange(k)) & 1 == 1
+        s = int(mask.sum())
         rows = np.flatnonzero(np.all(allowed[:, mask], axis=1))
-        w = _on_plane(G[rows], h[rows], mask)
+        kkt = np.zeros((len(rows), s + 1, s + 1))
+        kkt[:, :s, :s] = G[rows][:, mask][:, :, mask]
+        kkt[:, :s, s] = kkt[:, s, :s] = 1.0
+        rhs = np.concatenate([h[rows][:, mask], np.ones((len(rows), 1))], axis=1)
+        w = np.zeros((len(rows), k))
+        w[:, mask] = np.linalg.solve(kkt, rhs[..., None])[:, :s, 0]
         f = np.einsum("mc,mcd,md->m", w, G[rows], w) - 2 * np.einsum("mc,mc->m", h[rows], w)
         better = np.all(w >= -1e-9, axis=1) & (f < best[rows])
         best[rows[better]], brute[rows[better]] = f[better], w[better]

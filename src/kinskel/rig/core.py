@@ -240,11 +240,14 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         tracks = track_rows(frames)
         own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
         anchored = (anchor * own_Q, anchor * own_A)
-        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
+                                          moments=True)
         for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
             transforms = refit_transforms(rest, frames, transforms, indices, weights, hierarchy.order,
-                                          sweeps=sweeps, tracks=tracks, anchor=anchored)
-            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+                                          sweeps=sweeps, tracks=tracks, anchor=anchored, moments=moments)
+            # the skinning moments of the new weights come from the same pass over the vertices
+            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                              tracks=tracks, moments=True)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)

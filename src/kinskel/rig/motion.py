@@ -3,6 +3,7 @@ over frames with a batched SVD."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["rigid_fit", "local_rotations", "rotation_angles", "refit_transforms", "skinning_moments",
@@ -84,7 +85,8 @@ def skinning_moments(rest: np.ndarray, tracks: np.ndarray, indices: np.ndarray, 
 
     With homogeneous rest points ``p_i`` and frames ``y_i(t)``,
     ``sum_i |sum_j w_ij M_j(t) p_i - y_i(t)|^2`` depends on the data only through
-    ``Q_jk = sum_i w_ij w_ik p_i p_i^T`` and ``A_j(t) = sum_i w_ij y_i(t) p_i^T``.
+    ``Q_jk = sum_i w_ij w_ik p_i p_i^T`` and ``A_j(t) = sum_i w_ij y_i(t) p_i^T`` (one compiled pass over
+    the vertices, skipping zero weights).
 
     Parameters
     ----------
@@ -95,18 +97,64 @@ def skinning_moments(rest: np.ndarray, tracks: np.ndarray, indices: np.ndarray, 
     -------
     Q : (K, K, 4, 4), A : (K, T, 3, 4)
     """
-    import scipy.sparse as sp
+    Q, A = _skinning_moments(np.ascontiguousarray(rest, dtype=np.float64),
+                             np.ascontiguousarray(tracks, dtype=np.float64),
+                             np.ascontiguousarray(indices, dtype=np.int64),
+                             np.ascontiguousarray(weights, dtype=np.float64), n_bones)
+    return Q, moments_layout(A)
 
-    n, k = indices.shape
-    K, T = n_bones, tracks.shape[1] // 3
-    rest_h = np.append(np.asarray(rest, dtype=np.float64), np.ones((n, 1)), axis=1)
-    columns = (4 * indices[:, :, None] + np.arange(4)).reshape(n, 4 * k)
-    values = (weights[:, :, None] * rest_h[:, None, :]).reshape(n, 4 * k)
-    Z = sp.csr_matrix((values.ravel(), (np.repeat(np.arange(n), 4 * k), columns.ravel())), shape=(n, 4 * K))
-    Zt = Z.T.tocsr()
-    Q = (Zt @ Z).toarray().reshape(K, 4, K, 4).transpose(0, 2, 1, 3)
-    A = np.asarray(Zt @ tracks).reshape(K, 4, T, 3).transpose(0, 2, 3, 1)
+
+def moments_layout(A: np.ndarray) -> np.ndarray:
+    """(K, T, 3, 4) the moments ``A`` accumulated laid out (K, 4, T * 3) by :func:`add_moments`."""
+    K, T = A.shape[0], A.shape[2] // 3
+    return np.ascontiguousarray(A.reshape(K, 4, T, 3).transpose(0, 2, 3, 1))
+
+
+@numba.njit(cache=True, nogil=True)
+def _skinning_moments(rest, tracks, indices, weights, K):  # pragma: no cover - compiled
+    n = indices.shape[0]
+    Q = np.zeros((K, K, 4, 4))
+    A = np.zeros((K, 4, tracks.shape[1]))
+    p = np.ones(4)
+    for i in range(n):
+        p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
+        add_moments(Q, A, p, tracks[i], indices[i], weights[i])
     return Q, A
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def add_moments(Q, A, p, track, bones, weights):  # pragma: no cover - compiled
+    """Add one vertex (homogeneous rest point ``p`` (4,), ``track`` (T * 3,), influences ``bones``,
+    ``weights`` (k,)) to the moments ``Q`` (K, K, 4, 4) and ``A`` of :func:`skinning_moments`, the
+    latter laid out (K, 4, T * 3) (see :func:`moments_layout`); zero weights are skipped."""
+    k = len(bones)
+    for c in range(k):
+        w = weights[c]
+        if w == 0.0:
+            continue
+        Aj = A[bones[c]]
+        for f in range(4):
+            y = w * p[f]
+            row = Aj[f]
+            for q in range(len(track)):
+                row[q] += y * track[q]
+        for d in range(k):
+            wd = w * weights[d]
+            if wd == 0.0:
+                continue
+            Qjd = Q[bones[c], bones[d]]
+            for e in range(4):
+                for f in range(4):
+                    Qjd[e, f] += wd * p[e] * p[f]
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def dot(x, y):  # pragma: no cover - compiled
+    """``x . y`` of two 1-D arrays (summed in SIMD lanes)."""
+    total = 0.0
+    for q in range(len(x)):
+        total += x[q] * y[q]
+    return total
 
 
 def segment_moments(rest: np.ndarray, tracks: np.ndarray, segments: np.ndarray, weights: np.ndarray,
@@ -134,7 +182,8 @@ def segment_moments(rest: np.ndarray, tracks: np.ndarray, segments: np.ndarray, 
 
 def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray, indices: np.ndarray,
                      weights: np.ndarray, order=None, min_vertices: int = 4, sweeps: int = 1,
-                     tracks: np.ndarray | None = None, anchor: tuple | None = None) -> np.ndarray:
+                     tracks: np.ndarray | None = None, anchor: tuple | None = None,
+                     moments: tuple | None = None) -> np.ndarray:
     """Bone transforms refitted to the animation under fixed skin weights (Gauss-Seidel over bones).
 
     With the other bones fixed, bone j's best rigid motion minimises
@@ -155,6 +204,8 @@ def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarra
     anchor : (Q, A) of shapes (K, 4, 4), (K, T, 3, 4), optional: moments of an extra rigid-fit term per
         bone (see :func:`segment_moments`), added to each bone's Procrustes problem, so that a bone
         the weights barely use keeps the motion of its own segment instead of drifting
+    moments : (Q, A), optional, :func:`skinning_moments` of ``weights`` when already computed (as
+        :func:`kinskel.rig.refine_weights` can return them)
 
     Returns
     -------
@@ -162,17 +213,35 @@ def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarra
     """
     transforms = np.array(transforms, dtype=np.float64)
     K = transforms.shape[1]
-    if tracks is None:
+    if tracks is None and moments is None:
         tracks = track_rows(frames)
-    Q, A = skinning_moments(rest, tracks, indices, np.asarray(weights, dtype=np.float64), K)
+    if moments is None:
+        moments = skinning_moments(rest, tracks, indices, np.asarray(weights, dtype=np.float64), K)
+    Q, A = moments
     support = np.bincount(indices[weights > 1e-6], minlength=K)
     own_Q, own_A = np.zeros((K, 4, 4)), np.zeros_like(A)
     if anchor is not None:
         own_Q, own_A = anchor
         support = np.maximum(support, np.where(own_Q[:, 3, 3] > 0, min_vertices, 0))  # spread decides
     M = np.ascontiguousarray(transforms[:, :, :3, :])                      # (T, K, 3, 4)
+    order = np.arange(K) if order is None else np.asarray(order, dtype=np.int64)
+    _refit_sweeps(M, Q, A, np.ascontiguousarray(own_Q, dtype=np.float64),
+                  np.ascontiguousarray(own_A, dtype=np.float64), support, order, min_vertices, sweeps)
+    transforms[:, :, :3, :] = M
+    return transforms
+
+
+@numba.njit(cache=True, nogil=True)
+def _refit_sweeps(M, Q, A, own_Q, own_A, support, order, min_vertices, sweeps):  # pragma: no cover - compiled
+    """:func:`refit_transforms`' Gauss-Seidel passes, updating the bones' rows ``M`` (T, K, 3, 4) in place:
+    for bone j, ``N(t) = A_j(t) + own_A_j(t) - sum_{k != j} M_k(t) Q_kj`` (3, 4) gives the centroids
+    and cross-covariance of its weighted Procrustes problem, solved per frame by a 3 x 3 SVD."""
+    T, K = M.shape[0], M.shape[1]
+    near = np.zeros(K, np.int64)
+    N = np.empty((3, 4))
+    H = np.empty((3, 3))
     for _ in range(sweeps):
-        for j in (range(K) if order is None else order):  # a loop over bones
+        for j in order:  # a loop over bones
             Qj = Q[j, j] + own_Q[j]
             S = Qj[3, 3]
             if support[j] < min_vertices or S <= 0:
@@ -181,12 +250,39 @@ def refit_transforms(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarra
             spread = np.linalg.eigvalsh(Qj[:3, :3] / S - np.outer(cx, cx))
             if spread[1] <= 1e-12 * max(spread[2], 1e-300):
                 continue
-            near = np.flatnonzero(np.any(Q[:, j] != 0, axis=(1, 2)))
-            near = near[near != j]
-            N = A[j] + own_A[j] - np.einsum("tkab,kbc->tac", M[:, near], Q[near, j])  # (T, 3, 4)
-            cy = N[..., 3] / S
-            H = N[..., :3] - S * cy[:, :, None] * cx[None, None, :]           # sum w (q - cy)(p - cx)^T
-            new = _kabsch(np.swapaxes(H, 1, 2), cx, cy)
-            M[:, j] = new[:, :3, :]
-    transforms[:, :, :3, :] = M
-    return transforms
+            m = 0
+            for q in range(K):
+                if q != j and np.any(Q[q, j] != 0):
+                    near[m] = q
+                    m += 1
+            for t in range(T):
+                for e in range(3):
+                    for f in range(4):
+                        v = A[j, t, e, f] + own_A[j, t, e, f]
+                        for r in range(m):
+                            q = near[r]
+                            for g in range(4):
+                                v -= M[t, q, e, g] * Q[q, j, g, f]
+                        N[e, f] = v
+                cy = N[:, 3] / S
+                for e in range(3):  # sum w (p - cx)(q - cy)^T
+                    for f in range(3):
+                        H[f, e] = N[e, f] - S * cy[e] * cx[f]
+                R = _kabsch_rotation(H)
+                for e in range(3):
+                    for f in range(3):
+                        M[t, j, e, f] = R[e, f]
+                    M[t, j, e, 3] = cy[e] - (R[e, 0] * cx[0] + R[e, 1] * cx[1] + R[e, 2] * cx[2])
+
+
+@numba.njit(cache=True, nogil=True)
+def _kabsch_rotation(H):  # pragma: no cover - compiled
+    """The rotation R (det +1) maximising ``tr(R H)`` for a cross-covariance ``H`` = sum (x - cx)(y - cy)^T:
+    ``V diag(1, 1, d) U^T`` of ``H = U S V^T``."""
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U @ Vt))
+    if d == 0:
+        d = 1.0
+    for e in range(3):
+        U[e, 2] *= d
+    return Vt.T @ U.T

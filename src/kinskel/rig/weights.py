@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
+
+from .motion import add_moments, dot, moments_layout, track_rows
 
 __all__ = ["averaging_operator", "diffused_weights", "top_influences", "refine_weights", "MAX_INFLUENCES"]
 
@@ -66,142 +69,259 @@ def top_influences(dense: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarr
     return idx.astype(np.int64), w
 
 
-def _subset_masks(k: int) -> np.ndarray:
-    """(2^k - 1, k) bool, every non-empty subset of k slots."""
-    codes = np.arange(1, 2 ** k)
-    return ((codes[:, None] >> np.arange(k)) & 1).astype(bool)
-
-
 def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray, indices: np.ndarray,
-                   weights: np.ndarray, ridge: float = 1e-8, chunk: int = 4096,
-                   tracks: np.ndarray | None = None) -> np.ndarray:
+                   weights: np.ndarray, ridge: float = 1e-8, tracks: np.ndarray | None = None,
+                   moments: bool = False):
     """Least-squares skin weights on the given influences, non-negative and summing to 1.
 
     For every vertex i, minimise ``sum_t |sum_c w_c M_{j_c}(t) p_i - y_i(t)|^2 + mu |w - w0|^2`` over
     ``w >= 0, sum w = 1``, where only the influences with a positive prior weight ``w0`` may be used.
-    With at most 4 influences the active set is found exactly: every subset's equality-constrained
-    optimum (a 5 x 5 KKT system, batched over vertices) is solved and the best feasible one kept. The
+    With at most 4 influences the active set is found exactly (see :func:`_simplex_least_squares`). The
     ridge ``mu = ridge * T * d^2`` (``d`` the bounding-box diagonal of the rest points) keeps vertices
     whose bones move alike near the prior; it does not depend on where the origin is.
 
     The normal equations are formed without the (n, k, T * 3) skinned positions: with ``S = Mᵀ M`` of
-    all bones' (3 T, 4 K) stacked matrices, ``G_i[c, d] = p_iᵀ S[j_c, j_d] p_i``, and ``h_i`` comes from
-    one (n, 3 T) x (3 T, 4 K) product.
+    all bones' (3 T, 4 K) stacked matrices, ``G_i[c, d] = p_iᵀ S[j_c, j_d] p_i``, and
+    ``h_i[c] = sum_t y_i(t) . M_{j_c}(t) p_i``, in one compiled pass over the vertices (numba); a vertex
+    with a single allowed influence costs nothing.
 
     Parameters
     ----------
     rest : (n, 3), frames : (T, n, 3), transforms : (T, K, 4, 4) bone transforms from frame 0
     indices, weights : (n, k) the influences and their prior weights
     tracks : (n, T * 3), optional, ``kinskel.rig.motion.track_rows(frames)`` when already computed
+    moments : bool, also return the :func:`kinskel.rig.motion.skinning_moments` of the new weights
+        (accumulated in the same pass, for :func:`kinskel.rig.motion.refit_transforms`)
 
     Returns
     -------
-    (n, k) float64 weights
+    (n, k) float64 weights; with ``moments``: weights, (Q, A)
     """
-    from .motion import track_rows
-
-    rest = np.asarray(rest, dtype=np.float64)
+    rest = np.ascontiguousarray(rest, dtype=np.float64)
     n, k = indices.shape
     T, K = transforms.shape[:2]
     if tracks is None:
         tracks = track_rows(frames)
-    stacked = np.ascontiguousarray(transforms[:, :, :3, :].transpose(0, 2, 1, 3)).reshape(3 * T, 4 * K)
-    S = (stacked.T @ stacked).reshape(K, 4, K, 4).transpose(0, 2, 1, 3)   # (K, K, 4, 4)
-    out = np.empty((n, k))
-    rest_h = np.concatenate([rest, np.ones((n, 1))], axis=1)
+    # the bones' rows laid out (K, 4, T * 3): column f of every bone's 3 x 4 matrices, over the frames
+    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2), dtype=np.float64).reshape(K, 4, 3 * T)
     diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if n else 1.0
     mu = ridge * T * diagonal ** 2 + 1e-300
-    for start in range(0, n, chunk):  # chunks of vertices, to bound memory
-        sl = slice(start, min(start + chunk, n))
-        idx, w0, p = indices[sl], weights[sl], rest_h[sl]
-        m = len(w0)
-        G = np.einsum("ma,mcdab,mb->mcd", p, S[idx[:, :, None], idx[:, None, :]], p)
-        projected = (tracks[sl] @ stacked).reshape(m, K, 4)              # y_i . (M_j p) = (y_i M_j) . p
-        h = np.einsum("mca,ma->mc", projected[np.arange(m)[:, None], idx], p)
-        G = G + (mu + 1e-12 * np.trace(G, axis1=1, axis2=2) / k)[..., None, None] * np.eye(k)
-        h = h + mu * w0
-        out[sl] = _simplex_least_squares(G, h, w0 > 0)
-    return out
+    out = np.zeros((n, k))
+    Q, A = np.zeros((K, K, 4, 4) if moments else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if moments else (0, 4, 3 * T))
+    _refine_rows(rest, np.ascontiguousarray(tracks, dtype=np.float64), bones, _bone_products(bones),
+                 np.ascontiguousarray(indices, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
+                 mu, out, Q, A)
+    return (out, (Q, moments_layout(A))) if moments else out
 
 
-def _cholesky_solve(G: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(r, s, q) solutions of ``G X = B`` for small symmetric positive definite ``G`` (r, s, s): a
-    Cholesky factorisation written out over the s columns, vectorised over the r systems (far faster
-    than one LAPACK call per system when s <= 4)."""
-    r, s = G.shape[:2]
-    L = np.zeros_like(G)
-    for j in range(s):
-        d = G[:, j, j] - np.einsum("rk,rk->r", L[:, j, :j], L[:, j, :j])
-        L[:, j, j] = np.sqrt(np.maximum(d, 1e-300))
-        for i in range(j + 1, s):
-            L[:, i, j] = (G[:, i, j] - np.einsum("rk,rk->r", L[:, i, :j], L[:, j, :j])) / L[:, j, j]
-    Y = np.empty(B.shape)
-    for i in range(s):  # forward: L Y = B
-        Y[:, i] = (B[:, i] - np.einsum("rk,rkq->rq", L[:, i, :i], Y[:, :i])) / L[:, i, i, None]
-    X = np.empty(B.shape)
-    for i in reversed(range(s)):  # back: L^T X = Y
-        X[:, i] = (Y[:, i] - np.einsum("rk,rkq->rq", L[:, i + 1:, i], X[:, i + 1:])) / L[:, i, i, None]
-    return X
+@numba.njit(cache=True, nogil=True)
+def _bone_products(bones):  # pragma: no cover - compiled
+    """(K, K, 4, 4) ``S[j, l] = sum_t M_j(t)^T M_l(t)`` of the bones' rows ``bones`` (K, 4, T * 3)."""
+    K = bones.shape[0]
+    S = np.empty((K, K, 4, 4))
+    for j in range(K):
+        for l in range(j, K):
+            for a in range(4):
+                for b in range(4):
+                    S[j, l, a, b] = S[l, j, b, a] = dot(bones[j, a], bones[l, b])
+    return S
 
 
-def _on_plane(G: np.ndarray, h: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(r, k) minimisers of ``w^T G w - 2 h^T w`` subject to ``sum w = 1``, with ``w`` zero outside the
-    slots of ``mask`` (k,) bool; ``G`` (r, k, k) positive definite, ``h`` (r, k)."""
-    slots = np.flatnonzero(mask)
-    w = np.zeros(h.shape)
-    if len(slots) == 1:
-        w[:, slots[0]] = 1.0
-        return w
-    Gs = G[:, slots[:, None], slots[None, :]]
-    X = _cholesky_solve(Gs, np.stack([h[:, slots], np.ones((len(G), len(slots)))], axis=2))  # (r, s, 2)
-    lam = (X[:, :, 0].sum(1) - 1.0) / X[:, :, 1].sum(1)          # the multiplier of sum w = 1
-    w[:, slots] = X[:, :, 0] - lam[:, None] * X[:, :, 1]
-    return w
+@numba.njit(cache=True, nogil=True)
+def _refine_rows(rest, tracks, bones, S, indices, prior, mu, out, Q, A):  # pragma: no cover - compiled
+    """:func:`refine_weights` of every vertex: its normal equations on the allowed slots (prior > 0),
+    regularised as ``G + (mu + 1e-12 tr G / k) I``, ``h + mu w0``, and their simplex least squares;
+    with non-empty ``Q``, ``A`` (K, 4, T * 3), the moments of the new weights are added to them."""
+    n, k = indices.shape
+    G = np.empty((k, k))
+    h = np.empty(k)
+    w = np.empty(k)
+    u = np.empty(bones.shape[2])
+    slots = np.empty(k, np.int64)
+    work = _qp_work(k)
+    p = np.ones(4)
+    for i in range(n):
+        a = 0
+        for c in range(k):
+            if prior[i, c] > 0:
+                slots[a] = c
+                a += 1
+        p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
+        track = tracks[i]
+        for c in range(k):
+            out[i, c] = 0.0
+        if a <= 1:  # one influence (or none): nothing to fit
+            if a == 1:
+                out[i, slots[0]] = 1.0
+        else:
+            trace = 0.0
+            for c in range(k):  # the trace over all k slots, as the regularisation's scale
+                trace += _quadratic(S[indices[i, c], indices[i, c]], p)
+            for c in range(a):
+                jc = indices[i, slots[c]]
+                for d in range(c, a):
+                    G[c, d] = G[d, c] = _quadratic(S[jc, indices[i, slots[d]]], p)
+                M = bones[jc]
+                for q in range(len(u)):  # M_j(t) p_i over the frames
+                    u[q] = M[0, q] * p[0] + M[1, q] * p[1] + M[2, q] * p[2] + M[3, q]
+                h[c] = dot(u, track) + mu * prior[i, slots[c]]
+            reg = mu + 1e-12 * trace / k
+            for c in range(a):
+                G[c, c] += reg
+            _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, work)
+            for c in range(a):
+                out[i, slots[c]] = w[c]
+        if len(Q):
+            add_moments(Q, A, p, track, indices[i], out[i])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _quadratic(S, p):  # pragma: no cover - compiled
+    """``p^T S p`` of a 4 x 4 ``S``."""
+    g = 0.0
+    for e in range(4):
+        g += p[e] * (S[e, 0] * p[0] + S[e, 1] * p[1] + S[e, 2] * p[2] + S[e, 3] * p[3])
+    return g
 
 
 def _simplex_least_squares(G: np.ndarray, h: np.ndarray, allowed: np.ndarray) -> np.ndarray:
     """(r, k) minimisers of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` with ``w`` zero outside
-    ``allowed`` (r, k) bool (at least one per row).
+    ``allowed`` (r, k) bool (at least one per row); ``G`` (r, k, k) positive definite, ``h`` (r, k).
 
-    An active-set descent, batched over the rows that share a set: solve on the plane of the active
-    slots; where a weight is negative, drop the most negative slot and solve again. The problem is
-    convex, so a non-negative solution whose gradient ``G w - h`` is no lower on the dropped slots
-    than on the kept ones (the KKT conditions) is the optimum; the few rows that fail the check get
-    every subset of their allowed slots tried (the exact active set, 2^k - 1 subsets).
+    Per row (compiled): an active-set descent on the allowed slots (solve on the plane ``sum w = 1`` of
+    the active slots; where a weight is negative, drop the most negative slot and solve again). The
+    problem is convex, so a non-negative solution whose gradient ``G w - h`` is no lower on the dropped
+    slots than on the kept ones (the KKT conditions) is the optimum; a row that fails the check gets
+    every subset of its allowed slots tried (the exact active set, at most 2^k - 1 subsets).
     """
+    G = np.ascontiguousarray(G, dtype=np.float64)
+    h = np.ascontiguousarray(h, dtype=np.float64)
+    out = np.zeros(h.shape)
+    _simplex_rows(G, h, np.ascontiguousarray(allowed, dtype=np.bool_), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _simplex_rows(G, h, allowed, out):  # pragma: no cover - compiled
     r, k = h.shape
-    out = np.zeros((r, k))
-    bits = 1 << np.arange(k)
-    masks = _subset_masks(k)
-    mask_codes = masks @ bits
-    active = allowed @ bits
-    pending = np.arange(r)
-    while len(pending):  # at most k rounds: every round drops a slot of the still negative rows
-        still = []
-        for code in np.unique(active[pending]):  # a loop over active sets (at most 2^k - 1)
-            rows = pending[active[pending] == code]
-            w = _on_plane(G[rows], h[rows], masks[mask_codes == code][0])
-            negative = w.min(axis=1) < -1e-9
-            out[rows[~negative]] = w[~negative]
-            rows, w = rows[negative], w[negative]
-            active[rows] &= ~bits[np.argmin(w, axis=1)]
-            still.append(rows)
-        pending = np.concatenate(still)
-    gradient = np.einsum("rcd,rd->rc", G, out) - h
-    kept = out > 0
-    level = np.where(kept, gradient, -np.inf).max(axis=1)
-    scale = 1e-9 * np.trace(G, axis1=1, axis2=2) / k
-    violated = np.any(allowed & ~kept & (gradient < level[:, None] - scale[:, None]), axis=1)
-    rows = np.flatnonzero(violated)
-    if len(rows):
-        Gr, hr, allowed_r = G[rows], h[rows], allowed[rows]
-        best_f = np.full(len(rows), np.inf)
-        for mask in masks:  # every subset, for the rows that may use it
-            usable = np.flatnonzero(np.all(allowed_r[:, mask], axis=1))
-            w = _on_plane(Gr[usable], hr[usable], mask)
-            f = np.einsum("mc,mcd,md->m", w, Gr[usable], w) - 2.0 * np.einsum("mc,mc->m", hr[usable], w)
-            better = np.all(w >= -1e-9, axis=1) & (f < best_f[usable])
-            best_f[usable[better]] = f[better]
-            out[rows[usable[better]]] = w[better]
-    out = np.clip(out, 0.0, None)
-    return out / out.sum(axis=1, keepdims=True)
+    Gs, hs, w = np.empty((k, k)), np.empty(k), np.empty(k)
+    slots = np.empty(k, np.int64)
+    work = _qp_work(k)
+    for i in range(r):
+        a = 0
+        for c in range(k):
+            if allowed[i, c]:
+                slots[a] = c
+                a += 1
+        trace = 0.0
+        for c in range(k):
+            trace += G[i, c, c]
+        for c in range(a):
+            hs[c] = h[i, slots[c]]
+            for d in range(a):
+                Gs[c, d] = G[i, slots[c], slots[d]]
+        _simplex_row(Gs, hs, a, 1e-9 * trace / k, w, work)
+        for c in range(a):
+            out[i, slots[c]] = w[c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _qp_work(k):  # pragma: no cover - compiled
+    """Scratch arrays of :func:`_simplex_row`: L (k, k), and five (k,) vectors."""
+    return np.empty((k, k)), np.empty((5, k)), np.empty(k, np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
+    """``w[:a]``, the minimiser of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` on the first ``a``
+    slots of ``G`` (k, k) positive definite and ``h`` (k,); ``tolerance``: how much lower the gradient on
+    a dropped slot may be than on the kept ones before the exact search over subsets takes over."""
+    L, vectors, sel = work
+    trial, g = vectors[3], vectors[4]
+    active = (1 << a) - 1
+    while True:  # at most a rounds: every round drops the most negative slot
+        _on_plane(G, h, a, active, w, L, vectors, sel)
+        worst = -1
+        for c in range(a):
+            if (active >> c) & 1 and w[c] < -1e-9 and (worst < 0 or w[c] < w[worst]):
+                worst = c
+        if worst < 0:
+            break
+        active &= ~(1 << worst)
+    level = -np.inf
+    for c in range(a):
+        g[c] = -h[c]
+        for d in range(a):
+            g[c] += G[c, d] * w[d]
+        if w[c] > 0 and g[c] > level:
+            level = g[c]
+    violated = False
+    for c in range(a):
+        if not w[c] > 0 and g[c] < level - tolerance:
+            violated = True
+    if violated:
+        best = np.inf
+        for code in range(1, 1 << a):  # every subset
+            _on_plane(G, h, a, code, trial, L, vectors, sel)
+            feasible = True
+            f = 0.0
+            for c in range(a):
+                feasible &= trial[c] >= -1e-9
+                q = -2.0 * h[c]
+                for d in range(a):
+                    q += G[c, d] * trial[d]
+                f += q * trial[c]
+            if feasible and f < best:
+                best = f
+                w[:a] = trial[:a]
+    total = 0.0
+    for c in range(a):
+        w[c] = max(w[c], 0.0)
+        total += w[c]
+    for c in range(a):
+        w[c] /= total
+
+
+@numba.njit(cache=True, nogil=True)
+def _on_plane(G, h, a, code, w, L, vectors, sel):  # pragma: no cover - compiled
+    """``w[:a]``: the minimiser of ``w^T G w - 2 h^T w`` subject to ``sum w = 1`` with ``w`` zero outside
+    the slots of the bit mask ``code``: ``G^-1 (h - lam 1)`` on those slots (a Cholesky factorisation)."""
+    x0, x1 = vectors[0], vectors[1]
+    s = 0
+    for c in range(a):
+        w[c] = 0.0
+        if (code >> c) & 1:
+            sel[s] = c
+            s += 1
+    if s == 1:
+        w[sel[0]] = 1.0
+        return
+    for j in range(s):
+        d = G[sel[j], sel[j]]
+        for q in range(j):
+            d -= L[j, q] * L[j, q]
+        L[j, j] = np.sqrt(max(d, 1e-300))
+        for i in range(j + 1, s):
+            v = G[sel[i], sel[j]]
+            for q in range(j):
+                v -= L[i, q] * L[j, q]
+            L[i, j] = v / L[j, j]
+    for i in range(s):  # forward: L x = [h, 1]
+        v0, v1 = h[sel[i]], 1.0
+        for q in range(i):
+            v0 -= L[i, q] * x0[q]
+            v1 -= L[i, q] * x1[q]
+        x0[i], x1[i] = v0 / L[i, i], v1 / L[i, i]
+    for i in range(s - 1, -1, -1):  # back: L^T x = y
+        v0, v1 = x0[i], x1[i]
+        for q in range(i + 1, s):
+            v0 -= L[q, i] * x0[q]
+            v1 -= L[q, i] * x1[q]
+        x0[i], x1[i] = v0 / L[i, i], v1 / L[i, i]
+    sum0, sum1 = 0.0, 0.0
+    for i in range(s):
+        sum0 += x0[i]
+        sum1 += x1[i]
+    lam = (sum0 - 1.0) / sum1                                    # the multiplier of sum w = 1
+    for i in range(s):
+        w[sel[i]] = x0[i] - lam * x1[i]
