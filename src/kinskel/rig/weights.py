@@ -108,10 +108,32 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
     mu = ridge * T * diagonal ** 2 + 1e-300
     out = np.zeros((n, k))
     Q, A = np.zeros((K, K, 4, 4) if moments else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if moments else (0, 4, 3 * T))
-    _refine_rows(rest, np.ascontiguousarray(tracks, dtype=np.float64), bones, _bone_products(bones),
-                 np.ascontiguousarray(indices, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
-                 mu, out, Q, A)
+    _refine_blocks(rest, np.ascontiguousarray(tracks, dtype=np.float64), bones, _bone_products(bones),
+                   np.ascontiguousarray(indices, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
+                   mu, out, Q, A, BLOCKS)
     return (out, (Q, moments_layout(A))) if moments else out
+
+
+BLOCKS = 8
+"""Vertex blocks of the weight solve, run in parallel threads; a fixed count (not the number of
+threads), so that the moments are summed in the same order, and the result is the same, on any
+machine."""
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _refine_blocks(rest, tracks, bones, S, indices, prior, mu, out, Q, A, blocks):  # pragma: no cover
+    """:func:`_refine_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
+    in its own buffer, then summed in block order."""
+    n = len(rest)
+    Qb = np.zeros((blocks,) + Q.shape)
+    Ab = np.zeros((blocks,) + A.shape)
+    for b in numba.prange(blocks):
+        lo, hi = b * n // blocks, (b + 1) * n // blocks
+        _refine_rows(rest[lo:hi], tracks[lo:hi], bones, S, indices[lo:hi], prior[lo:hi], mu, out[lo:hi],
+                     Qb[b], Ab[b])
+    for b in range(blocks):
+        Q += Qb[b]
+        A += Ab[b]
 
 
 @numba.njit(cache=True, nogil=True)
