@@ -11,7 +11,8 @@ the generated creatures also report the angle error of the recovered bone rotati
 Fairness: Dem Bones gets the same rest pose (frame 0), frames and faces, the bone count kinskel found,
 at most 4 influences (as kinskel) and its own defaults otherwise (30 iterations, as ``solve_skinning``).
 Each case runs both ``--repeat`` times, interleaved, and the times are medians (the machine may be
-shared); the speed-up is the ratio of the medians.
+shared); the speed-up is the ratio of the medians. A warm-up on a small creature first loads kinskel's
+compiled (numba) kernels, a once-per-process cost that is printed, not counted.
 """
 
 from __future__ import annotations
@@ -81,6 +82,11 @@ def main() -> None:
     parser.add_argument("--no-dem", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    small = generate("snake", faces=600, frames=4, seed=0)
+    start = time.perf_counter()  # once per process: numba's compiled kernels load from the cache (or compile)
+    kr.build_rig(small.vertices, small.faces, kinskel.extract(small.vertices, small.faces))
+    print(f"warm-up (compiled kernels loaded or compiled, once per process, not in the times): "
+          f"{time.perf_counter() - start:.2f} s\n")
     header = (f"{'case':<16}{'n':>6}{'T':>4}{'bones':>6} | {'kinskel rms%':>12}{'max%':>7}{'extract s':>10}"
               f"{'rig s':>7} | {'rot° glob':>9}{'loc':>6}{'max':>6} | {'dem rms%':>9}{'max%':>7}{'time s':>8}"
               f"{'bones':>8} | {'speed-up':>8}")
