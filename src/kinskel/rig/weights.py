@@ -82,8 +82,9 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
 
     The normal equations are formed without the (n, k, T * 3) skinned positions: with ``S = Mᵀ M`` of
     all bones' (3 T, 4 K) stacked matrices, ``G_i[c, d] = p_iᵀ S[j_c, j_d] p_i``, and
-    ``h_i[c] = sum_t y_i(t) . M_{j_c}(t) p_i``, in one compiled pass over the vertices (numba); a vertex
-    with a single allowed influence costs nothing.
+    ``h_i[c] = sum_t y_i(t) . M_{j_c}(t) p_i``, in one compiled pass over the vertices (numba, in
+    :data:`BLOCKS` vertex blocks run in parallel; the result does not depend on the thread count); a
+    vertex with a single allowed influence costs nothing.
 
     Parameters
     ----------
