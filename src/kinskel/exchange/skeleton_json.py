@@ -78,15 +78,22 @@ def dumps(doc: dict) -> str:
     return json.dumps(doc, indent=1) + "\n"
 
 
+def read_json(path, error=FormatError):
+    """The document of a JSON file; ``error`` (a KinskelError class) names the file when it is missing
+    or not JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{path}: not a readable JSON file ({exc})") from None
+
+
 def load_skeleton(path) -> tuple[Skeleton, dict]:
     """Read a ``skeleton.json``; returns the :class:`Skeleton` and the whole document."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FormatError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise FormatError(f"{path}: not a readable JSON file ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise FormatError(f"{path}: not a kinskel skeleton (no \"format\": \"{FORMAT}\")")
     try:
