@@ -59,15 +59,21 @@ def check_output_file(path, overwrite: bool) -> Path:
     return path
 
 
+def _scratch_beside(path: Path) -> Path:
+    """A new hidden temporary folder in ``path``'s parent (made if needed), on the same file system, so
+    that what is written there moves into place with one rename."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be created ({exc.strerror or exc})") from None
+
+
 @contextmanager
 def atomic_output_dir(out):
     """Yield a temporary folder; on success its files are moved into ``out``, on failure discarded."""
     out = Path(out)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+    tmp = _scratch_beside(out)
     try:
         yield tmp
         out.mkdir(parents=True, exist_ok=True)
@@ -87,11 +93,7 @@ def atomic_output_file(path):
     """Yield a path in a temporary folder beside ``path``: on success the file written there replaces
     ``path``, on failure it is discarded."""
     path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot be created ({exc.strerror or exc})") from None
+    tmp = _scratch_beside(path)
     try:
         yield tmp / path.name
         os.replace(tmp / path.name, path)
