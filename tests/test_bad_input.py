@@ -387,20 +387,19 @@ def _half_written(path_argument: int):
 def test_a_failed_write_leaves_no_partial_output(result, capsys, monkeypatch, name, earlier):
     """The disk fills up while the result is written: a one-line error, no partial file, no temporary
     folder, and an earlier result (replaced with --overwrite) left as it was."""
-    import kinskel.commands.demo
-    import kinskel.commands.extract
+    import kinskel.commands.render
+    import kinskel.commands.view
     import kinskel.exchange.npz
-    import kinskel.render.figures
-    import kinskel.render.viewer
+    import kinskel.result
     import kinskel.rig.glb
     from kinskel.exchange import frames as frames_module
 
     out, poses, source = result
     target = out / "figures" if name == "render" else out.parent / TARGETS[name]
-    writers = {"extract": (kinskel.commands.extract, "write_result", 0),
-               "demo": (kinskel.commands.demo, "write_result", 0),
-               "render": (kinskel.render.figures, "draw_figures", 0),
-               "view": (kinskel.render.viewer, "write_viewer", 0),
+    writers = {"extract": (kinskel.result, "write_files", 0),
+               "demo": (kinskel.result, "write_files", 0),
+               "render": (kinskel.commands.render, "draw_figures", 0),
+               "view": (kinskel.commands.view, "write_viewer", 0),
                "export": (kinskel.rig.glb, "export", 1),
                "pose": (kinskel.exchange.npz, "export", 1),
                "pose-frames": (frames_module, "export", 1)}

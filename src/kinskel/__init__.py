@@ -4,15 +4,47 @@ The method is Tierny, Vandeborre and Daoudi, "Fast and precise kinematic skeleto
 dynamic meshes" (ICPR 2008). The main entry points:
 
 - :func:`extract` computes the kinematic skeleton of arrays ``vertices`` (T, n, 3), ``faces`` (m, 3);
-- :func:`load` reads an animation from a file.
+- :func:`load` reads an animation from a file;
+- :func:`save` writes a result folder, :func:`load_result` reads it back.
+
+The names are imported when first used (PEP 562), so that ``import kinskel.cli`` (and ``kinskel
+--help``) does not pay for numba and scipy.signal, which the stages import.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from ._version import __version__
-from .animation import Animation
-from .errors import FormatError, InputError, KinskelError, OutputError
-from .exchange import load
-from .pipeline import ExtractionResult, ExtractParams, extract
-from .skeleton import Skeleton, SkeletonNode
+
+if TYPE_CHECKING:
+    from .animation import Animation
+    from .errors import FormatError, InputError, KinskelError, OutputError, ParameterError
+    from .exchange import load
+    from .params import ExtractParams
+    from .pipeline import ExtractionResult, extract
+    from .result import SavedResult, load_result, save
+    from .skeleton import Skeleton, SkeletonNode
+
+_HOME = {"Animation": "animation", "load": "exchange", "extract": "pipeline", "ExtractParams": "params",
+         "ExtractionResult": "pipeline", "Skeleton": "skeleton", "SkeletonNode": "skeleton",
+         "KinskelError": "errors", "InputError": "errors", "FormatError": "errors",
+         "OutputError": "errors", "ParameterError": "errors",
+         "save": "result", "load_result": "result", "SavedResult": "result"}
 
 __all__ = ["__version__", "Animation", "load", "extract", "ExtractParams", "ExtractionResult",
-           "Skeleton", "SkeletonNode", "KinskelError", "InputError", "FormatError", "OutputError"]
+           "Skeleton", "SkeletonNode", "KinskelError", "InputError", "FormatError", "OutputError",
+           "ParameterError", "save", "load_result", "SavedResult"]
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
+        globals()[name] = value  # once: later look-ups do not come here
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

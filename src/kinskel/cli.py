@@ -15,6 +15,7 @@ import os
 import sys
 
 from . import __version__
+from .commands._common import one_line
 from .errors import KinskelError
 
 # Modules that define sub-commands, in the order --help lists them.
@@ -64,11 +65,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinskel: internal error: {type(exc).__name__}: {one_line(exc)} (a bug in kinskel; "
               "KINSKEL_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 3
-
-
-def one_line(exc: BaseException) -> str:
-    """An exception's message on one line (its lines joined)."""
-    return " ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

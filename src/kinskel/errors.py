@@ -19,3 +19,16 @@ class FormatError(InputError):
 
 class OutputError(KinskelError, OSError):
     """An output could not be written (unwritable folder, existing result without ``--overwrite``)."""
+
+
+class ParameterError(KinskelError, ValueError):
+    """A parameter of the method is of the wrong type or out of its range: the message names the
+    parameter, the value given and the values allowed (``name``, ``value`` and ``reason`` hold them)."""
+
+    def __init__(self, name: str, value, reason: str):
+        self.name, self.value, self.reason = name, value, reason
+        shown = repr(value) if isinstance(value, str) else str(value)
+        super().__init__(f"{name}={shown}: {reason}")
+
+    def __reduce__(self):  # pickled with its three parts (batch workers send errors back)
+        return type(self), (self.name, self.value, self.reason)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
 from .features import FeaturePoints, feature_points
 from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
+from .params import ExtractParams
 from .reeb import ContourSet, ReebGraph, reeb_graph
 from .repair import Pieces, RepairedMesh, Repairs, mesh_pieces, repair_mesh
 from .skeleton import Skeleton, embed
@@ -25,74 +26,6 @@ __all__ = ["ExtractParams", "ExtractionResult", "extract", "STAGES"]
 
 #: The stages of :func:`extract`, in order; its ``progress`` callback is called once after each.
 STAGES = ("topology", "deviation", "features", "geodesic", "reeb", "boundaries", "embedding", "joints")
-
-
-@dataclass
-class ExtractParams:
-    """Parameters of :func:`extract`. Lengths are fractions of the geodesic diameter of frame 0, so
-    that they mean the same at every scale and mesh resolution; the defaults work on ../shared/data.
-
-    Attributes
-    ----------
-    deviation : {"variance", "paper"}
-        The measure of non-rigid motion per vertex (see :func:`kinskel.deviation.edge_length_deviation`):
-        each edge's squared departures from its mean length over the sequence (default), or the
-        paper's Eq. 1, squared changes between consecutive frames, which per-vertex noise swamps on a
-        slow motion.
-    deviation_rings : int
-        L_d is measured on the distances between vertices at most this many edges apart (see
-        :func:`kinskel.deviation.ring_pairs`). 1 (default): the edges, as in the paper. 2 quadruples a
-        joint's signal against per-vertex noise, which matters most on fine meshes, whose edges are short:
-        the choice for noisy captures (``bench/accuracy.py``); on clean animations it loses weak, spread-out
-        bends (the Cat's tail, the Horse's neck).
-    feature_radius : float
-        A feature point is the farthest point of a geodesic ball of this radius (see
-        :func:`kinskel.features.feature_points`).
-    feature_tolerance : float
-        How far apart the maxima of the two diameter maps may be and still mark one tip.
-    geodesic : {"heat", "dijkstra"}
-        Method for f. The heat method (default) gives round level lines; edge-path distances overestimate
-        and give polygonal ones (see ``bench/geodesic_methods.py``).
-    contour_spacing : float
-        Spacing of the contours along the arcs, in mean edge lengths of frame 0: the resolution at which
-        motion boundaries are looked for.
-    persistence : float
-        Leaf arcs and loops of the Reeb graph shorter than this (in f) are noise and are folded away.
-    boundary_prominence : float
-        A motion boundary's peak of mean L_d must stand out by this fraction of the range of contour
-        means (see :func:`kinskel.boundaries.motion_boundaries`).
-    boundary_smoothing : float
-        Width (standard deviation, as a fraction of the geodesic diameter) of the Gaussian that smooths
-        each profile of contour deviation before its peaks are looked for: noise makes bumps a contour or
-        two wide, an articulation's bending zone is about a limb wide. 0 for none.
-    fold_maxima : bool
-        Fold the Reeb graph's leaves that end at a maximum of f: every tip of the shape is a feature
-        point, hence a minimum of f, so a maximum is only where the fronts from several tips die out.
-    refine_joints : bool
-        Fit a joint centre to every motion node from the rigid motions of the two segments it joins and
-        store it as the node's ``joint_positions`` (see :mod:`kinskel.joints`); the contour
-        barycenters stay in ``positions``.
-    min_piece_area : float
-        A connected piece of the mesh with less than this fraction of the total surface area (or fewer
-        than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
-        gets its own skeleton (see :class:`kinskel.repair.Pieces`).
-    """
-
-    deviation: str = "variance"
-    deviation_rings: int = 1
-    feature_radius: float = 0.03
-    feature_tolerance: float = 0.15
-    geodesic: str = "heat"
-    contour_spacing: float = 0.5
-    persistence: float = 0.01
-    boundary_prominence: float = 0.1
-    boundary_smoothing: float = 0.006
-    fold_maxima: bool = True
-    refine_joints: bool = True
-    min_piece_area: float = 0.01
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Pieces shared by the sub-commands: parameter flags, progress display, writing a result folder."""
+"""Pieces shared by the sub-commands: parameter flags, progress display, summaries, one-line errors."""
 
 from __future__ import annotations
 
@@ -9,46 +9,62 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
-
-from ..pipeline import ExtractParams
+from ..errors import ParameterError
+from ..params import ExtractParams, Flag, Range, rule_of
 
 PARAM_HELP = {
     "deviation": "motion measure: variance (each edge's length about its mean; robust to noise) or paper (Eq. 1)",
     "deviation_rings": "measure L_d on vertex pairs at most this many edges apart (1: the edges, as the paper)",
     "feature_radius": "tip neighbourhood, fraction of the geodesic diameter",
     "feature_tolerance": "distance between the two maps' maxima at one tip, fraction of the diameter",
-    "geodesic": "method for f: heat or dijkstra",
+    "geodesic": "method for f: heat (round level lines) or dijkstra (edge paths)",
     "contour_spacing": "contour spacing along the arcs, in mean edge lengths",
     "persistence": "fold Reeb leaves and loops shorter than this fraction of the diameter",
     "boundary_prominence": "prominence of a motion boundary, fraction of the range of contour deviation",
     "boundary_smoothing": "smoothing of the deviation profiles before peak finding, fraction of the diameter",
-    "fold_maxima": "fold Reeb leaves that end at a maximum of f (1 or 0)",
-    "refine_joints": "fit joint centres to the two segments' rigid motions at each motion node (1 or 0)",
+    "fold_maxima": "fold Reeb leaves that end at a maximum of f",
+    "refine_joints": "fit joint centres to the two segments' rigid motions at each motion node",
     "min_piece_area": "leave out mesh pieces with less than this fraction of the surface area",
 }
 
 
+def _flag_value(text: str):
+    """A 1/0 (true/false, yes/no, on/off) flag as a bool; anything else as given, for
+    :class:`~kinskel.params.ExtractParams` to reject with its one-line message."""
+    word = text.strip().lower()
+    return True if word in ("1", "true", "yes", "on") else False if word in ("0", "false", "no", "off") \
+        else text
+
+
 def add_param_flags(parser: argparse.ArgumentParser) -> None:
+    """A flag per field of :class:`~kinskel.params.ExtractParams` (``--contour-spacing``...), whose
+    help gives the allowed values and the default. A flag not given is absent from the parsed
+    arguments (``argparse.SUPPRESS``), so the help shows the field's default only, once."""
     group = parser.add_argument_group("method parameters (defaults work on real data)")
     for fld in dataclasses.fields(ExtractParams):
-        flag = "--" + fld.name.replace("_", "-")
-        if fld.type in ("float", float):
-            kind = float
-        elif fld.type in ("int", int):
-            kind = int
-        elif fld.type in ("bool", bool):
-            kind = lambda s: s.lower() in ("1", "true", "yes", "on")  # noqa: E731
+        rule = rule_of(fld.name)
+        if isinstance(rule, Range):
+            kind, metavar = (int, "N") if rule.integer else (float, "X")
+            allowed = f"{rule.describe()}; "
+        elif isinstance(rule, Flag):
+            kind, metavar, allowed = _flag_value, "{1,0}", ""
         else:
-            kind = str
-        group.add_argument(flag, dest=fld.name, type=kind, default=None,
-                           help=f"{PARAM_HELP.get(fld.name, '')} (default {fld.default})")
+            kind, metavar, allowed = str, "{" + ",".join(rule.options) + "}", ""
+        default = int(fld.default) if isinstance(rule, Flag) else fld.default
+        group.add_argument("--" + fld.name.replace("_", "-"), dest=fld.name, type=kind, metavar=metavar,
+                           default=argparse.SUPPRESS,
+                           help=f"{PARAM_HELP[fld.name]} ({allowed}default {default})")
 
 
 def params_from_args(args) -> ExtractParams:
+    """The parameters given as flags (the others at their defaults); a bad value is a one-line
+    :class:`~kinskel.errors.ParameterError` that names the flag."""
     values = {fld.name: getattr(args, fld.name) for fld in dataclasses.fields(ExtractParams)
-              if getattr(args, fld.name, None) is not None}
-    return ExtractParams(**values)
+              if hasattr(args, fld.name)}
+    try:
+        return ExtractParams(**values)
+    except ParameterError as exc:
+        raise ParameterError("--" + exc.name.replace("_", "-"), exc.value, exc.reason) from None
 
 
 class Progress:
@@ -66,7 +82,7 @@ class Progress:
         if not self.enabled:
             yield lambda stage: None
             return
-        from rich.console import Console
+        from rich.console import Console  # rich costs 0.1 s: not for `kinskel --help` or --quiet
 
         console = Console(stderr=True)
         if total is None:
@@ -86,23 +102,6 @@ class Progress:
             print(text)
 
 
-def write_result(folder: Path, animation, result) -> list[str]:
-    """Write skeleton.json, fields.npz and the segmentation meshes of ``result`` into ``folder``."""
-    from ..exchange.colors import scalar_colors, segment_colors
-    from ..exchange.obj import export_segmented_obj
-    from ..exchange.ply import export_mesh
-    from ..exchange.skeleton_json import dumps, fields_arrays, result_to_dict
-
-    (folder / "skeleton.json").write_text(dumps(result_to_dict(result)))
-    np.savez_compressed(folder / "fields.npz", **fields_arrays(result))
-    rest = animation.vertices[0]
-    export_mesh(folder / "segments.ply", rest, animation.faces, segment_colors(result.segments))
-    export_mesh(folder / "deviation.ply", rest, animation.faces,
-                scalar_colors(np.sqrt(result.deviation), cmap="Reds"))
-    export_segmented_obj(folder / "segments.obj", rest, animation.faces, result.segments)
-    return ["skeleton.json", "fields.npz", "segments.ply", "deviation.ply", "segments.obj"]
-
-
 def summary_lines(result, out: Path, files: list[str], seconds: float) -> list[str]:
     counts = result.skeleton.counts()
     lines = [f"skeleton: {counts['nodes']} nodes ({counts['topological']} topological, "
@@ -117,3 +116,8 @@ def summary_lines(result, out: Path, files: list[str], seconds: float) -> list[s
 
 def now() -> float:
     return time.perf_counter()
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (its lines joined)."""
+    return " ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or type(exc).__name__

@@ -15,12 +15,23 @@ import hashlib
 import io
 import json
 import os
+import signal
 import sys
 from collections import Counter, deque
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import closing, contextmanager
+from multiprocessing import get_context
 from pathlib import Path
 
-from ._common import Progress, add_param_flags, now, params_from_args
+from .. import exchange
+from .._output import atomic_output_file, check_output_dir
+from .._version import __version__
+from ..errors import InputError, KinskelError
+from ..exchange.frames import MESH_FORMATS, is_pattern, natural_key
+from ..params import ExtractParams
+from ._common import Progress, add_param_flags, now, one_line, params_from_args
+from .extract import extract_into
 
 ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")
 """Files that hold a whole animation: in a folder, each is one input."""
@@ -116,8 +127,6 @@ def find_inputs(arguments, exclude=()) -> list[tuple[Path, Path]]:
     order of the arguments, a folder's content in natural order; each animation once. A path that
     does not exist is kept, so that its extraction fails with the reader's message.
     """
-    from ..exchange.frames import is_pattern, natural_key
-
     excluded = {Path(p).resolve() for p in exclude}
     found, seen = [], set()
 
@@ -144,8 +153,6 @@ def find_inputs(arguments, exclude=()) -> list[tuple[Path, Path]]:
 
 def _is_frame_folder(folder: Path) -> bool:
     """Whether ``folder`` is one animation: mesh frames in it, and no animation files."""
-    from ..exchange.frames import MESH_FORMATS
-
     try:
         suffixes = {p.suffix.lower() for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")}
     except OSError:
@@ -155,8 +162,6 @@ def _is_frame_folder(folder: Path) -> bool:
 
 def _search(folder: Path, excluded: set) -> list[Path]:
     """The animation files and frame folders in ``folder`` and below, in natural order."""
-    from ..exchange.frames import natural_key
-
     try:
         items = sorted(folder.iterdir(), key=lambda p: natural_key(p.name))
     except OSError:
@@ -193,8 +198,6 @@ def result_names(inputs: list[tuple[Path, Path]]) -> list[str]:
 def load_options(path: Path, mesh: str | None, fps: float | None, animation: str | None) -> dict:
     """The reader options for ``path``: the flags, and for a point cache with no --mesh the mesh file
     of the same name beside it."""
-    from ..exchange.frames import MESH_FORMATS
-
     options = {k: v for k, v in (("mesh", mesh), ("fps", fps), ("animation", animation)) if v}
     if "mesh" not in options and path.suffix.lower() in CACHE_SUFFIXES:
         beside = [path.with_suffix(s) for s in MESH_FORMATS if path.with_suffix(s).is_file()]
@@ -212,28 +215,19 @@ def run_one(task: dict) -> dict:
     a dict) and ``figures``. Every error is caught: a :class:`~kinskel.errors.KinskelError` gives its
     one-line message, anything else its type and first line (a bug to report, not a bad input).
     """
-    from ..errors import KinskelError
-    from ..exchange import load
-    from ..pipeline import ExtractParams
-    from .extract import extract_into
-
     start = now()
     row = {"input": task["input"], "output": task["output"]}
     try:
-        animation = load(task["input"], **task["options"])
+        animation = exchange.load(task["input"], **task["options"])
         result, _ = extract_into(Path(task["output"]), animation, ExtractParams(**task["params"]),
                                  task["figures"])
     except KinskelError as exc:
-        return {**row, "status": "failed", "error": _one_line(exc)}
+        return {**row, "status": "failed", "error": one_line(exc)}
     except Exception as exc:  # noqa: BLE001 - one input's fault must not end the batch
         return {**row, "status": "failed",
-                "error": f"internal error (a bug in kinskel): {type(exc).__name__}: {_one_line(exc)}"}
+                "error": f"internal error (a bug in kinskel): {type(exc).__name__}: {one_line(exc)}"}
     return {**row, "status": "done", **_row_counts(result.input, result.skeleton.counts()),
             "warnings": len(result.warnings), "seconds": round(now() - start, 3)}
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(line.strip() for line in str(exc).splitlines() if line.strip()) or type(exc).__name__
 
 
 def _row_counts(summary: dict, counts: dict) -> dict:
@@ -279,10 +273,6 @@ def run_in_workers(tasks, jobs: int, worker=run_one):
     ``worker`` (a module-level function, :func:`run_one`), at most one task in flight each. When a worker dies (killed, out of memory) the pool is lost with every task
     in flight: those are run again one at a time at the end, so the one that kills its worker is
     told apart from the others (its row says so)."""
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-    from multiprocessing import get_context
-
     pending, suspects = deque(tasks), []
     while pending:
         with worker_environment(jobs):  # workers are spawned as tasks are submitted
@@ -320,8 +310,6 @@ def _interrupt_workers(pool) -> None:
     """Send SIGINT to the pool's workers (a Ctrl-C in a terminal reaches them anyway): each drops the
     result it was writing, as an interrupted ``kinskel extract`` does. The executor has no public list
     of its processes before Python 3.14 (``terminate_workers``)."""
-    import signal
-
     for process in list((getattr(pool, "_processes", None) or {}).values()):
         try:
             os.kill(process.pid, signal.SIGINT)
@@ -332,14 +320,11 @@ def _interrupt_workers(pool) -> None:
 # -------------------------------------------------------------------------------------------- batch
 
 def run(args) -> int:
-    from .._output import check_output_dir
-    from ..errors import InputError
-
+    params = params_from_args(args)
     if args.jobs < 0:
         raise InputError(f"--jobs {args.jobs}: give a number of processes, or 0 for one per core")
     jobs = args.jobs or os.cpu_count() or 1
     outdir = check_output_dir(args.output, overwrite=True)  # writable; results are checked one by one
-    params = params_from_args(args)
     inputs = find_inputs(args.inputs, exclude=[outdir])
     if not inputs:
         raise InputError(f"{' '.join(args.inputs)}: no animations found (see 'kinskel batch --help')")
@@ -383,9 +368,6 @@ def run(args) -> int:
 def write_tables(outdir: Path, table: list[dict], params, jobs: int, seconds: float) -> None:
     """``batch.csv`` (one row per input, :data:`COLUMNS`) and ``batch.json`` (the same rows, with the
     parameters, jobs and total time), each written atomically."""
-    from .._output import atomic_output_file
-    from .._version import __version__
-
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()

@@ -6,7 +6,9 @@ import argparse
 import json
 import warnings
 
-from ._common import Progress, now, summary_lines, write_result
+from .._output import atomic_output_dir, check_output_dir
+from ..render import render_figures
+from ._common import Progress, now, summary_lines
 
 
 def add_parser(subparsers) -> None:
@@ -29,8 +31,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from .. import synth
-    from .._output import atomic_output_dir, check_output_dir
+    # scipy.sparse, scipy.optimize, numba and scipy.signal: not imported by `kinskel --help`
+    from .. import result as result_folder, synth
     from ..evaluate import evaluate
     from ..pipeline import extract
 
@@ -47,15 +49,10 @@ def run(args) -> int:
         scores = evaluate(result.skeleton, example.truth())
         with atomic_output_dir(out) as tmp:
             example.save(tmp / "animation.npz")
-            files = ["animation.npz"] + write_result(tmp, animation, result)
+            files = ["animation.npz"] + result_folder.write_files(tmp, result, animation)
             (tmp / "evaluation.json").write_text(json.dumps(scores.to_dict(), indent=1) + "\n")
             files.append("evaluation.json")
-            try:
-                from ..render import render_figures
-            except ImportError:  # the figures module is optional until it lands
-                render_figures = None
-            if render_figures is not None:
-                files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
+            files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
     progress.say(f"example: {args.shape}, {animation.n_vertices} vertices, {animation.n_faces} faces, "
                  f"{animation.n_frames} frames")
     for line in summary_lines(result, out, files, now() - start):

@@ -5,10 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
-from ..errors import InputError
-
 DESCRIPTION = """\
 Build the rig of the animation that `kinskel extract` read into OUT (its skeleton.json names the input
 file; --input reads another copy): a joint per skeleton edge, rooted at the most central node of the
@@ -42,32 +38,12 @@ def add_parser(subparsers) -> None:
 
 def load_rig(args):
     """The animation and the :class:`~kinskel.rig.Rig` of the extraction result in ``args.out``."""
-    from ..exchange import load
-    from ..exchange.skeleton_json import load_skeleton
+    from ..result import load_result
     from ..rig import build_rig
 
-    out = Path(args.out)
-    if not (out / "skeleton.json").is_file():
-        raise InputError(f"{out}: no skeleton.json (not a folder written by `kinskel extract`)")
-    skeleton, doc = load_skeleton(out / "skeleton.json")
-    source = args.input or (doc.get("input") or {}).get("source")
-    if not source or source.startswith("<"):
-        raise InputError(f"{out}/skeleton.json: the input was {source or 'not recorded'}; give it with --input")
-    options = {"mesh": args.mesh} if getattr(args, "mesh", None) else {}
-    animation = load(source, **options)
-    if (out / "fields.npz").is_file():
-        with np.load(out / "fields.npz") as fields:
-            segments = fields["segments"]
-    else:
-        from ..pipeline import extract
-
-        segments = extract(animation, **(doc.get("parameters") or {})).segments
-    if len(segments) != animation.n_vertices:
-        raise InputError(f"{source}: {animation.n_vertices} vertices, but {out} segments "
-                         f"{len(segments)}: not the animation the skeleton was extracted from")
-    if doc.get("frames") and doc["frames"] != animation.n_frames:
-        raise InputError(f"{source}: {animation.n_frames} frames, but {out} has {doc['frames']}")
-    rig = build_rig(animation, skeleton=skeleton, segments=segments, refine=args.refine,
+    saved = load_result(args.out)
+    animation = saved.load_animation(args.input, getattr(args, "mesh", None))
+    rig = build_rig(animation, skeleton=saved.skeleton, segments=saved.segments, refine=args.refine,
                     smoothing=args.smoothing)
     return animation, rig
 

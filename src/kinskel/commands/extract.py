@@ -6,7 +6,10 @@ import argparse
 import warnings
 from pathlib import Path
 
-from ._common import Progress, add_param_flags, now, params_from_args, summary_lines, write_result
+from .. import exchange
+from .._output import atomic_output_dir, check_output_dir
+from ..render import render_figures
+from ._common import Progress, add_param_flags, now, params_from_args, summary_lines
 
 
 def add_parser(subparsers) -> None:
@@ -31,36 +34,34 @@ def add_parser(subparsers) -> None:
 
 
 def load_input(args):
-    from ..exchange import load
-
     options = {k: getattr(args, k) for k in ("mesh", "fps", "animation") if getattr(args, k, None)}
-    return load(args.input, **options)
+    return exchange.load(args.input, **options)
 
 
 def extract_into(out: Path, animation, params, figures: bool = False, progress=None):
     """Extract ``animation`` and write the result folder ``out`` atomically (nothing is left there if
     anything fails); ``progress(stage)`` is called after each stage. Returns (result, files written)."""
-    from .._output import atomic_output_dir
+    # The pipeline (numba, scipy.signal) and the result folder (scipy.sparse) are imported when
+    # needed, so that `kinskel --help` does not wait for them.
+    from .. import result as result_folder
     from ..pipeline import extract
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = extract(animation, params=params, progress=progress)
     with atomic_output_dir(out) as tmp:
-        files = write_result(tmp, animation, result)
+        files = result_folder.write_files(tmp, result, animation)
         if figures:
-            from ..render import render_figures
             files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
     return result, files
 
 
 def run(args) -> int:
-    from .._output import check_output_dir
-    from ..pipeline import STAGES
+    from ..pipeline import STAGES  # numba: see extract_into
 
+    params = params_from_args(args)
     source = Path(args.input.rstrip("/"))
     out = check_output_dir(args.output or f"{source.with_suffix('')}-skeleton", args.overwrite)
-    params = params_from_args(args)
     progress = Progress(args.quiet)
     start = now()
     with progress.task(f"extracting {source.name}", total=1 + len(STAGES)) as step:

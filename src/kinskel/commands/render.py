@@ -7,10 +7,10 @@ import dataclasses
 import warnings
 from pathlib import Path
 
-import numpy as np
-
-from ..render.movie import MOVIE_FORMATS
-from ..pipeline import STAGES
+from .._output import atomic_output_dir, check_output_dir
+from ..errors import OutputError
+from ..render.figures import FIGURES, draw_figures, joint_centres
+from ..render.movie import MOVIE_FORMATS, render_movie, require_encoder
 from ._common import Progress, now
 
 MAX_MOVIE_FRAMES = 200
@@ -49,96 +49,29 @@ def add_input_flags(p) -> None:
     p.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
 
 
-def find_input(out: Path, doc: dict, given: str | None) -> str:
-    """The animation of a result folder: ``given``, else OUT/animation.npz, else the recorded source."""
-    from ..errors import InputError
+def with_contours(saved, animation, progress=None):
+    """The ExtractionResult the figures are drawn from: the skeleton and per-vertex fields saved in the
+    result folder ``saved`` (a :class:`~kinskel.result.SavedResult`), and what the folder does not
+    hold, the Reeb graph's contours and which of them are the motion boundaries, from re-running the
+    extraction of ``animation`` with the saved parameters (it is fast). Warns when the re-run finds
+    another number of boundaries than the saved skeleton has motion nodes. ``progress(stage)`` is
+    called after each stage of the re-run."""
+    from ..pipeline import extract  # numba, scipy.signal: not for `kinskel --help`
 
-    if given:
-        return given
-    if (out / "animation.npz").is_file():
-        return str(out / "animation.npz")
-    source = (doc.get("input") or {}).get("source")
-    if source and Path(source).exists():
-        return str(source)
-    raise InputError(f"{out}: cannot find the animation (recorded source: {source!r}); "
-                     "pass it with --input")
-
-
-def load_output(out, given_input: str | None = None, mesh: str | None = None,
-                contours: bool = True, progress=None):
-    """Read a result folder back: the animation, and an ExtractionResult-like object.
-
-    The skeleton and per-vertex fields are those saved in the folder. With ``contours``, the extraction
-    is re-run with the saved parameters (it is fast) for what the folder does not hold: the Reeb graph's
-    contours and which of them are the motion boundaries.
-
-    Returns
-    -------
-    animation : Animation
-    result : ExtractionResult (or a SimpleNamespace with skeleton, deviation, f, segments,
-        feature_points when ``contours`` is False)
-    doc : dict, skeleton.json
-
-    ``progress`` (callable(stage), optional) is called once the files are read, then after each stage
-    of the re-run (see :data:`kinskel.pipeline.STAGES`).
-    """
-    from types import SimpleNamespace
-
-    from ..errors import FormatError, InputError
-    from ..exchange import load
-    from ..exchange.skeleton_json import load_skeleton
-    from ..pipeline import ExtractParams, extract
-
-    out = Path(out)
-    if not out.is_dir():
-        raise InputError(f"{out}: no such folder")
-    skeleton, doc = load_skeleton(out / "skeleton.json")
-    try:
-        with np.load(out / "fields.npz") as data:
-            fields = {key: data[key] for key in data.files}
-    except FileNotFoundError:
-        raise FormatError(f"{out}/fields.npz: no such file") from None
-    source = find_input(out, doc, given_input)
-    animation = load(source, **({"mesh": mesh} if mesh else {}))
-    n = len(fields["deviation"])
-    if animation.n_vertices != n:
-        raise InputError(f"{source}: has {animation.n_vertices} vertices, but the result in {out} was "
-                         f"computed on {n}; pass the right animation with --input")
-    saved = dict(skeleton=skeleton, deviation=fields["deviation"], f=fields["f"],
-                 segments=fields["segments"].astype(np.int64),
-                 feature_points=fields["feature_points"].astype(np.int64))
-    if progress is not None:
-        progress("read")
-    if not contours:
-        return animation, SimpleNamespace(**saved), doc
-    known = {fld.name for fld in dataclasses.fields(ExtractParams)}
-    params = ExtractParams(**{k: v for k, v in (doc.get("parameters") or {}).items() if k in known})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = extract(animation, params=params, progress=progress)
-    if len(result.boundaries) != len(skeleton.motion_nodes):
-        warnings.warn(f"{out}: re-running the extraction found {len(result.boundaries)} motion "
-                      f"boundaries, the saved skeleton has {len(skeleton.motion_nodes)} motion nodes "
+        result = extract(animation, params=saved.params, progress=progress)
+    motion_nodes = len(saved.skeleton.motion_nodes)
+    if len(result.boundaries) != motion_nodes:
+        warnings.warn(f"{saved.folder}: re-running the extraction found {len(result.boundaries)} motion "
+                      f"boundaries, the saved skeleton has {motion_nodes} motion nodes "
                       "(the figure of the boundaries shows the re-run's)", stacklevel=2)
-    result = dataclasses.replace(result, skeleton=skeleton, deviation=saved["deviation"], f=saved["f"],
-                                 segments=saved["segments"])
-    return animation, result, doc
-
-
-def _recorded_frames(out: Path) -> int:
-    """The number of frames skeleton.json records (0 when it cannot be read: load_output says why)."""
-    import json
-
-    try:
-        return int(json.loads((out / "skeleton.json").read_text()).get("frames") or 0)
-    except (OSError, ValueError, AttributeError):
-        return 0
+    return dataclasses.replace(result, skeleton=saved.skeleton, deviation=saved.deviation, f=saved.f,
+                               segments=saved.segments)
 
 
 def existing_outputs(paths, overwrite: bool) -> None:
     """Fail (before any work) when one of ``paths`` exists and ``overwrite`` is not set."""
-    from ..errors import OutputError
-
     existing = [Path(p) for p in paths if Path(p).exists()]
     if existing and not overwrite:
         more = f" and {len(existing) - 1} more" if len(existing) > 1 else ""
@@ -146,9 +79,8 @@ def existing_outputs(paths, overwrite: bool) -> None:
 
 
 def run(args) -> int:
-    from .._output import atomic_output_dir, check_output_dir
-    from ..render.figures import FIGURES, draw_figures, joint_centres
-    from ..render.movie import render_movie, require_encoder
+    from ..pipeline import STAGES  # numba: see with_contours
+    from ..result import load_result  # scipy.sparse: not for `kinskel --help` either
 
     out = Path(args.output)
     figures = out / "figures"
@@ -162,10 +94,13 @@ def run(args) -> int:
     progress = Progress(args.quiet)
     start = now()
     seconds = {}
-    movie_steps = min(_recorded_frames(out), MAX_MOVIE_FRAMES) if movie else 0
+    saved = load_result(out)
+    movie_steps = min(saved.n_frames, MAX_MOVIE_FRAMES) if movie else 0
     with progress.task(f"rendering {out.name}", total=1 + len(STAGES) + len(FIGURES) + movie_steps) \
             as step:
-        animation, result, _ = load_output(out, args.input, args.mesh, progress=step)
+        animation = saved.load_animation(args.input, args.mesh)
+        step("read")
+        result = with_contours(saved, animation, progress=step)
         seconds["read and contours"] = now() - start
         with atomic_output_dir(figures) as tmp:
             mark = now()

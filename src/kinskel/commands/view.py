@@ -5,8 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .._output import atomic_output_file, check_output_file
+from ..render.figures import joint_centres
+from ..render.viewer import write_viewer
 from ._common import Progress, now
-from .render import add_input_flags, load_output
+from .render import add_input_flags
 
 
 def add_parser(subparsers) -> None:
@@ -31,9 +34,7 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from .._output import atomic_output_file, check_output_file
-    from ..render.figures import joint_centres
-    from ..render.viewer import write_viewer
+    from ..result import load_result  # scipy.sparse: not for `kinskel --help`
 
     out = Path(args.output)
     target = Path(args.html) if args.html else out / "viewer.html"
@@ -41,7 +42,9 @@ def run(args) -> int:
     progress = Progress(args.quiet)
     start = now()
     with progress.task(f"viewer of {out.name}", total=2) as step:
-        animation, result, _ = load_output(out, args.input, args.mesh, contours=False, progress=step)
+        result = load_result(out)
+        animation = result.load_animation(args.input, args.mesh)
+        step("read")
         with atomic_output_file(target) as tmp:
             write_viewer(tmp, animation, result.deviation, result.segments, result.skeleton,
                          title=f"kinskel: {out.name}", fps=args.fps, max_bytes=args.max_mb * 1e6)
