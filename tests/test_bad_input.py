@@ -439,3 +439,27 @@ def test_even_a_bug_is_one_line_on_the_command_line(tmp_path):
     debug = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                            env={**os.environ, "KINSKEL_DEBUG": "1"})
     assert debug.returncode == 1 and "Traceback" in debug.stderr
+
+
+# ------------------------------------------------------------------------------------ bad parameters
+@pytest.mark.parametrize("flag, value, allowed", [
+    ("--contour-spacing", "0", "must be > 0 (mean edge lengths"),
+    ("--boundary-prominence", "-0.1", "must be in [0, 1]"),
+    ("--feature-radius", "-0.03", "must be in (0, 1] (fraction of the geodesic diameter"),
+    ("--persistence", "-0.01", "must be in [0, 1]"),
+    ("--geodesic", "fast", "must be one of 'heat', 'dijkstra'"),
+    ("--deviation", "eq1", "must be one of 'variance', 'paper'"),
+    ("--deviation-rings", "0", "must be an integer >= 1"),
+    ("--min-piece-area", "2", "must be in [0, 1]"),
+    ("--fold-maxima", "maybe", "must be True or False"),
+])
+@pytest.mark.parametrize("name", ["extract", "batch"])
+def test_a_bad_parameter_fails_at_once_naming_it_and_its_range(tmp_path, capsys, monkeypatch, name, flag,
+                                                              value, allowed):
+    """Before anything is read or written: one line that names the flag, the value and the range (and
+    the default). ``contour_spacing=0`` used to ask for 13.8 TiB and end as "out of memory"."""
+    no_work(monkeypatch)
+    out = tmp_path / "out"
+    err = cli_error([name, tmp_path / "walk.npz", "-o", out, flag, value], capsys)
+    assert err.startswith(f"kinskel: error: {flag}=") and allowed in err and "by default" in err
+    assert not out.exists()

@@ -96,3 +96,21 @@ def test_demo_runs_and_scores(tmp_path):
     evaluation = json.loads((out / "evaluation.json").read_text())
     assert evaluation
     assert (out / "skeleton.json").exists() and (out / "animation.npz").exists()
+
+
+@pytest.mark.parametrize("command", ["extract", "batch"])
+def test_help_gives_each_parameter_default_once_with_its_range(command):
+    proc = run_cli(command, "--help")
+    text = " ".join(proc.stdout.split())  # argparse wraps the lines
+    assert proc.returncode == 0 and "(default: None)" not in text
+    assert "in mean edge lengths (> 0; default 0.5)" in text and text.count("default 0.5") == 1
+    assert "(in (0, 1]; default 0.03)" in text and "(default 1)" in text
+
+
+def test_help_does_not_import_the_heavy_modules():
+    """`kinskel --help` builds every sub-command's parser: none may import the stages' dependencies."""
+    script = ("import sys, kinskel.cli\nkinskel.cli.build_parser()\n"
+              "print(' '.join(m for m in ('numba', 'scipy.signal', 'matplotlib', 'trimesh', 'rich', "
+              "'kinskel.pipeline') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == "", proc.stdout + proc.stderr

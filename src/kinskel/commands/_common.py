@@ -28,6 +28,23 @@ PARAM_HELP = {
 }
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """An option's default appended to its help, once: when it has one worth saying (not None, False or
+    absent) and the help does not give it already (argparse's ArgumentDefaultsHelpFormatter also
+    appends "(default: None)" to options whose help says what happens without them)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        unsaid = action.default is None or action.default is False or action.default == argparse.SUPPRESS
+        if not unsaid and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
+class RawDescriptionHelpFormatter(argparse.RawDescriptionHelpFormatter, HelpFormatter):
+    """:class:`HelpFormatter` that keeps the layout of the description and epilog."""
+
+
 def _flag_value(text: str):
     """A 1/0 (true/false, yes/no, on/off) flag as a bool; anything else as given, for
     :class:`~kinskel.params.ExtractParams` to reject with its one-line message."""

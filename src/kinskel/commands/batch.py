@@ -8,7 +8,6 @@ this process or in ``--jobs`` worker processes, and a failing input is a row of 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import glob
 import hashlib
@@ -30,7 +29,7 @@ from .._version import __version__
 from ..errors import InputError, KinskelError
 from ..exchange.frames import MESH_FORMATS, is_pattern, natural_key
 from ..params import ExtractParams
-from ._common import Progress, add_param_flags, now, one_line, params_from_args
+from ._common import Progress, RawDescriptionHelpFormatter, add_param_flags, now, one_line, params_from_args
 from .extract import extract_into
 
 ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")
@@ -88,7 +87,7 @@ def add_parser(subparsers) -> None:
                     "own folder of OUTDIR (the files of 'kinskel extract -o'), with a summary table "
                     "OUTDIR/batch.csv. A failing input is reported and the batch goes on; results "
                     "already in OUTDIR are kept, so an interrupted batch resumes where it stopped.",
-        epilog=EPILOG, formatter_class=BatchHelpFormatter)
+        epilog=EPILOG, formatter_class=RawDescriptionHelpFormatter)
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="animation files, folders, or quoted glob patterns (see 'inputs' below)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder of the results")
@@ -103,16 +102,6 @@ def add_parser(subparsers) -> None:
                    help="no progress bar and no summary; failed inputs are still reported on stderr")
     add_param_flags(p)
     p.set_defaults(func=run)
-
-
-class BatchHelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """The epilog's layout kept; an option's default shown when it has one its help does not give."""
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if action.default not in (None, False, argparse.SUPPRESS) and "default" not in text:
-            text += " (default: %(default)s)"
-        return text
 
 
 # ------------------------------------------------------------------------------------------ inputs

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import warnings
 
 from .._output import atomic_output_dir, check_output_dir
 from ..render import render_figures
-from ._common import Progress, now, summary_lines
+from ._common import HelpFormatter, Progress, now, summary_lines
 
 
 def add_parser(subparsers) -> None:
@@ -18,7 +17,7 @@ def add_parser(subparsers) -> None:
                     "skeleton, evaluate the motion nodes against the true articulations, and write "
                     "the animation, skeleton, fields, evaluation and a picture to OUT. Needs no data "
                     "and no network.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("-o", "--output", default="kinskel-demo", help="output folder")
     p.add_argument("--shape", default="hand",
                    choices=["hand", "humanoid", "quadruped", "snake", "ring"], help="creature")

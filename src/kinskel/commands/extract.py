@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 import warnings
 from pathlib import Path
 
 from .. import exchange
 from .._output import atomic_output_dir, check_output_dir
 from ..render import render_figures
-from ._common import Progress, add_param_flags, now, params_from_args, summary_lines
+from ._common import HelpFormatter, Progress, add_param_flags, now, params_from_args, summary_lines
 
 
 def add_parser(subparsers) -> None:
@@ -19,7 +18,7 @@ def add_parser(subparsers) -> None:
                     "(nodes, edges, per-frame positions), OUT/fields.npz (per-vertex L_d, f, segment "
                     "labels) and the segmentation as meshes (segments.ply, segments.obj, "
                     "deviation.ply).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("input", help="an .npz (vertices, faces), a folder or glob of .obj/.ply/.off/.stl "
                                  "frames, a .pc2/.mdd cache (with --mesh), a .gltf/.glb, ...")
     p.add_argument("-o", "--output", help="output folder (default: INPUT's name + '-skeleton')")

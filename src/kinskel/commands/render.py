@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import warnings
 from pathlib import Path
@@ -11,7 +10,7 @@ from .._output import atomic_output_dir, check_output_dir
 from ..errors import OutputError
 from ..render.figures import FIGURES, draw_figures, joint_centres
 from ..render.movie import MOVIE_FORMATS, render_movie, require_encoder
-from ._common import Progress, now
+from ._common import HelpFormatter, Progress, now
 
 MAX_MOVIE_FRAMES = 200
 """Longer sequences are subsampled evenly to this many movie frames."""
@@ -27,7 +26,7 @@ def add_parser(subparsers) -> None:
                     "--input, else OUT/animation.npz, else the source named in OUT/skeleton.json. "
                     "The files are written to a temporary folder and moved into OUT/figures/ once "
                     "all are complete; existing figures are kept unless --overwrite.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("output", metavar="OUT", help="a folder written by 'kinskel extract'")
     add_input_flags(p)
     p.add_argument("--movie", action="store_true",

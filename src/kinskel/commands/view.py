@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from .._output import atomic_output_file, check_output_file
 from ..render.figures import joint_centres
 from ..render.viewer import write_viewer
-from ._common import Progress, now
+from ._common import HelpFormatter, Progress, now
 from .render import add_input_flags
 
 
@@ -21,7 +20,7 @@ def add_parser(subparsers) -> None:
                     "animation is read from --input, else OUT/animation.npz, else the source named in "
                     "OUT/skeleton.json. The page is written to a temporary file and moved into "
                     "place once complete; an existing page is kept unless --overwrite.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("output", metavar="OUT", help="a folder written by 'kinskel extract'")
     add_input_flags(p)
     p.add_argument("-o", "--html", help="the file to write (default OUT/viewer.html)")
