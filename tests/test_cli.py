@@ -114,3 +114,14 @@ def test_help_does_not_import_the_heavy_modules():
               "'kinskel.pipeline') if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.strip() == "", proc.stdout + proc.stderr
+
+
+def test_evaluate_takes_the_result_folder_or_its_skeleton_json(snake_npz, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["extract", str(snake_npz), "-o", str(out), "-q"]) == 0
+    assert main(["evaluate", str(out), str(snake_npz), "--json"]) == 0
+    from_folder = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", str(out / "skeleton.json"), str(snake_npz), "--json"]) == 0
+    from_file = json.loads(capsys.readouterr().out)
+    assert {**from_file, "skeleton_source": None} == {**from_folder, "skeleton_source": None}
+    assert from_folder["cutoff"] == 5.0 and from_folder["positions"]["recall"] > 0
