@@ -147,10 +147,10 @@ class ExtractParams:
     >>> from kinskel import ExtractParams
     >>> ExtractParams(persistence=0.02).persistence
     0.02
-    >>> ExtractParams(contour_spacing=0)
+    >>> ExtractParams(contour_spacing=0)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    kinskel.errors.ParameterError: contour_spacing=0: must be > 0 (mean edge lengths of frame 0; 0.5 by default)
+    kinskel.errors.ParameterError: contour_spacing=0: must be > 0 (mean edge lengths of frame 0; 0.5 ...
     """
 
     deviation: str = _param("variance", Choice(("variance", "paper")))
@@ -173,8 +173,8 @@ class ExtractParams:
             checked = rule.check(value)
             if checked is None:
                 unit = getattr(rule, "unit", "")
-                raise ParameterError(fld.name, value, f"must be {rule.describe()} "
-                                                      f"({unit + '; ' if unit else ''}{fld.default!r} by default)")
+                why = f"({unit + '; ' if unit else ''}{fld.default!r} by default)"
+                raise ParameterError(fld.name, value, f"must be {rule.describe()} {why}")
             setattr(self, fld.name, checked)
 
     def to_dict(self) -> dict:

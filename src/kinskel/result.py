@@ -23,6 +23,9 @@ import numpy as np
 from . import exchange
 from ._output import atomic_output_dir, check_output_dir
 from .errors import FormatError, InputError, KinskelError
+from .exchange.colors import scalar_colors, segment_colors
+from .exchange.obj import export_segmented_obj
+from .exchange.ply import export_mesh
 from .exchange.skeleton_json import dumps, fields_arrays, load_skeleton, result_to_dict
 from .params import ExtractParams
 from .skeleton import Skeleton
@@ -97,8 +100,9 @@ class SavedResult:
         source = self.animation_path(given)
         animation = exchange.load(source, **({"mesh": mesh} if mesh else {}))
         if animation.n_vertices != self.n_vertices:
-            raise InputError(f"{source}: has {animation.n_vertices} vertices, but the result in {self.folder} "
-                             f"was computed on {self.n_vertices}; pass the right animation with --input")
+            raise InputError(f"{source}: has {animation.n_vertices} vertices, but the result in "
+                             f"{self.folder} was computed on {self.n_vertices}; pass the right animation "
+                             "with --input")
         if self.n_frames and animation.n_frames != self.n_frames:
             raise InputError(f"{source}: has {animation.n_frames} frames, but the result in {self.folder} "
                              f"has {self.n_frames}; pass the right animation with --input")
@@ -110,10 +114,6 @@ def write_files(folder, result, animation=None) -> list[str]:
     folder ``folder``, as they are: :func:`save` is the safe way, this is for a command that adds its
     own files to the same atomic folder. The meshes need ``animation`` (its frame 0 and faces) and are
     left out without it. Returns the names of the files written."""
-    from .exchange.colors import scalar_colors, segment_colors
-    from .exchange.obj import export_segmented_obj
-    from .exchange.ply import export_mesh
-
     folder = Path(folder)
     (folder / "skeleton.json").write_text(dumps(result_to_dict(result)))
     np.savez_compressed(folder / "fields.npz", **fields_arrays(result))

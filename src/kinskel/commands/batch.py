@@ -29,7 +29,8 @@ from .._version import __version__
 from ..errors import InputError, KinskelError
 from ..exchange.frames import MESH_FORMATS, is_pattern, natural_key
 from ..params import ExtractParams
-from ._common import Progress, RawDescriptionHelpFormatter, add_param_flags, now, one_line, params_from_args
+from ._common import (Progress, RawDescriptionHelpFormatter, add_param_flags, now, one_line,
+                      params_from_args)
 from .extract import extract_into
 
 ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")

@@ -8,9 +8,9 @@ from pathlib import Path
 
 HELP = "score a skeleton's motion nodes against the true articulations"
 DESCRIPTION = """\
-Match the motion nodes of SKELETON (a kinskel skeleton.json, or a folder written by `kinskel extract`) one to one with the articulations of TRUTH
-(an .npz with joints (T, J, 3) and joint_parents (J,), as `kinskel.synth` writes or the rigged sets
-hold) and print, per articulation and in total, the location error in % of the frame-0 bounding-box
+Match the motion nodes of SKELETON (a kinskel skeleton.json, or the folder `kinskel extract` wrote it
+in) one to one with the articulations of TRUTH (an .npz with joints (T, J, 3) and joint_parents (J,), as
+`kinskel.synth` writes or the rigged sets hold) and print, per articulation and in total, the location error in % of the frame-0 bounding-box
 height -- as the paper measures it (height difference) and as 3D distance -- with recall and precision.
 When TRUTH has no 'articulated' array, an articulation is a joint two of whose bones change their
 angle by more than --min-angle degrees. Fitted joint centres (joint_positions) are scored too."""
