@@ -1,10 +1,11 @@
-"""``skeleton.json`` and ``fields.npz``: what ``kinskel extract`` writes.
+"""``skeleton.json`` and ``fields.npz``: what ``kinskel extract`` writes (:mod:`kinskel.result` writes
+and reads the whole result folder with these).
 
 Schema of ``skeleton.json`` (``schema_version`` 1; see docs/skeleton-json.md):
 
 - ``format``: ``"kinskel-skeleton"``, ``schema_version``: 1, ``kinskel_version``
 - ``input``: summary of the animation (source, frames, vertices, faces, boundary edges)
-- ``parameters``: the :class:`~kinskel.pipeline.ExtractParams` used
+- ``parameters``: the :class:`~kinskel.params.ExtractParams` used
 - ``frames``: T
 - ``nodes``: list of ``{"id", "kind": "motion" | "topological", "position": [x, y, z] (frame 0),
   "positions": [[x, y, z], ...] (one per frame), "f", "critical": "minimum" | "saddle" | "maximum" |
