@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import kinskel
-from kinskel.animation import mesh_edges
+from kinskel.geometry import mesh_edges
 
 ROOT = Path(__file__).resolve().parents[1]
 

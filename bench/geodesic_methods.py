@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from kinskel.animation import mesh_edges
+from kinskel.geometry import mesh_edges
 from kinskel.geodesic import HeatGeodesics, dijkstra_distances, edge_graph
 from kinskel.reeb import critical_points
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from kinskel.animation import mesh_edges
+from kinskel.geometry import mesh_edges
 from kinskel.deviation import edge_length_deviation, edge_lengths
 from meshes import bending_tube, random_rigid, torus
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from kinskel.animation import mesh_edges
+from kinskel.geometry import mesh_edges
 from kinskel.features import feature_points
 from meshes import star
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from kinskel import synth
-from kinskel.animation import mesh_edges
+from kinskel.geometry import mesh_edges
 from kinskel.errors import InputError
 
 FACES = 3000

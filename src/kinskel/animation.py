@@ -12,29 +12,9 @@ from functools import cached_property
 import numpy as np
 
 from .errors import InputError
+from .geometry import boundary_edges, edge_face_counts, mesh_edges
 
-__all__ = ["Animation", "as_animation", "mesh_edges", "validate", "check_coordinates", "LARGEST_COORDINATE"]
-
-
-def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges of a triangle mesh and the edge of every face side.
-
-    Parameters
-    ----------
-    faces : (m, 3) int
-
-    Returns
-    -------
-    edges : (E, 2) int64, each row sorted (``edges[:, 0] < edges[:, 1]``)
-    face_edges : (m, 3) int64, ``face_edges[f, k]`` is the edge from corner k to corner k+1 of face f
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    sides.sort(axis=1)
-    n = int(faces.max(initial=-1)) + 1
-    keys, inverse = np.unique(sides[:, 0] * n + sides[:, 1], return_inverse=True)
-    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
-    return edges, inverse.reshape(-1, 3)
+__all__ = ["Animation", "as_animation", "validate", "check_coordinates", "LARGEST_COORDINATE"]
 
 
 @dataclass(eq=False)
@@ -101,12 +81,12 @@ class Animation:
     @cached_property
     def edge_face_count(self) -> np.ndarray:
         """(E,) number of faces on each edge: 1 on a boundary, 2 inside, more where non-manifold."""
-        return np.bincount(self.face_edges.ravel(), minlength=len(self.edges))
+        return edge_face_counts(self.face_edges, len(self.edges))
 
     @cached_property
     def boundary_edges(self) -> np.ndarray:
         """(B, 2) the edges that belong to a single face."""
-        return self.edges[self.edge_face_count == 1]
+        return boundary_edges(self.edges, self.face_edges)
 
     @property
     def bbox_diagonal(self) -> float:

@@ -1,4 +1,30 @@
-"""Motion boundaries: contours of f whose mean edge-length deviation is a significant local maximum."""
+"""Motion boundaries: contours of f whose mean edge-length deviation is a significant local maximum
+(paper section 3.1).
+
+Along each arc of the Reeb graph, the contours in order of f form a profile of mean L_d; its local maxima
+are the candidate boundaries. A maximum counts when its topographic prominence (how far the profile must
+descend on both sides before reaching a higher value; scipy.signal.find_peaks) is at least
+``prominence`` times the range over the surface, both measured on the square root of the contours' mean
+L_d (an RMS length change). Noise on a rigid part makes bumps far below that, and the measure does not
+depend on the units or the frame count.
+
+An articulation next to a saddle of f (a knuckle where a finger meets the palm) peaks at the very end of
+its arc, where a profile cut at the arc's end shows no peak at all. Each arc's profile is therefore
+extended past both of its end nodes by the arcs that continue it on the far side
+(:func:`_continuation`); peaks are looked for on the extended profile and kept when they fall on the
+arc's own contours, so that each is found once, on the arc where it is highest. An arc whose upper end
+has no continuation (a maximum of f, where the fronts from several tips meet, as they do at a shoulder
+between the arm's and the head's) ends its profile with a zero, so that a profile still rising at that
+end peaks there. The lower ends are tips of the shape, where the profile starts from the tip's own
+(rigid, low) contours. A peak whose hill straddles a node where branches meet stands for an
+articulation of each branch (:func:`_split_at_node`).
+
+Noise on the vertices makes narrow bumps in the profiles, one or two contours wide, where an
+articulation's bending zone spans about a limb's width: a Gaussian along the profile, applied before the
+peaks are looked for, removes the former and keeps the latter.
+
+Cost: a loop over the arcs of the (small) graph, each a 1-D peak search.
+"""
 
 from __future__ import annotations
 
@@ -66,45 +92,32 @@ def _split_at_node(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upwar
     return ends
 
 
-def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence: float = 0.1,
-                      through_nodes: bool = True, smoothing: float = 0.0) -> np.ndarray:
-    """Contours that locally maximise the mean deviation along their arc (paper section 3.1).
-
-    Along each arc, the contours in order of f form a profile of mean L_d; its local maxima are the
-    candidate boundaries. A maximum counts when its topographic prominence (how far the profile must
-    descend on both sides before reaching a higher value; scipy.signal.find_peaks) is at least
-    ``prominence`` times the range over the whole mesh, both measured on the square root of the contours'
-    mean L_d (an RMS length change). Noise on a rigid part
-    makes bumps far below that, and the measure does not depend on the units or the frame count.
-
-    An articulation next to a saddle of f (a knuckle where a finger meets the palm) peaks at the very
-    end of its arc, where a profile cut at the arc's end shows no peak at all. With ``through_nodes``,
-    each arc's profile is therefore extended past both of its end nodes by the arcs that continue it on
-    the far side (see :func:`_continuation`); peaks are looked for on the extended profile and kept when
-    they fall on the arc's own contours, so that each is found once, on the arc where it is highest.
-    An arc whose upper end has no continuation (a maximum of f, where the fronts from several tips
-    meet, as they do at a shoulder between the arm's and the head's) ends its profile with a zero, so
-    that a profile still rising at that end peaks there. The lower ends are tips of the shape, where
-    the profile starts from the tip's own (rigid, low) contours.
-
-    Noise on the vertices makes narrow bumps in the profiles, one or two contours wide, where an
-    articulation's bending zone spans about a limb's width: ``smoothing`` (a Gaussian along the
-    profile, applied before the peaks are looked for) removes the former and keeps the latter.
+def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, diameter: float = 0.0,
+                      prominence: float = 0.1, smoothing: float = 0.006, arcs=None,
+                      through_nodes: bool = True) -> np.ndarray:
+    """Contours that locally maximise the mean deviation along their arc (see the module docstring).
 
     Parameters
     ----------
-    reeb : ReebGraph
+    reeb : ReebGraph, with evenly spaced contours (``reeb_graph(..., spacing=...)``) when ``smoothing``
     contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
-    prominence : float, fraction of the range of ``contour_deviation`` over live contours
+    diameter : float, the geodesic diameter of the surface (:attr:`kinskel.surface.Surface.diameter`),
+        the unit of ``smoothing``
+    prominence : float, fraction of the range of the contours' RMS deviation over the arcs looked along
+    smoothing : float, standard deviation of the Gaussian that smooths each (extended) profile before
+        its peaks are looked for, as a fraction of ``diameter``; 0 for none. The defaults are those of
+        :class:`kinskel.ExtractParams`.
+    arcs : (A',) int, optional, the arcs to look along (default all: one connected piece of a surface
+        is looked at alone by giving its arcs)
     through_nodes : bool, extend the profiles through the arcs' end nodes (default True)
-    smoothing : float, standard deviation in contours of a Gaussian smoothing of each (extended)
-        profile before the peaks are looked for; 0 (default) for none
 
     Returns
     -------
     (B,) int64 contour indices, grouped by arc and in increasing f along each arc
     """
-    live = reeb.contour_arc >= 0
+    arcs = np.arange(len(reeb.arcs)) if arcs is None else np.asarray(arcs, dtype=np.int64)
+    sigma = _smoothing_in_contours(reeb, smoothing, diameter)
+    live = np.isin(reeb.contour_arc, arcs) & (reeb.contour_arc >= 0)
     if not live.any():
         return np.zeros(0, dtype=np.int64)
     # L_d is a square of lengths: joints that bend a little score orders of magnitude below those that
@@ -114,42 +127,63 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, prominence
     spread = float(values.max() - values.min())
     if not np.isfinite(spread) or spread <= 0:
         return np.zeros(0, dtype=np.int64)
-    profiles = []
-    for arc in range(len(reeb.arcs)):  # a loop over the few arcs of the graph
-        ids = reeb.arc_contours(arc)
-        if through_nodes:
-            below = _continuation(reeb, root, int(reeb.arcs[arc, 0]), arc, upward=False)
-            above = _continuation(reeb, root, int(reeb.arcs[arc, 1]), arc, upward=True)
-        else:
-            below = above = np.zeros(0)
-        if len(ids) + len(below) + len(above) < 3 or len(ids) == 0:
-            continue
-        profile = np.concatenate([below[::-1], root[ids], above])
-        if smoothing > 0:
-            profile = gaussian_filter1d(profile, smoothing, mode="nearest")
-        if through_nodes and len(above) == 0:
-            profile = np.append(profile, 0.0)  # a dead end: the profile may peak at its last contour
-        profiles.append((arc, ids, len(below), profile))
-    if smoothing > 0 and profiles:
+    profiles = [p for p in (_profile(reeb, root, int(arc), through_nodes, sigma) for arc in arcs)
+                if p is not None]  # a loop over the few arcs of the graph
+    if sigma > 0 and profiles:
         # the range that prominences are measured against, on the smoothed values as the peaks are
         own = np.concatenate([p[b:b + len(i)] for _, i, b, p in profiles])
         spread = float(own.max() - min(own.min(), values.min()))
-    found = []
-    for arc, ids, n_below, profile in profiles:
-        peaks, props = find_peaks(profile, prominence=prominence * spread)
-        inside = (peaks >= n_below) & (peaks < n_below + len(ids))
-        for peak, left, right in zip(peaks[inside], props["left_bases"][inside],
-                                     props["right_bases"][inside]):
-            moved = []
-            if through_nodes and left < n_below:
-                moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 0]), arc, False,
-                                       prominence * spread)
-            if through_nodes and not moved and right >= n_below + len(ids):
-                moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 1]), arc, True,
-                                       prominence * spread)
-            found.append(np.array(moved if moved else [ids[peak - n_below]], dtype=np.int64))
+    found = [_peaks(reeb, root, profile, prominence * spread, through_nodes) for profile in profiles]
     if not found:
         return np.zeros(0, dtype=np.int64)
     found = np.unique(np.concatenate(found).astype(np.int64))
     order = np.lexsort((reeb.contour_f[found], reeb.contour_arc[found]))
     return found[order]
+
+
+def _smoothing_in_contours(reeb: ReebGraph, smoothing: float, diameter: float) -> float:
+    """The Gaussian's standard deviation in contours: ``smoothing`` times ``diameter`` over the
+    contours' spacing in f."""
+    if smoothing <= 0:
+        return 0.0
+    if reeb.spacing <= 0 or not diameter > 0:
+        raise ValueError("motion_boundaries: smoothing needs the surface's diameter (> 0) and a Reeb graph "
+                         "with evenly spaced contours (reeb_graph(..., spacing=...)); give smoothing=0 "
+                         "otherwise")
+    return smoothing / reeb.spacing * diameter
+
+
+def _profile(reeb: ReebGraph, root: np.ndarray, arc: int, through_nodes: bool, sigma: float):
+    """(arc, its contours, contours before them, the extended and smoothed profile), or None for an arc
+    too short to hold a peak."""
+    ids = reeb.arc_contours(arc)
+    if through_nodes:
+        below = _continuation(reeb, root, int(reeb.arcs[arc, 0]), arc, upward=False)
+        above = _continuation(reeb, root, int(reeb.arcs[arc, 1]), arc, upward=True)
+    else:
+        below = above = np.zeros(0)
+    if len(ids) + len(below) + len(above) < 3 or len(ids) == 0:
+        return None
+    profile = np.concatenate([below[::-1], root[ids], above])
+    if sigma > 0:
+        profile = gaussian_filter1d(profile, sigma, mode="nearest")
+    if through_nodes and len(above) == 0:
+        profile = np.append(profile, 0.0)  # a dead end: the profile may peak at its last contour
+    return arc, ids, len(below), profile
+
+
+def _peaks(reeb: ReebGraph, root: np.ndarray, profile, height: float, through_nodes: bool) -> np.ndarray:
+    """The boundaries of one arc's profile: its peaks of prominence ``height`` on the arc's own
+    contours, each moved to the branch ends when its hill straddles a node (:func:`_split_at_node`)."""
+    arc, ids, n_below, values = profile
+    peaks, props = find_peaks(values, prominence=height)
+    inside = (peaks >= n_below) & (peaks < n_below + len(ids))
+    found = []
+    for peak, left, right in zip(peaks[inside], props["left_bases"][inside], props["right_bases"][inside]):
+        moved = []
+        if through_nodes and left < n_below:
+            moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 0]), arc, False, height)
+        if through_nodes and not moved and right >= n_below + len(ids):
+            moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 1]), arc, True, height)
+        found.append(np.array(moved if moved else [ids[peak - n_below]], dtype=np.int64))
+    return np.concatenate(found) if found else np.zeros(0, dtype=np.int64)

@@ -1,4 +1,6 @@
-"""Edge-length deviation, the paper's measure of non-rigid motion (Tierny et al. 2008, Eq. 1)."""
+"""Edge-length deviation L_d, the measure of non-rigid motion per vertex: how much the lengths of its edges
+change over the animation, as their variance over the frames (the default) or as the paper's squared
+frame-to-frame changes (Tierny et al. 2008, Eq. 1)."""
 
 from __future__ import annotations
 
@@ -75,13 +77,14 @@ def _edge_variance(vertices, edges):  # pragma: no cover - compiled
 
 
 def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
-                          n_vertices: int | None = None, measure: str = "paper"
+                          n_vertices: int | None = None, measure: str = "variance"
                           ) -> tuple[np.ndarray, np.ndarray]:
-    """Quadratic edge-length deviation L_d of every vertex (paper Eq. 1).
+    """Quadratic edge-length deviation L_d of every vertex: the mean over its edges of each edge's measure.
 
-    L_d(v) = sum over frames t and neighbours u of v of (|p_t(v) p_t(u)| - |p_{t+1}(v) p_{t+1}(u)|)^2
-    / |N(v)|, the sum of frame-to-frame squared changes of the lengths of v's edges, averaged over them.
-    It is zero for any rigid motion and largest where the surface stretches: at the articulations.
+    With the paper's measure (Eq. 1), L_d(v) = sum over frames t and neighbours u of v of
+    (|p_t(v) p_t(u)| - |p_{t+1}(v) p_{t+1}(u)|)^2 / |N(v)|, the sum of frame-to-frame squared changes of
+    the lengths of v's edges, averaged over them. Either measure is zero for any rigid motion and largest
+    where the surface stretches: at the articulations.
     Cost O(n T) in one compiled pass over the edges (numba), with no (T, E, 3) temporary.
 
     Parameters
@@ -89,15 +92,15 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     vertices : (T, n, 3) float
     edges : (E, 2) int, unique undirected edges
     n_vertices : int, optional (default ``vertices.shape[1]``)
-    measure : {"paper", "variance"}
-        ``"paper"``: Eq. 1, squared changes between consecutive frames. ``"variance"``: squared
+    measure : {"variance", "paper"}
+        ``"paper"``: Eq. 1, squared changes between consecutive frames. ``"variance"`` (default, as
+        :class:`kinskel.ExtractParams`): squared
         departures of each edge's length from its mean over the sequence, sum_t (l_t - mean l)^2, also
         zero for rigid motion and largest at the articulations. Per-vertex noise of deviation s adds
         about 4 s^2 per frame to Eq. 1 and 2 s^2 to the variance, but Eq. 1 sees a smooth motion only through its small
         frame-to-frame steps (a signal of order A^2 / T for a length that swings by A over T frames)
         where the variance sees its whole swing (order A^2 T): on noisy captures it keeps the
-        articulations far above the noise (``bench/accuracy.py``). :func:`kinskel.extract` uses it by
-        default.
+        articulations far above the noise (``bench/accuracy.py``).
 
     Returns
     -------
@@ -108,8 +111,10 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
     --------
     >>> import numpy as np
     >>> V = np.array([[[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [2, 0, 0]]], float)
-    >>> edge_length_deviation(V, np.array([[0, 1]]))[0]
+    >>> edge_length_deviation(V, np.array([[0, 1]]), measure="paper")[0]
     array([1., 1.])
+    >>> edge_length_deviation(V, np.array([[0, 1]]))[0]
+    array([0.5, 0.5])
     """
     vertices = np.asarray(vertices)
     n = vertices.shape[-2] if n_vertices is None else n_vertices

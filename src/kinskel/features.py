@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .geodesic import dijkstra_distances, farthest_point_sweeps
+from .geodesic import dijkstra_distances, edge_graph, farthest_point_sweeps
+from .surface import Surface
 
 __all__ = ["FeaturePoints", "feature_points", "local_maxima"]
 
@@ -68,33 +69,34 @@ def local_maxima(values: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix, ra
     return candidates[keep]
 
 
-def feature_points(vertices: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix | None = None,
-                   radius: float = 0.03, tolerance: float = 0.1, start: int = 0) -> FeaturePoints:
-    """The tips of the prominent parts of a mesh.
+def feature_points(mesh, edges: np.ndarray | None = None, radius: float = 0.03,
+                   tolerance: float = 0.15) -> FeaturePoints:
+    """The tips of the prominent parts of one connected piece of a mesh.
 
     Parameters
     ----------
-    vertices : (n, 3) float, one frame
-    edges : (E, 2) int
-    graph : sparse (n, n), optional, the edge-length graph (built when not given)
+    mesh : Surface (its piece of the first face is analysed, with its cached edge graph and diameter
+        sweeps), or (n, 3) float positions of one frame with ``edges`` (the piece of vertex 0)
+    edges : (E, 2) int, with positions only
     radius : float
         Neighbourhood of a local maximum, as a fraction of the geodesic diameter: a tip must be the
         farthest point of its ball. Larger values drop small bumps; 0.03 keeps a horse's ears and mouth.
     tolerance : float
         How far apart (fraction of the diameter) the maxima of the two maps may be and still mark the
-        same tip. Wide, round tips (an ear flap) have the maxima of the two maps some way apart.
-    start : int
-        Vertex where the farthest-point sweeps start; the connected piece of this vertex is analysed.
+        same tip. Wide, round tips (an ear flap) have the maxima of the two maps some way apart. The
+        defaults are those of :class:`kinskel.ExtractParams`.
 
     Returns
     -------
     FeaturePoints
     """
-    from .geodesic import edge_graph
-
-    if graph is None:
-        graph = edge_graph(vertices, edges)
-    a, b, dist_a, dist_b = farthest_point_sweeps(graph, start)
+    if isinstance(mesh, Surface):
+        edges, graph = mesh.edges, mesh.edge_graph
+        a, b, dist_a, dist_b = mesh.diameter_sweep
+    else:
+        edges = np.asarray(edges, dtype=np.int64)
+        graph = edge_graph(np.asarray(mesh, dtype=np.float64), edges)
+        a, b, dist_a, dist_b = farthest_point_sweeps(graph, 0)
     diameter = float(dist_a[b])
     if not np.isfinite(diameter) or diameter <= 0:
         return FeaturePoints(np.array([a], dtype=np.int64), np.array([a, a]), 0.0)

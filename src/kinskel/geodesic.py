@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-__all__ = ["edge_graph", "dijkstra_distances", "farthest_point_sweeps", "HeatGeodesics"]
+__all__ = ["edge_graph", "dijkstra_distances", "farthest_point_sweeps", "HeatGeodesics", "distance_field"]
 
 
 def edge_graph(vertices: np.ndarray, edges: np.ndarray, n_vertices: int | None = None) -> sp.csr_matrix:
@@ -94,3 +94,45 @@ class HeatGeodesics:
         sources = [int(s) for s in np.atleast_1d(sources)]
         d = self._solver.compute_distance_multisource(sources)
         return np.asarray(d, dtype=np.float64)
+
+
+def distance_field(surface, sources, method: str = "heat") -> np.ndarray:
+    """f: the distance from every vertex of ``surface`` (a :class:`kinskel.surface.Surface`) to the
+    nearest of ``sources`` (vertex indices) on its own piece.
+
+    ``method`` "heat" (default, as :class:`kinskel.ExtractParams`) solves the heat method once on the
+    whole surface, "dijkstra" gives edge-path distances; where the heat method fails (not finite), the
+    edge-path distance is used. The heat method's Poisson step fixes f only up to one constant per
+    connected piece, and potpourri3d shifts the whole mesh by one (the mean over all sources), so every
+    piece is shifted to make the mean of f over its own sources 0, as it is for a piece alone; the pieces
+    share no edge, so nothing else leaks between them. Negative values (the heat method's, near a
+    source) are clipped to 0; a vertex in no face gets 0.
+
+    Returns
+    -------
+    (n,) float64
+    """
+    if method not in ("heat", "dijkstra"):
+        raise ValueError(f"geodesic method must be 'heat' or 'dijkstra', not {method!r}")
+    sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+    used = surface.referenced
+    f = np.zeros(surface.n_vertices)
+    if method == "heat":
+        if used.all():
+            f = HeatGeodesics(surface.rest, surface.faces).distances(sources)
+        else:
+            local = np.cumsum(used) - 1
+            f[used] = HeatGeodesics(surface.rest[used], local[surface.faces]).distances(local[sources])
+    else:
+        f = dijkstra_distances(surface.edge_graph, sources, min_only=True)
+    bad = used & ~np.isfinite(f)
+    if bad.any():  # the heat method failed somewhere: edge-path distances there
+        f[bad] = dijkstra_distances(surface.edge_graph, sources, min_only=True)[bad]
+    f = np.where(used & np.isfinite(f), f, 0.0)
+    pieces = surface.pieces
+    if pieces.n_pieces > 1 and method == "heat":
+        source_piece = pieces.vertex_piece[sources]
+        count = np.bincount(source_piece, minlength=pieces.n_pieces)
+        shift = np.bincount(source_piece, f[sources], minlength=pieces.n_pieces) / np.maximum(count, 1)
+        f = np.where(used, f - shift[np.maximum(pieces.vertex_piece, 0)], 0.0)
+    return np.maximum(f, 0.0)

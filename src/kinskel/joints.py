@@ -21,41 +21,10 @@ it, too little relative motion) is rejected and the node keeps only its barycent
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
-__all__ = ["rigid_motions", "joint_centre", "refine_joints"]
+from .geometry import components, rigid_motions
 
-
-def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares rigid transforms from ``rest`` (n, 3) to every frame of ``moving`` (T, n, 3).
-
-    Kabsch's method batched over frames: ``moving[t] ~ rest @ R[t].T + trans[t]``.
-
-    Returns
-    -------
-    R : (T, 3, 3) rotations (det +1)
-    trans : (T, 3)
-    """
-    rest = np.asarray(rest, dtype=np.float64)
-    moving = np.asarray(moving)  # float32 or float64: einsum accumulates in float64, without a copy
-    w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / max(w.sum(), 1e-300)
-    p0 = w @ rest                                     # (3,)
-    q0 = np.einsum("n,tnk->tk", w, moving)            # (T, 3)
-    P = rest - p0
-    # cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T; the q0 term vanishes since sum_n w_n P_n = 0, so no
-    # centred (T, n, 3) copy of the frames is needed
-    H = np.einsum("n,ni,tnj->tij", w, P, moving)      # (T, 3, 3)
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
-    d = np.where(d == 0, 1.0, d)
-    D = np.ones((len(H), 3))
-    D[:, 2] = d
-    R = np.einsum("tji,tj,tkj->tik", Vt, D, U)        # V diag(1,1,d) U^T
-    trans = q0 - np.einsum("tij,j->ti", R, p0)
-    return R, trans
+__all__ = ["joint_centre", "refine_joints"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -128,9 +97,7 @@ def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.nd
     """
     n_nodes = len(motion)
     keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]]
-    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
-                          shape=(n_nodes, n_nodes))
-    _, piece = connected_components(graph, directed=False)
+    _, piece = components(edges[keep], n_nodes)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1]
@@ -144,8 +111,9 @@ def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.nd
 
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
-                  max_shift: float = 1.5, min_points: int = 12) -> int:
-    """Fit a joint centre to every motion node of ``skeleton`` and set its ``joint_positions``.
+                  max_shift: float = 1.5, min_points: int = 12):
+    """The skeleton with a joint centre fitted to every motion node that allows one (its
+    ``joint_positions``; the others keep None).
 
     The two rigid parts are the surface on either side of the node's boundary up to the next motion
     boundaries (:func:`_rigid_sides`: through topological nodes, so a joint next to a saddle, a shoulder
@@ -154,7 +122,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
 
     Parameters
     ----------
-    skeleton : Skeleton, modified in place
+    skeleton : Skeleton (not changed)
     segments : (n,) int, skeleton edge of every vertex (:func:`kinskel.skeleton.embed`)
     vertices : (T, n, 3) float
     f : (n,) float
@@ -173,34 +141,20 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
 
     Returns
     -------
-    int, the number of motion nodes that received a joint centre
+    Skeleton, a new one (:meth:`~kinskel.skeleton.Skeleton.with_joints`)
     """
     vertices = np.asarray(vertices)  # in its own precision: a long float32 animation is not copied
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
     if vertices.shape[0] < 2 or not skeleton.motion_nodes:
-        return 0
+        return skeleton.with_joints({})
     rest = vertices[0].astype(np.float64)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
-    # radius of every boundary contour: distance from its barycenter to the vertices nearest its level
-    radius = {}
-    for node in skeleton.motion_nodes:
-        near = np.isin(segments, incident[node.id])
-        if near.sum() < 2 * min_points:
-            continue
-        df = np.abs(f - node.f)
-        close = near & (df <= np.quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
-        value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
-        if value > 0:
-            radius[node.id] = value
-    # bending zones: vertices of a motion node's two segments within ``margin`` radii of it in f
-    bending = np.zeros(len(rest), dtype=bool)
-    for node_id, rho in radius.items():
-        bending |= np.isin(segments, incident[node_id]) & \
-            (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
-    fitted = 0
+    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
+    bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
+    fitted = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
@@ -209,21 +163,51 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         ball = np.linalg.norm(rest - c0, axis=1) <= (margin + band) * rho
         motions = []
         for side in _rigid_sides(edges, motion, node.id):
-            members = np.isin(segments, side)
-            use = members & ball & ~bending
-            if use.sum() < min_points:  # a short side: take what is outside this node's zone
-                use = members & ball & (np.abs(f - node.f) >= 0.5 * margin * rho)
-            if use.sum() < min_points:
-                use = members & ball
-            if use.sum() < min_points:
+            use = _side_points(np.isin(segments, side), ball, bending, f, node.f, margin * rho, min_points)
+            if use is None:
                 break
-            motions.append(_robust_motions(rest, vertices, np.flatnonzero(use)))
+            motions.append(_robust_motions(rest, vertices, use))
         if len(motions) != 2:
             continue
         (R1, t1), (R2, t2) = motions
         c, positions, _ = joint_centre(R1, t1, R2, t2, c0, regularization)
-        if not np.isfinite(positions).all() or np.linalg.norm(c - c0) > max_shift * rho:
+        if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
+            fitted[node.id] = positions
+    return skeleton.with_joints(fitted)
+
+
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int) -> dict:
+    """Radius of every motion node's boundary contour: the distance from its barycenter to the vertices
+    nearest its level (nodes with too few vertices around are left out)."""
+    radius = {}
+    for node in skeleton.motion_nodes:  # a loop over the few motion nodes
+        near = np.isin(segments, incident[node.id])
+        if near.sum() < 2 * min_points:
             continue
-        node.joint_positions = positions
-        fitted += 1
-    return fitted
+        df = np.abs(f - node.f)
+        close = near & (df <= np.quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
+        value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
+        if value > 0:
+            radius[node.id] = value
+    return radius
+
+
+def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
+    """(n,) bool: vertices of a motion node's two segments within ``margin`` radii of it in f."""
+    bending = np.zeros(len(f), dtype=bool)
+    for node_id, rho in radius.items():  # a loop over the few motion nodes
+        bending |= np.isin(segments, incident[node_id]) & \
+            (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
+    return bending
+
+
+def _side_points(members, ball, bending, f, node_f: float, zone: float, min_points: int):
+    """The vertices of one side to fit its motion to: its members in the ball and out of every bending
+    zone; on a short side, those outside half this node's zone, else all in the ball; None when fewer
+    than ``min_points``."""
+    use = members & ball & ~bending
+    if use.sum() < min_points:  # a short side: take what is outside this node's zone
+        use = members & ball & (np.abs(f - node_f) >= 0.5 * zone)
+    if use.sum() < min_points:
+        use = members & ball
+    return np.flatnonzero(use) if use.sum() >= min_points else None

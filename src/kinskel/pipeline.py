@@ -1,25 +1,38 @@
 """``extract``: the stages of the method composed, with one parameters dataclass.
 
 The pipeline knows nothing of files or screens: arrays in, a result of arrays and small dataclasses out.
+:func:`extract` checks the parameters, makes the working surface (:func:`kinskel.surface.working_surface`)
+and the surface of its kept pieces, runs the stages on it, and carries the result back to the input's
+vertices in one place (:func:`_on_input`).
+
+Some stages run on each kept piece alone: the feature points (and with them the piece's diameter, the
+unit of its persistence and smoothing) and the motion boundaries (a prominence is a fraction of the
+piece's own range of deviation). The others run once on all kept pieces, because their result on a piece
+depends on the others: the heat method's time step is set by the mean edge length of the whole mesh it
+is solved on (after potpourri3d's intrinsic Delaunay flips, so it cannot be matched piece by piece), two
+contour levels are one when no vertex of the kept surface lies between them, and the Reeb graph numbers
+nodes and arcs over the whole surface, which numbers the skeleton's nodes, edges and segments.
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from .animation import Animation, as_animation, mesh_edges
+from .animation import Animation, as_animation
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
 from .features import FeaturePoints, feature_points
-from .geodesic import HeatGeodesics, dijkstra_distances, edge_graph
-from .reeb import ContourSet, ReebGraph, reeb_graph
-from .repair import Pieces, RepairedMesh, Repairs, mesh_pieces, repair_mesh
+from .geodesic import distance_field
+from .joints import refine_joints
+from .reeb import ReebGraph, reeb_graph
+from .repair import Repairs
 from .skeleton import Skeleton, embed
+from .surface import Pieces, Surface, working_surface
 
 __all__ = ["ExtractParams", "ExtractionResult", "extract", "STAGES"]
 
@@ -75,7 +88,7 @@ class ExtractParams:
     min_piece_area : float
         A connected piece of the mesh with less than this fraction of the total surface area (or fewer
         than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
-        gets its own skeleton (see :class:`kinskel.repair.Pieces`).
+        gets its own skeleton (see :class:`kinskel.surface.Pieces`).
     """
 
     deviation: str = "variance"
@@ -102,7 +115,7 @@ class ExtractionResult:
     Attributes
     ----------
     skeleton : Skeleton
-    deviation : (n,) float64, L_d per vertex (paper Eq. 1)
+    deviation : (n,) float64, L_d per vertex, by the measure of ``params.deviation``
     f : (n,) float64, geodesic distance to the nearest feature point of its piece on frame 0 (0 for a
         vertex in no face or on a piece left out)
     segments : (n,) int64, skeleton edge of each vertex (-1: a vertex in no face or on a piece left out)
@@ -115,7 +128,8 @@ class ExtractionResult:
     warnings : list of str
     input : dict, summary of the input animation
     repairs : Repairs, what :func:`kinskel.repair.repair_mesh` found and did
-    pieces : Pieces, the connected pieces of the repaired mesh and which were analysed
+    pieces : Pieces, the connected pieces of the repaired mesh and which were analysed (vertex_piece on
+        the input's vertices)
     """
 
     skeleton: Skeleton
@@ -178,6 +192,55 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     >>> result.skeleton.counts()                                              # doctest: +SKIP
     """
     animation = as_animation(vertices, faces)
+    params = _checked(params, overrides)
+    clock = _Clock(progress)
+    notes: list[str] = []
+    surface = _surface(animation, params.min_piece_area)
+    kept = surface.kept()
+    if kept is not surface and surface.pieces.n_kept < surface.pieces.n_pieces:
+        notes.append(surface.pieces.describe())
+    clock.lap("topology")
+
+    deviation = _deviation(surface, params, animation, notes)
+    clock.lap("deviation")
+
+    pieces = [kept.piece(k) for k in range(kept.pieces.n_pieces)] if kept.pieces.n_pieces > 1 else [kept]
+    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance)
+                for piece in pieces]  # a loop over the (few) kept pieces
+    clock.lap("features")
+
+    sources = np.concatenate([piece.parent_vertex(found.vertices) for piece, found in zip(pieces, features)])
+    f = distance_field(kept, sources, params.geodesic)
+    clock.lap("geodesic")
+
+    diameter = np.array([found.diameter for found in features])
+    spacing = max(params.contour_spacing * kept.mean_edge_length, 1e-12)
+    reeb = reeb_graph(kept, f, spacing=spacing, fold_maxima=params.fold_maxima,
+                      persistence=params.persistence * diameter[kept.pieces.vertex_piece])
+    clock.lap("reeb")
+
+    kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
+    contour_deviation = reeb.contours.mean(kept.rest, kept_deviation)
+    still = 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2
+    boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)
+    clock.lap("boundaries")
+
+    skeleton, segments = embed(reeb, boundaries, kept, f, kept.piece_id(kept.pieces.vertex_piece))
+    clock.lap("embedding")
+
+    if params.refine_joints:
+        skeleton = refine_joints(skeleton, segments, kept.positions, f)
+    clock.lap("joints")
+
+    for note in notes:
+        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
+    return _on_input(surface, kept, pieces, features, ExtractionResult(
+        skeleton, deviation, f, segments, None, reeb, boundaries, contour_deviation, params, clock.timings,
+        notes, animation.summary(), surface.repairs))
+
+
+def _checked(params: ExtractParams | None, overrides: dict) -> ExtractParams:
+    """The parameters with ``overrides`` applied, their choices checked."""
     params = params or ExtractParams()
     if overrides:
         params = ExtractParams(**{**params.to_dict(), **overrides})
@@ -185,134 +248,35 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         raise ValueError(f"geodesic must be 'heat' or 'dijkstra', not {params.geodesic!r}")
     if params.deviation not in ("variance", "paper"):
         raise ValueError(f"deviation must be 'variance' or 'paper', not {params.deviation!r}")
-    clock = _Clock(progress)
-    notes: list[str] = []
-    mesh = repair_mesh(animation.vertices, animation.faces, animation.edges, animation.face_edges)
-    if len(mesh.faces) == 0:
-        raise InputError(f"{animation.source}: no face is left to work on after repair "
-                         f"({mesh.repairs.describe()})")
-    if mesh.repairs.changed:
-        positions = mesh.positions(animation.vertices)
-        faces = mesh.faces
-        edges = mesh_edges(faces)[0]
-    else:
-        positions, faces, edges = animation.vertices, animation.faces, animation.edges
-    n = positions.shape[1]
-    rest = positions[0].astype(np.float64)
-    pieces = mesh_pieces(faces, mesh.face_area, n, params.min_piece_area, edges)
-    kept_piece = np.flatnonzero(pieces.kept)
-    if pieces.n_kept < pieces.n_pieces:
-        faces = faces[pieces.kept[pieces.vertex_piece[faces[:, 0]]]]
-        notes.append(pieces.describe())
-    clock.lap("topology")
+    return params
 
+
+def _surface(animation: Animation, min_piece_area: float) -> Surface:
+    """The working surface of the animation; an error when the repair leaves no face."""
+    surface = working_surface(animation.vertices, animation.faces, min_piece_area, animation.edges,
+                              animation.face_edges)
+    if surface.n_faces == 0:
+        raise InputError(f"{animation.source}: no face is left to work on after repair "
+                         f"({surface.repairs.describe()})")
+    return surface
+
+
+def _deviation(surface: Surface, params: ExtractParams, animation: Animation, notes: list) -> np.ndarray:
+    """L_d on every vertex of the working surface; notes when the animation shows too little motion."""
     if animation.n_frames < 2:
         notes.append("a single frame has no motion: the skeleton is the topological one alone")
-    pairs = ring_pairs(edges, n, params.deviation_rings) if params.deviation_rings > 1 else edges
-    deviation, _ = edge_length_deviation(positions, pairs, n, measure=params.deviation)
+    edges = surface.edges
+    pairs = ring_pairs(edges, surface.n_vertices, params.deviation_rings) if params.deviation_rings > 1 \
+        else edges
+    deviation, _ = edge_length_deviation(surface.positions, pairs, surface.n_vertices,
+                                         measure=params.deviation)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
     elif animation.n_frames >= 3:
-        note = _few_moving_frames(frame_changes(positions, edges), animation.bbox_diagonal)
+        note = _few_moving_frames(frame_changes(surface.positions, edges), animation.bbox_diagonal)
         if note:
             notes.append(note)
-    clock.lap("deviation")
-
-    graph = edge_graph(rest, edges, n)
-    features, piece_features = _feature_points(rest, edges, graph, faces, pieces, kept_piece, params)
-    clock.lap("features")
-
-    f = _distance_field(rest, faces, graph, features.vertices, pieces, params.geodesic)
-    clock.lap("geodesic")
-
-    kept_edges = edges if pieces.n_kept == pieces.n_pieces else \
-        edges[pieces.kept[pieces.vertex_piece[edges[:, 0]]]]
-    mean_edge = float(np.linalg.norm(rest[kept_edges[:, 0]] - rest[kept_edges[:, 1]], axis=1).mean())
-    spacing = max(params.contour_spacing * mean_edge, 1e-12)
-    levels = np.arange(spacing * 0.5, f.max(), spacing)
-    persistence = params.persistence * pieces.diameter[np.maximum(pieces.vertex_piece, 0)]
-    reeb = reeb_graph(faces, f, levels=levels, persistence=persistence, fold_maxima=params.fold_maxima)
-    clock.lap("reeb")
-
-    contour_deviation = reeb.contours.mean(rest, deviation)
-    boundaries = _motion_boundaries(reeb, contour_deviation, pieces, deviation,
-                                    1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2,
-                                    params.boundary_prominence, params.boundary_smoothing / spacing)
-    clock.lap("boundaries")
-
-    skeleton, segments = embed(reeb, boundaries, positions, f, vertex_piece=pieces.vertex_piece,
-                               faces=faces)
-    clock.lap("embedding")
-
-    if params.refine_joints:
-        from .joints import refine_joints
-        refine_joints(skeleton, segments, positions, f)
-    clock.lap("joints")
-
-    if mesh.repairs.changed:
-        deviation, f, segments = (mesh.to_input(a) for a in (deviation, f, segments))
-        reeb = _reeb_on_input(reeb, mesh)
-        pieces.vertex_piece = mesh.to_input(pieces.vertex_piece)
-        for node in skeleton.nodes:
-            if node.vertex is not None:
-                node.vertex = int(mesh.origin[node.vertex])
-        features = FeaturePoints(mesh.origin[features.vertices], mesh.origin[features.diameter_ends],
-                                 features.diameter)
-    for note in notes:
-        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
-    return ExtractionResult(skeleton, deviation, f, segments, features, reeb, boundaries,
-                            contour_deviation, params, clock.timings, notes, animation.summary(),
-                            mesh.repairs, pieces)
-
-
-def _feature_points(rest, edges, graph, faces, pieces: Pieces, kept_piece, params: ExtractParams):
-    """Feature points of every kept piece (largest first); sets ``pieces.diameter``."""
-    first_face = np.full(pieces.n_pieces, len(faces), dtype=np.int64)
-    np.minimum.at(first_face, pieces.vertex_piece[faces[:, 0]], np.arange(len(faces)))
-    per_piece = []
-    for piece in kept_piece:  # a loop over the (few) kept pieces
-        found = feature_points(rest, edges, graph, radius=params.feature_radius,
-                               tolerance=params.feature_tolerance, start=int(faces[first_face[piece], 0]))
-        pieces.diameter[piece] = found.diameter
-        per_piece.append(found)
-    largest = per_piece[0]
-    if len(per_piece) == 1:
-        return largest, per_piece
-    vertices = np.concatenate([p.vertices for p in per_piece])
-    return FeaturePoints(vertices, largest.diameter_ends, largest.diameter), per_piece
-
-
-def _distance_field(rest, faces, graph, sources, pieces: Pieces, method: str) -> np.ndarray:
-    """f: distance to the nearest feature point of the same piece; 0 off the kept pieces.
-
-    The heat method runs once on the kept faces (vertices in no kept face are left out of its mesh). Its
-    Poisson step fixes f only up to one constant per connected piece, and potpourri3d shifts the whole
-    mesh by one (the mean over all sources), so every piece is shifted to make the mean of f over its own
-    feature points 0, as it is for a piece alone; the pieces share no edge, so nothing else leaks
-    between them.
-    """
-    n = len(rest)
-    used = np.zeros(n, dtype=bool)
-    used[faces.ravel()] = True
-    f = np.zeros(n)
-    if method == "heat":
-        if used.all():
-            f = HeatGeodesics(rest, faces).distances(sources)
-        else:
-            local = np.cumsum(used) - 1
-            f[used] = HeatGeodesics(rest[used], local[faces]).distances(local[sources])
-    else:
-        f = dijkstra_distances(graph, sources, min_only=True)
-    bad = used & ~np.isfinite(f)
-    if bad.any():  # the heat method failed somewhere: edge-path distances there
-        f[bad] = dijkstra_distances(graph, sources, min_only=True)[bad]
-    f = np.where(used & np.isfinite(f), f, 0.0)
-    if pieces.n_kept > 1 and method == "heat":
-        source_piece = pieces.vertex_piece[sources]
-        count = np.bincount(source_piece, minlength=pieces.n_pieces)
-        shift = np.bincount(source_piece, f[sources], minlength=pieces.n_pieces) / np.maximum(count, 1)
-        f = np.where(used, f - shift[np.maximum(pieces.vertex_piece, 0)], 0.0)
-    return np.maximum(f, 0.0)
+    return deviation
 
 
 def _few_moving_frames(changes: np.ndarray, diagonal: float, fraction: float = 0.25) -> str | None:
@@ -325,40 +289,44 @@ def _few_moving_frames(changes: np.ndarray, diagonal: float, fraction: float = 0
             f"{moving[0]} to {moving[-1] + 1}): articulations that do not bend there cannot be found")
 
 
-def _motion_boundaries(reeb: ReebGraph, contour_deviation, pieces: Pieces, deviation, still: float,
-                       prominence: float, smoothing: float) -> np.ndarray:
-    """Motion boundaries of every kept piece on its own: a prominence is a fraction of the range of
-    contour deviation over the piece, the smoothing (per unit of f, times the piece's diameter) is
-    that piece's, and a piece whose L_d stays below ``still`` (a rigid eye) has none.
-    """
-    if pieces.n_kept == 1:
-        return motion_boundaries(reeb, contour_deviation, prominence=prominence,
-                                 smoothing=smoothing * pieces.diameter[0])
-    from dataclasses import replace
-
-    arc_piece = pieces.vertex_piece[reeb.node_vertex[reeb.arcs[:, 0]]]
-    contour_piece = np.where(reeb.contour_arc >= 0, arc_piece[np.maximum(reeb.contour_arc, 0)], -1)
-    largest = np.zeros(pieces.n_pieces)
-    on_piece = pieces.vertex_piece >= 0
-    np.maximum.at(largest, pieces.vertex_piece[on_piece], deviation[on_piece])
+def _boundaries(reeb: ReebGraph, contour_deviation, kept: Surface, deviation, diameter, still: float,
+                params: ExtractParams) -> np.ndarray:
+    """Motion boundaries of every kept piece on its own, along its own arcs: a prominence is a fraction
+    of the range of contour deviation over the piece, the smoothing a fraction of its diameter, and a
+    piece whose L_d stays below ``still`` (a rigid eye) has none."""
+    vertex_piece = kept.pieces.vertex_piece
+    arc_piece = vertex_piece[reeb.node_vertex[reeb.arcs[:, 0]]]
+    largest = np.zeros(kept.pieces.n_pieces)
+    np.maximum.at(largest, vertex_piece, deviation)
     found = [np.zeros(0, dtype=np.int64)]
-    for piece in np.flatnonzero(pieces.kept & (largest > still)):  # a loop over the kept pieces
-        alone = replace(reeb, contour_arc=np.where(contour_piece == piece, reeb.contour_arc, -1))
-        found.append(motion_boundaries(alone, contour_deviation, prominence=prominence,
-                                       smoothing=smoothing * pieces.diameter[piece]))
+    for piece in range(kept.pieces.n_pieces):  # a loop over the kept pieces
+        if kept.pieces.n_pieces > 1 and not largest[piece] > still:
+            continue
+        found.append(motion_boundaries(reeb, contour_deviation, diameter[piece],
+                                       prominence=params.boundary_prominence,
+                                       smoothing=params.boundary_smoothing,
+                                       arcs=np.flatnonzero(arc_piece == piece)))
     boundaries = np.concatenate(found)
     return boundaries[np.lexsort((reeb.contour_f[boundaries], reeb.contour_arc[boundaries]))]
 
 
-def _reeb_on_input(reeb: ReebGraph, mesh: RepairedMesh) -> ReebGraph:
-    """The Reeb graph with its vertex indices those of the input mesh (a copy of a split vertex is at
+def _on_input(surface: Surface, kept: Surface, pieces: list, features: list,
+              result: ExtractionResult) -> ExtractionResult:
+    """The result on the input's vertices: the one place that renumbers (a copy of a split vertex is at
     the same place as its original, so contours and barycenters do not change)."""
-    from dataclasses import replace
-
-    origin = mesh.origin
-
-    def contours(c: ContourSet) -> ContourSet:
-        return replace(c, a1=origin[c.a1], b1=origin[c.b1], a2=origin[c.a2], b2=origin[c.b2])
-
-    return replace(reeb, node_vertex=origin[reeb.node_vertex], vertex_arc=mesh.to_input(reeb.vertex_arc),
-                   contours=contours(reeb.contours), node_contours=contours(reeb.node_contours))
+    origin = kept.origin
+    diameter = np.zeros(surface.pieces.n_pieces)
+    diameter[kept.piece_id(np.arange(len(features)))] = [found.diameter for found in features]
+    largest = features[0]
+    found = FeaturePoints(np.concatenate([piece.origin[p.vertices] for piece, p in zip(pieces, features)]),
+                          pieces[0].origin[largest.diameter_ends], largest.diameter)
+    reeb = result.reeb
+    on_input = replace(reeb, node_vertex=origin[reeb.node_vertex],
+                       vertex_arc=kept.to_input(reeb.vertex_arc, -1),
+                       contours=reeb.contours.renumbered(origin),
+                       node_contours=reeb.node_contours.renumbered(origin))
+    report = replace(surface.pieces, vertex_piece=surface.to_input(surface.pieces.vertex_piece, -1),
+                     diameter=diameter)
+    return replace(result, skeleton=result.skeleton.renumbered(origin), deviation=surface.to_input(result.deviation),
+                   f=kept.to_input(result.f, 0.0), segments=kept.to_input(result.segments, -1),
+                   features=found, reeb=on_input, pieces=report)

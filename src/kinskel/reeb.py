@@ -28,116 +28,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
-from .animation import mesh_edges
+from .geometry import ContourSet, components, level_segments
+from .surface import Surface
 
-__all__ = ["ReebGraph", "reeb_graph", "critical_points", "ContourSet"]
+__all__ = ["ReebGraph", "reeb_graph", "critical_points", "contour_levels", "ContourSet"]
 
 MIN, SADDLE, MAX = "minimum", "saddle", "maximum"
-FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
-
-
-@dataclass
-class ContourSet:
-    """Contours given as line segments across triangles.
-
-    Segment s lies in a triangle and joins the point ``(1 - t1[s]) p[a1[s]] + t1[s] p[b1[s]]`` to
-    ``(1 - t2[s]) p[a2[s]] + t2[s] p[b2[s]]`` (p: vertex positions in any frame); it belongs to contour
-    ``segment_contour[s]``.
-    """
-
-    segment_contour: np.ndarray
-    a1: np.ndarray
-    b1: np.ndarray
-    t1: np.ndarray
-    a2: np.ndarray
-    b2: np.ndarray
-    t2: np.ndarray
-    n_contours: int
-
-    def points(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Segment end points: two (..., S, 3) float64 arrays for positions (..., n, 3)."""
-        t1 = self.t1[:, None]
-        t2 = self.t2[:, None]
-        p1 = (1 - t1) * positions[..., self.a1, :] + t1 * positions[..., self.b1, :]
-        p2 = (1 - t2) * positions[..., self.a2, :] + t2 * positions[..., self.b2, :]
-        return p1, p2
-
-    def _matrix(self) -> sp.csr_matrix:
-        """(C, S) sparse indicator of the contour of every segment."""
-        matrix = getattr(self, "_indicator", None)
-        if matrix is None or matrix.shape[1] != len(self.segment_contour):
-            n_segments = len(self.segment_contour)
-            matrix = sp.csr_matrix((np.ones(n_segments), (self.segment_contour, np.arange(n_segments))),
-                                   shape=(self.n_contours, n_segments))
-            self._indicator = matrix
-        return matrix
-
-    def _sums(self, values: np.ndarray) -> np.ndarray:
-        """Per-contour sums over segments: (F, C, k) for values (F, S, k), one sparse product."""
-        F, S, k = values.shape
-        flat = np.ascontiguousarray(values.transpose(1, 0, 2)).reshape(S, F * k)
-        return np.asarray(self._matrix() @ flat).reshape(self.n_contours, F, k).transpose(1, 0, 2)
-
-    def _per_frame(self, positions: np.ndarray, compute) -> np.ndarray:
-        """``compute(block)`` on blocks of frames of ``positions`` (..., n, 3), concatenated: the (block,
-        S, 3) temporaries stay small on long sequences (a loop over blocks of frames, not frames)."""
-        positions = np.asarray(positions)
-        if positions.ndim == 2:
-            return compute(positions[None])[0]
-        lead = positions.shape[:-2]
-        frames = positions.reshape(-1, *positions.shape[-2:])
-        blocks = [compute(frames[i:i + FRAME_BLOCK]) for i in range(0, len(frames), FRAME_BLOCK)]
-        out = np.concatenate(blocks) if blocks else compute(frames)
-        return out.reshape(*lead, *out.shape[1:])
-
-    def lengths(self, positions: np.ndarray) -> np.ndarray:
-        """(..., C) length of each contour."""
-        def compute(block):
-            p1, p2 = self.points(block)
-            return self._sums(np.linalg.norm(p2 - p1, axis=-1)[..., None])[..., 0]
-        return self._per_frame(positions, compute)
-
-    def barycenters(self, positions: np.ndarray) -> np.ndarray:
-        """(..., C, 3) barycenter of each contour as a curve (segments weighted by length).
-
-        A contour of zero length (a single point) gives the mean of its points.
-        """
-        count = np.bincount(self.segment_contour, minlength=self.n_contours)
-
-        def compute(block):
-            p1, p2 = self.points(block)
-            seg = np.linalg.norm(p2 - p1, axis=-1)[..., None]
-            mid = 0.5 * (p1 + p2)
-            num = self._sums(seg * mid)
-            den = self._sums(seg)
-            plain = self._sums(mid) / np.maximum(count, 1)[:, None]
-            return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
-        return self._per_frame(positions, compute)
-
-    def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""
-        p1, p2 = self.points(positions)
-        seg = np.linalg.norm(p2 - p1, axis=-1)
-        v1 = (1 - self.t1) * values[self.a1] + self.t1 * values[self.b1]
-        v2 = (1 - self.t2) * values[self.a2] + self.t2 * values[self.b2]
-        v = 0.5 * (v1 + v2)
-        num = np.bincount(self.segment_contour, seg * v, minlength=self.n_contours)
-        den = np.bincount(self.segment_contour, seg, minlength=self.n_contours)
-        cnt = np.bincount(self.segment_contour, minlength=self.n_contours)
-        plain = np.bincount(self.segment_contour, v, minlength=self.n_contours) / np.maximum(cnt, 1)
-        return np.where(den > 0, num / np.where(den > 0, den, 1), plain)
-
-    def subset(self, contours: np.ndarray) -> "ContourSet":
-        """The contours listed in ``contours``, renumbered 0..len(contours)-1 in that order."""
-        contours = np.asarray(contours, dtype=np.int64)
-        remap = np.full(self.n_contours, -1, dtype=np.int64)
-        remap[contours] = np.arange(len(contours))
-        keep = remap[self.segment_contour] >= 0
-        return ContourSet(remap[self.segment_contour[keep]], self.a1[keep], self.b1[keep],
-                          self.t1[keep], self.a2[keep], self.b2[keep], self.t2[keep], len(contours))
 
 
 @dataclass
@@ -157,6 +54,8 @@ class ReebGraph:
     node_contours : ContourSet, contour n is the critical contour of node n (the union of the contours
         just below its vertex that close on it); empty for minima and maxima of f
     n_components : int, connected pieces of the mesh
+    simplified : dict, leaves and loops folded away
+    spacing : float, the spacing in f of the contour levels (0: levels given one by one)
     """
 
     node_vertex: np.ndarray
@@ -170,6 +69,7 @@ class ReebGraph:
     node_contours: ContourSet
     n_components: int = 1
     simplified: dict = field(default_factory=dict)
+    spacing: float = 0.0
 
     @property
     def n_cycles(self) -> int:
@@ -177,9 +77,7 @@ class ReebGraph:
         n_nodes = len(self.node_vertex)
         if n_nodes == 0:
             return 0
-        graph = sp.coo_matrix((np.ones(len(self.arcs)), (self.arcs[:, 0], self.arcs[:, 1])),
-                              shape=(n_nodes, n_nodes))
-        n_pieces = connected_components(graph, directed=False)[0]
+        n_pieces = components(self.arcs, n_nodes)[0]
         return int(len(self.arcs) - n_nodes + n_pieces)
 
     def arc_contours(self, arc: int) -> np.ndarray:
@@ -200,9 +98,9 @@ def _ranks(f: np.ndarray) -> np.ndarray:
     return rank
 
 
-def _link_components(faces: np.ndarray, rank: np.ndarray, edges: np.ndarray,
-                     face_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per vertex: components of the lower link, of the upper link, and whether it is referenced."""
+def _link_components(surface: Surface, rank: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex: components of the lower link and of the upper link."""
+    faces, edges = surface.faces, surface.edges
     n = len(rank)
     lower_end = np.where(rank[edges[:, 0]] < rank[edges[:, 1]], edges[:, 0], edges[:, 1])
     upper_end = edges[:, 0] + edges[:, 1] - lower_end
@@ -211,34 +109,34 @@ def _link_components(faces: np.ndarray, rank: np.ndarray, edges: np.ndarray,
     by_rank = np.take_along_axis(faces, np.argsort(rank[faces], axis=1), axis=1)
     lower_link_edges = np.bincount(by_rank[:, 2], minlength=n)
     upper_link_edges = np.bincount(by_rank[:, 0], minlength=n)
-    faces_per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
-    on_boundary = np.zeros(n, dtype=bool)
-    on_boundary[edges[faces_per_edge == 1].ravel()] = True
     lower = n_lower - lower_link_edges
     upper = n_upper - upper_link_edges
-    closed = ~on_boundary
+    closed = ~surface.on_boundary
     lower[closed & (n_upper == 0)] = 1  # an interior maximum: the whole link (a cycle) is lower
     upper[closed & (n_lower == 0)] = 1
-    referenced = np.zeros(n, dtype=bool)
-    referenced[faces.ravel()] = True
-    return lower, upper, referenced
+    return lower, upper
 
 
-def critical_points(faces: np.ndarray, f: np.ndarray) -> dict:
+def critical_points(mesh, f: np.ndarray) -> dict:
     """Critical vertices of the PL function ``f`` (ties broken by index).
+
+    Parameters
+    ----------
+    mesh : Surface, or (m, 3) int faces
+    f : (n,) float
 
     Returns a dict of int64 arrays: ``minima``, ``maxima``, ``saddles`` (interior vertices whose lower
     link has two or more pieces), ``saddle_multiplicity`` (pieces - 1: a monkey saddle counts twice) and
     ``boundary`` (other critical vertices on the mesh boundary). On a closed surface of genus g,
     len(minima) - saddle_multiplicity.sum() + len(maxima) = 2 - 2g.
     """
-    faces = np.asarray(faces, dtype=np.int64)
-    edges, face_edges = mesh_edges(faces)
+    surface = Surface.of(mesh, len(f))
     rank = _ranks(np.asarray(f, dtype=np.float64))
-    lower, upper, referenced = _link_components(faces, rank, edges, face_edges)
-    faces_per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
-    on_boundary = np.zeros(len(f), dtype=bool)
-    on_boundary[edges[faces_per_edge == 1].ravel()] = True
+    lower, upper = _link_components(surface, rank)
+    referenced = np.zeros(len(rank), dtype=bool)
+    referenced[surface.faces.ravel()] = True
+    on_boundary = np.zeros(len(rank), dtype=bool)
+    on_boundary[surface.boundary_edges.ravel()] = True
     interior = referenced & ~on_boundary
     minima = np.flatnonzero(referenced & (lower == 0))
     maxima = np.flatnonzero(referenced & (upper == 0))
@@ -253,94 +151,79 @@ def _segments(by_rank: np.ndarray, rank: np.ndarray, f: np.ndarray, tri: np.ndar
               position: np.ndarray, value: np.ndarray, contour: np.ndarray, n_contours: int) -> ContourSet:
     """Segments of level sets across triangles ``tri``: the level sits at ``position`` in rank space
     (vertices of higher rank are above it) and at ``value`` in f."""
-    lo, mid, hi = by_rank[tri, 0], by_rank[tri, 1], by_rank[tri, 2]
-    mid_above = rank[mid] > position
-    a2 = np.where(mid_above, lo, mid)
-    b2 = np.where(mid_above, mid, hi)
-
-    def param(a, b):
-        span = f[b] - f[a]
-        safe = np.where(span > 0, span, 1.0)
-        return np.where(span > 0, np.clip((value - f[a]) / safe, 0.0, 1.0), 0.5)
-
-    return ContourSet(contour.astype(np.int64), lo, hi, param(lo, hi), a2, b2, param(a2, b2), n_contours)
+    corners = by_rank[tri]
+    return level_segments(corners, f, value, rank[corners[:, 1]] > position, contour, n_contours)
 
 
 def _union(n: int, pairs_a: np.ndarray, pairs_b: np.ndarray) -> np.ndarray:
-    graph = sp.coo_matrix((np.ones(len(pairs_a), dtype=np.int8), (pairs_a, pairs_b)), shape=(n, n))
-    return connected_components(graph, directed=False)[1]
+    return components(np.stack([pairs_a, pairs_b], axis=1), n)[1]
 
 
-def reeb_graph(faces: np.ndarray, f: np.ndarray, levels: np.ndarray | None = None,
-               persistence: float = 0.0, fold_maxima: bool = False) -> ReebGraph:
-    """The Reeb graph of the PL function ``f`` on a triangle mesh, and contours along its arcs.
+@dataclass
+class _Levels:
+    """The levels that cut f, in rank space: critical ranks (integers) and contour levels (half-integers),
+    in increasing order."""
 
-    Parameters
-    ----------
-    faces : (m, 3) int
-    f : (n,) float, one value per vertex
-    levels : (L,) float, optional
-        Values of f at which to extract contours along the arcs (every connected component of every
-        level set); levels outside the range of f are ignored.
-    persistence : float or (n,) float
-        Leaf arcs and loops whose extent in f is below this are folded into their neighbours (0 keeps
-        the exact Reeb graph of f). Per vertex, the threshold of an arc is that of its lower node: each
-        connected piece of a mesh can have its own.
-    fold_maxima : bool
-        Also fold every leaf arc that ends at a maximum of f, whatever its length (for f a distance to
-        the tips of the shape, maxima are not parts of it).
+    pos: np.ndarray       # (L,) float64 position in rank space
+    value: np.ndarray     # (L,) float64 value in f
+    vertex: np.ndarray    # (L,) int64 critical vertex of the level (-1: a contour level)
+    of_vertex: np.ndarray  # (n,) int64 level of every critical vertex (-1: none)
 
-    Returns
-    -------
-    ReebGraph
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    f = np.asarray(f, dtype=np.float64)
-    n = len(f)
-    m = len(faces)
-    edges, face_edges = mesh_edges(faces)
-    rank = _ranks(f)
+
+def _levels(f: np.ndarray, rank: np.ndarray, crit_vertices: np.ndarray, levels) -> _Levels:
+    """The critical levels and the contour levels ``levels`` inside the range of f, one per gap between
+    consecutive values of f (the first level of each gap)."""
     f_sorted = f[np.argsort(rank)]
-    lower, upper, referenced = _link_components(faces, rank, edges, face_edges)
-    candidate = referenced & ((lower != 1) | (upper != 1))
-    crit_vertices = np.flatnonzero(candidate)
-    crit_vertices = crit_vertices[np.argsort(rank[crit_vertices])]
-
-    # --- levels in rank space: critical ranks (integers) and contour levels (half-integers) ---
-    if levels is None:
-        levels = np.zeros(0)
     levels = np.unique(np.asarray(levels, dtype=np.float64))
     levels = levels[(levels > f_sorted[0]) & (levels < f_sorted[-1])]
     sample_pos = np.searchsorted(f_sorted, levels, side="left") - 0.5
     sample_pos, first = np.unique(sample_pos, return_index=True)
     levels = levels[first]
-    lev_pos = np.concatenate([rank[crit_vertices].astype(np.float64), sample_pos])
-    lev_value = np.concatenate([f[crit_vertices], levels])
-    lev_vertex = np.concatenate([crit_vertices, np.full(len(levels), -1, dtype=np.int64)])
-    order = np.argsort(lev_pos, kind="stable")
-    lev_pos, lev_value, lev_vertex = lev_pos[order], lev_value[order], lev_vertex[order]
-    n_levels = len(lev_pos)
-    level_of_vertex = np.full(n, -1, dtype=np.int64)
-    level_of_vertex[lev_vertex[lev_vertex >= 0]] = np.flatnonzero(lev_vertex >= 0)
+    pos = np.concatenate([rank[crit_vertices].astype(np.float64), sample_pos])
+    value = np.concatenate([f[crit_vertices], levels])
+    vertex = np.concatenate([crit_vertices, np.full(len(levels), -1, dtype=np.int64)])
+    order = np.argsort(pos, kind="stable")
+    pos, value, vertex = pos[order], value[order], vertex[order]
+    of_vertex = np.full(len(f), -1, dtype=np.int64)
+    of_vertex[vertex[vertex >= 0]] = np.flatnonzero(vertex >= 0)
+    return _Levels(pos, value, vertex, of_vertex)
 
-    # --- cells: (triangle, interval) pieces; interval k lies between levels k-1 and k ---
+
+@dataclass
+class _Cells:
+    """The (triangle, interval) pieces of the surface; interval k lies between levels k-1 and k."""
+
+    by_rank: np.ndarray    # (m, 3) corners of every triangle by increasing rank
+    lo_rank: np.ndarray    # (m,) rank of every triangle's lowest and highest corner
+    hi_rank: np.ndarray
+    first: np.ndarray      # (m,) first and last interval of every triangle
+    last: np.ndarray
+    start: np.ndarray      # (m,) first cell of every triangle
+    tri: np.ndarray        # (K,) triangle and interval of every cell
+    interval: np.ndarray
+
+    def of(self, tri, interval):
+        return self.start[tri] + interval - self.first[tri]
+
+
+def _cells(faces: np.ndarray, rank: np.ndarray, lev_pos: np.ndarray) -> _Cells:
     by_rank = np.take_along_axis(faces, np.argsort(rank[faces], axis=1), axis=1)
-    tri_lo_rank = rank[by_rank[:, 0]]
-    tri_hi_rank = rank[by_rank[:, 2]]
-    tri_first = np.searchsorted(lev_pos, tri_lo_rank, side="right")
-    tri_last = np.searchsorted(lev_pos, tri_hi_rank, side="left")
-    tri_count = tri_last - tri_first + 1
-    cell_start = np.concatenate([[0], np.cumsum(tri_count)[:-1]])
-    n_cells = int(tri_count.sum())
-    cell_tri = np.repeat(np.arange(m), tri_count)
-    cell_interval = tri_first[cell_tri] + (np.arange(n_cells) - cell_start[cell_tri])
+    lo_rank = rank[by_rank[:, 0]]
+    hi_rank = rank[by_rank[:, 2]]
+    first = np.searchsorted(lev_pos, lo_rank, side="right")
+    last = np.searchsorted(lev_pos, hi_rank, side="left")
+    count = last - first + 1
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    n_cells = int(count.sum())
+    tri = np.repeat(np.arange(len(faces)), count)
+    interval = first[tri] + (np.arange(n_cells) - start[tri])
+    return _Cells(by_rank, lo_rank, hi_rank, first, last, start, tri, interval)
 
-    def cell_of(tri, interval):
-        return cell_start[tri] + interval - tri_first[tri]
 
-    # --- glue cells of one interval across shared edges ---
-    side_edge = face_edges.ravel()
-    side_tri = np.repeat(np.arange(m), 3)
+def _cylinders(surface: Surface, rank: np.ndarray, lev_pos: np.ndarray, cells: _Cells) -> np.ndarray:
+    """(K,) cylinder of every cell: cells of one interval glued across the edges they share."""
+    edges, side_edge = surface.edges, surface.face_edges.ravel()
+    side_tri = np.repeat(np.arange(surface.n_faces), 3)
     by_edge = np.argsort(side_edge, kind="stable")
     same = side_edge[by_edge[1:]] == side_edge[by_edge[:-1]]
     t_a = side_tri[by_edge[:-1]][same]
@@ -352,47 +235,115 @@ def reeb_graph(faces: np.ndarray, f: np.ndarray, levels: np.ndarray | None = Non
     e_count = np.searchsorted(lev_pos, e_hi, side="left") - e_first + 1
     rep = np.repeat(np.arange(len(e)), e_count)
     interval = e_first[rep] + (np.arange(len(rep)) - np.repeat(np.cumsum(e_count) - e_count, e_count))
-    cyl = _union(n_cells, cell_of(t_a[rep], interval), cell_of(t_b[rep], interval))
-    n_cyl = int(cyl.max()) + 1 if n_cells else 0
+    return _union(len(cells.tri), cells.of(t_a[rep], interval), cells.of(t_b[rep], interval))
 
-    # --- which cylinders touch each critical vertex, from below and from above ---
-    corner_tri = np.repeat(np.arange(m), 3)
+
+def _cylinder_ends(faces, candidate, rank, levels: _Levels, cells: _Cells, cyl, n_cyl):
+    """The critical vertex that every cylinder closes on (top) and starts from (bottom), -1: none."""
+    corner_tri = np.repeat(np.arange(len(faces)), 3)
     corner_vertex = faces.ravel()
     crit_corner = candidate[corner_vertex]
     c_tri, c_vertex = corner_tri[crit_corner], corner_vertex[crit_corner]
-    c_level = level_of_vertex[c_vertex]
-    below = rank[c_vertex] > tri_lo_rank[c_tri]
-    above = rank[c_vertex] < tri_hi_rank[c_tri]
-    cyl_top_vertex = np.full(n_cyl, -1, dtype=np.int64)      # critical vertex a cylinder closes on
-    cyl_bottom_vertex = np.full(n_cyl, -1, dtype=np.int64)   # critical vertex a cylinder starts from
-    cyl_top_vertex[cyl[cell_of(c_tri[below], c_level[below])]] = c_vertex[below]
-    cyl_bottom_vertex[cyl[cell_of(c_tri[above], c_level[above] + 1)]] = c_vertex[above]
+    c_level = levels.of_vertex[c_vertex]
+    below = rank[c_vertex] > cells.lo_rank[c_tri]
+    above = rank[c_vertex] < cells.hi_rank[c_tri]
+    top = np.full(n_cyl, -1, dtype=np.int64)
+    bottom = np.full(n_cyl, -1, dtype=np.int64)
+    top[cyl[cells.of(c_tri[below], c_level[below])]] = c_vertex[below]
+    bottom[cyl[cells.of(c_tri[above], c_level[above] + 1)]] = c_vertex[above]
+    return top, bottom
 
-    # --- chain cylinders through levels that are not their critical contour: the arcs ---
-    spanning = np.flatnonzero(cell_interval < tri_last[cell_tri])  # cells whose triangle goes on up
-    k = cell_interval[spanning]
-    glue = (lev_vertex[k] < 0) | (cyl_top_vertex[cyl[spanning]] != lev_vertex[k])
+
+@dataclass
+class _Prearcs:
+    """Chains of cylinders through levels that are not their critical contour."""
+
+    of_cyl: np.ndarray     # (Y,) prearc of every cylinder
+    down: np.ndarray       # (P,) critical vertex at the bottom and the top of every prearc
+    up: np.ndarray
+    spanning: np.ndarray   # cells whose triangle goes on up past their interval's top level
+    top_level: np.ndarray  # (len(spanning),) that level
+
+
+def _prearcs(levels: _Levels, cells: _Cells, cyl, cyl_top, cyl_bottom) -> _Prearcs:
+    n_cyl = len(cyl_top)
+    spanning = np.flatnonzero(cells.interval < cells.last[cells.tri])
+    k = cells.interval[spanning]
+    glue = (levels.vertex[k] < 0) | (cyl_top[cyl[spanning]] != levels.vertex[k])
     lower_cells = spanning[glue]
-    prearc_of_cyl = _union(n_cyl, cyl[lower_cells], cyl[lower_cells + 1])
-    n_prearcs = int(prearc_of_cyl.max()) + 1 if n_cyl else 0
-    prearc_up = np.full(n_prearcs, -1, dtype=np.int64)
-    prearc_down = np.full(n_prearcs, -1, dtype=np.int64)
-    has_top = cyl_top_vertex >= 0
-    prearc_up[prearc_of_cyl[has_top]] = cyl_top_vertex[has_top]
-    has_bottom = cyl_bottom_vertex >= 0
-    prearc_down[prearc_of_cyl[has_bottom]] = cyl_bottom_vertex[has_bottom]
-    if (prearc_up < 0).any() or (prearc_down < 0).any():  # pragma: no cover - an internal invariant
+    of_cyl = _union(n_cyl, cyl[lower_cells], cyl[lower_cells + 1])
+    n_prearcs = int(of_cyl.max()) + 1 if n_cyl else 0
+    up = np.full(n_prearcs, -1, dtype=np.int64)
+    down = np.full(n_prearcs, -1, dtype=np.int64)
+    up[of_cyl[cyl_top >= 0]] = cyl_top[cyl_top >= 0]
+    down[of_cyl[cyl_bottom >= 0]] = cyl_bottom[cyl_bottom >= 0]
+    if (up < 0).any() or (down < 0).any():  # pragma: no cover - an internal invariant
         raise RuntimeError("Reeb graph: an arc has no end node; the mesh may be non-manifold")
+    return _Prearcs(of_cyl, down, up, spanning, k)
 
-    # --- the graph: merge through candidates with one arc below and one above ---
+
+def _vertex_arcs(faces, rank, levels: _Levels, cells: _Cells, cyl, prearc_of_cyl, prearc_arc):
+    """(n,) the arc of every vertex: the cell of one of its triangles in the interval that holds it."""
+    n, m = len(rank), len(faces)
+    corner_tri = np.repeat(np.arange(m), 3)
+    first_corner = np.full(n, -1, dtype=np.int64)
+    first_corner[faces.ravel()[::-1]] = np.arange(3 * m)[::-1]
+    vertex_arc = np.full(n, -1, dtype=np.int64)
+    ref = np.flatnonzero(first_corner >= 0)
+    v_tri = corner_tri[first_corner[ref]]
+    v_interval = np.searchsorted(levels.pos, rank[ref], side="left")
+    is_level = levels.of_vertex[ref] >= 0
+    goes_up = rank[ref] < cells.hi_rank[v_tri]
+    v_interval = np.where(is_level & goes_up, v_interval + 1, v_interval)
+    vertex_arc[ref] = prearc_arc[prearc_of_cyl[cyl[cells.of(v_tri, v_interval)]]]
+    return vertex_arc
+
+
+def _arc_contours(f, rank, levels: _Levels, cells: _Cells, cyl, pre: _Prearcs, prearc_arc, prearc_live):
+    """Contours at the requested levels, one per cylinder whose top is such a level: (contours,
+    contour_f, contour_arc)."""
+    n_cyl = int(cyl.max()) + 1 if len(cyl) else 0
+    top_level = np.full(n_cyl, -1, dtype=np.int64)
+    top_level[cyl[pre.spanning]] = pre.top_level
+    contour_cyl = np.flatnonzero((top_level >= 0) & (levels.vertex[np.maximum(top_level, 0)] < 0))
+    cyl_contour = np.full(n_cyl, -1, dtype=np.int64)
+    cyl_contour[contour_cyl] = np.arange(len(contour_cyl))
+    seg_cells = pre.spanning[cyl_contour[cyl[pre.spanning]] >= 0]
+    seg_level = cells.interval[seg_cells]
+    contours = _segments(cells.by_rank, rank, f, cells.tri[seg_cells], levels.pos[seg_level],
+                         levels.value[seg_level], cyl_contour[cyl[seg_cells]], len(contour_cyl))
+    contour_f = levels.value[top_level[contour_cyl]]
+    contour_prearc = pre.of_cyl[contour_cyl]
+    contour_arc = np.where(prearc_live[contour_prearc], prearc_arc[contour_prearc], -1)
+    return contours, contour_f, contour_arc
+
+
+def _node_contours(f, rank, cells: _Cells, cyl, cyl_top, node_vertex, node_kind) -> ContourSet:
+    """Critical contours of the saddle nodes: the contours that close on the vertex from below."""
+    n = len(rank)
+    node_of_vertex = np.full(n, -1, dtype=np.int64)
+    node_of_vertex[node_vertex] = np.arange(len(node_vertex))
+    is_saddle_node = np.zeros(n, dtype=bool)
+    is_saddle_node[node_vertex[node_kind == SADDLE]] = True
+    cell_top = cyl_top[cyl]
+    closes = (cell_top >= 0) & is_saddle_node[np.maximum(cell_top, 0)]
+    closes &= cells.hi_rank[cells.tri] >= rank[np.maximum(cell_top, 0)]
+    cc = np.flatnonzero(closes)
+    return _segments(cells.by_rank, rank, f, cells.tri[cc], rank[cell_top[cc]] - 0.5,
+                     f[cell_top[cc]], node_of_vertex[cell_top[cc]], len(node_vertex))
+
+
+def _graph_of(f, rank, pre: _Prearcs, upper, persistence, fold_maxima: bool):
+    """The small graph of the prearcs, merged through regular candidates and simplified: (graph,
+    what was removed, prearc_arc, prearc_live, arcs, node_vertex)."""
+    n_prearcs = len(pre.up)
     graph = _Graph(f, rank)
-    for p in range(n_prearcs):
-        graph.add_arc(p, int(prearc_down[p]), int(prearc_up[p]))
+    for p in range(n_prearcs):  # a loop over the prearcs of the (small) graph
+        graph.add_arc(p, int(pre.down[p]), int(pre.up[p]))
     graph.remove_regular_nodes()
     persistence = np.asarray(persistence, dtype=np.float64)
     removed = graph.simplify(persistence, upper == 0) if fold_maxima or np.any(persistence > 0) else \
         {"leaves": 0, "loops": 0}
-
     nodes = graph.node_list()
     node_index = {v: i for i, v in enumerate(nodes)}
     final_arcs = graph.arc_list()
@@ -401,55 +352,72 @@ def reeb_graph(faces: np.ndarray, f: np.ndarray, levels: np.ndarray | None = Non
     prearc_live = np.array([graph.live(p) for p in range(n_prearcs)], dtype=bool)
     arcs = np.array([[node_index[graph.down[a]], node_index[graph.up[a]]] for a in final_arcs],
                     dtype=np.int64).reshape(-1, 2)
-    node_vertex = np.array(nodes, dtype=np.int64)
+    return removed, prearc_arc, prearc_live, arcs, np.array(nodes, dtype=np.int64)
+
+
+def contour_levels(f: np.ndarray, spacing: float) -> np.ndarray:
+    """(L,) levels ``spacing / 2 + k spacing`` below the largest value of ``f``: the contours the
+    pipeline looks for motion boundaries on."""
+    return np.arange(spacing * 0.5, float(np.max(f)), spacing)
+
+
+def reeb_graph(mesh, f: np.ndarray, levels: np.ndarray | None = None, persistence=0.0,
+               fold_maxima: bool = True, spacing: float | None = None) -> ReebGraph:
+    """The Reeb graph of the PL function ``f`` on a triangle mesh, and contours along its arcs.
+
+    Parameters
+    ----------
+    mesh : Surface, or (m, 3) int faces
+    f : (n,) float, one value per vertex
+    levels : (L,) float, optional
+        Values of f at which to extract contours along the arcs (every connected component of every
+        level set); levels outside the range of f are ignored, and of several levels between the same
+        two consecutive values of f only the first is kept.
+    persistence : float or (n,) float
+        Leaf arcs and loops whose extent in f is below this are folded into their neighbours (0 keeps
+        the exact Reeb graph of f). Per vertex, the threshold of an arc is that of its lower node: each
+        connected piece of a mesh can have its own.
+    fold_maxima : bool
+        Also fold every leaf arc that ends at a maximum of f, whatever its length (default, as
+        :class:`kinskel.ExtractParams`: for f a distance to the tips of the shape, maxima are not parts
+        of it).
+    spacing : float, optional
+        Instead of ``levels``: contours every ``spacing`` in f (:func:`contour_levels`), recorded as
+        :attr:`ReebGraph.spacing`.
+
+    Returns
+    -------
+    ReebGraph
+    """
+    f = np.asarray(f, dtype=np.float64)
+    surface = Surface.of(mesh, len(f))
+    faces = surface.faces
+    if spacing is not None:
+        levels = contour_levels(f, spacing)
+    rank = _ranks(f)
+    lower, upper = _link_components(surface, rank)
+    referenced = np.zeros(len(f), dtype=bool)
+    referenced[faces.ravel()] = True
+    candidate = referenced & ((lower != 1) | (upper != 1))
+    crit_vertices = np.flatnonzero(candidate)
+    crit_vertices = crit_vertices[np.argsort(rank[crit_vertices])]
+    lev = _levels(f, rank, crit_vertices, np.zeros(0) if levels is None else levels)
+    cells = _cells(faces, rank, lev.pos)
+    cyl = _cylinders(surface, rank, lev.pos, cells)
+    n_cyl = int(cyl.max()) + 1 if len(cyl) else 0
+    cyl_top, cyl_bottom = _cylinder_ends(faces, candidate, rank, lev, cells, cyl, n_cyl)
+    pre = _prearcs(lev, cells, cyl, cyl_top, cyl_bottom)
+    removed, prearc_arc, prearc_live, arcs, node_vertex = _graph_of(f, rank, pre, upper, persistence,
+                                                                     fold_maxima)
     # A node's kind is that of its vertex in f (a saddle whose branches were folded stays a saddle).
     node_kind = np.where(lower[node_vertex] == 0, MIN,
                          np.where(upper[node_vertex] == 0, MAX, SADDLE)).astype(str)
-
-    # --- every vertex's arc: the cell of one of its triangles in the interval that holds it ---
-    first_corner = np.full(n, -1, dtype=np.int64)
-    first_corner[corner_vertex[::-1]] = np.arange(3 * m)[::-1]
-    vertex_arc = np.full(n, -1, dtype=np.int64)
-    ref = np.flatnonzero(first_corner >= 0)
-    v_tri = corner_tri[first_corner[ref]]
-    v_interval = np.searchsorted(lev_pos, rank[ref], side="left")
-    is_level = level_of_vertex[ref] >= 0
-    goes_up = rank[ref] < tri_hi_rank[v_tri]
-    v_interval = np.where(is_level & goes_up, v_interval + 1, v_interval)
-    vertex_arc[ref] = prearc_arc[prearc_of_cyl[cyl[cell_of(v_tri, v_interval)]]]
-
-    # --- contours at the requested levels: one per cylinder whose top is such a level ---
-    top_level = np.full(n_cyl, -1, dtype=np.int64)
-    top_level[cyl[spanning]] = k
-    contour_cyl = np.flatnonzero((top_level >= 0) & (lev_vertex[np.maximum(top_level, 0)] < 0))
-    cyl_contour = np.full(n_cyl, -1, dtype=np.int64)
-    cyl_contour[contour_cyl] = np.arange(len(contour_cyl))
-    seg_cells = spanning[cyl_contour[cyl[spanning]] >= 0]
-    seg_level = cell_interval[seg_cells]
-    contours = _segments(by_rank, rank, f, cell_tri[seg_cells], lev_pos[seg_level],
-                         lev_value[seg_level], cyl_contour[cyl[seg_cells]], len(contour_cyl))
-    contour_f = lev_value[top_level[contour_cyl]]
-    contour_prearc = prearc_of_cyl[contour_cyl]
-    contour_arc = np.where(prearc_live[contour_prearc], prearc_arc[contour_prearc], -1)
-
-    # --- critical contours of the saddle nodes: the contours that close on the vertex from below ---
-    node_of_vertex = np.full(n, -1, dtype=np.int64)
-    node_of_vertex[node_vertex] = np.arange(len(node_vertex))
-    is_saddle_node = np.zeros(n, dtype=bool)
-    is_saddle_node[node_vertex[node_kind == SADDLE]] = True
-    cell_top = cyl_top_vertex[cyl]
-    closes = (cell_top >= 0) & is_saddle_node[np.maximum(cell_top, 0)]
-    closes &= tri_hi_rank[cell_tri] >= rank[np.maximum(cell_top, 0)]
-    cc = np.flatnonzero(closes)
-    node_contours = _segments(by_rank, rank, f, cell_tri[cc], rank[cell_top[cc]] - 0.5,
-                              f[cell_top[cc]], node_of_vertex[cell_top[cc]], len(node_vertex))
-
-    n_components = connected_components(
-        sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)),
-        directed=False)[1][referenced]
-    n_components = len(np.unique(n_components))
+    vertex_arc = _vertex_arcs(faces, rank, lev, cells, cyl, pre.of_cyl, prearc_arc)
+    contours, contour_f, contour_arc = _arc_contours(f, rank, lev, cells, cyl, pre, prearc_arc, prearc_live)
+    node_contours = _node_contours(f, rank, cells, cyl, cyl_top, node_vertex, node_kind)
+    n_components = len(np.unique(components(surface.edges, len(f))[1][referenced]))
     return ReebGraph(node_vertex, node_kind, f[node_vertex], arcs, vertex_arc, contour_f, contour_arc,
-                     contours, node_contours, n_components, removed)
+                     contours, node_contours, n_components, removed, 0.0 if spacing is None else float(spacing))
 
 
 class _Graph:

@@ -24,23 +24,23 @@ Real meshes carry faults that break a Reeb graph or a heat-method solve. :func:`
    per-vertex outputs are the "none" values (segment -1).
 
 The working vertices are the input's vertices ``0..n-1`` followed by the copies of step 5, so that a
-per-vertex array of the working mesh maps back to the input with :meth:`RepairedMesh.to_input` (a
+per-vertex array of the working mesh maps back to the input with :meth:`kinskel.surface.Surface.to_input` (a
 welded duplicate takes its representative's value, a split vertex that of its first fan). On a clean mesh
 the working faces are the input's faces and nothing is copied.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .animation import mesh_edges
+from .geometry import face_areas, mesh_edges
 
-__all__ = ["Repairs", "RepairedMesh", "repair_mesh", "duplicate_vertices", "face_fans", "Pieces",
-           "mesh_pieces", "MIN_PIECE_FACES"]
+__all__ = ["Repairs", "RepairedMesh", "repair_mesh", "duplicate_vertices", "face_fans", "MIN_PIECE_FACES"]
 
 WELD_TOLERANCE = 1e-6
 ZERO_AREA = 1e-9
@@ -98,9 +98,8 @@ class Repairs:
         return ", ".join(parts) if parts else "none"
 
 
-@dataclass
-class RepairedMesh:
-    """The working mesh of :func:`repair_mesh`.
+class RepairedMesh(NamedTuple):
+    """What :func:`repair_mesh` returns; :func:`kinskel.surface.working_surface` makes the Surface of it.
 
     Attributes
     ----------
@@ -108,7 +107,6 @@ class RepairedMesh:
     origin : (n',) int64, input vertex of every working vertex (``origin[:n]`` is ``0..n-1``)
     representative : (n,) int64, working vertex that carries each input vertex's values
     face_origin : (m',) int64, input face of every working face
-    face_area : (m',) float64, area of every working face in frame 0
     repairs : Repairs
     """
 
@@ -116,27 +114,7 @@ class RepairedMesh:
     origin: np.ndarray
     representative: np.ndarray
     face_origin: np.ndarray
-    face_area: np.ndarray
-    repairs: Repairs = field(default_factory=Repairs)
-
-    @property
-    def n_vertices(self) -> int:
-        return len(self.origin)
-
-    @property
-    def has_copies(self) -> bool:
-        return len(self.origin) > len(self.representative)
-
-    def positions(self, vertices: np.ndarray) -> np.ndarray:
-        """Working positions (..., n', 3) from the input's (..., n, 3) (the same array without copies)."""
-        return vertices[..., self.origin, :] if self.has_copies else vertices
-
-    def to_input(self, values: np.ndarray) -> np.ndarray:
-        """A per-vertex array of the working mesh (n', ...) as one of the input (n, ...)."""
-        values = np.asarray(values)
-        if not self.has_copies and not self.repairs.welded_vertices:
-            return values
-        return values[self.representative]
+    repairs: Repairs
 
 
 def duplicate_vertices(vertices: np.ndarray, candidates: np.ndarray, tolerance: float) -> np.ndarray:
@@ -249,16 +227,12 @@ def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
-def _face_areas(rest: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Twice the area of every face in frame 0, and whether it is zero: at most ``ZERO_AREA`` times
-    the squared longest side."""
+def _zero_area(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) bool faces of zero area in frame 0: at most ``ZERO_AREA`` times the squared longest side."""
     p = [rest[faces[:, k]].astype(np.float64) for k in range(3)]
     u, v = p[1] - p[0], p[2] - p[0]
-    cross = np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-                      u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]])
-    sides = np.stack([np.einsum("ij,ij->i", w, w) for w in (u, v, v - u)])
-    squared = np.einsum("ij,ij->j", cross, cross)
-    return np.sqrt(squared), squared <= ZERO_AREA ** 2 * sides.max(axis=0) ** 2
+    longest = np.stack([np.einsum("ij,ij->i", w, w) for w in (u, v, v - u)]).max(axis=0)
+    return 2.0 * face_areas(rest, faces) <= ZERO_AREA * longest
 
 
 def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> np.ndarray:
@@ -324,7 +298,7 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, edges=None, face_edges=
     ----------
     vertices : (T, n, 3) float
     faces : (m, 3) int64, indices in range
-    edges, face_edges : optional, :func:`~kinskel.animation.mesh_edges` of ``faces`` when known
+    edges, face_edges : optional, :func:`~kinskel.geometry.mesh_edges` of ``faces`` when known
     weld_tolerance : float, fraction of frame 0's bounding-box diagonal
 
     Returns
@@ -353,15 +327,14 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, edges=None, face_edges=
         repairs.degenerate_faces = int(degenerate.sum())
         faces, face_origin = faces[~degenerate], face_origin[~degenerate]
 
-    twice_area, zero = _face_areas(rest, faces)
-    repairs.zero_area_faces = int(zero.sum())
+    repairs.zero_area_faces = int(_zero_area(rest, faces).sum())
 
     if edges is None or face_edges is None or repairs.changed:
         edges, face_edges = mesh_edges(faces)
     duplicate = _duplicate_faces(faces, face_edges, len(edges))
     if duplicate.any():
         repairs.duplicate_faces = int(duplicate.sum())
-        faces, face_origin, twice_area = faces[~duplicate], face_origin[~duplicate], twice_area[~duplicate]
+        faces, face_origin = faces[~duplicate], face_origin[~duplicate]
         edges, face_edges = mesh_edges(faces)
 
     faces, copies, repairs.non_manifold_edges, repairs.non_manifold_vertices = \
@@ -381,108 +354,9 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, edges=None, face_edges=
             drop = np.zeros(len(faces), dtype=bool)
             drop[over[rank < count[edge] - 2] // 3] = True
             repairs.dropped_faces = int(drop.sum())
-            faces, face_origin, twice_area = faces[~drop], face_origin[~drop], twice_area[~drop]
+            faces, face_origin = faces[~drop], face_origin[~drop]
             faces, more, _, _ = _split_fans(faces, n + len(copies))
             copies = np.concatenate([copies, np.concatenate([np.arange(n), copies])[more]])
     origin = np.concatenate([np.arange(n, dtype=np.int64), copies])
     repairs.vertex_copies = int(len(copies))
-    return RepairedMesh(faces, origin, rep, face_origin, 0.5 * twice_area, repairs)
-
-
-@dataclass
-class Pieces:
-    """The connected pieces of a mesh, largest first, and which of them are analysed.
-
-    A piece is kept when it has at least ``min_area`` of the total surface area (frame 0) and at least
-    :data:`MIN_PIECE_FACES` faces; when no piece is, the largest one is kept. The vertices of the other pieces
-    (separate eyes, teeth, specks) take part in nothing: segment -1, f 0.
-
-    Attributes
-    ----------
-    vertex_piece : (n,) int64, piece of every vertex (-1: in no face)
-    faces, vertices : (P,) int64, size of every piece
-    area : (P,) float64, fraction of the total surface area
-    kept : (P,) bool
-    diameter : (P,) float64, geodesic diameter (edge paths) of every kept piece, 0 for the others
-    min_area : float
-    """
-
-    vertex_piece: np.ndarray
-    faces: np.ndarray
-    vertices: np.ndarray
-    area: np.ndarray
-    kept: np.ndarray
-    diameter: np.ndarray
-    min_area: float = 0.01
-
-    @property
-    def n_pieces(self) -> int:
-        return len(self.faces)
-
-    @property
-    def n_kept(self) -> int:
-        return int(self.kept.sum())
-
-    def left_out(self) -> dict:
-        """Count, faces and vertices of the pieces left out."""
-        out = ~self.kept
-        return {"count": int(out.sum()), "faces": int(self.faces[out].sum()),
-                "vertices": int(self.vertices[out].sum())}
-
-    def to_dict(self) -> dict:
-        kept = np.flatnonzero(self.kept)
-        return {"count": self.n_pieces, "kept": self.n_kept, "min_area": self.min_area,
-                "min_faces": MIN_PIECE_FACES, "left_out": self.left_out(),
-                "pieces": [{"id": int(p), "faces": int(self.faces[p]), "vertices": int(self.vertices[p]),
-                            "area": round(float(self.area[p]), 6),
-                            "diameter": round(float(self.diameter[p]), 9)} for p in kept]}
-
-    def describe(self) -> str | None:
-        """A one-line note on the pieces left out, or None."""
-        out = self.left_out()
-        if not out["count"]:
-            return None
-        return (f"left out {out['count']} piece(s) under {self.min_area:.2%} of the surface area or "
-                f"{MIN_PIECE_FACES} faces ({out['faces']} faces, {out['vertices']} vertices): their "
-                f"vertices have segment -1")
-
-
-def mesh_pieces(faces: np.ndarray, face_area: np.ndarray, n_vertices: int, min_area: float = 0.01,
-                edges: np.ndarray | None = None) -> Pieces:
-    """The connected pieces of a mesh (vertices joined by edges), largest area first, and which are kept
-    (see :class:`Pieces`).
-
-    Parameters
-    ----------
-    faces : (m, 3) int
-    face_area : (m,) float, area of every face
-    n_vertices : int
-    min_area : float, fraction of the total area below which a piece is left out
-    edges : (E, 2) int, optional, the mesh's edges when known
-    """
-    if edges is None:
-        edges = mesh_edges(faces)[0]
-    referenced = np.zeros(n_vertices, dtype=bool)
-    referenced[faces.ravel()] = True
-    graph = sp.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
-                          shape=(n_vertices, n_vertices))
-    n_labels, label = connected_components(graph, directed=False)
-    face_label = label[faces[:, 0]]
-    area = np.bincount(face_label, face_area, minlength=n_labels)
-    n_faces = np.bincount(face_label, minlength=n_labels)
-    n_verts = np.bincount(label[referenced], minlength=n_labels)
-    used = np.flatnonzero(n_faces > 0)
-    # Largest area first; ties by the piece's lowest vertex, so that the order is the same every time.
-    first_vertex = np.full(n_labels, n_vertices, dtype=np.int64)
-    np.minimum.at(first_vertex, label, np.arange(n_vertices))
-    order = used[np.lexsort((first_vertex[used], -area[used]))]
-    piece_of_label = np.full(n_labels, -1, dtype=np.int64)
-    piece_of_label[order] = np.arange(len(order))
-    total = float(area.sum())
-    fraction = area[order] / total if total > 0 else np.full(len(order), 1.0 / max(len(order), 1))
-    kept = (fraction >= min_area) & (n_faces[order] >= MIN_PIECE_FACES)
-    if not kept.any():
-        kept[0] = True
-    vertex_piece = np.where(referenced, piece_of_label[label], -1)
-    return Pieces(vertex_piece, n_faces[order].astype(np.int64), n_verts[order].astype(np.int64), fraction,
-                  kept, np.zeros(len(order)), float(min_area))
+    return RepairedMesh(faces, origin, rep, face_origin, repairs)

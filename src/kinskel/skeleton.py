@@ -1,14 +1,22 @@
-"""The kinematic skeleton: its nodes (topological and motion), edges, and the surface segments."""
+"""The kinematic skeleton: its nodes (topological and motion), edges, and the surface segments.
+
+:func:`embed` places the skeleton in every frame. Topological nodes sit at the barycenter of their
+critical contour (a tip: the vertex itself; a tip on the rim of an open end, a boundary loop that lies
+wholly in the tip's arc: the rim's barycenter); motion nodes at the barycenter of their motion boundary;
+each Reeb arc is subdivided at its motion nodes, in increasing f, and a vertex's segment is the piece of
+its arc between the motion boundaries around its value of f.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
-__all__ = ["SkeletonNode", "Skeleton", "embed", "boundary_loops"]
+from .reeb import SADDLE, ReebGraph
+from .surface import Surface
+
+__all__ = ["SkeletonNode", "Skeleton", "embed"]
 
 
 @dataclass
@@ -90,68 +98,58 @@ class Skeleton:
         return {"nodes": len(self.nodes), "motion": len(self.motion_nodes),
                 "topological": len(self.topological_nodes), "edges": int(len(self.edges))}
 
+    def with_joints(self, joint_positions: dict) -> "Skeleton":
+        """A copy whose nodes ``joint_positions`` (node id: (T, 3) array) have those joint positions."""
+        nodes = [replace(node, joint_positions=joint_positions[node.id]) if node.id in joint_positions
+                 else node for node in self.nodes]
+        return Skeleton(nodes, self.edges)
 
-def boundary_loops(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, "ContourSet"]:
-    """The boundary loops of a (manifold) triangle mesh.
-
-    Returns
-    -------
-    vertex_loop : (n,) int64, loop of every vertex (-1: not on the boundary)
-    loops : ContourSet, loop k as a closed curve (its barycenters are those of the loops as curves)
-    """
-    from .animation import mesh_edges
-    from .reeb import ContourSet
-
-    edges, face_edges = mesh_edges(faces)
-    rim = edges[np.bincount(face_edges.ravel(), minlength=len(edges)) == 1]
-    vertex_loop = np.full(n_vertices, -1, dtype=np.int64)
-    if len(rim) == 0:
-        return vertex_loop, ContourSet(*(np.zeros(0, dtype=np.int64),) * 7, n_contours=0)
-    graph = sp.coo_matrix((np.ones(len(rim)), (rim[:, 0], rim[:, 1])), shape=(n_vertices,) * 2)
-    label = connected_components(graph, directed=False)[1]
-    on_rim = np.unique(rim)
-    ids, compact = np.unique(label[on_rim], return_inverse=True)
-    vertex_loop[on_rim] = compact
-    zero = np.zeros(len(rim))
-    loops = ContourSet(vertex_loop[rim[:, 0]], rim[:, 0], rim[:, 0], zero, rim[:, 1], rim[:, 1], zero,
-                       len(ids))
-    return vertex_loop, loops
+    def renumbered(self, vertex_map: np.ndarray, piece_map: np.ndarray | None = None) -> "Skeleton":
+        """A copy whose nodes' vertices are ``vertex_map[vertex]`` (and pieces ``piece_map[piece]``)."""
+        nodes = [replace(node, vertex=None if node.vertex is None else int(vertex_map[node.vertex]),
+                         piece=int(node.piece if piece_map is None else piece_map[node.piece]))
+                 for node in self.nodes]
+        return Skeleton(nodes, self.edges)
 
 
-def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
-          vertex_piece: np.ndarray | None = None, faces: np.ndarray | None = None):
-    """Place the skeleton in every frame and label every vertex with its skeleton edge.
-
-    Topological nodes sit at the barycenter of their critical contour (a tip: the vertex itself; a tip on
-    the rim of an open end, a boundary loop that lies wholly in the tip's arc: the rim's barycenter);
-    motion nodes at the barycenter of their motion boundary; each Reeb arc is subdivided at its motion
-    nodes.
+def embed(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+          vertex_piece: np.ndarray | None = None):
+    """Place the skeleton in every frame and label every vertex with its skeleton edge (see the module
+    docstring).
 
     Parameters
     ----------
-    reeb : ReebGraph
+    reeb : ReebGraph, of f on ``surface``
     boundaries : (B,) int, contour indices of the motion boundaries
-    positions : (T, n, 3) float
+    surface : Surface, with its positions (T, n, 3); tips on its boundary loops are placed at the loops'
+        barycenters
     f : (n,) float
-    vertex_piece : (n,) int, optional, the mesh piece of every vertex (stored on the nodes)
-    faces : (m, 3) int, optional, the mesh the Reeb graph was built on: tips on its boundary loops are
-        placed at the loops' barycenters
+    vertex_piece : (n,) int, optional, the piece of every vertex (stored on the nodes; default
+        ``surface.pieces.vertex_piece``)
 
     Returns
     -------
     skeleton : Skeleton
     segments : (n,) int64, skeleton edge of every vertex (-1 for vertices in no face)
     """
-    from .reeb import SADDLE
+    positions = np.asarray(surface.positions)  # float32 stays float32: what is gathered is float64
+    if vertex_piece is None:
+        vertex_piece = surface.pieces.vertex_piece
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    nodes = _topological_nodes(reeb, surface, positions, vertex_piece)
+    nodes += _motion_nodes(reeb, boundaries, positions, vertex_piece, len(nodes))
+    edges, edge_base = _edges_along_arcs(reeb, boundaries)
+    segments = _segments(reeb, boundaries, f, edge_base)
+    return Skeleton(nodes, edges), segments
 
-    positions = np.asarray(positions)  # float32 stays float32: what is gathered from it is float64
-    n_frames = positions.shape[0]
-    nodes: list[SkeletonNode] = []
+
+def _topological_nodes(reeb: ReebGraph, surface: Surface, positions, vertex_piece) -> list[SkeletonNode]:
+    """A node at every Reeb node: a saddle at its critical contour's barycenter, a tip on a rim at the
+    rim's, any other at its vertex."""
     saddle_centres = reeb.node_contours.barycenters(positions)  # (T, N, 3)
     saddle_length = reeb.node_contours.lengths(positions[:1])[0]
-    rim_centres, node_rim = _rim_tips(reeb, positions, faces)
-    if vertex_piece is None:
-        vertex_piece = np.zeros(len(f), dtype=np.int64)
+    rim_centres, node_rim = _rim_tips(reeb, surface, positions)
+    nodes = []
     for i, (vertex, kind, value) in enumerate(zip(reeb.node_vertex, reeb.node_kind, reeb.node_f)):
         if kind == SADDLE and saddle_length[i] > 0:
             pos = saddle_centres[:, i]
@@ -161,16 +159,30 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
             pos = positions[:, vertex].astype(np.float64)
         nodes.append(SkeletonNode(i, "topological", pos.copy(), critical=str(kind), vertex=int(vertex),
                                   f=float(value), piece=int(vertex_piece[vertex])))
-    boundaries = np.asarray(boundaries, dtype=np.int64)
-    centres = reeb.contours.subset(boundaries).barycenters(positions) if len(boundaries) else \
-        np.zeros((n_frames, 0, 3))
+    return nodes
+
+
+def _motion_nodes(reeb: ReebGraph, boundaries, positions, vertex_piece, first_id: int) -> list[SkeletonNode]:
+    """A node at the barycenter of every motion boundary, numbered from ``first_id``."""
+    if not len(boundaries):
+        return []
+    centres = reeb.contours.subset(boundaries).barycenters(positions)
     b_arc = reeb.contour_arc[boundaries]
     b_f = reeb.contour_f[boundaries]
-    for j, contour in enumerate(boundaries):
+    nodes = []
+    for j in range(len(boundaries)):  # a loop over the few motion nodes
         down_vertex = reeb.node_vertex[reeb.arcs[b_arc[j], 0]]
-        nodes.append(SkeletonNode(len(nodes), "motion", centres[:, j].copy(), f=float(b_f[j]),
+        nodes.append(SkeletonNode(first_id + j, "motion", centres[:, j].copy(), f=float(b_f[j]),
                                   arc=int(b_arc[j]), piece=int(vertex_piece[down_vertex])))
-    motion_ids = np.arange(len(reeb.node_vertex), len(nodes))
+    return nodes
+
+
+def _edges_along_arcs(reeb: ReebGraph, boundaries) -> tuple[np.ndarray, np.ndarray]:
+    """Skeleton edges (K, 2): each arc's chain from its lower node through its motion nodes (in
+    increasing f) to its upper node; and (A + 1,) the first edge of every arc."""
+    b_arc = reeb.contour_arc[boundaries]
+    b_f = reeb.contour_f[boundaries]
+    motion_ids = np.arange(len(reeb.node_vertex), len(reeb.node_vertex) + len(boundaries))
     edges = []
     edge_base = np.zeros(len(reeb.arcs) + 1, dtype=np.int64)
     for arc, (down, up) in enumerate(reeb.arcs):  # a loop over arcs
@@ -179,9 +191,15 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
         chain = [int(down), *on_arc.tolist(), int(up)]
         edges.extend(zip(chain[:-1], chain[1:]))
         edge_base[arc + 1] = len(edges)
-    # Segment of a vertex: its arc's first edge plus the number of the arc's boundaries below it.
-    n = len(f)
-    segments = np.full(n, -1, dtype=np.int64)
+    return np.array(edges, dtype=np.int64).reshape(-1, 2), edge_base
+
+
+def _segments(reeb: ReebGraph, boundaries, f: np.ndarray, edge_base: np.ndarray) -> np.ndarray:
+    """(n,) skeleton edge of every vertex: its arc's first edge plus the number of the arc's boundaries
+    below it (-1: in no arc)."""
+    b_arc = reeb.contour_arc[boundaries]
+    b_f = reeb.contour_f[boundaries]
+    segments = np.full(len(f), -1, dtype=np.int64)
     ok = reeb.vertex_arc >= 0
     key_scale = 4.0 * (np.abs(f).max() + np.abs(b_f).max(initial=0.0) + 1.0)
     b_key = np.sort(b_arc * key_scale + b_f)
@@ -189,18 +207,18 @@ def embed(reeb, boundaries: np.ndarray, positions: np.ndarray, f: np.ndarray,
     below = np.searchsorted(b_key, v_arc * key_scale + f[ok], side="right") \
         - np.searchsorted(b_key, v_arc * key_scale - 0.5 * key_scale)
     segments[ok] = edge_base[v_arc] + below
-    return Skeleton(nodes, np.array(edges, dtype=np.int64).reshape(-1, 2)), segments
+    return segments
 
 
-def _rim_tips(reeb, positions: np.ndarray, faces: np.ndarray | None):
+def _rim_tips(reeb: ReebGraph, surface: Surface, positions: np.ndarray):
     """Barycenters (T, L, 3) of the boundary loops, and for every Reeb node the loop it stands for (-1:
     none): a leaf minimum on a loop whose vertices all lie on the node's one arc (an open end; a loop
     that spreads over several arcs, the rim of a sheet, is no tip)."""
     n_nodes = len(reeb.node_vertex)
     none = np.full(n_nodes, -1, dtype=np.int64)
-    if faces is None or n_nodes == 0 or len(reeb.arcs) == 0:
+    if n_nodes == 0 or len(reeb.arcs) == 0:
         return np.zeros((positions.shape[0], 0, 3)), none
-    vertex_loop, loops = boundary_loops(faces, positions.shape[1])
+    vertex_loop, loops = surface.boundary_loops
     if loops.n_contours == 0:
         return np.zeros((positions.shape[0], 0, 3)), none
     loop = vertex_loop[reeb.node_vertex]

@@ -1,0 +1,313 @@
+"""Free functions on mesh arrays, each written once: edges, boundaries, areas, normals, a rigid fit, level
+sets, face labels.
+
+Every function takes and returns plain arrays whose shapes its docstring states; the cached
+:class:`kinskel.surface.Surface` calls them, as trimesh's ``Trimesh`` calls its free functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "ContourSet",
+           "level_segments", "face_labels"]
+
+FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
+
+
+def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges of a triangle mesh and the edge of every face side.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+
+    Returns
+    -------
+    edges : (E, 2) int64, each row sorted (``edges[:, 0] < edges[:, 1]``), rows in increasing order
+    face_edges : (m, 3) int64, ``face_edges[f, k]`` is the edge from corner k to corner k+1 of face f
+
+    Examples
+    --------
+    >>> mesh_edges(np.array([[0, 1, 2], [2, 1, 3]]))[0].tolist()
+    [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
+    sides.sort(axis=1)
+    n = int(faces.max(initial=-1)) + 1
+    keys, inverse = np.unique(sides[:, 0] * n + sides[:, 1], return_inverse=True)
+    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
+    return edges, inverse.reshape(-1, 3)
+
+
+def edge_face_counts(face_edges: np.ndarray, n_edges: int) -> np.ndarray:
+    """(E,) int64 number of faces on every edge: 1 on a boundary, 2 inside, more where non-manifold."""
+    return np.bincount(np.asarray(face_edges).ravel(), minlength=n_edges)
+
+
+def boundary_edges(edges: np.ndarray, face_edges: np.ndarray) -> np.ndarray:
+    """(B, 2) int64 the edges (from :func:`mesh_edges`) that belong to a single face."""
+    return edges[edge_face_counts(face_edges, len(edges)) == 1]
+
+
+def components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """Connected components of the graph of ``edges`` (E, 2) on ``n_vertices`` vertices: their count and
+    the (n,) int label of every vertex (labels in order of each component's lowest vertex)."""
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    graph = sp.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
+                          shape=(n_vertices, n_vertices))
+    return connected_components(graph, directed=False)
+
+
+def boundary_loops(rim: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int]:
+    """The loops that the boundary edges ``rim`` (B, 2) form on a manifold mesh.
+
+    Returns
+    -------
+    vertex_loop : (n,) int64, loop of every vertex (-1: not on the boundary), loops numbered in order of
+        their lowest vertex
+    n_loops : int
+    """
+    vertex_loop = np.full(n_vertices, -1, dtype=np.int64)
+    if len(rim) == 0:
+        return vertex_loop, 0
+    label = components(rim, n_vertices)[1]
+    on_rim = np.unique(rim)
+    ids, compact = np.unique(label[on_rim], return_inverse=True)
+    vertex_loop[on_rim] = compact
+    return vertex_loop, len(ids)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1], u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
+
+
+def _face_cross(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(..., m, 3) float64 cross product of the two sides at every face's first corner."""
+    faces = np.asarray(faces, dtype=np.int64)
+    p = [np.asarray(vertices)[..., faces[:, k], :].astype(np.float64) for k in range(3)]
+    return _cross(p[1] - p[0], p[2] - p[0])
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(..., m) float64 area of every face of ``vertices`` (..., n, 3).
+
+    Examples
+    --------
+    >>> face_areas(np.array([[0., 0, 0], [2, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]])).tolist()
+    [1.0]
+    """
+    c = _face_cross(vertices, faces)
+    return 0.5 * np.sqrt(np.einsum("...k,...k->...", c, c))
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(..., m, 3) float64 unit normals of the faces (right-hand rule); degenerate faces get (0, 0, 0)."""
+    c = _face_cross(vertices, faces)
+    length = np.sqrt(np.einsum("...k,...k->...", c, c))[..., None]
+    return c / np.where(length > 0, length, 1.0)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) float64 unit area-weighted vertex normals of ``vertices`` (n, 3); a vertex in no face of
+    positive area gets +Z."""
+    faces = np.asarray(faces, dtype=np.int64)
+    c = _face_cross(vertices, faces)
+    normals = np.zeros((len(vertices), 3))
+    for corner in range(3):  # three scatter-adds, one per corner
+        np.add.at(normals, faces[:, corner], c)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.where(length > 1e-30, normals / np.maximum(length, 1e-300), [0.0, 0.0, 1.0])
+
+
+def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid transforms from ``rest`` (n, 3) to every frame of ``moving`` (T, n, 3).
+
+    Kabsch's method batched over frames: ``moving[t] ~ rest @ R[t].T + trans[t]``, optionally weighted
+    by ``weights`` (n,).
+
+    Returns
+    -------
+    R : (T, 3, 3) rotations (det +1)
+    trans : (T, 3)
+    """
+    rest = np.asarray(rest, dtype=np.float64)
+    moving = np.asarray(moving)  # float32 or float64: einsum accumulates in float64, without a copy
+    w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / max(w.sum(), 1e-300)
+    p0 = w @ rest                                     # (3,)
+    q0 = np.einsum("n,tnk->tk", w, moving)            # (T, 3)
+    P = rest - p0
+    # cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T; the q0 term vanishes since sum_n w_n P_n = 0, so no
+    # centred (T, n, 3) copy of the frames is needed
+    H = np.einsum("n,ni,tnj->tij", w, P, moving)      # (T, 3, 3)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
+    d = np.where(d == 0, 1.0, d)
+    D = np.ones((len(H), 3))
+    D[:, 2] = d
+    R = np.einsum("tji,tj,tkj->tik", Vt, D, U)        # V diag(1,1,d) U^T
+    trans = q0 - np.einsum("tij,j->ti", R, p0)
+    return R, trans
+
+
+@dataclass
+class ContourSet:
+    """Contours given as line segments across triangles.
+
+    Segment s lies in a triangle and joins the point ``(1 - t1[s]) p[a1[s]] + t1[s] p[b1[s]]`` to
+    ``(1 - t2[s]) p[a2[s]] + t2[s] p[b2[s]]`` (p: vertex positions in any frame); it belongs to contour
+    ``segment_contour[s]``.
+    """
+
+    segment_contour: np.ndarray
+    a1: np.ndarray
+    b1: np.ndarray
+    t1: np.ndarray
+    a2: np.ndarray
+    b2: np.ndarray
+    t2: np.ndarray
+    n_contours: int
+
+    def points(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Segment end points: two (..., S, 3) float64 arrays for positions (..., n, 3)."""
+        t1 = self.t1[:, None]
+        t2 = self.t2[:, None]
+        p1 = (1 - t1) * positions[..., self.a1, :] + t1 * positions[..., self.b1, :]
+        p2 = (1 - t2) * positions[..., self.a2, :] + t2 * positions[..., self.b2, :]
+        return p1, p2
+
+    def _matrix(self) -> sp.csr_matrix:
+        """(C, S) sparse indicator of the contour of every segment."""
+        matrix = getattr(self, "_indicator", None)
+        if matrix is None or matrix.shape[1] != len(self.segment_contour):
+            n_segments = len(self.segment_contour)
+            matrix = sp.csr_matrix((np.ones(n_segments), (self.segment_contour, np.arange(n_segments))),
+                                   shape=(self.n_contours, n_segments))
+            self._indicator = matrix
+        return matrix
+
+    def _sums(self, values: np.ndarray) -> np.ndarray:
+        """Per-contour sums over segments: (F, C, k) for values (F, S, k), one sparse product."""
+        F, S, k = values.shape
+        flat = np.ascontiguousarray(values.transpose(1, 0, 2)).reshape(S, F * k)
+        return np.asarray(self._matrix() @ flat).reshape(self.n_contours, F, k).transpose(1, 0, 2)
+
+    def _per_frame(self, positions: np.ndarray, compute) -> np.ndarray:
+        """``compute(block)`` on blocks of frames of ``positions`` (..., n, 3), concatenated: the (block,
+        S, 3) temporaries stay small on long sequences (a loop over blocks of frames, not frames)."""
+        positions = np.asarray(positions)
+        if positions.ndim == 2:
+            return compute(positions[None])[0]
+        lead = positions.shape[:-2]
+        frames = positions.reshape(-1, *positions.shape[-2:])
+        blocks = [compute(frames[i:i + FRAME_BLOCK]) for i in range(0, len(frames), FRAME_BLOCK)]
+        out = np.concatenate(blocks) if blocks else compute(frames)
+        return out.reshape(*lead, *out.shape[1:])
+
+    def lengths(self, positions: np.ndarray) -> np.ndarray:
+        """(..., C) length of each contour."""
+        def compute(block):
+            p1, p2 = self.points(block)
+            return self._sums(np.linalg.norm(p2 - p1, axis=-1)[..., None])[..., 0]
+        return self._per_frame(positions, compute)
+
+    def barycenters(self, positions: np.ndarray) -> np.ndarray:
+        """(..., C, 3) barycenter of each contour as a curve (segments weighted by length).
+
+        A contour of zero length (a single point) gives the mean of its points.
+        """
+        count = np.bincount(self.segment_contour, minlength=self.n_contours)
+
+        def compute(block):
+            p1, p2 = self.points(block)
+            seg = np.linalg.norm(p2 - p1, axis=-1)[..., None]
+            mid = 0.5 * (p1 + p2)
+            num = self._sums(seg * mid)
+            den = self._sums(seg)
+            plain = self._sums(mid) / np.maximum(count, 1)[:, None]
+            return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
+        return self._per_frame(positions, compute)
+
+    def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""
+        p1, p2 = self.points(positions)
+        seg = np.linalg.norm(p2 - p1, axis=-1)
+        v1 = (1 - self.t1) * values[self.a1] + self.t1 * values[self.b1]
+        v2 = (1 - self.t2) * values[self.a2] + self.t2 * values[self.b2]
+        v = 0.5 * (v1 + v2)
+        num = np.bincount(self.segment_contour, seg * v, minlength=self.n_contours)
+        den = np.bincount(self.segment_contour, seg, minlength=self.n_contours)
+        cnt = np.bincount(self.segment_contour, minlength=self.n_contours)
+        plain = np.bincount(self.segment_contour, v, minlength=self.n_contours) / np.maximum(cnt, 1)
+        return np.where(den > 0, num / np.where(den > 0, den, 1), plain)
+
+    def subset(self, contours: np.ndarray) -> "ContourSet":
+        """The contours listed in ``contours``, renumbered 0..len(contours)-1 in that order."""
+        contours = np.asarray(contours, dtype=np.int64)
+        remap = np.full(self.n_contours, -1, dtype=np.int64)
+        remap[contours] = np.arange(len(contours))
+        keep = remap[self.segment_contour] >= 0
+        return ContourSet(remap[self.segment_contour[keep]], self.a1[keep], self.b1[keep],
+                          self.t1[keep], self.a2[keep], self.b2[keep], self.t2[keep], len(contours))
+
+    def renumbered(self, vertex_map: np.ndarray) -> "ContourSet":
+        """The same segments with every vertex index ``v`` replaced by ``vertex_map[v]``."""
+        return ContourSet(self.segment_contour, vertex_map[self.a1], vertex_map[self.b1], self.t1,
+                          vertex_map[self.a2], vertex_map[self.b2], self.t2, self.n_contours)
+
+    @classmethod
+    def empty(cls) -> "ContourSet":
+        return cls(*(np.zeros(0, dtype=np.int64),) * 7, n_contours=0)
+
+
+def level_segments(corners: np.ndarray, f: np.ndarray, value: np.ndarray, mid_above: np.ndarray,
+                   contour: np.ndarray, n_contours: int) -> ContourSet:
+    """The segments where levels of the PL function ``f`` cross triangles.
+
+    Parameters
+    ----------
+    corners : (S, 3) int, the corners of each crossed triangle in increasing order of f
+    f : (n,) float
+    value : (S,) float, the level crossing each triangle (between the values of its first and last corner)
+    mid_above : (S,) bool, whether the middle corner lies above the level (which ties decide)
+    contour : (S,) int, the contour of each segment
+    n_contours : int
+
+    Returns
+    -------
+    ContourSet: end 1 on the side from the lowest to the highest corner, end 2 on the side that the
+    middle corner shares with the one on its other side of the level
+    """
+    lo, mid, hi = corners[:, 0], corners[:, 1], corners[:, 2]
+    a2 = np.where(mid_above, lo, mid)
+    b2 = np.where(mid_above, mid, hi)
+
+    def param(a, b):
+        span = f[b] - f[a]
+        safe = np.where(span > 0, span, 1.0)
+        return np.where(span > 0, np.clip((value - f[a]) / safe, 0.0, 1.0), 0.5)
+
+    return ContourSet(np.asarray(contour, dtype=np.int64), lo, hi, param(lo, hi), a2, b2, param(a2, b2),
+                      n_contours)
+
+
+def face_labels(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) the label of every face from per-vertex ``labels`` (n,): the one two or three of its corners
+    carry, else its first corner's.
+
+    Examples
+    --------
+    >>> face_labels(np.array([0, 1, 1, 2]), np.array([[0, 1, 2], [0, 1, 3]])).tolist()
+    [1, 0]
+    """
+    corner = np.asarray(labels)[np.asarray(faces, dtype=np.int64)]
+    return np.where(corner[:, 1] == corner[:, 2], corner[:, 1], corner[:, 0])
