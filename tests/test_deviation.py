@@ -30,7 +30,7 @@ def test_deviation_is_largest_at_the_bending_joint():
 
 def test_matches_equation_one_on_a_single_edge():
     V = np.array([[[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [3, 0, 0]], [[0, 0, 0], [2, 0, 0]]], float)
-    dev, edge_dev = edge_length_deviation(V, np.array([[0, 1]]))
+    dev, edge_dev = edge_length_deviation(V, np.array([[0, 1]]), measure="paper")
     # (1 - 3)^2 + (3 - 2)^2 = 5, one neighbour each
     assert np.allclose(dev, 5.0) and np.allclose(edge_dev, 5.0)
     assert np.allclose(edge_lengths(V, np.array([[0, 1]]))[:, 0], [1, 3, 2])

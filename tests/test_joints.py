@@ -6,7 +6,8 @@ import pytest
 import kinskel
 from kinskel import synth
 from kinskel.evaluate import evaluate
-from kinskel.joints import joint_centre, rigid_motions
+from kinskel.geometry import rigid_motions
+from kinskel.joints import joint_centre
 
 
 def _rotation(axis, angle):

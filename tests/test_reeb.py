@@ -30,14 +30,14 @@ def test_critical_points_satisfy_euler_on_closed_surfaces(seed):
 def test_reeb_graph_of_a_torus_has_one_cycle():
     V, F = torus()
     for direction in ([1, 0.01, 0.02], [0.01, 0.02, 1]):
-        R = reeb_graph(F, V @ np.array(direction))
+        R = reeb_graph(F, V @ np.array(direction), fold_maxima=False)
         assert R.n_cycles == 1
         assert R.counts()["minima"] == 1 and R.counts()["maxima"] == 1
 
 
 def test_reeb_graph_of_a_double_torus_has_two_cycles():
     V, F = double_torus()
-    R = reeb_graph(F, V @ np.array([1.0, 0.03, 0.01]))
+    R = reeb_graph(F, V @ np.array([1.0, 0.03, 0.01]), fold_maxima=False)
     assert R.n_cycles == 2
     # Loops survive simplification when they are long in f.
     assert reeb_graph(F, V @ np.array([1.0, 0.03, 0.01]), persistence=0.05).n_cycles == 2
@@ -46,11 +46,11 @@ def test_reeb_graph_of_a_double_torus_has_two_cycles():
 def test_random_function_on_a_sphere_is_a_tree_and_simplifies():
     sphere = trimesh.creation.icosphere(3)
     f = np.random.default_rng(0).random(len(sphere.vertices))
-    R = reeb_graph(sphere.faces, f)
+    R = reeb_graph(sphere.faces, f, fold_maxima=False)
     counts = R.counts()
     assert R.n_cycles == 0
     assert counts["arcs"] == counts["minima"] + counts["saddles"] + counts["maxima"] - 1
-    simple = reeb_graph(sphere.faces, f, persistence=10.0)
+    simple = reeb_graph(sphere.faces, f, persistence=10.0, fold_maxima=False)
     assert simple.counts()["arcs"] == 1 and simple.n_cycles == 0
 
 
@@ -63,7 +63,7 @@ def test_short_branch_is_not_missed():
     tip = np.argmax(V @ np.array([0.6, 0, 0.8]))
     d = np.linalg.norm(V - V[tip], axis=1)
     f = f - 0.15 * np.exp(-(d / 0.1) ** 2)
-    R = reeb_graph(sphere.faces, f)
+    R = reeb_graph(sphere.faces, f, fold_maxima=False)
     assert R.counts()["minima"] == 2
     assert R.counts()["saddles"] == 1
 
@@ -72,7 +72,7 @@ def test_contours_of_the_height_on_a_sphere_are_circles():
     sphere = trimesh.creation.icosphere(5)
     V = sphere.vertices
     levels = np.linspace(-0.9, 0.9, 7)
-    R = reeb_graph(sphere.faces, V[:, 2], levels=levels)
+    R = reeb_graph(sphere.faces, V[:, 2], levels=levels, fold_maxima=False)
     assert len(R.arcs) == 1 and len(R.contour_f) == len(levels)
     order = np.argsort(R.contour_f)
     assert np.allclose(R.contour_f[order], levels)
@@ -93,7 +93,7 @@ def test_open_tube_is_one_arc_and_level_sets_split_on_a_fork():
     F = tube.faces[side]
     sub_v, sub_f = trimesh.remesh.subdivide_to_size(V, F, max_edge=0.2)
     f = sub_v[:, 2] + 1e-3 * sub_v[:, 0]
-    R = reeb_graph(sub_f, f)
+    R = reeb_graph(sub_f, f, fold_maxima=False)
     assert len(R.arcs) == 1 and R.n_cycles == 0
 
 
@@ -104,8 +104,8 @@ def test_cost_is_near_linear():
     big_V, big_F = torus(nu=480, nv=240)
     f, big_f = V @ [1, 0.01, 0.02], big_V @ [1, 0.01, 0.02]
     levels = np.linspace(f.min(), f.max(), 50)
-    R = reeb_graph(F, f, levels=levels)
-    R2 = reeb_graph(big_F, big_f, levels=levels)
+    R = reeb_graph(F, f, levels=levels, fold_maxima=False)
+    R2 = reeb_graph(big_F, big_f, levels=levels, fold_maxima=False)
     assert R.n_cycles == R2.n_cycles == 1
     # Contours at the same levels: 4x the resolution gives 4x the segments (each contour is 4x finer).
     ratio = len(R2.contours.segment_contour) / len(R.contours.segment_contour)

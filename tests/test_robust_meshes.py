@@ -13,6 +13,7 @@ import kinskel
 from kinskel import synth
 from kinskel.exchange.skeleton_json import dumps, load_skeleton, result_to_dict
 from kinskel.repair import MIN_PIECE_FACES, repair_mesh
+from kinskel.surface import working_surface
 from conftest import shared_file
 from meshes import bending_tube, random_rigid, star
 
@@ -256,10 +257,11 @@ def test_a_non_manifold_vertex_is_split_and_each_side_has_a_skeleton():
 
 
 def test_repair_is_a_no_op_on_a_clean_mesh(creature):
-    mesh = repair_mesh(creature.vertices, creature.faces)
-    assert not mesh.repairs.changed and mesh.repairs.describe() == "none"
-    assert np.array_equal(mesh.faces, creature.faces)
-    assert mesh.positions(creature.vertices) is creature.vertices
+    surface = working_surface(creature.vertices, creature.faces)
+    assert not surface.repairs.changed and surface.repairs.describe() == "none"
+    assert np.array_equal(surface.faces, creature.faces)
+    assert surface.positions is creature.vertices
+    assert surface.to_input(np.arange(surface.n_vertices)) is not None
 
 
 # --- holes and open tubes ----------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import face_labels
 from .camera import View, widest_side_view
 from .surface import Scene
 
@@ -46,12 +47,6 @@ def strip_frames(vertices: np.ndarray, count: int = 5) -> list[int]:
         chosen.append(nxt)
         distance = np.minimum(distance, np.linalg.norm(poses - poses[nxt], axis=1))
     return sorted(chosen)
-
-
-def face_labels(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m,) label of each face: the one most of its three vertices carry (the first corner's on a tie)."""
-    l0, l1, l2 = (np.asarray(labels)[faces[:, k]] for k in range(3))
-    return np.where(l1 == l2, l1, l0)
 
 
 def _figure(width_in: float, height_in: float):

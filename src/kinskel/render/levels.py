@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import level_segments as _crossing_segments
+
 __all__ = ["level_segments"]
 
 
@@ -35,22 +37,15 @@ def level_segments(vertices: np.ndarray, faces: np.ndarray, f: np.ndarray, level
     levels = np.sort(np.asarray(levels, dtype=np.float64).ravel())
     order = np.argsort(f[faces], axis=1, kind="stable")
     tri = np.take_along_axis(faces, order, axis=1)  # corners by increasing f
-    lo, mid, hi = tri[:, 0], tri[:, 1], tri[:, 2]
-    # Levels strictly inside [f(lo), f(hi)) cross the triangle: one segment per (triangle, level).
+    lo, hi = tri[:, 0], tri[:, 2]
+    # Levels strictly inside (f(lo), f(hi)) cross the triangle: one segment per (triangle, level).
     first = np.searchsorted(levels, f[lo], side="right")
     last = np.searchsorted(levels, f[hi], side="left")
     count = np.maximum(last - first, 0)
     face = np.repeat(np.arange(len(faces)), count)
     level = first[face] + np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
     value = levels[level]
-    a1, b1 = lo[face], hi[face]
-    above_mid = value >= f[mid[face]]
-    a2 = np.where(above_mid, mid[face], lo[face])
-    b2 = np.where(above_mid, hi[face], mid[face])
-
-    def point(a, b):
-        span = f[b] - f[a]
-        t = np.where(span > 0, (value - f[a]) / np.where(span > 0, span, 1.0), 0.5)[:, None]
-        return (1.0 - t) * vertices[..., a, :] + t * vertices[..., b, :]
-
-    return point(a1, b1), point(a2, b2), level.astype(np.int64), face.astype(np.int64)
+    corners = tri[face]
+    segments = _crossing_segments(corners, f, value, value < f[corners[:, 1]], level, len(levels))
+    p1, p2 = segments.points(np.asarray(vertices))
+    return p1, p2, level.astype(np.int64), face.astype(np.int64)
