@@ -4,7 +4,9 @@ The method is Tierny, Vandeborre and Daoudi, "Fast and precise kinematic skeleto
 dynamic meshes" (ICPR 2008). The main entry points:
 
 - :func:`extract` computes the kinematic skeleton of arrays ``vertices`` (T, n, 3), ``faces`` (m, 3);
-- :func:`load` reads an animation from a file.
+- :func:`load` reads an animation from a file;
+- :class:`Surface` (:func:`working_surface`) is the working surface the stages share, and
+  :mod:`kinskel.geometry` holds the free functions on mesh arrays.
 """
 
 from ._version import __version__
@@ -13,6 +15,7 @@ from .errors import FormatError, InputError, KinskelError, OutputError
 from .exchange import load
 from .pipeline import ExtractionResult, ExtractParams, extract
 from .skeleton import Skeleton, SkeletonNode
+from .surface import Surface, working_surface
 
 __all__ = ["__version__", "Animation", "load", "extract", "ExtractParams", "ExtractionResult",
-           "Skeleton", "SkeletonNode", "KinskelError", "InputError", "FormatError", "OutputError"]
+           "Skeleton", "SkeletonNode", "Surface", "working_surface", "KinskelError", "InputError", "FormatError", "OutputError"]

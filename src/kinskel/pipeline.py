@@ -88,7 +88,7 @@ class ExtractParams:
     min_piece_area : float
         A connected piece of the mesh with less than this fraction of the total surface area (or fewer
         than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
-        gets its own skeleton (see :class:`kinskel.surface.Pieces`).
+        gets its own skeleton (see :class:`kinskel.repair.Pieces`).
     """
 
     deviation: str = "variance"

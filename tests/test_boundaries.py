@@ -1,0 +1,49 @@
+"""kinskel.boundaries: motion boundaries on the contours of a bending tube."""
+
+import numpy as np
+import pytest
+
+from kinskel.boundaries import motion_boundaries
+from kinskel.deviation import edge_length_deviation
+from kinskel.reeb import reeb_graph
+from kinskel.surface import Surface
+from meshes import bending_tube
+
+
+@pytest.fixture(scope="module")
+def tube():
+    V, F = bending_tube(n_frames=8, angle=70.0)
+    surface = Surface(F, V)
+    f = V[0, :, 2] - V[0, :, 2].min()
+    reeb = reeb_graph(surface, f, spacing=0.5 * surface.mean_edge_length)
+    deviation, _ = edge_length_deviation(V, surface.edges)
+    return surface, f, reeb, reeb.contours.mean(surface.rest, deviation)
+
+
+def test_one_boundary_at_the_bend(tube):
+    surface, f, reeb, contour_deviation = tube
+    found = motion_boundaries(reeb, contour_deviation, surface.diameter)
+    assert len(found) == 1
+    assert abs(reeb.contour_f[found[0]] - 2.0) < 0.15  # the bend is at z = 0, f = 2
+
+
+def test_no_boundary_without_motion(tube):
+    surface, f, reeb, contour_deviation = tube
+    assert len(motion_boundaries(reeb, np.zeros_like(contour_deviation), surface.diameter)) == 0
+
+
+def test_arcs_limit_the_search(tube):
+    surface, f, reeb, contour_deviation = tube
+    assert len(motion_boundaries(reeb, contour_deviation, surface.diameter, arcs=[])) == 0
+
+
+def test_smoothing_needs_a_diameter(tube):
+    surface, f, reeb, contour_deviation = tube
+    with pytest.raises(ValueError, match="smoothing"):
+        motion_boundaries(reeb, contour_deviation)
+    assert len(motion_boundaries(reeb, contour_deviation, smoothing=0.0)) == 1
+
+
+def test_a_high_prominence_finds_nothing(tube):
+    surface, f, reeb, contour_deviation = tube
+    assert len(motion_boundaries(reeb, contour_deviation, surface.diameter, prominence=2.0)) == 0

@@ -1,0 +1,49 @@
+"""kinskel.skeleton: embedding the skeleton of a bending tube and labelling its segments."""
+
+import numpy as np
+
+from kinskel.boundaries import motion_boundaries
+from kinskel.deviation import edge_length_deviation
+from kinskel.reeb import reeb_graph
+from kinskel.skeleton import Skeleton, embed
+from kinskel.surface import Surface
+from meshes import bending_tube
+
+
+def tube_skeleton():
+    V, F = bending_tube(n_frames=8, angle=70.0)
+    surface = Surface(F, V)
+    f = V[0, :, 2] - V[0, :, 2].min()
+    reeb = reeb_graph(surface, f, spacing=0.5 * surface.mean_edge_length)
+    deviation, _ = edge_length_deviation(V, surface.edges)
+    boundaries = motion_boundaries(reeb, reeb.contours.mean(surface.rest, deviation), surface.diameter)
+    return V, surface, f, reeb, boundaries, embed(reeb, boundaries, surface, f)
+
+
+def test_a_bent_tube_has_two_segments_and_a_joint():
+    V, surface, f, reeb, boundaries, (skeleton, segments) = tube_skeleton()
+    assert skeleton.counts() == {"nodes": 3, "motion": 1, "topological": 2, "edges": 2}
+    assert skeleton.edges.tolist() == [[0, 2], [2, 1]]
+    z = V[0, :, 2]
+    assert np.all(segments[z < -0.3] == 0) and np.all(segments[z > 0.3] == 1)
+
+
+def test_tips_on_open_ends_sit_at_the_rims_centres():
+    V, surface, f, reeb, boundaries, (skeleton, segments) = tube_skeleton()
+    bottom = skeleton.nodes[0]
+    assert bottom.critical == "minimum"
+    assert np.allclose(bottom.positions[0], [0, 0, -2.0], atol=1e-9)
+    # the motion node is the barycenter of its contour, on the tube's axis at the bend, in every frame
+    joint = skeleton.motion_nodes[0]
+    assert np.linalg.norm(joint.positions[0] - [0, 0, 0]) < 0.15
+    assert joint.positions.shape == (V.shape[0], 3)
+
+
+def test_with_joints_and_renumbered_return_new_skeletons():
+    V, surface, f, reeb, boundaries, (skeleton, segments) = tube_skeleton()
+    moved = skeleton.with_joints({2: np.zeros((V.shape[0], 3))})
+    assert skeleton.nodes[2].joint_positions is None and moved.nodes[2].joint_positions is not None
+    shifted = skeleton.renumbered(np.arange(V.shape[1]) + 100, np.array([5]))
+    assert shifted.nodes[0].vertex == skeleton.nodes[0].vertex + 100 and shifted.nodes[0].piece == 5
+    assert skeleton.nodes[0].piece == 0
+    assert isinstance(shifted, Skeleton)
