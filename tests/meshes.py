@@ -86,3 +86,18 @@ def random_rigid(seed=0):
 
     rng = np.random.default_rng(seed)
     return Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3)
+
+
+def bent_tube_reeb():
+    """A bending tube as a Surface, f the height above its lower rim, the Reeb graph of f with contours
+    every half edge length, and the contours' mean L_d: (vertices, surface, f, reeb, contour_deviation)."""
+    from kinskel.deviation import edge_length_deviation
+    from kinskel.reeb import reeb_graph
+    from kinskel.surface import Surface
+
+    V, F = bending_tube(n_frames=8, angle=70.0)
+    surface = Surface(F, V)
+    f = V[0, :, 2] - V[0, :, 2].min()
+    reeb = reeb_graph(surface, f, spacing=0.5 * surface.mean_edge_length)
+    deviation, _ = edge_length_deviation(V, surface.edges)
+    return V, surface, f, reeb, reeb.contours.mean(surface.rest, deviation)

@@ -4,20 +4,12 @@ import numpy as np
 import pytest
 
 from kinskel.boundaries import motion_boundaries
-from kinskel.deviation import edge_length_deviation
-from kinskel.reeb import reeb_graph
-from kinskel.surface import Surface
-from meshes import bending_tube
+from meshes import bent_tube_reeb
 
 
 @pytest.fixture(scope="module")
 def tube():
-    V, F = bending_tube(n_frames=8, angle=70.0)
-    surface = Surface(F, V)
-    f = V[0, :, 2] - V[0, :, 2].min()
-    reeb = reeb_graph(surface, f, spacing=0.5 * surface.mean_edge_length)
-    deviation, _ = edge_length_deviation(V, surface.edges)
-    return surface, f, reeb, reeb.contours.mean(surface.rest, deviation)
+    return bent_tube_reeb()[1:]
 
 
 def test_one_boundary_at_the_bend(tube):

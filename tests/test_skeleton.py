@@ -3,20 +3,13 @@
 import numpy as np
 
 from kinskel.boundaries import motion_boundaries
-from kinskel.deviation import edge_length_deviation
-from kinskel.reeb import reeb_graph
 from kinskel.skeleton import Skeleton, embed
-from kinskel.surface import Surface
-from meshes import bending_tube
+from meshes import bent_tube_reeb
 
 
 def tube_skeleton():
-    V, F = bending_tube(n_frames=8, angle=70.0)
-    surface = Surface(F, V)
-    f = V[0, :, 2] - V[0, :, 2].min()
-    reeb = reeb_graph(surface, f, spacing=0.5 * surface.mean_edge_length)
-    deviation, _ = edge_length_deviation(V, surface.edges)
-    boundaries = motion_boundaries(reeb, reeb.contours.mean(surface.rest, deviation), surface.diameter)
+    V, surface, f, reeb, contour_deviation = bent_tube_reeb()
+    boundaries = motion_boundaries(reeb, contour_deviation, surface.diameter)
     return V, surface, f, reeb, boundaries, embed(reeb, boundaries, surface, f)
 
 

@@ -98,3 +98,23 @@ def test_diameter_of_a_tube_is_about_its_length():
     V, F = bending_tube(n_frames=1, nu=16, nz=40)
     surface = Surface(F, V)
     assert 4.0 <= surface.diameter < 4.0 + np.pi * 0.4 * 1.1
+
+
+def test_extract_on_one_kept_piece_with_a_speck_left_out():
+    # one kept piece cut from a larger working surface: the sources of f are in the kept numbering
+    import warnings
+
+    import kinskel
+    from meshes import bending_tube as tube
+
+    V, F = tube(n_frames=4, nu=16, nz=30)
+    speck = V[:, :3] + [0, 0, 50.0]
+    V2 = np.concatenate([speck, V], axis=1)  # the speck's vertices first, so that numberings differ
+    F2 = np.vstack([[[0, 1, 2]], F + 3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        alone, cut = kinskel.extract(V, F), kinskel.extract(V2, F2)
+    assert cut.pieces.n_pieces == 2 and cut.pieces.n_kept == 1
+    assert np.array_equal(cut.segments[3:], alone.segments) and np.all(cut.segments[:3] == -1)
+    assert np.allclose(cut.skeleton.positions, alone.skeleton.positions)
+    assert np.array_equal(cut.feature_points, alone.feature_points + 3)

@@ -12,7 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from .errors import InputError
-from .geometry import boundary_edges, edge_face_counts, mesh_edges
+from .surface import Surface
 
 __all__ = ["Animation", "as_animation", "validate", "check_coordinates", "LARGEST_COORDINATE"]
 
@@ -65,28 +65,30 @@ class Animation:
         return self.vertices[0].astype(np.float64)
 
     @cached_property
-    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
-        return mesh_edges(self.faces)
+    def surface(self) -> Surface:
+        """The mesh as read, as a :class:`~kinskel.surface.Surface` (before any repair): its topology
+        is computed there, once, on first use."""
+        return Surface(self.faces, self.vertices)
 
     @property
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges, rows sorted."""
-        return self._edges[0]
+        return self.surface.edges
 
     @property
     def face_edges(self) -> np.ndarray:
         """(m, 3) int64 edge index of each face side (corner k to corner k+1)."""
-        return self._edges[1]
+        return self.surface.face_edges
 
-    @cached_property
+    @property
     def edge_face_count(self) -> np.ndarray:
         """(E,) number of faces on each edge: 1 on a boundary, 2 inside, more where non-manifold."""
-        return edge_face_counts(self.face_edges, len(self.edges))
+        return self.surface.edge_face_count
 
-    @cached_property
+    @property
     def boundary_edges(self) -> np.ndarray:
         """(B, 2) the edges that belong to a single face."""
-        return boundary_edges(self.edges, self.face_edges)
+        return self.surface.boundary_edges
 
     @property
     def bbox_diagonal(self) -> float:

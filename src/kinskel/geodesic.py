@@ -115,6 +115,9 @@ def distance_field(surface, sources, method: str = "heat") -> np.ndarray:
     if method not in ("heat", "dijkstra"):
         raise ValueError(f"geodesic method must be 'heat' or 'dijkstra', not {method!r}")
     sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+    if len(sources) == 0 or sources.min() < 0 or sources.max() >= surface.n_vertices:
+        raise ValueError(f"sources must be vertex indices in [0, {surface.n_vertices}), got {len(sources)} "
+                         f"from {sources.min(initial=0)} to {sources.max(initial=0)}")
     used = surface.referenced
     f = np.zeros(surface.n_vertices)
     if method == "heat":

@@ -209,7 +209,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
                 for piece in pieces]  # a loop over the (few) kept pieces
     clock.lap("features")
 
-    sources = np.concatenate([piece.parent_vertex(found.vertices) for piece, found in zip(pieces, features)])
+    # a piece's vertices in the kept surface's numbering (one piece is the kept surface itself)
+    sources = np.concatenate([found.vertices if piece is kept else piece.parent_vertex(found.vertices)
+                              for piece, found in zip(pieces, features)])
     f = distance_field(kept, sources, params.geodesic)
     clock.lap("geodesic")
 
