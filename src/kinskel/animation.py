@@ -12,29 +12,9 @@ from functools import cached_property
 import numpy as np
 
 from .errors import InputError
+from .surface import Surface
 
-__all__ = ["Animation", "as_animation", "mesh_edges", "validate", "check_coordinates", "LARGEST_COORDINATE"]
-
-
-def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges of a triangle mesh and the edge of every face side.
-
-    Parameters
-    ----------
-    faces : (m, 3) int
-
-    Returns
-    -------
-    edges : (E, 2) int64, each row sorted (``edges[:, 0] < edges[:, 1]``)
-    face_edges : (m, 3) int64, ``face_edges[f, k]`` is the edge from corner k to corner k+1 of face f
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    sides.sort(axis=1)
-    n = int(faces.max(initial=-1)) + 1
-    keys, inverse = np.unique(sides[:, 0] * n + sides[:, 1], return_inverse=True)
-    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
-    return edges, inverse.reshape(-1, 3)
+__all__ = ["Animation", "as_animation", "validate", "check_coordinates", "LARGEST_COORDINATE"]
 
 
 @dataclass(eq=False)
@@ -85,28 +65,30 @@ class Animation:
         return self.vertices[0].astype(np.float64)
 
     @cached_property
-    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
-        return mesh_edges(self.faces)
+    def surface(self) -> Surface:
+        """The mesh as read, as a :class:`~kinskel.surface.Surface` (before any repair): its topology
+        is computed there, once, on first use."""
+        return Surface(self.faces, self.vertices)
 
     @property
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges, rows sorted."""
-        return self._edges[0]
+        return self.surface.edges
 
     @property
     def face_edges(self) -> np.ndarray:
         """(m, 3) int64 edge index of each face side (corner k to corner k+1)."""
-        return self._edges[1]
+        return self.surface.face_edges
 
-    @cached_property
+    @property
     def edge_face_count(self) -> np.ndarray:
         """(E,) number of faces on each edge: 1 on a boundary, 2 inside, more where non-manifold."""
-        return np.bincount(self.face_edges.ravel(), minlength=len(self.edges))
+        return self.surface.edge_face_count
 
-    @cached_property
+    @property
     def boundary_edges(self) -> np.ndarray:
         """(B, 2) the edges that belong to a single face."""
-        return self.edges[self.edge_face_count == 1]
+        return self.surface.boundary_edges
 
     @property
     def bbox_diagonal(self) -> float:
