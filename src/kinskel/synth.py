@@ -33,8 +33,11 @@ from pathlib import Path
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
+from skimage.measure import marching_cubes
 
+from .animation import Animation
 from .errors import FormatError, InputError
+from .geometry import linear_blend_skinning as skin
 
 __all__ = ["SHAPES", "SynthAnimation", "GroundTruth", "Creature", "generate", "build_creature",
            "polygonize", "skin_weights", "pose_transforms", "skin", "load_truth", "euler_genus"]
@@ -450,8 +453,6 @@ def polygonize(creature: Creature, spacing: float, smoothing_iterations: int = 8
     vertices : (n, 3) float64
     faces : (m, 3) int64, outward-oriented
     """
-    from skimage.measure import marching_cubes
-
     lo = np.min([prim.bounds()[0] for prim in creature.primitives], axis=0) - 3 * spacing
     hi = np.max([prim.bounds()[1] for prim in creature.primitives], axis=0) + 3 * spacing
     counts = np.ceil((hi - lo) / spacing).astype(int) + 1
@@ -698,28 +699,6 @@ def _topological_order(parents: np.ndarray) -> list[int]:
     return order
 
 
-def skin(rest_vertices: np.ndarray, indices: np.ndarray, weights: np.ndarray,
-         transforms: np.ndarray) -> np.ndarray:
-    """Linear blend skinning.
-
-    Parameters
-    ----------
-    rest_vertices : (n, 3) float
-    indices, weights : (n, k) influences (segment index, weight)
-    transforms : (T, J, 4, 4) world transform of every segment
-
-    Returns
-    -------
-    (T, n, 3) float64 skinned positions
-    """
-    n, J = len(rest_vertices), transforms.shape[1]
-    dense = np.zeros((n, J))
-    np.add.at(dense, (np.arange(n)[:, None], indices), weights)
-    blended = np.matmul(dense, transforms[:, :, :3, :].reshape(len(transforms), J, 12))  # (T, n, 12)
-    blended = blended.reshape(len(transforms), n, 3, 4)
-    return np.einsum("tnab,nb->tna", blended[..., :3], rest_vertices) + blended[..., 3]
-
-
 # -------------------------------------------------------------------------------------- public API
 
 @dataclass
@@ -762,7 +741,6 @@ class SynthAnimation:
 
     def animation(self):
         """This animation as a :class:`kinskel.Animation`."""
-        from .animation import Animation
         return Animation(self.vertices, self.faces, source=f"synth:{self.shape}", meta=dict(self.params))
 
     def truth(self) -> "GroundTruth":

@@ -7,6 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..animation import as_animation
+from ..geometry import face_areas
+from ..geometry import linear_blend_skinning as skin
 from .hierarchy import bone_hierarchy
 from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
@@ -23,20 +26,6 @@ def translation_matrices(offsets: np.ndarray) -> np.ndarray:
     M = np.broadcast_to(np.eye(4), offsets.shape[:-1] + (4, 4)).copy()
     M[..., :3, 3] = offsets
     return M
-
-
-def skin(rest: np.ndarray, indices: np.ndarray, weights: np.ndarray, transforms: np.ndarray) -> np.ndarray:
-    """Linear blend skinning: (T, n, 3) positions of ``rest`` (n, 3) under bone ``transforms``
-    (T, K, 4, 4, from the rest pose), with influences ``indices``, ``weights`` (n, k)."""
-    import scipy.sparse as sp
-
-    rest = np.asarray(rest, dtype=np.float64)
-    n, T, K = len(rest), transforms.shape[0], transforms.shape[1]
-    W = sp.csr_matrix((np.ravel(weights), (np.repeat(np.arange(n), indices.shape[1]), np.ravel(indices))),
-                      shape=(n, K))
-    rows = np.ascontiguousarray(np.moveaxis(transforms[:, :, :3, :], 1, 0)).reshape(K, T * 12)
-    blended = np.moveaxis(np.asarray(W @ rows).reshape(n, T, 3, 4), 1, 0)  # (T, n, 3, 4)
-    return np.einsum("tnab,nb->tna", blended[..., :3], rest) + blended[..., 3]
 
 
 @dataclass
@@ -116,10 +105,31 @@ class Rig:
     @property
     def local_matrices(self) -> np.ndarray:
         """(T, J, 4, 4) every joint's matrix relative to its parent's (what a node hierarchy animates)."""
-        world = self.world_matrices
+        return self.local_matrices_of(self.transforms)
+
+    def local_matrices_of(self, transforms: np.ndarray) -> np.ndarray:
+        """(T, J, 4, 4) :attr:`local_matrices` of the bone ``transforms`` (T, J, 4, 4) from the rest pose
+        (the rig's own motion or a re-posed one)."""
+        world = transforms @ translation_matrices(self.rest_positions)
         parent = np.where((self.parents < 0)[None, :, None, None], np.eye(4),
                           world[:, np.maximum(self.parents, 0)])
         return np.linalg.solve(parent, world)
+
+    def local_motion(self, transforms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """What a file of the joint hierarchy stores: :meth:`local_matrices_of` ``transforms`` (default
+        the rig's own), (T, J, 4, 4), and their rotations (T, J, 3, 3), rigid up to round-off and so made
+        orthonormal again (the nearest rotation, by SVD)."""
+        local = self.local_matrices_of(self.transforms if transforms is None else transforms)
+        U, _, Vt = np.linalg.svd(local[..., :3, :3])
+        return local, U @ Vt
+
+    @property
+    def children(self) -> list:
+        """The child joints of every joint, a list of J lists (in joint order)."""
+        children = [[] for _ in range(self.n_joints)]
+        for j in np.flatnonzero(self.parents >= 0):  # a loop over joints
+            children[self.parents[j]].append(int(j))
+        return children
 
     def skin(self, frames=None) -> np.ndarray:
         """(T, n, 3) the rest mesh skinned by the rig's motion (``frames``: indices or a slice)."""
@@ -131,15 +141,11 @@ class Rig:
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(n,) a third of the area of the triangles around every vertex (they sum to the surface area)."""
-    v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    return np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=len(v))
+    return np.bincount(f.ravel(), weights=np.repeat(face_areas(vertices, f) / 3.0, 3), minlength=len(vertices))
 
 
 def _animation_arrays(animation_or_vertices, faces):
-    from ..animation import as_animation
-
     animation = as_animation(animation_or_vertices, faces)
     return animation, np.asarray(animation.vertices, dtype=np.float64)
 
@@ -196,12 +202,44 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         skeleton, segments = result.skeleton, result.segments
     if skeleton is None or segments is None:
         raise ValueError("build_rig needs an extraction result, or a skeleton and segments")
-    segments = np.asarray(segments, dtype=np.int64)
     rest = frames[0]
-    n, K = len(rest), len(skeleton.edges)
+    hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
+    _lap(timings, clock, "hierarchy")
+    K = len(skeleton.edges)
+    dense = diffused_weights(segments, K, animation.edges, steps=smoothing)
+    _lap(timings, clock, "blend")
+    core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
+    transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
+    _lap(timings, clock, "motion")
+    indices, weights = top_influences(dense, MAX_INFLUENCES)
+    if refine and len(frames) > 1:
+        transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
+                                                      core, hierarchy.order, iterations=iterations,
+                                                      sweeps=sweeps, ridge=ridge, anchor=anchor)
+    # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
+    order = np.argsort(-weights, axis=1, kind="stable")
+    indices = np.take_along_axis(indices, order, axis=1)
+    weights = np.take_along_axis(weights, order, axis=1)
+    _lap(timings, clock, "weights")
+    times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
+    rig = _assemble(hierarchy, node_rest, transforms, indices, weights, rest, animation.faces, times, segments)
+    rig.notes, rig.timings = notes, timings
+    timings["total"] = time.perf_counter() - clock
+    return rig
+
+
+def _lap(timings: dict, clock: float, stage: str) -> None:
+    """Record the seconds of ``stage``: the time since ``clock`` less the stages already recorded."""
+    timings[stage] = time.perf_counter() - clock - sum(timings.values())
+
+
+def _hierarchy(skeleton, segments, rest: np.ndarray, faces: np.ndarray):
+    """The bone hierarchy of ``skeleton``, with ``segments`` (n,) relabelled (unlabelled vertices go to
+    the root), the rest pivots of the nodes (N, 3) and the notes on loops cut."""
+    segments = np.asarray(segments, dtype=np.int64)
+    K = len(skeleton.edges)
     labelled = segments >= 0
-    areas = np.bincount(segments[labelled], weights=vertex_areas(rest, animation.faces)[labelled],
-                        minlength=K)
+    areas = np.bincount(segments[labelled], weights=vertex_areas(rest, faces)[labelled], minlength=K)
     node_rest = np.stack([_pivot(node) for node in skeleton.nodes])
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     hierarchy = bone_hierarchy(skeleton.edges, areas, motion, node_rest)
@@ -210,15 +248,15 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         notes.append(f"the skeleton has {len(hierarchy.loop_closures)} loop(s); cut at bone(s) "
                      f"{', '.join(map(str, hierarchy.loop_closures))}, whose tail is shared with another "
                      "bone")
-    segments = np.where(segments >= 0, segments, hierarchy.root)
-    timings["hierarchy"] = time.perf_counter() - clock
+    return hierarchy, np.where(labelled, segments, hierarchy.root), node_rest, notes
 
-    dense = diffused_weights(segments, K, animation.edges, steps=smoothing)
-    timings["blend"] = time.perf_counter() - clock - sum(timings.values())
 
-    T = len(frames)
-    transforms = np.empty((T, K, 4, 4))
-    core = dense[np.arange(n), segments] ** 2  # trust a segment's interior more than its blended rim
+def _segment_motions(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray,
+                     hierarchy, notes: list) -> np.ndarray:
+    """(T, K, 4, 4) every bone's rigid fit to its segment (vertex weights ``core`` (n,)); a segment too
+    small or flat to fit takes its parent's motion (noted in ``notes``)."""
+    K = len(hierarchy.parents)
+    transforms = np.empty((len(frames), K, 4, 4))
     for j in hierarchy.order:  # a loop over bones, parents first
         members = np.flatnonzero(segments == j)
         flat = True
@@ -232,39 +270,40 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
                          "follows its parent")
             continue
         transforms[:, j] = rigid_fit(rest[members], frames[:, members], core[members])
-    timings["motion"] = time.perf_counter() - clock - sum(timings.values())
+    return transforms
 
-    indices, weights = top_influences(dense, MAX_INFLUENCES)
-    if refine and T > 1:
-        prior = weights
-        tracks = track_rows(frames)
-        own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
-        anchored = (anchor * own_Q, anchor * own_A)
-        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
-                                          moments=True)
-        for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
-            transforms = refit_transforms(rest, frames, transforms, indices, weights, hierarchy.order,
-                                          sweeps=sweeps, tracks=tracks, anchor=anchored, moments=moments)
-            # the skinning moments of the new weights come from the same pass over the vertices
-            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
-                                              tracks=tracks, moments=True)
-    # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
-    order = np.argsort(-weights, axis=1, kind="stable")
-    indices = np.take_along_axis(indices, order, axis=1)
-    weights = np.take_along_axis(weights, order, axis=1)
-    timings["weights"] = time.perf_counter() - clock - sum(timings.values())
 
+def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, core, order, *,
+                            iterations: int, sweeps: int, ridge: float, anchor: float):
+    """Alternate least-squares skin weights (on ``indices`` (n, k), pulled toward ``prior``) and bone
+    motion (each bone anchored to its own segment's rigid fit); returns (transforms, weights)."""
+    tracks = track_rows(frames)
+    own_Q, own_A = segment_moments(rest, tracks, segments, core, transforms.shape[1])
+    anchored = (anchor * own_Q, anchor * own_A)
+    weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
+                                      moments=True)
+    for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
+        transforms = refit_transforms(rest, frames, transforms, indices, weights, order, sweeps=sweeps,
+                                      tracks=tracks, anchor=anchored, moments=moments)
+        # the skinning moments of the new weights come from the same pass over the vertices
+        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                          tracks=tracks, moments=True)
+    return transforms, weights
+
+
+def _assemble(hierarchy, node_rest, transforms, indices, weights, rest, faces, times, segments) -> Rig:
+    """The :class:`Rig` of a fitted hierarchy: joint names, pivots carried through every frame, local
+    rotations."""
     heads, tails = hierarchy.heads, hierarchy.tails
+    K = len(heads)
     rest_positions = node_rest[heads]
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
                                 np.append(rest_positions, np.ones((K, 1)), axis=1))
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
-    times = animation.times if animation.times is not None else np.arange(T) / float(fps)
     names = [("root" if j == hierarchy.root else "bone") + f"{j:02d}_{heads[j]}_{tails[j]}" for j in range(K)]
-    timings["total"] = time.perf_counter() - clock
     return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, node_rest[tails], transforms,
-               rotations, joint_positions, indices, weights, rest, animation.faces.copy(),
-               np.asarray(times, dtype=np.float64), segments, hierarchy.root, notes, timings)
+               rotations, joint_positions, indices, weights, rest, faces.copy(),
+               np.asarray(times, dtype=np.float64), segments, hierarchy.root)
 
 
 def _pivot(node) -> np.ndarray:

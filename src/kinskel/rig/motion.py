@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import scipy.sparse as sp
+
+from ..geometry import rigid_motions
 
 __all__ = ["rigid_fit", "local_rotations", "rotation_angles", "refit_transforms", "skinning_moments",
            "segment_moments", "track_rows"]
 
 
 def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Best rigid transforms (weighted Kabsch) taking ``rest`` to every frame.
+    """Best rigid transforms (weighted Kabsch, :func:`kinskel.geometry.rigid_motions`) taking ``rest`` to
+    every frame, as 4 x 4 matrices.
 
     Parameters
     ----------
@@ -23,37 +27,10 @@ def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None =
     -------
     (T, 4, 4) float64 transforms M with M @ [rest, 1] ~ frames (least squares, rotation det +1)
     """
-    frames = np.asarray(frames, dtype=np.float64)
-    return _rigid_fit_rows(rest, frames.transpose(1, 0, 2), weights)
-
-
-def _rigid_fit_rows(rest, tracks, weights=None) -> np.ndarray:
-    """:func:`rigid_fit` of point tracks laid out (m, T, 3), one row per point (BLAS-friendly)."""
-    rest = np.asarray(rest, dtype=np.float64)
-    m, T = tracks.shape[:2]
-    w = np.ones(m) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / max(w.sum(), 1e-300)
-    flat = np.reshape(tracks, (m, T * 3))
-    cx = w @ rest                                   # (3,)
-    cy = (w @ flat).reshape(T, 3)                   # (T, 3)
-    # sum_m w (x - cx)(y - cy)^T = sum_m w (x - cx) y^T, since sum_m w (x - cx) = 0: (T, 3, 3)
-    H = (((rest - cx) * w[:, None]).T @ flat).reshape(3, T, 3).transpose(1, 0, 2)
-    return _kabsch(H, cx, cy)
-
-
-def _kabsch(H: np.ndarray, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
-    """(T, 4, 4) rigid transforms from cross-covariances ``H`` (T, 3, 3) = sum w (x - cx)(y - cy)^T and
-    the centroids ``cx`` (3,) of the rest points and ``cy`` (T, 3) of their targets (rotation det +1)."""
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.matmul(U, Vt)))
-    d = np.where(d == 0, 1.0, d)
-    D = np.zeros_like(H)
-    D[:, 0, 0] = D[:, 1, 1] = 1.0
-    D[:, 2, 2] = d
-    R = np.matmul(np.swapaxes(Vt, 1, 2), np.matmul(D, np.swapaxes(U, 1, 2)))
-    M = np.zeros((len(H), 4, 4))
+    R, trans = rigid_motions(rest, frames, weights)
+    M = np.zeros((len(R), 4, 4))
     M[:, :3, :3] = R
-    M[:, :3, 3] = cy - R @ cx
+    M[:, :3, 3] = trans
     M[:, 3, 3] = 1.0
     return M
 
@@ -167,8 +144,6 @@ def segment_moments(rest: np.ndarray, tracks: np.ndarray, segments: np.ndarray, 
     ----------
     rest : (n, 3), tracks : (n, T * 3), segments : (n,) bone of every vertex, weights : (n,) c_i >= 0
     """
-    import scipy.sparse as sp
-
     n, K, T = len(rest), n_bones, tracks.shape[1] // 3
     rest_h = np.append(np.asarray(rest, dtype=np.float64), np.ones((n, 1)), axis=1)
     Q = np.zeros((K, 16))
