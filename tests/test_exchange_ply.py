@@ -8,7 +8,7 @@ import trimesh
 
 from kinskel.errors import FormatError
 from kinskel.exchange import load, ply
-from kinskel.exchange.colors import scalar_colors, segment_colors
+from kinskel.render.colors import scalar_colors, segment_colors
 
 
 @pytest.mark.parametrize("ascii", [False, True])

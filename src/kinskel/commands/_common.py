@@ -88,7 +88,7 @@ class Progress:
 
 def write_result(folder: Path, animation, result) -> list[str]:
     """Write skeleton.json, fields.npz and the segmentation meshes of ``result`` into ``folder``."""
-    from ..exchange.colors import scalar_colors, segment_colors
+    from ..render.colors import scalar_colors, segment_colors
     from ..exchange.obj import export_segmented_obj
     from ..exchange.ply import export_mesh
     from ..exchange.skeleton_json import dumps, fields_arrays, result_to_dict

@@ -9,16 +9,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
 from ._text import Lines, fan_triangulate, parse_numbers, ragged_rows
-from .colors import scalar_colors, segment_colors
+from ..render.colors import scalar_colors, segment_colors
 from .obj import _mesh_arrays, read_bytes
 
 __all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_colored_ply",
-           "segment_colors", "scalar_colors"]
+           "segment_colors", "scalar_colors", "READERS"]
 
 _TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
@@ -210,33 +211,25 @@ def _binary_faces_mixed(buffer, offset, order, face, failure: str):
     return fan_triangulate(flat, rows, corners), end
 
 
-def _walk_records(data, offset, count, before, count_size, big_endian, index_size, after):
-    from numba import njit
-
-    global _walk_records_compiled
-    if _walk_records_compiled is None:
-        @njit(cache=True)
-        def walk(data, pos, n, before, count_size, big_endian, index_size, after):
-            starts = np.empty(n, dtype=np.int64)
-            corners = np.empty(n, dtype=np.int64)
-            for f in range(n):
-                p = pos + before
-                if p + count_size > len(data):
-                    return starts, corners, -1
-                c = 0
-                for b in range(count_size):
-                    c = (c << 8) | data[p + (b if big_endian else count_size - 1 - b)]
-                starts[f] = p + count_size
-                corners[f] = c
-                pos = p + count_size + c * index_size + after
-                if pos > len(data):
-                    return starts, corners, -1
-            return starts, corners, pos
-        _walk_records_compiled = walk
-    return _walk_records_compiled(data, offset, count, before, count_size, big_endian, index_size, after)
-
-
-_walk_records_compiled = None
+@numba.njit(cache=True)
+def _walk_records(data, pos, n, before, count_size, big_endian, index_size, after):  # pragma: no cover
+    """Walk ``n`` face records of a binary PLY from byte ``pos`` of ``data``: the start of every record's
+    index list and its corner count, and the byte after the last record (-1 when the data ends first)."""
+    starts = np.empty(n, dtype=np.int64)
+    corners = np.empty(n, dtype=np.int64)
+    for f in range(n):
+        p = pos + before
+        if p + count_size > len(data):
+            return starts, corners, -1
+        c = 0
+        for b in range(count_size):
+            c = (c << 8) | data[p + (b if big_endian else count_size - 1 - b)]
+        starts[f] = p + count_size
+        corners[f] = c
+        pos = p + count_size + c * index_size + after
+        if pos > len(data):
+            return starts, corners, -1
+    return starts, corners, pos
 
 
 def _parse_ascii(buffer, body, elements, vertex, face, source):
@@ -410,3 +403,7 @@ def read_colors(path) -> np.ndarray | None:
         offset += _scalar_dtype(element, order).itemsize * element.count
     table = np.frombuffer(buffer, dtype=_scalar_dtype(vertex, order), count=vertex.count, offset=offset)
     return np.stack([table[c] for c in channels], axis=1).astype(np.uint8)
+
+
+READERS = {".ply": load}
+"""The file extensions this module reads."""

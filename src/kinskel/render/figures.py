@@ -8,9 +8,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from .camera import View, widest_side_view
+from .colors import segment_colors
+from .levels import level_segments
 from .surface import Scene
+
+# matplotlib is imported inside the drawing functions: it takes about 0.2 s to import, and this package
+# is imported by every command (for its colours) while only pictures need it
 
 __all__ = ["render_figures", "draw_figures", "FIGURES", "strip_frames", "face_labels", "joint_centres",
            "draw_skeleton", "draw_frame_skeleton", "skeleton_pieces", "TOPOLOGICAL_COLOR", "MOTION_COLOR"]
@@ -232,8 +239,6 @@ def figure_deviation(scene: Scene, result, path: Path) -> Path:
 
 def figure_levels(scene: Scene, animation, result, path: Path, n_levels: int = 15) -> Path:
     """Fig. 2: f as pale colours, its level lines, and the feature points."""
-    from .levels import level_segments
-
     f = np.asarray(result.f, dtype=np.float64)
     fmax = float(np.nanmax(f)) if len(f) else 1.0
     fig, ax, cax = _single(scene, f"Feature points ({len(result.feature_points)}) and "
@@ -269,9 +274,6 @@ def figure_boundaries(scene: Scene, animation, result, path: Path) -> Path:
 
 def skeleton_pieces(skeleton) -> int:
     """Number of connected pieces of the skeleton's graph (a mesh of several parts has several)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     n_nodes = len(skeleton.nodes)
     if n_nodes == 0:
         return 0
@@ -300,8 +302,6 @@ def figure_skeleton(scene: Scene, result, path: Path) -> Path:
 
 def figure_segments(scene: Scene, result, path: Path) -> Path:
     """Fig. 5: the segmentation, one colour per skeleton edge."""
-    from ..exchange.colors import segment_colors
-
     labels = face_labels(np.asarray(result.segments, dtype=np.int64), scene.faces)
     n_segments = len(np.unique(labels[labels >= 0]))
     fig, ax, _ = _single(scene, f"Segmentation: {n_segments} segments, one per skeleton edge")
@@ -311,8 +311,6 @@ def figure_segments(scene: Scene, result, path: Path) -> Path:
 
 def figure_frames(view: View, animation, result, path: Path, frames=None) -> Path:
     """Fig. 6: a strip of frames, each with the skeleton where it is in that frame."""
-    from ..exchange.colors import segment_colors
-
     frames = strip_frames(animation.vertices) if frames is None else [int(t) for t in frames]
     scenes = [Scene(view, animation.vertices[t], animation.faces) for t in frames]
     lo = np.min([s.lo for s in scenes], axis=0)

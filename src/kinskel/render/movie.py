@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import OutputError
 from .camera import widest_side_view
+from .colors import segment_colors
 from .figures import DPI, draw_frame_skeleton, face_labels, joint_centres
 from .surface import Scene
 
@@ -18,13 +20,11 @@ MOVIE_FORMATS = ("gif", "mp4")
 
 def require_encoder(fmt: str) -> None:
     """Fail with a one-line :class:`~kinskel.errors.OutputError` when ``fmt`` cannot be written here."""
-    from ..errors import OutputError
-
     if fmt not in MOVIE_FORMATS:
         raise OutputError(f"unknown movie format {fmt!r}; choose one of {', '.join(MOVIE_FORMATS)}")
     if fmt == "mp4":
         try:
-            import imageio_ffmpeg  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401 - lazy: optional (the video extra)
         except ImportError:
             raise OutputError("MP4 output needs imageio-ffmpeg: pip install 'kinskel[video]' "
                               "(or write a GIF: --movie-format gif)") from None
@@ -41,10 +41,9 @@ def movie_frames(animation, result, width_px: int = 640, max_frames: int = 200):
     count : int, how many frames are yielded in all (longer sequences are subsampled evenly to
         ``max_frames``)
     """
+    # lazy: matplotlib takes about 0.2 s to import and only pictures need it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
-    from ..exchange.colors import segment_colors
 
     view = widest_side_view(animation.vertices[0][np.unique(animation.faces)])
     frames = np.arange(animation.n_frames)
@@ -105,7 +104,7 @@ def render_movie(path, animation, result, fps: float = 12.0, width_px: int = 640
 
 
 def _write_gif(path: Path, pictures, fps: float, progress) -> None:
-    from PIL import Image
+    from PIL import Image  # lazy: Pillow (a matplotlib dependency) is needed for GIFs only
 
     images = []
     for k, (_, rgb, total) in enumerate(pictures):
@@ -119,7 +118,7 @@ def _write_gif(path: Path, pictures, fps: float, progress) -> None:
 def _write_mp4(path: Path, pictures, fps: float, progress, block: int = 16) -> None:
     """H.264 in yuv420p (what every player decodes); the pictures are padded with white to a multiple
     of ``block`` pixels so that the encoder does not rescale them."""
-    import imageio_ffmpeg
+    import imageio_ffmpeg  # lazy: optional (the video extra)
 
     writer = None
     try:

@@ -63,7 +63,7 @@ class Scene:
     # --- drawing -------------------------------------------------------------------------------
     def draw_mesh(self, ax, face_rgb, alpha: float = 1.0, zorder: float = 1.0, shade: bool = True):
         """Add the shaded triangles to ``ax``; ``face_rgb`` is (m, 3) in [0, 1] or one colour."""
-        from matplotlib.collections import PolyCollection
+        from matplotlib.collections import PolyCollection  # lazy: slow to import, pictures only
 
         rgb = np.broadcast_to(np.asarray(face_rgb, dtype=np.float64), (len(self.faces), 3))
         if shade:

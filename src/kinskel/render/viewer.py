@@ -18,6 +18,7 @@ import numpy as np
 
 from ._viewer_page import PAGE
 from .camera import widest_side_view
+from .colors import scalar_colors, segment_colors
 from .figures import joint_centres
 
 __all__ = ["viewer_data", "viewer_html", "write_viewer"]
@@ -46,8 +47,6 @@ def viewer_data(animation, deviation, segments, skeleton, fps: float = 12.0,
     -------
     dict of plain JSON values (base64 strings for the arrays, little-endian)
     """
-    from ..exchange.colors import scalar_colors, segment_colors
-
     vertices = np.asarray(animation.vertices, dtype=np.float64)
     n_frames, n = vertices.shape[:2]
     per_frame = n * 3 * 2

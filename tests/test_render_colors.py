@@ -7,7 +7,7 @@ import pytest
 from matplotlib import colormaps
 
 from kinskel.errors import InputError
-from kinskel.exchange.colors import UNASSIGNED_COLOR, scalar_colors, segment_colors
+from kinskel.render.colors import UNASSIGNED_COLOR, scalar_colors, segment_colors
 
 
 def test_segments_get_distinct_stable_colours():

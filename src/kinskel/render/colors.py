@@ -14,6 +14,7 @@ UNASSIGNED_COLOR = np.array([160, 160, 160], dtype=np.uint8)
 
 def _palette(n: int) -> np.ndarray:
     """(n, 3) uint8 distinct colours: matplotlib's tab20 order, then golden-ratio hues."""
+    # lazy: matplotlib takes about 0.2 s to import; a .ply with colours needs only its colour maps
     from matplotlib import colormaps
     from matplotlib.colors import hsv_to_rgb
 
@@ -79,7 +80,7 @@ def scalar_colors(values, cmap: str = "viridis", vmin: float | None = None,
     >>> scalar_colors([0.0, 1.0]).tolist()
     [[68, 1, 84], [253, 231, 37]]
     """
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # lazy, as in _palette
 
     values = np.asarray(values, dtype=np.float64)
     if values.ndim != 1:
