@@ -28,6 +28,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components, shortest_path
 
 __all__ = ["Hierarchy", "bone_hierarchy"]
 
@@ -53,9 +55,6 @@ class Hierarchy:
 
 def _components(n_nodes: int, edges: np.ndarray, joined: np.ndarray) -> np.ndarray:
     """(K,) label of every edge: edges that share a node where ``joined`` (n_nodes,) bool get one label."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     K = len(edges)
     ends = edges.ravel()
     keep = joined[ends]
@@ -66,9 +65,6 @@ def _components(n_nodes: int, edges: np.ndarray, joined: np.ndarray) -> np.ndarr
 
 def _eccentricity(n_nodes: int, edges: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """(n_nodes,) largest shortest-path distance from every node to a node of its own piece."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import shortest_path
-
     pairs = np.sort(edges, axis=1)
     order = np.lexsort((lengths, pairs[:, 1], pairs[:, 0]))   # parallel edges: keep the shortest
     pairs, lengths = pairs[order], lengths[order]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
 from .core import Rig, skin, translation_matrices
 
@@ -12,8 +13,6 @@ __all__ = ["pose_transforms", "pose", "keyframe_rotations", "rotations_from_spec
 def _as_matrices(rotations, n_joints: int) -> np.ndarray:
     R = np.asarray(rotations, dtype=np.float64)
     if R.shape[-1] == 3 and R.ndim >= 2 and R.shape[-2:] != (3, 3):  # rotation vectors (radians)
-        from scipy.spatial.transform import Rotation
-
         R = Rotation.from_rotvec(R.reshape(-1, 3)).as_matrix().reshape(R.shape[:-1] + (3, 3))
     if R.ndim == 3:
         R = R[None]
@@ -64,8 +63,6 @@ def rotations_from_spec(spec) -> np.ndarray:
     """A (3, 3) rotation from a POSES.json entry: ``{"axis_angle": [x, y, z]}`` (axis times the angle in
     degrees), ``{"axis": [x, y, z], "angle": degrees}``, or ``{"euler": [a, b, c], "order": "ZXY"}``
     (degrees, intrinsic when the order is upper case, as in scipy)."""
-    from scipy.spatial.transform import Rotation
-
     if isinstance(spec, (list, tuple)):
         spec = {"axis_angle": spec}
     if "axis_angle" in spec:
@@ -111,8 +108,6 @@ def keyframe_rotations(rig: Rig, keyframes: list, n_frames: int | None = None,
     -------
     rotations : (T, J, 3, 3), root_translations : (T, 3)
     """
-    from scipy.spatial.transform import Rotation, Slerp
-
     keyframes = sorted(keyframes, key=lambda k: int(k["frame"]))
     if not keyframes:
         raise ValueError("no keyframes")
