@@ -389,10 +389,9 @@ def test_a_failed_write_leaves_no_partial_output(result, capsys, monkeypatch, na
     folder, and an earlier result (replaced with --overwrite) left as it was."""
     import kinskel.commands.demo
     import kinskel.commands.extract
-    import kinskel.exchange.npz
     import kinskel.render.figures
     import kinskel.render.viewer
-    import kinskel.rig.glb
+    from kinskel.exchange import RIG_WRITERS, WRITERS
     from kinskel.exchange import frames as frames_module
 
     out, poses, source = result
@@ -401,11 +400,14 @@ def test_a_failed_write_leaves_no_partial_output(result, capsys, monkeypatch, na
                "demo": (kinskel.commands.demo, "write_result", 0),
                "render": (kinskel.render.figures, "draw_figures", 0),
                "view": (kinskel.render.viewer, "write_viewer", 0),
-               "export": (kinskel.rig.glb, "export", 1),
-               "pose": (kinskel.exchange.npz, "export", 1),
+               "export": (RIG_WRITERS, ".glb", 1),  # the format registry, which the commands look up
+               "pose": (WRITERS, ".npz", 1),
                "pose-frames": (frames_module, "export", 1)}
     module, attribute, argument = writers[name]
-    monkeypatch.setattr(module, attribute, _half_written(argument))
+    if isinstance(module, dict):
+        monkeypatch.setitem(module, attribute, _half_written(argument))
+    else:
+        monkeypatch.setattr(module, attribute, _half_written(argument))
     if earlier:
         old = target / "skeleton.json" if not target.suffix else target
         if name == "render":

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..exchange import RIG_WRITERS
 
 DESCRIPTION = """\
 Build the rig of the animation that `kinskel extract` read into OUT (its skeleton.json names the input
@@ -33,7 +34,8 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("export", help="write the rig of an extraction result as .glb or .bvh",
                               description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("out", metavar="OUT", help="a folder written by `kinskel extract`")
-    p.add_argument("--format", choices=("glb", "bvh"), default="glb", help="file format (default glb)")
+    p.add_argument("--format", choices=[suffix[1:] for suffix in RIG_WRITERS], default="glb",
+                   help="file format (default glb)")
     p.add_argument("-o", "--output", help="file to write (default OUT/rig.glb or OUT/rig.bvh)")
     add_rig_flags(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
@@ -74,12 +76,12 @@ def load_rig(args):
 
 def run(args) -> int:
     from .._output import atomic_output_file, check_output_file
-    from ..rig import bvh, glb, reconstruction_error
+    from ..rig import reconstruction_error
 
     target = check_output_file(args.output or Path(args.out) / f"rig.{args.format}", args.overwrite)
     animation, rig = load_rig(args)
     with atomic_output_file(target) as tmp:
-        (glb if args.format == "glb" else bvh).export(rig, tmp)
+        RIG_WRITERS[f".{args.format}"](rig, tmp)
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
         print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import InputError
+from ..exchange import RIG_WRITERS, WRITERS, frames
 from .export import add_rig_flags, load_rig
 
 DESCRIPTION = """\
@@ -53,22 +54,14 @@ def read_poses(path) -> dict:
 
 
 def write_animation(animation, rig, transforms, target: Path, frame_format: str) -> list:
-    from ..exchange import frames, mdd, npz, pc2
-    from ..rig import bvh, glb
-
+    """Write the posed ``animation`` (or, for a rig format, ``rig`` moved by ``transforms``) to
+    ``target``, by its extension (:data:`kinskel.exchange.WRITERS`, :data:`~kinskel.exchange.RIG_WRITERS`);
+    any other name is a folder of frames. Returns the paths written."""
     suffix = target.suffix.lower()
-    fps = 1.0 / float(animation.times[1] - animation.times[0]) if animation.times is not None \
-        and len(animation.times) > 1 else 24.0
-    if suffix == ".npz":
-        npz.export(animation, target)
-    elif suffix == ".pc2":
-        pc2.export(animation, target)
-    elif suffix == ".mdd":
-        mdd.export(animation, target, fps=fps)
-    elif suffix == ".glb":
-        glb.export(rig, target, transforms=transforms, times=animation.times)
-    elif suffix == ".bvh":
-        bvh.export(rig, target, transforms=transforms, frame_time=1.0 / fps)
+    if suffix in RIG_WRITERS:
+        RIG_WRITERS[suffix](rig, target, transforms=transforms, times=animation.times)
+    elif suffix in WRITERS:
+        WRITERS[suffix](animation, target)
     else:
         return frames.export(animation, target, format=frame_format)
     return [target]
@@ -83,7 +76,7 @@ def run(args) -> int:
     from .._output import atomic_output_dir, atomic_output_file, check_output_dir, check_output_file
 
     target = Path(args.output)
-    as_file = target.suffix.lower() in (".npz", ".pc2", ".mdd", ".glb", ".bvh")
+    as_file = target.suffix.lower() in WRITERS or target.suffix.lower() in RIG_WRITERS
     if as_file:
         check_output_file(target, args.overwrite)
     else:

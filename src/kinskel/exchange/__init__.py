@@ -1,36 +1,44 @@
-"""Reading and writing files: one module per format, each with ``load`` and/or ``export``.
+"""Reading and writing files: one module per format, each registering what it reads and writes.
 
 :func:`load` picks the reader from the path: a folder of frames or a glob pattern (:mod:`.frames`), else
-the file's extension.
+the file's extension in :data:`READERS`. Each format module declares its own ``READERS`` (extension ->
+``load(path, **options)``), ``WRITERS`` (extension -> ``export(animation, path)``, for formats that hold
+a whole animation) and ``RIG_WRITERS`` (extension -> ``export_rig(rig, path, transforms=None,
+times=None)``), as trimesh's ``_ply_loaders`` / ``_ply_exporters``; this package merges them.
 
 ========================  ==========================================================
-``.npz`` / ``.npy``       :mod:`.npz` (an ``.npy`` of vertices takes ``mesh=`` for faces)
+``.npz``                  :mod:`.npz` (read and written)
+``.npy``                  :mod:`.npy`, vertices alone: takes ``mesh=`` for faces
 ``.obj .ply .off .stl``   one mesh, a one-frame animation (:mod:`.obj`, :mod:`.ply`, ...)
 folder, ``frames/*.obj``  one mesh file per frame (:mod:`.frames`)
-``.pc2`` / ``.mdd``       point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`)
-``.gltf`` / ``.glb``      skinned and morph-target animations (:mod:`.gltf`)
+``.pc2`` / ``.mdd``       point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`; read and written)
+``.gltf`` / ``.glb``      skinned and morph-target animations (:mod:`.gltf`); a rig is written as ``.glb``
+``.bvh``                  a rig's motion, written (:mod:`.bvh`)
 ``.abc .fbx .blend``      through Blender's ``bpy`` in its own environment (:mod:`.blender`)
 ========================  ==========================================================
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
+from . import blender, bvh, frames, gltf, mdd, npy, npz, obj, off, pc2, ply, stl
 
-__all__ = ["load", "READERS"]
+__all__ = ["load", "READERS", "WRITERS", "RIG_WRITERS"]
 
-READERS = {
-    ".npz": "npz", ".npy": "npz",
-    ".obj": "obj", ".ply": "ply", ".off": "off", ".stl": "stl",
-    ".pc2": "pc2", ".mdd": "mdd",
-    ".gltf": "gltf", ".glb": "gltf",
-    ".abc": "blender", ".fbx": "blender", ".blend": "blender",
-}
-"""The module (in :mod:`kinskel.exchange`) that reads each file extension."""
+READERS = {**npz.READERS, **npy.READERS, **obj.READERS, **ply.READERS, **off.READERS, **stl.READERS,
+           **pc2.READERS, **mdd.READERS, **gltf.READERS, **blender.READERS}
+"""The reader of each file extension: ``load(path, **options) -> Animation``."""
+
+WRITERS = {**npz.WRITERS, **pc2.WRITERS, **mdd.WRITERS}
+"""The writer of each file extension that holds a whole animation: ``export(animation, path)``. (One-mesh
+formats write a folder of frames: :func:`kinskel.exchange.frames.export`.)"""
+
+RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS}
+"""The writer of each file extension that holds a rig: ``export_rig(rig, path, transforms=None,
+times=None)``, ``transforms`` (T, J, 4, 4) a re-posed motion and ``times`` (T,) seconds."""
 
 
 def load(path, **options) -> Animation:
@@ -51,8 +59,6 @@ def load(path, **options) -> Animation:
         With a one-line message naming the file and what is wrong (:class:`FormatError` when the file is
         not what its format says).
     """
-    from . import frames
-
     text = str(path)
     path = Path(path)
     try:
@@ -78,5 +84,4 @@ def _load_file(path: Path, options: dict) -> Animation:
                           f"(kinskel reads {known}, folders and glob patterns of frames)")
     if not path.exists():
         raise InputError(f"{path}: no such file")
-    module = importlib.import_module(f".{READERS[suffix]}", __name__)
-    return module.load(path, **options)
+    return READERS[suffix](path, **options)

@@ -67,7 +67,7 @@ def main():
     if len(sys.argv) != 4:
         fail("usage: _blender_worker.py INPUT OUTPUT.npz OPTIONS_JSON")
     source, target, options = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
-    try:
+    try:  # here, not at the top: this runs in Blender's own Python, and the message must say what is missing
         import bpy
         import numpy as np
     except ImportError as exc:

@@ -13,6 +13,7 @@ kinskel looks for that interpreter, or the one named by the environment variable
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -25,7 +26,7 @@ import numpy as np
 from ..animation import Animation
 from ..errors import FormatError, InputError
 
-__all__ = ["load", "bpy_python", "INSTALL_HINT", "ENV_VAR"]
+__all__ = ["load", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS"]
 
 ENV_VAR = "KINSKEL_BPY_PYTHON"
 DEFAULT_ENV = Path("~/.kinskel-bpy/bin/python")
@@ -43,7 +44,6 @@ def bpy_python() -> str | None:
     default = DEFAULT_ENV.expanduser()
     if default.exists():
         return str(default)
-    import importlib.util
     if importlib.util.find_spec("bpy") is not None:
         return sys.executable
     return None
@@ -118,3 +118,7 @@ def _worker_error(path: Path, python: str, run: subprocess.CompletedProcess) -> 
         return FormatError(f"{path}: {reported[-1]}")
     last = lines[-1] if lines else f"exit status {run.returncode}"
     return FormatError(f"{path}: Blender failed ({last})")
+
+
+READERS = {".abc": load, ".fbx": load, ".blend": load}
+"""The file extensions this module reads."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..animation import Animation, check_coordinates
 from ..errors import FormatError, InputError, OutputError
-from . import obj, off, ply, stl
+from . import npz, obj, off, ply, stl
 
 __all__ = ["load", "export", "read_mesh", "frame_files", "natural_key", "MESH_FORMATS", "is_pattern"]
 
@@ -161,7 +161,6 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        from . import npz
         animation = npz.load(path)
         return animation.vertices[0], animation.faces
     if suffix not in MESH_FORMATS:

@@ -1,5 +1,5 @@
 """glTF 2.0 (``.gltf`` with embedded or external buffers, ``.glb``): skinned and morph-target animations
-sampled to frames.
+sampled to frames (:func:`load`), and a rig written as ``.glb`` (:func:`export_rig`).
 
 The reader evaluates what a viewer would show: node TRS channels sampled with LINEAR (quaternion slerp),
 STEP or CUBICSPLINE interpolation, world matrices down the node tree, morph targets weighted by the
@@ -21,11 +21,18 @@ import urllib.parse
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
+from ..geometry import vertex_normals
+from ..rig.core import translation_matrices
 
-__all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position"]
+__all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position", "export_rig",
+           "matrices_to_quaternions", "READERS", "RIG_WRITERS"]
 
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
                5126: np.float32}
@@ -35,15 +42,20 @@ _TRIANGLES, _STRIP, _FAN = 4, 5, 6
 
 
 # ----------------------------------------------------------------------------------------- file access
+def _pygltflib():
+    # lazy: pygltflib takes about 0.1 s to import and only glTF files need it
+    import pygltflib
+
+    return pygltflib
+
+
 class _File:
     """A parsed glTF document and lazy access to its buffers and accessors."""
 
     def __init__(self, path: Path):
-        import pygltflib
-
         self.path = path
         try:
-            self.doc = pygltflib.GLTF2().load(str(path))
+            self.doc = _pygltflib().GLTF2().load(str(path))
         except Exception as exc:  # noqa: BLE001 - pygltflib raises many kinds on malformed input
             raise FormatError(f"{path}: not a readable glTF file ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'malformed'})") from None
@@ -481,10 +493,6 @@ def weld_by_position(vertices: np.ndarray, tolerance: float) -> np.ndarray:
     (n,) int64 ``vertex_map``: the welded index of every vertex. Welded vertices are numbered in the
     order of their first file vertex.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     n = vertices.shape[1]
     if tolerance > 0:
         pairs = cKDTree(vertices[0]).query_pairs(tolerance, output_type="ndarray")
@@ -632,3 +640,149 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
     result.meta.update({"vertex_map": vertex_map, "animation": info["name"],
                         "animation_index": info["index"], "animations": info["animations"]})
     return result
+
+
+# ----------------------------------------------------------------------------------------- rig writer
+# Layout: node 0 holds the mesh and the skin; nodes 1..J are the joints (joint j is node j + 1), nested as
+# :attr:`Rig.parents` says, each at its pivot's rest offset from its parent with identity rotation. The
+# inverse bind matrices undo the rest pivots. One animation (``name``) has a translation and a rotation
+# channel for every joint node, sampled (LINEAR) at the frame times.
+_FLOAT, _USHORT, _UINT = 5126, 5123, 5125
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (x, y, z, w) of rotations (..., 3, 3), sign-continuous along axis 0."""
+    shape = R.shape[:-2]
+    q = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(shape + (4,))
+    if q.ndim >= 2 and len(q) > 1:  # flip to the hemisphere of the previous frame (no long-way slerp)
+        for t in range(1, len(q)):  # each frame's sign depends on the previous one's
+            flip = np.sum(q[t] * q[t - 1], axis=-1) < 0
+            q[t] = np.where(flip[..., None], -q[t], q[t])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+class _Blob:
+    """The binary chunk: aligned buffer views and accessors."""
+
+    def __init__(self, gltf):
+        self.gltf = gltf
+        self.data = bytearray()
+
+    def add(self, array: np.ndarray, component: int, kind: str, target=None, bounds=False) -> int:
+        gl = _pygltflib()
+        array = np.ascontiguousarray(array)
+        while len(self.data) % 4:
+            self.data.append(0)
+        offset = len(self.data)
+        self.data += array.tobytes()
+        view = gl.BufferView(buffer=0, byteOffset=offset, byteLength=array.nbytes, target=target)
+        self.gltf.bufferViews.append(view)
+        count = array.shape[0]
+        accessor = gl.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component,
+                               count=count, type=kind)
+        if bounds:
+            flat = array.reshape(count, -1)
+            accessor.min = flat.min(axis=0).astype(float).tolist()
+            accessor.max = flat.max(axis=0).astype(float).tolist()
+        self.gltf.accessors.append(accessor)
+        return len(self.gltf.accessors) - 1
+
+
+def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") -> Path:
+    """Write a :class:`kinskel.rig.Rig` as a ``.glb``: the rest mesh skinned to the joint hierarchy, and
+    its animation.
+
+    Parameters
+    ----------
+    rig : Rig
+    path : str or Path
+    transforms : (T, J, 4, 4), optional, bone transforms to animate with (default: the rig's own motion;
+        pass :func:`kinskel.rig.pose_transforms` for a re-posed animation)
+    times : (T,) seconds, optional (default: the rig's times, or 24 fps for other transforms)
+    name : str, of the mesh, the skin and the animation
+
+    Returns
+    -------
+    The path written.
+    """
+    gl = _pygltflib()
+    transforms = rig.transforms if transforms is None else np.asarray(transforms, dtype=np.float64)
+    if times is None:
+        times = rig.times if len(transforms) == rig.n_frames else np.arange(len(transforms)) / 24.0
+    times = np.asarray(times, dtype=np.float64)
+    if len(transforms) == 1:  # an animation sampler needs an increasing input; one frame is held for 1/24 s
+        transforms = np.concatenate([transforms, transforms])
+        times = np.array([times[0], times[0] + 1.0 / 24.0])
+    gltf = gl.GLTF2(asset=gl.Asset(version="2.0", generator="kinskel"))
+    blob = _Blob(gltf)
+    _add_skinned_mesh(gltf, blob, rig, name)
+    _add_joints(gltf, blob, rig, name)
+    _add_animation(gltf, blob, rig, transforms, times, name)
+    while len(blob.data) % 4:
+        blob.data.append(0)
+    gltf.buffers.append(gl.Buffer(byteLength=len(blob.data)))
+    gltf.set_binary_blob(bytes(blob.data))
+    path = Path(path)
+    gltf.save_binary(str(path))
+    return path
+
+
+def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str) -> None:
+    """Node 0: the rest mesh with normals and its (at most 4) joint influences per vertex."""
+    gl = _pygltflib()
+    rest = rig.rest_vertices.astype(np.float32)
+    positions = blob.add(rest, _FLOAT, "VEC3", _ARRAY_BUFFER, bounds=True)
+    normals = blob.add(vertex_normals(rig.rest_vertices, rig.faces).astype(np.float32), _FLOAT, "VEC3",
+                       _ARRAY_BUFFER)
+    weights = rig.weights.astype(np.float32)
+    weights /= weights.sum(axis=1, keepdims=True)
+    indices = np.where(weights > 0, rig.indices, 0).astype(np.uint16)
+    joints = blob.add(indices, _USHORT, "VEC4", _ARRAY_BUFFER)
+    weights_acc = blob.add(weights, _FLOAT, "VEC4", _ARRAY_BUFFER)
+    faces = blob.add(rig.faces.astype(np.uint32).reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER)
+    primitive = gl.Primitive(attributes=gl.Attributes(
+        POSITION=positions, NORMAL=normals, JOINTS_0=joints, WEIGHTS_0=weights_acc), indices=faces, mode=4)
+    gltf.meshes.append(gl.Mesh(name=name, primitives=[primitive]))
+    gltf.nodes.append(gl.Node(name=name, mesh=0, skin=0))
+
+
+def _add_joints(gltf, blob: _Blob, rig, name: str) -> None:
+    """Nodes 1..J (the joints at their rest offsets), the skin with its inverse bind matrices, the scene."""
+    gl = _pygltflib()
+    J = rig.n_joints
+    inverse_bind = translation_matrices(-rig.rest_positions).transpose(0, 2, 1).astype(np.float32)  # column-major
+    ibm = blob.add(inverse_bind.reshape(J, 16), _FLOAT, "MAT4")
+    offsets = rig.rest_offsets
+    for j, children in enumerate(rig.children):
+        gltf.nodes.append(gl.Node(name=rig.joint_names[j], translation=offsets[j].astype(float).tolist(),
+                                  children=[c + 1 for c in children] or None))
+    roots = [j + 1 for j in range(J) if rig.parents[j] < 0]
+    gltf.skins.append(gl.Skin(name=name, inverseBindMatrices=ibm, joints=list(range(1, J + 1)),
+                              skeleton=roots[0] if len(roots) == 1 else None))
+    gltf.scenes.append(gl.Scene(nodes=[0] + roots))
+    gltf.scene = 0
+
+
+def _add_animation(gltf, blob: _Blob, rig, transforms: np.ndarray, times: np.ndarray, name: str) -> None:
+    """A translation and a rotation channel for every joint node, sampled at ``times`` (T,)."""
+    gl = _pygltflib()
+    local, rotations = rig.local_motion(transforms)
+    rotations = matrices_to_quaternions(rotations).astype(np.float32)
+    translations = local[..., :3, 3].astype(np.float32)
+    time_acc = blob.add(times.astype(np.float32), _FLOAT, "SCALAR", bounds=True)
+    samplers, channels = [], []
+    for j in range(rig.n_joints):  # a loop over joints
+        for path_name, values, kind in (("translation", translations[:, j], "VEC3"),
+                                        ("rotation", rotations[:, j], "VEC4")):
+            samplers.append(gl.AnimationSampler(input=time_acc, output=blob.add(values, _FLOAT, kind),
+                                                interpolation="LINEAR"))
+            channels.append(gl.AnimationChannel(
+                sampler=len(samplers) - 1, target=gl.AnimationChannelTarget(node=j + 1, path=path_name)))
+    gltf.animations.append(gl.Animation(name=name, samplers=samplers, channels=channels))
+
+
+READERS = {".gltf": load, ".glb": load}
+"""The file extensions this module reads."""
+RIG_WRITERS = {".glb": export_rig}
+"""The file extensions this module writes a rig as: ``writer(rig, path, transforms=None, times=None)``."""

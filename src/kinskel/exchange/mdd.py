@@ -13,9 +13,9 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
-from ._cache import base_faces, check_sizes, read_floats
+from ._pointcache import base_faces, check_sizes, read_floats
 
-__all__ = ["load", "export"]
+__all__ = ["load", "export", "READERS", "WRITERS"]
 
 
 def load(path, mesh=None, faces=None, **_options) -> Animation:
@@ -24,11 +24,9 @@ def load(path, mesh=None, faces=None, **_options) -> Animation:
     Parameters
     ----------
     path : str or Path
-    mesh : str or Path
-        The base mesh (any mesh format kinskel reads) whose faces the cache animates; its vertex count
-        must be the cache's number of points.
-    faces : (m, 3) int, optional
-        The faces directly, instead of ``mesh``.
+    mesh, faces : str or Path, or (m, 3) int
+        The base mesh file whose faces the cache animates, or those faces (see
+        :func:`kinskel.exchange._pointcache.base_faces`).
 
     Returns
     -------
@@ -90,3 +88,9 @@ def export(animation: Animation, path, fps: float = 24.0, rest_pose: bool = Fals
             out.write(vertices.tobytes())
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+
+
+READERS = {".mdd": load}
+"""The file extensions this module reads."""
+WRITERS = {".mdd": export}
+"""The file extensions this module writes an animation as: ``writer(animation, path)``."""

@@ -15,7 +15,7 @@ from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
 from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
 
-__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "face_labels"]
+__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "face_labels", "READERS"]
 
 
 def read_bytes(path) -> bytes:
@@ -201,3 +201,7 @@ def export_segmented_obj(path, vertices, faces, labels) -> None:
         parts.append(f"g {name}\n")
         parts.append(_face_text(faces[order[begin:stop]]))
     _write(path, "".join(parts))
+
+
+READERS = {".obj": load}
+"""The file extensions this module reads."""

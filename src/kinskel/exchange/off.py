@@ -13,7 +13,7 @@ from ..errors import FormatError
 from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
 from .obj import _mesh_arrays, _number_format, _write, read_bytes
 
-__all__ = ["load", "read_mesh", "parse", "export", "export_mesh"]
+__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "READERS"]
 
 _KEYWORDS = (b"OFF", b"COFF", b"NOFF", b"CNOFF", b"STOFF", b"STCOFF", b"STNOFF", b"STCNOFF")
 
@@ -121,3 +121,7 @@ def export_mesh(path, vertices, faces) -> None:
 def export(animation: Animation, path, frame: int = 0) -> None:
     """Write one frame of ``animation`` as OFF."""
     export_mesh(path, animation.vertices[frame], animation.faces)
+
+
+READERS = {".off": load}
+"""The file extensions this module reads."""

@@ -13,9 +13,9 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
-from ._cache import base_faces, check_sizes
+from ._pointcache import base_faces, check_sizes
 
-__all__ = ["load", "export", "read_header", "MAGIC"]
+__all__ = ["load", "export", "read_header", "MAGIC", "READERS", "WRITERS"]
 
 MAGIC = b"POINTCACHE2\0"
 _HEADER = np.dtype([("magic", "S12"), ("version", "<i4"), ("points", "<i4"), ("start", "<f4"),
@@ -44,11 +44,9 @@ def load(path, mesh=None, faces=None, fps: float | None = None, **_options) -> A
     Parameters
     ----------
     path : str or Path
-    mesh : str or Path
-        The base mesh (any mesh format kinskel reads) whose faces the cache animates; its vertex count
-        must be the cache's number of points.
-    faces : (m, 3) int, optional
-        The faces directly, instead of ``mesh``.
+    mesh, faces : str or Path, or (m, 3) int
+        The base mesh file whose faces the cache animates, or those faces (see
+        :func:`kinskel.exchange._pointcache.base_faces`).
     fps : float, optional
         Frames per second: when given, ``times`` are the samples' frame numbers divided by ``fps``.
 
@@ -92,3 +90,9 @@ def export(animation: Animation, path, start_frame: float = 0.0, sample_rate: fl
             out.write(vertices.tobytes())
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+
+
+READERS = {".pc2": load}
+"""The file extensions this module reads."""
+WRITERS = {".pc2": export}
+"""The file extensions this module writes an animation as: ``writer(animation, path)``."""

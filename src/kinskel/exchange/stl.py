@@ -16,7 +16,7 @@ from ..errors import FormatError, OutputError
 from ._text import parse_numbers, split_lines
 from .obj import _mesh_arrays, read_bytes
 
-__all__ = ["load", "read_mesh", "read_corners", "parse_corners", "Weld", "export", "export_mesh"]
+__all__ = ["load", "read_mesh", "read_corners", "parse_corners", "Weld", "export", "export_mesh", "READERS"]
 
 _RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 
@@ -149,3 +149,7 @@ def export_mesh(path, vertices, faces) -> None:
 def export(animation: Animation, path, frame: int = 0) -> None:
     """Write one frame of ``animation`` as binary STL."""
     export_mesh(path, animation.vertices[frame], animation.faces)
+
+
+READERS = {".stl": load}
+"""The file extensions this module reads."""

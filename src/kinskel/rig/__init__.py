@@ -3,7 +3,8 @@
 - :func:`build_rig` turns an extraction result into a :class:`Rig` (bones = skeleton edges);
 - :func:`reconstruction_error` measures how well the rig's skinning reproduces the animation;
 - :func:`pose` re-animates the shape with new joint rotations (the paper's Fig. 7);
-- :mod:`kinskel.rig.glb` and :mod:`kinskel.rig.bvh` write the rig as glTF 2.0 binary and BVH.
+- :mod:`kinskel.rig.glb` and :mod:`kinskel.rig.bvh` write the rig as glTF 2.0 binary and BVH (the writers
+  live in :mod:`kinskel.exchange.gltf` and :mod:`kinskel.exchange.bvh`; these names stay for scripts).
 """
 
 from .core import Rig, build_rig, reconstruction_error, skin

@@ -1,4 +1,5 @@
-"""What point-cache readers (PC2, MDD) share: the base mesh that gives the faces, and reading the frames."""
+"""What point-cache readers (PC2, MDD, bare ``.npy`` vertices) share: the base mesh that gives the faces,
+and reading the frames."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, InputError
+from .frames import read_mesh
 
 
 def base_faces(path: Path, mesh, faces, n_points: int) -> np.ndarray:
@@ -19,7 +21,6 @@ def base_faces(path: Path, mesh, faces, n_points: int) -> np.ndarray:
         where = "the faces given"
         n_base = None
     elif mesh is not None:
-        from .frames import read_mesh
         vertices, faces = read_mesh(mesh)
         n_base = len(vertices)
         where = f"base mesh {mesh}"
