@@ -55,6 +55,41 @@ def test_rigid_fit_recovers_a_rigid_motion():
     np.testing.assert_allclose(M[:, :3, 3], t, atol=1e-10)
 
 
+def test_skinning_is_one_function_for_the_rig_and_the_test_animations():
+    """rig.skin and synth.skin are geometry.linear_blend_skinning: the weighted sum of the bones'
+    transforms applied to every rest vertex (repeated bones add up)."""
+    from kinskel import geometry, synth
+
+    assert kr.skin is geometry.linear_blend_skinning and synth.skin is geometry.linear_blend_skinning
+    rng = np.random.default_rng(4)
+    rest = rng.normal(size=(30, 3))
+    transforms = np.tile(np.eye(4), (3, 5, 1, 1))
+    transforms[..., :3, :] += 0.1 * rng.normal(size=(3, 5, 3, 4))
+    indices = rng.integers(0, 5, size=(30, 4))
+    indices[0] = [2, 2, 1, 0]
+    weights = rng.dirichlet(np.ones(4), size=30)
+    expected = np.zeros((3, 30, 3))
+    for k in range(4):  # the definition, one influence at a time
+        bone = transforms[:, indices[:, k]]                             # (T, n, 4, 4)
+        moved = np.einsum("tnab,nb->tna", bone[..., :3, :3], rest) + bone[..., :3, 3]
+        expected += weights[None, :, k, None] * moved
+    np.testing.assert_allclose(kr.skin(rest, indices, weights, transforms), expected, atol=1e-12)
+
+
+def test_rig_areas_and_normals_come_from_geometry():
+    from kinskel import geometry
+    from kinskel.rig.core import vertex_areas
+
+    creature = generate("ring", faces=1000, frames=2, seed=0)
+    rest, faces = creature.rest_vertices, creature.faces
+    areas = geometry.face_areas(rest, faces)
+    assert areas.shape == (len(faces),) and np.isclose(vertex_areas(rest, faces).sum(), areas.sum())
+    normals = geometry.vertex_normals(rest, faces)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    outward = np.einsum("ij,ij->i", normals, rest - rest.mean(0))  # a ring: away from its hole's axis
+    assert glb.vertex_normals is geometry.vertex_normals and np.mean(outward > 0) > 0.5
+
+
 def test_refined_weights_recover_true_skinning():
     creature = generate("snake", faces=2000, frames=6, seed=3)
     prior = np.where(creature.skin_weights > 0, 0.25, 0.0)

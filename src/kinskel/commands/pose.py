@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
+from ..animation import Animation
 from ..errors import InputError
 from ..exchange import RIG_WRITERS, WRITERS, frames
 from .export import add_rig_flags, load_rig
@@ -68,9 +71,6 @@ def write_animation(animation, rig, transforms, target: Path, frame_format: str)
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from ..animation import Animation
     from ..rig import keyframe_rotations, pose_transforms, skin
 
     from .._output import atomic_output_dir, atomic_output_file, check_output_dir, check_output_file

@@ -12,7 +12,8 @@ from .frames import read_mesh
 
 
 def base_faces(path: Path, mesh, faces, n_points: int) -> np.ndarray:
-    """The faces for a cache of ``n_points`` points: from ``faces`` (m, 3) or from the base ``mesh`` file.
+    """The faces for a cache of ``n_points`` points: from ``faces`` (m, 3) or from the base ``mesh`` file
+    (any mesh format kinskel reads, or an ``.npz`` animation), whose vertex count must be ``n_points``.
 
     Raises :class:`InputError` when neither is given and :class:`FormatError` when the vertex counts differ.
     """

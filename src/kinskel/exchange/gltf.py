@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from ..geometry import vertex_normals
+from ..geometry import linear_blend_skinning, vertex_normals
 from ..rig.core import translation_matrices
 
 __all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position", "export_rig",
@@ -467,14 +467,10 @@ def _primitive_frames(file, mesh_index, primitive, positions, node_index, node, 
         else:
             active = np.flatnonzero(weights[t])  # often few targets are on at a time
             rest = positions + np.tensordot(weights[t][active], deltas[active], 1)
-        homogeneous[:, :3] = rest
-        if skinned:
-            affine = skin[t][:, :3, :]  # (J, 3, 4)
-            out = np.zeros((n, 3))
-            for k in range(joints.shape[1]):  # 4 (or 8) influences per vertex
-                out += joint_weights[:, k, None] * np.einsum("vij,vj->vi", affine[joints[:, k]], homogeneous)
-            frames[t] = out
+        if skinned:  # frame by frame: morph targets change the rest shape, and memory stays O(n)
+            frames[t] = linear_blend_skinning(rest, joints, joint_weights, skin[t:t + 1])[0]
         else:
+            homogeneous[:, :3] = rest
             frames[t] = homogeneous @ world[node_index][t][:3, :].T
 
 

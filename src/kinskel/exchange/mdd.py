@@ -19,14 +19,8 @@ __all__ = ["load", "export", "READERS", "WRITERS"]
 
 
 def load(path, mesh=None, faces=None, **_options) -> Animation:
-    """Read an MDD point cache.
-
-    Parameters
-    ----------
-    path : str or Path
-    mesh, faces : str or Path, or (m, 3) int
-        The base mesh file whose faces the cache animates, or those faces (see
-        :func:`kinskel.exchange._pointcache.base_faces`).
+    """Read the MDD point cache ``path``, with the faces of the base ``mesh`` file or the ``faces``
+    (m, 3) given (:func:`~kinskel.exchange._pointcache.base_faces`).
 
     Returns
     -------

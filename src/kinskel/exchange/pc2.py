@@ -39,14 +39,11 @@ def read_header(file, path: Path) -> dict:
 
 
 def load(path, mesh=None, faces=None, fps: float | None = None, **_options) -> Animation:
-    """Read a PC2 point cache.
+    """Read the PC2 point cache ``path``, with the faces of the base ``mesh`` file or the ``faces``
+    (m, 3) given (:func:`~kinskel.exchange._pointcache.base_faces`).
 
     Parameters
     ----------
-    path : str or Path
-    mesh, faces : str or Path, or (m, 3) int
-        The base mesh file whose faces the cache animates, or those faces (see
-        :func:`kinskel.exchange._pointcache.base_faces`).
     fps : float, optional
         Frames per second: when given, ``times`` are the samples' frame numbers divided by ``fps``.
 
