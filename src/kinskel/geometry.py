@@ -1,8 +1,9 @@
-"""Free functions on mesh arrays, each written once: edges, boundaries, areas, normals, a rigid fit, level
-sets, face labels.
+"""Free functions on mesh arrays, each written once: edges, boundaries, areas, normals, a rigid (Kabsch)
+fit, skinning, level sets, face labels.
 
 Every function takes and returns plain arrays whose shapes its docstring states; the cached
-:class:`kinskel.surface.Surface` calls them, as trimesh's ``Trimesh`` calls its free functions.
+:class:`kinskel.surface.Surface` calls them, as trimesh's ``Trimesh`` calls its free functions, and so do
+the rig, the file readers and writers and the test animations, instead of their own copies.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "ContourSet",
-           "level_segments", "face_labels"]
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "linear_blend_skinning",
+           "ContourSet", "level_segments", "face_labels"]
 
 FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
 
@@ -157,6 +158,38 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R = np.einsum("tji,tj,tkj->tik", Vt, D, U)        # V diag(1,1,d) U^T
     trans = q0 - np.einsum("tij,j->ti", R, p0)
     return R, trans
+
+
+def linear_blend_skinning(rest: np.ndarray, indices: np.ndarray, weights: np.ndarray,
+                          transforms: np.ndarray) -> np.ndarray:
+    """Linear blend skinning: every vertex moved by the weighted sum of its bones' transforms.
+
+    Parameters
+    ----------
+    rest : (n, 3) float, the rest pose
+    indices, weights : (n, k) int / float, every vertex's influences (bone index, weight)
+    transforms : (T, K, 4, 4) float, every bone's transform from the rest pose in every frame
+
+    Returns
+    -------
+    (T, n, 3) float64 skinned positions
+
+    Examples
+    --------
+    >>> move = np.eye(4)[None, None].repeat(2, axis=1)
+    >>> move[0, 1, :3, 3] = [2.0, 0.0, 0.0]              # bone 1 moves by +2 along x
+    >>> linear_blend_skinning(np.zeros((1, 3)), [[0, 1]], [[0.5, 0.5]], move)
+    array([[[1., 0., 0.]]])
+    """
+    rest = np.asarray(rest, dtype=np.float64)
+    indices, weights = np.asarray(indices), np.asarray(weights)
+    n, T, K = len(rest), transforms.shape[0], transforms.shape[1]
+    W = sp.csr_matrix((np.ravel(weights), (np.repeat(np.arange(n), indices.shape[1]), np.ravel(indices))),
+                      shape=(n, K))
+    # one sparse product for all frames: the blended 3 x 4 matrix of every vertex in every frame
+    rows = np.ascontiguousarray(np.moveaxis(transforms[:, :, :3, :], 1, 0)).reshape(K, T * 12)
+    blended = np.moveaxis(np.asarray(W @ rows).reshape(n, T, 3, 4), 1, 0)  # (T, n, 3, 4)
+    return np.einsum("tnab,nb->tna", blended[..., :3], rest) + blended[..., 3]
 
 
 @dataclass

@@ -23,7 +23,7 @@ import numpy as np
 from . import exchange
 from ._output import atomic_output_dir, check_output_dir
 from .errors import FormatError, InputError, KinskelError
-from .exchange.colors import scalar_colors, segment_colors
+from .render.colors import scalar_colors, segment_colors
 from .exchange.obj import export_segmented_obj
 from .exchange.ply import export_mesh
 from .exchange.skeleton_json import dumps, fields_arrays, load_skeleton, result_to_dict

@@ -13,22 +13,14 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
-from ._cache import base_faces, check_sizes, read_floats
+from ._pointcache import base_faces, check_sizes, read_floats
 
-__all__ = ["load", "export"]
+__all__ = ["load", "export", "READERS", "WRITERS"]
 
 
 def load(path, mesh=None, faces=None, **_options) -> Animation:
-    """Read an MDD point cache.
-
-    Parameters
-    ----------
-    path : str or Path
-    mesh : str or Path
-        The base mesh (any mesh format kinskel reads) whose faces the cache animates; its vertex count
-        must be the cache's number of points.
-    faces : (m, 3) int, optional
-        The faces directly, instead of ``mesh``.
+    """Read the MDD point cache ``path``, with the faces of the base ``mesh`` file or the ``faces``
+    (m, 3) given (:func:`~kinskel.exchange._pointcache.base_faces`).
 
     Returns
     -------
@@ -90,3 +82,9 @@ def export(animation: Animation, path, fps: float = 24.0, rest_pose: bool = Fals
             out.write(vertices.tobytes())
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+
+
+READERS = {".mdd": load}
+"""The file extensions this module reads."""
+WRITERS = {".mdd": export}
+"""The file extensions this module writes an animation as: ``writer(animation, path)``."""

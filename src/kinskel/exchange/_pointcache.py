@@ -1,4 +1,5 @@
-"""What point-cache readers (PC2, MDD) share: the base mesh that gives the faces, and reading the frames."""
+"""What point-cache readers (PC2, MDD, bare ``.npy`` vertices) share: the base mesh that gives the faces,
+and reading the frames."""
 
 from __future__ import annotations
 
@@ -7,10 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, InputError
+from .frames import read_mesh
 
 
 def base_faces(path: Path, mesh, faces, n_points: int) -> np.ndarray:
-    """The faces for a cache of ``n_points`` points: from ``faces`` (m, 3) or from the base ``mesh`` file.
+    """The faces for a cache of ``n_points`` points: from ``faces`` (m, 3) or from the base ``mesh`` file
+    (any mesh format kinskel reads, or an ``.npz`` animation), whose vertex count must be ``n_points``.
 
     Raises :class:`InputError` when neither is given and :class:`FormatError` when the vertex counts differ.
     """
@@ -19,7 +22,6 @@ def base_faces(path: Path, mesh, faces, n_points: int) -> np.ndarray:
         where = "the faces given"
         n_base = None
     elif mesh is not None:
-        from .frames import read_mesh
         vertices, faces = read_mesh(mesh)
         n_base = len(vertices)
         where = f"base mesh {mesh}"
