@@ -15,8 +15,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "linear_blend_skinning",
-           "ContourSet", "level_segments", "face_labels"]
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "translation_matrices",
+           "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
 
 FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
 
@@ -158,6 +158,20 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R = np.einsum("tji,tj,tkj->tik", Vt, D, U)        # V diag(1,1,d) U^T
     trans = q0 - np.einsum("tij,j->ti", R, p0)
     return R, trans
+
+
+def translation_matrices(offsets: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) float64 homogeneous translations by ``offsets`` (..., 3).
+
+    Examples
+    --------
+    >>> translation_matrices([[1.0, 2.0, 3.0]])[0, :3, 3].tolist()
+    [1.0, 2.0, 3.0]
+    """
+    offsets = np.asarray(offsets, dtype=np.float64)
+    M = np.broadcast_to(np.eye(4), offsets.shape[:-1] + (4, 4)).copy()
+    M[..., :3, 3] = offsets
+    return M
 
 
 def linear_blend_skinning(rest: np.ndarray, indices: np.ndarray, weights: np.ndarray,

@@ -28,8 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from ..geometry import linear_blend_skinning, vertex_normals
-from ..rig.core import translation_matrices
+from ..geometry import linear_blend_skinning, translation_matrices, vertex_normals
 
 __all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position", "export_rig",
            "matrices_to_quaternions", "READERS", "RIG_WRITERS"]

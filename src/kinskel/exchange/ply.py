@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from ..animation import Animation
@@ -211,10 +210,25 @@ def _binary_faces_mixed(buffer, offset, order, face, failure: str):
     return fan_triangulate(flat, rows, corners), end
 
 
-@numba.njit(cache=True)
-def _walk_records(data, pos, n, before, count_size, big_endian, index_size, after):  # pragma: no cover
+def _walk_records(data, pos, n, before, count_size, big_endian, index_size, after):
     """Walk ``n`` face records of a binary PLY from byte ``pos`` of ``data``: the start of every record's
     index list and its corner count, and the byte after the last record (-1 when the data ends first)."""
+    global _walk_records_compiled
+    if _walk_records_compiled is None:
+        # numba takes ~0.3 s to import: a binary PLY with a face list pays it, not every import of
+        # kinskel.exchange (which `kinskel --help` does, for the formats its commands list)
+        from numba import njit
+
+        _walk_records_compiled = njit(cache=True)(_walk_records_loop)
+    return _walk_records_compiled(data, pos, n, before, count_size, big_endian, index_size, after)
+
+
+_walk_records_compiled = None
+
+
+def _walk_records_loop(data, pos, n, before, count_size, big_endian, index_size, after):  # pragma: no cover
+    """:func:`_walk_records` in plain Python, for numba to compile: a loop over the records, since each
+    record's length depends on the one before."""
     starts = np.empty(n, dtype=np.int64)
     corners = np.empty(n, dtype=np.int64)
     for f in range(n):

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..animation import as_animation
-from ..geometry import face_areas
+from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
 from .hierarchy import bone_hierarchy
 from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
@@ -18,14 +18,6 @@ __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matr
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
-
-
-def translation_matrices(offsets: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) translations by ``offsets`` (..., 3)."""
-    offsets = np.asarray(offsets, dtype=np.float64)
-    M = np.broadcast_to(np.eye(4), offsets.shape[:-1] + (4, 4)).copy()
-    M[..., :3, 3] = offsets
-    return M
 
 
 @dataclass
