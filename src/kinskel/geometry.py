@@ -112,7 +112,9 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(..., m, 3) float64 unit normals of the faces (right-hand rule); degenerate faces get (0, 0, 0)."""
     c = _face_cross(vertices, faces)
-    length = np.sqrt(np.einsum("...k,...k->...", c, c))[..., None]
+    # np.linalg.norm, not face_areas' einsum (which rounds differently in the last bit): the renderer's
+    # shading stays bit for bit what it was when it had its own copy
+    length = np.linalg.norm(c, axis=-1, keepdims=True)
     return c / np.where(length > 0, length, 1.0)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, OutputError
+from ..geometry import face_normals
 from ._text import parse_numbers, split_lines
 from .obj import _mesh_arrays, read_bytes
 
@@ -130,12 +131,10 @@ def load(path, **_options) -> Animation:
 def export_mesh(path, vertices, faces) -> None:
     """Write a triangle mesh as binary STL (float32 corners and unit normals)."""
     vertices, faces = _mesh_arrays(vertices, faces)
-    corners = vertices[faces].astype(np.float32)
-    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    stored = vertices.astype(np.float32)
     records = np.zeros(len(faces), dtype=_RECORD)
-    records["normal"] = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-    records["corners"] = corners
+    records["normal"] = face_normals(stored, faces)  # of the triangles as written; (0, 0, 0) if degenerate
+    records["corners"] = stored[faces]
     header = b"binary STL written by kinskel".ljust(80, b" ")
     try:
         with open(path, "wb") as out:

@@ -11,20 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import face_normals
 from .camera import View
 
 __all__ = ["Scene", "face_normals", "lambert"]
 
 LIGHT = np.array([-0.35, 0.55, 1.0]) / np.linalg.norm([-0.35, 0.55, 1.0])
 """Light direction in screen coordinates: from the viewer's upper left."""
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m, 3) unit normals of the faces of ``vertices`` (n, 3); degenerate faces get (0, 0, 0)."""
-    tri = vertices[faces]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(normal, axis=1, keepdims=True)
-    return normal / np.where(length > 0, length, 1.0)
 
 
 def lambert(rgb: np.ndarray, normals: np.ndarray, ambient: float = 0.38) -> np.ndarray:
