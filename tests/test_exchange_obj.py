@@ -8,6 +8,7 @@ import trimesh
 
 from kinskel.errors import FormatError, InputError
 from kinskel.exchange import load, obj
+from kinskel.geometry import face_labels
 
 
 def test_round_trip_of_a_real_mesh_is_exact(tmp_path, horse):
@@ -103,7 +104,7 @@ def test_segmented_obj_has_one_group_per_segment(tmp_path, horse):
     # the mesh reads back whole, and each group holds the faces of its segment
     v, f = obj.read_mesh(tmp_path / "seg.obj")
     assert len(v) == len(vertices[0]) and len(f) == len(faces)
-    per_face = obj.face_labels(faces, labels)
+    per_face = face_labels(labels, faces)
     block = text.split("g segment_1\n")[1]
     assert block.count("\nf ") + 1 == np.sum(per_face == 1)
     assert {tuple(r) for r in f.tolist()} == {tuple(r) for r in faces.tolist()}

@@ -37,6 +37,7 @@ from skimage.measure import marching_cubes
 
 from .animation import Animation
 from .errors import FormatError, InputError
+from .geometry import face_areas
 from .geometry import linear_blend_skinning as skin
 
 __all__ = ["SHAPES", "SynthAnimation", "GroundTruth", "Creature", "generate", "build_creature",
@@ -513,11 +514,6 @@ def taubin_smooth(vertices: np.ndarray, faces: np.ndarray, iterations: int = 8,
     return v
 
 
-def _surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
-
-
 def euler_genus(vertices_count: int, faces: np.ndarray) -> float:
     """Genus ``(2 - V + E - F) / 2`` of a closed connected triangle mesh with ``vertices_count`` vertices."""
     edges = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
@@ -572,7 +568,7 @@ def mesh_creature(creature: Creature, faces: int = 10000) -> tuple[np.ndarray, n
         raise InputError(f"faces={faces}: at least 500 faces are needed")
     coarse_spacing = creature.height / 60.0
     verts, tris = polygonize(creature, coarse_spacing, smoothing_iterations=0)
-    area = _surface_area(verts, tris)
+    area = float(face_areas(verts, tris).sum())
     spacing = np.sqrt(_FACES_PER_AREA_AT_UNIT_SPACING * area / faces)
     for _ in range(3):
         verts, tris = polygonize(creature, spacing)

@@ -13,9 +13,10 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, OutputError
+from ..geometry import face_labels
 from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
 
-__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "face_labels", "READERS"]
+__all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "READERS"]
 
 
 def read_bytes(path) -> bytes:
@@ -164,14 +165,6 @@ def export(animation: Animation, path, frame: int = 0) -> None:
     export_mesh(path, animation.vertices[frame], animation.faces)
 
 
-def face_labels(faces, labels) -> np.ndarray:
-    """(m,) the segment of each face from per-vertex ``labels``: the label two or three corners share,
-    else the first corner's."""
-    faces = np.asarray(faces, dtype=np.int64)
-    corner = np.asarray(labels)[faces]
-    return np.where(corner[:, 1] == corner[:, 2], corner[:, 1], corner[:, 0])
-
-
 def export_segmented_obj(path, vertices, faces, labels) -> None:
     """Write a mesh as OBJ with one group ``g segment_k`` per segment.
 
@@ -191,7 +184,7 @@ def export_segmented_obj(path, vertices, faces, labels) -> None:
     labels = np.asarray(labels)
     if labels.shape != (len(vertices),):
         raise InputError(f"labels must have shape ({len(vertices)},) (one per vertex), got {labels.shape}")
-    per_face = face_labels(faces, labels)
+    per_face = face_labels(labels, faces)
     order = np.argsort(per_face, kind="stable")
     groups, starts = np.unique(per_face[order], return_index=True)
     stops = np.append(starts[1:], len(order))
