@@ -889,3 +889,4 @@ def generate(shape: str = "hand", faces: int = 10000, frames: int = 30, amplitud
               "global_translation": global_translation}
     return SynthAnimation(vertices, tris, joints, parents.copy(), articulated, list(creature.joint_names),
                           shape, rest_vertices, indices, weights, transforms, _GENUS[shape], params)
+from .synth_random import *  # noqa: E402,F401,F403  the randomised family (held-out benchmark)
