@@ -37,8 +37,8 @@ from .skeleton import Skeleton, SkeletonNode
 from .synth import GroundTruth, SynthAnimation, load_truth
 
 __all__ = ["Evaluation", "Scores", "JointScore", "MotionNodes", "evaluate", "articulations_from_joints",
-           "read_motion_nodes", "read_truth", "skeleton_from_truth", "DEFAULT_CUTOFF",
-           "DEFAULT_MIN_ANGLE"]
+           "read_motion_nodes", "read_truth", "skeleton_from_truth", "doubled_nodes", "DEFAULT_CUTOFF",
+           "DEFAULT_MIN_ANGLE", "DEFAULT_DOUBLED"]
 
 DEFAULT_CUTOFF = 5.0
 """Matching cutoff in % of the bounding-box height. The paper's error is 0.44% and neighbouring
@@ -47,6 +47,10 @@ node that belongs to another joint."""
 
 DEFAULT_MIN_ANGLE = 5.0
 """Degrees: a rigged joint is an articulation when the angle between two of its bones varies by more."""
+
+DEFAULT_DOUBLED = 1.0
+"""% of the bounding-box height: two motion nodes whose fitted centres are closer are one joint found
+twice (neighbouring articulations of the generated shapes are at least 8% apart)."""
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -468,3 +472,31 @@ def evaluate(skeleton, truth, cutoff: float = DEFAULT_CUTOFF, height_axis="y",
         fitted = _match("fitted joint centres", joint_positions, nodes.ids, **kwargs)
     return Evaluation(positions, fitted, len(joint_ids), int(nodes.positions.shape[1]), height, axis,
                       float(cutoff), int(joints.shape[0]), nodes.source, ground_truth.source)
+
+
+def doubled_nodes(skeleton, bbox_height: float, within: float = DEFAULT_DOUBLED) -> list:
+    """Pairs of motion nodes that sit on one joint: fitted centres (the barycenter where a node has
+    none) closer than ``within`` % of ``bbox_height``, as the frame-averaged distance.
+
+    Parameters
+    ----------
+    skeleton : anything :func:`read_motion_nodes` accepts
+    bbox_height : float, > 0, e.g. :attr:`Evaluation.bbox_height`
+    within : float, % of ``bbox_height``
+
+    Returns
+    -------
+    list of (node id, node id, distance in % of the height), closest first
+    """
+    if not bbox_height > 0:
+        raise InputError(f"bbox_height={bbox_height}: the height must be > 0")
+    nodes = read_motion_nodes(skeleton)
+    points = nodes.positions
+    if nodes.joint_positions is not None:
+        points = np.where(np.isfinite(nodes.joint_positions), nodes.joint_positions, points)
+    distance = 100.0 * np.linalg.norm(points[:, :, None] - points[:, None], axis=3).mean(0) / bbox_height
+    first, second = np.triu_indices(len(nodes.ids), k=1)
+    close = distance[first, second] < within
+    pairs = [(int(nodes.ids[a]), int(nodes.ids[b]), float(distance[a, b]))
+             for a, b in zip(first[close], second[close])]
+    return sorted(pairs, key=lambda pair: pair[2])

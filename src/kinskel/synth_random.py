@@ -497,6 +497,26 @@ def _draw_once(seed: int, choices: dict, rng) -> RandomCreature:
                               np.array(rig.parents, dtype=np.int64), rig.blobs, rig.paths,
                               skin_parameter=choices["skin_parameter"])
     creature.blend = choices["blend_fraction"] * creature.min_radius
+    return _stand_up(creature)
+
+
+def _stand_up(creature: RandomCreature) -> RandomCreature:
+    """The creature turned so that its longest principal extent is along y (the height that
+    normalises every error) and the next along x; the centroid of its parts moves to the origin."""
+    points = np.concatenate([p.points for p in creature.paths] + [b.center[None] for b in creature.blobs])
+    weights = np.concatenate([np.ones(len(p.points)) for p in creature.paths] +
+                             [[4.0 * b.radii.mean() / creature.min_radius] for b in creature.blobs])
+    centre = np.average(points, axis=0, weights=weights)
+    _, vectors = np.linalg.eigh(np.cov((points - centre).T, aweights=weights))
+    rotation = np.stack([vectors[:, 1], vectors[:, 2], vectors[:, 0]])  # rows: new x, y, z
+    if np.linalg.det(rotation) < 0:
+        rotation[2] *= -1
+    creature.rest_joints = (creature.rest_joints - centre) @ rotation.T
+    for path in creature.paths:
+        path.points = (path.points - centre) @ rotation.T
+    for blob in creature.blobs:
+        blob.center = rotation @ (blob.center - centre)
+        blob.rotation = rotation @ blob.rotation
     return creature
 
 
@@ -606,11 +626,11 @@ def _implicit_pass(creature: RandomCreature, spacing: float, relax: int):
 
 
 def _mesh_implicit(creature: RandomCreature, faces: int, relax: int):
-    # marching cubes makes about 2 triangles per spacing^2 of surface: measure the area coarsely
+    # marching cubes makes 2-3 triangles per spacing^2 of surface: measure the area coarsely
     coarse = creature.size / 45.0
     verts, tris = _implicit_pass(creature, coarse, 0)
     area = _area(verts, tris)
-    cap = creature.min_radius / 1.3  # the thinnest limb keeps about 6 grid cells around
+    cap = creature.min_radius / 1.1  # the thinnest limb keeps about 6 cells around
     spacing = min(np.sqrt(2.0 * area / faces), cap)
     for _ in range(3):
         verts, tris = _implicit_pass(creature, spacing, relax)
