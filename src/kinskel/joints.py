@@ -24,7 +24,7 @@ import numpy as np
 
 from .geometry import components, rigid_motions
 
-__all__ = ["joint_centre", "refine_joints"]
+__all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -38,24 +38,62 @@ def _blockwise_motions(rest: np.ndarray, vertices: np.ndarray, index: np.ndarray
     return np.concatenate([R for R, _ in fits]), np.concatenate([t for _, t in fits])
 
 
-def _robust_motions(rest, vertices, index, keep: float = 0.7):
-    """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
-    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3)."""
-    R, trans = _blockwise_motions(rest, vertices, index)
-    if len(index) < 8 or keep >= 1.0:
-        return R, trans
+def _residuals(rest, vertices, index, R, trans) -> np.ndarray:
+    """(len(index),) mean squared distance of each point to its image under the motions."""
     points = rest[index]
     residual = np.zeros(len(index))
     for begin in range(0, len(vertices), _FRAMES_PER_BLOCK):  # blocks of frames: no (T, n, 3) temporaries
         block = slice(begin, begin + _FRAMES_PER_BLOCK)
         predicted = np.einsum("tij,nj->tni", R[block], points) + trans[block, None]
-        residual += np.linalg.norm(predicted - vertices[block][:, index], axis=2).sum(axis=0)
-    residual /= len(vertices)  # mean distance of each point to the fitted motion
-    threshold = np.quantile(residual, keep)
-    inliers = residual <= threshold
-    if inliers.sum() >= 4:
-        R, trans = _blockwise_motions(rest, vertices, index[inliers])
-    return R, trans
+        residual += ((predicted - vertices[block][:, index]) ** 2).sum(axis=2).sum(axis=0)
+    return residual / len(vertices)
+
+
+def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False):
+    """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
+    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3).
+
+    With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
+    R, trans = _blockwise_motions(rest, vertices, index)
+    if len(index) >= 8 and keep < 1.0:
+        residual = _residuals(rest, vertices, index, R, trans)
+        inliers = residual <= np.quantile(residual, keep)
+        if inliers.sum() >= 4:
+            index = index[inliers]
+            R, trans = _blockwise_motions(rest, vertices, index)
+    if not with_noise:
+        return R, trans
+    return R, trans, rotation_noise(rest[index], _residuals(rest, vertices, index, R, trans))
+
+
+def rotation_noise(points: np.ndarray, residual: np.ndarray) -> float:
+    """Radians: the standard error of a rigid fit's rotation, from its points (N, 3) at rest and their
+    mean squared residuals (N,): the residuals' RMS over the points' RMS distance from their centroid,
+    over sqrt(N) (a rotation by w moves a point at distance r by about r w)."""
+    spread = np.sqrt(((points - points.mean(axis=0)) ** 2).sum(axis=1).mean())
+    if not spread > 0:
+        return np.inf
+    return float(np.sqrt(residual.mean()) / (spread * np.sqrt(len(points))))
+
+
+_MAX_TEST_FRAMES = 64
+
+
+def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
+    """Degrees: the largest change, between any two frames, of the rotation of part 2 relative to part 1.
+
+    ``R1``, ``R2`` (T, 3, 3) are the parts' rotations from frame 0. The relative rotation in frame t is
+    ``Q_t = R1_t^T R2_t``; its change between frames s and t is the angle of ``Q_s^T Q_t``. Long
+    animations are sampled at up to 64 frames (the pairs are O(T^2)).
+    """
+    T = len(R1)
+    if T < 2:
+        return 0.0
+    take = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
+    Q = np.einsum("tji,tjk->tik", R1[take], R2[take])                  # (S, 3, 3)
+    trace = np.einsum("sji,tji->st", Q, Q)                             # trace(Q_s^T Q_t)
+    cos = np.clip((trace - 1.0) * 0.5, -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos.min())))
 
 
 def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
@@ -111,7 +149,7 @@ def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.nd
 
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
-                  max_shift: float = 1.5, min_points: int = 12):
+                  max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -138,6 +176,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         A centre farther than this many contour radii from the barycenter is rejected.
     min_points : int
         Fewest vertices a side needs for its fit.
+    deviation : (n,) float, optional
+        L_d of every vertex: each side is fitted on its most rigid vertices (see :func:`rigid_part`).
 
     Returns
     -------
@@ -154,7 +194,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
-    fitted = {}
+    fitted, bends = {}, {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
@@ -166,14 +206,31 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
             use = _side_points(np.isin(segments, side), ball, bending, f, node.f, margin * rho, min_points)
             if use is None:
                 break
-            motions.append(_robust_motions(rest, vertices, use))
+            if deviation is not None:
+                use = rigid_part(use, deviation, min_points)
+            motions.append(_robust_motions(rest, vertices, use, with_noise=True))
         if len(motions) != 2:
             continue
-        (R1, t1), (R2, t2) = motions
+        (R1, t1, noise1), (R2, t2, noise2) = motions
+        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))))
         c, positions, _ = joint_centre(R1, t1, R2, t2, c0, regularization)
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
-    return skeleton.with_joints(fitted)
+    return skeleton.with_joints(fitted, bends)
+
+
+RIGID_FACTOR = 2.0
+"""A vertex is rigid for a fit when its L_d is at most this times the 10th percentile of its part's: under
+noise, L_d of rigid vertices is that of the noise, within a factor well under 2; a bending zone (a wide
+blend) is well above it."""
+
+
+def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int) -> np.ndarray:
+    """The most rigid of the vertices ``index``: L_d at most :data:`RIGID_FACTOR` times their 10th
+    percentile (all of them when fewer than ``min_points`` would be left)."""
+    values = deviation[index]
+    rigid = index[values <= RIGID_FACTOR * np.quantile(values, 0.1)]
+    return rigid if len(rigid) >= min_points else index
 
 
 def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int) -> dict:

@@ -137,6 +137,14 @@ class ExtractParams:
         Fit a joint centre to every motion node from the rigid motions of the two segments it joins and
         store it as the node's ``joint_positions`` (see :mod:`kinskel.joints`); the contour
         barycenters stay in ``positions``.
+    articulations : bool
+        With ``refine_joints``: test the motion itself for articulations the L_d profiles miss (at the
+        junctions of the Reeb graph, inside segments that hold two rigid parts), drop motion nodes whose
+        parts do not turn against each other, and merge nodes that stand for one joint (see
+        :mod:`kinskel.articulations`). False: the paper's motion boundaries alone.
+    min_bend : float, in [0, 180]
+        Degrees: a motion node is an articulation when the rotation between its two rigid parts varies
+        by more over the animation (the angle by which ``kinskel evaluate`` defines an articulation).
     min_piece_area : float, in [0, 1]
         A connected piece of the mesh with less than this fraction of the total surface area (or fewer
         than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
@@ -164,6 +172,8 @@ class ExtractParams:
     boundary_smoothing: float = _fraction(0.006)
     fold_maxima: bool = _param(True, Flag())
     refine_joints: bool = _param(True, Flag())
+    articulations: bool = _param(True, Flag())
+    min_bend: float = _param(5.0, Range(0.0, 180.0, unit="degrees"))
     min_piece_area: float = _fraction(0.01, unit="fraction of the surface area")
 
     def __post_init__(self):

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .animation import Animation, as_animation
+from .articulations import articulations
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
@@ -160,10 +161,15 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)
     clock.lap("boundaries")
 
-    skeleton, segments = embed(reeb, boundaries, kept, f, kept.piece_id(kept.pieces.vertex_piece))
+    vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
+    skeleton, segments = embed(reeb, boundaries, kept, f, vertex_piece)
     clock.lap("embedding")
 
-    if params.refine_joints:
+    if params.refine_joints and params.articulations and kept.n_frames > 1:
+        skeleton, segments, boundaries = articulations(reeb, boundaries, kept, f, kept_deviation,
+                                                       contour_deviation, vertex_piece,
+                                                       min_angle=params.min_bend)
+    elif params.refine_joints:
         skeleton = refine_joints(skeleton, segments, kept.positions, f)
     clock.lap("joints")
 

@@ -43,6 +43,10 @@ class SkeletonNode:
     joint_positions : (T, 3) float64 or None
         For a motion node, the joint centre fitted to the rigid motions of the two segments it joins
         (see :mod:`kinskel.joints`), where it could be fitted.
+    bend, bend_noise : float or None
+        For a motion node whose two rigid parts could be fitted: how far (degrees) the rotation between
+        them varies over the animation (:func:`kinskel.joints.rotation_range`), and the standard error
+        of that rotation from the fits' residuals (:func:`kinskel.joints.rotation_noise`).
     piece : int
         The connected piece of the mesh that the node belongs to (see
         :attr:`kinskel.pipeline.ExtractionResult.pieces`); each kept piece has a connected skeleton.
@@ -57,6 +61,8 @@ class SkeletonNode:
     arc: int | None = None
     joint_positions: np.ndarray | None = None
     piece: int = 0
+    bend: float | None = None
+    bend_noise: float | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -98,10 +104,17 @@ class Skeleton:
         return {"nodes": len(self.nodes), "motion": len(self.motion_nodes),
                 "topological": len(self.topological_nodes), "edges": int(len(self.edges))}
 
-    def with_joints(self, joint_positions: dict) -> "Skeleton":
-        """A copy whose nodes ``joint_positions`` (node id: (T, 3) array) have those joint positions."""
-        nodes = [replace(node, joint_positions=joint_positions[node.id]) if node.id in joint_positions
-                 else node for node in self.nodes]
+    def with_joints(self, joint_positions: dict, bends: dict | None = None) -> "Skeleton":
+        """A copy whose nodes ``joint_positions`` (node id: (T, 3) array) have those joint positions,
+        and whose nodes ``bends`` (node id: (bend, bend_noise) in degrees) those bends."""
+        bends = bends or {}
+        nodes = []
+        for node in self.nodes:
+            if node.id in joint_positions:
+                node = replace(node, joint_positions=joint_positions[node.id])
+            if node.id in bends:
+                node = replace(node, bend=bends[node.id][0], bend_noise=bends[node.id][1])
+            nodes.append(node)
         return Skeleton(nodes, self.edges)
 
     def renumbered(self, vertex_map: np.ndarray, piece_map: np.ndarray | None = None) -> "Skeleton":

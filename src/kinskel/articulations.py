@@ -1,0 +1,463 @@
+"""Articulations the profiles of L_d cannot show: at the junctions of the Reeb graph.
+
+Motion boundaries are looked for along the arcs of the Reeb graph (:mod:`kinskel.boundaries`). An
+articulation where a limb meets the body (a shoulder, a hip, the root of a neck or a tail) sits in or
+next to the saddle of f where the limb's arc joins the others, and the contours there encircle several
+parts at once: the profile of L_d has no peak to find. The question is answered instead by the motion
+itself, which is what an articulation is: **the parts that meet at the junction each move rigidly, but
+not together**.
+
+For every node of the Reeb graph where two or more arcs meet (saddles, and maxima where the fronts of f
+from several tips die out), each arc gives a *collar*: its vertices a little away from the node (between
+``margin`` and ``margin + band`` of its own contour radius in f, so that the bending zone of the junction
+itself is left out), continued through the next node when f goes on in one arc only there, and stopped
+before the arc's first motion boundary (the surface beyond it moves on its own). A rigid motion is
+fitted to every collar (:func:`kinskel.joints.robust_motions`), and two collars move *together* when the
+rotation between them varies by less than ``min_angle`` over the animation: the angle that defines an
+articulation (:data:`kinskel.evaluate.DEFAULT_MIN_ANGLE`: a rigged joint whose bones turn against each
+other by less is not one). The collars that move together form groups; the group on the side of the
+node that carries the most of the surface is the body, and every other group articulates against it:
+each of its arcs gets a motion boundary, at the contour of highest mean L_d within the collar's reach
+of the node (the bending zone), so that the joint-centre fit (:mod:`kinskel.joints`) then places the
+pivot from the two parts' motions like any other.
+
+Cost: one batched Kabsch fit per collar (O(collar size x T)) and a comparison per pair of arcs at a
+node, over the few nodes of the graph.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .joints import (_residuals, _robust_motions, joint_centre, refine_joints, rigid_part, rotation_noise,
+                     rotation_range)
+from .reeb import ReebGraph
+from .skeleton import embed
+from .surface import Surface
+
+__all__ = ["junction_boundaries", "doubled_pairs"]
+
+
+
+def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, np.ndarray]]:
+    """For each skeleton edge at ``node``: the edges on its side that move with it until the next motion
+    nodes (through topological nodes other than ``node``)."""
+    n_nodes = len(motion)
+    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
+    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
+                          shape=(n_nodes, n_nodes))
+    _, piece = connected_components(graph, directed=False)
+    sides = []
+    for edge in np.flatnonzero((edges == node).any(axis=1)):
+        other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
+        if other == node:
+            continue  # a loop on the node itself has no side of its own
+        if motion[other]:
+            sides.append((int(edge), np.array([edge])))
+            continue
+        ends_ok = ~motion[edges] & (edges != node)
+        touch = (ends_ok & (piece[edges] == piece[other])).any(axis=1)
+        touch[edge] = True
+        sides.append((int(edge), np.flatnonzero(touch)))
+    return sides
+
+
+def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                        contour_deviation: np.ndarray, deviation: np.ndarray, margin: float = 1.0, band: float = 2.0,
+                        min_angle: float = 5.0, min_points: int = 12) -> np.ndarray:
+    """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
+
+    Parameters
+    ----------
+    reeb : ReebGraph
+    boundaries : (B,) int, the contours already found to be motion boundaries
+    surface : Surface, the working surface (its positions in every frame)
+    f : (n,) float
+    contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
+    deviation : (n,) float, L_d of every vertex
+    margin, band : float
+        A collar lies between ``margin`` and ``margin + band`` contour radii of the junction.
+    min_angle : float
+        Degrees: collars whose relative rotation varies by less move together.
+    min_points : int
+        Fewest vertices a collar needs for its fit.
+
+    Returns
+    -------
+    dict: contour index of each new boundary (none of them in ``boundaries``) -> the rigid motions
+    ``(R1, t1, R2, t2)`` of the two parts it separates
+    """
+    positions = np.asarray(surface.positions)
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    if positions.shape[0] < 2 or len(reeb.arcs) == 0:
+        return {}
+    skeleton, segments = embed(reeb, boundaries, surface, f)
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
+    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
+    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    context = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments,
+                       edges, motion, edge_arc, radius, contour_deviation, margin, band, min_angle,
+                       min_points, np.array([node.positions[0] for node in skeleton.nodes]))
+    context.node_f = np.array([node.f for node in skeleton.nodes])
+    context.bending = _bending_zones(context, skeleton)
+    context.deviation = deviation
+    degree = np.bincount(edges.ravel(), minlength=len(motion))
+    found = []
+    for node in np.flatnonzero(~motion & (degree >= 2)):  # a loop over the few junctions
+        found.extend(_junction(context, int(node)))
+    return {c: m for c, m in found if c not in set(boundaries.tolist())}
+
+
+class _Context:
+    """What every junction's test reads (a plain record)."""
+
+    def __init__(self, reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
+                 contour_deviation, margin, band, min_angle, min_points, centres):
+        self.reeb, self.boundaries, self.positions, self.rest, self.f = reeb, boundaries, positions, rest, f
+        self.segments, self.edges, self.motion, self.edge_arc = segments, edges, motion, edge_arc
+        self.radius, self.contour_deviation = radius, contour_deviation
+        self.margin, self.band, self.min_angle, self.min_points = margin, band, min_angle, min_points
+        self.centres = centres
+        self.node_f = None
+        self.bending = None
+        self.deviation = None
+
+
+def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
+    """(n,) bool: vertices within ``margin`` contour radii (in f) of a motion node, on its two segments."""
+    bending = np.zeros(len(ctx.f), dtype=bool)
+    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
+        rho = ctx.radius[ctx.boundaries[k]]
+        incident = np.flatnonzero((ctx.edges == node.id).any(axis=1))
+        bending |= np.isin(ctx.segments, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
+    return bending
+
+
+def _edge_radius(ctx: _Context, edge: int) -> float:
+    """Median radius of the contours along skeleton edge ``edge`` (its arc, between its two nodes): the
+    thickness of the part it runs through. The contours next to a saddle encircle several parts at
+    once; the median is that of the part itself."""
+    arc = int(ctx.edge_arc[edge])
+    ids = ctx.reeb.arc_contours(arc)
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
+    if len(ids) == 0:
+        return 0.0
+    return float(np.median(ctx.radius[ids]))
+
+
+def _junction(ctx: _Context, node: int) -> list:
+    """New boundary contours at one topological node (see :func:`junction_boundaries`)."""
+    collars = {}
+    centre = ctx.centres[node]
+    distance = np.linalg.norm(ctx.rest - centre, axis=1)
+    for edge, side in _sides(ctx.edges, ctx.motion, node):
+        rho = _edge_radius(ctx, edge)
+        if not rho > 0:
+            continue
+        # the edge's own segment, outside every bending zone; a segment too small for a fit (two nodes
+        # close together) is continued by its side, near the junction
+        use = (ctx.segments == edge) & ~ctx.bending
+        if use.sum() < ctx.min_points:
+            use = np.isin(ctx.segments, side) & ~ctx.bending & \
+                (distance <= (ctx.margin + ctx.band) * rho)
+        if use.sum() < ctx.min_points:
+            continue
+        # its most rigid vertices (L_d near the side's floor): a wide blend is left out
+        index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
+        R, t = _robust_motions(ctx.rest, ctx.positions, index)
+        collars[edge] = (R, rho, t, len(index))
+    if len(collars) < 2:
+        return []
+    keys = list(collars)
+    label = {e: i for i, e in enumerate(keys)}
+    pairs = [(label[a], label[b]) for i, a in enumerate(keys) for b in keys[i + 1:]
+             if rotation_range(collars[a][0], collars[b][0]) < ctx.min_angle]
+    graph = sp.coo_matrix((np.ones(len(pairs)), tuple(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)),
+                          shape=(len(keys), len(keys)))
+    n_groups, group = connected_components(graph, directed=False)
+    if n_groups < 2:
+        return []
+    sides = dict(_sides(ctx.edges, ctx.motion, node))
+    side_size = {edge: int(np.isin(ctx.segments, side).sum()) for edge, side in sides.items()}
+    # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
+    # tell) stays with the hub
+    members = [[e for e in keys if group[label[e]] == g] for g in range(n_groups)]
+    weight = [sum(side_size[e] for e in m) for m in members]
+    # The hub keeps the junction's own surface; every other group is cut off at its arcs. The hub is
+    # the group that needs the fewest cuts (a foot whose two lobes move together is cut once, on the
+    # leg), and of those the heaviest (a limb is cut off the body, not the body off the limb).
+    cuts = [sum(len(m) for k, m in enumerate(members) if k != g) for g in range(n_groups)]
+    hub = min(range(n_groups), key=lambda g: (cuts[g], -weight[g]))
+    new = []
+    anchor = max(members[hub], key=lambda e: collars[e][3])  # the hub's best-sampled collar
+    for g in range(n_groups):
+        if g == hub:
+            continue
+        for edge in members[g]:
+            contour = _bending_contour(ctx, node, [edge], collars)
+            if contour is not None:
+                new.append((contour, (collars[anchor][0], collars[anchor][2], collars[edge][0],
+                                      collars[edge][2])))
+    return new
+
+
+def _bending_contour(ctx: _Context, node: int, candidate_edges: list, collars: dict):
+    """The contour of highest mean L_d on the arcs of ``candidate_edges`` between ``node`` and their
+    first motion boundary, within ``margin + band`` contour radii (in f) of the node."""
+    reeb = ctx.reeb
+    f_node = reeb.node_f[node]
+    pool = []
+    for edge in candidate_edges:
+        arc = int(ctx.edge_arc[edge])
+        rho = collars[edge][1] if edge in collars else _edge_radius(ctx, edge)
+        ids = reeb.arc_contours(arc)
+        on_arc = ctx.boundaries[reeb.contour_arc[ctx.boundaries] == arc]
+        near = np.abs(reeb.contour_f[ids] - f_node) <= (ctx.margin + ctx.band) * rho
+        if len(on_arc):
+            first = np.abs(reeb.contour_f[on_arc] - f_node).min()
+            near &= np.abs(reeb.contour_f[ids] - f_node) < first - ctx.margin * rho
+        pool.append(ids[near])
+    pool = np.concatenate(pool) if pool else np.zeros(0, dtype=np.int64)
+    if len(pool) == 0:
+        return None
+    return int(pool[np.argmax(ctx.contour_deviation[pool])])
+
+
+def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
+    """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
+
+    Two motion nodes that bound the same rigid part (joined by skeleton edges through topological nodes
+    only) and whose joint centres (fitted, else the barycenters) lie closer than the smaller of their
+    contour radii: the part between them is shorter than it is wide, which no rigid motion of its own can
+    be told from the bending zone of one joint. This is why merging them is safe: two real joints closer
+    than that are one joint for the data (the bending zone of a wide blend peaks twice, once each side).
+    """
+    motion_nodes = skeleton.motion_nodes
+    if len(motion_nodes) < 2:
+        return []
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    topo_edges = edges[~motion[edges[:, 0]] & ~motion[edges[:, 1]]]
+    n_nodes = len(motion)
+    graph = sp.coo_matrix((np.ones(len(topo_edges)), (topo_edges[:, 0], topo_edges[:, 1])),
+                          shape=(n_nodes, n_nodes))
+    _, piece = connected_components(graph, directed=False)
+    index = {node.id: k for k, node in enumerate(motion_nodes)}
+    centre = np.array([(node.joint_positions if node.joint_positions is not None else node.positions)[0]
+                       for node in motion_nodes])
+    rho = radius[boundaries]
+    pairs = set()
+    # motion nodes that bound the same rigid part: each touches a piece of topological nodes, or each other
+    touching = {}
+    for a, b in edges:
+        for m, other in ((a, b), (b, a)):
+            if motion[m]:
+                touching.setdefault(index[m], set()).add(("node", int(other)) if motion[other] else
+                                                         ("piece", int(piece[other])))
+    for i in touching:
+        for j in touching:
+            if j <= i:
+                continue
+            share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
+            if share and np.linalg.norm(centre[i] - centre[j]) < min(rho[i], rho[j]):
+                pairs.add((i, j))
+    return sorted(pairs)
+
+
+def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                     deviation: np.ndarray, min_angle: float = 5.0, noise_z: float = 5.0,
+                     min_points: int = 12) -> np.ndarray:
+    """Motion boundaries inside segments that hold two rigid parts.
+
+    The segment of every skeleton edge should move rigidly. Its most rigid vertices (outside the bending
+    zones, L_d near the segment's floor) are fitted with one rigid motion; those that do not follow it
+    are fitted with a second. When both parts are large enough and turn against each other by more than
+    ``min_angle`` (and by more than ``noise_z`` times the fits' rotation noise), the segment holds an
+    articulation the L_d profile missed (a hip whose contours encircle the pelvis, a joint that bends
+    little): the boundary goes at the contour of the segment's arc that best separates the two parts.
+
+    Returns
+    -------
+    dict: contour index of each new boundary -> the rigid motions ``(R1, t1, R2, t2)`` of its two parts
+    """
+    positions = np.asarray(surface.positions)
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    if positions.shape[0] < 2 or len(reeb.arcs) == 0:
+        return {}
+    skeleton, segments = embed(reeb, boundaries, surface, f)
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
+    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
+    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    rest = positions[0].astype(np.float64)
+    ctx = _Context(reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
+                   None, 1.0, 2.0, min_angle, min_points, None)
+    ctx.node_f = np.array([node.f for node in skeleton.nodes])
+    bending = _bending_zones(ctx, skeleton)
+    order = np.argsort(segments, kind="stable")
+    starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
+    found = []
+    for edge in range(len(edges)):  # a loop over the skeleton's few edges
+        members = order[starts[edge]:starts[edge + 1]]
+        members = members[~bending[members]]
+        split = _split_segment(ctx, edge, members, deviation, noise_z)
+        if split is not None and split[0] is not None:
+            found.append(split)
+    return {c: m for c, m in found if c not in set(boundaries.tolist())}
+
+
+def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.ndarray,
+                   noise_z: float):
+    """The contour that splits the segment of ``edge`` into two rigid parts, or None."""
+    if len(members) < 2 * ctx.min_points:
+        return None
+    rigid = rigid_part(members, deviation, 2 * ctx.min_points)
+    R1, t1 = _robust_motions(ctx.rest, ctx.positions, rigid, keep=0.5)
+    residual = _residuals(ctx.rest, ctx.positions, rigid, R1, t1)
+    typical = np.median(residual)
+    outliers = rigid[residual > 9.0 * max(typical, 1e-30)]  # 3x the typical distance
+    if len(outliers) < ctx.min_points:
+        return None
+    R2, t2 = _robust_motions(ctx.rest, ctx.positions, outliers, keep=0.7)
+    r1 = _residuals(ctx.rest, ctx.positions, rigid, R1, t1)
+    r2 = _residuals(ctx.rest, ctx.positions, rigid, R2, t2)
+    in_second = r2 < r1
+    if in_second.sum() < ctx.min_points or (~in_second).sum() < ctx.min_points:
+        return None
+    noise = np.hypot(rotation_noise(ctx.rest[rigid[~in_second]], r1[~in_second]),
+                     rotation_noise(ctx.rest[rigid[in_second]], r2[in_second]))
+    bend = rotation_range(R1, R2)
+    if bend < max(ctx.min_angle, noise_z * np.degrees(noise)):
+        return None
+    return _separating_contour(ctx, edge, ctx.f[rigid], in_second), (R1, t1, R2, t2)
+
+
+def _separating_contour(ctx: _Context, edge: int, values: np.ndarray, label: np.ndarray):
+    """The contour of ``edge``'s arc, between its two nodes, whose level best separates the points of
+    f ``values`` labelled True from those labelled False (fewest on the wrong side, either way round);
+    each side keeps at least ``min_points``."""
+    reeb = ctx.reeb
+    ids = reeb.arc_contours(int(ctx.edge_arc[edge]))
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    ids = ids[(reeb.contour_f[ids] > lo) & (reeb.contour_f[ids] < hi)]
+    if len(ids) == 0:
+        return None
+    order = np.argsort(values)
+    sorted_label = label[order]
+    sorted_values = values[order]
+    cut = np.searchsorted(sorted_values, reeb.contour_f[ids])          # points below each level
+    true_below = np.concatenate([[0], np.cumsum(sorted_label)])[cut]
+    false_below = cut - true_below
+    n_true, n_false = int(label.sum()), int((~label).sum())
+    # True below and False above, or the other way round
+    wrong_a = (cut - true_below) + (n_true - true_below)                # False below + True above
+    wrong_b = true_below + (n_false - false_below)                      # True below + False above
+    wrong = np.minimum(wrong_a, wrong_b)
+    ok = (cut >= ctx.min_points) & (len(values) - cut >= ctx.min_points)
+    if not ok.any():
+        return None
+    wrong = np.where(ok, wrong, np.iinfo(np.int64).max)
+    best = int(np.argmin(wrong))
+    if wrong[best] > 0.25 * len(values):  # the two parts do not lie one beyond the other along f
+        return None
+    return int(ids[best])
+
+
+NOISE_Z = 5.0
+"""A bend counts only when it exceeds this many standard errors of the rotation between the two parts
+(:func:`kinskel.joints.rotation_noise`): the largest of the pairwise changes over the frames that noise
+alone makes stays below about five of them."""
+
+
+def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                  deviation: np.ndarray, contour_deviation: np.ndarray, vertex_piece: np.ndarray,
+                  min_angle: float = 5.0, rounds: int = 2):
+    """The skeleton whose motion nodes are the articulations the motion shows, one node each.
+
+    Starting from the boundaries of the L_d profiles (:func:`kinskel.boundaries.motion_boundaries`):
+
+    1. add the articulations at junctions (:func:`junction_boundaries`) and inside segments that hold
+       two rigid parts (:func:`split_boundaries`), each with the rigid motions of the two parts it
+       separates, from which its joint centre is fitted; repeat ``rounds`` times (a new boundary makes
+       new segments);
+    2. drop every motion node whose two parts do not turn against each other by ``min_angle`` (the
+       angle that defines an articulation) and by :data:`NOISE_Z` standard errors of the fits;
+    3. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
+       higher contour deviation.
+
+    Returns
+    -------
+    skeleton : Skeleton, with joint centres (:func:`kinskel.joints.refine_joints`)
+    segments : (n,) int64
+    boundaries : (B,) int64, the contours of its motion nodes
+    """
+    radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
+    parts: dict = {}
+
+    def build(bounds):
+        bounds = np.unique(np.asarray(bounds, dtype=np.int64))
+        bounds = bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
+        skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
+        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
+        return _part_fits(skeleton, bounds, parts, radius), segments, bounds
+
+    skeleton, segments, boundaries = build(boundaries)
+    for _ in range(rounds):
+        found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
+                                    min_angle=min_angle)
+        found.update(split_boundaries(reeb, np.union1d(boundaries, list(found)), surface, f, deviation,
+                                      min_angle=min_angle, noise_z=NOISE_Z))
+        found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
+        if not found:
+            break
+        parts.update(found)
+        skeleton, segments, boundaries = build(np.concatenate([boundaries, list(found)]))
+    for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
+        turns = np.array([node.bend is None or node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
+                          for node in skeleton.motion_nodes], dtype=bool)
+        if turns.all():
+            break
+        skeleton, segments, boundaries = build(boundaries[turns])
+    for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
+        pairs = doubled_pairs(skeleton, radius, boundaries)
+        if not pairs:
+            break
+        skeleton, segments, boundaries = build(np.delete(boundaries, _losers(skeleton, pairs, boundaries,
+                                                                             contour_deviation)))
+    return skeleton, segments, boundaries
+
+
+def _part_fits(skeleton, boundaries, parts: dict, radius):
+    """Motion nodes added by the junction and split tests take their joint centre and bend from the
+    two parts that the test separated (the segments on either side of their contour may not be those
+    parts, where the contours of f do not follow the articulation)."""
+    fitted, bends = {}, {}
+    for node, contour in zip(skeleton.motion_nodes, boundaries):
+        if int(contour) not in parts:
+            continue
+        R1, t1, R2, t2 = parts[int(contour)]
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
+        if np.isfinite(positions).all() and np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]:
+            fitted[node.id] = positions
+            bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0)
+    return skeleton.with_joints(fitted, bends) if fitted else skeleton
+
+
+def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
+    """Of each doubled pair, the node to drop: the one without a joint fit, else of lower deviation."""
+    nodes = skeleton.motion_nodes
+    drop = set()
+    for i, j in pairs:
+        if i in drop or j in drop:
+            continue
+        score_i = (nodes[i].joint_positions is not None, contour_deviation[boundaries[i]])
+        score_j = (nodes[j].joint_positions is not None, contour_deviation[boundaries[j]])
+        drop.add(j if score_i >= score_j else i)
+    return sorted(drop)
