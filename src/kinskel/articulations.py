@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .joints import (_residuals, _robust_motions, joint_centre, refine_joints, rigid_part, rotation_noise,
+from .joints import (_MAX_TEST_FRAMES, _robust_motions, joint_centre, refine_joints, rigid_part,
                      rotation_range)
 from .reeb import ReebGraph
 from .skeleton import embed
@@ -315,59 +315,92 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
 
 def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.ndarray,
                    noise_z: float):
-    """The contour that splits the segment of ``edge`` into two rigid parts, or None."""
+    """The contour that splits the segment of ``edge`` into two rigid parts, and the parts' motions;
+    None when no cut of it at a contour level gives two parts that turn against each other."""
     if len(members) < 2 * ctx.min_points:
         return None
-    rigid = rigid_part(members, deviation, 2 * ctx.min_points)
-    R1, t1 = _robust_motions(ctx.rest, ctx.positions, rigid, keep=0.5)
-    residual = _residuals(ctx.rest, ctx.positions, rigid, R1, t1)
-    typical = np.median(residual)
-    outliers = rigid[residual > 9.0 * max(typical, 1e-30)]  # 3x the typical distance
-    if len(outliers) < ctx.min_points:
+    ids = _edge_contours(ctx, edge)
+    if len(ids) < 2:
         return None
-    R2, t2 = _robust_motions(ctx.rest, ctx.positions, outliers, keep=0.7)
-    r1 = _residuals(ctx.rest, ctx.positions, rigid, R1, t1)
-    r2 = _residuals(ctx.rest, ctx.positions, rigid, R2, t2)
-    in_second = r2 < r1
-    if in_second.sum() < ctx.min_points or (~in_second).sum() < ctx.min_points:
+    members = _subsample(members, ctx.f, _MAX_CUT_POINTS)
+    order = np.argsort(ctx.f[members], kind="stable")
+    members = members[order]
+    below = np.searchsorted(ctx.f[members], ctx.reeb.contour_f[ids])   # points below each level
+    ok = (below >= ctx.min_points) & (len(members) - below >= ctx.min_points)
+    if not ok.any():
         return None
-    noise = np.hypot(rotation_noise(ctx.rest[rigid[~in_second]], r1[~in_second]),
-                     rotation_noise(ctx.rest[rigid[in_second]], r2[in_second]))
+    ids, below = ids[ok], below[ok]
+    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
+                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
+    stats = _kabsch_prefix(ctx.rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
+    whole = _kabsch_error(*(x[-1] for x in stats))
+    left = _kabsch_error(*(x[below] for x in stats))
+    right = _kabsch_error(*(x[-1] - x[below] for x in stats))
+    split = left + right
+    best = int(np.argmin(split))
+    # the cut must explain most of the segment's departure from one rigid motion: a segment that bends
+    # all along (no rigid parts) is not cut
+    if not split[best] < _EXPLAINED * whole:
+        return None
+    lower, upper = members[:below[best]], members[below[best]:]
+    R1, t1, n1 = _robust_motions(ctx.rest, ctx.positions, lower, with_noise=True)
+    R2, t2, n2 = _robust_motions(ctx.rest, ctx.positions, upper, with_noise=True)
     bend = rotation_range(R1, R2)
-    if bend < max(ctx.min_angle, noise_z * np.degrees(noise)):
+    if bend < max(ctx.min_angle, noise_z * np.degrees(np.hypot(n1, n2))):
         return None
-    return _separating_contour(ctx, edge, ctx.f[rigid], in_second), (R1, t1, R2, t2)
+    return int(ids[best]), (R1, t1, R2, t2)
 
 
-def _separating_contour(ctx: _Context, edge: int, values: np.ndarray, label: np.ndarray):
-    """The contour of ``edge``'s arc, between its two nodes, whose level best separates the points of
-    f ``values`` labelled True from those labelled False (fewest on the wrong side, either way round);
-    each side keeps at least ``min_points``."""
+_MAX_CUT_POINTS = 2000
+_EXPLAINED = 0.5
+"""A cut is made when the two parts' rigid fits leave less than this fraction of the residual of one
+rigid fit to the whole segment."""
+
+
+def _edge_contours(ctx: _Context, edge: int) -> np.ndarray:
+    """Contours of ``edge``'s arc strictly between its two nodes, in increasing f."""
     reeb = ctx.reeb
     ids = reeb.arc_contours(int(ctx.edge_arc[edge]))
     lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
-    ids = ids[(reeb.contour_f[ids] > lo) & (reeb.contour_f[ids] < hi)]
-    if len(ids) == 0:
-        return None
-    order = np.argsort(values)
-    sorted_label = label[order]
-    sorted_values = values[order]
-    cut = np.searchsorted(sorted_values, reeb.contour_f[ids])          # points below each level
-    true_below = np.concatenate([[0], np.cumsum(sorted_label)])[cut]
-    false_below = cut - true_below
-    n_true, n_false = int(label.sum()), int((~label).sum())
-    # True below and False above, or the other way round
-    wrong_a = (cut - true_below) + (n_true - true_below)                # False below + True above
-    wrong_b = true_below + (n_false - false_below)                      # True below + False above
-    wrong = np.minimum(wrong_a, wrong_b)
-    ok = (cut >= ctx.min_points) & (len(values) - cut >= ctx.min_points)
-    if not ok.any():
-        return None
-    wrong = np.where(ok, wrong, np.iinfo(np.int64).max)
-    best = int(np.argmin(wrong))
-    if wrong[best] > 0.25 * len(values):  # the two parts do not lie one beyond the other along f
-        return None
-    return int(ids[best])
+    return ids[(reeb.contour_f[ids] > lo) & (reeb.contour_f[ids] < hi)]
+
+
+def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` of ``index``, evenly spread in f (every k-th in order of f)."""
+    if len(index) <= most:
+        return index
+    order = np.argsort(f[index], kind="stable")
+    return index[order[:: int(np.ceil(len(index) / most))]]
+
+
+def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
+    """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
+    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, S, 3, 3); ``P`` (m, 3),
+    ``Q`` (S, m, 3)."""
+    def prefix(values):
+        out = np.zeros((len(values) + 1,) + values.shape[1:])
+        np.cumsum(values, axis=0, out=out[1:])
+        return out
+
+    Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
+    return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
+            prefix((Qm ** 2).sum(axis=2)), prefix(np.einsum("mi,msj->msij", P, Qm)))
+
+
+def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
+    """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
+    :func:`_kabsch_prefix` (leading axes: the cuts)."""
+    count = np.maximum(count, 1.0)
+    mean_p = sum_p / count[..., None]
+    mean_q = sum_q / count[..., None, None]
+    H = sum_pq - count[..., None, None, None] * np.einsum("...i,...sj->...sij", mean_p, mean_q)
+    spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
+        sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
+    U, S, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    S[..., 2] *= np.where(d == 0, 1.0, d)
+    return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
+
 
 
 NOISE_Z = 5.0
