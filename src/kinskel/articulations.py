@@ -124,6 +124,7 @@ class _Context:
         self.margin, self.band, self.min_angle, self.min_points = margin, band, min_angle, min_points
         self.centres = centres
         self.node_f = None
+        self.noise_variance = 0.0
         self.bending = None
         self.deviation = None
 
@@ -229,6 +230,10 @@ def _bending_contour(ctx: _Context, node: int, candidate_edges: list, collars: d
     return int(pool[np.argmax(ctx.contour_deviation[pool])])
 
 
+import os
+_MERGE = {'min': min, 'max': max, 'mean': lambda a, b: 0.5 * (a + b)}[os.environ.get('KS_MERGE', 'min')]
+
+
 def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
     """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
 
@@ -265,7 +270,7 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
             if j <= i:
                 continue
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
-            if share and np.linalg.norm(centre[i] - centre[j]) < min(rho[i], rho[j]):
+            if share and np.linalg.norm(centre[i] - centre[j]) < _MERGE(rho[i], rho[j]):
                 pairs.add((i, j))
     return sorted(pairs)
 
@@ -300,6 +305,9 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     ctx = _Context(reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
                    None, 1.0, 2.0, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
+    # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
+    # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
+    ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
     bending = _bending_zones(ctx, skeleton)
     order = np.argsort(segments, kind="stable")
     starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
@@ -338,9 +346,10 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.
     right = _kabsch_error(*(x[-1] - x[below] for x in stats))
     split = left + right
     best = int(np.argmin(split))
-    # the cut must explain most of the segment's departure from one rigid motion: a segment that bends
-    # all along (no rigid parts) is not cut
-    if not split[best] < _EXPLAINED * whole:
+    # the cut must explain most of the segment's departure from one rigid motion beyond what noise
+    # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
+    floor = 3.0 * ctx.noise_variance * len(members) * len(frames)
+    if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
     R1, t1, n1 = _robust_motions(ctx.rest, ctx.positions, lower, with_noise=True)
@@ -352,7 +361,7 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.
 
 
 _MAX_CUT_POINTS = 2000
-_EXPLAINED = 0.5
+_EXPLAINED = float(os.environ.get("KS_EXPL", "0.5"))
 """A cut is made when the two parts' rigid fits leave less than this fraction of the residual of one
 rigid fit to the whole segment."""
 
@@ -444,7 +453,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    min_angle=min_angle)
+                                    min_angle=float(os.environ.get("KS_JANG", min_angle))) if os.environ.get("KS_JUNC", "1") == "1" else {}
         found.update(split_boundaries(reeb, np.union1d(boundaries, list(found)), surface, f, deviation,
                                       min_angle=min_angle, noise_z=NOISE_Z))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}

@@ -1,0 +1,89 @@
+"""Articulations found from the motion itself (kinskel.articulations): junctions, one node per joint,
+none where nothing bends."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import kinskel
+from kinskel import synth
+from kinskel.evaluate import evaluate
+from kinskel.joints import rotation_range
+
+
+def _extract(animation, **params):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return kinskel.extract(animation.vertices, animation.faces, **params)
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_shoulders_and_hips_of_a_humanoid_are_found(seed):
+    # seeds where the L_d profiles alone miss a hip (2) or a shoulder (4): the junction test finds it
+    animation = synth.generate("humanoid", faces=8000, frames=20, seed=seed)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
+    for name in ("shoulder_l", "shoulder_r", "hip_l", "hip_r"):
+        assert name in error, f"{name} missed"
+        assert error[name] < 3.0, (name, error[name])
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_chain_of_k_joints_gives_k_motion_nodes(seed):
+    animation = synth.generate("snake", faces=6000, frames=20, seed=seed)
+    result = _extract(animation)
+    assert len(result.skeleton.motion_nodes) == int(animation.articulated.sum())
+    fitted = evaluate(result.skeleton, animation).joint_positions
+    assert fitted.recall == 1.0 and fitted.precision == 1.0
+
+
+def test_a_random_chain_gives_one_node_per_joint():
+    # a tapering chain of the random family (wide inverse-distance blends, dual quaternions)
+    animation = synth.generate_random(4, faces=10000, frames=20)
+    assert animation.params["kind"] == "chain"
+    result = _extract(animation)
+    fitted = evaluate(result.skeleton, animation).joint_positions
+    assert len(result.skeleton.motion_nodes) == int(animation.articulated.sum())
+    assert fitted.recall == 1.0
+
+
+def test_limbs_that_do_not_move_give_no_articulation():
+    # only the global rigid motion: no junction (shoulder, hip, tail root) and no segment bends
+    animation = synth.generate("quadruped", faces=8000, frames=12, amplitude=0.0, seed=1)
+    result = _extract(animation)
+    assert result.skeleton.motion_nodes == []
+
+
+def test_motion_nodes_turn_against_their_neighbours():
+    # every motion node of the result separates two parts whose rotation varies by min_bend or more
+    animation = synth.generate("hand", faces=8000, frames=20, seed=2)
+    result = _extract(animation)
+    bends = [node.bend for node in result.skeleton.motion_nodes if node.bend is not None]
+    assert bends and min(bends) >= result.params.min_bend
+
+
+@pytest.mark.parametrize("shape", synth.SHAPES)
+def test_no_doubled_motion_nodes(shape):
+    # no two motion nodes whose joint centres lie within 1% of the height of each other
+    animation = synth.generate(shape, faces=8000, frames=20, seed=5, noise=0.001)
+    result = _extract(animation)
+    centres = np.array([(n.joint_positions if n.joint_positions is not None else n.positions)[0]
+                        for n in result.skeleton.motion_nodes])
+    height = np.ptp(animation.vertices[0][:, 1])
+    distance = np.linalg.norm(centres[:, None] - centres[None], axis=2) + np.eye(len(centres)) * height
+    assert distance.min() >= 0.01 * height
+
+
+def test_rotation_range_of_a_hinge():
+    t = np.linspace(0, 1, 30)
+    angle = np.radians(40.0) * np.sin(2 * np.pi * t)  # swings from -40 to +40 degrees
+    R2 = np.zeros((30, 3, 3))
+    R2[:, 0, 0] = R2[:, 1, 1] = np.cos(angle)
+    R2[:, 0, 1], R2[:, 1, 0] = -np.sin(angle), np.sin(angle)
+    R2[:, 2, 2] = 1.0
+    R1 = np.broadcast_to(np.eye(3), (30, 3, 3))
+    assert rotation_range(R1, R2) == pytest.approx(80.0, abs=0.5)
+    assert rotation_range(R2, R2) == pytest.approx(0.0, abs=1e-3)
