@@ -42,7 +42,7 @@ def test_closed_manifold_single_piece_of_the_requested_size(generated):
     a, b, c = (generated.rest_vertices[generated.faces[:, k]] for k in range(3))
     # within 6%, or more where the thinnest limb needs a finer marching-cubes grid (spacing at most
     # its radius / 1.1, about 3 triangles per spacing^2 of surface)
-    creature = synth.random_creature(generated.params["seed"])
+    creature = synth.random_creature(generated.params["seed"], generated.params["redraws"])
     area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
     needed = 3.5 * area / (creature.min_radius / 1.1) ** 2 if creature.builder == "implicit" else 0
     assert 0.94 * FACES < len(generated.faces) < 1.06 * max(FACES, needed)
@@ -70,9 +70,9 @@ def test_joints_move_with_their_bones(generated):
 def test_articulations_are_the_joints_whose_bones_rotate(generated):
     assert np.array_equal(articulations_from_joints(generated.joints, generated.joint_parents, 3.0),
                           generated.articulated)
-    creature = synth.random_creature(generated.params["seed"])
-    if creature.n_joints == len(generated.joint_names):
-        assert not np.any(generated.articulated & ~creature.motion.animated)
+    creature = synth.random_creature(generated.params["seed"], generated.params["redraws"])
+    assert creature.joint_names == generated.joint_names
+    assert not np.any(generated.articulated & ~creature.motion.animated)
 
 
 def test_static_joints_are_not_articulations():

@@ -13,7 +13,10 @@ Creatures (``kind``)
     inside the body, 0.25-0.8 limb radii below the surface where the limb leaves it, so that the
     articulation sits in the blend region as in real rigs. About a third of the limbs end in a palm
     blob (their last joint, the wrist, inside the palm) carrying 0-5 fingers of 1-3 bones; a palm with
-    no finger is a head (a tip joint at its far pole). Creatures whose parts touch are redrawn.
+    no finger is a head (a tip joint at its far pole). Creatures whose parts touch are redrawn, and so
+    are the rare ones a builder cannot mesh cleanly at the requested size (``params["redraws"]``
+    counts them; :func:`random_creature` with that count gives the creature used). Every creature is
+    turned to stand along its longest extent (y, the height that normalises the errors).
 
 Mesh builders (``builder``)
     ``"implicit"``: exponential smooth minimum (``-k log sum exp(-d/k)``, blend radius ``k`` drawn per
@@ -315,7 +318,7 @@ def _grow_palm(rig: _Rig, rng, name: str, path: TubePath, wrist: int, direction)
     with no finger the palm is a head and gets a tip joint at its far pole."""
     r_end = path.radii[-1]
     depth = rng.uniform(0.25, 0.6) * r_end
-    radii = np.array([rng.uniform(1.3, 2.0), rng.uniform(1.4, 2.4), rng.uniform(1.0, 1.3)]) * r_end
+    radii = np.array([rng.uniform(1.3, 2.0), rng.uniform(1.5, 2.4), rng.uniform(1.25, 1.5)]) * r_end
     side = _perpendicular(direction, rng)
     rotation = np.stack([direction, side, np.cross(direction, side)], axis=1)
     entry = rig.positions[wrist] - depth * direction
@@ -442,6 +445,8 @@ def _parts_clear(creature: RandomCreature) -> bool:
     neighbours = (owner[:, None] == owner[None]) & (np.abs(edge[:, None] - edge[None]) <= 1)
     if np.any((clearance < gap) & ~neighbours):
         return False
+    if not _footprints_apart(creature):
+        return False
     for b, blob in enumerate(creature.blobs):
         attached = np.array([path.start == b or path.end == b for path in creature.paths])
         near = blob.sdf(points) - radii  # (P, S)
@@ -456,6 +461,26 @@ def _parts_clear(creature: RandomCreature) -> bool:
     return True
 
 
+def _footprints_apart(creature: RandomCreature, margin: float = 0.08) -> bool:
+    """Where tubes meet one blob, their crossings of its surface are apart by 1.25 times the sum of
+    their radii plus ``margin`` (room for the swept-tube builder's hole rims at 5k faces)."""
+    sites = {}
+    for path in creature.paths:
+        for end, blob in ((0, path.start), (-1, path.end)):
+            if blob >= 0:
+                inward = path.points[1 if end == 0 else -2] - path.points[end]
+                point = creature.blobs[blob].exit_point(path.points[end], _unit(inward))
+                sites.setdefault(blob, []).append((point, path.radii[end]))
+    for entries in sites.values():
+        points = np.array([p for p, _ in entries])
+        radii = np.array([r for _, r in entries])
+        distance = np.linalg.norm(points[:, None] - points[None], axis=2)
+        needed = 1.25 * (radii[:, None] + radii[None]) + margin
+        if np.any((distance < needed)[np.triu_indices(len(entries), k=1)]):
+            return False
+    return True
+
+
 def _draw_choices(seed: int) -> dict:
     rng = np.random.default_rng([seed, 0])
     kind = RANDOM_KINDS[int(rng.choice(3, p=[0.45, 0.35, 0.2]))]
@@ -467,12 +492,16 @@ def _draw_choices(seed: int) -> dict:
             "skin_parameter": float(parameter), "blend_fraction": float(rng.uniform(0.3, 0.8))}
 
 
-def random_creature(seed: int) -> RandomCreature:
+def random_creature(seed: int, redraw: int = 0) -> RandomCreature:
     """The creature of ``seed`` with its builder, skinning model and motion (see the module docstring).
 
     Parameters
     ----------
     seed : int, >= 0
+    redraw : int
+        0 for the seed's creature; :func:`generate_random` asks for the next redraw (same builder,
+        skinning and motion law, another tree) when its builder cannot mesh a creature cleanly at the
+        requested size, and records the count in ``params["redraws"]``.
 
     Returns
     -------
@@ -480,7 +509,7 @@ def random_creature(seed: int) -> RandomCreature:
     """
     seed = _check_seed(seed)
     choices = _draw_choices(seed)
-    rng = np.random.default_rng([seed, 1])
+    rng = np.random.default_rng([seed, 1] if redraw == 0 else [seed, 1, redraw])
     for _ in range(_ATTEMPTS):
         creature = _draw_once(seed, choices, rng)
         if _parts_clear(creature):
@@ -688,8 +717,11 @@ def _path_rings(creature: RandomCreature, path: TubePath, h: float):
             exit_point = creature.blobs[blob_index].exit_point(corners[end], direction)
             corners[end] = exit_point + max(0.4 * path.radii[end], 0.8 * h) * direction
     dense, radius, arc = _rounded_centreline(corners, path.radii)
-    step = 0.87 * h
-    s = np.linspace(0.0, arc[-1], max(2, int(np.ceil(arc[-1] / step)) + 1))
+    # rings about as far apart as their vertices (0.87: near-equilateral triangles), so closer where
+    # the tube tapers: ``along`` counts steps of the local size
+    step = np.maximum(0.87 * 2 * np.pi * radius / _ring_size(path, h), 0.3 * h)
+    along = np.r_[0.0, np.cumsum(np.diff(arc) * 0.5 * (1 / step[1:] + 1 / step[:-1]))]
+    s = np.interp(np.linspace(0.0, along[-1], max(2, int(np.ceil(along[-1])) + 1)), along, arc)
     centres = np.stack([np.interp(s, arc, dense[:, i]) for i in range(3)], axis=1)
     gradient = np.gradient(dense, arc, axis=0)
     tangents = _unit(np.stack([np.interp(s, arc, gradient[:, i]) for i in range(3)], axis=1))
@@ -701,7 +733,7 @@ def _path_rings(creature: RandomCreature, path: TubePath, h: float):
         r, c, t = radii[end], centres[end], tangents[end]
         outward = t if end == -1 else -t
         poles[end] = c + r * outward
-        m = max(2, int(round(0.5 * np.pi * r / step)))
+        m = max(2, int(round(0.5 * np.pi * r / (0.87 * 2 * np.pi * r / _ring_size(path, h)))))
         phi = np.linspace(0.0, 0.5 * np.pi, m + 2)[1:-1]
         cap_c, cap_r, cap_t = c + (r * np.sin(phi))[:, None] * outward, r * np.cos(phi), np.tile(t, (m, 1))
         if end == 0:
@@ -709,6 +741,11 @@ def _path_rings(creature: RandomCreature, path: TubePath, h: float):
         else:
             centres, radii, tangents = np.r_[centres, cap_c], np.r_[radii, cap_r], np.r_[tangents, cap_t]
     return centres, radii, tangents, poles
+
+
+def _ring_size(path: TubePath, h: float) -> int:
+    """Vertices per ring of a path: about ``h`` apart on its thickest ring, at least 8."""
+    return max(_MIN_RING, int(round(2 * np.pi * path.radii.max() / h)))
 
 
 def _ring_vertices(centres, radii, tangents, k: int) -> np.ndarray:
@@ -747,7 +784,7 @@ class _TubeMesh:
 
     def tube(self, creature: RandomCreature, path: TubePath, h: float) -> None:
         centres, radii, tangents, poles = _path_rings(creature, path, h)
-        k = max(_MIN_RING, int(round(2 * np.pi * path.radii.max() / h)))
+        k = _ring_size(path, h)
         ring_points = _ring_vertices(centres, radii, tangents, k)
         rings = self.add(ring_points.reshape(-1, 3)).reshape(len(centres), k)
         self.faces.append(_stitch(rings))
@@ -762,46 +799,138 @@ class _TubeMesh:
             self.faces.append(fan if end == -1 else fan[:, [2, 1, 0]])
 
     def blob(self, blob: Blob, attachments: list, h: float) -> None:
-        ring_ids = [a[0] for a in attachments]
-        ring_points = [self.vertices_array()[ids] for ids in ring_ids]
+        """The blob's ellipsoid as the convex hull of evenly spread points, with a hole cut around
+        every tube end that meets it and the hole's rim bridged to the tube's end ring."""
         samples = _fibonacci_ellipsoid(blob, max(60, int(blob.area() / (0.866 * h * h))))
-        keep = np.ones(len(samples), bool)
-        for ids, centre, direction in attachments:
-            keep &= (samples - centre) @ direction < -0.3 * h
-        for (ids, centre, direction), points in zip(attachments, ring_points):
-            others = np.concatenate([samples[keep]] + [p for p in ring_points if p is not points])
-            if np.any((others - centre) @ direction > -1e-6 * h):
-                raise _BuildFailure("a tube end is not a face of its blob's hull")
-        points = np.concatenate([samples[keep]] + ring_points)
-        hull = ConvexHull(points)
-        n_free = int(keep.sum())
-        label = np.concatenate([np.full(n_free, -1)] + [np.full(len(p), i) for i, p in enumerate(ring_points)])
-        if not np.all(np.isin(np.arange(n_free, len(points)), hull.vertices)):
-            raise _BuildFailure("a ring vertex is inside its blob's hull")
+        hull = ConvexHull(samples)
         tris = hull.simplices.copy()
-        a, b, c = (points[tris[:, i]] for i in range(3))
+        a, b, c = (samples[tris[:, i]] for i in range(3))
         flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0
         tris[flip] = tris[flip][:, [0, 2, 1]]
-        lab = label[tris]
-        tris = tris[~((lab[:, 0] >= 0) & (lab[:, 0] == lab[:, 1]) & (lab[:, 1] == lab[:, 2]))]
-        used = np.unique(tris[tris < n_free])
-        new_ids = np.full(len(points), -1)
-        new_ids[used] = self.add(points[used])
-        new_ids[n_free:] = np.concatenate(ring_ids) if ring_ids else []
-        self.faces.append(new_ids[tris])
+        everything = self.vertices_array()
+        normals = _unit(((samples - blob.center) @ blob.rotation / blob.radii ** 2) @ blob.rotation.T)
+        cut = np.zeros(len(samples), bool)
+        for ring, centre, direction in attachments:
+            r = np.linalg.norm(everything[ring] - centre, axis=1).max()
+            rel = samples - centre
+            along = rel @ direction
+            radial = np.linalg.norm(rel - along[:, None] * direction, axis=1)
+            # of the two places where the cylinder around the tube crosses the (convex) blob, the
+            # one facing the tube
+            cut |= (radial < r) & (normals @ direction > 0)
+        tris = _open_holes(tris, cut)
+        if not len(tris):
+            raise _BuildFailure("the tube ends cover their whole blob")
+        used = np.unique(tris)
+        ids = np.full(len(samples), -1)
+        ids[used] = self.add(samples[used])
+        tris = ids[tris]
+        everything = self.vertices_array()
+        loops = _boundary_loops(tris)
+        if len(loops) != len(attachments):
+            raise _BuildFailure(f"{len(loops)} hole rims for {len(attachments)} tube ends on a blob")
+        self.faces.append(tris)
+        for ring, centre, direction in attachments:
+            rim = min(loops, key=lambda loop: np.linalg.norm(everything[loop].mean(0) - centre))
+            bridge = _bridge(everything, rim, ring, centre, direction)
+            outward = everything[bridge].mean(1) - blob.center
+            a, b, c = (everything[bridge[:, i]] for i in range(3))
+            if np.einsum("ij,ij->", np.cross(b - a, c - a), outward) < 0:
+                bridge = bridge[:, ::-1]
+            self.faces.append(bridge)
 
     def vertices_array(self) -> np.ndarray:
         return np.concatenate(self.vertices)
 
 
-def _fibonacci_ellipsoid(blob: Blob, count: int) -> np.ndarray:
-    """(count, 3) points of a Fibonacci sphere mapped onto the ellipsoid."""
+def _open_holes(faces: np.ndarray, cut: np.ndarray, rounds: int = 10) -> np.ndarray:
+    """The faces (m', 3) left when every face touching a ``cut`` vertex (n,) bool is removed, the cut
+    grown over pinch vertices (two boundary edges leaving one vertex) so that every hole has a
+    simple rim."""
+    cut = cut.copy()
+    for _ in range(rounds):
+        kept = faces[~cut[faces].any(axis=1)]
+        directed = kept[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        size = len(cut)
+        boundary = directed[~np.isin(directed[:, 0] * size + directed[:, 1],
+                                     directed[:, 1] * size + directed[:, 0])]
+        leaving = np.bincount(boundary[:, 0], minlength=size)
+        if not np.any(leaving > 1):
+            return kept
+        cut |= leaving > 1
+    raise _BuildFailure("a hole rim stays pinched")
+
+
+def _boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
+    """Vertex loops (each (k,) int) of the boundary edges of an oriented triangle mesh (m, 3)."""
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = directed[:, 0] * (faces.max() + 1) + directed[:, 1]
+    reverse = directed[:, 1] * (faces.max() + 1) + directed[:, 0]
+    boundary = directed[~np.isin(key, reverse)]
+    following = dict(zip(boundary[:, 0].tolist(), boundary[:, 1].tolist()))
+    if len(following) != len(boundary):
+        raise _BuildFailure("a hole rim touches itself")
+    loops = []
+    while following:  # one step per rim vertex: rims are short
+        start = next(iter(following))
+        loop = [start]
+        while following[loop[-1]] != start:
+            loop.append(following.pop(loop[-1]))
+        following.pop(loop[-1])
+        loops.append(np.array(loop))
+    return loops
+
+
+def _bridge(vertices: np.ndarray, rim: np.ndarray, ring: np.ndarray, centre, direction) -> np.ndarray:
+    """Triangles (k + l, 3) joining two loops of vertex ids around the axis ``centre``, ``direction``:
+    both walked in their own order, turning the same way about the axis, advancing on whichever
+    loop's next vertex comes first in angle (orientation fixed by the caller)."""
+    u = _perpendicular(direction)
+    v = np.cross(direction, u)
+
+    def by_angle(loop):
+        # in loop order (so that every loop edge is used once), turning positively about the axis,
+        # from the vertex of least angle; angles unwrapped along the loop
+        rel = vertices[loop] - centre
+        angle = np.unwrap(np.arctan2(rel @ v, rel @ u))
+        if angle[-1] < angle[0]:
+            loop, angle = loop[::-1], angle[::-1]
+        first = int(np.argmin(np.mod(angle, 2 * np.pi)))
+        loop = np.roll(loop, -first)
+        angle = np.unwrap(np.roll(angle, -first))
+        angle = angle - angle[0] + np.mod(angle[0], 2 * np.pi)
+        return np.r_[loop, loop[0]], np.r_[angle, angle[0] + 2 * np.pi]
+
+    (a, angle_a), (b, angle_b) = by_angle(rim), by_angle(ring)
+    tris, i, j = [], 0, 0
+    while i < len(rim) or j < len(ring):  # one step per loop vertex
+        if j == len(ring) or (i < len(rim) and angle_a[i + 1] <= angle_b[j + 1]):
+            tris.append((a[i], a[i + 1], b[j]))
+            i += 1
+        else:
+            tris.append((a[i], b[j + 1], b[j]))
+            j += 1
+    return np.array(tris, dtype=np.int64)
+
+
+def _fibonacci_ellipsoid(blob: Blob, count: int, iterations: int = 10) -> np.ndarray:
+    """(count, 3) evenly spread points on the ellipsoid: a Fibonacci sphere mapped onto it (denser
+    where it is less stretched), then spread by pushing neighbours apart to the mean spacing and
+    projecting back radially."""
     i = np.arange(count) + 0.5
     z = 1 - 2 * i / count
     phi = np.pi * (1 + 5 ** 0.5) * i
     r = np.sqrt(1 - z * z)
     unit = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-    return blob.center + (unit * blob.radii) @ blob.rotation.T
+    local = unit * blob.radii
+    spacing = np.sqrt(blob.area() / (0.866 * count))
+    for _ in range(iterations):
+        distance, neighbour = cKDTree(local).query(local, k=7)
+        offset = local[:, None] - local[neighbour[:, 1:]]
+        push = np.clip(spacing - distance[:, 1:], 0.0, None) / np.maximum(distance[:, 1:], 1e-12)
+        local = local + 0.25 * np.sum(offset * push[..., None], axis=1)
+        local = local / np.linalg.norm(local / blob.radii, axis=1, keepdims=True)
+    return blob.center + local @ blob.rotation.T
 
 
 def _tube_pass(creature: RandomCreature, h: float):
@@ -1012,25 +1141,15 @@ def _pose(creature: RandomCreature, frames: int) -> np.ndarray:
 # -------------------------------------------------------------------------------------- public API
 
 def _build(seed: int, faces: int):
-    """The creature of ``seed`` and its mesh, redrawing (deterministically) what cannot be meshed."""
+    """The redraw count, the creature of ``seed`` and its mesh, redrawing (deterministically) what
+    the builder cannot mesh."""
     creature = random_creature(seed)
     for attempt in range(_ATTEMPTS):
         try:
-            return creature, mesh_random_creature(creature, faces)
+            return attempt, creature, mesh_random_creature(creature, faces)
         except _BuildFailure:
-            creature = _redraw(seed, attempt + 1)
+            creature = random_creature(seed, attempt + 1)
     raise RuntimeError(f"seed {seed}: no creature could be meshed in {_ATTEMPTS} draws")
-
-
-def _redraw(seed: int, attempt: int) -> RandomCreature:
-    choices = _draw_choices(seed)
-    rng = np.random.default_rng([seed, 1, attempt])
-    for _ in range(_ATTEMPTS):
-        creature = _draw_once(seed, choices, rng)
-        if _parts_clear(creature):
-            creature.motion = _draw_motion(creature, np.random.default_rng([seed, 2]))
-            return creature
-    raise RuntimeError(f"seed {seed}: no clear creature in {_ATTEMPTS} draws")
 
 
 def generate_random(seed: int, faces: int | None = None, frames: int = 20,
@@ -1064,7 +1183,7 @@ def generate_random(seed: int, faces: int | None = None, frames: int = 20,
         raise InputError(f"frames={frames}: at least one frame is needed")
     if noise < 0:
         raise InputError(f"noise={noise}: the noise level must be >= 0")
-    creature, (rest_vertices, tris) = _build(seed, faces)
+    redraws, creature, (rest_vertices, tris) = _build(seed, faces)
     indices, weights = random_skin_weights(creature, rest_vertices)
     transforms = _pose(creature, frames)
     move = dual_quaternion_skin if creature.blending == "dqs" else skin
@@ -1082,7 +1201,7 @@ def generate_random(seed: int, faces: int | None = None, frames: int = 20,
     articulated = (parents >= 0) & has_child & creature.motion.animated & (frames > 1)
     params = {"seed": seed, "kind": creature.kind, "builder": creature.builder,
               "skinning": creature.skinning, "blending": creature.blending, "faces": faces,
-              "frames": frames, "noise": noise}
+              "frames": frames, "noise": noise, "redraws": redraws}
     return SynthAnimation(vertices, tris, joints, parents.copy(), articulated, list(creature.joint_names),
                           f"random-{creature.kind}", rest_vertices, indices, weights, transforms, 0,
                           params)
