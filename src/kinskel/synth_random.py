@@ -7,7 +7,7 @@ on seeds 1000-1099, on which no parameter may be chosen.
 
 Creatures (``kind``)
     ``"torso"``: an ellipsoid torso with 1-6 limbs. ``"spine"``: a body of 2-3 ellipsoid blobs strung on
-    a short spine chain (a waist tube at every spine joint), with 1-6 limbs on the blobs. ``"chain"``: a
+    a short spine chain (a thinner waist tube at every spine joint), with 1-6 limbs on the blobs. ``"chain"``: a
     tapering snake of 4-9 bones with no body. A limb has 1-4 bones of random lengths (0.12-0.45) and
     radii (0.03-0.14, tapering), bent at random at its joints; its root joint (shoulder, hip) lies
     inside the body, 0.25-0.8 limb radii below the surface where the limb leaves it, so that the
@@ -23,11 +23,12 @@ Mesh builders (``builder``)
     seed) of exact round-cone distances around the bones and ellipsoid distances of the blobs,
     polygonised by marching cubes and relaxed tangentially (vertices slide along the surface only).
     ``"tubes"``: swept tubes, in the manner of skeletal mesh modellers: rings of ``k`` vertices (``k``
-    from the local radius, at least 8) along the corner-rounded centreline of each bone path, rings
-    stitched into quads, hemispherical caps at the tips, and every blob meshed as the convex hull of a
-    Fibonacci sampling of its ellipsoid together with the end rings of the tubes that meet it (the
-    hull's cap over each ring is removed and the tube stitched there). Both give one closed,
-    oriented 2-manifold piece with a face count near the request.
+    from the thickest radius, at least 8; spaced by the local radius) along the corner-rounded
+    centreline of each bone path, rings stitched into quads, hemispherical caps at the tips; every
+    blob is the convex hull of evenly spread points on its ellipsoid, with a hole cut where each tube
+    meets it and the hole's rim bridged to the tube's end ring (a collar, not a smooth blend). Both
+    give one closed, oriented 2-manifold piece with a face count near the request (implicit meshes
+    get more where the thinnest limb needs a finer grid: spacing at most its radius / 1.1).
 
 Skinning (``skinning``, ``blending``)
     For every vertex and segment the normalised distance ``q`` (distance to a bone's axis over its
@@ -364,7 +365,7 @@ def _draw_torso(rig: _Rig, rng, blend_fraction: float) -> None:
 def _draw_spine(rig: _Rig, rng, blend_fraction: float) -> None:
     bones = int(rng.integers(2, 4))
     thickness = rng.uniform(0.09, 0.17)
-    lengths = rng.uniform(0.25, 0.45, bones)
+    lengths = rng.uniform(0.3, 0.5, bones)
     directions = _bent_directions(rng, _unit(rng.normal(size=3)), bones, 30.0)
     points = np.concatenate([np.zeros((1, 3)), np.cumsum(lengths[:, None] * directions, 0)])
     spine = [rig.joint("spine_0", points[0], -1)]
@@ -374,7 +375,7 @@ def _draw_spine(rig: _Rig, rng, blend_fraction: float) -> None:
     for k in range(bones):
         side = _perpendicular(directions[k], rng)
         rotation = np.stack([directions[k], side, np.cross(directions[k], side)], axis=1)
-        radii = np.array([0.5 * lengths[k] * rng.uniform(0.5, 0.65), thickness * rng.uniform(0.85, 1.15),
+        radii = np.array([0.5 * lengths[k] * rng.uniform(0.6, 0.75), thickness * rng.uniform(0.85, 1.15),
                           thickness * rng.uniform(0.7, 1.0)])
         blobs.append(rig.blob(0.5 * (points[k] + points[k + 1]), radii, rotation, spine[k]))
     # the spine's end joints at the far poles of the end blobs (bone tips on the surface, not beyond)
@@ -383,7 +384,7 @@ def _draw_spine(rig: _Rig, rng, blend_fraction: float) -> None:
     rig.positions[spine[-1]] = last.center + last.radii[0] * directions[-1]
     for k in range(1, bones):
         # the waist at spine joint k: a tube from the centre of blob k-1 to the centre of blob k
-        waist = thickness * rng.uniform(0.5, 0.75)
+        waist = thickness * rng.uniform(0.4, 0.6)
         rig.paths.append(TubePath(np.stack([rig.blobs[k - 1].center, points[k], rig.blobs[k].center]),
                                   np.array([waist, waist, waist]), np.array([spine[k - 1], spine[k]]),
                                   start=blobs[k - 1], end=blobs[k]))
@@ -391,7 +392,7 @@ def _draw_spine(rig: _Rig, rng, blend_fraction: float) -> None:
         def grow(k=k):
             b = int(rng.integers(0, bones))
             blob = rig.blobs[blobs[b]]
-            point, normal = _limb_sites(rng, blob, 1, max_pole=0.5)[0]
+            point, normal = _limb_sites(rng, blob, 1, max_pole=0.35)[0]
             radius = rng.uniform(_MIN_RADIUS + 0.005, min(0.12, 0.6 * blob.radii[1:].min()))
             _grow_limb(rig, rng, f"limb{k}", spine[b], blobs[b], point, normal, radius,
                        int(rng.integers(1, 5)), hand=True)
@@ -461,8 +462,8 @@ def _parts_clear(creature: RandomCreature) -> bool:
     return True
 
 
-def _footprints_apart(creature: RandomCreature, margin: float = 0.08) -> bool:
-    """Where tubes meet one blob, their crossings of its surface are apart by 1.25 times the sum of
+def _footprints_apart(creature: RandomCreature, margin: float = 0.04) -> bool:
+    """Where tubes meet one blob, their crossings of its surface are apart by 1.2 times the sum of
     their radii plus ``margin`` (room for the swept-tube builder's hole rims at 5k faces)."""
     sites = {}
     for path in creature.paths:
@@ -475,7 +476,7 @@ def _footprints_apart(creature: RandomCreature, margin: float = 0.08) -> bool:
         points = np.array([p for p, _ in entries])
         radii = np.array([r for _, r in entries])
         distance = np.linalg.norm(points[:, None] - points[None], axis=2)
-        needed = 1.25 * (radii[:, None] + radii[None]) + margin
+        needed = 1.2 * (radii[:, None] + radii[None]) + margin
         if np.any((distance < needed)[np.triu_indices(len(entries), k=1)]):
             return False
     return True
