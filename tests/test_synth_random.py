@@ -12,7 +12,7 @@ from kinskel.errors import InputError
 from kinskel.evaluate import articulations_from_joints
 
 FACES = 8000
-FRAMES = 8
+FRAMES = 20  # enough for every animated joint to reach its swing both ways
 
 
 def _seed_with(**wanted) -> int:
@@ -67,9 +67,28 @@ def test_joints_move_with_their_bones(generated):
     assert checked > 0
 
 
+def _relative_swing(anim) -> np.ndarray:
+    """(J,) degrees: range over frames of the rotation of every joint's segment relative to its
+    parent's (0 at the root)."""
+    P = anim.joint_parents
+    rot = anim.transforms[..., :3, :3]
+    relative = np.einsum("tjba,tjbc->tjac", rot[:, np.maximum(P, 0)], rot)
+    angle = np.degrees(np.arccos(np.clip((np.trace(relative, axis1=2, axis2=3) - 1) / 2, -1, 1)))
+    swing = np.degrees(np.arccos(np.clip((np.trace(np.einsum("jba,tjbc->tjac", relative[0], relative),
+                                                   axis1=2, axis2=3) - 1) / 2, -1, 1))).max(0)
+    return np.where(P >= 0, np.maximum(swing, np.ptp(angle, axis=0)), 0.0)
+
+
 def test_articulations_are_the_joints_whose_bones_rotate(generated):
-    assert np.array_equal(articulations_from_joints(generated.joints, generated.joint_parents, 3.0),
-                          generated.articulated)
+    """Articulated: interior joints whose segment turns against its parent's (by several degrees);
+    the angle between two bones may stay put (a sideways swing), so the angle test finds a subset."""
+    P = generated.joint_parents
+    interior = (P >= 0) & np.isin(np.arange(len(P)), P)
+    swing = _relative_swing(generated)
+    assert np.all(swing[generated.articulated] > 3.0)
+    assert np.all(swing[interior & ~generated.articulated] < 1e-3)  # arccos rounding near 1
+    by_angle = articulations_from_joints(generated.joints, P, 3.0)
+    assert not np.any(by_angle & ~generated.articulated)
     creature = synth.random_creature(generated.params["seed"], generated.params["redraws"])
     assert creature.joint_names == generated.joint_names
     assert not np.any(generated.articulated & ~creature.motion.animated)
@@ -77,11 +96,11 @@ def test_articulations_are_the_joints_whose_bones_rotate(generated):
 
 def test_static_joints_are_not_articulations():
     for seed in range(40):
-        creature = synth.random_creature(seed)
+        anim = synth.generate_random(seed, faces=3000, frames=FRAMES)
+        creature = synth.random_creature(seed, anim.params["redraws"])
         static = ~creature.motion.animated & (creature.joint_parents >= 0)
         has_child = np.isin(np.arange(creature.n_joints), creature.joint_parents)
         if np.any(static & has_child):
-            anim = synth.generate_random(seed, faces=3000, frames=FRAMES)
             assert not np.any(anim.articulated[static])
             still = np.flatnonzero(static & has_child)
             assert not np.any(articulations_from_joints(anim.joints, anim.joint_parents, 0.01)[still])
