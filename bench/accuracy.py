@@ -158,9 +158,11 @@ def run_random(seeds, params, frames: int, worst: int = 5) -> None:
         total = _pool(groups[label])
         print(_random_row(f"{label} ({len(groups[label])})", 0, 0.0, total).replace(
             f"{0:>6}{0:>7.3g}", " " * 13))
-    print(f"\nworst {worst} cases (misses + extra nodes + doubled pairs, fitted centres):")
-    for label, noise, case, anim in sorted(cases, key=lambda c: _badness(c[2]), reverse=True)[:worst]:
-        print(f"  {label} noise {noise:g}: {_what_went_wrong(case, anim)}")
+    for level in (0.0, NOISE):
+        print(f"\nworst {worst} cases at noise {level:g} (misses + extra nodes + doubled pairs, fitted):")
+        ranked = sorted((c for c in cases if c[1] == level), key=lambda c: _badness(c[2]), reverse=True)
+        for label, noise, case, anim in ranked[:worst]:
+            print(f"  {label}: {_what_went_wrong(case, anim)}")
     print(f"\n{time.perf_counter() - start:.0f} s; issue 11 targets (held-out, fitted): R >= 0.97, "
           f"P >= 0.95, 3D <= 0.25%; noise {NOISE:g}: R >= 0.93, P >= 0.90; no doubled nodes")
 
