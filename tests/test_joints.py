@@ -119,6 +119,9 @@ def test_noise_does_not_make_spurious_motion_nodes():
     ev = evaluate(result.skeleton, anim.truth())
     assert ev.joint_positions.recall >= 0.9
     assert ev.joint_positions.precision >= 0.8  # the snake is the suite's hardest case under noise
-    # the paper's measure (squared frame-to-frame changes) drowns in the same noise
-    paper = kinskel.extract(anim.vertices, anim.faces, deviation="paper", boundary_smoothing=0.0)
-    assert len(paper.skeleton.motion_nodes) > 1.5 * len(result.skeleton.motion_nodes)
+    # the paper's measure (squared frame-to-frame changes) drowns in the same noise: its profiles peak
+    # everywhere (the articulation tests, which would drop most of those peaks, are left out on both)
+    profiles = kinskel.extract(anim.vertices, anim.faces, articulations=False)
+    paper = kinskel.extract(anim.vertices, anim.faces, deviation="paper", boundary_smoothing=0.0,
+                            articulations=False)
+    assert len(paper.skeleton.motion_nodes) > 1.5 * len(profiles.skeleton.motion_nodes)

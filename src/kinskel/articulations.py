@@ -1,28 +1,36 @@
-"""Articulations the profiles of L_d cannot show: at the junctions of the Reeb graph.
+"""Articulations found from the motion itself: at junctions, inside segments, one node per joint.
 
-Motion boundaries are looked for along the arcs of the Reeb graph (:mod:`kinskel.boundaries`). An
-articulation where a limb meets the body (a shoulder, a hip, the root of a neck or a tail) sits in or
-next to the saddle of f where the limb's arc joins the others, and the contours there encircle several
-parts at once: the profile of L_d has no peak to find. The question is answered instead by the motion
-itself, which is what an articulation is: **the parts that meet at the junction each move rigidly, but
-not together**.
+The paper's motion boundaries are peaks of the contours' mean L_d along the arcs of the Reeb graph
+(:mod:`kinskel.boundaries`). That misses what users expect of a rig: an articulation where a limb meets
+the body (a shoulder, a hip, the root of a neck or a tail) sits in or next to the saddle of f where the
+arcs meet, whose contours encircle several parts at once, so the profile has no peak to find; a joint
+that bends little has a peak below the prominence set by the joints that bend a lot; and a wide blend
+peaks twice, once each side, doubling its node. This module answers the question by what an
+articulation *is*: **two parts that each move rigidly, but not together**.
 
-For every node of the Reeb graph where two or more arcs meet (saddles, and maxima where the fronts of f
-from several tips die out), each arc gives a *collar*: its vertices a little away from the node (between
-``margin`` and ``margin + band`` of its own contour radius in f, so that the bending zone of the junction
-itself is left out), continued through the next node when f goes on in one arc only there, and stopped
-before the arc's first motion boundary (the surface beyond it moves on its own). A rigid motion is
-fitted to every collar (:func:`kinskel.joints.robust_motions`), and two collars move *together* when the
-rotation between them varies by less than ``min_angle`` over the animation: the angle that defines an
-articulation (:data:`kinskel.evaluate.DEFAULT_MIN_ANGLE`: a rigged joint whose bones turn against each
-other by less is not one). The collars that move together form groups; the group on the side of the
-node that carries the most of the surface is the body, and every other group articulates against it:
-each of its arcs gets a motion boundary, at the contour of highest mean L_d within the collar's reach
-of the node (the bending zone), so that the joint-centre fit (:mod:`kinskel.joints`) then places the
-pivot from the two parts' motions like any other.
+1. **Junctions** (:func:`junction_boundaries`). At every topological node where two or more skeleton
+   edges meet, each edge gives a *collar*: the most rigid vertices (L_d near the part's floor,
+   :func:`kinskel.joints.rigid_part`) of its own segment, outside every bending zone (or, for a segment
+   too small to fit, of its side near the node). Two collars move together when the rotation between
+   them varies by less than ``min_angle`` over the animation. The groups that move together are cut
+   apart where the fewest cuts do it (a foot whose two lobes move together is cut once, on the leg),
+   the heaviest group keeping the junction; each cut is the contour of highest L_d within reach.
+2. **Splits** (:func:`split_boundaries`). A segment that holds two rigid parts (a hip whose contours
+   encircle the pelvis, a joint whose bend the profile's prominence missed) is cut at the contour, at a
+   local maximum of L_d, whose two rigid fits explain it best: the Kabsch fits of every cut at once
+   from prefix sums over the points in order of f, O(n + C T) per segment.
+3. **Verification** (:func:`articulations`). Every motion node must separate two parts whose rotation
+   varies by at least ``min_angle`` (the angle by which ``kinskel evaluate`` defines an articulation)
+   and by :data:`NOISE_Z` standard errors of the fits; others are dropped.
+4. **One node per joint** (:func:`doubled_pairs`). Two motion nodes that bound the same rigid part with
+   joint centres closer than a contour radius are merged.
 
-Cost: one batched Kabsch fit per collar (O(collar size x T)) and a comparison per pair of arcs at a
-node, over the few nodes of the graph.
+A node added by 1 or 2 takes its joint centre from the two parts its test separated
+(:func:`kinskel.joints.joint_centre`): where the contours of f do not follow the articulation (a hip),
+the segments on either side of its contour are not those parts.
+
+Cost: a few batched Kabsch fits per node and per segment (O(n T) in all), twice over; the skeleton is
+embedded and its joints fitted once per round.
 """
 
 from __future__ import annotations
@@ -230,10 +238,6 @@ def _bending_contour(ctx: _Context, node: int, candidate_edges: list, collars: d
     return int(pool[np.argmax(ctx.contour_deviation[pool])])
 
 
-import os
-_MERGE = {'min': min, 'max': max, 'mean': lambda a, b: 0.5 * (a + b)}[os.environ.get('KS_MERGE', 'min')]
-
-
 def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
     """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
 
@@ -270,13 +274,13 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
             if j <= i:
                 continue
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
-            if share and np.linalg.norm(centre[i] - centre[j]) < _MERGE(rho[i], rho[j]):
+            if share and np.linalg.norm(centre[i] - centre[j]) < min(rho[i], rho[j]):
                 pairs.add((i, j))
     return sorted(pairs)
 
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                     deviation: np.ndarray, min_angle: float = 5.0, noise_z: float = 5.0,
+                     deviation: np.ndarray, contour_deviation: np.ndarray, min_angle: float = 5.0, noise_z: float = 5.0,
                      min_points: int = 12) -> np.ndarray:
     """Motion boundaries inside segments that hold two rigid parts.
 
@@ -303,7 +307,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
     rest = positions[0].astype(np.float64)
     ctx = _Context(reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
-                   None, 1.0, 2.0, min_angle, min_points, None)
+                   contour_deviation, 1.0, 2.0, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
@@ -335,6 +339,13 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.
     members = members[order]
     below = np.searchsorted(ctx.f[members], ctx.reeb.contour_f[ids])   # points below each level
     ok = (below >= ctx.min_points) & (len(members) - below >= ctx.min_points)
+    # each part at least as long (in f) as it is wide: a shorter one is a bending zone, not a part
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    level, width = ctx.reeb.contour_f[ids], _MIN_PART * ctx.radius[ids]
+    ok &= (level - lo >= width) & (hi - level >= width)
+    # a cut only where the surface bends: at a local maximum of the contours' L_d within a part's width
+    # on either side (a segment that bends evenly all along has none but noise)
+    ok &= _local_maxima(ctx.contour_deviation[ids], level, ctx.radius[ids])
     if not ok.any():
         return None
     ids, below = ids[ok], below[ok]
@@ -361,9 +372,18 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.
 
 
 _MAX_CUT_POINTS = 2000
-_EXPLAINED = float(os.environ.get("KS_EXPL", "0.5"))
+_MIN_PART = 2.0
+"""Each part of a cut reaches at least this many of its contour radii (in f) from the cut: a part shorter
+than it is wide is a bending zone, not a part (the rule :func:`doubled_pairs` applies to joints)."""
+_EXPLAINED = 0.5
 """A cut is made when the two parts' rigid fits leave less than this fraction of the residual of one
 rigid fit to the whole segment."""
+
+
+def _local_maxima(values: np.ndarray, level: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """(C,) bool: contours whose value is the largest of the contours within ``width`` (in f) of them."""
+    near = np.abs(level[:, None] - level[None, :]) <= width[:, None]
+    return values >= np.where(near, values[None, :], -np.inf).max(axis=1)
 
 
 def _edge_contours(ctx: _Context, edge: int) -> np.ndarray:
@@ -453,9 +473,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    min_angle=float(os.environ.get("KS_JANG", min_angle))) if os.environ.get("KS_JUNC", "1") == "1" else {}
+                                    min_angle=min_angle)
         found.update(split_boundaries(reeb, np.union1d(boundaries, list(found)), surface, f, deviation,
-                                      min_angle=min_angle, noise_z=NOISE_Z))
+                                      contour_deviation, min_angle=min_angle, noise_z=NOISE_Z))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
         if not found:
             break
