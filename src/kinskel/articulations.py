@@ -1,0 +1,525 @@
+"""Articulations found from the motion itself: at junctions, inside segments, one node per joint.
+
+The paper's motion boundaries are peaks of the contours' mean L_d along the arcs of the Reeb graph
+(:mod:`kinskel.boundaries`). That misses what users expect of a rig: an articulation where a limb meets
+the body (a shoulder, a hip, the root of a neck or a tail) sits in or next to the saddle of f where the
+arcs meet, whose contours encircle several parts at once, so the profile has no peak to find; a joint
+that bends little has a peak below the prominence set by the joints that bend a lot; and a wide blend
+peaks twice, once each side, doubling its node. This module answers the question by what an
+articulation *is*: **two parts that each move rigidly, but not together**.
+
+1. **Junctions** (:func:`junction_boundaries`). At every topological node where two or more skeleton
+   edges meet, each edge gives a *collar*: the most rigid vertices (L_d near the part's floor,
+   :func:`kinskel.joints.rigid_part`) of its own segment, outside every bending zone (or, for a segment
+   too small to fit, of its side near the node). Two collars move together when the rotation between
+   them varies by less than ``min_angle`` over the animation. The groups that move together are cut
+   apart where the fewest cuts do it (a foot whose two lobes move together is cut once, on the leg),
+   the heaviest group keeping the junction; each cut is the contour of highest L_d within reach.
+2. **Splits** (:func:`split_boundaries`). A segment that holds two rigid parts (a hip whose contours
+   encircle the pelvis, a joint whose bend the profile's prominence missed) is cut at the contour, at a
+   local maximum of L_d, whose two rigid fits explain it best: the Kabsch fits of every cut at once
+   from prefix sums over the points in order of f, O(n + C T) per segment.
+3. **Verification** (:func:`articulations`). Every motion node must separate two parts whose rotation
+   varies by at least ``min_angle`` (the angle by which ``kinskel evaluate`` defines an articulation)
+   and by :data:`NOISE_Z` standard errors of the fits; others are dropped.
+4. **One node per joint** (:func:`doubled_pairs`). Two motion nodes that bound the same rigid part with
+   joint centres closer than a contour radius are merged.
+
+A node added by 1 or 2 takes its joint centre from the two parts its test separated
+(:func:`kinskel.joints.joint_centre`): where the contours of f do not follow the articulation (a hip),
+the segments on either side of its contour are not those parts.
+
+Cost: a few batched Kabsch fits per node and per segment (O(n T) in all), twice over; the skeleton is
+embedded and its joints fitted once per round.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .joints import (_MAX_TEST_FRAMES, _robust_motions, joint_centre, refine_joints, rigid_part,
+                     rotation_range)
+from .reeb import ReebGraph
+from .skeleton import embed
+from .surface import Surface
+
+__all__ = ["junction_boundaries", "doubled_pairs"]
+
+
+
+def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, np.ndarray]]:
+    """For each skeleton edge at ``node``: the edges on its side that move with it until the next motion
+    nodes (through topological nodes other than ``node``)."""
+    n_nodes = len(motion)
+    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
+    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
+                          shape=(n_nodes, n_nodes))
+    _, piece = connected_components(graph, directed=False)
+    sides = []
+    for edge in np.flatnonzero((edges == node).any(axis=1)):
+        other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
+        if other == node:
+            continue  # a loop on the node itself has no side of its own
+        if motion[other]:
+            sides.append((int(edge), np.array([edge])))
+            continue
+        ends_ok = ~motion[edges] & (edges != node)
+        touch = (ends_ok & (piece[edges] == piece[other])).any(axis=1)
+        touch[edge] = True
+        sides.append((int(edge), np.flatnonzero(touch)))
+    return sides
+
+
+def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                        contour_deviation: np.ndarray, deviation: np.ndarray, margin: float = 1.0, band: float = 2.0,
+                        min_angle: float = 5.0, min_points: int = 12) -> np.ndarray:
+    """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
+
+    Parameters
+    ----------
+    reeb : ReebGraph
+    boundaries : (B,) int, the contours already found to be motion boundaries
+    surface : Surface, the working surface (its positions in every frame)
+    f : (n,) float
+    contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
+    deviation : (n,) float, L_d of every vertex
+    margin, band : float
+        A collar lies between ``margin`` and ``margin + band`` contour radii of the junction.
+    min_angle : float
+        Degrees: collars whose relative rotation varies by less move together.
+    min_points : int
+        Fewest vertices a collar needs for its fit.
+
+    Returns
+    -------
+    dict: contour index of each new boundary (none of them in ``boundaries``) -> the rigid motions
+    ``(R1, t1, R2, t2)`` of the two parts it separates
+    """
+    positions = np.asarray(surface.positions)
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    if positions.shape[0] < 2 or len(reeb.arcs) == 0:
+        return {}
+    skeleton, segments = embed(reeb, boundaries, surface, f)
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
+    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
+    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    context = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments,
+                       edges, motion, edge_arc, radius, contour_deviation, margin, band, min_angle,
+                       min_points, np.array([node.positions[0] for node in skeleton.nodes]))
+    context.node_f = np.array([node.f for node in skeleton.nodes])
+    context.bending = _bending_zones(context, skeleton)
+    context.deviation = deviation
+    degree = np.bincount(edges.ravel(), minlength=len(motion))
+    found = []
+    for node in np.flatnonzero(~motion & (degree >= 2)):  # a loop over the few junctions
+        found.extend(_junction(context, int(node)))
+    return {c: m for c, m in found if c not in set(boundaries.tolist())}
+
+
+class _Context:
+    """What every junction's test reads (a plain record)."""
+
+    def __init__(self, reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
+                 contour_deviation, margin, band, min_angle, min_points, centres):
+        self.reeb, self.boundaries, self.positions, self.rest, self.f = reeb, boundaries, positions, rest, f
+        self.segments, self.edges, self.motion, self.edge_arc = segments, edges, motion, edge_arc
+        self.radius, self.contour_deviation = radius, contour_deviation
+        self.margin, self.band, self.min_angle, self.min_points = margin, band, min_angle, min_points
+        self.centres = centres
+        self.node_f = None
+        self.noise_variance = 0.0
+        self.bending = None
+        self.deviation = None
+
+
+def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
+    """(n,) bool: vertices within ``margin`` contour radii (in f) of a motion node, on its two segments."""
+    bending = np.zeros(len(ctx.f), dtype=bool)
+    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
+        rho = ctx.radius[ctx.boundaries[k]]
+        incident = np.flatnonzero((ctx.edges == node.id).any(axis=1))
+        bending |= np.isin(ctx.segments, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
+    return bending
+
+
+def _edge_radius(ctx: _Context, edge: int) -> float:
+    """Median radius of the contours along skeleton edge ``edge`` (its arc, between its two nodes): the
+    thickness of the part it runs through. The contours next to a saddle encircle several parts at
+    once; the median is that of the part itself."""
+    arc = int(ctx.edge_arc[edge])
+    ids = ctx.reeb.arc_contours(arc)
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
+    if len(ids) == 0:
+        return 0.0
+    return float(np.median(ctx.radius[ids]))
+
+
+def _junction(ctx: _Context, node: int) -> list:
+    """New boundary contours at one topological node (see :func:`junction_boundaries`)."""
+    collars = {}
+    centre = ctx.centres[node]
+    distance = np.linalg.norm(ctx.rest - centre, axis=1)
+    for edge, side in _sides(ctx.edges, ctx.motion, node):
+        rho = _edge_radius(ctx, edge)
+        if not rho > 0:
+            continue
+        # the edge's own segment, outside every bending zone; a segment too small for a fit (two nodes
+        # close together) is continued by its side, near the junction
+        use = (ctx.segments == edge) & ~ctx.bending
+        if use.sum() < ctx.min_points:
+            use = np.isin(ctx.segments, side) & ~ctx.bending & \
+                (distance <= (ctx.margin + ctx.band) * rho)
+        if use.sum() < ctx.min_points:
+            continue
+        # its most rigid vertices (L_d near the side's floor): a wide blend is left out
+        index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
+        R, t = _robust_motions(ctx.rest, ctx.positions, index)
+        collars[edge] = (R, rho, t, len(index))
+    if len(collars) < 2:
+        return []
+    keys = list(collars)
+    label = {e: i for i, e in enumerate(keys)}
+    pairs = [(label[a], label[b]) for i, a in enumerate(keys) for b in keys[i + 1:]
+             if rotation_range(collars[a][0], collars[b][0]) < ctx.min_angle]
+    graph = sp.coo_matrix((np.ones(len(pairs)), tuple(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)),
+                          shape=(len(keys), len(keys)))
+    n_groups, group = connected_components(graph, directed=False)
+    if n_groups < 2:
+        return []
+    sides = dict(_sides(ctx.edges, ctx.motion, node))
+    side_size = {edge: int(np.isin(ctx.segments, side).sum()) for edge, side in sides.items()}
+    # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
+    # tell) stays with the hub
+    members = [[e for e in keys if group[label[e]] == g] for g in range(n_groups)]
+    weight = [sum(side_size[e] for e in m) for m in members]
+    # The hub keeps the junction's own surface; every other group is cut off at its arcs. The hub is
+    # the group that needs the fewest cuts (a foot whose two lobes move together is cut once, on the
+    # leg), and of those the heaviest (a limb is cut off the body, not the body off the limb).
+    cuts = [sum(len(m) for k, m in enumerate(members) if k != g) for g in range(n_groups)]
+    hub = min(range(n_groups), key=lambda g: (cuts[g], -weight[g]))
+    new = []
+    anchor = max(members[hub], key=lambda e: collars[e][3])  # the hub's best-sampled collar
+    for g in range(n_groups):
+        if g == hub:
+            continue
+        for edge in members[g]:
+            contour = _bending_contour(ctx, node, [edge], collars)
+            if contour is not None:
+                new.append((contour, (collars[anchor][0], collars[anchor][2], collars[edge][0],
+                                      collars[edge][2])))
+    return new
+
+
+def _bending_contour(ctx: _Context, node: int, candidate_edges: list, collars: dict):
+    """The contour of highest mean L_d on the arcs of ``candidate_edges`` between ``node`` and their
+    first motion boundary, within ``margin + band`` contour radii (in f) of the node."""
+    reeb = ctx.reeb
+    f_node = reeb.node_f[node]
+    pool = []
+    for edge in candidate_edges:
+        arc = int(ctx.edge_arc[edge])
+        rho = collars[edge][1] if edge in collars else _edge_radius(ctx, edge)
+        ids = reeb.arc_contours(arc)
+        on_arc = ctx.boundaries[reeb.contour_arc[ctx.boundaries] == arc]
+        near = np.abs(reeb.contour_f[ids] - f_node) <= (ctx.margin + ctx.band) * rho
+        if len(on_arc):
+            first = np.abs(reeb.contour_f[on_arc] - f_node).min()
+            near &= np.abs(reeb.contour_f[ids] - f_node) < first - ctx.margin * rho
+        pool.append(ids[near])
+    pool = np.concatenate(pool) if pool else np.zeros(0, dtype=np.int64)
+    if len(pool) == 0:
+        return None
+    return int(pool[np.argmax(ctx.contour_deviation[pool])])
+
+
+def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
+    """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
+
+    Two motion nodes that bound the same rigid part (joined by skeleton edges through topological nodes
+    only) and whose joint centres (fitted, else the barycenters) lie closer than the smaller of their
+    contour radii: the part between them is shorter than it is wide, which no rigid motion of its own can
+    be told from the bending zone of one joint. This is why merging them is safe: two real joints closer
+    than that are one joint for the data (the bending zone of a wide blend peaks twice, once each side).
+    """
+    motion_nodes = skeleton.motion_nodes
+    if len(motion_nodes) < 2:
+        return []
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    topo_edges = edges[~motion[edges[:, 0]] & ~motion[edges[:, 1]]]
+    n_nodes = len(motion)
+    graph = sp.coo_matrix((np.ones(len(topo_edges)), (topo_edges[:, 0], topo_edges[:, 1])),
+                          shape=(n_nodes, n_nodes))
+    _, piece = connected_components(graph, directed=False)
+    index = {node.id: k for k, node in enumerate(motion_nodes)}
+    centre = np.array([(node.joint_positions if node.joint_positions is not None else node.positions)[0]
+                       for node in motion_nodes])
+    rho = radius[boundaries]
+    pairs = set()
+    # motion nodes that bound the same rigid part: each touches a piece of topological nodes, or each other
+    touching = {}
+    for a, b in edges:
+        for m, other in ((a, b), (b, a)):
+            if motion[m]:
+                touching.setdefault(index[m], set()).add(("node", int(other)) if motion[other] else
+                                                         ("piece", int(piece[other])))
+    for i in touching:
+        for j in touching:
+            if j <= i:
+                continue
+            share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
+            if share and np.linalg.norm(centre[i] - centre[j]) < min(rho[i], rho[j]):
+                pairs.add((i, j))
+    return sorted(pairs)
+
+
+def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                     deviation: np.ndarray, contour_deviation: np.ndarray, min_angle: float = 5.0, noise_z: float = 5.0,
+                     min_points: int = 12) -> np.ndarray:
+    """Motion boundaries inside segments that hold two rigid parts.
+
+    The segment of every skeleton edge should move rigidly. Its most rigid vertices (outside the bending
+    zones, L_d near the segment's floor) are fitted with one rigid motion; those that do not follow it
+    are fitted with a second. When both parts are large enough and turn against each other by more than
+    ``min_angle`` (and by more than ``noise_z`` times the fits' rotation noise), the segment holds an
+    articulation the L_d profile missed (a hip whose contours encircle the pelvis, a joint that bends
+    little): the boundary goes at the contour of the segment's arc that best separates the two parts.
+
+    Returns
+    -------
+    dict: contour index of each new boundary -> the rigid motions ``(R1, t1, R2, t2)`` of its two parts
+    """
+    positions = np.asarray(surface.positions)
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    if positions.shape[0] < 2 or len(reeb.arcs) == 0:
+        return {}
+    skeleton, segments = embed(reeb, boundaries, surface, f)
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
+    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
+    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    rest = positions[0].astype(np.float64)
+    ctx = _Context(reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
+                   contour_deviation, 1.0, 2.0, min_angle, min_points, None)
+    ctx.node_f = np.array([node.f for node in skeleton.nodes])
+    # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
+    # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
+    ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
+    bending = _bending_zones(ctx, skeleton)
+    order = np.argsort(segments, kind="stable")
+    starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
+    found = []
+    for edge in range(len(edges)):  # a loop over the skeleton's few edges
+        members = order[starts[edge]:starts[edge + 1]]
+        members = members[~bending[members]]
+        split = _split_segment(ctx, edge, members, deviation, noise_z)
+        if split is not None and split[0] is not None:
+            found.append(split)
+    return {c: m for c, m in found if c not in set(boundaries.tolist())}
+
+
+def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.ndarray,
+                   noise_z: float):
+    """The contour that splits the segment of ``edge`` into two rigid parts, and the parts' motions;
+    None when no cut of it at a contour level gives two parts that turn against each other."""
+    if len(members) < 2 * ctx.min_points:
+        return None
+    ids = _edge_contours(ctx, edge)
+    if len(ids) < 2:
+        return None
+    members = _subsample(members, ctx.f, _MAX_CUT_POINTS)
+    order = np.argsort(ctx.f[members], kind="stable")
+    members = members[order]
+    below = np.searchsorted(ctx.f[members], ctx.reeb.contour_f[ids])   # points below each level
+    ok = (below >= ctx.min_points) & (len(members) - below >= ctx.min_points)
+    # each part at least as long (in f) as it is wide: a shorter one is a bending zone, not a part
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    level, width = ctx.reeb.contour_f[ids], _MIN_PART * ctx.radius[ids]
+    ok &= (level - lo >= width) & (hi - level >= width)
+    # a cut only where the surface bends: at a local maximum of the contours' L_d within a part's width
+    # on either side (a segment that bends evenly all along has none but noise)
+    ok &= _local_maxima(ctx.contour_deviation[ids], level, ctx.radius[ids])
+    if not ok.any():
+        return None
+    ids, below = ids[ok], below[ok]
+    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
+                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
+    stats = _kabsch_prefix(ctx.rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
+    whole = _kabsch_error(*(x[-1] for x in stats))
+    left = _kabsch_error(*(x[below] for x in stats))
+    right = _kabsch_error(*(x[-1] - x[below] for x in stats))
+    split = left + right
+    best = int(np.argmin(split))
+    # the cut must explain most of the segment's departure from one rigid motion beyond what noise
+    # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
+    floor = 3.0 * ctx.noise_variance * len(members) * len(frames)
+    if not split[best] - floor < _EXPLAINED * (whole - floor):
+        return None
+    lower, upper = members[:below[best]], members[below[best]:]
+    R1, t1, n1 = _robust_motions(ctx.rest, ctx.positions, lower, with_noise=True)
+    R2, t2, n2 = _robust_motions(ctx.rest, ctx.positions, upper, with_noise=True)
+    bend = rotation_range(R1, R2)
+    if bend < max(ctx.min_angle, noise_z * np.degrees(np.hypot(n1, n2))):
+        return None
+    return int(ids[best]), (R1, t1, R2, t2)
+
+
+_MAX_CUT_POINTS = 2000
+_MIN_PART = 2.0
+"""Each part of a cut reaches at least this many of its contour radii (in f) from the cut: a part shorter
+than it is wide is a bending zone, not a part (the rule :func:`doubled_pairs` applies to joints)."""
+_EXPLAINED = 0.5
+"""A cut is made when the two parts' rigid fits leave less than this fraction of the residual of one
+rigid fit to the whole segment."""
+
+
+def _local_maxima(values: np.ndarray, level: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """(C,) bool: contours whose value is the largest of the contours within ``width`` (in f) of them."""
+    near = np.abs(level[:, None] - level[None, :]) <= width[:, None]
+    return values >= np.where(near, values[None, :], -np.inf).max(axis=1)
+
+
+def _edge_contours(ctx: _Context, edge: int) -> np.ndarray:
+    """Contours of ``edge``'s arc strictly between its two nodes, in increasing f."""
+    reeb = ctx.reeb
+    ids = reeb.arc_contours(int(ctx.edge_arc[edge]))
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    return ids[(reeb.contour_f[ids] > lo) & (reeb.contour_f[ids] < hi)]
+
+
+def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` of ``index``, evenly spread in f (every k-th in order of f)."""
+    if len(index) <= most:
+        return index
+    order = np.argsort(f[index], kind="stable")
+    return index[order[:: int(np.ceil(len(index) / most))]]
+
+
+def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
+    """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
+    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, S, 3, 3); ``P`` (m, 3),
+    ``Q`` (S, m, 3)."""
+    def prefix(values):
+        out = np.zeros((len(values) + 1,) + values.shape[1:])
+        np.cumsum(values, axis=0, out=out[1:])
+        return out
+
+    Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
+    return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
+            prefix((Qm ** 2).sum(axis=2)), prefix(np.einsum("mi,msj->msij", P, Qm)))
+
+
+def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
+    """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
+    :func:`_kabsch_prefix` (leading axes: the cuts)."""
+    count = np.maximum(count, 1.0)
+    mean_p = sum_p / count[..., None]
+    mean_q = sum_q / count[..., None, None]
+    H = sum_pq - count[..., None, None, None] * np.einsum("...i,...sj->...sij", mean_p, mean_q)
+    spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
+        sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
+    U, S, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    S[..., 2] *= np.where(d == 0, 1.0, d)
+    return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
+
+
+
+NOISE_Z = 5.0
+"""A bend counts only when it exceeds this many standard errors of the rotation between the two parts
+(:func:`kinskel.joints.rotation_noise`): the largest of the pairwise changes over the frames that noise
+alone makes stays below about five of them."""
+
+
+def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                  deviation: np.ndarray, contour_deviation: np.ndarray, vertex_piece: np.ndarray,
+                  min_angle: float = 5.0, rounds: int = 2):
+    """The skeleton whose motion nodes are the articulations the motion shows, one node each.
+
+    Starting from the boundaries of the L_d profiles (:func:`kinskel.boundaries.motion_boundaries`):
+
+    1. add the articulations at junctions (:func:`junction_boundaries`) and inside segments that hold
+       two rigid parts (:func:`split_boundaries`), each with the rigid motions of the two parts it
+       separates, from which its joint centre is fitted; repeat ``rounds`` times (a new boundary makes
+       new segments);
+    2. drop every motion node whose two parts do not turn against each other by ``min_angle`` (the
+       angle that defines an articulation) and by :data:`NOISE_Z` standard errors of the fits;
+    3. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
+       higher contour deviation.
+
+    Returns
+    -------
+    skeleton : Skeleton, with joint centres (:func:`kinskel.joints.refine_joints`)
+    segments : (n,) int64
+    boundaries : (B,) int64, the contours of its motion nodes
+    """
+    radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
+    parts: dict = {}
+
+    def build(bounds):
+        bounds = np.unique(np.asarray(bounds, dtype=np.int64))
+        bounds = bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
+        skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
+        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
+        return _part_fits(skeleton, bounds, parts, radius), segments, bounds
+
+    skeleton, segments, boundaries = build(boundaries)
+    for _ in range(rounds):
+        found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
+                                    min_angle=min_angle)
+        found.update(split_boundaries(reeb, np.union1d(boundaries, list(found)), surface, f, deviation,
+                                      contour_deviation, min_angle=min_angle, noise_z=NOISE_Z))
+        found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
+        if not found:
+            break
+        parts.update(found)
+        skeleton, segments, boundaries = build(np.concatenate([boundaries, list(found)]))
+    for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
+        turns = np.array([node.bend is None or node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
+                          for node in skeleton.motion_nodes], dtype=bool)
+        if turns.all():
+            break
+        skeleton, segments, boundaries = build(boundaries[turns])
+    for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
+        pairs = doubled_pairs(skeleton, radius, boundaries)
+        if not pairs:
+            break
+        skeleton, segments, boundaries = build(np.delete(boundaries, _losers(skeleton, pairs, boundaries,
+                                                                             contour_deviation)))
+    return skeleton, segments, boundaries
+
+
+def _part_fits(skeleton, boundaries, parts: dict, radius):
+    """Motion nodes added by the junction and split tests take their joint centre and bend from the
+    two parts that the test separated (the segments on either side of their contour may not be those
+    parts, where the contours of f do not follow the articulation)."""
+    fitted, bends = {}, {}
+    for node, contour in zip(skeleton.motion_nodes, boundaries):
+        if int(contour) not in parts:
+            continue
+        R1, t1, R2, t2 = parts[int(contour)]
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
+        if np.isfinite(positions).all() and np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]:
+            fitted[node.id] = positions
+            bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0)
+    return skeleton.with_joints(fitted, bends) if fitted else skeleton
+
+
+def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
+    """Of each doubled pair, the node to drop: the one without a joint fit, else of lower deviation."""
+    nodes = skeleton.motion_nodes
+    drop = set()
+    for i, j in pairs:
+        if i in drop or j in drop:
+            continue
+        score_i = (nodes[i].joint_positions is not None, contour_deviation[boundaries[i]])
+        score_j = (nodes[j].joint_positions is not None, contour_deviation[boundaries[j]])
+        drop.add(j if score_i >= score_j else i)
+    return sorted(drop)
