@@ -24,6 +24,9 @@ PARAM_HELP = {
     "boundary_smoothing": "smoothing of the deviation profiles before peak finding, fraction of the diameter",
     "fold_maxima": "fold Reeb leaves that end at a maximum of f",
     "refine_joints": "fit joint centres to the two segments' rigid motions at each motion node",
+    "articulations": "with --refine-joints: find articulations from the parts' rigid motions (at "
+                     "junctions, inside segments), drop nodes whose parts do not turn, merge doubled ones",
+    "min_bend": "degrees the rotation between a motion node's two parts must vary by",
     "min_piece_area": "leave out mesh pieces with less than this fraction of the surface area",
 }
 

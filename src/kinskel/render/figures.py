@@ -5,6 +5,7 @@ Everything is drawn with matplotlib's Agg canvas (no pyplot, no display, no GPU)
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -67,33 +68,49 @@ def _figure(width_in: float, height_in: float):
 
 def _single(scene: Scene, title: str, width_px: int = 900, colorbar: bool = False,
             legend: bool = False):
-    """A figure with one axes fitted to the mesh, a title, and room for a colour bar on the right and
-    a legend below."""
+    """A figure with one axes fitted to the mesh, a title (wrapped onto more lines where the picture is
+    narrow, as a standing figure's is), and room for a colour bar on the right and a legend below."""
     extent = np.maximum(scene.hi - scene.lo, 1e-12)
     aspect = float(np.clip(extent[1] / extent[0], 0.3, 4.0))
     bar = 0.16 if colorbar else 0.0
-    below = 0.4 if legend else 0.0
     # The drawing fits a square of width_px: a tall shape makes a narrow picture, not a long one.
     plot_w = width_px / DPI if aspect <= 1.0 else max(width_px / DPI / aspect, 3.2)
     width_in = plot_w / (1.0 - bar)
-    height_in = plot_w * aspect / 0.94 + 0.45 + below
+    below = (0.4 if width_in >= 5.5 else 0.62) if legend else 0.0  # a narrow legend takes two rows
+    size, lines = _title_layout(title, width_in)
+    header = 0.45 + (len(lines) - 1) * 1.25 * size / 72.0
+    height_in = plot_w * aspect / 0.94 + header + below
     fig = _figure(width_in, height_in)
-    top = 1.0 - (0.45 + below) / height_in
+    top = 1.0 - (header + below) / height_in
     ax = fig.add_axes((0.0, below / height_in, 1.0 - bar, top))
     scene.setup_axes(ax)
-    fig.text(0.5, 1.0 - 0.22 / height_in, title, ha="center", va="center",
-             fontsize=_title_size(title, width_in))
+    fig.text(0.5, 1.0 - 0.5 * header / height_in, "\n".join(lines), ha="center", va="center",
+             fontsize=size, linespacing=1.25)
     cax = fig.add_axes((1.0 - bar + 0.02, 0.12, 0.03, top - 0.24)) if colorbar else None
     return fig, ax, cax
+
+
+def _title_layout(title: str, width_in: float) -> tuple[float, list]:
+    """The font size and lines of ``title`` for a figure ``width_in`` wide: one line when it fits at 8 pt
+    or more, else wrapped at word boundaries to the width at 8 pt."""
+    size = _title_size(title, width_in)
+    per_line = int(0.92 * width_in * 72.0 / (0.55 * size))
+    if len(title) <= per_line:
+        return size, [title]
+    return size, textwrap.wrap(title, max(per_line, 12))
 
 
 def _legend_below(fig, ax) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if handles:
-        # One row, at a size at which it fits the width (a character about 0.55 em, a marker 3 em).
+        # One row, at a size at which it fits the width (a character about 0.55 em, a marker 3 em);
+        # two rows where even 7 pt is too wide (a narrow picture of a standing figure)
         width_pt = fig.get_figwidth() * 72.0 * 0.96
-        size = float(np.clip(width_pt / (0.55 * sum(map(len, labels)) + 3.2 * len(labels)), 7.0, 11.0))
-        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=size, frameon=False,
+        rows = 1 if width_pt / (0.55 * sum(map(len, labels)) + 3.2 * len(labels)) >= 7.0 else 2
+        per_row = -(-len(handles) // rows)
+        longest = max(sum(map(len, labels[k:k + per_row])) for k in range(0, len(labels), per_row))
+        size = float(np.clip(width_pt / (0.55 * longest + 3.2 * per_row), 7.0, 11.0))
+        fig.legend(handles, labels, loc="lower center", ncol=per_row, fontsize=size, frameon=False,
                    scatterpoints=1, bbox_to_anchor=(0.5, 0.0), handletextpad=0.3, columnspacing=1.2)
 
 
