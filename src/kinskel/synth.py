@@ -570,8 +570,15 @@ def mesh_creature(creature: Creature, faces: int = 10000) -> tuple[np.ndarray, n
     verts, tris = polygonize(creature, coarse_spacing, smoothing_iterations=0)
     area = float(face_areas(verts, tris).sum())
     spacing = np.sqrt(_FACES_PER_AREA_AT_UNIT_SPACING * area / faces)
-    for _ in range(3):
-        verts, tris = polygonize(creature, spacing)
+    return fit_face_count(lambda h: polygonize(creature, h), spacing, faces, rounds=3)
+
+
+def fit_face_count(mesh, spacing: float, faces: int, rounds: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh ``mesh(spacing)`` -> (vertices (n, 3), faces (m, 3)) with about ``faces`` triangles: the
+    spacing is scaled by the root of the count's ratio (a triangle count goes as 1 / spacing^2) until the
+    count is within 4%, at most ``rounds`` meshes; the last one is returned either way."""
+    for _ in range(rounds):
+        verts, tris = mesh(spacing)
         ratio = len(tris) / faces
         if abs(ratio - 1.0) <= 0.04:
             break

@@ -73,7 +73,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import InputError
 from .synth import (SynthAnimation, _rotation_matrix, _topological_order, check_closed_manifold,
-                    largest_component, skin)
+                    fit_face_count, largest_component, skin)
 
 __all__ = ["RANDOM_KINDS", "RANDOM_BUILDERS", "RANDOM_SKINNINGS", "RANDOM_BLENDINGS", "Blob", "TubePath",
            "RandomCreature", "Motion", "random_creature", "generate_random", "mesh_random_creature",
@@ -948,14 +948,7 @@ def _tube_pass(creature: RandomCreature, h: float):
 
 
 def _mesh_tubes(creature: RandomCreature, faces: int):
-    h = creature.size / 40.0
-    for _ in range(4):
-        verts, tris = _tube_pass(creature, h)
-        ratio = len(tris) / faces
-        if abs(ratio - 1) <= 0.04:
-            break
-        h *= np.sqrt(ratio)
-    return verts, tris
+    return fit_face_count(lambda h: _tube_pass(creature, h), creature.size / 40.0, faces, rounds=4)
 
 
 def mesh_random_creature(creature: RandomCreature, faces: int = 10000):
