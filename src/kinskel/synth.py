@@ -624,10 +624,22 @@ def skin_weights(creature: Creature, vertices: np.ndarray, falloff: float = _SKI
     neighbours[creature.joint_parents[child], child] = True
     nearest = np.argmin(q, axis=1)
     raw = np.exp(-falloff * (np.where(neighbours[nearest], q, np.inf) - q.min(axis=1, keepdims=True)))
-    order = np.argsort(-raw, axis=1)[:, :max_influences]
+    return largest_influences(raw, max_influences, _MIN_SKIN_WEIGHT)
+
+
+def largest_influences(raw: np.ndarray, count: int, min_weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` largest of the weights ``raw`` (n, J) of every vertex, normalised, those under
+    ``min_weight`` dropped and the rest normalised again.
+
+    Returns
+    -------
+    indices : (n, count) int64 (an unused influence repeats the largest one's index)
+    weights : (n, count) float64, rows sum to 1 (zeros pad the unused influences)
+    """
+    order = np.argsort(-raw, axis=1)[:, :count]
     weights = np.take_along_axis(raw, order, axis=1)
     weights /= weights.sum(axis=1, keepdims=True)
-    weights[weights < _MIN_SKIN_WEIGHT] = 0.0
+    weights[weights < min_weight] = 0.0
     weights /= weights.sum(axis=1, keepdims=True)
     indices = np.where(weights > 0, order, order[:, :1])
     return indices.astype(np.int64), weights

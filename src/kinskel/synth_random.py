@@ -73,7 +73,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import InputError
 from .synth import (SynthAnimation, _rotation_matrix, _topological_order, check_closed_manifold,
-                    fit_face_count, largest_component, skin)
+                    fit_face_count, largest_component, largest_influences, skin)
 
 __all__ = ["RANDOM_KINDS", "RANDOM_BUILDERS", "RANDOM_SKINNINGS", "RANDOM_BLENDINGS", "Blob", "TubePath",
            "RandomCreature", "Motion", "random_creature", "generate_random", "mesh_random_creature",
@@ -1002,13 +1002,7 @@ def random_skin_weights(creature: RandomCreature, vertices: np.ndarray):
         raw = np.exp(-(q - q.min(axis=1, keepdims=True)) / creature.skin_parameter)
     else:
         raw = q ** -creature.skin_parameter
-    order = np.argsort(-raw, axis=1)[:, :_MAX_INFLUENCES]
-    weights = np.take_along_axis(raw, order, axis=1)
-    weights /= weights.sum(axis=1, keepdims=True)
-    weights[weights < _MIN_WEIGHT] = 0.0
-    weights /= weights.sum(axis=1, keepdims=True)
-    indices = np.where(weights > 0, order, order[:, :1])
-    return indices.astype(np.int64), weights
+    return largest_influences(raw, _MAX_INFLUENCES, _MIN_WEIGHT)
 
 
 def _quaternions(rotations: np.ndarray) -> np.ndarray:
