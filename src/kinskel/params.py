@@ -148,7 +148,7 @@ class ExtractParams:
     min_piece_area : float, in [0, 1]
         A connected piece of the mesh with less than this fraction of the total surface area (or fewer
         than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
-        gets its own skeleton (see :class:`kinskel.repair.Pieces`). The largest piece is always kept.
+        gets its own skeleton (see :class:`kinskel.surface.Pieces`). The largest piece is always kept.
 
     Examples
     --------
