@@ -74,7 +74,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, 
 
 
 def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                        contour_deviation: np.ndarray, deviation: np.ndarray, margin: float = 1.0, band: float = 2.0,
+                        contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None, margin: float = 1.0, band: float = 2.0,
                         min_angle: float = 5.0, min_points: int = 12) -> np.ndarray:
     """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
 
@@ -86,6 +86,7 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     f : (n,) float
     contour_deviation : (C,) float, mean L_d of every contour of ``reeb``
     deviation : (n,) float, L_d of every vertex
+    embedded : (Skeleton, segments), optional, :func:`kinskel.skeleton.embed` of ``boundaries``
     margin, band : float
         A collar lies between ``margin`` and ``margin + band`` contour radii of the junction.
     min_angle : float
@@ -102,7 +103,7 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     boundaries = np.asarray(boundaries, dtype=np.int64)
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
-    skeleton, segments = embed(reeb, boundaries, surface, f)
+    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
@@ -280,7 +281,7 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
 
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                     deviation: np.ndarray, contour_deviation: np.ndarray, min_angle: float = 5.0, noise_z: float = 5.0,
+                     deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None, min_angle: float = 5.0, noise_z: float = 5.0,
                      min_points: int = 12) -> np.ndarray:
     """Motion boundaries inside segments that hold two rigid parts.
 
@@ -299,7 +300,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     boundaries = np.asarray(boundaries, dtype=np.int64)
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
-    skeleton, segments = embed(reeb, boundaries, surface, f)
+    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
@@ -463,36 +464,43 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
     parts: dict = {}
 
-    def build(bounds):
+    def order(bounds):
         bounds = np.unique(np.asarray(bounds, dtype=np.int64))
-        bounds = bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
+        return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
+
+    def build(bounds):
         skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
         return _part_fits(skeleton, bounds, parts, radius), segments, bounds
 
-    skeleton, segments, boundaries = build(boundaries)
-    for _ in range(rounds):
+    boundaries = order(boundaries)
+    for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
+        embedded = embed(reeb, boundaries, surface, f, vertex_piece)
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    min_angle=min_angle)
-        found.update(split_boundaries(reeb, np.union1d(boundaries, list(found)), surface, f, deviation,
-                                      contour_deviation, min_angle=min_angle, noise_z=NOISE_Z))
+                                    embedded=embedded, min_angle=min_angle)
+        if found:
+            embedded = None  # the split test sees the junctions' new boundaries
+        found.update(split_boundaries(reeb, order(np.union1d(boundaries, list(found))), surface, f,
+                                      deviation, contour_deviation, embedded=embedded,
+                                      min_angle=min_angle, noise_z=NOISE_Z))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
         if not found:
             break
         parts.update(found)
-        skeleton, segments, boundaries = build(np.concatenate([boundaries, list(found)]))
+        boundaries = order(np.concatenate([boundaries, list(found)]))
+    skeleton, segments, boundaries = build(boundaries)
     for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
         turns = np.array([node.bend is None or node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
                           for node in skeleton.motion_nodes], dtype=bool)
         if turns.all():
             break
-        skeleton, segments, boundaries = build(boundaries[turns])
+        skeleton, segments, boundaries = build(order(boundaries[turns]))
     for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
         pairs = doubled_pairs(skeleton, radius, boundaries)
         if not pairs:
             break
-        skeleton, segments, boundaries = build(np.delete(boundaries, _losers(skeleton, pairs, boundaries,
-                                                                             contour_deviation)))
+        losers = _losers(skeleton, pairs, boundaries, contour_deviation)
+        skeleton, segments, boundaries = build(order(np.delete(boundaries, losers)))
     return skeleton, segments, boundaries
 
 
