@@ -103,23 +103,33 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     boundaries = np.asarray(boundaries, dtype=np.int64)
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
-    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
-    edges = np.asarray(skeleton.edges)
-    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
-    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
-    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
-    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
-    context = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments,
-                       edges, motion, edge_arc, radius, contour_deviation, margin, band, min_angle,
-                       min_points, np.array([node.positions[0] for node in skeleton.nodes]))
-    context.node_f = np.array([node.f for node in skeleton.nodes])
-    context.bending = _bending_zones(context, skeleton)
-    context.deviation = deviation
+    context, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
+                                 margin, band, min_angle, min_points)
+    edges, motion = context.edges, context.motion
+    context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
     found = []
     for node in np.flatnonzero(~motion & (degree >= 2)):  # a loop over the few junctions
         found.extend(_junction(context, int(node)))
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
+
+
+def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded, margin, band,
+             min_angle, min_points):
+    """The record both tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now)."""
+    positions = np.asarray(surface.positions)
+    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
+    edges = np.asarray(skeleton.edges)
+    motion = np.array([node.kind == "motion" for node in skeleton.nodes], dtype=bool).reshape(-1)
+    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
+    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
+    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    ctx = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments, edges,
+                   motion, edge_arc, radius, contour_deviation, margin, band, min_angle, min_points, None)
+    ctx.node_f = np.array([node.f for node in skeleton.nodes])
+    ctx.deviation = deviation
+    ctx.bending = _bending_zones(ctx, skeleton)
+    return ctx, skeleton
 
 
 class _Context:
@@ -300,20 +310,13 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     boundaries = np.asarray(boundaries, dtype=np.int64)
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
-    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
-    edges = np.asarray(skeleton.edges)
-    motion = np.array([node.kind == "motion" for node in skeleton.nodes])
-    per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
-    edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
-    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
-    rest = positions[0].astype(np.float64)
-    ctx = _Context(reeb, boundaries, positions, rest, f, segments, edges, motion, edge_arc, radius,
-                   contour_deviation, 1.0, 2.0, min_angle, min_points, None)
-    ctx.node_f = np.array([node.f for node in skeleton.nodes])
+    ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
+                             1.0, 2.0, min_angle, min_points)
+    edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
     ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
-    bending = _bending_zones(ctx, skeleton)
+    bending = ctx.bending
     order = np.argsort(segments, kind="stable")
     starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
     found = []
