@@ -71,9 +71,10 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import ConvexHull, cKDTree
 
+from ._synthcore import (SynthAnimation, _rotation_matrix, _topological_order, check_closed_manifold,
+                         fit_face_count, largest_component, largest_influences)
 from .errors import InputError
-from .synth import (SynthAnimation, _rotation_matrix, _topological_order, check_closed_manifold,
-                    fit_face_count, largest_component, largest_influences, skin)
+from .geometry import linear_blend_skinning as skin
 
 __all__ = ["RANDOM_KINDS", "RANDOM_BUILDERS", "RANDOM_SKINNINGS", "RANDOM_BLENDINGS", "Blob", "TubePath",
            "RandomCreature", "Motion", "random_creature", "generate_random", "mesh_random_creature",
