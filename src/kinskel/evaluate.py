@@ -24,15 +24,14 @@ Examples
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .errors import FormatError, InputError
+from .errors import InputError
+from .exchange.skeleton_json import load_skeleton, point_array, skeleton_from_dict
 from .skeleton import Skeleton, SkeletonNode
 from .synth import GroundTruth, SynthAnimation, load_truth
 
@@ -75,52 +74,6 @@ class MotionNodes:
     source: str = "<skeleton>"
 
 
-def _point_array(value, where: str, frames: int | None = None) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{where} is not a list of numbers") from None
-    if array.ndim == 1:
-        array = array[None]
-    if array.ndim != 2 or array.shape[1] != 3 or len(array) == 0:
-        raise InputError(f"{where} must be [x, y, z] or a list of them, got shape {array.shape}")
-    if frames is not None and len(array) != frames:
-        raise InputError(f"{where} has {len(array)} frames, the node's positions have {frames}")
-    if not np.isfinite(array).all():
-        raise InputError(f"{where} holds NaN or infinite coordinates")
-    return array
-
-
-def _nodes_from_json(document, source: str) -> MotionNodes:
-    if not isinstance(document, dict) or not isinstance(document.get("nodes"), list):
-        raise FormatError(f"{source}: not a kinskel skeleton (no 'nodes' list)")
-    if document.get("format", "kinskel-skeleton") != "kinskel-skeleton":
-        raise FormatError(f"{source}: format is {document.get('format')!r}, expected 'kinskel-skeleton'")
-    ids, positions, joint_positions = [], [], []
-    for k, node in enumerate(document["nodes"]):
-        if not isinstance(node, dict):
-            raise InputError(f"{source}: nodes[{k}] is not an object")
-        node_id = node.get("id", k)
-        where = f"{source}: node {node_id}"
-        kind = node.get("kind")
-        if kind not in ("motion", "topological"):
-            raise InputError(f"{where}: kind must be 'motion' or 'topological', got {kind!r}")
-        if kind != "motion":
-            continue
-        if "positions" in node:
-            pos = _point_array(node["positions"], f"{where}: positions")
-        elif "position" in node:
-            pos = _point_array(node["position"], f"{where}: position")
-        else:
-            raise InputError(f"{where}: a motion node needs 'positions' or 'position'")
-        ids.append(int(node_id))
-        positions.append(pos)
-        fitted = node.get("joint_positions")
-        joint_positions.append(None if fitted is None else
-                               _point_array(fitted, f"{where}: joint_positions", len(pos)))
-    return _stack_nodes(ids, positions, joint_positions, source)
-
-
 def _stack_nodes(ids, positions, joint_positions, source) -> MotionNodes:
     frames = {len(p) for p in positions}
     if len(frames) > 1:
@@ -135,27 +88,24 @@ def _stack_nodes(ids, positions, joint_positions, source) -> MotionNodes:
 
 def read_motion_nodes(skeleton) -> MotionNodes:
     """The motion nodes of a :class:`~kinskel.skeleton.Skeleton`, a parsed skeleton JSON document
-    (dict), a path to a ``skeleton.json``, or a :class:`MotionNodes` (returned as is)."""
+    (dict), a path to a ``skeleton.json``, or a :class:`MotionNodes` (returned as is). Documents and
+    files are read by :func:`~kinskel.exchange.skeleton_json.skeleton_from_dict` (its rules, its errors)."""
     if isinstance(skeleton, MotionNodes):
         return skeleton
-    if isinstance(skeleton, Skeleton):
-        nodes = skeleton.motion_nodes
-        return _stack_nodes(
-            [node.id for node in nodes],
-            [_point_array(node.positions, f"skeleton: node {node.id}: positions") for node in nodes],
-            [None if node.joint_positions is None else
-             _point_array(node.joint_positions, f"skeleton: node {node.id}: joint_positions")
-             for node in nodes], "<skeleton>")
+    source = "<skeleton>"
     if isinstance(skeleton, dict):
-        return _nodes_from_json(skeleton, "<skeleton>")
-    path = Path(skeleton)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    try:
-        document = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise FormatError(f"{path}: not a readable JSON file ({exc})") from None
-    return _nodes_from_json(document, str(path))
+        skeleton = skeleton_from_dict(skeleton, source)
+    elif not isinstance(skeleton, Skeleton):
+        source = str(skeleton)
+        skeleton, _ = load_skeleton(skeleton)
+    nodes = skeleton.motion_nodes
+    # a Skeleton built in memory is checked here (one read from JSON already was)
+    return _stack_nodes(
+        [node.id for node in nodes],
+        [point_array(node.positions, f"{source}: node {node.id}: positions") for node in nodes],
+        [None if node.joint_positions is None else
+         point_array(node.joint_positions, f"{source}: node {node.id}: joint_positions", len(node.positions))
+         for node in nodes], source)
 
 
 def read_truth(truth) -> tuple[GroundTruth, np.ndarray | None]:

@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..errors import FormatError
+from ..errors import FormatError, InputError
 from ..skeleton import Skeleton, SkeletonNode
 
-__all__ = ["FORMAT", "SCHEMA_VERSION", "skeleton_to_dict", "result_to_dict", "dumps", "load_skeleton",
-           "fields_arrays"]
+__all__ = ["FORMAT", "SCHEMA_VERSION", "skeleton_to_dict", "result_to_dict", "dumps", "read_json",
+           "load_skeleton", "skeleton_from_dict", "point_array", "fields_arrays"]
 
 FORMAT = "kinskel-skeleton"
 SCHEMA_VERSION = 1
@@ -92,26 +92,71 @@ def read_json(path, error=FormatError):
 
 
 def load_skeleton(path) -> tuple[Skeleton, dict]:
-    """Read a ``skeleton.json``; returns the :class:`Skeleton` and the whole document."""
-    path = Path(path)
+    """Read a ``skeleton.json``; returns the :class:`Skeleton` and the whole document (read by
+    :func:`skeleton_from_dict`, whose rules and errors name ``path``)."""
     doc = read_json(path)
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise FormatError(f"{path}: not a kinskel skeleton (no \"format\": \"{FORMAT}\")")
+    return skeleton_from_dict(doc, str(path)), doc
+
+
+def skeleton_from_dict(doc, source: str = "<skeleton>") -> Skeleton:
+    """The :class:`Skeleton` of a parsed ``skeleton.json`` document; the one reader of the format.
+
+    A document is a skeleton when it is an object with a ``"nodes"`` list. ``"format"`` may be left
+    out (hand-written skeletons given to ``kinskel evaluate``), but when present it must be
+    ``"kinskel-skeleton"``; ``"edges"`` may be left out too (no edges). Every node needs a ``kind``
+    (motion or topological) and ``positions`` (T, 3) or ``position`` (3,); ``joint_positions``, when
+    present, has as many frames as ``positions``. Errors name ``source``, and the node (by id) at fault.
+    """
+    if not isinstance(doc, dict) or not isinstance(doc.get("nodes"), list):
+        raise FormatError(f"{source}: not a kinskel skeleton (no \"nodes\" list)")
+    if doc.get("format", FORMAT) != FORMAT:
+        raise FormatError(f"{source}: format is {doc.get('format')!r}, expected {FORMAT!r}")
+    nodes = [_node_from_dict(entry, k, source) for k, entry in enumerate(doc["nodes"])]
     try:
-        nodes = []
-        for entry in doc["nodes"]:
-            positions = np.asarray(entry.get("positions") or [entry["position"]], dtype=np.float64)
-            joint = entry.get("joint_positions")
-            nodes.append(SkeletonNode(int(entry["id"]), str(entry["kind"]), positions.reshape(-1, 3),
-                                      critical=entry.get("critical"), vertex=entry.get("vertex"),
-                                      f=float(entry.get("f", 0.0)), arc=entry.get("arc"),
-                                      piece=int(entry.get("piece") or 0),
-                                      joint_positions=None if joint is None else
-                                      np.asarray(joint, dtype=np.float64).reshape(-1, 3)))
-        edges = np.asarray(doc["edges"], dtype=np.int64).reshape(-1, 2)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FormatError(f"{path}: malformed skeleton ({exc!r})") from None
-    return Skeleton(nodes, edges), doc
+        edges = np.asarray(doc.get("edges", []), dtype=np.int64).reshape(-1, 2)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"{source}: edges must be a list of [id, id] pairs ({exc})") from None
+    return Skeleton(nodes, edges)
+
+
+def _node_from_dict(entry, k: int, source: str) -> SkeletonNode:
+    if not isinstance(entry, dict):
+        raise InputError(f"{source}: nodes[{k}] is not an object")
+    node_id = entry.get("id", k)
+    where = f"{source}: node {node_id}"
+    kind = entry.get("kind")
+    if kind not in ("motion", "topological"):
+        raise InputError(f"{where}: kind must be 'motion' or 'topological', got {kind!r}")
+    key = "positions" if "positions" in entry else "position"
+    if key not in entry:
+        raise InputError(f"{where}: a node needs 'positions' or 'position'")
+    positions = point_array(entry[key], f"{where}: {key}")
+    joint = entry.get("joint_positions")
+    joint = None if joint is None else point_array(joint, f"{where}: joint_positions", len(positions))
+    try:
+        return SkeletonNode(int(node_id), kind, positions, critical=entry.get("critical"),
+                            vertex=entry.get("vertex"), f=float(entry.get("f", 0.0)), arc=entry.get("arc"),
+                            piece=int(entry.get("piece") or 0), joint_positions=joint)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"{where}: malformed node ({exc})") from None
+
+
+def point_array(value, where: str, frames: int | None = None) -> np.ndarray:
+    """``value`` as points (k, 3) float64 (one point [x, y, z] gives k = 1), finite, and ``frames``
+    of them when given; the InputError starts with ``where``."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{where} is not a list of numbers") from None
+    if array.ndim == 1:
+        array = array[None]
+    if array.ndim != 2 or array.shape[1] != 3 or len(array) == 0:
+        raise InputError(f"{where} must be [x, y, z] or a list of them, got shape {array.shape}")
+    if frames is not None and len(array) != frames:
+        raise InputError(f"{where} has {len(array)} frames, the node's positions have {frames}")
+    if not np.isfinite(array).all():
+        raise InputError(f"{where} holds NaN or infinite coordinates")
+    return array
 
 
 def fields_arrays(result) -> dict:
