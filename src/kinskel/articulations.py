@@ -40,8 +40,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .joints import (_MAX_TEST_FRAMES, _robust_motions, joint_centre, refine_joints, rigid_part,
-                     rotation_range)
+from .joints import (_MAX_TEST_FRAMES, _robust_motions, centre_disagreement, joint_centre,
+                     refine_joints, rigid_part, rotation_range)
 from .reeb import ReebGraph
 from .skeleton import embed
 from .surface import Surface
@@ -508,18 +508,25 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
 
 def _part_fits(skeleton, boundaries, parts: dict, radius):
-    """Motion nodes added by the junction and split tests take their joint centre and bend from the
+    """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
-    parts, where the contours of f do not follow the articulation)."""
+    parts, where the contours of f do not follow the articulation): they do when those parts carry
+    their centre to the same place more closely than the segments do (:func:`centre_disagreement`)."""
     fitted, bends = {}, {}
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
             continue
         R1, t1, R2, t2 = parts[int(contour)]
         c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
-        if np.isfinite(positions).all() and np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]:
-            fitted[node.id] = positions
-            bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0)
+        if not (np.isfinite(positions).all() and
+                np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]):
+            continue
+        residual = centre_disagreement(R1, t1, R2, t2, c)
+        if node.joint_positions is not None and node.fit_residual is not None and \
+                node.fit_residual <= residual:
+            continue
+        fitted[node.id] = positions
+        bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0, residual)
     return skeleton.with_joints(fitted, bends) if fitted else skeleton
 
 

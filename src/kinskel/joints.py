@@ -125,6 +125,13 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
     return c, positions, float(eig[0] / top)
 
 
+def centre_disagreement(R1, t1, R2, t2, c) -> float:
+    """RMS over the frames of the distance between the images of the centre ``c`` under the two
+    motions: 0 for the pivot of two rigid parts, larger when either part is not rigid."""
+    gap = np.einsum("tij,j->ti", R1 - R2, c) + t1 - t2
+    return float(np.sqrt((gap ** 2).sum(axis=1).mean()))
+
+
 def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.ndarray]:
     """For each skeleton edge at motion node ``node``: the edges whose segments move with it.
 
@@ -212,8 +219,9 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         if len(motions) != 2:
             continue
         (R1, t1, noise1), (R2, t2, noise2) = motions
-        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))))
         c, positions, _ = joint_centre(R1, t1, R2, t2, c0, regularization)
+        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
+                          centre_disagreement(R1, t1, R2, t2, c))
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
     return skeleton.with_joints(fitted, bends)

@@ -47,6 +47,9 @@ class SkeletonNode:
         For a motion node whose two rigid parts could be fitted: how far (degrees) the rotation between
         them varies over the animation (:func:`kinskel.joints.rotation_range`), and the standard error
         of that rotation from the fits' residuals (:func:`kinskel.joints.rotation_noise`).
+    fit_residual : float or None
+        How far apart (RMS over the frames) the two parts carry the fitted joint centre
+        (:func:`kinskel.joints.centre_disagreement`): 0 for the pivot of two rigid parts.
     piece : int
         The connected piece of the mesh that the node belongs to (see
         :attr:`kinskel.pipeline.ExtractionResult.pieces`); each kept piece has a connected skeleton.
@@ -63,6 +66,7 @@ class SkeletonNode:
     piece: int = 0
     bend: float | None = None
     bend_noise: float | None = None
+    fit_residual: float | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -113,7 +117,9 @@ class Skeleton:
             if node.id in joint_positions:
                 node = replace(node, joint_positions=joint_positions[node.id])
             if node.id in bends:
-                node = replace(node, bend=bends[node.id][0], bend_noise=bends[node.id][1])
+                bend = bends[node.id]
+                node = replace(node, bend=bend[0], bend_noise=bend[1],
+                               fit_residual=bend[2] if len(bend) > 2 else node.fit_residual)
             nodes.append(node)
         return Skeleton(nodes, self.edges)
 
