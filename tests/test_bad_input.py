@@ -454,6 +454,8 @@ def test_even_a_bug_is_one_line_on_the_command_line(tmp_path):
     ("--deviation-rings", "0", "must be an integer >= 1"),
     ("--min-piece-area", "2", "must be in [0, 1]"),
     ("--fold-maxima", "maybe", "must be True or False"),
+    ("--min-bend", "-1", "must be in [0, 180] (degrees"),
+    ("--articulations", "maybe", "must be True or False"),
 ])
 @pytest.mark.parametrize("name", ["extract", "batch"])
 def test_a_bad_parameter_fails_at_once_naming_it_and_its_range(tmp_path, capsys, monkeypatch, name, flag,
