@@ -173,6 +173,22 @@ def test_bad_skeletons(hand, tmp_path):
         ev.evaluate(tmp_path / "none.json", hand)
 
 
+def test_skeleton_json_has_one_rule_for_format(tmp_path):
+    """evaluate and load_result read skeleton.json alike: "format" may be missing, not wrong."""
+    from kinskel.exchange.skeleton_json import load_skeleton
+
+    path = tmp_path / "skeleton.json"
+    document = {"nodes": [{"id": 2, "kind": "motion", "positions": [[0, 1, 2], [0, 1, 3]]}]}
+    path.write_text(json.dumps(document))
+    skeleton, _ = load_skeleton(path)
+    assert [node.id for node in skeleton.nodes] == [2] and skeleton.edges.shape == (0, 2)
+    assert ev.read_motion_nodes(path).positions.shape == (2, 1, 3)
+    path.write_text(json.dumps({**document, "format": "other"}))
+    for read in (load_skeleton, ev.read_motion_nodes):
+        with pytest.raises(InputError, match="format is 'other', expected 'kinskel-skeleton'"):
+            read(path)
+
+
 def test_articulations_of_a_simple_chain():
     # a bent three-joint chain whose middle joint closes from 90 to 45 degrees
     T = 5
