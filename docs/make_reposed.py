@@ -4,6 +4,9 @@
     kinskel pose horse-out docs/horse-poses.json -o horse-posed.npz
     python docs/make_reposed.py ../shared/data/horse-gallop.npz horse-posed.npz docs/images/horse-reposed.png
 
+docs/horse-poses.json names the bones it moves; when the skeleton changes,
+``python docs/make_horse_poses.py horse-out docs/horse-poses.json`` finds them again by where they are.
+
 Both meshes are seen by the same camera (kinskel's widest-side view of frame 0) at the same scale, shaded
 with kinskel's own painter (:class:`kinskel.render.Scene`).
 """
