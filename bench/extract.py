@@ -34,16 +34,16 @@ def subdivide(vertices: np.ndarray, faces: np.ndarray):
     return np.concatenate([vertices, mids], axis=1), new_faces
 
 
-def time_extract(vertices, faces, runs: int):
+def time_extract(vertices, faces, runs: int, **params):
     animation = kinskel.Animation(vertices, faces)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        kinskel.extract(animation)  # warm-up (imports, caches)
+        kinskel.extract(animation, **params)  # warm-up (imports, caches)
         stages, totals, result = [], [], None
         for _ in range(runs):
             fresh = kinskel.Animation(animation.vertices, animation.faces)
             t = time.perf_counter()
-            result = kinskel.extract(fresh)
+            result = kinskel.extract(fresh, **params)
             totals.append(time.perf_counter() - t)
             stages.append(result.timings)
     median = {k: float(np.median([s[k] for s in stages])) for k in stages[0]}
@@ -55,6 +55,9 @@ def main() -> None:
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "horse-gallop.npz"))
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--no-scaling", action="store_true", help="skip the 4x and 16x meshes")
+    parser.add_argument("--compare", metavar="NAME=VALUE",
+                        help="also time the 1x mesh with this ExtractParams field changed (e.g.\n"
+                             "articulations=0), interleaved run by run, and print the ratio")
     args = parser.parse_args()
     with np.load(args.data) as data:
         vertices, faces = data["vertices"], data["faces"].astype(np.int64)
@@ -75,12 +78,34 @@ def main() -> None:
     for label, m, T, median, total, counts in rows:
         print(f"{label:>5} {m:>8} {T:>6} " + " ".join(f"{median[s]:>10.4f}" for s in stages)
               + f" {total:>8.3f}  {counts['motion']} motion, {counts['topological']} topological")
+    if args.compare:
+        _compare(vertices, faces, args.runs, args.compare)
     if len(rows) > 1:
         print("growth per stage relative to 1x (faces x4 / x16; O(n log n) would be ~4.3 / ~19):")
         for label, m, _, median, total, _ in rows[1:]:
             ratio = {s: median[s] / max(rows[0][3][s], 1e-9) for s in stages}
             print(f"{label:>5} " + " ".join(f"{s} {ratio[s]:.1f}" for s in stages)
                   + f" total {total / rows[0][4]:.1f}")
+
+
+def _compare(vertices, faces, runs: int, item: str) -> None:
+    """Median times with the defaults and with one parameter changed, runs alternating so that the
+    machine's load falls on both alike."""
+    name, _, value = item.partition("=")
+    kind = type(getattr(kinskel.ExtractParams(), name))
+    changed = {name: value.lower() in ("1", "true") if kind is bool else kind(value)}
+    animation = kinskel.Animation(vertices, faces)
+    times = {"default": [], item: []}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kinskel.extract(animation, **changed)
+        for _ in range(runs):
+            for label, params in (("default", {}), (item, changed)):
+                t = time.perf_counter()
+                kinskel.extract(kinskel.Animation(animation.vertices, animation.faces), **params)
+                times[label].append(time.perf_counter() - t)
+    default, other = (float(np.median(times[k])) for k in ("default", item))
+    print(f"1x, default {default:.3f} s, {item} {other:.3f} s: default / {item} = {default / other:.2f}")
 
 
 if __name__ == "__main__":
