@@ -436,10 +436,12 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
 
 
 
-NOISE_Z = 5.0
+NOISE_Z = 8.0
 """A bend counts only when it exceeds this many standard errors of the rotation between the two parts
-(:func:`kinskel.joints.rotation_noise`): the largest of the pairwise changes over the frames that noise
-alone makes stays below about five of them."""
+(:func:`kinskel.joints.rotation_noise`). The standard error treats the points as independent, which
+neighbouring vertices are not, so noise alone makes larger excursions than a Gaussian count suggests;
+8 was chosen on the random family's tuning seeds 0-39 (5 kept spurious nodes under noise, precision
+0.87; 12 dropped real ones, recall 0.84; 8 gave 0.87 / 0.90), never on the held-out seeds."""
 
 
 def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
