@@ -74,8 +74,9 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, 
 
 
 def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                        contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None, margin: float = 1.0, band: float = 2.0,
-                        min_angle: float = 5.0, min_points: int = 12) -> np.ndarray:
+                        contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None,
+                        margin: float = 1.0, band: float = 2.0, min_angle: float = 5.0,
+                        min_points: int = 12) -> dict:
     """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
 
     Parameters
@@ -176,7 +177,8 @@ def _junction(ctx: _Context, node: int) -> list:
     collars = {}
     centre = ctx.centres[node]
     distance = np.linalg.norm(ctx.rest - centre, axis=1)
-    for edge, side in _sides(ctx.edges, ctx.motion, node):
+    sides = dict(_sides(ctx.edges, ctx.motion, node))
+    for edge, side in sides.items():
         rho = _edge_radius(ctx, edge)
         if not rho > 0:
             continue
@@ -203,7 +205,6 @@ def _junction(ctx: _Context, node: int) -> list:
     n_groups, group = connected_components(graph, directed=False)
     if n_groups < 2:
         return []
-    sides = dict(_sides(ctx.edges, ctx.motion, node))
     side_size = {edge: int(np.isin(ctx.segments, side).sum()) for edge, side in sides.items()}
     # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
     # tell) stays with the hub
@@ -220,33 +221,28 @@ def _junction(ctx: _Context, node: int) -> list:
         if g == hub:
             continue
         for edge in members[g]:
-            contour = _bending_contour(ctx, node, [edge], collars)
+            contour = _bending_contour(ctx, node, edge, collars[edge][1])
             if contour is not None:
                 new.append((contour, (collars[anchor][0], collars[anchor][2], collars[edge][0],
                                       collars[edge][2])))
     return new
 
 
-def _bending_contour(ctx: _Context, node: int, candidate_edges: list, collars: dict):
-    """The contour of highest mean L_d on the arcs of ``candidate_edges`` between ``node`` and their
-    first motion boundary, within ``margin + band`` contour radii (in f) of the node."""
+def _bending_contour(ctx: _Context, node: int, edge: int, rho: float):
+    """The contour of highest mean L_d on ``edge``'s arc between ``node`` and its first motion boundary,
+    within ``margin + band`` contour radii ``rho`` (in f) of the node."""
     reeb = ctx.reeb
     f_node = reeb.node_f[node]
-    pool = []
-    for edge in candidate_edges:
-        arc = int(ctx.edge_arc[edge])
-        rho = collars[edge][1] if edge in collars else _edge_radius(ctx, edge)
-        ids = reeb.arc_contours(arc)
-        on_arc = ctx.boundaries[reeb.contour_arc[ctx.boundaries] == arc]
-        near = np.abs(reeb.contour_f[ids] - f_node) <= (ctx.margin + ctx.band) * rho
-        if len(on_arc):
-            first = np.abs(reeb.contour_f[on_arc] - f_node).min()
-            near &= np.abs(reeb.contour_f[ids] - f_node) < first - ctx.margin * rho
-        pool.append(ids[near])
-    pool = np.concatenate(pool) if pool else np.zeros(0, dtype=np.int64)
-    if len(pool) == 0:
+    arc = int(ctx.edge_arc[edge])
+    ids = reeb.arc_contours(arc)
+    distance = np.abs(reeb.contour_f[ids] - f_node)
+    near = distance <= (ctx.margin + ctx.band) * rho
+    on_arc = ctx.boundaries[reeb.contour_arc[ctx.boundaries] == arc]
+    if len(on_arc):
+        near &= distance < np.abs(reeb.contour_f[on_arc] - f_node).min() - ctx.margin * rho
+    if not near.any():
         return None
-    return int(pool[np.argmax(ctx.contour_deviation[pool])])
+    return int(ids[near][np.argmax(ctx.contour_deviation[ids[near]])])
 
 
 def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
@@ -291,16 +287,18 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
 
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                     deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None, min_angle: float = 5.0, noise_z: float = 5.0,
-                     min_points: int = 12) -> np.ndarray:
+                     deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None,
+                     min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12) -> dict:
     """Motion boundaries inside segments that hold two rigid parts.
 
-    The segment of every skeleton edge should move rigidly. Its most rigid vertices (outside the bending
-    zones, L_d near the segment's floor) are fitted with one rigid motion; those that do not follow it
-    are fitted with a second. When both parts are large enough and turn against each other by more than
-    ``min_angle`` (and by more than ``noise_z`` times the fits' rotation noise), the segment holds an
-    articulation the L_d profile missed (a hip whose contours encircle the pelvis, a joint that bends
-    little): the boundary goes at the contour of the segment's arc that best separates the two parts.
+    The segment of every skeleton edge should move rigidly. Its vertices outside the bending zones, in
+    order of f, are cut at each contour level of its arc that is a local maximum of L_d and leaves
+    both parts at least :data:`_MIN_PART` radii long; the two parts' Kabsch fits are evaluated for every
+    cut at once from prefix sums (:func:`_kabsch_prefix`). The best cut is kept when it explains most of
+    the segment's departure from one rigid motion beyond the noise (:data:`_EXPLAINED`) and its parts
+    turn against each other by more than ``min_angle`` and ``noise_z`` (default :data:`NOISE_Z`) times
+    the fits' rotation noise: the segment holds an articulation the L_d profile missed (a hip whose
+    contours encircle the pelvis, a joint that bends little).
 
     Returns
     -------
@@ -310,6 +308,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     boundaries = np.asarray(boundaries, dtype=np.int64)
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
+    noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points)
     edges, segments = ctx.edges, ctx.segments
@@ -323,14 +322,13 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     for edge in range(len(edges)):  # a loop over the skeleton's few edges
         members = order[starts[edge]:starts[edge + 1]]
         members = members[~bending[members]]
-        split = _split_segment(ctx, edge, members, deviation, noise_z)
+        split = _split_segment(ctx, edge, members, noise_z)
         if split is not None and split[0] is not None:
             found.append(split)
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
 
 
-def _split_segment(ctx: _Context, edge: int, members: np.ndarray, deviation: np.ndarray,
-                   noise_z: float):
+def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float):
     """The contour that splits the segment of ``edge`` into two rigid parts, and the parts' motions;
     None when no cut of it at a contour level gives two parts that turn against each other."""
     if len(members) < 2 * ctx.min_points:
