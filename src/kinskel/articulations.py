@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .joints import (_MAX_TEST_FRAMES, _robust_motions, centre_disagreement, joint_centre,
                      refine_joints, rigid_part, rotation_range)
@@ -328,6 +328,153 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
 
 
+def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
+                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded, parts: dict,
+                      min_angle: float = 5.0, noise_z: float | None = None,
+                      min_points: int = 12) -> tuple[dict, dict]:
+    """Articulations that no contour of f separates: a rigid part hidden in the side of a motion node.
+
+    Where a limb leaves the body at a shallow angle, the contours of f near the junction encircle the
+    body and the limb's first bone together (a hip whose thigh runs along the pelvis, a shoulder), so
+    neither the junction test nor the split test (both cut at contours) can separate them, and the node
+    at the limb's next joint is fitted to a side that is not rigid. Each side of every motion node is
+    therefore split by motion instead of by f: the vertices near the node and those far from it seed
+    two rigid motions, each vertex of the side joins the motion that carries it better (twice, refitting
+    in between), and the part near the node is kept when it is connected, longer than :data:`_MIN_PART`
+    of the node's contour radii, explains the side as the split test requires (:data:`_EXPLAINED`) and
+    turns against the rest by ``min_angle`` and ``noise_z`` standard errors.
+
+    Returns
+    -------
+    new : dict, contour index of each new boundary (on the side's edge, the one whose barycenter is
+        nearest the new joint centre) -> rigid motions ``(R1, t1, R2, t2)`` of the parts it separates
+    changed : dict, contour of an existing motion node -> the motions of its parts once the hidden part
+        is taken out of its side
+    """
+    positions = np.asarray(surface.positions)
+    boundaries = np.asarray(boundaries, dtype=np.int64)
+    if positions.shape[0] < 2 or len(boundaries) == 0:
+        return {}, {}
+    noise_z = NOISE_Z if noise_z is None else noise_z
+    ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
+                             1.0, 2.0, min_angle, min_points)
+    ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
+    mesh_edges = surface.edges
+    new, changed = {}, {}
+    taken = set(boundaries.tolist())
+    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
+        contour = int(boundaries[k])
+        centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
+        sides = _sides(ctx.edges, ctx.motion, node.id)
+        if len(sides) != 2:
+            continue
+        fits = [_side_fit(ctx, side, centre, ctx.radius[contour]) for _, side in sides]
+        for s, (edge, side) in enumerate(sides):
+            other = fits[1 - s]
+            if other is None:
+                continue
+            found = _hidden_part(ctx, side, centre, ctx.radius[contour], mesh_edges, noise_z)
+            if found is None:
+                continue
+            joint, (RT, tT, RH, tH) = found
+            cut = _nearest_contour(ctx, side, joint, taken)
+            if cut is None:
+                continue
+            new[cut] = (RT, tT, RH, tH)
+            changed[contour] = (RH, tH) + other
+            taken.add(cut)
+            break  # one hidden part per node and round
+    return new, changed
+
+
+def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
+    """The rigid motion of a node's side next to it (within ``margin + band`` radii, outside bending
+    zones, its most rigid vertices), or None when too few vertices are left."""
+    use = np.isin(ctx.segments, side) & ~ctx.bending & \
+        (np.linalg.norm(ctx.rest - centre, axis=1) <= (ctx.margin + ctx.band) * rho)
+    index = np.flatnonzero(use)
+    if len(index) < ctx.min_points:
+        return None
+    return _robust_motions(ctx.rest, ctx.positions, rigid_part(index, ctx.deviation, ctx.min_points))
+
+
+def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float, mesh_edges, noise_z):
+    """The rigid part next to a node inside its side ``side`` that moves apart from the rest of the
+    side: (its joint centre with the rest, (R, t) of the rest and (R, t) of the part), or None.
+
+    The side's vertices are ordered by their geodesic distance from the node (along the side's own
+    surface, from its vertices nearest the node) and cut where two rigid fits explain the side best,
+    as :func:`_split_segment` cuts in order of f."""
+    members = np.flatnonzero(np.isin(ctx.segments, side) & ~ctx.bending)
+    if len(members) < 4 * ctx.min_points:
+        return None
+    rest = ctx.rest
+    distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - centre, axis=1), rho,
+                              mesh_edges)
+    reached = np.isfinite(distance)
+    members, distance = members[reached], distance[reached]
+    if len(members) < 4 * ctx.min_points:
+        return None
+    order = np.argsort(distance, kind="stable")
+    if len(order) > _MAX_CUT_POINTS:
+        order = order[:: int(np.ceil(len(order) / _MAX_CUT_POINTS))]
+    members, distance = members[order], distance[order]
+    # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
+    # part near the node against its own surroundings, not against the far end of a torso
+    levels = np.unique(np.quantile(distance, np.linspace(0.02, 0.98, 49)))
+    below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
+    ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
+    if not ok.any():
+        return None
+    below, above = below[ok], above[ok]
+    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
+                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
+    stats = _kabsch_prefix(rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
+    whole = _kabsch_error(*(x[above] for x in stats))
+    split = _kabsch_error(*(x[below] for x in stats)) + \
+        _kabsch_error(*(x[above] - x[below] for x in stats))
+    floor = 3.0 * ctx.noise_variance * above * len(frames)
+    ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
+    best = int(np.argmin(ratio))
+    if not ratio[best] < _EXPLAINED or not whole[best] > floor[best]:
+        return None
+    part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
+    RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
+    RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+    if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
+        return None
+    joint, _, _ = joint_centre(RT, tT, RH, tH, rest[part[-ctx.min_points:]].mean(axis=0))
+    if np.linalg.norm(joint - centre) < _MIN_PART * rho:
+        return None  # the part is shorter than it is wide: a bending zone, not a bone
+    return joint, (RT, tT, RH, tH)
+
+
+def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
+                   mesh_edges: np.ndarray) -> np.ndarray:
+    """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
+    those nearest the node (within half a radius of the nearest); inf where not reached."""
+    n = len(rest)
+    local = np.full(n, -1)
+    local[members] = np.arange(len(members))
+    a, b = local[mesh_edges[:, 0]], local[mesh_edges[:, 1]]
+    keep = (a >= 0) & (b >= 0)
+    length = np.linalg.norm(rest[mesh_edges[keep, 0]] - rest[mesh_edges[keep, 1]], axis=1)
+    graph = sp.coo_matrix((length, (a[keep], b[keep])), shape=(len(members), len(members))).tocsr()
+    sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
+    return dijkstra(graph, directed=False, indices=sources, min_only=True)
+
+
+def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: set):
+    """The contour on the arcs of the side's edges ``side`` (between each edge's nodes, none already
+    a boundary) whose barycenter (frame 0) is nearest ``joint``; None when there is none."""
+    ids = np.concatenate([_edge_contours(ctx, int(e)) for e in side])
+    ids = np.array([c for c in np.unique(ids) if int(c) not in taken], dtype=np.int64)
+    if len(ids) == 0:
+        return None
+    centres = ctx.reeb.contours.subset(ids).barycenters(ctx.positions[:1])[0]
+    return int(ids[np.argmin(np.linalg.norm(centres - joint, axis=1))])
+
+
 def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float):
     """The contour that splits the segment of ``edge`` into two rigid parts, and the parts' motions;
     None when no cut of it at a contour level gives two parts that turn against each other."""
@@ -466,6 +613,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     """
     radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
     parts: dict = {}
+    hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
 
     def order(bounds):
         bounds = np.unique(np.asarray(bounds, dtype=np.int64))
@@ -474,7 +622,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     def build(bounds):
         skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
-        return _part_fits(skeleton, bounds, parts, radius), segments, bounds
+        return _part_fits(skeleton, bounds, parts, radius, hidden), segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
@@ -492,6 +640,15 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         parts.update(found)
         boundaries = order(np.concatenate([boundaries, list(found)]))
     skeleton, segments, boundaries = build(boundaries)
+    for _ in range(rounds):  # rigid parts that no contour separates from their side
+        found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
+                                           (skeleton, segments), parts, min_angle=min_angle)
+        if not found:
+            break
+        parts.update(changed)
+        parts.update(found)
+        hidden.update(found)
+        skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
     for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
         turns = np.array([node.bend is None or node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
                           for node in skeleton.motion_nodes], dtype=bool)
@@ -507,7 +664,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     return skeleton, segments, boundaries
 
 
-def _part_fits(skeleton, boundaries, parts: dict, radius):
+def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset()):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
     parts, where the contours of f do not follow the articulation): they do when those parts carry
@@ -518,12 +675,12 @@ def _part_fits(skeleton, boundaries, parts: dict, radius):
             continue
         R1, t1, R2, t2 = parts[int(contour)]
         c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
-        if not (np.isfinite(positions).all() and
-                np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]):
+        if not (np.isfinite(positions).all() and (int(contour) in hidden or
+                np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour])):
             continue
         residual = centre_disagreement(R1, t1, R2, t2, c)
-        if node.joint_positions is not None and node.fit_residual is not None and \
-                node.fit_residual <= residual:
+        if int(contour) not in hidden and node.joint_positions is not None and \
+                node.fit_residual is not None and node.fit_residual <= residual:
             continue
         fitted[node.id] = positions
         bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0, residual)
