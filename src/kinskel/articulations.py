@@ -373,7 +373,10 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             other = fits[1 - s]
             if other is None:
                 continue
-            found = _hidden_part(ctx, side, centre, ctx.radius[contour], mesh_edges, noise_z)
+            # the part's own width (its edge's contours), not that of the node's contour, which
+            # near a junction encircles the body too
+            width = _edge_radius(ctx, edge) or ctx.radius[contour]
+            found = _hidden_part(ctx, side, centre, width, mesh_edges, noise_z)
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
