@@ -40,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, _robust_motions, centre_disagreement, joint_centre,
+from .joints import (_MAX_TEST_FRAMES, _residuals, _robust_motions, centre_disagreement, joint_centre,
                      refine_joints, rigid_part, rotation_range)
 from .reeb import ReebGraph
 from .skeleton import embed
@@ -329,7 +329,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
 
 
 def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
-                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded, parts: dict,
+                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded,
                       min_angle: float = 5.0, noise_z: float | None = None,
                       min_points: int = 12) -> tuple[dict, dict]:
     """Articulations that no contour of f separates: a rigid part hidden in the side of a motion node.
@@ -338,11 +338,13 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     body and the limb's first bone together (a hip whose thigh runs along the pelvis, a shoulder), so
     neither the junction test nor the split test (both cut at contours) can separate them, and the node
     at the limb's next joint is fitted to a side that is not rigid. Each side of every motion node is
-    therefore split by motion instead of by f: the vertices near the node and those far from it seed
-    two rigid motions, each vertex of the side joins the motion that carries it better (twice, refitting
-    in between), and the part near the node is kept when it is connected, longer than :data:`_MIN_PART`
-    of the node's contour radii, explains the side as the split test requires (:data:`_EXPLAINED`) and
-    turns against the rest by ``min_angle`` and ``noise_z`` standard errors.
+    therefore cut by its geodesic distance from the node instead of by f (:func:`_hidden_part`): the
+    cut whose two rigid fits best explain a window as deep again beyond it, the window's points then
+    assigned to the motion that carries them better. The part is kept when it is longer than
+    :data:`_MIN_PART` of its own widths, the fits explain its window (:data:`_HIDDEN_EXPLAINED`) and it
+    turns against the rest by ``min_angle`` and ``noise_z`` standard errors. Its node takes the contour
+    of the side nearest its joint centre (the contours do not follow it; the joint centre is what
+    places it) and the node whose side it was is fitted again without it.
 
     Returns
     -------
@@ -376,7 +378,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             # the part's own width (its edge's contours), not that of the node's contour, which
             # near a junction encircles the body too
             width = _edge_radius(ctx, edge) or ctx.radius[contour]
-            found = _hidden_part(ctx, side, centre, width, mesh_edges, noise_z)
+            found = _hidden_part(ctx, side, centre, node.positions[0], width, mesh_edges, noise_z)
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
@@ -401,18 +403,23 @@ def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     return _robust_motions(ctx.rest, ctx.positions, rigid_part(index, ctx.deviation, ctx.min_points))
 
 
-def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float, mesh_edges, noise_z):
+def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter: np.ndarray, rho: float,
+                 mesh_edges, noise_z):
     """The rigid part next to a node inside its side ``side`` that moves apart from the rest of the
     side: (its joint centre with the rest, (R, t) of the rest and (R, t) of the part), or None.
 
-    The side's vertices are ordered by their geodesic distance from the node (along the side's own
-    surface, from its vertices nearest the node) and cut where two rigid fits explain the side best,
-    as :func:`_split_segment` cuts in order of f."""
+    The side's vertices (outside bending zones) are ordered by their geodesic distance from the node's
+    contour (along the side's own surface, from its vertices nearest the contour's ``barycenter``), and
+    cut at the level d whose two rigid fits best explain the window up to 2d, from prefix sums as
+    :func:`_split_segment` cuts in order of f. ``centre`` is the node's joint (or barycenter), ``rho``
+    the side's width."""
     members = np.flatnonzero(np.isin(ctx.segments, side) & ~ctx.bending)
     if len(members) < 4 * ctx.min_points:
         return None
     rest = ctx.rest
-    distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - centre, axis=1), rho,
+    # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
+    # be off where the side is not rigid, and levels of f recur on other limbs)
+    distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
                               mesh_edges)
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
@@ -439,23 +446,54 @@ def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float
     floor = 3.0 * ctx.noise_variance * above * len(frames)
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
-    if not ratio[best] < _EXPLAINED or not whole[best] > floor[best]:
+    if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
     RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
     RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+    window = members[:above[best]]
+    for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
+        # joins the motion that carries it better, and both are fitted again
+        closer = _residuals(rest, ctx.positions, window, RH, tH) < \
+            _residuals(rest, ctx.positions, window, RT, tT)
+        if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
+            return None
+        part, rest_of_side = window[closer], window[~closer]
+        RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
+        RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
         return None
-    joint, _, _ = joint_centre(RT, tT, RH, tH, rest[part[-ctx.min_points:]].mean(axis=0))
+    # a hinge leaves its axis free: there the joint keeps the coordinate of the ring of the part at the
+    # cut (its points within a width of the cut's distance), a cross-section of the limb
+    ring = _border(part, rest_of_side, mesh_edges, len(rest))
+    if len(ring) < 3:
+        ring = members[:below[best]][distance[:below[best]] >= levels[ok][best] - rho]
+    joint, _, _ = joint_centre(RT, tT, RH, tH, rest[ring].mean(axis=0))
     if np.linalg.norm(joint - centre) < _MIN_PART * rho:
         return None  # the part is shorter than it is wide: a bending zone, not a bone
     return joint, (RT, tT, RH, tH)
 
 
+def _border(part: np.ndarray, other: np.ndarray, mesh_edges: np.ndarray, n: int) -> np.ndarray:
+    """The vertices of ``part`` joined by a mesh edge to a vertex of ``other``."""
+    label = np.zeros(n, dtype=np.int8)
+    label[part], label[other] = 1, 2
+    a, b = label[mesh_edges[:, 0]], label[mesh_edges[:, 1]]
+    cross = (a * b) == 2
+    return np.unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
+
+
+_HIDDEN_EXPLAINED = 0.7
+"""A hidden part is cut when the two motions leave less than this fraction of one motion's residual on
+its window (the split test's :data:`_EXPLAINED` judges a whole segment; a window next to a junction
+holds some of the blend). Chosen on the random family's tuning seeds 0-39 among 0.5, 0.7, 0.8, 0.9
+(recall under noise 0.89, 0.91, 0.91, 0.90; precision noise-free 0.91, 0.91, 0.90, 0.89)."""
+
+
 def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
                    mesh_edges: np.ndarray) -> np.ndarray:
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
-    those nearest the node (within half a radius of the nearest); inf where not reached."""
+    those nearest the node (``to_node`` within half a radius of the least); inf where not reached."""
     n = len(rest)
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
@@ -645,7 +683,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):  # rigid parts that no contour separates from their side
         found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
-                                           (skeleton, segments), parts, min_angle=min_angle)
+                                           (skeleton, segments), min_angle=min_angle)
         if not found:
             break
         parts.update(changed)
