@@ -87,3 +87,20 @@ def test_rotation_range_of_a_hinge():
     R1 = np.broadcast_to(np.eye(3), (30, 3, 3))
     assert rotation_range(R1, R2) == pytest.approx(80.0, abs=0.5)
     assert rotation_range(R2, R2) == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_limb_root_that_no_contour_separates_is_found(monkeypatch):
+    # random creature 2 (tuning seed): limbs leave the torso at a shallow angle, so the contours of f
+    # near the junctions encircle torso and upper limb together; the hidden-part test cuts by motion
+    from kinskel import articulations as art
+
+    animation = synth.generate_random(2, faces=9000)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
+    assert error.get("limb2_0", np.inf) < 0.5, error
+    # and its neighbour's fit is no longer spoiled by the hidden part in its side
+    assert error.get("limb2_1", np.inf) < 0.5, error
+    monkeypatch.setattr(art, "hidden_boundaries", lambda *a, **k: ({}, {}))
+    without = evaluate(_extract(animation).skeleton, animation).joint_positions
+    assert "limb2_0" not in {j.name for j in without.joints if j.node is not None and
+                             j.distance_error < 0.5}
