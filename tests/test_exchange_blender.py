@@ -1,10 +1,16 @@
-"""Alembic and FBX through Blender's bpy (its own environment): a scene animated in Blender, exported
-by Blender, read back through kinskel. Skipped where no bpy environment is installed."""
+"""Alembic, FBX and .blend through Blender's bpy (its own environment): scenes animated in Blender,
+exported by Blender, read back through kinskel; and rigs written by kinskel, imported by Blender. Skipped
+where no bpy environment is installed.
+
+One Blender process makes every scene (a tube, the Horse as shape keys, quads whose triangulation
+flips, a mesh that loses faces) and one imports kinskel's rig files; the reads run one worker each."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,16 +18,40 @@ import pytest
 from kinskel.errors import FormatError, InputError
 from kinskel.exchange import blender, load
 
-MAKE_SCENE = textwrap.dedent("""
+HORSE = Path(__file__).resolve().parents[2] / "shared" / "data" / "horse-gallop.npz"
+HORSE_STEP = 4  # every 4th frame of the gallop: 13 frames, enough motion, a quick Blender scene
+HORSE_FPS = 30
+
+MAKE_SCENES = textwrap.dedent("""
     import sys, bpy, numpy as np
-    folder = sys.argv[1]
+    folder, horse_path, step, horse_fps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+
+    def world_positions(obj):
+        ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        mesh = ev.to_mesh()
+        p = np.empty(len(mesh.vertices) * 3)
+        mesh.vertices.foreach_get("co", p)
+        world = np.array(ev.matrix_world)
+        ev.to_mesh_clear()
+        return p.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+
+    def key_shapes(obj, shapes, frames):
+        # one shape key per frame, fully on at its frame and off at its neighbours
+        obj.shape_key_add(name="basis")
+        for k, (shape, frame) in enumerate(zip(shapes, frames)):
+            key = obj.shape_key_add(name=f"frame{frame}")
+            key.data.foreach_set("co", shape.ravel())
+            for f, value in ((frame - 1, 0.0), (frame, 1.0), (frame + 1, 0.0)):
+                key.value = value
+                key.keyframe_insert("value", frame=f)
+
+    # a tube: shape keys and object motion
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end, scene.render.fps = 1, 6, 12
     bpy.ops.mesh.primitive_cylinder_add(vertices=12, depth=2.0, location=(0.5, 0, 1))
     tube = bpy.context.active_object
     tube.name = "tube"
-    # shape keys: exported to Alembic (evaluated) and to FBX (as blend shapes)
     tube.shape_key_add(name="basis")
     bulge = tube.shape_key_add(name="bulge")
     co = np.empty(len(tube.data.vertices) * 3)
@@ -32,38 +62,135 @@ MAKE_SCENE = textwrap.dedent("""
     for frame, value in ((1, 0.0), (6, 1.0)):
         bulge.value = value
         bulge.keyframe_insert("value", frame=frame)
-    for frame, x in ((1, 0.5), (6, 1.5)):  # and the object moves
+    for frame, x in ((1, 0.5), (6, 1.5)):
         tube.location.x = x
         tube.keyframe_insert("location", index=0, frame=frame)
     truth = []
     for frame in range(1, 7):
         scene.frame_set(frame)
-        ev = tube.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        mesh = ev.to_mesh()
-        p = np.empty(len(mesh.vertices) * 3)
-        mesh.vertices.foreach_get("co", p)
-        world = np.array(ev.matrix_world)
-        truth.append(p.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3])
-        ev.to_mesh_clear()
+        truth.append(world_positions(tube))
     np.save(folder + "/truth.npy", np.array(truth))
     bpy.ops.wm.alembic_export(filepath=folder + "/tube.abc", start=1, end=6)
     bpy.ops.export_scene.fbx(filepath=folder + "/tube.fbx", bake_anim=True, add_leaf_bones=False)
     bpy.ops.wm.save_as_mainfile(filepath=folder + "/tube.blend")
+
+    # the Horse, Y-up in its .npz, placed upright in Blender's Z-up world as an artist's scene is
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    data = np.load(horse_path)
+    shapes = data["vertices"][::step].astype(np.float64) @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])
+    mesh = bpy.data.meshes.new("horse")
+    mesh.from_pydata(shapes[0].tolist(), [], data["faces"].tolist())
+    horse = bpy.data.objects.new("horse", mesh)
+    scene.collection.objects.link(horse)
+    key_shapes(horse, shapes[1:], range(2, len(shapes) + 1))
+    scene.frame_start, scene.frame_end, scene.render.fps = 1, len(shapes), horse_fps
+    bpy.ops.wm.alembic_export(filepath=folder + "/horse.abc", start=1, end=len(shapes))
+    bpy.ops.export_scene.fbx(filepath=folder + "/horse.fbx", bake_anim=True, add_leaf_bones=False,
+                             bake_anim_use_all_actions=False, bake_anim_use_nla_strips=False)
+    bpy.ops.wm.save_as_mainfile(filepath=folder + "/horse.blend")
+
+    # three quads in a row; a corner of the first moves across its diagonal, so Blender splits it the
+    # other way in frame 3
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 3
+    mesh = bpy.data.meshes.new("quads")
+    mesh.from_pydata([(x, 0, 0) for x in range(4)] + [(x, 1, 0) for x in range(4)], [],
+                     [(i, i + 1, i + 5, i + 4) for i in range(3)])
+    quads = bpy.data.objects.new("quads", mesh)
+    scene.collection.objects.link(quads)
+    quads.shape_key_add(name="basis")
+    dart = quads.shape_key_add(name="dart")
+    dart.data[1].co = (0.8, 0.95, 0.0)
+    for frame, value in ((1, 0.0), (3, 1.0)):
+        dart.value = value
+        dart.keyframe_insert("value", frame=frame)
+    split = []
+    for frame in (1, 3):
+        scene.frame_set(frame)
+        ev = quads.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        m = ev.to_mesh()
+        m.calc_loop_triangles()
+        t = np.empty(len(m.loop_triangles) * 3, dtype=np.int64)
+        m.loop_triangles.foreach_get("vertices", t)
+        split.append(np.sort(t.reshape(-1, 3), axis=1))
+        ev.to_mesh_clear()
+    np.save(folder + "/quads_flipped.npy", (split[0] != split[1]).any(axis=1).sum())
+    truth = []
+    for frame in (1, 2, 3):
+        scene.frame_set(frame)
+        truth.append(world_positions(quads))
+    np.save(folder + "/quads_truth.npy", np.array(truth))
+    bpy.ops.wm.save_as_mainfile(filepath=folder + "/quads.blend")
+
+    # a cube that loses faces over its frames
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 5
+    bpy.ops.mesh.primitive_cube_add()
+    build = bpy.context.active_object.modifiers.new("build", "BUILD")
+    build.frame_start, build.frame_duration, build.use_reverse = 1, 4, True
+    bpy.ops.wm.save_as_mainfile(filepath=folder + "/build.blend")
+""")
+
+IMPORT_RIGS = textwrap.dedent("""
+    import sys, json, bpy, numpy as np
+    folder = sys.argv[1]
+    report = {}
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=folder + "/rig.glb")
+    mesh = next(o for o in bpy.context.scene.objects if o.type == "MESH" and o.find_armature())
+    bpy.context.scene.frame_set(0)
+    ev = mesh.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = ev.to_mesh()
+    p = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", p)
+    world = np.array(ev.matrix_world)
+    np.save(folder + "/glb_rest.npy", p.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3])
+    ev.to_mesh_clear()
+    report["glb_names"] = sorted([o.name for o in bpy.data.objects] + [a.name for a in bpy.data.actions])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_anim.bvh(filepath=folder + "/rig.bvh", update_scene_fps=True)
+    report["bvh_fps"] = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=folder + "/rig.fbx")
+    armature = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    report["fbx_bones"] = [b.name for b in armature.data.bones]
+    report["fbx_skinned"] = [o.name for o in bpy.data.objects if o.type == "MESH"
+                             and any(m.type == "ARMATURE" for m in o.modifiers)]
+    json.dump(report, open(folder + "/report.json", "w"))
 """)
 
 
-@pytest.fixture(scope="module")
-def blender_scene(tmp_path_factory):
+def _run_blender(script, *args):
     python = blender.bpy_python()
     if python is None:
         pytest.skip("no bpy environment (" + blender.INSTALL_HINT + ")")
-    folder = tmp_path_factory.mktemp("bpy")
-    run = subprocess.run([python, "-c", MAKE_SCENE, str(folder)], capture_output=True, text=True, timeout=300)
+    run = subprocess.run([python, "-c", script, *map(str, args)], capture_output=True, text=True, timeout=600)
     if run.returncode != 0:
         if "No module named 'bpy'" in run.stderr:
             pytest.skip(f"{python} has no bpy")
         raise AssertionError(run.stderr[-2000:])
+
+
+@pytest.fixture(scope="module")
+def blender_scene(tmp_path_factory):
+    if not HORSE.exists():
+        pytest.skip(f"{HORSE} is missing")
+    folder = tmp_path_factory.mktemp("bpy")
+    _run_blender(MAKE_SCENES, folder, HORSE, HORSE_STEP, HORSE_FPS)
     return folder, np.load(folder / "truth.npy")
+
+
+@pytest.fixture(scope="module")
+def horse():
+    """The subsampled Horse as Blender was given it, its diagonal and its skeleton."""
+    import kinskel
+
+    with np.load(HORSE) as data:
+        vertices, faces = data["vertices"][::HORSE_STEP], data["faces"]
+    diagonal = float(np.linalg.norm(np.ptp(vertices[0], axis=0)))
+    return vertices, faces, diagonal, kinskel.extract(vertices, faces).skeleton
 
 
 def _same_surface(animation, truth, atol):
@@ -74,21 +201,33 @@ def _same_surface(animation, truth, atol):
     assert np.abs(animation.vertices[:, match] - truth).max() < atol
 
 
-@pytest.mark.parametrize("name, options", [("tube.abc", {"fps": 12}), ("tube.blend", {})])
+def _to_y_up(points):
+    return points @ blender.Y_UP_TO_Z_UP  # (x, y, z) -> (x, z, -y), the test's own statement of it
+
+
+@pytest.mark.parametrize("name, options", [("tube.abc", {}), ("tube.blend", {})])
 def test_alembic_and_blend_files_read_back(blender_scene, name, options):
     folder, truth = blender_scene
-    animation = load(folder / name, **options)
+    animation = load(folder / name, **options)  # the .abc at its own 12 fps, from its time sampling
     assert animation.n_frames == 6 and animation.n_vertices == truth.shape[1]
-    assert np.allclose(animation.times, np.arange(6) / 12)
-    _same_surface(animation, truth, 1e-5)
+    assert np.allclose(animation.times, np.arange(6) / 12) and animation.meta["fps"] == pytest.approx(12)
+    _same_surface(animation, _to_y_up(truth), 1e-5)
     assert len(animation.boundary_edges) == 0  # capped tube, triangulated, closed
 
 
-def test_alembic_at_blenders_default_rate_resamples_the_same_motion(blender_scene):
+def test_alembic_at_another_rate_resamples_the_same_motion(blender_scene):
     folder, truth = blender_scene
-    animation = load(folder / "tube.abc")  # the file's 1/12 s samples at 24 frames per second
+    animation = load(folder / "tube.abc", fps=24)  # the file's 1/12 s samples at 24 frames per second
     assert animation.n_frames == 11 and np.allclose(np.diff(animation.times), 1 / 24)
-    _same_surface(_every_other(animation), truth, 1e-5)
+    _same_surface(_every_other(animation), _to_y_up(truth), 1e-5)
+
+
+def test_alembic_frame_rate_is_the_files(blender_scene, tmp_path):
+    folder, _ = blender_scene
+    assert blender.alembic_frame_rate(folder / "tube.abc") == pytest.approx(12)
+    assert blender.alembic_frame_rate(folder / "horse.abc") == pytest.approx(HORSE_FPS)
+    (tmp_path / "junk.abc").write_bytes(b"Ogawa\xff\x00\x01" + b"\x00" * 8)
+    assert blender.alembic_frame_rate(tmp_path / "junk.abc") is None
 
 
 def _every_other(animation):
@@ -101,16 +240,77 @@ def test_fbx_reads_back(blender_scene):
     animation = load(folder / "tube.fbx")
     assert animation.n_vertices == truth.shape[1]
     assert animation.n_frames == 6 and animation.meta["frames"].tolist() == list(range(1, 7))
-    _same_surface(animation, truth, 1e-5)  # object motion and shape-key animation both come back
+    _same_surface(animation, _to_y_up(truth), 1e-5)  # object motion and shape-key animation both come back
+    native = load(folder / "tube.fbx", y_up=False)
+    _same_surface(native, truth, 1e-5)  # Blender's own axes
+
+
+@pytest.mark.parametrize("name", ["horse.abc", "horse.fbx", "horse.blend"])
+def test_horse_from_blender_gives_the_skeleton_of_the_npz(blender_scene, horse, name):
+    import kinskel
+
+    folder, _ = blender_scene
+    vertices, faces, diagonal, skeleton = horse
+    animation = load(folder / name)
+    assert animation.n_frames == len(vertices) and animation.n_vertices == vertices.shape[1]
+    assert np.abs(animation.vertices - vertices).max() < 1e-4 * diagonal  # same order, same axes
+    if name.endswith(".abc"):
+        assert np.allclose(np.diff(animation.times), 1 / HORSE_FPS)
+    extracted = kinskel.extract(animation).skeleton
+    assert extracted.counts() == skeleton.counts()
+    assert np.abs(extracted.positions - skeleton.positions).max() < 1e-4 * diagonal
+
+
+def test_quads_whose_triangulation_flips_read(blender_scene):
+    folder, _ = blender_scene
+    assert int(np.load(folder / "quads_flipped.npy")) > 0  # the scene does what the test is about
+    animation = load(folder / "quads.blend")
+    assert animation.n_frames == 3 and animation.n_faces == 6
+    truth = _to_y_up(np.load(folder / "quads_truth.npy"))
+    assert np.abs(animation.vertices - truth).max() < 1e-6
+
+
+def test_changing_connectivity_says_what_changes(blender_scene):
+    folder, _ = blender_scene
+    with pytest.raises(FormatError, match=r"frame 2: object 'Cube' has \d+ (vertices|polygons), (8|6) in frame 1"):
+        load(folder / "build.blend")
 
 
 def test_frame_range_and_object_choice(blender_scene):
     folder, truth = blender_scene
     part = load(folder / "tube.blend", frame_start=2, frame_end=4, objects=["tube"])
     assert part.n_frames == 3 and part.meta["frames"].tolist() == [2, 3, 4]
-    _same_surface(part, truth[1:4], 1e-5)
+    _same_surface(part, _to_y_up(truth[1:4]), 1e-5)
     with pytest.raises(FormatError, match="no mesh objects named cone"):
         load(folder / "tube.blend", objects=["cone"])
+
+
+def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_scene, horse):
+    """The rig of the Horse read from Alembic, written as .glb, .bvh and .fbx: Blender imports the glb
+    upright (height along its Z, on the ground), the BVH at 24 fps exactly, and the FBX with every bone
+    and the same motion."""
+    import kinskel
+    from kinskel.exchange import bvh, gltf
+    from kinskel.rig import build_rig
+
+    folder, _ = blender_scene
+    vertices, faces, diagonal, _ = horse
+    animation = load(folder / "horse.abc")
+    rig = build_rig(animation, result=kinskel.extract(animation), iterations=2)
+    gltf.export_rig(rig, folder / "rig.glb", name="horse")
+    bvh.export_rig(rig, folder / "rig.bvh", times=np.arange(rig.n_frames) / 24.0)
+    blender.export_rig(rig, folder / "rig.fbx")
+    _run_blender(IMPORT_RIGS, folder)
+    report = json.loads((folder / "report.json").read_text())
+    rest = np.load(folder / "glb_rest.npy")
+    assert np.abs(_to_y_up(rest) - rig.rest_vertices).max() < 1e-4 * diagonal
+    assert rest[:, 2].max() - rest[:, 2].min() > 0.6 * diagonal and abs(rest[:, 2].min()) < 0.01 * diagonal
+    assert len(set(report["glb_names"])) == len(report["glb_names"])  # armature, mesh, action: distinct
+    assert report["bvh_fps"] == 24.0
+    assert sorted(report["fbx_bones"]) == sorted(rig.joint_names) and report["fbx_skinned"] == ["rig"]
+    moved = load(folder / "rig.fbx")
+    assert moved.n_frames == rig.n_frames
+    assert np.abs(moved.vertices - rig.skin()).max() < 1e-4 * diagonal
 
 
 def test_a_file_blender_cannot_import(blender_scene, tmp_path):

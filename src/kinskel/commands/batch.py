@@ -95,7 +95,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("-j", "--jobs", type=int, default=1,
                    help="worker processes (0: one per CPU core); each works on one input at a time")
     p.add_argument("--mesh", help="base mesh that gives the faces of every point cache (.pc2, .mdd)")
-    p.add_argument("--fps", type=float, help="sample glTF animations at this rate (default: their keys)")
+    p.add_argument("--fps", type=float, help="sample glTF, Alembic, FBX and .blend animations at this rate "
+                                             "(default: their own; see kinskel extract --help)")
     p.add_argument("--animation", help="name or index of the glTF animation to read")
     p.add_argument("--overwrite", action="store_true", help="redo inputs whose result is in OUTDIR")
     p.add_argument("--figures", action="store_true", help="also draw the figures into each result")

@@ -23,7 +23,9 @@ def add_parser(subparsers) -> None:
                                  "frames, a .pc2/.mdd cache (with --mesh), a .gltf/.glb, ...")
     p.add_argument("-o", "--output", help="output folder (default: INPUT's name + '-skeleton')")
     p.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
-    p.add_argument("--fps", type=float, help="sample a glTF animation at this rate (default: its keys)")
+    p.add_argument("--fps", type=float,
+                   help="sample a glTF, Alembic, FBX or .blend animation at this rate (default: a glTF "
+                        "file's keys, an Alembic file's time sampling, an FBX or .blend scene's rate)")
     p.add_argument("--animation", help="name or index of the glTF animation to read")
     p.add_argument("--overwrite", action="store_true", help="replace an existing result in OUT")
     p.add_argument("--figures", action="store_true", help="also draw the figures into OUT/figures")

@@ -14,7 +14,8 @@ folder, ``frames/*.obj``  one mesh file per frame (:mod:`.frames`)
 ``.pc2`` / ``.mdd``       point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`; read and written)
 ``.gltf`` / ``.glb``      skinned and morph-target animations (:mod:`.gltf`); a rig is written as ``.glb``
 ``.bvh``                  a rig's motion, written (:mod:`.bvh`)
-``.abc .fbx .blend``      through Blender's ``bpy`` in its own environment (:mod:`.blender`)
+``.abc .fbx .blend``      through Blender's ``bpy`` in its own environment (:mod:`.blender`); a rig is
+                          written as ``.fbx``
 ========================  ==========================================================
 """
 
@@ -36,7 +37,7 @@ WRITERS = {**npz.WRITERS, **pc2.WRITERS, **mdd.WRITERS}
 """The writer of each file extension that holds a whole animation: ``export(animation, path)``. (One-mesh
 formats write a folder of frames: :func:`kinskel.exchange.frames.export`.)"""
 
-RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS}
+RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS, **blender.RIG_WRITERS}
 """The writer of each file extension that holds a rig: ``export_rig(rig, path, transforms=None,
 times=None)``, ``transforms`` (T, J, 4, 4) a re-posed motion and ``times`` (T,) seconds."""
 

@@ -1,8 +1,15 @@
-"""Alembic (``.abc``), FBX (``.fbx``) and ``.blend`` files, read through Blender's Python module ``bpy``.
+"""Alembic (``.abc``), FBX (``.fbx``) and ``.blend`` files through Blender's Python module ``bpy``: animated
+meshes read (:func:`load`), rigs written as FBX or .blend (:func:`export_rig`).
 
 ``bpy`` pins numpy < 2, so it lives in its own environment and runs in a subprocess: a worker script
 (:mod:`kinskel.exchange._blender_worker`) imports the file, evaluates the scene's meshes (modifiers,
-armatures, shape keys, caches) at every frame and writes an .npz that this module reads.
+armatures, shape keys, caches) at every frame and writes an .npz that this module reads; or it builds an
+armature, a skinned mesh and an action from an .npz of the rig and exports them.
+
+Blender's world is Z-up; Alembic, FBX and glTF files, and kinskel's outputs, are Y-up. Blender's importers
+turn Y-up files to Z-up, so :func:`load` turns its results back (x, y, z) -> (x, z, -y), and
+:func:`export_rig` the other way, for the exporter to turn them back again: a file in, a rig out, both
+stand upright in Blender and in Y-up tools.
 
 Install once::
 
@@ -16,6 +23,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import struct
 import subprocess
 import sys
 import tempfile
@@ -26,13 +34,16 @@ import numpy as np
 from ..animation import Animation
 from ..errors import FormatError, InputError
 
-__all__ = ["load", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS"]
+__all__ = ["load", "export_rig", "alembic_frame_rate", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS",
+           "RIG_WRITERS"]
 
 ENV_VAR = "KINSKEL_BPY_PYTHON"
 DEFAULT_ENV = Path("~/.kinskel-bpy/bin/python")
 INSTALL_HINT = (f"python3.11 -m venv ~/.kinskel-bpy && ~/.kinskel-bpy/bin/pip install bpy "
                 f"(or set {ENV_VAR} to a Python that has bpy)")
 WORKER = Path(__file__).with_name("_blender_worker.py")
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+"""(x, y, z) -> (x, -z, y), as Blender's importers turn a Y-up file; its transpose turns them back."""
 
 
 def bpy_python() -> str | None:
@@ -50,7 +61,7 @@ def bpy_python() -> str | None:
 
 
 def load(path, objects=None, fps: float | None = None, frame_start: int | None = None,
-         frame_end: int | None = None, timeout: float = 600.0, **_options) -> Animation:
+         frame_end: int | None = None, y_up: bool = True, timeout: float = 600.0, **_options) -> Animation:
     """Read an animated mesh from an Alembic, FBX or .blend file through Blender.
 
     Parameters
@@ -60,25 +71,26 @@ def load(path, objects=None, fps: float | None = None, frame_start: int | None =
         Names of the mesh objects to take (default: every mesh object of the scene, by name). Several
         objects become one surface.
     fps : float, optional
-        The frame rate to sample at. Alembic stores times in seconds and Blender maps them to frames at
-        the scene's rate (24 by default), so give the rate the file was written at to get its own
-        samples; for a .blend, the scene's frame range is rescaled to this rate.
+        The frame rate to sample at. Default: an Alembic file's own (its time sampling), a .blend's or
+        FBX's scene rate. For a .blend the scene's frame range is rescaled to this rate; an Alembic file
+        is resampled at it (Blender interpolates between the file's samples).
     frame_start, frame_end : int, optional
-        The frames to evaluate (default: the scene's range, which the Alembic import sets from the file).
+        The frames to evaluate (default: the scene's range, which the Alembic import sets from the file,
+        or the range of an FBX file's animation).
+    y_up : bool
+        Turn Blender's Z-up world to Y-up, (x, y, z) -> (x, z, -y), the axes of the Alembic or FBX
+        file (whose importers turn it to Z-up) and of kinskel's outputs. False keeps Blender's axes.
     timeout : float
         Seconds before the Blender subprocess is stopped.
 
     Returns
     -------
-    Animation with ``times`` from the scene's frame rate and ``meta['objects']``, ``meta['frames']``.
+    Animation with ``times`` from the frame rate and ``meta['objects']``, ``meta['frames']`` (Blender's
+    frame numbers) and ``meta['fps']``.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    python = bpy_python()
-    if python is None:
-        raise InputError(f"{path}: reading {path.suffix} files needs Blender's bpy module in its own "
-                         f"environment: {INSTALL_HINT}")
     options = {}
     if objects:
         options["objects"] = list(objects)
@@ -86,27 +98,142 @@ def load(path, objects=None, fps: float | None = None, frame_start: int | None =
         if not fps > 0:
             raise InputError(f"{path}: fps must be positive, got {fps}")
         options["fps"] = float(fps)
+    elif path.suffix.lower() == ".abc":
+        rate = alembic_frame_rate(path)
+        if rate is not None:
+            options["fps"] = rate
     if frame_start is not None:
         options["frame_start"] = int(frame_start)
     if frame_end is not None:
         options["frame_end"] = int(frame_end)
     with tempfile.TemporaryDirectory(prefix="kinskel-bpy-") as folder:
         target = Path(folder) / "frames.npz"
-        try:
-            run = subprocess.run([python, str(WORKER), str(path.resolve()), str(target), json.dumps(options)],
-                                 capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-        except FileNotFoundError:
-            raise InputError(f"{path}: the bpy Python {python!r} does not exist: {INSTALL_HINT}") from None
-        except subprocess.TimeoutExpired:
-            raise FormatError(f"{path}: Blender did not finish within {timeout:.0f} s") from None
-        if run.returncode != 0 or not target.exists():
-            raise _worker_error(path, python, run)
+        _run_worker("read", path, path.resolve(), target, options, timeout)
         with np.load(target) as data:
             vertices, faces, times = data["vertices"], data["faces"], data["times"]
             names, frames = data["objects"].tolist(), data["frames"]
+    if y_up:
+        vertices = vertices @ Y_UP_TO_Z_UP.astype(vertices.dtype)  # row vectors: @ C means C^T v
     animation = Animation(vertices, faces, source=str(path), times=times)
-    animation.meta.update({"objects": names, "frames": frames})
+    step = np.diff(times)
+    animation.meta.update({"objects": names, "frames": frames,
+                           "fps": float(1.0 / np.median(step)) if len(step) else options.get("fps")})
     return animation
+
+
+def _run_worker(mode: str, path: Path, source: Path, target: Path, options: dict, timeout: float) -> None:
+    """Run the bpy worker in ``mode`` ('read' or 'rig') from ``source`` to ``target``; errors name ``path``."""
+    python = bpy_python()
+    if python is None:
+        raise InputError(f"{path}: kinskel needs Blender's bpy module for {path.suffix} files, in its own "
+                         f"environment: {INSTALL_HINT}")
+    try:
+        run = subprocess.run([python, str(WORKER), mode, str(source), str(target), json.dumps(options)],
+                             capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    except FileNotFoundError:
+        raise InputError(f"{path}: the bpy Python {python!r} does not exist: {INSTALL_HINT}") from None
+    except subprocess.TimeoutExpired:
+        raise FormatError(f"{path}: Blender did not finish within {timeout:.0f} s") from None
+    if run.returncode != 0 or not target.exists():
+        raise _worker_error(path, python, run)
+
+
+def alembic_frame_rate(path) -> float | None:
+    """The frame rate of an Alembic (Ogawa) file: the rate of its most-sampled time sampling.
+
+    Alembic keeps times in seconds; Blender maps them to frames at the scene's rate, so to get the
+    file's own samples the scene must run at the file's rate. The archive's root group holds, as its
+    fifth child, every time sampling: max sample count (uint32), time per cycle (float64), sample count
+    (uint32) and the sample times (float64 each). Index 0 is the static default and is skipped.
+
+    Returns
+    -------
+    float, frames per second (1 / time per cycle; for acyclic samplings 1 / the median step), or None
+    when the file is not Ogawa or holds no animated sampling.
+    """
+    data = Path(path).read_bytes()
+    if data[:5] != b"Ogawa" or len(data) < 16:
+        return None
+    try:
+        root = struct.unpack_from("<Q", data, 8)[0]
+        count = struct.unpack_from("<Q", data, root)[0]
+        samplings = struct.unpack_from("<Q", data, root + 8 + 8 * 4)[0] if count > 4 else 0
+        if not samplings >> 63:  # a group, not data: not an Alembic archive
+            return None
+        start = samplings & ~(1 << 63)
+        size = struct.unpack_from("<Q", data, start)[0]
+        block, position, best = data[start + 8:start + 8 + size], 0, (1, None)
+        for index in range(len(block)):  # a loop over the file's time samplings (a handful)
+            if position + 16 > len(block):
+                break
+            max_samples, per_cycle, n_times = struct.unpack_from("<IdI", block, position)
+            times = np.frombuffer(block, "<f8", n_times, position + 16)
+            position += 16 + 8 * n_times
+            acyclic = per_cycle >= np.finfo(np.float64).max / 64.0
+            if acyclic:
+                rate = 1.0 / float(np.median(np.diff(times))) if n_times > 1 else None
+            else:
+                rate = 1.0 / per_cycle
+            if index > 0 and max_samples > best[0] and rate and np.isfinite(rate):
+                best = (max_samples, rate)
+    except (struct.error, ValueError):
+        return None
+    return best[1]
+
+
+def export_rig(rig, path, transforms=None, times=None, name: str | None = None, timeout: float = 600.0) -> Path:
+    """Write a :class:`kinskel.rig.Rig` as an FBX (``.fbx``) or Blender (``.blend``) file, through Blender:
+    an armature of the rig's bones (pivot to tail), the rest mesh with a vertex group per bone and an
+    Armature modifier, and an action keying every bone at frames 1..T (linear), at the rig's frame rate.
+
+    Parameters
+    ----------
+    rig : Rig
+    path : str or Path
+    transforms : (T, J, 4, 4), optional, bone motions from the rest pose (default: the rig's own)
+    times : (T,) seconds, optional (default: the rig's; their median step gives the frame rate)
+    name : str, optional, of the mesh object (default: the file's stem); the armature is ``NAME_rig``,
+        its data ``NAME_armature``, the mesh data ``NAME_mesh`` and the action ``NAME_motion``
+    timeout : float, seconds before Blender is stopped
+
+    Returns
+    -------
+    The path written.
+    """
+    path = Path(path)
+    transforms = rig.transforms if transforms is None else np.asarray(transforms, dtype=np.float64)
+    if times is None:
+        times = rig.times if len(transforms) == rig.n_frames else np.arange(len(transforms)) / 24.0
+    step = np.diff(np.asarray(times, dtype=np.float64))
+    fps = 1.0 / float(np.median(step)) if len(step) and np.median(step) > 0 else 24.0
+    with tempfile.TemporaryDirectory(prefix="kinskel-bpy-") as folder:
+        source = Path(folder) / "rig.npz"
+        np.savez(source, **_blender_rig_arrays(rig, transforms))
+        target = path.resolve()
+        _run_worker("rig", path, source, target, {"name": name or path.stem, "fps": fps}, timeout)
+    return path
+
+
+def _blender_rig_arrays(rig, transforms: np.ndarray) -> dict:
+    """The rig's arrays in Blender's Z-up axes.
+
+    A bone is at least 1% of the diagonal long (Blender drops a bone of zero length), and its tail is
+    moved off the line to its child by 1% of its length: Blender's FBX importer connects a child whose
+    head lies on its parent's axis at the parent's length, and a connected bone ignores its
+    translation keys (the small drift of a pivot relative to its parent bone)."""
+    C = np.eye(4)
+    C[:3, :3] = Y_UP_TO_Z_UP
+    heads, tails = rig.rest_positions @ Y_UP_TO_Z_UP.T, rig.tail_positions @ Y_UP_TO_Z_UP.T
+    diagonal = float(np.linalg.norm(np.ptp(rig.rest_vertices, axis=0)))
+    short = np.linalg.norm(tails - heads, axis=1) < 1e-2 * diagonal
+    tails[short] = heads[short] + [0.0, 0.0, 1e-2 * diagonal]
+    along = tails - heads
+    across = np.cross(along, np.eye(3)[np.argmin(np.abs(along), axis=1)])
+    tails += 1e-2 * across / np.linalg.norm(across, axis=1, keepdims=True) * np.linalg.norm(along, axis=1,
+                                                                                             keepdims=True)
+    return {"joint_names": np.array(rig.joint_names), "parents": rig.parents, "heads": heads, "tails": tails,
+            "transforms": C @ transforms @ C.T, "indices": rig.indices, "weights": rig.weights,
+            "rest_vertices": rig.rest_vertices @ Y_UP_TO_Z_UP.T, "faces": rig.faces}
 
 
 def _worker_error(path: Path, python: str, run: subprocess.CompletedProcess) -> Exception:
@@ -122,3 +249,5 @@ def _worker_error(path: Path, python: str, run: subprocess.CompletedProcess) -> 
 
 READERS = {".abc": load, ".fbx": load, ".blend": load}
 """The file extensions this module reads."""
+RIG_WRITERS = {".fbx": export_rig}
+"""The file extensions this module writes a rig as: ``writer(rig, path, transforms=None, times=None)``."""

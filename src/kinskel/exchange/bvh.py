@@ -71,7 +71,8 @@ def dumps(rig, transforms=None, frame_time: float | None = None) -> str:
     root_position = local[:, roots[0], :3, 3]        # (T, 3): the root pivot in the world
     columns = [root_position, angles[:, order[0]]] + [angles[:, j] for j in order[1:]]
     table = np.concatenate(columns, axis=1)          # (T, 6 + 3 (J - 1))
-    lines += ["MOTION", f"Frames: {T}", f"Frame Time: {frame_time:.6f}"]
+    # ten digits: 0.041667 makes Blender run at 23.9998 fps, 0.0416666667 at 24 (its fps_base is float32)
+    lines += ["MOTION", f"Frames: {T}", f"Frame Time: {frame_time:.10f}"]
     body = "\n".join(" ".join(f"{x:.6f}" for x in row) for row in table)
     return "\n".join(lines) + "\n" + body + "\n"
 

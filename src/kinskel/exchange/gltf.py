@@ -695,7 +695,8 @@ def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") ->
     transforms : (T, J, 4, 4), optional, bone transforms to animate with (default: the rig's own motion;
         pass :func:`kinskel.rig.pose_transforms` for a re-posed animation)
     times : (T,) seconds, optional (default: the rig's times, or 24 fps for other transforms)
-    name : str, of the mesh, the skin and the animation
+    name : str, of the mesh node; the mesh is ``NAME_mesh``, the skin ``NAME_rig`` (Blender names the
+        armature after it) and the animation ``NAME_motion``, so each is found by its name
 
     Returns
     -------
@@ -738,7 +739,7 @@ def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str) -> None:
     faces = blob.add(rig.faces.astype(np.uint32).reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER)
     primitive = gl.Primitive(attributes=gl.Attributes(
         POSITION=positions, NORMAL=normals, JOINTS_0=joints, WEIGHTS_0=weights_acc), indices=faces, mode=4)
-    gltf.meshes.append(gl.Mesh(name=name, primitives=[primitive]))
+    gltf.meshes.append(gl.Mesh(name=f"{name}_mesh", primitives=[primitive]))
     gltf.nodes.append(gl.Node(name=name, mesh=0, skin=0))
 
 
@@ -753,7 +754,7 @@ def _add_joints(gltf, blob: _Blob, rig, name: str) -> None:
         gltf.nodes.append(gl.Node(name=rig.joint_names[j], translation=offsets[j].astype(float).tolist(),
                                   children=[c + 1 for c in children] or None))
     roots = [j + 1 for j in range(J) if rig.parents[j] < 0]
-    gltf.skins.append(gl.Skin(name=name, inverseBindMatrices=ibm, joints=list(range(1, J + 1)),
+    gltf.skins.append(gl.Skin(name=f"{name}_rig", inverseBindMatrices=ibm, joints=list(range(1, J + 1)),
                               skeleton=roots[0] if len(roots) == 1 else None))
     gltf.scenes.append(gl.Scene(nodes=[0] + roots))
     gltf.scene = 0
@@ -774,7 +775,7 @@ def _add_animation(gltf, blob: _Blob, rig, transforms: np.ndarray, times: np.nda
                                                 interpolation="LINEAR"))
             channels.append(gl.AnimationChannel(
                 sampler=len(samplers) - 1, target=gl.AnimationChannelTarget(node=j + 1, path=path_name)))
-    gltf.animations.append(gl.Animation(name=name, samplers=samplers, channels=channels))
+    gltf.animations.append(gl.Animation(name=f"{name}_motion", samplers=samplers, channels=channels))
 
 
 READERS = {".gltf": load, ".glb": load}
