@@ -1,4 +1,5 @@
-"""``kinskel export OUT --format glb|bvh``: the rig of an extraction result as glTF 2.0 binary or BVH."""
+"""``kinskel export OUT --format glb|bvh|fbx|usd``: the rig of an extraction result as glTF 2.0 binary, BVH,
+FBX (through Blender) or UsdSkel."""
 
 from __future__ import annotations
 
@@ -13,8 +14,9 @@ file; --input reads another copy): a joint per skeleton edge, rooted at the most
 largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy), each bone's rigid
 motion fitted to its segment, skin weights blended across the motion boundaries and fitted to the
 animation (at most 4 per vertex). Write it as a .glb (mesh, skin, animation; Blender,
-three.js and game engines load it) or a .bvh (the skeleton's motion alone), and print how well the rig
-reproduces the animation."""
+three.js and game engines load it), a .bvh (the skeleton's motion alone), an .fbx (armature, skin, baked
+animation, for Unity, Unreal and Maya; made by Blender's bpy) or a .usd/.usda/.usdc/.usdz (UsdSkel; needs
+usd-core), and print how well the rig reproduces the animation."""
 
 
 def add_rig_flags(parser: argparse.ArgumentParser) -> None:
@@ -28,12 +30,12 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("export", help="write the rig of an extraction result as .glb or .bvh",
+    p = subparsers.add_parser("export", help="write the rig of an extraction result as .glb, .bvh, .fbx or .usd",
                               description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("out", metavar="OUT", help="a folder written by `kinskel extract`")
     p.add_argument("--format", choices=[suffix[1:] for suffix in RIG_WRITERS], default="glb",
                    help="file format (default glb)")
-    p.add_argument("-o", "--output", help="file to write (default OUT/rig.glb or OUT/rig.bvh)")
+    p.add_argument("-o", "--output", help="file to write (default OUT/rig.FORMAT)")
     add_rig_flags(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)

@@ -6,17 +6,19 @@ the file's extension in :data:`READERS`. Each format module declares its own ``R
 a whole animation) and ``RIG_WRITERS`` (extension -> ``export_rig(rig, path, transforms=None,
 times=None)``), as trimesh's ``_ply_loaders`` / ``_ply_exporters``; this package merges them.
 
-========================  ==========================================================
-``.npz``                  :mod:`.npz` (read and written)
-``.npy``                  :mod:`.npy`, vertices alone: takes ``mesh=`` for faces
-``.obj .ply .off .stl``   one mesh, a one-frame animation (:mod:`.obj`, :mod:`.ply`, ...)
-folder, ``frames/*.obj``  one mesh file per frame (:mod:`.frames`)
-``.pc2`` / ``.mdd``       point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`; read and written)
-``.gltf`` / ``.glb``      skinned and morph-target animations (:mod:`.gltf`); a rig is written as ``.glb``
-``.bvh``                  a rig's motion, written (:mod:`.bvh`)
-``.abc .fbx .blend``      through Blender's ``bpy`` in its own environment (:mod:`.blender`); a rig is
-                          written as ``.fbx``
-========================  ==========================================================
+============================  ==========================================================================
+``.npz``                      :mod:`.npz` (read and written)
+``.npy``                      :mod:`.npy`, vertices alone: takes ``mesh=`` for faces
+``.obj .ply .off .stl``       one mesh, a one-frame animation (:mod:`.obj`, :mod:`.ply`, ...)
+folder, ``frames/*.obj``      one mesh file per frame (:mod:`.frames`)
+``.pc2`` / ``.mdd``           point caches with ``mesh=`` a base mesh (:mod:`.pc2`, :mod:`.mdd`; read and written)
+``.gltf`` / ``.glb``          skinned and morph-target animations (:mod:`.gltf`); a rig is written as ``.glb``
+``.bvh``                      a rig's motion, written (:mod:`.bvh`)
+``.abc .fbx .blend``          through Blender's ``bpy`` in its own environment (:mod:`.blender`); a rig is
+                              written as ``.fbx``
+``.usd .usda .usdc .usdz``    meshes with time-sampled points, skinned or not; a rig is written as UsdSkel
+                              (:mod:`.usd`, with ``usd-core``)
+============================  ==========================================================================
 """
 
 from __future__ import annotations
@@ -25,19 +27,19 @@ from pathlib import Path
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from . import blender, bvh, frames, gltf, mdd, npy, npz, obj, off, pc2, ply, stl
+from . import blender, bvh, frames, gltf, mdd, npy, npz, obj, off, pc2, ply, stl, usd
 
 __all__ = ["load", "READERS", "WRITERS", "RIG_WRITERS"]
 
 READERS = {**npz.READERS, **npy.READERS, **obj.READERS, **ply.READERS, **off.READERS, **stl.READERS,
-           **pc2.READERS, **mdd.READERS, **gltf.READERS, **blender.READERS}
+           **pc2.READERS, **mdd.READERS, **gltf.READERS, **blender.READERS, **usd.READERS}
 """The reader of each file extension: ``load(path, **options) -> Animation``."""
 
 WRITERS = {**npz.WRITERS, **pc2.WRITERS, **mdd.WRITERS}
 """The writer of each file extension that holds a whole animation: ``export(animation, path)``. (One-mesh
 formats write a folder of frames: :func:`kinskel.exchange.frames.export`.)"""
 
-RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS, **blender.RIG_WRITERS}
+RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS, **blender.RIG_WRITERS, **usd.RIG_WRITERS}
 """The writer of each file extension that holds a rig: ``export_rig(rig, path, transforms=None,
 times=None)``, ``transforms`` (T, J, 4, 4) a re-posed motion and ``times`` (T,) seconds."""
 

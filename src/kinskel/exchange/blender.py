@@ -33,6 +33,7 @@ import numpy as np
 
 from ..animation import Animation
 from ..errors import FormatError, InputError
+from ._timing import frame_rate, rig_times
 
 __all__ = ["load", "export_rig", "alembic_frame_rate", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS",
            "RIG_WRITERS"]
@@ -115,9 +116,8 @@ def load(path, objects=None, fps: float | None = None, frame_start: int | None =
     if y_up:
         vertices = vertices @ Y_UP_TO_Z_UP.astype(vertices.dtype)  # row vectors: @ C means C^T v
     animation = Animation(vertices, faces, source=str(path), times=times)
-    step = np.diff(times)
     animation.meta.update({"objects": names, "frames": frames,
-                           "fps": float(1.0 / np.median(step)) if len(step) else options.get("fps")})
+                           "fps": frame_rate(times) if len(times) > 1 else options.get("fps")})
     return animation
 
 
@@ -202,10 +202,7 @@ def export_rig(rig, path, transforms=None, times=None, name: str | None = None, 
     """
     path = Path(path)
     transforms = rig.transforms if transforms is None else np.asarray(transforms, dtype=np.float64)
-    if times is None:
-        times = rig.times if len(transforms) == rig.n_frames else np.arange(len(transforms)) / 24.0
-    step = np.diff(np.asarray(times, dtype=np.float64))
-    fps = 1.0 / float(np.median(step)) if len(step) and np.median(step) > 0 else 24.0
+    fps = frame_rate(rig_times(rig, transforms, times))
     with tempfile.TemporaryDirectory(prefix="kinskel-bpy-") as folder:
         source = Path(folder) / "rig.npz"
         np.savez(source, **_blender_rig_arrays(rig, transforms))
