@@ -40,7 +40,7 @@ def test_every_kind_of_path_reaches_its_reader(files, name, options):
 
 def test_the_readers_table_covers_the_formats():
     assert set(READERS) == {".npz", ".npy", ".obj", ".ply", ".off", ".stl", ".pc2", ".mdd", ".gltf", ".glb",
-                            ".abc", ".fbx", ".blend"}
+                            ".abc", ".fbx", ".blend", ".usd", ".usda", ".usdc", ".usdz"}
 
 
 def test_unknown_and_missing_inputs(tmp_path):
