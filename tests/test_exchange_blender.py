@@ -162,11 +162,60 @@ IMPORT_RIGS = textwrap.dedent("""
 """)
 
 
-def _run_blender(script, *args):
+RUN_ADDON = textwrap.dedent("""
+    import sys, json, bpy, numpy as np
+    addon, blend, executable, folder = sys.argv[1:5]
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    assert "FINISHED" in bpy.ops.extensions.package_install_files(filepath=addon, repo="user_default",
+                                                                  enable_on_install=True)
+    package = next(name for name in bpy.context.preferences.addons.keys() if name.endswith("kinskel"))
+    preferences = bpy.context.preferences.addons[package].preferences
+    scene, horse = bpy.context.scene, bpy.data.objects["horse"]
+    horse.data.uv_layers.new(name="artist_uv")
+    horse.data.materials.append(bpy.data.materials.new("artist_material"))
+    bpy.context.view_layer.objects.active = horse
+
+    def frames():
+        out = []
+        for frame in range(scene.frame_start, scene.frame_end + 1):
+            scene.frame_set(frame)
+            ev = horse.evaluated_get(bpy.context.evaluated_depsgraph_get())
+            mesh = ev.to_mesh()
+            co = np.empty(len(mesh.vertices) * 3)
+            mesh.vertices.foreach_get("co", co)
+            out.append(co.reshape(-1, 3))
+            ev.to_mesh_clear()
+        return np.array(out)
+
+    report = {}
+    preferences.executable = folder + "/no-such-kinskel"
+    try:
+        report["missing"] = list(bpy.ops.object.kinskel_extract_rig())
+    except RuntimeError as exc:
+        report["missing"] = str(exc)
+    preferences.executable = executable
+    truth = frames()
+    report["result"] = list(bpy.ops.object.kinskel_extract_rig(replace=True))
+    rigged = frames()
+    diagonal = np.linalg.norm(np.ptp(truth[0], axis=0))
+    report["rms"] = 100 * float(np.sqrt(np.mean(np.sum((rigged - truth) ** 2, axis=-1)))) / diagonal
+    report["kinskel_rms"] = horse["kinskel_rms_percent"]
+    rig = bpy.data.objects["horse_rig"]
+    report.update(bones=len(rig.data.bones), groups=len(horse.vertex_groups), parent=rig.parent.name,
+                  modifiers=[m.type for m in horse.modifiers], shape_keys=horse.data.shape_keys is not None,
+                  objects=sorted(o.name for o in bpy.data.objects), action=rig.animation_data.action.name,
+                  action_range=list(rig.animation_data.action.frame_range),
+                  uvs=[uv.name for uv in horse.data.uv_layers], materials=[m.name for m in horse.data.materials])
+    json.dump(report, open(folder + "/addon.json", "w"))
+""")
+
+
+def _run_blender(script, *args, env=None):
     python = blender.bpy_python()
     if python is None:
         pytest.skip("no bpy environment (" + blender.INSTALL_HINT + ")")
-    run = subprocess.run([python, "-c", script, *map(str, args)], capture_output=True, text=True, timeout=600)
+    run = subprocess.run([python, "-c", script, *map(str, args)], capture_output=True, text=True, timeout=600,
+                         env=env)
     if run.returncode != 0:
         if "No module named 'bpy'" in run.stderr:
             pytest.skip(f"{python} has no bpy")
@@ -311,6 +360,35 @@ def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_sce
     moved = load(folder / "rig.fbx")
     assert moved.n_frames == rig.n_frames
     assert np.abs(moved.vertices - rig.skin()).max() < 1e-4 * diagonal
+
+
+def test_the_addon_rigs_the_users_own_object(blender_scene, horse, tmp_path):
+    """The add-on, installed into bpy as an extension, rigs the Horse's shape-key animation in its
+    .blend: the armature, the groups and the modifier on the object itself, which keeps its UVs and
+    material, and deforms it as closely as kinskel export says its rig does."""
+    import os
+    import sys
+
+    import kinskel
+    from kinskel.commands.blender_addon import write_addon
+
+    folder, _ = blender_scene
+    addon = write_addon(tmp_path / "kinskel.zip")
+    executable = tmp_path / "kinskel"  # the kinskel of these tests, as an add-on user would point to it
+    executable.write_text(f"#!/bin/sh\nPYTHONPATH={Path(kinskel.__file__).parents[1]} exec {sys.executable} "
+                          f"-m kinskel \"$@\"\n")
+    executable.chmod(0o755)
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "blender-user")}  # not the user's own
+    _run_blender(RUN_ADDON, addon, folder / "horse.blend", executable, tmp_path, env=env)
+    report = json.loads((tmp_path / "addon.json").read_text())
+    assert "kinskel not found" in str(report["missing"])
+    assert report["result"] == ["FINISHED"]
+    assert 0 < report["kinskel_rms"] and report["rms"] <= 1.5 * report["kinskel_rms"] + 1e-3
+    assert report["bones"] > 20 and report["groups"] == report["bones"] and report["parent"] == "horse"
+    assert report["modifiers"] == ["ARMATURE"] and not report["shape_keys"]
+    assert report["objects"] == ["horse", "horse_rig"] and report["action"] == "horse_motion"
+    assert report["action_range"] == [1.0, float(len(horse[0]))]
+    assert report["uvs"] == ["artist_uv"] and report["materials"] == ["artist_material"]
 
 
 def test_a_file_blender_cannot_import(blender_scene, tmp_path):

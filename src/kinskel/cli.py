@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "kinskel.commands.view",
     "kinskel.commands.export",
     "kinskel.commands.pose",
+    "kinskel.commands.blender_addon",
 )
 
 
