@@ -85,7 +85,7 @@ def import_rig(glb):
     """Import kinskel's glb; returns the armature, the skinned mesh it brought, and the other objects
     (the importer may add a bone shape)."""
     before = set(bpy.data.objects)
-    bpy.ops.import_scene.gltf(filepath=glb)
+    bpy.ops.import_scene.gltf(filepath=glb, bone_heuristic="TEMPERANCE")  # bones toward a child
     new = [o for o in bpy.data.objects if o not in before]
     armature = next(o for o in new if o.type == "ARMATURE")
     mesh = next(o for o in new if o.type == "MESH" and o.find_armature() == armature)
