@@ -358,7 +358,7 @@ def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_sce
     assert report["bvh_fps"] == 24.0
     assert sorted(report["fbx_bones"]) == sorted(rig.joint_names) and report["fbx_skinned"] == ["rig"]
     moved = load(folder / "rig.fbx")
-    assert moved.n_frames == rig.n_frames
+    assert moved.meta["frames"].tolist() == list(range(1, rig.n_frames + 1))  # FBX time 0 is frame 1
     assert np.abs(moved.vertices - rig.skin()).max() < 1e-4 * diagonal
 
 

@@ -194,8 +194,9 @@ def build_mesh(bpy, np, data, rig, name):
 
 
 def key_motion(bpy, np, data, rig, rest, name):
-    """An action keying every bone's location and rotation at frames 1..T from the bone motion
-    ``data['transforms']`` (T, J, 4, 4), world motions from the rest pose."""
+    """An action keying every bone's location and rotation at frames 0..T-1 from the bone motion
+    ``data['transforms']`` (T, J, 4, 4), world motions from the rest pose. Frame 0 is FBX time 0, which
+    Blender's FBX importer puts at frame 1."""
     from bpy_extras import anim_utils
 
     transforms, parents = data["transforms"], data["parents"]
@@ -211,7 +212,7 @@ def key_motion(bpy, np, data, rig, rest, name):
     slot = rig.animation_data.action_slot or action.slots.new(id_type="OBJECT", name=rig.name)
     rig.animation_data.action_slot = slot
     channels = anim_utils.action_ensure_channelbag_for_slot(action, slot)
-    frames = np.arange(1, T + 1, dtype=np.float64)
+    frames = np.arange(T, dtype=np.float64)
     quaternions = np.array([[tuple(Matrix(m[:3, :3].tolist()).to_quaternion()) for m in frame] for frame in basis])
     for t in range(1, T):  # the shorter way round, as the frame before
         flip = np.sum(quaternions[t] * quaternions[t - 1], axis=-1) < 0
@@ -235,11 +236,11 @@ def write_rig(bpy, np, source, target, options):
     name = options.get("name", "kinskel")
     scene = bpy.context.scene
     set_fps(scene, float(options.get("fps", 24.0)))
-    scene.frame_start, scene.frame_end = 1, len(data["transforms"])
+    scene.frame_start, scene.frame_end = 0, len(data["transforms"]) - 1
     rig, rest = build_armature(bpy, np, data, name)
     build_mesh(bpy, np, data, rig, name)
     key_motion(bpy, np, data, rig, rest, name)
-    scene.frame_set(1)
+    scene.frame_set(0)
     if target.lower().endswith(".blend"):
         bpy.ops.wm.save_as_mainfile(filepath=target)
         return

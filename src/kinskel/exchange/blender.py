@@ -184,7 +184,8 @@ def alembic_frame_rate(path) -> float | None:
 def export_rig(rig, path, transforms=None, times=None, name: str | None = None, timeout: float = 600.0) -> Path:
     """Write a :class:`kinskel.rig.Rig` as an FBX (``.fbx``) or Blender (``.blend``) file, through Blender:
     an armature of the rig's bones (pivot to tail), the rest mesh with a vertex group per bone and an
-    Armature modifier, and an action keying every bone at frames 1..T (linear), at the rig's frame rate.
+    Armature modifier, and an action keying every bone at frames 0..T-1 (linear; FBX time 0 on), at the
+    rig's frame rate.
 
     Parameters
     ----------
