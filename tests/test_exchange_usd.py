@@ -109,9 +109,10 @@ def _validation_errors(path):
 
 @pytest.mark.parametrize("suffix", [".usda", ".usdz"])
 def test_rig_passes_usds_checks(rigged, tmp_path, suffix):
-    rig, _ = rigged
+    rig, diagonal = rigged
     path = usd.export_rig(rig, tmp_path / f"rig{suffix}")
     assert _validation_errors(path) == []
+    assert np.abs(load(path).vertices - rig.skin()).max() < 1e-4 * diagonal  # a package reads too
 
 
 def test_rig_stage_layout(rigged, tmp_path):
