@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import shared_file
 from kinskel.errors import FormatError, InputError
 from kinskel.exchange import blender, load
 
-HORSE = Path(__file__).resolve().parents[2] / "shared" / "data" / "horse-gallop.npz"
 HORSE_STEP = 4  # every 4th frame of the gallop: 13 frames, enough motion, a quick Blender scene
 HORSE_FPS = 30
 
@@ -224,20 +224,18 @@ def _run_blender(script, *args, env=None):
 
 @pytest.fixture(scope="module")
 def blender_scene(tmp_path_factory):
-    if not HORSE.exists():
-        pytest.skip(f"{HORSE} is missing")
+    horse_file = shared_file("horse-gallop.npz")
     folder = tmp_path_factory.mktemp("bpy")
-    _run_blender(MAKE_SCENES, folder, HORSE, HORSE_STEP, HORSE_FPS)
+    _run_blender(MAKE_SCENES, folder, horse_file, HORSE_STEP, HORSE_FPS)
     return folder, np.load(folder / "truth.npy")
 
 
 @pytest.fixture(scope="module")
-def horse():
+def horse_truth(horse):
     """The subsampled Horse as Blender was given it, its diagonal and its skeleton."""
     import kinskel
 
-    with np.load(HORSE) as data:
-        vertices, faces = data["vertices"][::HORSE_STEP], data["faces"]
+    vertices, faces = horse[0][::HORSE_STEP], horse[1]
     diagonal = float(np.linalg.norm(np.ptp(vertices[0], axis=0)))
     return vertices, faces, diagonal, kinskel.extract(vertices, faces).skeleton
 
@@ -295,11 +293,11 @@ def test_fbx_reads_back(blender_scene):
 
 
 @pytest.mark.parametrize("name", ["horse.abc", "horse.fbx", "horse.blend"])
-def test_horse_from_blender_gives_the_skeleton_of_the_npz(blender_scene, horse, name):
+def test_horse_from_blender_gives_the_skeleton_of_the_npz(blender_scene, horse_truth, name):
     import kinskel
 
     folder, _ = blender_scene
-    vertices, faces, diagonal, skeleton = horse
+    vertices, faces, diagonal, skeleton = horse_truth
     animation = load(folder / name)
     assert animation.n_frames == len(vertices) and animation.n_vertices == vertices.shape[1]
     assert np.abs(animation.vertices - vertices).max() < 1e-4 * diagonal  # same order, same axes
@@ -334,7 +332,7 @@ def test_frame_range_and_object_choice(blender_scene):
         load(folder / "tube.blend", objects=["cone"])
 
 
-def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_scene, horse):
+def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_scene, horse_truth):
     """The rig of the Horse read from Alembic, written as .glb, .bvh and .fbx: Blender imports the glb
     upright (height along its Z, on the ground), the BVH at 24 fps exactly, and the FBX with every bone
     and the same motion."""
@@ -343,7 +341,7 @@ def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_sce
     from kinskel.rig import build_rig
 
     folder, _ = blender_scene
-    vertices, faces, diagonal, _ = horse
+    vertices, faces, diagonal, _ = horse_truth
     animation = load(folder / "horse.abc")
     rig = build_rig(animation, result=kinskel.extract(animation), iterations=2)
     gltf.export_rig(rig, folder / "rig.glb", name="horse")
@@ -362,7 +360,7 @@ def test_rig_files_stand_upright_in_blender_and_fbx_keeps_the_motion(blender_sce
     assert np.abs(moved.vertices - rig.skin()).max() < 1e-4 * diagonal
 
 
-def test_the_addon_rigs_the_users_own_object(blender_scene, horse, tmp_path):
+def test_the_addon_rigs_the_users_own_object(blender_scene, horse_truth, tmp_path):
     """The add-on, installed into bpy as an extension, rigs the Horse's shape-key animation in its
     .blend: the armature, the groups and the modifier on the object itself, which keeps its UVs and
     material, and deforms it as closely as kinskel export says its rig does."""
@@ -387,7 +385,7 @@ def test_the_addon_rigs_the_users_own_object(blender_scene, horse, tmp_path):
     assert report["bones"] > 20 and report["groups"] == report["bones"] and report["parent"] == "horse"
     assert report["modifiers"] == ["ARMATURE"] and not report["shape_keys"]
     assert report["objects"] == ["horse", "horse_rig"] and report["action"] == "horse_motion"
-    assert report["action_range"] == [1.0, float(len(horse[0]))]
+    assert report["action_range"] == [1.0, float(len(horse_truth[0]))]
     assert report["uvs"] == ["artist_uv"] and report["materials"] == ["artist_material"]
 
 
