@@ -7,7 +7,8 @@ the rig's glb and moves it onto the user's own object: an armature parented to i
 their keyframes from the scene's first frame, one vertex group per bone and an Armature modifier, so the
 object keeps its UVs and materials. With "Replace animation" the object's cache modifiers and shape keys
 go and its mesh takes the first frame's shape (the rest pose); without, the modifier is added switched
-off beside them.
+off beside them. From the menu, kinskel runs while Blender stays usable (the step in the status bar,
+Esc stops it); from a script (``bpy.ops.object.kinskel_extract_rig()``) the call returns when it is done.
 
 This file runs inside Blender and imports nothing but bpy, numpy and the standard library.
 """
@@ -73,12 +74,10 @@ def sample_frames(context, obj):
     return vertices, triangles.reshape(-1, 3), scene.frame_start
 
 
-def run_kinskel(executable, arguments):
-    run = subprocess.run([executable, *arguments], capture_output=True, text=True, stdin=subprocess.DEVNULL)
-    if run.returncode != 0:
-        lines = (run.stderr or run.stdout or f"exit status {run.returncode}").strip().splitlines()
-        raise RuntimeError(lines[-1] if lines else f"kinskel {arguments[0]} failed")
-    return run.stdout
+def kinskel_failure(returncode, stdout, stderr, command):
+    """The one-line error of a kinskel process that failed."""
+    lines = (stderr or stdout or f"exit status {returncode}").strip().splitlines()
+    return RuntimeError(lines[-1] if lines else f"kinskel {command} failed")
 
 
 def import_rig(glb):
@@ -130,23 +129,74 @@ def replace_animation(obj, rest):
     obj.data.update()
 
 
-def extract_rig(context, obj, replace, report):
-    """The whole operator; ``report(text)`` shows progress. Returns kinskel export's summary line."""
-    executable = kinskel_executable(context)
-    report("kinskel: sampling frames")
-    vertices, triangles, first = sample_frames(context, obj)
-    fps = context.scene.render.fps / context.scene.render.fps_base
-    with tempfile.TemporaryDirectory(prefix="kinskel-addon-") as folder:
-        animation = os.path.join(folder, f"{bpy.path.clean_name(obj.name)}.npz")
-        np.savez(animation, vertices=vertices @ Y_UP.astype(np.float32), faces=triangles,
-                 times=np.arange(len(vertices)) / fps)
-        report("kinskel: extracting the skeleton")
-        out = os.path.join(folder, "out")
-        run_kinskel(executable, ["extract", animation, "-o", out, "-q"])
-        report("kinskel: building the rig")
-        glb = os.path.join(folder, "rig.glb")
-        summary = run_kinskel(executable, ["export", out, "-o", glb])
-        armature, imported, others = import_rig(glb)
+class Job:
+    """One extraction: the frames sampled and written at once, then the kinskel commands, then the rig
+    moved onto the object. :meth:`run` does it all (a script, the background); the operator's modal
+    path starts each command with :meth:`start` and polls it between Blender's events, so the status
+    bar shows the step and the interface stays alive."""
+
+    def __init__(self, context, obj, replace):
+        self.obj, self.replace = obj, replace
+        executable = kinskel_executable(context)
+        self.vertices, triangles, self.first = sample_frames(context, obj)
+        fps = context.scene.render.fps / context.scene.render.fps_base
+        self.folder = tempfile.TemporaryDirectory(prefix="kinskel-addon-")
+        animation = os.path.join(self.folder.name, f"{bpy.path.clean_name(obj.name)}.npz")
+        np.savez(animation, vertices=self.vertices @ Y_UP.astype(np.float32), faces=triangles,
+                 times=np.arange(len(self.vertices)) / fps)
+        out, self.glb = os.path.join(self.folder.name, "out"), os.path.join(self.folder.name, "rig.glb")
+        self.steps = [("extracting the skeleton", [executable, "extract", animation, "-o", out, "-q"]),
+                      ("building the rig", [executable, "export", out, "-o", self.glb])]
+        self.summary = ""
+
+    def start(self, k):
+        """Start step ``k``; returns its process."""
+        return subprocess.Popen(self.steps[k][1], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                stdin=subprocess.DEVNULL)
+
+    def collect(self, k, process):
+        """Wait for step ``k``'s ``process`` and check it."""
+        stdout, stderr = process.communicate()
+        if process.returncode != 0:
+            raise kinskel_failure(process.returncode, stdout, stderr, self.steps[k][1][1])
+        self.summary = stdout
+
+    def run(self, context, report):
+        try:
+            for k, (text, _) in enumerate(self.steps):
+                report(f"kinskel: {text}")
+                self.collect(k, self.start(k))
+        except (RuntimeError, OSError):
+            self.cancel()
+            raise
+        return self.finish(context)
+
+    def finish(self, context):
+        """Import the rig and move it onto the object; returns kinskel export's summary line."""
+        try:
+            armature, imported, others = import_rig(self.glb)
+        finally:
+            self.folder.cleanup()
+        rig_object(context, self.obj, armature, imported, others, self.first)
+        if self.replace:
+            context.scene.frame_set(self.first)
+            replace_animation(self.obj, self.vertices[0])
+        modifier = self.obj.modifiers.new("kinskel", "ARMATURE")
+        modifier.object = armature
+        modifier.show_viewport = modifier.show_render = self.replace
+        self.obj.modifiers.move(len(self.obj.modifiers) - 1, 0)
+        rms = re.search(r"RMS ([0-9.]+)%", self.summary)
+        self.obj["kinskel_rms_percent"] = float(rms.group(1)) if rms else -1.0
+        context.scene.frame_set(self.first)
+        return next((line for line in self.summary.splitlines() if line.startswith("rig:")), "rig built")
+
+    def cancel(self):
+        self.folder.cleanup()
+
+
+def rig_object(context, obj, armature, imported, others, first):
+    """The imported armature onto ``obj``: its weights copied, the imported meshes removed, named after
+    the object, keys from the scene's first frame, parented to the object."""
     copy_weights(imported, obj)
     for bone in armature.pose.bones:
         bone.custom_shape = None
@@ -160,17 +210,6 @@ def extract_rig(context, obj, replace, report):
     shift_action(armature, first)
     armature.parent = obj  # in the object's space, as sampled: the object keeps its own motion
     armature.matrix_parent_inverse.identity()
-    if replace:
-        context.scene.frame_set(first)
-        replace_animation(obj, vertices[0])
-    modifier = obj.modifiers.new("kinskel", "ARMATURE")
-    modifier.object = armature
-    modifier.show_viewport = modifier.show_render = replace
-    obj.modifiers.move(len(obj.modifiers) - 1, 0)
-    rms = re.search(r"RMS ([0-9.]+)%", summary)
-    obj["kinskel_rms_percent"] = float(rms.group(1)) if rms else -1.0
-    context.scene.frame_set(first)
-    return next((line for line in summary.splitlines() if line.startswith("rig:")), "rig built")
 
 
 class OBJECT_OT_kinskel_extract_rig(bpy.types.Operator):
@@ -189,19 +228,66 @@ class OBJECT_OT_kinskel_extract_rig(bpy.types.Operator):
         return context.active_object is not None and context.active_object.type == "MESH"
 
     def execute(self, context):
+        try:
+            summary = Job(context, context.active_object, self.replace).run(context, self.status(context))
+        except (RuntimeError, OSError, StopIteration) as exc:
+            return self.failed(context, exc)
+        return self.done(context, summary)
+
+    def invoke(self, context, event):
+        try:
+            self.job = Job(context, context.active_object, self.replace)
+        except (RuntimeError, OSError) as exc:
+            return self.failed(context, exc)
+        self.step, self.process = 0, self.job.start(0)
+        self.status(context)(f"kinskel: {self.job.steps[0][0]} (Esc to stop)")
+        self.timer = context.window_manager.event_timer_add(0.25, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self.process.terminate()
+            self.process.wait()
+            self.job.cancel()
+            return self.failed(context, RuntimeError("stopped"))
+        if event.type != "TIMER" or self.process.poll() is None:
+            return {"PASS_THROUGH"}
+        try:
+            self.job.collect(self.step, self.process)
+            self.step += 1
+            if self.step < len(self.job.steps):
+                self.process = self.job.start(self.step)
+                self.status(context)(f"kinskel: {self.job.steps[self.step][0]} (Esc to stop)")
+                return {"RUNNING_MODAL"}
+            return self.done(context, self.job.finish(context))
+        except (RuntimeError, OSError, StopIteration) as exc:
+            self.job.cancel()
+            return self.failed(context, exc)
+
+    @staticmethod
+    def status(context):
         workspace = context.workspace
 
         def report(text):
             if workspace is not None:
                 workspace.status_text_set(text)
 
-        try:
-            summary = extract_rig(context, context.active_object, self.replace, report)
-        except (RuntimeError, OSError, StopIteration) as exc:
-            self.report({"ERROR"}, f"kinskel: {exc or 'the rig file has no armature'}")
-            return {"CANCELLED"}
-        finally:
-            report(None)
+        return report
+
+    def end(self, context):
+        if getattr(self, "timer", None) is not None:
+            context.window_manager.event_timer_remove(self.timer)
+            self.timer = None
+        self.status(context)(None)
+
+    def failed(self, context, exc):
+        self.end(context)
+        self.report({"ERROR"}, f"kinskel: {exc or 'the rig file has no armature'}")
+        return {"CANCELLED"}
+
+    def done(self, context, summary):
+        self.end(context)
         self.report({"INFO"}, f"kinskel: {summary}")
         return {"FINISHED"}
 
