@@ -180,3 +180,9 @@ def test_bad_files(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "pxr", None)  # as if usd-core were not installed
     with pytest.raises(InputError, match=r"needs Pixar.s usd-core for USD files: pip install usd-core"):
         load(tmp_path / "junk.usda")
+
+
+def test_batch_takes_usd_files():
+    from kinskel.commands.batch import ANIMATION_SUFFIXES
+
+    assert set(usd.READERS) <= set(ANIMATION_SUFFIXES)

@@ -33,7 +33,8 @@ from ._common import (Progress, RawDescriptionHelpFormatter, add_param_flags, no
                       params_from_args)
 from .extract import extract_into
 
-ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend")
+ANIMATION_SUFFIXES = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".abc", ".fbx", ".blend", ".usd", ".usda",
+                      ".usdc", ".usdz")
 """Files that hold a whole animation: in a folder, each is one input."""
 CACHE_SUFFIXES = (".pc2", ".mdd", ".npy")
 """Point caches: their faces come from --mesh, else from a mesh file of the same name beside them."""
