@@ -370,11 +370,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
         sides = _sides(ctx.edges, ctx.motion, node.id)
         if len(sides) != 2:
             continue
-        fits = [_side_fit(ctx, side, centre, ctx.radius[contour]) for _, side in sides]
         for s, (edge, side) in enumerate(sides):
-            other = fits[1 - s]
-            if other is None:
-                continue
             # the part's own width (its edge's contours), not that of the node's contour, which
             # near a junction encircles the body too
             width = _edge_radius(ctx, edge) or ctx.radius[contour]
@@ -382,8 +378,9 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
+            other = _side_fit(ctx, sides[1 - s][1], centre, ctx.radius[contour])
             cut = _nearest_contour(ctx, side, joint, taken)
-            if cut is None:
+            if cut is None or other is None:
                 continue
             new[cut] = (RT, tT, RH, tH)
             changed[contour] = (RH, tH) + other
@@ -451,6 +448,8 @@ def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
     RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
     RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+    if rotation_range(RT, RH) < ctx.min_angle:
+        return None  # nothing turns: no need to refine the parts
     window = members[:above[best]]
     for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
         # joins the motion that carries it better, and both are fitted again
