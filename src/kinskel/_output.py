@@ -4,6 +4,7 @@ which replaces the target's files only once all of them are complete."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -11,7 +12,8 @@ from pathlib import Path
 
 from .errors import OutputError
 
-__all__ = ["check_output_dir", "check_output_file", "atomic_output_dir", "atomic_output_file"]
+__all__ = ["check_output_dir", "check_output_file", "atomic_output_dir", "atomic_output_file",
+           "discard_scratch"]
 
 
 def _check_writable(target: Path) -> None:
@@ -67,6 +69,21 @@ def _scratch_beside(path: Path) -> Path:
         return Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     except OSError as exc:
         raise OutputError(f"{path}: cannot be created ({exc.strerror or exc})") from None
+
+
+def discard_scratch(path) -> None:
+    """Remove the temporary folders of ``path`` (of :func:`atomic_output_dir` or
+    :func:`atomic_output_file`) left by a process that was killed while writing it. Only when no other
+    process may be writing ``path``."""
+    path = Path(path)
+    # mkdtemp's random part is 8 letters, digits or '_': a longer name is another path's scratch
+    own = re.compile(re.escape(f".{path.name}.") + r"[a-z0-9_]{8}")
+    try:
+        found = [item for item in path.parent.iterdir() if own.fullmatch(item.name) and item.is_dir()]
+    except OSError:
+        return
+    for item in found:
+        shutil.rmtree(item, ignore_errors=True)
 
 
 @contextmanager

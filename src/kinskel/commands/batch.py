@@ -1,9 +1,10 @@
 """``kinskel batch INPUTS... -o OUTDIR``: the skeletons of many animations, one result folder each.
 
 The inputs are expanded into a list of animations (:func:`find_inputs`), each given a stable result
-folder name (:func:`result_names`); each is extracted as ``kinskel extract`` does (:func:`run_one`), in
-this process or in ``--jobs`` worker processes, and a failing input is a row of the summary table
-(``OUTDIR/batch.csv``, ``OUTDIR/batch.json``), not the end of the batch.
+folder name (:func:`result_names`); each is extracted as ``kinskel extract`` does (:func:`run_one`) by
+the workers of a Dask cluster (:mod:`._cluster`: a local one of ``--jobs`` processes, or the one at
+``--scheduler``), or in this process with ``--jobs 1`` or without Dask. A failing input is a row of
+the summary table (``OUTDIR/batch.csv``, ``OUTDIR/batch.json``), not the end of the batch.
 """
 
 from __future__ import annotations
@@ -16,19 +17,17 @@ import json
 import os
 import signal
 import sys
-from collections import Counter, deque
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from collections import Counter
 from contextlib import closing, contextmanager
-from multiprocessing import get_context
 from pathlib import Path
 
 from .. import exchange
-from .._output import atomic_output_file, check_output_dir
+from .._output import atomic_output_file, check_output_dir, discard_scratch
 from .._version import __version__
 from ..errors import InputError, KinskelError
 from ..exchange.frames import MESH_FORMATS, is_pattern, natural_key
 from ..params import ExtractParams
+from . import _cluster
 from ._common import (Progress, RawDescriptionHelpFormatter, add_param_flags, now, one_line,
                       params_from_args)
 from .extract import extract_into
@@ -41,9 +40,9 @@ CACHE_SUFFIXES = (".pc2", ".mdd", ".npy")
 COLUMNS = ("input", "output", "status", "frames", "vertices", "faces", "nodes", "topological", "motion",
            "edges", "warnings", "seconds", "error")
 """The columns of ``batch.csv`` (and the keys of each row of ``batch.json``)."""
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-"""Thread pools a worker process would otherwise size to the whole machine."""
-WORKER_DIED = "the worker process died (killed, or out of memory) while extracting it"
+TEST_KILL_VARIABLE = "KINSKEL_TEST_KILL_WORKER"
+"""For the tests only: comma-separated input names (without extension) whose task kills the process
+running it with SIGKILL, as the kernel's out-of-memory killer would."""
 
 EPILOG = """\
 inputs:
@@ -75,10 +74,22 @@ summary:
   the end, also after Ctrl-C (inputs not reached: status 'not run'). A failed input is also
   reported as it happens, in one line on stderr.
 
+where the work runs:
+  By default on a local Dask cluster of --jobs worker processes, one input at a time each (their
+  numeric libraries get an equal share of the cores); with --jobs 1, or when Dask is not installed
+  (pip install 'kinskel[dask]'), in this process, one input at a time. --scheduler ADDRESS (or the
+  variable DASK_SCHEDULER_ADDRESS) sends the inputs to the workers of a running Dask cluster
+  ('dask scheduler', 'dask worker', dask-jobqueue, ...): each worker reads its input and writes its
+  result folder itself, so the inputs and OUTDIR must be on a file system that every worker sees, at
+  the same paths. A worker that dies (killed, out of memory) loses only its input, which is run again
+  up to --retries times (on a cluster of its own: its scheduler's allowed-failures setting, e.g.
+  DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 when starting it), then fails as a row.
+
 exit status:
   0  every input done or skipped
   1  some inputs failed (the others' results are written)
-  2  the batch could not start (no inputs found, OUTDIR not writable, bad option)
+  2  the batch could not start (no inputs found, OUTDIR not writable, bad option, scheduler not
+     reached)
 """
 
 
@@ -93,8 +104,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="animation files, folders, or quoted glob patterns (see 'inputs' below)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder of the results")
-    p.add_argument("-j", "--jobs", type=int, default=1,
-                   help="worker processes (0: one per CPU core); each works on one input at a time")
+    p.add_argument("-j", "--jobs", type=int, default=0,
+                   help="worker processes of the local Dask cluster, each on one input at a time (0: one "
+                        "per CPU core; 1: no cluster, in this process); not used with --scheduler")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
+                   help="run on the Dask cluster of this scheduler (tcp://HOST:PORT), whose workers see "
+                        "the inputs and OUTDIR at the same paths (default: $DASK_SCHEDULER_ADDRESS)")
+    p.add_argument("--retries", type=int, default=1,
+                   help="times an input is run again after its worker died (local cluster)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="give up reaching --scheduler after this long")
     p.add_argument("--mesh", help="base mesh that gives the faces of every point cache (.pc2, .mdd)")
     p.add_argument("--fps", type=float, help="sample glTF, Alembic, FBX and .blend animations at this rate "
                                              "(default: their own; see kinskel extract --help)")
@@ -208,6 +227,8 @@ def run_one(task: dict) -> dict:
     one-line message, anything else its type and first line (a bug to report, not a bad input).
     """
     start = now()
+    if Path(task["input"]).stem in os.environ.get(TEST_KILL_VARIABLE, "").split(","):
+        os.kill(os.getpid(), signal.SIGKILL)
     row = {"input": task["input"], "output": task["output"]}
     try:
         animation = exchange.load(task["input"], **task["options"])
@@ -242,80 +263,15 @@ def existing_row(task: dict) -> dict | None:
             "warnings": len(doc.get("warnings") or [])}
 
 
-# ---------------------------------------------------------------------------------- worker processes
-
-@contextmanager
-def worker_environment(jobs: int):
-    """Size the thread pools of worker processes (BLAS, OpenMP, numba) to their share of the CPU
-    cores, unless the user set them: ``jobs`` processes each with a machine-wide pool oversubscribe.
-    Spawned workers read the variables when they start; this process's own pools are already made."""
-    threads = str(max(1, (os.cpu_count() or 1) // jobs))
-    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-    os.environ.update({name: threads for name, value in saved.items() if value is None})
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-
-
-def run_in_workers(tasks, jobs: int, worker=run_one):
-    """Yield the row of every task, as workers finish them: ``jobs`` spawned processes running
-    ``worker`` (a module-level function, :func:`run_one`), at most one task in flight each. When a worker dies (killed, out of memory) the pool is lost with every task
-    in flight: those are run again one at a time at the end, so the one that kills its worker is
-    told apart from the others (its row says so)."""
-    pending, suspects = deque(tasks), []
-    while pending:
-        with worker_environment(jobs):  # workers are spawned as tasks are submitted
-            pool = ProcessPoolExecutor(jobs, mp_context=get_context("spawn"))
-            finished = False
-            try:
-                running, broken = {}, False
-                while running or (pending and not broken):
-                    while pending and not broken and len(running) < jobs:
-                        task = pending.popleft()
-                        running[pool.submit(worker, task)] = task
-                    done, _ = wait(running, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        task = running.pop(future)
-                        try:
-                            row = future.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            if jobs > 1:
-                                suspects.append(task)
-                                continue
-                            row = {"input": task["input"], "output": task["output"], "status": "failed",
-                                   "error": f"{task['input']}: {WORKER_DIED}"}
-                        yield row
-                finished = True
-            finally:
-                if not finished:  # Ctrl-C or an error here: stop the tasks in flight too
-                    _interrupt_workers(pool)
-                pool.shutdown(wait=finished, cancel_futures=not finished)
-        if not pending and suspects:
-            pending, suspects, jobs = deque(suspects), [], 1
-
-
-def _interrupt_workers(pool) -> None:
-    """Send SIGINT to the pool's workers (a Ctrl-C in a terminal reaches them anyway): each drops the
-    result it was writing, as an interrupted ``kinskel extract`` does. The executor has no public list
-    of its processes before Python 3.14 (``terminate_workers``)."""
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
-        try:
-            os.kill(process.pid, signal.SIGINT)
-        except (OSError, TypeError):  # gone already, or not started
-            pass
-
-
 # -------------------------------------------------------------------------------------------- batch
 
 def run(args) -> int:
     params = params_from_args(args)
-    if args.jobs < 0:
-        raise InputError(f"--jobs {args.jobs}: give a number of processes, or 0 for one per core")
-    jobs = args.jobs or os.cpu_count() or 1
+    for flag, value in (("--jobs", args.jobs), ("--retries", args.retries)):
+        if value < 0:
+            raise InputError(f"{flag} {value}: must be 0 or more")
+    if not args.connect_timeout > 0:
+        raise InputError(f"--connect-timeout {args.connect_timeout}: must be > 0 seconds")
     outdir = check_output_dir(args.output, overwrite=True)  # writable; results are checked one by one
     inputs = find_inputs(args.inputs, exclude=[outdir])
     if not inputs:
@@ -323,49 +279,84 @@ def run(args) -> int:
     tasks = [{"input": str(path), "output": str(outdir / name), "params": params.to_dict(),
               "options": load_options(path, args.mesh, args.fps, args.animation), "figures": args.figures}
              for (path, _), name in zip(inputs, result_names(inputs))]
+    rows = {} if args.overwrite else {t["output"]: row for t in tasks if (row := existing_row(t))}
+    todo = [task for task in tasks if task["output"] not in rows]
 
     progress = Progress(args.quiet)
-    start = now()
-    rows: dict[str, dict] = {}
+    table: list[dict] = []
     try:
-        with progress.task("batch", total=len(tasks)) as step:
-            def record(row: dict) -> None:
-                rows[row["output"]] = row
-                if row["status"] == "failed":
-                    error = row["error"]
-                    where = "" if row["input"] in error else f"{row['input']}: "
-                    print(f"kinskel: error: {where}{error}", file=sys.stderr)
-                step(Path(row["output"]).relative_to(outdir).as_posix())
-
-            todo = []
-            for task in tasks:
-                row = None if args.overwrite else existing_row(task)
-                if row is None:
-                    todo.append(task)
-                else:
-                    record(row)
-            jobs = min(jobs, len(todo)) or 1
-            with closing(run_in_workers(todo, jobs) if jobs > 1 else (run_one(t) for t in todo)) as results:
-                for row in results:
-                    record(row)
-    finally:  # also after Ctrl-C: the table says what was done
-        table = [rows.get(task["output"]) or {"input": task["input"], "output": task["output"],
-                                              "status": "not run"} for task in tasks]
-        write_tables(outdir, table, params, jobs, now() - start)
-    for line in summary_lines(table, outdir, jobs, now() - start):
+        with engine(args, len(todo), progress) as (where, workers, results_of):
+            start = now()
+            try:
+                with progress.task("batch", total=len(tasks)) as step:
+                    record = _recorder(rows, outdir, step)
+                    for row in list(rows.values()):
+                        record(row)
+                    with closing(results_of(todo)) as results:
+                        for row in results:
+                            record(row)
+            finally:  # also after Ctrl-C: the table says what was done
+                table = [rows.get(task["output"]) or {"input": task["input"], "output": task["output"],
+                                                      "status": "not run"} for task in tasks]
+                seconds = now() - start
+                write_tables(outdir, table, params, workers, seconds, where)
+    finally:
+        # Results whose writer was killed leave a hidden scratch folder; on a cluster of its own, an
+        # input cancelled by Ctrl-C may still be running, so its scratch is left to it.
+        for row in table:
+            if row["status"] in ("done", "failed") or not args.scheduler:
+                discard_scratch(row["output"])
+    for line in summary_lines(table, outdir, where, seconds):
         progress.say(line)
     return 1 if any(row["status"] == "failed" for row in table) else 0
 
 
-def write_tables(outdir: Path, table: list[dict], params, jobs: int, seconds: float) -> None:
+def _recorder(rows: dict, outdir: Path, step):
+    """``record(row)``: keep the row, report a failure on stderr in one line, advance the bar."""
+    def record(row: dict) -> None:
+        rows[row["output"]] = row
+        if row["status"] == "failed":
+            error = row["error"]
+            where = "" if row["input"] in error else f"{row['input']}: "
+            print(f"kinskel: error: {where}{error}", file=sys.stderr)
+        step(Path(row["output"]).relative_to(outdir).as_posix())
+    return record
+
+
+@contextmanager
+def engine(args, count: int, progress: Progress):
+    """Where ``count`` tasks run: yield ``(where, workers, results_of)``, ``results_of(tasks)`` yielding
+    the row of each task as it finishes. A Dask cluster (the one at ``--scheduler``, else a local one
+    of ``--jobs`` workers when there are two inputs or more), or this process."""
+    jobs = min(args.jobs or os.cpu_count() or 1, max(count, 1))
+    if args.scheduler or jobs > 1:
+        if not _cluster.dask_missing():
+            with _cluster.connect(args.scheduler, jobs, args.retries, args.connect_timeout) as cluster:
+                progress.say(f"batch: {count} inputs to run on {cluster.description}"
+                             + (f", dashboard {cluster.dashboard}" if cluster.dashboard else ""))
+                for line in _cluster.notes(cluster, args.retries):
+                    progress.say(line)
+                yield (cluster.description, cluster.workers,
+                       lambda tasks: _cluster.run_on_cluster(cluster.client, tasks, run_one))
+            return
+        if args.scheduler:
+            raise InputError(f"--scheduler {args.scheduler}: Dask is not installed "
+                             f"({_cluster.INSTALL_HINT})")
+        progress.say(f"batch: Dask is not installed ({_cluster.INSTALL_HINT}): the inputs run in this "
+                     "process, one at a time")
+    yield "this process", 1, lambda tasks: (run_one(task) for task in tasks)
+
+
+def write_tables(outdir: Path, table: list[dict], params, workers: int, seconds: float,
+                 where: str) -> None:
     """``batch.csv`` (one row per input, :data:`COLUMNS`) and ``batch.json`` (the same rows, with the
-    parameters, jobs and total time), each written atomically."""
+    parameters, where they ran and on how many workers, and the total time), each written atomically."""
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     writer.writerows(table)
     doc = {"format": "kinskel-batch", "kinskel_version": __version__, "parameters": params.to_dict(),
-           "jobs": jobs, "seconds": round(seconds, 3), "counts": status_counts(table),
+           "ran_on": where, "workers": workers, "seconds": round(seconds, 3), "counts": status_counts(table),
            "inputs": [{key: row.get(key) for key in COLUMNS} for row in table]}
     with atomic_output_file(outdir / "batch.csv") as path:
         path.write_text(text.getvalue())
@@ -378,11 +369,11 @@ def status_counts(table: list[dict]) -> dict:
     return {status: statuses.count(status) for status in ("done", "skipped", "failed", "not run")}
 
 
-def summary_lines(table: list[dict], outdir: Path, jobs: int, seconds: float) -> list[str]:
+def summary_lines(table: list[dict], outdir: Path, where: str, seconds: float) -> list[str]:
     counts = status_counts(table)
     done = [row["seconds"] for row in table if row["status"] == "done"]
     lines = [f"batch: {len(table)} inputs: {counts['done']} done, {counts['skipped']} skipped, "
-             f"{counts['failed']} failed; {seconds:.1f} s with {jobs} job{'s' * (jobs > 1)}"
+             f"{counts['failed']} failed; {seconds:.1f} s on {where}"
              + (f", {sum(done) / len(done):.2f} s per input extracted" if done else "")]
     if counts["skipped"]:
         lines.append(f"skipped {counts['skipped']} input{'s' * (counts['skipped'] > 1)} whose result was "
