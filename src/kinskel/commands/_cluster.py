@@ -11,8 +11,10 @@ against the task that killed it only, not against tasks waiting behind it.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
+import signal
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -44,6 +46,13 @@ class Cluster:
     workers: int
     dashboard: str | None
     local: bool
+
+
+def dask_setup(worker) -> None:
+    """Preload of the local cluster's worker processes: they ignore SIGINT. A Ctrl-C in a terminal
+    reaches every process of the batch's group; the batch cancels the tasks and closes the workers
+    itself, rather than each worker dying with a traceback of its own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def worker_environment(jobs: int) -> dict:
@@ -78,7 +87,8 @@ def connect(scheduler: str | None, jobs: int, retries: int, timeout: float):
     with dask.config.set(config):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
                                scheduler_port=0, dashboard_address="127.0.0.1:0",
-                               silence_logs=logging.CRITICAL, env=worker_environment(jobs))
+                               silence_logs=logging.CRITICAL, env=worker_environment(jobs),
+                               preload=[__name__])
     try:
         with Client(cluster, set_as_default=False) as client:
             yield _describe(client, f"a local Dask cluster of {jobs} worker processes", local=True)
@@ -102,8 +112,17 @@ def _describe(client, where: str, local: bool) -> Cluster:
     info = client.scheduler_info()
     workers = len(info.get("workers", {}))
     dashboard = client.dashboard_link if "dashboard" in info.get("services", {}) else None
+    if dashboard and not _scheduler_has_bokeh(client):
+        dashboard = None  # its pages would only say to install bokeh
     where += "" if local else f" ({workers} worker{'s' * (workers != 1)} now)"
     return Cluster(client, where, workers, dashboard, local)
+
+
+def _scheduler_has_bokeh(client) -> bool:
+    try:
+        return bool(client.run_on_scheduler(lambda: importlib.util.find_spec("bokeh") is not None))
+    except Exception:  # noqa: BLE001 - a scheduler that forbids run_on_scheduler: say what it says
+        return True
 
 
 def notes(cluster: Cluster, retries: int) -> list[str]:
