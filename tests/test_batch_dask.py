@@ -79,6 +79,7 @@ def scheduler(tmp_path_factory):
         with distributed.Client(address, timeout=30, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=60)
             yield address, client
+            client.shutdown()  # the scheduler closes its workers: quicker than signals
     finally:  # the workers first, while the scheduler is there to see them leave
         for group in (processes[1:], processes[:1]):
             for process in group:
@@ -245,6 +246,7 @@ def test_without_dask_the_batch_runs_in_process_and_says_so(inputs, sequential, 
     assert proc.returncode == 0, proc.stderr
     assert "Dask is not installed (pip install 'kinskel[dask]'): the inputs run in this process" in proc.stdout
     assert skeleton_docs(out) == {name: sequential[name] for name in ("snake", "hand")}
+    run[run.index(str(out))] = str(tmp_path / "again")
     proc = subprocess.run([*run[:-2], "--scheduler", "tcp://127.0.0.1:1"], capture_output=True, text=True,
                           env=_child_env())
     assert proc.returncode == 2 and "Dask is not installed" in proc.stderr

@@ -82,8 +82,10 @@ where the work runs:
   ('dask scheduler', 'dask worker', dask-jobqueue, ...): each worker reads its input and writes its
   result folder itself, so the inputs and OUTDIR must be on a file system that every worker sees, at
   the same paths. A worker that dies (killed, out of memory) loses only its input, which is run again
-  up to --retries times (on a cluster of its own: its scheduler's allowed-failures setting, e.g.
-  DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1 when starting it), then fails as a row.
+  up to --retries times, then fails as a row (on a cluster joined with --scheduler, the scheduler's
+  own allowed-failures setting decides: start it with DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1
+  and DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0, so that a dying worker is not held against
+  the inputs queued behind it).
 
 exit status:
   0  every input done or skipped
@@ -110,7 +112,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
                    help="run on the Dask cluster of this scheduler (tcp://HOST:PORT), whose workers see "
                         "the inputs and OUTDIR at the same paths (default: $DASK_SCHEDULER_ADDRESS)")
-    p.add_argument("--retries", type=int, default=1,
+    p.add_argument("--retries", type=int, default=1, metavar="N",
                    help="times an input is run again after its worker died (local cluster)")
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="give up reaching --scheduler after this long")
@@ -301,8 +303,8 @@ def run(args) -> int:
                 seconds = now() - start
                 write_tables(outdir, table, params, workers, seconds, where)
     finally:
-        # Results whose writer was killed leave a hidden scratch folder; on a cluster of its own, an
-        # input cancelled by Ctrl-C may still be running, so its scratch is left to it.
+        # A writer killed mid-result leaves a hidden scratch folder. On a cluster joined with
+        # --scheduler an input cancelled by Ctrl-C may still be running: its scratch is left to it.
         for row in table:
             if row["status"] in ("done", "failed") or not args.scheduler:
                 discard_scratch(row["output"])
@@ -329,7 +331,7 @@ def engine(args, count: int, progress: Progress):
     the row of each task as it finishes. A Dask cluster (the one at ``--scheduler``, else a local one
     of ``--jobs`` workers when there are two inputs or more), or this process."""
     jobs = min(args.jobs or os.cpu_count() or 1, max(count, 1))
-    if args.scheduler or jobs > 1:
+    if count and (args.scheduler or jobs > 1):
         if not _cluster.dask_missing():
             with _cluster.connect(args.scheduler, jobs, args.retries, args.connect_timeout) as cluster:
                 progress.say(f"batch: {count} inputs to run on {cluster.description}"
