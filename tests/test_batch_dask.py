@@ -2,7 +2,6 @@
 --scheduler, workers killed mid-task, an input that kills every worker, Ctrl-C, an unreachable
 scheduler, and the batch without Dask. Every cluster listens on 127.0.0.1 only, on ports the OS picks."""
 
-import csv
 import importlib.util
 import json
 import os
@@ -22,6 +21,7 @@ from kinskel.cli import main
 from kinskel.commands.batch import TEST_KILL_VARIABLE
 from kinskel.commands._cluster import WORKER_DIED
 from kinskel.exchange import npz
+from test_batch import read_rows, skeleton_docs
 
 distributed = pytest.importorskip("distributed", reason="the 'dask' extra is not installed")
 
@@ -89,20 +89,6 @@ def scheduler(tmp_path_factory):
                     process.wait(timeout=20)
                 except subprocess.TimeoutExpired:
                     process.kill()
-
-
-def read_rows(out: Path) -> dict:
-    with open(out / "batch.csv", newline="") as f:
-        return {Path(row["output"]).relative_to(out).as_posix(): row for row in csv.DictReader(f)}
-
-
-def skeleton_docs(out: Path) -> dict:
-    docs = {}
-    for path in sorted(out.rglob("skeleton.json")):
-        doc = json.loads(path.read_text())
-        doc.pop("timings")
-        docs[path.parent.relative_to(out).as_posix()] = doc
-    return docs
 
 
 def assert_no_half_result(out: Path) -> None:

@@ -11,6 +11,7 @@ against the task that killed it only, not against tasks waiting behind it.
 
 from __future__ import annotations
 
+import asyncio
 import importlib.util
 import logging
 import os
@@ -74,7 +75,9 @@ def connect(scheduler: str | None, jobs: int, retries: int, timeout: float):
 
     # The scheduler's and workers' own log lines (a worker restarted, a task retried) are not the
     # batch's report: the rows and the one-line errors are.
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name.startswith("distributed"):  # Dask's configuration sets some of them one by one
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     if scheduler:
         client = _join(scheduler, timeout)
         try:
@@ -145,26 +148,33 @@ def run_on_cluster(client, tasks: list[dict], worker):
     the cluster, with the task's paths made absolute for workers that run elsewhere. A task the cluster
     could not finish is a failed row naming the cause. Closing the generator (Ctrl-C, an error) cancels
     the tasks not yet finished."""
-    from distributed import KilledWorker, as_completed
+    from distributed import as_completed
 
     futures = {client.submit(worker, _for_workers(task), pure=False): task for task in tasks}
     try:
         for future in as_completed(futures, loop=client.loop):
             task = futures[future]
             row = {"input": task["input"], "output": task["output"]}
-            if future.status == "finished":
-                yield {**future.result(), **row}
-                continue
-            exc = future.exception() if future.status == "error" else None
-            if isinstance(exc, KilledWorker):
-                error = f"{WORKER_DIED}, on each of {exc.allowed_failures + 1} tries"
-            elif exc is not None:
-                error = f"the task failed on its worker: {type(exc).__name__}: {one_line(exc)}"
-            else:
-                error = f"the scheduler dropped the task ({future.status})"
-            yield {**row, "status": "failed", "error": f"{task['input']}: {error}"}
+            try:
+                row = {**future.result(), **row}
+            except (Exception, asyncio.CancelledError) as exc:  # noqa: BLE001 - each is a row
+                row.update(status="failed", error=f"{task['input']}: {_cause(client, exc)}")
+            yield row
     finally:
         client.cancel(list(futures))
+
+
+def _cause(client, exc: BaseException) -> str:
+    """Why the cluster did not give a task's row: the error of the row."""
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return f"{WORKER_DIED}, on each of {exc.allowed_failures + 1} tries"
+    if client.status != "running" or isinstance(exc, OSError):
+        return "the connection to the Dask scheduler was lost (a rerun does it)"
+    if isinstance(exc, asyncio.CancelledError):
+        return "the Dask scheduler cancelled the task"
+    return f"the task failed on its worker: {type(exc).__name__}: {one_line(exc)}"
 
 
 def _for_workers(task: dict) -> dict:
