@@ -1,10 +1,11 @@
 """Batch benchmark: ``kinskel batch`` in this process, on a local Dask cluster of 1 and of 2 workers.
 
     python bench/batch.py [--data ../shared/data] [--creatures 40] [--faces 2000] [--frames 6] [--no-data]
+                          [--repeat 3]
 
 The inputs are the animations of the shared data (each .npz there) plus ``--creatures`` generated ones
 (small synthetic creatures, the case where the scheduler's cost per task shows most). Each engine runs
-the whole batch once into a fresh folder, as ``kinskel batch`` does; the clusters are started by the
+the whole batch ``--repeat`` times (interleaved with the others; medians shown) into a fresh folder, as ``kinskel batch`` does; the clusters are started by the
 bench, as the batch starts its own (``kinskel._cluster.connect``), and joined with ``--scheduler``, so
 their start-up is timed apart. The first task on a fresh worker also loads kinskel (numpy, scipy,
 numba kernels) there: that is in the batch time and in the sum of the task times, as it is for a user
@@ -63,6 +64,12 @@ def run_batch(inputs: Path, out: Path, *flags: str) -> dict:
             "median_task": statistics.median(tasks) if tasks else float("nan"), "n": len(doc["inputs"])}
 
 
+def median_run(runs: list[tuple[float, dict]]) -> tuple[float, dict]:
+    """The median start-up and the run of median wall time (its other columns with it)."""
+    ordered = sorted(runs, key=lambda run: run[1]["wall"])
+    return statistics.median(up for up, _ in runs), ordered[len(ordered) // 2][1]
+
+
 def nothing(task):
     """A task that does nothing (for the scheduler's own cost)."""
     return {"status": "done"}
@@ -94,6 +101,7 @@ def main() -> None:
     parser.add_argument("--faces", type=int, default=2000)
     parser.add_argument("--frames", type=int, default=6)
     parser.add_argument("--overhead-tasks", type=int, default=2000)
+    parser.add_argument("--repeat", type=int, default=1, help="runs of each engine; the medians are shown")
     args = parser.parse_args()
 
     print("load:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
@@ -106,18 +114,21 @@ def main() -> None:
         print(f"{len(names)} inputs ({args.creatures} generated creatures of {args.faces} faces, "
               f"{args.frames} frames)")
         kinskel(["batch", str(inputs / names[-1]), "-o", str(work / "warm"), "-q", "--jobs", "1"])
-        results = {"in this process": (0.0, run_batch(inputs, work / "out", "--jobs", "1"))}
-        per_task = {}
-        for workers in (1, 2):
-            start = time.perf_counter()
-            with _cluster.connect(None, workers, 1, 30) as cluster:
-                up = time.perf_counter() - start
-                address = cluster.client.scheduler.address
-                results[f"local cluster, {workers} worker{'s' * (workers > 1)}"] = \
-                    (up, run_batch(inputs, work / "out", "--scheduler", address))
-                if workers == 2:
-                    per_task["dask"] = overhead(cluster.client, args.overhead_tasks)
-        per_task["pool"] = pool_overhead(args.overhead_tasks)
+        runs, per_task = {}, {"dask": [], "pool": []}
+        for _ in range(args.repeat):  # interleaved, so that a change of load hits every engine
+            runs.setdefault("in this process", []).append((0.0, run_batch(inputs, work / "out", "--jobs", "1")))
+            for workers in (1, 2):
+                start = time.perf_counter()
+                with _cluster.connect(None, workers, 1, 30) as cluster:
+                    up = time.perf_counter() - start
+                    address = cluster.client.scheduler.address
+                    runs.setdefault(f"local cluster, {workers} worker{'s' * (workers > 1)}", []).append(
+                        (up, run_batch(inputs, work / "out", "--scheduler", address)))
+                    if workers == 2:
+                        per_task["dask"].append(overhead(cluster.client, args.overhead_tasks))
+            per_task["pool"].append(pool_overhead(args.overhead_tasks))
+        results = {name: median_run(each) for name, each in runs.items()}
+        per_task = {name: statistics.median(each) for name, each in per_task.items()}
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print_table(results, per_task, os.cpu_count())
