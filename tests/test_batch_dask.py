@@ -32,10 +32,12 @@ FILES = ("deviation.ply", "fields.npz", "segments.obj", "segments.ply", "skeleto
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    """Four small generated animations in good/, and crash/crash.npz (a good animation too)."""
+    """Four small generated animations in good/, crash/crash.npz (a good animation too) and
+    big/big.npz (one that takes a while, to be killed in the middle of)."""
     root = tmp_path_factory.mktemp("inputs")
-    (root / "good").mkdir()
-    (root / "crash").mkdir()
+    for folder in ("good", "crash", "big"):
+        (root / folder).mkdir()
+    npz.export(synth.generate("humanoid", faces=30000, frames=8).animation(), root / "big" / "big.npz")
     for k, shape in enumerate(("snake", "hand", "humanoid", "quadruped")):
         npz.export(synth.generate(shape, faces=1200, frames=3, seed=k).animation(),
                    root / "good" / f"{shape}.npz")
@@ -53,8 +55,7 @@ def sequential(inputs, tmp_path_factory):
 
 def _child_env(**extra) -> dict:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([SRC, os.environ.get("PYTHONPATH", "")]),
-           "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1",
-           "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0", **extra}
+           "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1", **extra}
     return env
 
 
@@ -149,26 +150,35 @@ def test_an_input_that_kills_every_worker_is_one_failed_row(inputs, scheduler, t
 
 
 def test_a_worker_killed_mid_task(inputs, scheduler, tmp_path):
-    """SIGKILL the worker of the first task seen running for 0.3 s: its input is run again elsewhere."""
+    """SIGKILL the worker of the first task seen running (big.npz, submitted first): that task alone is
+    run again elsewhere (the scheduler counts it suspicious once), and the batch ends with every input
+    done."""
     address, client = scheduler
     out = tmp_path / "out"
-    batch = subprocess.Popen([sys.executable, "-m", "kinskel", "batch", str(inputs / "good"), "-o", str(out),
-                              "-q", "--scheduler", address], env=_child_env(), stderr=subprocess.PIPE,
-                             text=True)
+
+    def suspicious():
+        return client.run_on_scheduler(lambda dask_scheduler: sum(
+            prefix.suspicious for name, prefix in dask_scheduler.task_prefixes.items() if name == "run_one"))
+
+    before = suspicious()
+    batch = subprocess.Popen([sys.executable, "-m", "kinskel", "batch", str(inputs / "big"), str(inputs / "good"),
+                              "-o", str(out), "-q", "--scheduler", address], env=_child_env(),
+                             stderr=subprocess.PIPE, text=True)
     killed, seen, deadline = None, {}, time.monotonic() + 60
     while killed is None and batch.poll() is None and time.monotonic() < deadline:
         for worker, keys in client.processing().items():
             for key in keys:
                 seen.setdefault((worker, key), time.monotonic())
-                if killed is None and time.monotonic() - seen[(worker, key)] > 0.3:
+                if killed is None and time.monotonic() - seen[(worker, key)] > 0.1:
                     killed = worker
                     os.kill(client.run(os.getpid, workers=[worker])[worker], signal.SIGKILL)
         time.sleep(0.02)
     _, err = batch.communicate(timeout=120)
     assert killed is not None, "no task ran long enough to be killed"
     assert batch.returncode == 0, err
+    assert suspicious() == before + 1
     rows = read_rows(out)
-    assert sorted(rows) == ["hand", "humanoid", "quadruped", "snake"]
+    assert sorted(rows) == ["big", "hand", "humanoid", "quadruped", "snake"]
     assert {row["status"] for row in rows.values()} == {"done"}
     assert_no_half_result(out)
     client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed one

@@ -4,9 +4,9 @@ The client sends each worker a task of paths and parameters, never arrays: the w
 and writes its result folder itself, so the inputs and OUTDIR must be on a file system every worker
 sees (as on HPC clusters). A worker that dies mid-task (killed, out of memory) loses only that task:
 the scheduler runs it again on another worker, up to its ``distributed.scheduler.allowed-failures``
-times, then reports it as a failure (``KilledWorker``), which becomes a failed row. One task runs per
-worker thread and no more is queued on a worker (``worker-saturation`` 1), so a dying worker counts
-against the task that killed it only, not against tasks waiting behind it.
+times, then reports it as a failure (``KilledWorker``), which becomes a failed row. No more tasks are
+in flight than the cluster has worker threads, so a dying worker counts against the task that killed
+it, not against tasks waiting behind it.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import importlib.util
 import logging
 import os
 import signal
+import time
+from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -85,9 +87,7 @@ def connect(scheduler: str | None, jobs: int, retries: int, timeout: float):
         finally:
             client.close()
         return
-    config = {"distributed.scheduler.allowed-failures": retries,
-              "distributed.scheduler.worker-saturation": 1.0}
-    with dask.config.set(config):
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
                                scheduler_port=0, dashboard_address="127.0.0.1:0",
                                silence_logs=logging.CRITICAL, env=worker_environment(jobs),
@@ -147,21 +147,55 @@ def run_on_cluster(client, tasks: list[dict], worker):
     """Yield the row of every task as it finishes: ``worker(task)`` (a module-level function) run on
     the cluster, with the task's paths made absolute for workers that run elsewhere. A task the cluster
     could not finish is a failed row naming the cause. Closing the generator (Ctrl-C, an error) cancels
-    the tasks not yet finished."""
+    the tasks not yet finished.
+
+    No more tasks are submitted than the cluster has threads: the scheduler would otherwise queue
+    some on a worker behind the running one, and a worker that dies counts against every task it
+    holds (toward ``KilledWorker``), not only against the one that killed it.
+    """
     from distributed import as_completed
 
-    futures = {client.submit(worker, _for_workers(task), pure=False): task for task in tasks}
+    pending, running = deque(tasks), {}
+    finished = as_completed(loop=client.loop)
+    threads = _Threads(client)
     try:
-        for future in as_completed(futures, loop=client.loop):
-            task = futures[future]
+        while pending and len(running) < threads():
+            _submit(client, worker, pending.popleft(), running, finished)
+        for future in finished:
+            task = running.pop(future)
             row = {"input": task["input"], "output": task["output"]}
             try:
                 row = {**future.result(), **row}
             except (Exception, asyncio.CancelledError) as exc:  # noqa: BLE001 - each is a row
                 row.update(status="failed", error=f"{task['input']}: {_cause(client, exc)}")
+            while pending and len(running) < threads():
+                _submit(client, worker, pending.popleft(), running, finished)
             yield row
     finally:
-        client.cancel(list(futures))
+        client.cancel(list(running))
+
+
+def _submit(client, worker, task: dict, running: dict, finished) -> None:
+    future = client.submit(worker, _for_workers(task), pure=False)
+    running[future] = task
+    finished.add(future)
+
+
+class _Threads:
+    """The cluster's worker threads (at least 1), asked of the scheduler at most once a second: workers
+    come and go (restarted, added by an adaptive cluster)."""
+
+    def __init__(self, client):
+        self.client, self.count, self.asked = client, 1, -float("inf")
+
+    def __call__(self) -> int:
+        if time.monotonic() - self.asked > 1.0:
+            self.asked = time.monotonic()
+            try:
+                self.count = max(1, sum(self.client.nthreads().values()))
+            except OSError:  # the scheduler is gone: the tasks in flight will say so
+                pass
+        return self.count
 
 
 def _cause(client, exc: BaseException) -> str:

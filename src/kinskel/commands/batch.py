@@ -84,8 +84,8 @@ where the work runs:
   the same paths. A worker that dies (killed, out of memory) loses only its input, which is run again
   up to --retries times, then fails as a row (on a cluster joined with --scheduler, the scheduler's
   own allowed-failures setting decides: start it with DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1
-  and DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0, so that a dying worker is not held against
-  the inputs queued behind it).
+  to match --retries 1). No more inputs are sent than the workers have threads, so a dying worker is
+  never held against inputs waiting behind the one it was running.
 
 exit status:
   0  every input done or skipped
