@@ -3,7 +3,7 @@
 
 Along each arc of the Reeb graph, the contours in order of f form a profile of mean L_d; its local maxima
 are the candidate boundaries. A maximum counts when its topographic prominence (how far the profile must
-descend on both sides before reaching a higher value; scipy.signal.find_peaks) is at least
+descend on both sides before reaching a higher value, as scipy.signal.find_peaks measures it) is at least
 ``prominence`` times the range over the surface, both measured on the square root of the contours' mean
 L_d (an RMS length change). Noise on a rigid part makes bumps far below that, and the measure does not
 depend on the units or the frame count.
@@ -23,18 +23,68 @@ Noise on the vertices makes narrow bumps in the profiles, one or two contours wi
 articulation's bending zone spans about a limb's width: a Gaussian along the profile, applied before the
 peaks are looked for, removes the former and keeps the latter.
 
-Cost: a loop over the arcs of the (small) graph, each a 1-D peak search.
+Cost: a loop over the arcs of the (small) graph, each a 1-D peak search. The smoothing and the peak
+search are a few lines of numpy (:func:`smooth_profile`, :func:`prominent_peaks`) that give exactly what
+scipy.ndimage.gaussian_filter1d and scipy.signal.find_peaks give: importing those two would cost a
+command 0.8 s, four times the Horse's whole extraction.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
-from scipy.signal import find_peaks
 
 from .reeb import ReebGraph
 
-__all__ = ["motion_boundaries"]
+__all__ = ["motion_boundaries", "smooth_profile", "prominent_peaks"]
+
+
+def smooth_profile(values: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
+    """(L,) float64: ``values`` (L,) convolved with a Gaussian of standard deviation ``sigma`` (in
+    samples) cut at ``truncate`` sigmas, the ends extended by their own values: scipy's
+    ``gaussian_filter1d(values, sigma, mode="nearest")`` to the last bit (the same weights, summed in the
+    same order: outermost pair of taps first)."""
+    radius = int(truncate * float(sigma) + 0.5)
+    taps = np.exp(-0.5 / (sigma * sigma) * np.arange(-radius, radius + 1) ** 2)
+    taps = taps / taps.sum()
+    values = np.asarray(values, dtype=np.float64)
+    padded = np.pad(values, radius, mode="edge")
+    length = len(values)
+    out = values * taps[radius]
+    for k in range(radius, 0, -1):  # a loop over the (few) taps, each over the whole profile
+        pair = padded[radius - k:radius - k + length] + padded[radius + k:radius + k + length]
+        out += pair * taps[radius + k]
+    return out
+
+
+def prominent_peaks(values: np.ndarray, prominence: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The local maxima of ``values`` (L,) whose topographic prominence is at least ``prominence``, as
+    ``scipy.signal.find_peaks(values, prominence=prominence)`` finds them.
+
+    A maximum is a sample, or the middle of a flat run (rounded down), higher than both neighbours; the
+    ends never are. Its bases are the lowest samples on each side before a higher one (nearest the peak
+    among equals); its prominence is its height above the higher base.
+
+    Returns
+    -------
+    peaks, left_bases, right_bases : (P,) int64 indices
+    """
+    values = np.asarray(values, dtype=np.float64)
+    starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])  # runs of equal values
+    ends = np.r_[starts[1:], len(values)] - 1
+    level = values[starts]
+    top = np.flatnonzero((level[1:-1] > level[:-2]) & (level[1:-1] > level[2:])) + 1
+    peaks = (starts[top] + ends[top]) // 2
+    left = np.empty(len(peaks), dtype=np.int64)
+    right = np.empty(len(peaks), dtype=np.int64)
+    for i, peak in enumerate(peaks):  # a loop over the (few) maxima of one profile
+        higher = np.flatnonzero(values > values[peak])
+        first = higher[higher < peak][-1] + 1 if (higher < peak).any() else 0
+        last = higher[higher > peak][0] if (higher > peak).any() else len(values)
+        left[i] = peak - int(np.argmin(values[first:peak + 1][::-1]))
+        right[i] = peak + int(np.argmin(values[peak:last]))
+    height = values[peaks] - np.maximum(values[left], values[right])
+    keep = height >= prominence
+    return peaks[keep], left[keep], right[keep]
 
 
 def _continuation(reeb: ReebGraph, root: np.ndarray, node: int, arc: int, upward: bool,
@@ -166,7 +216,7 @@ def _profile(reeb: ReebGraph, root: np.ndarray, arc: int, through_nodes: bool, s
         return None
     profile = np.concatenate([below[::-1], root[ids], above])
     if sigma > 0:
-        profile = gaussian_filter1d(profile, sigma, mode="nearest")
+        profile = smooth_profile(profile, sigma)
     if through_nodes and len(above) == 0:
         profile = np.append(profile, 0.0)  # a dead end: the profile may peak at its last contour
     return arc, ids, len(below), profile
@@ -176,10 +226,10 @@ def _peaks(reeb: ReebGraph, root: np.ndarray, profile, height: float, through_no
     """The boundaries of one arc's profile: its peaks of prominence ``height`` on the arc's own
     contours, each moved to the branch ends when its hill straddles a node (:func:`_split_at_node`)."""
     arc, ids, n_below, values = profile
-    peaks, props = find_peaks(values, prominence=height)
+    peaks, lefts, rights = prominent_peaks(values, height)
     inside = (peaks >= n_below) & (peaks < n_below + len(ids))
     found = []
-    for peak, left, right in zip(peaks[inside], props["left_bases"][inside], props["right_bases"][inside]):
+    for peak, left, right in zip(peaks[inside], lefts[inside], rights[inside]):
         moved = []
         if through_nodes and left < n_below:
             moved = _split_at_node(reeb, root, int(reeb.arcs[arc, 0]), arc, False, height)

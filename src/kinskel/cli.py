@@ -18,33 +18,53 @@ from . import __version__
 from .commands._common import one_line
 from .errors import KinskelError
 
-# Modules that define sub-commands, in the order --help lists them.
-COMMAND_MODULES = (
-    "kinskel.commands.demo",
-    "kinskel.commands.extract",
-    "kinskel.commands.batch",
-    "kinskel.commands.evaluate",
-    "kinskel.commands.render",
-    "kinskel.commands.view",
-    "kinskel.commands.export",
-    "kinskel.commands.pose",
-    "kinskel.commands.blender_addon",
-)
+# The sub-commands in the order --help lists them: (module, the one line --help gives). Only the module
+# of the command that runs is imported (the others would cost `kinskel --help` numpy, scipy and the file
+# formats); tests/test_latency.py checks that each line is the one its module's parser gives.
+COMMANDS = {
+    "demo": ("kinskel.commands.demo",
+             "generate an example animation, extract its skeleton and score it"),
+    "extract": ("kinskel.commands.extract", "compute the kinematic skeleton of a mesh animation"),
+    "batch": ("kinskel.commands.batch",
+              "compute the skeletons of many animations, one result folder each"),
+    "evaluate": ("kinskel.commands.evaluate",
+                 "score a skeleton's motion nodes against the true articulations"),
+    "render": ("kinskel.commands.render",
+               "draw the figures of a result folder (PNG, and a GIF or MP4 with --movie)"),
+    "view": ("kinskel.commands.view", "write an interactive HTML viewer of a result folder"),
+    "export": ("kinskel.commands.export",
+               "write the rig of an extraction result as .glb, .bvh, .fbx or .usd"),
+    "pose": ("kinskel.commands.pose", "re-animate a shape with new joint rotations"),
+    "blender-addon": ("kinskel.commands.blender_addon",
+                      "write kinskel's Blender add-on as an extension zip"),
+}
+COMMAND_MODULES = tuple(module for module, _ in COMMANDS.values())
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = "*") -> argparse.ArgumentParser:
+    """The ``kinskel`` parser. ``command``: the sub-command whose module is imported and whose parser
+    is built in full; "*" (default) builds them all, None none (each is then one line of --help)."""
     parser = argparse.ArgumentParser(
         prog="kinskel",
         description="Kinematic skeletons and rigs from mesh animations.")
     parser.add_argument("--version", action="version", version=f"kinskel {__version__}")
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).add_parser(subparsers)
+    for name, (module, summary) in COMMANDS.items():
+        if command in ("*", name):
+            importlib.import_module(module).add_parser(subparsers)
+        else:
+            subparsers.add_parser(name, help=summary, add_help=False)
     return parser
 
 
+def _command_of(argv: list[str]) -> str | None:
+    """The sub-command named by ``argv`` (its first word that is not an option), None if none is."""
+    first = next((word for word in argv if not word.startswith("-")), None)
+    return first if first in COMMANDS else None
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(_command_of(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
         parser.print_help()

@@ -4,7 +4,6 @@ frame-to-frame changes (Tierny et al. 2008, Eq. 1)."""
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -32,60 +31,67 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("tek,tek->te", d, d, dtype=np.float64))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _edge_length(frame, a, b):  # pragma: no cover - compiled
-    """Length of the edge (a, b) in one frame, in float64 whatever the frames' precision."""
-    dx = np.float64(frame[a, 0]) - frame[b, 0]
-    dy = np.float64(frame[a, 1]) - frame[b, 1]
-    dz = np.float64(frame[a, 2]) - frame[b, 2]
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
+#: Edge lengths per block of frames (4M float64, 32 MB a temporary): memory stays bounded by one block,
+#: whatever the frame count, and a memory-mapped sequence is read a block at a time.
+BLOCK_LENGTHS = 1 << 22
 
 
-@numba.njit(cache=True, nogil=True)
-def _edge_deviation(vertices, edges):  # pragma: no cover - compiled
-    """Sum over frames of squared frame-to-frame length changes, one pass, no temporaries."""
-    n_frames = vertices.shape[0]
-    n_edges = edges.shape[0]
-    out = np.zeros(n_edges)
-    previous = np.zeros(n_edges)
-    for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
-        frame = vertices[t]
-        for e in range(n_edges):
-            length = _edge_length(frame, edges[e, 0], edges[e, 1])
-            if t > 0:
-                out[e] += (length - previous[e]) ** 2
-            previous[e] = length
-    return out
+def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
+    """Yield the (b, E) float64 lengths of the edges in consecutive blocks of b frames of ``vertices``
+    (T, n, 3), in float64 whatever the frames' precision (float32 frames are not copied whole).
+
+    The differences along the edges are a sparse product (each row of the incidence matrix holds +1 and
+    -1, so every difference is exact), twice as fast as gathering both ends."""
+    block = max(1, BLOCK_LENGTHS // max(len(edges), 1))
+    n_edges, n = len(edges), vertices.shape[1]
+    incidence = sp.csr_matrix((np.tile([1.0, -1.0], n_edges), edges.ravel(),
+                               np.arange(0, 2 * n_edges + 1, 2)), shape=(n_edges, n))
+    for start in range(0, vertices.shape[0], block):  # a loop over blocks of frames
+        frames = np.asarray(vertices[start:start + block])
+        squared = np.zeros((n_edges, len(frames)))
+        for k in range(3):  # per coordinate: no (b, E, 3) temporary
+            d = incidence @ np.ascontiguousarray(frames[:, :, k].T, dtype=np.float64)
+            squared += d * d
+        yield np.ascontiguousarray(np.sqrt(squared, out=squared).T)
 
 
-@numba.njit(cache=True, nogil=True)
-def _edge_variance(vertices, edges):  # pragma: no cover - compiled
-    """Sum over frames of squared departures of each length from its mean over the frames, in one
-    pass (Welford's running mean and sum of squares, stable for long sequences)."""
-    n_frames = vertices.shape[0]
-    n_edges = edges.shape[0]
-    mean = np.zeros(n_edges)
-    out = np.zeros(n_edges)
-    for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
-        frame = vertices[t]
-        for e in range(n_edges):
-            length = _edge_length(frame, edges[e, 0], edges[e, 1])
-            delta = length - mean[e]
-            mean[e] += delta / (t + 1)
-            out[e] += delta * (length - mean[e])
-    return out
+def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, changes: bool = False):
+    """One pass over blocks of frames: (E,) the inner sum of ``measure`` for every edge, and with
+    ``changes`` the (T,) sum over the edges of the squared length changes into each frame (0 first).
+
+    The variance is Welford's running mean and sum of squares (stable for long sequences), frame by frame
+    within each block: each step is one vector operation over the edges, and the sums are those of a
+    compiled loop to the last bit."""
+    t, mean, total = 0, np.zeros(len(edges)), np.zeros(len(edges))
+    previous, step_sums = None, []
+    for lengths in _length_blocks(vertices, edges):
+        if measure == "paper" or changes:
+            steps = np.diff(lengths, axis=0, prepend=lengths[:1] if previous is None else previous[None])
+            previous = lengths[-1]
+            if changes:
+                step_sums.append(np.einsum("te,te->t", steps, steps))
+            if measure == "paper":
+                total += np.einsum("te,te->e", steps, steps)
+        if measure == "variance":
+            for length in lengths:  # per frame, vectorised over the edges
+                t += 1
+                delta = length - mean
+                mean += delta / t
+                total += delta * (length - mean)
+    return total, (np.concatenate(step_sums) if changes else None)
 
 
 def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
-                          n_vertices: int | None = None, measure: str = "variance"
-                          ) -> tuple[np.ndarray, np.ndarray]:
+                          n_vertices: int | None = None, measure: str = "variance",
+                          changes: bool = False) -> tuple[np.ndarray, ...]:
     """Quadratic edge-length deviation L_d of every vertex: the mean over its edges of each edge's measure.
 
     With the paper's measure (Eq. 1), L_d(v) = sum over frames t and neighbours u of v of
     (|p_t(v) p_t(u)| - |p_{t+1}(v) p_{t+1}(u)|)^2 / |N(v)|, the sum of frame-to-frame squared changes of
     the lengths of v's edges, averaged over them. Either measure is zero for any rigid motion and largest
     where the surface stretches: at the articulations.
-    Cost O(n T) in one compiled pass over the edges (numba), with no (T, E, 3) temporary.
+    Cost O(n T) in one pass over blocks of frames (numpy), with no (T, E) temporary: numba would take a
+    new process 0.5 s to import and load, twice the Horse's whole extraction.
 
     Parameters
     ----------
@@ -101,11 +107,14 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
         frame-to-frame steps (a signal of order A^2 / T for a length that swings by A over T frames)
         where the variance sees its whole swing (order A^2 T): on noisy captures it keeps the
         articulations far above the noise (``bench/accuracy.py``).
+    changes : bool
+        Also return :func:`frame_changes` of ``edges``, from the same pass over the frames.
 
     Returns
     -------
     vertex_deviation : (n,) float64, L_d per vertex (units: length squared); 0 for a single frame
     edge_deviation : (E,) float64, the inner sum of the measure for each edge
+    changes : (T - 1,) float64, with ``changes`` only
 
     Examples
     --------
@@ -122,38 +131,29 @@ def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
         vertices = vertices[None]
     if measure not in MEASURES:
         raise ValueError(f"measure must be one of {MEASURES}, not {measure!r}")
-    kernel = _edge_deviation if measure == "paper" else _edge_variance
-    edge_dev = kernel(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
+    edges = np.asarray(edges, dtype=np.int64)
+    edge_dev, steps = _length_statistics(vertices, edges, measure, changes)
     ends = edges.ravel()
     total = np.bincount(ends, weights=np.repeat(edge_dev, 2), minlength=n)
     degree = np.bincount(ends, minlength=n)
     vertex_dev = np.divide(total, degree, out=np.zeros(n), where=degree > 0)
+    if changes:
+        return vertex_dev, edge_dev, _rms_changes(steps, len(edges))
     return vertex_dev, edge_dev
-
-
-@numba.njit(cache=True, nogil=True)
-def _frame_changes(vertices, edges):  # pragma: no cover - compiled
-    n_frames = vertices.shape[0]
-    n_edges = edges.shape[0]
-    out = np.zeros(max(n_frames - 1, 0))
-    previous = np.zeros(n_edges)
-    for t in range(n_frames):
-        frame = vertices[t]
-        for e in range(n_edges):
-            length = _edge_length(frame, edges[e, 0], edges[e, 1])
-            if t > 0:
-                out[t - 1] += (length - previous[e]) ** 2
-            previous[e] = length
-    return np.sqrt(out / max(n_edges, 1))
 
 
 def frame_changes(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(T - 1,) RMS change of the edge lengths from each frame to the next: zero for a step that moves
-    the mesh rigidly (or not at all). One compiled pass, no (T, E) array."""
+    the mesh rigidly (or not at all). One pass over blocks of frames, no (T, E) array."""
     vertices = np.asarray(vertices)
     if vertices.ndim == 2 or len(edges) == 0:
         return np.zeros(max(vertices.shape[0] - 1, 0) if vertices.ndim == 3 else 0)
-    return _frame_changes(np.ascontiguousarray(vertices), np.ascontiguousarray(edges, dtype=np.int64))
+    edges = np.asarray(edges, dtype=np.int64)
+    return _rms_changes(_length_statistics(vertices, edges, "", changes=True)[1], len(edges))
+
+
+def _rms_changes(step_sums: np.ndarray, n_edges: int) -> np.ndarray:
+    return np.sqrt(step_sums[1:] / max(n_edges, 1))
 
 
 def ring_pairs(edges: np.ndarray, n_vertices: int, rings: int = 2) -> np.ndarray:

@@ -205,12 +205,14 @@ def _deviation(surface: Surface, params: ExtractParams, animation: Animation, no
     edges = surface.edges
     pairs = ring_pairs(edges, surface.n_vertices, params.deviation_rings) if params.deviation_rings > 1 \
         else edges
-    deviation, _ = edge_length_deviation(surface.positions, pairs, surface.n_vertices,
-                                         measure=params.deviation)
+    # one pass over the frames gives L_d and the changes between frames when both are on the edges
+    deviation, *more = edge_length_deviation(surface.positions, pairs, surface.n_vertices,
+                                             measure=params.deviation, changes=pairs is edges)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
     elif animation.n_frames >= 3:
-        note = _few_moving_frames(frame_changes(surface.positions, edges), animation.bbox_diagonal)
+        changes = more[1] if pairs is edges else frame_changes(surface.positions, edges)
+        note = _few_moving_frames(changes, animation.bbox_diagonal)
         if note:
             notes.append(note)
     return deviation

@@ -7,7 +7,6 @@ from pathlib import Path
 
 from .. import exchange
 from .._output import atomic_output_dir, check_output_dir
-from ..render import render_figures
 from ._common import HelpFormatter, Progress, add_param_flags, now, params_from_args, summary_lines
 
 
@@ -42,8 +41,8 @@ def load_input(args):
 def extract_into(out: Path, animation, params, figures: bool = False, progress=None):
     """Extract ``animation`` and write the result folder ``out`` atomically (nothing is left there if
     anything fails); ``progress(stage)`` is called after each stage. Returns (result, files written)."""
-    # The pipeline (numba, scipy.signal) and the result folder (scipy.sparse) are imported when
-    # needed, so that `kinskel --help` does not wait for them.
+    # The pipeline (numba), the result folder (scipy.sparse) and the figures (matplotlib) are imported
+    # when needed, so that `kinskel --help` does not wait for them.
     from .. import result as result_folder
     from ..pipeline import extract
 
@@ -53,6 +52,8 @@ def extract_into(out: Path, animation, params, figures: bool = False, progress=N
     with atomic_output_dir(out) as tmp:
         files = result_folder.write_files(tmp, result, animation)
         if figures:
+            from ..render import render_figures
+
             files += [f"figures/{p.name}" for p in render_figures(tmp, animation, result)]
     return result, files
 

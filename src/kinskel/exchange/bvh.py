@@ -12,7 +12,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 __all__ = ["export_rig", "dumps", "RIG_WRITERS"]
 
@@ -22,6 +21,8 @@ JOINT_CHANNELS = "Zrotation Xrotation Yrotation"
 
 def _euler_zxy(R: np.ndarray) -> np.ndarray:
     shape = R.shape[:-2]
+    from scipy.spatial.transform import Rotation  # 0.2 s: only when a BVH is written
+
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("ZXY", degrees=True).reshape(shape + (3,))
 
 

@@ -23,8 +23,6 @@ from pathlib import Path
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
@@ -490,6 +488,8 @@ def weld_by_position(vertices: np.ndarray, tolerance: float) -> np.ndarray:
     """
     n = vertices.shape[1]
     if tolerance > 0:
+        from scipy.spatial import cKDTree  # 0.2 s to import: only when a glTF is read
+
         pairs = cKDTree(vertices[0]).query_pairs(tolerance, output_type="ndarray")
     else:
         _, inverse = np.unique(vertices[0], axis=0, return_inverse=True)
@@ -649,6 +649,8 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (x, y, z, w) of rotations (..., 3, 3), sign-continuous along axis 0."""
     shape = R.shape[:-2]
+    from scipy.spatial.transform import Rotation  # 0.2 s to import: only when a glTF is written
+
     q = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(shape + (4,))
     if q.ndim >= 2 and len(q) > 1:  # flip to the hemisphere of the previous frame (no long-way slerp)
         for t in range(1, len(q)):  # each frame's sign depends on the previous one's
