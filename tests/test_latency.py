@@ -1,0 +1,94 @@
+"""A command line that answers at once: what `kinskel --help`, argument errors and an extraction import,
+and the numpy replacements of scipy.signal.find_peaks and scipy.ndimage.gaussian_filter1d."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinskel.boundaries import prominent_peaks, smooth_profile
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+HEAVY = ("numba", "scipy.signal", "scipy.ndimage", "matplotlib", "trimesh", "rich", "kinskel.pipeline")
+
+
+def _imported_after(code: str) -> tuple[set, str]:
+    """The modules of HEAVY (and numpy) that a fresh interpreter has imported after running ``code``."""
+    script = (f"import sys\nsys.path.insert(0, {SRC!r})\n{code}\n"
+              f"print('MODULES', *(m for m in {HEAVY + ('numpy',)!r} if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    last = proc.stdout.splitlines()[-1].split() if proc.stdout.strip() else []
+    assert last[:1] == ["MODULES"], proc.stdout + proc.stderr
+    return set(last[1:]), proc.stderr
+
+
+def test_top_level_help_imports_no_numpy():
+    found, err = _imported_after("import kinskel.cli\ntry:\n    kinskel.cli.main(['--help'])\n"
+                                 "except SystemExit:\n    pass")
+    assert found == set(), err
+
+
+@pytest.mark.parametrize("argv", [["extract", "--help"], ["batch", "--help"], ["render", "--help"],
+                                  ["export", "--help"], ["pose", "--help"], ["view", "--help"],
+                                  ["demo", "--help"], ["evaluate", "--help"],
+                                  ["extract", "in.npz", "--contour-spacing", "zero"], ["nonsense"]])
+def test_help_and_argument_errors_import_no_heavy_module(argv):
+    found, err = _imported_after(f"import kinskel.cli\ntry:\n    kinskel.cli.main({argv!r})\n"
+                                 "except SystemExit:\n    pass")
+    assert found <= {"numpy"}, err
+
+
+def test_every_parser_builds_without_heavy_modules():
+    found, err = _imported_after("import kinskel.cli\nkinskel.cli.build_parser()")
+    assert found <= {"numpy"}, err
+
+
+def test_an_extraction_imports_no_heavy_module():
+    found, err = _imported_after(
+        "import numpy as np, kinskel\nfrom kinskel import synth\n"
+        "a = synth.generate('snake', faces=1500, frames=6, seed=1)\n"
+        "kinskel.extract(a.vertices, a.faces)\nsys.modules.pop('kinskel.pipeline')")
+    assert found <= {"numpy"}, err
+
+
+def test_the_command_table_gives_each_command_its_own_one_line_help():
+    from kinskel import cli
+
+    full = cli.build_parser()
+    stubs = cli.build_parser(None)
+    helps = [{a.dest: a.help for a in p._subparsers._group_actions[0]._choices_actions} for p in (full, stubs)]
+    assert helps[0] == helps[1] and list(helps[0]) == list(cli.COMMANDS)
+
+
+def _profiles(rng, count: int):
+    for k in range(count):
+        size = int(rng.integers(1, 80))
+        # integer levels make plateaus and ties, the cases where peak rules differ
+        yield rng.integers(0, 5, size).astype(float) if k % 2 else rng.random(size).cumsum() % 1.3
+
+
+def test_smoothing_is_gaussian_filter1d_to_the_last_bit():
+    from scipy.ndimage import gaussian_filter1d
+
+    rng = np.random.default_rng(0)
+    for values in _profiles(rng, 400):
+        sigma = float(rng.uniform(0.2, 8.0))
+        np.testing.assert_array_equal(smooth_profile(values, sigma),
+                                      gaussian_filter1d(values, sigma, mode="nearest"))
+
+
+def test_peaks_are_those_of_find_peaks():
+    from scipy.signal import find_peaks
+
+    rng = np.random.default_rng(1)
+    for values in _profiles(rng, 800):
+        height = float(rng.uniform(0.0, 2.0))
+        peaks, left, right = prominent_peaks(values, height)
+        expected, props = find_peaks(values, prominence=height)
+        np.testing.assert_array_equal(peaks, expected)
+        np.testing.assert_array_equal(left, props["left_bases"])
+        np.testing.assert_array_equal(right, props["right_bases"])
