@@ -28,11 +28,11 @@ from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
 from .features import FeaturePoints, feature_points
-from .geodesic import distance_field
 from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
+from .simplify import budget_distance_field, on_full_surface, within_budget
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -130,7 +130,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
-    kept = surface.kept()
+    # above the vertex budget, the stages after L_d run on a simplified surface (kinskel.simplify)
+    full = surface.kept()
+    kept, cluster = within_budget(full)
     if kept is not surface and surface.pieces.n_kept < surface.pieces.n_pieces:
         notes.append(surface.pieces.describe())
     clock.lap("topology")
@@ -146,7 +148,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     # a piece's vertices in the kept surface's numbering (one piece is the kept surface itself)
     sources = np.concatenate([found.vertices if piece is kept else piece.parent_vertex(found.vertices)
                               for piece, found in zip(pieces, features)])
-    f = distance_field(kept, sources, params.geodesic)
+    f, f_full = budget_distance_field(full, kept, sources, params.geodesic)
     clock.lap("geodesic")
 
     diameter = np.array([found.diameter for found in features])
@@ -161,6 +163,10 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)
     clock.lap("boundaries")
 
+    if f_full is not None and kept is not full:  # the embedding and joint fits on every vertex
+        reeb, f = on_full_surface(full, kept, cluster, reeb, f_full)
+        kept = full
+        kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
     vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
     skeleton, segments = embed(reeb, boundaries, kept, f, vertex_piece)
     clock.lap("embedding")

@@ -1,0 +1,191 @@
+"""How `kinskel extract` grows with the mesh and the frames, as whole processes.
+
+    python bench/scale.py [--quick] [--data ../shared/data/elephant-gallop.npz] [--cases 1x 4x ...]
+                          [--tmp DIR] [-- EXTRA kinskel extract FLAGS]
+
+The elephant (42k vertices, 49 frames) at 1x, 4x and 16x midpoint subdivision (every frame subdivided the
+same way, so the motion is the same), its frames x2 and x4 (forward, then back), and one case of at least
+1M vertices x 100 frames (16x, then a third of the faces split at their centroid). Every case is written
+as a memory-mapped .npy of frames (T, n, 3) float32 and a base mesh into a temporary folder, and extracted
+by `kinskel extract` in a fresh process. Printed per case: wall time, peak RSS of that process (wait4),
+the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far each
+node of frame 0 lies from its match in the 1x result (as a fraction of the 1x mesh's height). Then the
+growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
+``--quick`` runs 1x, 4x and 1x with frames x2 and x4 (under a minute). Nothing is kept unless ``--tmp``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from kinskel.geometry import mesh_edges  # noqa: E402
+
+#: name: (midpoint subdivisions, frames factor, total frames or None, vertices to reach by centroids)
+CASES = {
+    "1x": (0, 1, None, 0), "4x": (1, 1, None, 0), "16x": (2, 1, None, 0),
+    "1x-frames-x2": (0, 2, None, 0), "1x-frames-x4": (0, 4, None, 0),
+    "4x-frames-x2": (1, 2, None, 0), "4x-frames-x4": (1, 4, None, 0),
+    "16x-frames-x2": (2, 2, None, 0), "1M-x100": (2, 2, 100, 1_000_000),
+}
+QUICK = ("1x", "4x", "1x-frames-x2", "1x-frames-x4")
+BLOCK = 8  # frames written at a time: the generator stays small too
+
+
+def _midpoint_plan(faces: np.ndarray, n: int):
+    """(edges (E, 2), faces (4m, 3)) of one midpoint subdivision: vertex n + e is the middle of edge e."""
+    edges, face_edges = mesh_edges(faces)
+    a, b, c = faces.T
+    ab, bc, ca = (face_edges[:, k] + n for k in range(3))
+    new = np.concatenate([np.stack(x, 1) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
+    return edges, new
+
+
+def _centroid_plan(faces: np.ndarray, n: int, target: int):
+    """(split faces (k,), faces (m + 2k, 3)): k faces, spread evenly, split in three at their centroid
+    (vertex n + i for the i-th), so that the mesh reaches ``target`` vertices; no edge is cut, so the
+    mesh stays conforming."""
+    k = max(0, min(len(faces), target - n))
+    split = np.linspace(0, len(faces) - 1, k).astype(np.int64) if k else np.zeros(0, dtype=np.int64)
+    g = n + np.arange(k)
+    a, b, c = faces[split].T
+    kept = np.delete(faces, split, axis=0)
+    return split, np.concatenate([kept, np.stack([a, b, g], 1), np.stack([b, c, g], 1), np.stack([c, a, g], 1)])
+
+
+def make_case(vertices, faces, levels: int, factor: int, frames: int | None, target: int, folder: Path):
+    """Write ``folder``/anim.npy (T, n', 3) float32 and base.npz (frame 0 and the faces); returns (n', T)."""
+    plans, n = [], vertices.shape[1]
+    for _ in range(levels):
+        edges, faces = _midpoint_plan(faces, n)
+        plans.append(("mid", edges))
+        n += len(edges)
+    if target:
+        split, new_faces = _centroid_plan(faces, n, target)
+        plans.append(("centroid", faces[split]))
+        faces, n = new_faces, n + len(split)
+    order = np.concatenate([np.arange(len(vertices)) if k % 2 == 0 else np.arange(len(vertices))[::-1]
+                            for k in range(factor)])
+    if frames is not None:
+        order = np.resize(order, frames)
+    out = np.lib.format.open_memmap(folder / "anim.npy", mode="w+", dtype=np.float32, shape=(len(order), n, 3))
+    for start in range(0, len(order), BLOCK):  # a block of frames at a time
+        block = np.asarray(vertices[order[start:start + BLOCK]], dtype=np.float32)
+        for kind, index in plans:
+            extra = block[:, index].mean(axis=2) if kind == "centroid" else \
+                0.5 * (block[:, index[:, 0]] + block[:, index[:, 1]])
+            block = np.concatenate([block, extra.astype(np.float32)], axis=1)
+        out[start:start + len(block)] = block
+    np.savez(folder / "base.npz", vertices=np.asarray(out[0]), faces=faces.astype(np.int32))
+    out.flush()
+    del out
+    return n, len(order)
+
+
+def run_case(folder: Path, extra: list[str]) -> dict:
+    """`kinskel extract` on the case in ``folder``, in a fresh process: wall seconds, peak RSS, timings,
+    the skeleton."""
+    out = folder / "out"
+    command = [sys.executable, "-m", "kinskel", "extract", str(folder / "anim.npy"), "--mesh",
+               str(folder / "base.npz"), "-o", str(out), "-q", "--overwrite", *extra]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    start = time.perf_counter()
+    proc = subprocess.Popen(command, env=env, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - start
+    error = proc.stderr.read().decode()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f"{folder.name}: kinskel extract failed ({proc.returncode}): {error.strip()}")
+    skeleton = json.loads((out / "skeleton.json").read_text())
+    positions = np.array([node["position"] for node in skeleton["nodes"]], dtype=float).reshape(-1, 3)
+    kinds = [node["kind"] for node in skeleton["nodes"]]
+    return {"wall": wall, "rss": usage.ru_maxrss * 1024, "timings": skeleton["timings"],
+            "counts": skeleton["counts"], "positions": positions, "kinds": kinds}
+
+
+def node_offsets(result: dict, reference: dict) -> np.ndarray:
+    """Distance from every node of ``reference`` to the nearest node of ``result`` of the same kind."""
+    offsets = []
+    for p, kind in zip(reference["positions"], reference["kinds"]):
+        same = np.array([k == kind for k in result["kinds"]], dtype=bool)
+        candidates = result["positions"][same]
+        offsets.append(np.linalg.norm(candidates - p, axis=1).min() if len(candidates) else np.inf)
+    return np.array(offsets)
+
+
+def exponent(sizes, values) -> float:
+    """Least-squares slope of log(values) against log(sizes)."""
+    return float(np.polyfit(np.log(sizes), np.log(np.maximum(values, 1e-6)), 1)[0])
+
+
+def _print_growth(rows: dict) -> None:
+    for axis, names, key in (("vertices", ("1x", "4x", "16x"), "vertices"),
+                             ("frames", ("4x", "4x-frames-x2", "4x-frames-x4"), "frames"),
+                             ("frames", ("1x", "1x-frames-x2", "1x-frames-x4"), "frames")):
+        have = [rows[n] for n in names if n in rows]
+        if len(have) < 2:
+            continue
+        sizes = [r[key] for r in have]
+        stages = {s: exponent(sizes, [r["timings"][s] for r in have]) for s in have[0]["timings"]}
+        print(f"growth in {axis} ({', '.join(n for n in names if n in rows)}): time ~ {axis}^"
+              f"{exponent(sizes, [r['wall'] for r in have]):.2f}, peak RSS ~ {axis}^"
+              f"{exponent(sizes, [r['rss'] for r in have]):.2f}; per stage: "
+              + ", ".join(f"{s} {e:.2f}" for s, e in stages.items()))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "elephant-gallop.npz"))
+    parser.add_argument("--quick", action="store_true", help="1x, 4x, and 1x with frames x2, x4")
+    parser.add_argument("--cases", nargs="+", choices=list(CASES), help="the cases to run (default all)")
+    parser.add_argument("--tmp", help="write the cases here and keep them (default: a temporary folder)")
+    parser.add_argument("extra", nargs="*", help="after --: flags for kinskel extract")
+    args = parser.parse_args()
+    names = args.cases or (QUICK if args.quick else list(CASES))
+    if "1x" not in names:
+        names = ["1x", *names]
+    with np.load(args.data) as data:
+        vertices, faces = data["vertices"], data["faces"].astype(np.int64)
+    height = float(np.ptp(vertices[0][:, 1]))
+    base = Path(args.tmp) if args.tmp else Path(tempfile.mkdtemp(prefix="kinskel-scale-"))
+    rows = {}
+    print(f"{Path(args.data).name}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+          f"offsets: fraction of the 1x height {height:.3f}")
+    print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'RSS GB':>7} "
+          f"{'slowest stage':>20} {'nodes':>5} {'motion':>6} {'max offset':>10}")
+    try:
+        for name in names:
+            folder = base / name
+            folder.mkdir(parents=True, exist_ok=True)
+            n, T = make_case(vertices, faces, *CASES[name], folder)
+            row = run_case(folder, args.extra)
+            row.update(vertices=n, frames=T, size=T * n * 12)
+            rows[name] = row
+            offset = node_offsets(row, rows["1x"]).max() / height
+            slow = max(row["timings"], key=row["timings"].get)
+            print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} "
+                  f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
+                  f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {offset:>10.4f}", flush=True)
+            if not args.tmp:
+                shutil.rmtree(folder)
+    finally:
+        if not args.tmp:
+            shutil.rmtree(base, ignore_errors=True)
+    _print_growth(rows)
+
+
+if __name__ == "__main__":
+    main()

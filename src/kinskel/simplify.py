@@ -1,0 +1,301 @@
+"""A working surface of at most a fixed number of vertices, for meshes far finer than the skeleton needs.
+
+The stages after L_d (feature points, f, the Reeb graph and its contours, motion boundaries, embedding,
+joint fits) depend on the shape's topology and a smooth f, not on the mesh's resolution: the elephant's
+skeleton has the same nodes at 42k vertices as at 677k. Above :data:`VERTEX_BUDGET` vertices they run on
+a simplified surface whose vertices are a subset of the input's, so that its T frames are those of the
+input at those vertices (no resampling of the motion), its L_d is the one measured on the full mesh at
+those vertices, and every input vertex is carried by the simplified vertex it was collapsed into
+(:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
+:meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate).
+
+The simplification is half-edge collapse by quadric error (Garland & Heckbert 1997, with the vertex kept
+where it is), in rounds: every round collapses, all at once, the vertices whose cheapest collapse is the
+cheapest within two edges, so that no two collapses of a round touch the same faces or edges and each can
+be checked on its own: the link condition (the two ends share exactly the two vertices opposite their
+edge, so the topology does not change) and no face turned over. Boundary vertices and pieces under
+:data:`MIN_PIECE_VERTICES` vertices are kept as they are. Cost O(n) per round, each round removing a
+fixed fraction of what is left: O(n) in all.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .geodesic import distance_field
+from .geometry import components, mesh_edges
+from .surface import Surface
+
+__all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
+           "budget_distance_field", "on_full_surface"]
+
+#: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
+#: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
+VERTEX_BUDGET = 50_000
+#: Vertices up to which f is still solved on the full surface (and read at the simplified surface's
+#: vertices): the contours and the motion boundaries follow f closely, and f from the heat method on
+#: a coarser mesh is smoother (its time step is the mean edge length squared). Above it the heat
+#: method's factorisation (about n^1.3) would outweigh every other stage, and f is solved on the
+#: simplified surface.
+GEODESIC_BUDGET = 250_000
+#: Pieces this small are not simplified (a collapse could close them).
+MIN_PIECE_VERTICES = 64
+_ROUNDS = 200
+_MIN_COS = 0.2  # a collapse may turn a face's normal by up to about 78 degrees
+
+
+def _quadrics(rest: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
+    """(n, 10) the area-weighted quadric of every vertex's face planes, as the coefficients of
+    x^2, y^2, z^2, xy, xz, yz, x, y, z, 1."""
+    cross = _cross(rest[faces[:, 1]] - rest[faces[:, 0]], rest[faces[:, 2]] - rest[faces[:, 0]])
+    double_area = np.linalg.norm(cross, axis=1)
+    normal = cross / np.maximum(double_area, 1e-300)[:, None]
+    d = -np.einsum("fk,fk->f", normal, rest[faces[:, 0]])
+    a, b, c = normal.T
+    terms = np.stack([a * a, b * b, c * c, 2 * a * b, 2 * a * c, 2 * b * c, 2 * a * d, 2 * b * d, 2 * c * d,
+                      d * d], axis=1) * (0.5 * double_area)[:, None]
+    out = np.zeros((n, 10))
+    for k in range(3):  # each corner's vertex gets its faces' planes
+        np.add.at(out, faces[:, k], terms)
+    return out
+
+
+def _quadric_error(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(k,) error of quadrics ``q`` (k, 10) at points ``p`` (k, 3)."""
+    x, y, z = p.T
+    error = q[:, 9] + x * (q[:, 0] * x + q[:, 3] * y + q[:, 4] * z + q[:, 6])
+    error += y * (q[:, 1] * y + q[:, 5] * z + q[:, 7]) + z * (q[:, 2] * z + q[:, 8])
+    return np.maximum(error, 0.0)
+
+
+def _cheapest_targets(rest, quadric, adjacency: sp.csr_matrix, movable):
+    """Per vertex, its cheapest collapse onto a neighbour (the lowest-numbered among equals): (cost (n,),
+    target (n,)); inf and -1 where it may not move."""
+    n = len(rest)
+    source = np.repeat(np.arange(n), np.diff(adjacency.indptr))
+    target = adjacency.indices.astype(np.int64)
+    cost = np.full(len(source), np.inf)
+    ok = movable[source]
+    # the shortest edges first, so that the surface stays evenly sampled, as the stages' edge paths,
+    # contours and fits want (a quadric error would keep flat parts coarse and curved ones fine: the
+    # feature points and saddles of f then move); the quadric only breaks ties
+    d = rest[source[ok]] - rest[target[ok]]
+    cost[ok] = np.einsum("ek,ek->e", d, d) + 1e-9 * _quadric_error(quadric[source[ok]], rest[target[ok]])
+    rows = np.flatnonzero(np.diff(adjacency.indptr) > 0)
+    best_cost = np.full(n, np.inf)
+    best_cost[rows] = np.minimum.reduceat(cost, adjacency.indptr[rows])
+    at_best = np.flatnonzero((cost == best_cost[source]) & ok)
+    first = at_best[np.r_[True, source[at_best[1:]] != source[at_best[:-1]]]]
+    best_target = np.full(n, -1, dtype=np.int64)
+    best_target[source[first]] = target[first]
+    return best_cost, best_target
+
+
+def _greedy_kernel():
+    """The compiled greedy pass of :func:`_independent_collapses` (numba is imported only for meshes
+    above the budget, where its 0.5 s is a small part of the work; cached on disk)."""
+    import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def accept(order, target, indptr, indices, n):  # pragma: no cover - compiled
+        locked = np.zeros(n, dtype=np.bool_)
+        chosen = np.zeros(len(order), dtype=np.bool_)
+        for i in range(len(order)):  # cheapest first
+            u = order[i]
+            v = target[u]
+            if locked[u] or locked[v]:
+                continue
+            chosen[i] = True
+            locked[u] = True
+            locked[v] = True
+            for k in range(indptr[u], indptr[u + 1]):
+                locked[indices[k]] = True
+        return chosen
+
+    return accept
+
+
+def _independent_collapses(order, target, adjacency: sp.csr_matrix) -> np.ndarray:
+    """The collapses u -> target[u] for u in ``order`` (cheapest first) taken greedily so that none
+    touches the vertices another has changed: u and its target not yet in the star of a collapse taken
+    (u, its target and u's neighbours). Then the link condition and the faces around u, checked on the
+    mesh before the round, still hold after it. Returns the vertices taken, in ``order``'s order."""
+    chosen = _greedy_kernel()(order, target, adjacency.indptr.astype(np.int64),
+                              adjacency.indices.astype(np.int64), adjacency.shape[0])
+    return order[chosen]
+
+
+def _link_ok(adjacency: sp.csr_matrix, u: np.ndarray, v: np.ndarray, faces_per_edge: np.ndarray) -> np.ndarray:
+    """(k,) bool: the collapse of each edge (u, v) keeps the topology: the two ends have as many common
+    neighbours as faces on the edge (the link condition)."""
+    common = np.asarray(adjacency[u].multiply(adjacency[v]).sum(axis=1)).ravel()
+    return common == faces_per_edge
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def _no_flip(rest, faces, target_of) -> np.ndarray:
+    """(n,) bool: moving each vertex u with ``target_of[u] >= 0`` alone onto it turns none of u's faces
+    that survive over (their normals turn by less than about 78 degrees)."""
+    bad = np.zeros(len(rest), dtype=bool)
+    for k in range(3):  # the faces whose corner k would move: (moved, next, previous) corners
+        moved = np.flatnonzero(target_of[faces[:, k]] >= 0)
+        u, b, c = faces[moved, k], faces[moved, (k + 1) % 3], faces[moved, (k + 2) % 3]
+        v = target_of[u]
+        survives = (v != b) & (v != c)
+        u, b, c, v = u[survives], b[survives], c[survives], v[survives]
+        before = _cross(rest[b] - rest[u], rest[c] - rest[u])
+        after = _cross(rest[b] - rest[v], rest[c] - rest[v])
+        dot = np.einsum("fk,fk->f", before, after)
+        squares = np.einsum("fk,fk->f", before, before) * np.einsum("fk,fk->f", after, after)
+        bad[u[(dot <= 0) | (dot * dot <= _MIN_COS ** 2 * squares)]] = True
+    return ~bad
+
+
+def _fixed_vertices(faces: np.ndarray, edges: np.ndarray, face_edges: np.ndarray, n: int) -> np.ndarray:
+    """(n,) bool: vertices never moved: on a boundary, in no face, or on a small piece."""
+    per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
+    fixed = np.ones(n, dtype=bool)
+    fixed[faces.ravel()] = False
+    fixed[edges[per_edge != 2].ravel()] = True
+    _, label = components(edges, n)
+    size = np.bincount(label, minlength=label.max(initial=0) + 1)
+    return fixed | (size[label] < MIN_PIECE_VERTICES)
+
+
+def _round(rest, faces, quadric, movable, excess: int):
+    """One round of collapses: (moved (k,), target (k,)), at most ``excess`` of them."""
+    n = len(rest)
+    edges, face_edges = mesh_edges(faces)
+    adjacency = sp.csr_matrix((np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n))
+    cost, target = _cheapest_targets(rest, quadric, adjacency, movable)
+    u = np.flatnonzero(target >= 0)
+    v = target[u]
+    per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
+    edge_id = np.searchsorted(edges[:, 0] * n + edges[:, 1], np.minimum(u, v) * n + np.maximum(u, v))
+    ok = _link_ok(adjacency, u, v, per_edge[edge_id])
+    target_of = np.full(n, -1, dtype=np.int64)
+    target_of[u[ok]] = v[ok]
+    u = u[ok & _no_flip(rest, faces, target_of)[u]]
+    # cheapest first; equal costs (a flat region) in a scrambled but fixed order, so that the collapses
+    # taken spread over the region instead of following the vertex numbering
+    scramble = (u * 2654435761) % 4294967296
+    u = _independent_collapses(u[np.lexsort((scramble, cost[u]))], np.maximum(target, 0), adjacency)
+    u = u[:excess]
+    return u, target[u]
+
+
+def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
+    """Half-edge collapses (see the module docstring) until at most ``budget`` vertices are left or no
+    collapse is allowed.
+
+    Parameters
+    ----------
+    rest : (n, 3) float, positions the collapses are judged on
+    faces : (m, 3) int64, a manifold mesh (boundaries allowed)
+    budget : int
+
+    Returns
+    -------
+    keep : (k,) int64, the vertices left, in increasing order
+    faces : (m', 3) int64, the simplified faces, numbered as ``keep``
+    cluster : (n,) int64, the index in ``keep`` of the vertex each vertex was collapsed into (-1: a vertex
+        in no face)
+    """
+    rest = np.asarray(rest, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    n = len(rest)
+    edges, face_edges = mesh_edges(faces)
+    fixed = _fixed_vertices(faces, edges, face_edges, n)
+    alive = np.zeros(n, dtype=bool)
+    alive[faces.ravel()] = True
+    quadric = _quadrics(rest, faces, n)
+    parent = np.arange(n)
+    for _ in range(_ROUNDS):  # a loop over rounds, each removing a fraction of what is left
+        excess = int(alive.sum()) - budget
+        if excess <= 0:
+            break
+        u, v = _round(rest, faces, quadric, alive & ~fixed, excess)
+        if len(u) == 0:
+            break
+        target_of = np.arange(n)
+        target_of[u] = v
+        faces = target_of[faces]
+        faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]
+        quadric[v] += quadric[u]
+        parent[u] = v
+        alive[u] = False
+    while True:  # follow the collapses to the vertex left (a few steps: the depth of the rounds)
+        grand = parent[parent]
+        if np.array_equal(grand, parent):
+            break
+        parent = grand
+    keep = np.flatnonzero(alive)
+    local = np.full(n, -1, dtype=np.int64)
+    local[keep] = np.arange(len(keep))
+    return keep, local[faces], local[parent]
+
+
+def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface, np.ndarray | None]:
+    """``surface`` itself when it has at most ``budget`` (default :data:`VERTEX_BUDGET`) vertices, else
+    its simplification (:func:`decimate` on frame 0) as a Surface: the positions of its vertices in
+    every frame, their input vertices (``origin``), every input vertex carried by the vertex it was
+    collapsed into (``representative``), and ``parent_vertices`` into ``surface``'s own parent.
+
+    Returns
+    -------
+    working : Surface
+    cluster : (n,) int64, the vertex of ``working`` that carries each vertex of ``surface`` (None when
+        ``working`` is ``surface``)
+    """
+    budget = VERTEX_BUDGET if budget is None else int(budget)
+    if surface.n_vertices <= budget:
+        return surface, None
+    keep, faces, cluster = decimate(surface.rest, surface.faces, budget)
+    rep = surface.representative
+    representative = np.where(rep >= 0, cluster[np.maximum(rep, 0)], -1)
+    working = Surface(faces, surface.positions[:, keep], surface.origin[keep], representative,
+                      surface.repairs, surface.min_piece_area, surface.piece_ids, surface.parent_vertex(keep))
+    return working, cluster
+
+
+def _vertices_in(full: Surface, working: Surface) -> np.ndarray:
+    """(n_working,) the vertex of ``full`` that each vertex of ``working`` is (both are numbered in the
+    order of the surface ``full`` was cut from)."""
+    return np.searchsorted(full.parent_vertex(np.arange(full.n_vertices)),
+                           working.parent_vertex(np.arange(working.n_vertices)))
+
+
+def budget_distance_field(full: Surface, working: Surface, sources, method: str = "heat"):
+    """f from ``sources`` (vertices of ``working``, which is ``full`` or :func:`within_budget` of it):
+    :func:`kinskel.geodesic.distance_field` solved on ``full`` when it has at most
+    :data:`GEODESIC_BUDGET` vertices, else on ``working``.
+
+    Returns
+    -------
+    f : (n_working,) float64, on ``working``'s vertices
+    f_full : (n_full,) float64 on ``full``'s vertices, or None when f was solved on ``working`` alone
+    """
+    if working is full or full.n_vertices > GEODESIC_BUDGET:
+        f = distance_field(working, sources, method)
+        return f, (f if working is full else None)
+    local = _vertices_in(full, working)
+    f_full = distance_field(full, local[np.asarray(sources, dtype=np.int64)], method)
+    return f_full[local], f_full
+
+
+def on_full_surface(full: Surface, working: Surface, cluster: np.ndarray, reeb, f_full):
+    """The Reeb graph of ``working`` (its nodes, contours and arcs) on the vertices of ``full``, so that
+    the embedding and the joint fits use every vertex: contours keep their crossing points (their
+    segments' ends are vertices of both), every vertex of ``full`` takes the arc of the vertex that
+    carries it (``cluster``, from :func:`within_budget`). Returns (reeb, f) on ``full``."""
+    from dataclasses import replace
+
+    local = _vertices_in(full, working)
+    return replace(reeb, node_vertex=local[reeb.node_vertex], vertex_arc=reeb.vertex_arc[cluster],
+                   contours=reeb.contours.renumbered(local),
+                   node_contours=reeb.node_contours.renumbered(local)), f_full
