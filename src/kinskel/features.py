@@ -70,7 +70,7 @@ def local_maxima(values: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix, ra
 
 
 def feature_points(mesh, edges: np.ndarray | None = None, radius: float = 0.03,
-                   tolerance: float = 0.15) -> FeaturePoints:
+                   tolerance: float = 0.15, sweep=None) -> FeaturePoints:
     """The tips of the prominent parts of one connected piece of a mesh.
 
     Parameters
@@ -85,6 +85,10 @@ def feature_points(mesh, edges: np.ndarray | None = None, radius: float = 0.03,
         How far apart (fraction of the diameter) the maxima of the two maps may be and still mark the
         same tip. Wide, round tips (an ear flap) have the maxima of the two maps some way apart. The
         defaults are those of :class:`kinskel.ExtractParams`.
+    sweep : (a, b, dist_a, dist_b), optional
+        The diameter's ends and their (n,) distance maps, instead of the mesh's own farthest-point
+        sweeps (a simplified surface takes those of the full one, read at its vertices:
+        :func:`kinskel.simplify.coarse_sweep`).
 
     Returns
     -------
@@ -92,7 +96,7 @@ def feature_points(mesh, edges: np.ndarray | None = None, radius: float = 0.03,
     """
     if isinstance(mesh, Surface):
         edges, graph = mesh.edges, mesh.edge_graph
-        a, b, dist_a, dist_b = mesh.diameter_sweep
+        a, b, dist_a, dist_b = mesh.diameter_sweep if sweep is None else sweep
     else:
         edges = np.asarray(edges, dtype=np.int64)
         graph = edge_graph(np.asarray(mesh, dtype=np.float64), edges)

@@ -32,7 +32,7 @@ from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
-from .simplify import budget_distance_field, on_full_surface, within_budget
+from .simplify import budget_distance_field, coarse_sweep, on_full_surface, within_budget
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -141,8 +141,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock.lap("deviation")
 
     pieces = [kept.piece(k) for k in range(kept.pieces.n_pieces)] if kept.pieces.n_pieces > 1 else [kept]
-    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance)
-                for piece in pieces]  # a loop over the (few) kept pieces
+    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance,
+                               sweep=None if kept is full else coarse_sweep(full, kept, k))
+                for k, piece in enumerate(pieces)]  # a loop over the (few) kept pieces
     clock.lap("features")
 
     # a piece's vertices in the kept surface's numbering (one piece is the kept surface itself)

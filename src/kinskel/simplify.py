@@ -9,11 +9,11 @@ those vertices, and every input vertex is carried by the simplified vertex it wa
 (:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
 :meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate).
 
-The simplification is half-edge collapse by quadric error (Garland & Heckbert 1997, with the vertex kept
-where it is), in rounds: every round collapses, all at once, the vertices whose cheapest collapse is the
-cheapest within two edges, so that no two collapses of a round touch the same faces or edges and each can
-be checked on its own: the link condition (the two ends share exactly the two vertices opposite their
-edge, so the topology does not change) and no face turned over. Boundary vertices and pieces under
+The simplification is half-edge collapse (a vertex moves onto a neighbour, which stays where it is), the
+shortest edges first, in rounds: every round takes, all at once, collapses that touch no vertex another
+one has changed (taken greedily, shortest first), so that each can be checked on the mesh before the
+round: the link condition (the two ends share exactly the vertices opposite their edge, so the topology
+does not change) and no face turned over. Boundary vertices and pieces under
 :data:`MIN_PIECE_VERTICES` vertices are kept as they are. Cost O(n) per round, each round removing a
 fixed fraction of what is left: O(n) in all.
 """
@@ -28,7 +28,7 @@ from .geometry import components, mesh_edges
 from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
-           "budget_distance_field", "on_full_surface"]
+           "budget_distance_field", "on_full_surface", "coarse_sweep"]
 
 #: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
 #: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
@@ -45,43 +45,20 @@ _ROUNDS = 200
 _MIN_COS = 0.2  # a collapse may turn a face's normal by up to about 78 degrees
 
 
-def _quadrics(rest: np.ndarray, faces: np.ndarray, n: int) -> np.ndarray:
-    """(n, 10) the area-weighted quadric of every vertex's face planes, as the coefficients of
-    x^2, y^2, z^2, xy, xz, yz, x, y, z, 1."""
-    cross = _cross(rest[faces[:, 1]] - rest[faces[:, 0]], rest[faces[:, 2]] - rest[faces[:, 0]])
-    double_area = np.linalg.norm(cross, axis=1)
-    normal = cross / np.maximum(double_area, 1e-300)[:, None]
-    d = -np.einsum("fk,fk->f", normal, rest[faces[:, 0]])
-    a, b, c = normal.T
-    terms = np.stack([a * a, b * b, c * c, 2 * a * b, 2 * a * c, 2 * b * c, 2 * a * d, 2 * b * d, 2 * c * d,
-                      d * d], axis=1) * (0.5 * double_area)[:, None]
-    out = np.zeros((n, 10))
-    for k in range(3):  # each corner's vertex gets its faces' planes
-        np.add.at(out, faces[:, k], terms)
-    return out
+def _shortest_edges(rest, adjacency: sp.csr_matrix, movable):
+    """Per vertex, its shortest edge (the lowest-numbered neighbour among equals): (squared length (n,),
+    neighbour (n,)); inf and -1 where it may not move.
 
-
-def _quadric_error(q: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(k,) error of quadrics ``q`` (k, 10) at points ``p`` (k, 3)."""
-    x, y, z = p.T
-    error = q[:, 9] + x * (q[:, 0] * x + q[:, 3] * y + q[:, 4] * z + q[:, 6])
-    error += y * (q[:, 1] * y + q[:, 5] * z + q[:, 7]) + z * (q[:, 2] * z + q[:, 8])
-    return np.maximum(error, 0.0)
-
-
-def _cheapest_targets(rest, quadric, adjacency: sp.csr_matrix, movable):
-    """Per vertex, its cheapest collapse onto a neighbour (the lowest-numbered among equals): (cost (n,),
-    target (n,)); inf and -1 where it may not move."""
+    The shortest edges are collapsed first so that the surface stays evenly sampled, as the stages'
+    edge paths, contours and fits want (a quadric error would keep flat parts coarse and curved ones
+    fine: the feature points and the saddles of f then move)."""
     n = len(rest)
     source = np.repeat(np.arange(n), np.diff(adjacency.indptr))
     target = adjacency.indices.astype(np.int64)
     cost = np.full(len(source), np.inf)
     ok = movable[source]
-    # the shortest edges first, so that the surface stays evenly sampled, as the stages' edge paths,
-    # contours and fits want (a quadric error would keep flat parts coarse and curved ones fine: the
-    # feature points and saddles of f then move); the quadric only breaks ties
     d = rest[source[ok]] - rest[target[ok]]
-    cost[ok] = np.einsum("ek,ek->e", d, d) + 1e-9 * _quadric_error(quadric[source[ok]], rest[target[ok]])
+    cost[ok] = np.einsum("ek,ek->e", d, d)
     rows = np.flatnonzero(np.diff(adjacency.indptr) > 0)
     best_cost = np.full(n, np.inf)
     best_cost[rows] = np.minimum.reduceat(cost, adjacency.indptr[rows])
@@ -167,26 +144,27 @@ def _fixed_vertices(faces: np.ndarray, edges: np.ndarray, face_edges: np.ndarray
     return fixed | (size[label] < MIN_PIECE_VERTICES)
 
 
-def _round(rest, faces, quadric, movable, excess: int):
-    """One round of collapses: (moved (k,), target (k,)), at most ``excess`` of them."""
+def _round(rest, faces, movable, excess: int):
+    """One round of collapses: (moved (k,), target (k,), refused (r,)), at most ``excess`` moved; the
+    refused ones broke the link condition or would turn a face over."""
     n = len(rest)
     edges, face_edges = mesh_edges(faces)
     adjacency = sp.csr_matrix((np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n))
-    cost, target = _cheapest_targets(rest, quadric, adjacency, movable)
+    cost, target = _shortest_edges(rest, adjacency, movable)
     u = np.flatnonzero(target >= 0)
+    # cheapest first; equal costs (a regular region) in a scrambled but fixed order, so that the
+    # collapses taken spread over the region instead of following the vertex numbering
+    scramble = (u * 2654435761) % 4294967296
+    u = _independent_collapses(u[np.lexsort((scramble, cost[u]))], np.maximum(target, 0), adjacency)
     v = target[u]
     per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
     edge_id = np.searchsorted(edges[:, 0] * n + edges[:, 1], np.minimum(u, v) * n + np.maximum(u, v))
     ok = _link_ok(adjacency, u, v, per_edge[edge_id])
     target_of = np.full(n, -1, dtype=np.int64)
     target_of[u[ok]] = v[ok]
-    u = u[ok & _no_flip(rest, faces, target_of)[u]]
-    # cheapest first; equal costs (a flat region) in a scrambled but fixed order, so that the collapses
-    # taken spread over the region instead of following the vertex numbering
-    scramble = (u * 2654435761) % 4294967296
-    u = _independent_collapses(u[np.lexsort((scramble, cost[u]))], np.maximum(target, 0), adjacency)
-    u = u[:excess]
-    return u, target[u]
+    ok &= _no_flip(rest, faces, target_of)[u]
+    taken = np.flatnonzero(ok)[:excess]  # the shortest of those allowed
+    return u[taken], v[taken], u[~ok]
 
 
 def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
@@ -213,20 +191,21 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
     fixed = _fixed_vertices(faces, edges, face_edges, n)
     alive = np.zeros(n, dtype=bool)
     alive[faces.ravel()] = True
-    quadric = _quadrics(rest, faces, n)
     parent = np.arange(n)
+    refused = np.zeros(0, dtype=np.int64)
     for _ in range(_ROUNDS):  # a loop over rounds, each removing a fraction of what is left
         excess = int(alive.sum()) - budget
         if excess <= 0:
             break
-        u, v = _round(rest, faces, quadric, alive & ~fixed, excess)
-        if len(u) == 0:
+        movable = alive & ~fixed
+        movable[refused] = False  # refused last round: not again until the mesh around has changed
+        u, v, refused = _round(rest, faces, movable, excess)
+        if len(u) == 0 and len(refused) == 0:
             break
         target_of = np.arange(n)
         target_of[u] = v
         faces = target_of[faces]
         faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]
-        quadric[v] += quadric[u]
         parent[u] = v
         alive[u] = False
     while True:  # follow the collapses to the vertex left (a few steps: the depth of the rounds)
@@ -299,3 +278,20 @@ def on_full_surface(full: Surface, working: Surface, cluster: np.ndarray, reeb, 
     return replace(reeb, node_vertex=local[reeb.node_vertex], vertex_arc=reeb.vertex_arc[cluster],
                    contours=reeb.contours.renumbered(local),
                    node_contours=reeb.node_contours.renumbered(local)), f_full
+
+
+def coarse_sweep(full: Surface, working: Surface, piece: int):
+    """The diameter sweep (:attr:`kinskel.surface.Surface.diameter_sweep`) of piece ``piece`` of
+    ``full``, read at the vertices of the same piece of ``working``: ``(a, b, dist_a, dist_b)`` in that
+    piece's numbering. Edge paths on a simplified surface are longer across its wider triangles than on
+    the full one, which adds spurious maxima to the maps; the full surface's maps have none of them."""
+    in_full = _vertices_in(full, working)
+    if full.pieces.n_pieces > 1:  # a piece's vertices are numbered in its surface's order
+        full_piece = full.piece(piece)
+        in_full = in_full[working.piece(piece).parent_vertices]
+        local = np.searchsorted(full_piece.parent_vertices, in_full)
+    else:
+        full_piece, local = full, in_full
+    a, b, dist_a, dist_b = full_piece.diameter_sweep
+    dist_a, dist_b = dist_a[local], dist_b[local]
+    return int(np.argmin(dist_a)), int(np.argmin(dist_b)), dist_a, dist_b
