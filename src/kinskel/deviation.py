@@ -4,6 +4,8 @@ frame-to-frame changes (Tierny et al. 2008, Eq. 1)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -34,6 +36,10 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
 #: Edge lengths per block of frames (4M float64, 32 MB a temporary): memory stays bounded by one block,
 #: whatever the frame count, and a memory-mapped sequence is read a block at a time.
 BLOCK_LENGTHS = 1 << 22
+#: Edge-frames (E T) above which the pass is compiled (numba): numpy's gathers of both ends of every
+#: edge cost about 10 times the compiled loop's, which keeps one frame in cache, and above this size
+#: that outweighs numba's 0.5 s to import and load. Both give the same sums to the last bit.
+COMPILED_ABOVE = 20_000_000
 
 
 def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
@@ -55,13 +61,50 @@ def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
         yield np.ascontiguousarray(np.sqrt(squared, out=squared).T)
 
 
+@functools.lru_cache(maxsize=None)
+def _compiled_statistics():
+    """:func:`_length_statistics` as one compiled loop, frame-major (numba, imported when first used)."""
+    import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def statistics(vertices, edges, paper, changes):  # pragma: no cover - compiled
+        n_frames, n_edges = vertices.shape[0], edges.shape[0]
+        mean, total, previous = np.zeros(n_edges), np.zeros(n_edges), np.zeros(n_edges)
+        steps = np.zeros(n_frames)
+        for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
+            frame = vertices[t]
+            for e in range(n_edges):
+                a, b = edges[e, 0], edges[e, 1]
+                dx = np.float64(frame[a, 0]) - frame[b, 0]
+                dy = np.float64(frame[a, 1]) - frame[b, 1]
+                dz = np.float64(frame[a, 2]) - frame[b, 2]
+                length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                if paper:
+                    if t > 0:
+                        total[e] += (length - previous[e]) ** 2
+                else:
+                    delta = length - mean[e]
+                    mean[e] += delta / (t + 1)
+                    total[e] += delta * (length - mean[e])
+                if changes and t > 0:
+                    steps[t] += (length - previous[e]) ** 2
+                previous[e] = length
+        return total, steps
+
+    return statistics
+
+
 def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, changes: bool = False):
     """One pass over blocks of frames: (E,) the inner sum of ``measure`` for every edge, and with
     ``changes`` the (T,) sum over the edges of the squared length changes into each frame (0 first).
 
     The variance is Welford's running mean and sum of squares (stable for long sequences), frame by frame
     within each block: each step is one vector operation over the edges, and the sums are those of a
-    compiled loop to the last bit."""
+    compiled loop to the last bit (:func:`_compiled_statistics`, which large inputs use)."""
+    if vertices.shape[0] * len(edges) > COMPILED_ABOVE:
+        total, steps = _compiled_statistics()(np.ascontiguousarray(vertices), edges, measure == "paper",
+                                              changes)
+        return total, (steps if changes else None)
     t, mean, total = 0, np.zeros(len(edges)), np.zeros(len(edges))
     previous, step_sums = None, []
     for lengths in _length_blocks(vertices, edges):

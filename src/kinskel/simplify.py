@@ -20,6 +20,8 @@ fixed fraction of what is left: O(n) in all.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -45,30 +47,28 @@ _ROUNDS = 200
 _MIN_COS = 0.2  # a collapse may turn a face's normal by up to about 78 degrees
 
 
-def _shortest_edges(rest, adjacency: sp.csr_matrix, movable):
-    """Per vertex, its shortest edge (the lowest-numbered neighbour among equals): (squared length (n,),
-    neighbour (n,)); inf and -1 where it may not move.
+def _shortest_edges(adjacency: sp.csr_matrix, movable):
+    """Per vertex, its shortest edge (the first in its row among equals): (squared length (n,),
+    neighbour (n,)); inf and -1 where it may not move. ``adjacency`` holds the squared lengths.
 
     The shortest edges are collapsed first so that the surface stays evenly sampled, as the stages'
     edge paths, contours and fits want (a quadric error would keep flat parts coarse and curved ones
     fine: the feature points and the saddles of f then move)."""
-    n = len(rest)
-    source = np.repeat(np.arange(n), np.diff(adjacency.indptr))
-    target = adjacency.indices.astype(np.int64)
-    cost = np.full(len(source), np.inf)
-    ok = movable[source]
-    d = rest[source[ok]] - rest[target[ok]]
-    cost[ok] = np.einsum("ek,ek->e", d, d)
-    rows = np.flatnonzero(np.diff(adjacency.indptr) > 0)
+    n = adjacency.shape[0]
+    degree = np.diff(adjacency.indptr)
+    source = np.repeat(np.arange(n), degree)
+    rows = np.flatnonzero(degree > 0)
     best_cost = np.full(n, np.inf)
-    best_cost[rows] = np.minimum.reduceat(cost, adjacency.indptr[rows])
-    at_best = np.flatnonzero((cost == best_cost[source]) & ok)
+    best_cost[rows] = np.minimum.reduceat(adjacency.data, adjacency.indptr[rows])
+    best_cost[~movable] = np.inf
+    at_best = np.flatnonzero(adjacency.data == best_cost[source])
     first = at_best[np.r_[True, source[at_best[1:]] != source[at_best[:-1]]]]
     best_target = np.full(n, -1, dtype=np.int64)
-    best_target[source[first]] = target[first]
+    best_target[source[first]] = adjacency.indices[first]
     return best_cost, best_target
 
 
+@functools.lru_cache(maxsize=None)
 def _greedy_kernel():
     """The compiled greedy pass of :func:`_independent_collapses` (numba is imported only for meshes
     above the budget, where its 0.5 s is a small part of the work; cached on disk)."""
@@ -103,11 +103,12 @@ def _independent_collapses(order, target, adjacency: sp.csr_matrix) -> np.ndarra
     return order[chosen]
 
 
-def _link_ok(adjacency: sp.csr_matrix, u: np.ndarray, v: np.ndarray, faces_per_edge: np.ndarray) -> np.ndarray:
-    """(k,) bool: the collapse of each edge (u, v) keeps the topology: the two ends have as many common
-    neighbours as faces on the edge (the link condition)."""
-    common = np.asarray(adjacency[u].multiply(adjacency[v]).sum(axis=1)).ravel()
-    return common == faces_per_edge
+def _link_ok(adjacency: sp.csr_matrix, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(k,) bool: the collapse of each interior edge (u, v) keeps the topology: the two ends have exactly
+    two common neighbours, the vertices opposite the edge (the link condition)."""
+    pattern = adjacency.astype(bool)
+    common = np.asarray(pattern[u].multiply(pattern[v]).sum(axis=1)).ravel()
+    return common == 2
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -144,27 +145,40 @@ def _fixed_vertices(faces: np.ndarray, edges: np.ndarray, face_edges: np.ndarray
     return fixed | (size[label] < MIN_PIECE_VERTICES)
 
 
-def _round(rest, faces, movable, excess: int):
-    """One round of collapses: (moved (k,), target (k,), refused (r,)), at most ``excess`` moved; the
-    refused ones broke the link condition or would turn a face over."""
+def _round(rest, faces, edges, movable, excess: int):
+    """One round of collapses on the mesh ``faces`` with ``edges`` (E, 2): (moved (k,), target (k,),
+    refused (r,)), at most ``excess`` moved; the refused ones broke the link condition or would turn a
+    face over."""
     n = len(rest)
-    edges, face_edges = mesh_edges(faces)
-    adjacency = sp.csr_matrix((np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n))
-    cost, target = _shortest_edges(rest, adjacency, movable)
+    d = rest[edges[:, 0]] - rest[edges[:, 1]]
+    # squared lengths, kept apart from 0 so that the sparse matrix keeps every edge
+    length = np.maximum(np.einsum("ek,ek->e", d, d), 1e-300)
+    adjacency = sp.csr_matrix((np.concatenate([length, length]), (edges.ravel("F"), edges[:, ::-1].ravel("F"))),
+                              shape=(n, n))
+    cost, target = _shortest_edges(adjacency, movable)
     u = np.flatnonzero(target >= 0)
     # cheapest first; equal costs (a regular region) in a scrambled but fixed order, so that the
     # collapses taken spread over the region instead of following the vertex numbering
     scramble = (u * 2654435761) % 4294967296
     u = _independent_collapses(u[np.lexsort((scramble, cost[u]))], np.maximum(target, 0), adjacency)
     v = target[u]
-    per_edge = np.bincount(face_edges.ravel(), minlength=len(edges))
-    edge_id = np.searchsorted(edges[:, 0] * n + edges[:, 1], np.minimum(u, v) * n + np.maximum(u, v))
-    ok = _link_ok(adjacency, u, v, per_edge[edge_id])
+    ok = _link_ok(adjacency, u, v)
     target_of = np.full(n, -1, dtype=np.int64)
     target_of[u[ok]] = v[ok]
     ok &= _no_flip(rest, faces, target_of)[u]
     taken = np.flatnonzero(ok)[:excess]  # the shortest of those allowed
     return u[taken], v[taken], u[~ok]
+
+
+def _collapsed_edges(edges: np.ndarray, target_of: np.ndarray) -> np.ndarray:
+    """The edges (E', 2) after every vertex u moved onto ``target_of[u]``: renamed, the collapsed ones
+    dropped, the doubled ones once, rows sorted as :func:`kinskel.geometry.mesh_edges` gives them."""
+    e = target_of[edges]
+    e = np.sort(e[e[:, 0] != e[:, 1]], axis=1)
+    n = int(target_of.shape[0])
+    codes = np.sort(e[:, 0] * n + e[:, 1])
+    codes = codes[np.r_[True, codes[1:] != codes[:-1]]]
+    return np.stack([codes // n, codes % n], axis=1)
 
 
 def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
@@ -199,13 +213,14 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
             break
         movable = alive & ~fixed
         movable[refused] = False  # refused last round: not again until the mesh around has changed
-        u, v, refused = _round(rest, faces, movable, excess)
+        u, v, refused = _round(rest, faces, edges, movable, excess)
         if len(u) == 0 and len(refused) == 0:
             break
         target_of = np.arange(n)
         target_of[u] = v
         faces = target_of[faces]
         faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]
+        edges = _collapsed_edges(edges, target_of)
         parent[u] = v
         alive[u] = False
     while True:  # follow the collapses to the vertex left (a few steps: the depth of the rounds)
