@@ -92,3 +92,13 @@ def test_peaks_are_those_of_find_peaks():
         np.testing.assert_array_equal(peaks, expected)
         np.testing.assert_array_equal(left, props["left_bases"])
         np.testing.assert_array_equal(right, props["right_bases"])
+
+
+def test_numba_caches_in_the_temporary_folder_when_nothing_else_is_writable(monkeypatch, tmp_path):
+    from kinskel import _numba
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(_numba.os, "access", lambda *_args: False)
+    assert _numba.cache_dir().startswith(_numba.tempfile.gettempdir())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert _numba.cache_dir() is None

@@ -9,6 +9,8 @@ import functools
 import numpy as np
 import scipy.sparse as sp
 
+from ._numba import load as load_numba
+
 __all__ = ["edge_lengths", "edge_length_deviation", "frame_changes", "ring_pairs", "MEASURES"]
 
 MEASURES = ("variance", "paper")
@@ -64,7 +66,7 @@ def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
 @functools.lru_cache(maxsize=None)
 def _compiled_statistics():
     """:func:`_length_statistics` as one compiled loop, frame-major (numba, imported when first used)."""
-    import numba
+    numba = load_numba()
 
     @numba.njit(cache=True, nogil=True)
     def statistics(vertices, edges, paper, changes):  # pragma: no cover - compiled

@@ -25,6 +25,7 @@ import functools
 import numpy as np
 import scipy.sparse as sp
 
+from ._numba import load as load_numba
 from .geodesic import distance_field
 from .geometry import components, mesh_edges
 from .surface import Surface
@@ -40,7 +41,7 @@ VERTEX_BUDGET = 50_000
 #: a coarser mesh is smoother (its time step is the mean edge length squared). Above it the heat
 #: method's factorisation (about n^1.3) would outweigh every other stage, and f is solved on the
 #: simplified surface.
-GEODESIC_BUDGET = 250_000
+GEODESIC_BUDGET = 100_000
 #: Pieces this small are not simplified (a collapse could close them).
 MIN_PIECE_VERTICES = 64
 _ROUNDS = 200
@@ -72,7 +73,7 @@ def _shortest_edges(adjacency: sp.csr_matrix, movable):
 def _greedy_kernel():
     """The compiled greedy pass of :func:`_independent_collapses` (numba is imported only for meshes
     above the budget, where its 0.5 s is a small part of the work; cached on disk)."""
-    import numba
+    numba = load_numba()
 
     @numba.njit(cache=True, nogil=True)
     def accept(order, target, indptr, indices, n):  # pragma: no cover - compiled
@@ -98,8 +99,7 @@ def _independent_collapses(order, target, adjacency: sp.csr_matrix) -> np.ndarra
     touches the vertices another has changed: u and its target not yet in the star of a collapse taken
     (u, its target and u's neighbours). Then the link condition and the faces around u, checked on the
     mesh before the round, still hold after it. Returns the vertices taken, in ``order``'s order."""
-    chosen = _greedy_kernel()(order, target, adjacency.indptr.astype(np.int64),
-                              adjacency.indices.astype(np.int64), adjacency.shape[0])
+    chosen = _greedy_kernel()(order, target, adjacency.indptr, adjacency.indices, adjacency.shape[0])
     return order[chosen]
 
 
@@ -120,9 +120,10 @@ def _no_flip(rest, faces, target_of) -> np.ndarray:
     """(n,) bool: moving each vertex u with ``target_of[u] >= 0`` alone onto it turns none of u's faces
     that survive over (their normals turn by less than about 78 degrees)."""
     bad = np.zeros(len(rest), dtype=bool)
+    touched = faces[(target_of[faces] >= 0).any(axis=1)]  # at most one moving corner each
     for k in range(3):  # the faces whose corner k would move: (moved, next, previous) corners
-        moved = np.flatnonzero(target_of[faces[:, k]] >= 0)
-        u, b, c = faces[moved, k], faces[moved, (k + 1) % 3], faces[moved, (k + 2) % 3]
+        moved = touched[target_of[touched[:, k]] >= 0]
+        u, b, c = moved[:, k], moved[:, (k + 1) % 3], moved[:, (k + 2) % 3]
         v = target_of[u]
         survives = (v != b) & (v != c)
         u, b, c, v = u[survives], b[survives], c[survives], v[survives]
