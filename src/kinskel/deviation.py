@@ -35,9 +35,10 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("tek,tek->te", d, d, dtype=np.float64))
 
 
-#: Edge lengths per block of frames (4M float64, 32 MB a temporary): memory stays bounded by one block,
-#: whatever the frame count, and a memory-mapped sequence is read a block at a time.
+#: Edge lengths per block of frames (at most 4M float64, 32 MB a temporary, and 64 frames): memory stays
+#: bounded by one block, whatever the frame count, and a memory-mapped sequence is read a block at a time.
 BLOCK_LENGTHS = 1 << 22
+BLOCK_FRAMES = 64
 #: Edge-frames (E T) above which the pass is compiled (numba): numpy's gathers of both ends of every
 #: edge cost about 10 times the compiled loop's, which keeps one frame in cache, and above this size
 #: that outweighs numba's 0.5 s to import and load. Both give the same sums to the last bit.
@@ -50,7 +51,7 @@ def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
 
     The differences along the edges are a sparse product (each row of the incidence matrix holds +1 and
     -1, so every difference is exact), twice as fast as gathering both ends."""
-    block = max(1, BLOCK_LENGTHS // max(len(edges), 1))
+    block = max(1, min(BLOCK_LENGTHS // max(len(edges), 1), BLOCK_FRAMES))
     n_edges, n = len(edges), vertices.shape[1]
     incidence = sp.csr_matrix((np.tile([1.0, -1.0], n_edges), edges.ravel(),
                                np.arange(0, 2 * n_edges + 1, 2)), shape=(n_edges, n))
