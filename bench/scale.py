@@ -179,6 +179,8 @@ def main() -> None:
             print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} "
                   f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
                   f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {offset:>10.4f}", flush=True)
+            print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items())
+                  + f"; node offsets: median {np.median(node_offsets(row, rows['1x'])) / height:.4f}")
             if not args.tmp:
                 shutil.rmtree(folder)
     finally:
