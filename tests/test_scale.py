@@ -97,3 +97,9 @@ def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, mot
     assert np.median(offsets) < 0.015 * height and offsets.max() < 0.1 * height
     assert abs(simple.skeleton.counts()["motion"] - full.skeleton.counts()["motion"]) <= motion
     assert simple.f.shape == full.f.shape and (simple.segments >= 0).all()
+
+
+def test_a_mesh_with_nothing_to_collapse_is_left_as_it_is():
+    frames, F = bending_tube(nz=2)  # every vertex on a rim
+    keep, faces, cluster = simplify.decimate(frames[0], F, 10)
+    assert np.array_equal(keep, np.arange(len(frames[0]))) and np.array_equal(faces, F)

@@ -63,7 +63,7 @@ def _shortest_edges(adjacency: sp.csr_matrix, movable):
     best_cost[rows] = np.minimum.reduceat(adjacency.data, adjacency.indptr[rows])
     best_cost[~movable] = np.inf
     at_best = np.flatnonzero(adjacency.data == best_cost[source])
-    first = at_best[np.r_[True, source[at_best[1:]] != source[at_best[:-1]]]]
+    first = at_best[np.r_[True, source[at_best[1:]] != source[at_best[:-1]]]] if len(at_best) else at_best
     best_target = np.full(n, -1, dtype=np.int64)
     best_target[source[first]] = adjacency.indices[first]
     return best_cost, best_target
