@@ -7,7 +7,7 @@ The elephant (42k vertices, 49 frames) at 1x, 4x and 16x midpoint subdivision (e
 same way, so the motion is the same), its frames x2 and x4 (forward, then back), and one case of at least
 1M vertices x 100 frames (16x, then a third of the faces split at their centroid). Every case is written
 as a memory-mapped .npy of frames (T, n, 3) float32 and a base mesh into a temporary folder, and extracted
-by `kinskel extract` in a fresh process. Printed per case: wall time, peak RSS of that process (wait4),
+by `kinskel extract` in a fresh process. Printed per case: wall time, peak RSS of that process (/usr/bin/time),
 the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far each
 node of frame 0 lies from its match in the 1x result (as a fraction of the 1x mesh's height). Then the
 growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
@@ -98,21 +98,22 @@ def run_case(folder: Path, extra: list[str]) -> dict:
     """`kinskel extract` on the case in ``folder``, in a fresh process: wall seconds, peak RSS, timings,
     the skeleton."""
     out = folder / "out"
-    command = [sys.executable, "-m", "kinskel", "extract", str(folder / "anim.npy"), "--mesh",
-               str(folder / "base.npz"), "-o", str(out), "-q", "--overwrite", *extra]
+    # /usr/bin/time measures the process alone: a child forked from this one would count the pages
+    # this process holds (the frames it wrote) in its own peak
+    command = ["/usr/bin/time", "-f", "maxrss %M", sys.executable, "-m", "kinskel", "extract",
+               str(folder / "anim.npy"), "--mesh", str(folder / "base.npz"), "-o", str(out), "-q",
+               "--overwrite", *extra]
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
     start = time.perf_counter()
-    proc = subprocess.Popen(command, env=env, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run(command, env=env, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - start
-    error = proc.stderr.read().decode()
-    proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
-        raise SystemExit(f"{folder.name}: kinskel extract failed ({proc.returncode}): {error.strip()}")
+        raise SystemExit(f"{folder.name}: kinskel extract failed ({proc.returncode}): {proc.stderr.strip()}")
+    rss = int(proc.stderr.strip().splitlines()[-1].split()[-1]) * 1024
     skeleton = json.loads((out / "skeleton.json").read_text())
     positions = np.array([node["position"] for node in skeleton["nodes"]], dtype=float).reshape(-1, 3)
     kinds = [node["kind"] for node in skeleton["nodes"]]
-    return {"wall": wall, "rss": usage.ru_maxrss * 1024, "timings": skeleton["timings"],
+    return {"wall": wall, "rss": rss, "timings": skeleton["timings"],
             "counts": skeleton["counts"], "positions": positions, "kinds": kinds}
 
 
