@@ -34,7 +34,7 @@ def test_top_level_help_imports_no_numpy():
 
 @pytest.mark.parametrize("argv", [["extract", "--help"], ["batch", "--help"], ["render", "--help"],
                                   ["export", "--help"], ["pose", "--help"], ["view", "--help"],
-                                  ["demo", "--help"], ["evaluate", "--help"],
+                                  ["demo", "--help"], ["evaluate", "--help"], ["blender-addon", "--help"],
                                   ["extract", "in.npz", "--contour-spacing", "zero"], ["nonsense"]])
 def test_help_and_argument_errors_import_no_heavy_module(argv):
     found, err = _imported_after(f"import kinskel.cli\ntry:\n    kinskel.cli.main({argv!r})\n"
