@@ -28,11 +28,11 @@ from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
 from .features import FeaturePoints, feature_points
-from .geodesic import distance_field
 from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
+from .simplify import budget_distance_field, coarse_sweep, on_full_surface, within_budget
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -130,7 +130,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
-    kept = surface.kept()
+    # above the vertex budget, the stages after L_d run on a simplified surface (kinskel.simplify)
+    full = surface.kept()
+    kept, cluster = within_budget(full)
     if kept is not surface and surface.pieces.n_kept < surface.pieces.n_pieces:
         notes.append(surface.pieces.describe())
     clock.lap("topology")
@@ -139,14 +141,15 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock.lap("deviation")
 
     pieces = [kept.piece(k) for k in range(kept.pieces.n_pieces)] if kept.pieces.n_pieces > 1 else [kept]
-    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance)
-                for piece in pieces]  # a loop over the (few) kept pieces
+    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance,
+                               sweep=None if kept is full else coarse_sweep(full, kept, k))
+                for k, piece in enumerate(pieces)]  # a loop over the (few) kept pieces
     clock.lap("features")
 
     # a piece's vertices in the kept surface's numbering (one piece is the kept surface itself)
     sources = np.concatenate([found.vertices if piece is kept else piece.parent_vertex(found.vertices)
                               for piece, found in zip(pieces, features)])
-    f = distance_field(kept, sources, params.geodesic)
+    f, f_full = budget_distance_field(full, kept, sources, params.geodesic)
     clock.lap("geodesic")
 
     diameter = np.array([found.diameter for found in features])
@@ -161,6 +164,10 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)
     clock.lap("boundaries")
 
+    if f_full is not None and kept is not full:  # the embedding and joint fits on every vertex
+        reeb, f = on_full_surface(full, kept, cluster, reeb, f_full)
+        kept = full
+        kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
     vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
     skeleton, segments = embed(reeb, boundaries, kept, f, vertex_piece)
     clock.lap("embedding")
@@ -205,12 +212,14 @@ def _deviation(surface: Surface, params: ExtractParams, animation: Animation, no
     edges = surface.edges
     pairs = ring_pairs(edges, surface.n_vertices, params.deviation_rings) if params.deviation_rings > 1 \
         else edges
-    deviation, _ = edge_length_deviation(surface.positions, pairs, surface.n_vertices,
-                                         measure=params.deviation)
+    # one pass over the frames gives L_d and the changes between frames when both are on the edges
+    deviation, *more = edge_length_deviation(surface.positions, pairs, surface.n_vertices,
+                                             measure=params.deviation, changes=pairs is edges)
     if animation.n_frames >= 2 and not np.any(deviation > 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2):
         notes.append("the animation has no non-rigid motion: the skeleton is the topological one alone")
     elif animation.n_frames >= 3:
-        note = _few_moving_frames(frame_changes(surface.positions, edges), animation.bbox_diagonal)
+        changes = more[1] if pairs is edges else frame_changes(surface.positions, edges)
+        note = _few_moving_frames(changes, animation.bbox_diagonal)
         if note:
             notes.append(note)
     return deviation
