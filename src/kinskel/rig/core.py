@@ -10,6 +10,7 @@ import numpy as np
 from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
+from .chain import chain_transforms, refit_chain, refit_pivots
 from .hierarchy import bone_hierarchy
 from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
@@ -143,8 +144,8 @@ def _animation_arrays(animation_or_vertices, faces):
 
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
-              refine: bool = True, iterations: int = 8, sweeps: int = 1, smoothing: int = 16,
-              ridge: float = 1e-8, anchor: float = 1e-2, fps: float = 24.0) -> Rig:
+              chain: bool = True, refine: bool = True, iterations: int = 8, sweeps: int = 1,
+              smoothing: int = 16, ridge: float = 1e-8, anchor: float = 1e-2, fps: float = 24.0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -153,6 +154,11 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     faces : (m, 3) int, when vertices are given as an array
     result : ExtractionResult (or anything with ``skeleton`` and ``segments``); or give ``skeleton``
         and ``segments`` (n,) directly
+    chain : bool
+        A kinematic chain (default): the root bone moves rigidly and every other joint only rotates
+        about its pivot, which its parent carries (a constant offset in the parent's frame), fitted as
+        such (:mod:`kinskel.rig.chain`). False: every bone's own rigid motion (joints may drift from
+        their parents; a BVH of the rig drops that drift).
     refine : bool
         Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
         the blended segmentation); otherwise keep the blended segmentation.
@@ -202,9 +208,16 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "blend")
     core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
     transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
+    pivots = node_rest[hierarchy.heads]
+    if chain:
+        transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
-    if refine and len(frames) > 1:
+    if chain and len(frames) > 1:
+        transforms, weights, pivots = _fit_chain(rest, frames, transforms, indices, weights, segments, core,
+                                                 hierarchy, pivots, iterations=iterations if refine else 0,
+                                                 sweeps=sweeps, ridge=ridge, anchor=anchor, refine=refine)
+    elif refine and len(frames) > 1:
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
                                                       core, hierarchy.order, iterations=iterations,
                                                       sweeps=sweeps, ridge=ridge, anchor=anchor)
@@ -214,7 +227,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     weights = np.take_along_axis(weights, order, axis=1)
     _lap(timings, clock, "weights")
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
-    rig = _assemble(hierarchy, node_rest, transforms, indices, weights, rest, animation.faces, times, segments)
+    rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
+                    segments)
     rig.notes, rig.timings = notes, timings
     timings["total"] = time.perf_counter() - clock
     return rig
@@ -283,17 +297,50 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
     return transforms, weights
 
 
-def _assemble(hierarchy, node_rest, transforms, indices, weights, rest, faces, times, segments) -> Rig:
+def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
+               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool):
+    """:func:`_fit_weights_and_motion` for a chain motion (:func:`kinskel.rig.chain.refit_chain`): without
+    ``refine`` the weights stay ``prior`` and only the chain is fitted to them."""
+    tracks = track_rows(frames)
+    anchored = anchor * core
+    weights = prior
+    for _ in range(max(iterations, 1)):  # alternate: weights under the motion, chain motion under the weights
+        if refine:
+            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+        transforms, _ = refit_chain(rest, tracks, transforms, indices, weights, hierarchy.parents,
+                                    hierarchy.order, pivots, segments, anchored, sweeps=sweeps)
+        pivots, transforms = refit_pivots(rest, frames, transforms, indices, weights, hierarchy.parents,
+                                          hierarchy.order, pivots)
+    if refine:
+        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+    return transforms, weights, pivots
+
+
+def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.ndarray:
+    """(K, 3) the rest end of every bone: the mean pivot of the bones that start at its tail node (its
+    chain's next joints, whose pivots the fit may have moved off the node), else the node itself."""
+    tails, heads, parents = hierarchy.tails, hierarchy.heads, hierarchy.parents
+    K = len(tails)
+    ends = np.zeros((K, 3))
+    count = np.zeros(K)
+    at_tail = np.flatnonzero((parents >= 0) & (heads == tails[np.maximum(parents, 0)]))
+    np.add.at(ends, parents[at_tail], pivots[at_tail])
+    np.add.at(count, parents[at_tail], 1.0)
+    return np.where(count[:, None] > 0, ends / np.maximum(count, 1.0)[:, None], node_rest[tails])
+
+
+def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, faces, times, segments) -> Rig:
     """The :class:`Rig` of a fitted hierarchy: joint names, pivots carried through every frame, local
     rotations."""
     heads, tails = hierarchy.heads, hierarchy.tails
     K = len(heads)
-    rest_positions = node_rest[heads]
+    rest_positions = np.asarray(pivots, dtype=np.float64)
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
                                 np.append(rest_positions, np.ones((K, 1)), axis=1))
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
     names = [("root" if j == hierarchy.root else "bone") + f"{j:02d}_{heads[j]}_{tails[j]}" for j in range(K)]
-    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, node_rest[tails], transforms,
+    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions,
+               _tail_positions(hierarchy, node_rest, rest_positions), transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
                np.asarray(times, dtype=np.float64), segments, hierarchy.root)
 
