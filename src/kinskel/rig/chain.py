@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-import scipy.sparse as sp
+from scipy.linalg import cho_factor, cho_solve
 
 from .motion import _kabsch_rotation
 
@@ -66,117 +66,86 @@ def chain_transforms(transforms: np.ndarray, parents: np.ndarray, order: np.ndar
     return out
 
 
-def _lists(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """CSR layout (ptr (K + 1,), items) of the rows of ``mask`` (n, K) bool, column by column."""
-    csc = sp.csc_matrix(mask)
-    csc.sort_indices()
-    return csc.indptr.astype(np.int64), csc.indices.astype(np.int64)
-
-
-def refit_chain(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, indices: np.ndarray,
-                weights: np.ndarray, parents: np.ndarray, order: np.ndarray, pivots: np.ndarray,
-                segments: np.ndarray, anchor_weights: np.ndarray, sweeps: int = 1):
+def refit_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
+                pivots: np.ndarray, frame_sums: tuple, sweeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Chain bone motion refitted to the animation under fixed skin weights (see the module docstring).
+
+    Every update needs only the skinning moments of the weights (:func:`kinskel.rig.motion.skinning_moments`),
+    so a pass costs O(T * K * tree depth * neighbours), whatever the number of vertices.
 
     Parameters
     ----------
-    rest : (n, 3); tracks : (n, T * 3), :func:`kinskel.rig.motion.track_rows` of the frames
     transforms : (T, K, 4, 4) a chain motion (as :func:`chain_transforms` makes)
-    indices, weights : (n, k) influences
+    moments : (Q, A) of shapes (K, K, 4, 4), (K, T, 3, 4), the skinning moments of the weights
+    anchor : (Q, A) of shapes (K, 4, 4), (K, T, 3, 4), the moments of every bone's pull toward its own
+        segment (:func:`kinskel.rig.motion.segment_moments`, scaled), or zeros
     parents, order : (K,) the hierarchy; pivots : (K, 3) rest pivots
-    segments : (n,) bone that owns every vertex; anchor_weights : (n,) >= 0, the pull of every vertex
-        toward its own bone's motion (0: none)
+    frame_sums : (n, ysum, yy): the number of vertices, ``sum_i y_i(t)`` (T, 3) and ``sum_i |y_i(t)|^2`` (T,)
     sweeps : passes over the bones
 
     Returns
     -------
     transforms : (T, K, 4, 4) the refitted chain motion (a new array)
-    objective : float, ``sum_t sum_i |skinned - y|^2`` after the passes
+    objective : (T,) every frame's ``sum_i |skinned - y|^2`` after the passes
     """
+    Q, A = moments
+    own_Q, own_A = anchor
+    n, ysum, yy = frame_sums
     T, K = transforms.shape[:2]
-    indices = np.ascontiguousarray(indices, dtype=np.int64)
-    weights = np.ascontiguousarray(weights, dtype=np.float64)
     below = subtree_matrix(parents)
-    n = len(rest)
-    influenced = np.zeros((n, K), bool)
-    used = weights > 0
-    influenced[np.repeat(np.arange(n), indices.shape[1])[used.ravel()], indices[used]] = True
-    vptr, vlist = _lists((influenced.astype(np.int64) @ below.T.astype(np.int64)) > 0)
-    anchored = anchor_weights > 0
-    owner = np.zeros((n, K), bool)
-    owner[np.flatnonzero(anchored), segments[anchored]] = True
-    aptr, alist = _lists((owner.astype(np.int64) @ below.T.astype(np.int64)) > 0)
+    members = [np.flatnonzero(below[j]) for j in range(K)]
+    mptr = np.concatenate([[0], np.cumsum([len(m) for m in members])]).astype(np.int64)
+    touching = np.any(Q != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    near = [np.flatnonzero(touching[j]) for j in range(K)]
+    nptr = np.concatenate([[0], np.cumsum([len(m) for m in near])]).astype(np.int64)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(T)
-    _chain_frames(M, np.ascontiguousarray(rest, dtype=np.float64), np.ascontiguousarray(tracks, dtype=np.float64),
-                  indices, weights, np.asarray(order, dtype=np.int64), np.asarray(parents, dtype=np.int64),
-                  np.ascontiguousarray(pivots, dtype=np.float64), below, vptr, vlist, aptr, alist,
-                  np.asarray(segments, dtype=np.int64), np.ascontiguousarray(anchor_weights, dtype=np.float64),
+    _chain_frames(M, np.ascontiguousarray(Q), np.ascontiguousarray(A), np.ascontiguousarray(own_Q, dtype=np.float64),
+                  np.ascontiguousarray(own_A, dtype=np.float64), float(n), np.ascontiguousarray(ysum, dtype=np.float64),
+                  np.ascontiguousarray(yy, dtype=np.float64), np.asarray(order, dtype=np.int64),
+                  np.asarray(parents, dtype=np.int64), np.ascontiguousarray(pivots, dtype=np.float64), below,
+                  mptr, np.concatenate(members).astype(np.int64), nptr, np.concatenate(near).astype(np.int64),
                   int(sweeps), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
-    return out, float(objective.sum())
+    return out, objective
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _chain_frames(M, rest, tracks, indices, weights, order, parents, pivots, below, vptr, vlist, aptr, alist,
-                  segments, anchor, sweeps, objective):  # pragma: no cover - compiled
-    """:func:`refit_chain`'s passes, frame by frame in parallel, updating ``M`` (T, K, 3, 4) in place;
-    ``objective[t]`` gets frame t's squared skinning residual."""
-    n, k = indices.shape
+def _chain_frames(M, Q, A, own_Q, own_A, n, ysum, yy, order, parents, pivots, below, mptr, members, nptr, near,
+                  sweeps, objective):  # pragma: no cover - compiled
+    """:func:`refit_chain`'s passes, frame by frame in parallel (a frame's updates read only its own rows
+    of ``M`` (T, K, 3, 4), updated in place); ``objective[t]`` gets frame t's squared skinning residual."""
     for t in numba.prange(M.shape[0]):
-        P = np.empty((n, k, 3))        # every influence's transform of its vertex
-        v = np.zeros((n, 3))           # the skinned mesh
-        y = np.empty((n, 3))
-        for i in range(n):
-            for e in range(3):
-                y[i, e] = tracks[i, 3 * t + e]
-            for c in range(k):
-                b = indices[i, c]
-                for e in range(3):
-                    P[i, c, e] = (M[t, b, e, 0] * rest[i, 0] + M[t, b, e, 1] * rest[i, 1]
-                                  + M[t, b, e, 2] * rest[i, 2] + M[t, b, e, 3])
-                    v[i, e] += weights[i, c] * P[i, c, e]
         for _ in range(sweeps):
             for r in range(len(order)):  # a loop over bones, parents first
                 j = order[r]
                 if parents[j] < 0:
-                    _root_update(M[t], P, v, y, rest, indices, weights, segments, anchor)
+                    _root_step(M[t], Q, A[:, t], own_Q, own_A[:, t], n, ysum[t], nptr, near)
                 else:
-                    _joint_update(M[t], P, v, y, rest, indices, weights, j, parents[j], pivots[j], below[j],
-                                  vlist[vptr[j]:vptr[j + 1]], alist[aptr[j]:aptr[j + 1]], segments, anchor)
-        total = 0.0
-        for i in range(n):
-            for e in range(3):
-                total += (y[i, e] - v[i, e]) ** 2
-        objective[t] = total
+                    _joint_step(M[t], Q, A[:, t], own_Q, own_A[:, t], parents[j], pivots[j], below[j],
+                                members[mptr[j]:mptr[j + 1]], nptr, near)
+        objective[t] = _objective(M[t], Q, A[:, t], yy[t], nptr, near)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _apply(M, P, v, weights, indices, R, c, d, bones, vertices, every):  # pragma: no cover - compiled
-    """Move the bones where ``bones[k]`` (or all, with ``every``) by ``x -> R (x - c) + c + d``, and with
-    them their influences ``P`` and the skinned points ``v`` of ``vertices``."""
-    K, k = M.shape[0], indices.shape[1]
-    for b in range(K):
-        if not (every or bones[b]):
-            continue
-        G = M[b, :, :3].copy()
-        x = M[b, :, 3] - c
+@numba.njit(cache=True, nogil=True)
+def _objective(M, Q, A, yy, nptr, near):  # pragma: no cover - compiled
+    """``sum_i |sum_k w_ik M_k p_i - y_i|^2`` from the moments: ``sum_kl tr(M_k Q_kl M_l^T) - 2 sum_k
+    tr(M_k A_k^T) + sum_i |y_i|^2``."""
+    f = yy
+    for k in range(M.shape[0]):
         for e in range(3):
-            for f in range(3):
-                M[b, e, f] = R[e, 0] * G[0, f] + R[e, 1] * G[1, f] + R[e, 2] * G[2, f]
-            M[b, e, 3] = R[e, 0] * x[0] + R[e, 1] * x[1] + R[e, 2] * x[2] + c[e] + d[e]
-    for m in range(len(vertices)):
-        i = vertices[m]
-        for e in range(3):
-            v[i, e] = 0.0
-        for s in range(k):
-            if every or bones[indices[i, s]]:
-                x0, x1, x2 = P[i, s, 0] - c[0], P[i, s, 1] - c[1], P[i, s, 2] - c[2]
-                for e in range(3):
-                    P[i, s, e] = R[e, 0] * x0 + R[e, 1] * x1 + R[e, 2] * x2 + c[e] + d[e]
+            for g in range(4):
+                f -= 2.0 * M[k, e, g] * A[k, e, g]
+        for m in range(nptr[k], nptr[k + 1]):
+            l = near[m]
             for e in range(3):
-                v[i, e] += weights[i, s] * P[i, s, e]
+                for g in range(4):
+                    row = 0.0
+                    for h in range(4):
+                        row += Q[k, l, g, h] * M[l, e, h]
+                    f += M[k, e, g] * row
+    return f
 
 
 @numba.njit(cache=True, nogil=True)
@@ -189,147 +158,155 @@ def _damped_rotation(H, scale):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _joint_update(M, P, v, y, rest, indices, weights, j, parent, pivot, bones, vertices, anchored, segments,
-                  anchor):  # pragma: no cover - compiled
-    """Turn bone j and the bones below it (``bones`` (K,) bool) about j's pivot, carried by its parent,
-    by the rotation that best fits the vertices they move (``vertices``) and their anchors (``anchored``)."""
-    k = indices.shape[1]
-    c = np.empty(3)
-    for e in range(3):
-        c[e] = M[parent, e, 0] * pivot[0] + M[parent, e, 1] * pivot[1] + M[parent, e, 2] * pivot[2] + M[parent, e, 3]
-    H = np.zeros((3, 3))
-    u = np.empty(3)
-    scale = 0.0
-    for m in range(len(vertices)):
-        i = vertices[m]
-        u[:] = 0.0
-        for s in range(k):
-            if weights[i, s] > 0 and bones[indices[i, s]]:
-                for e in range(3):
-                    u[e] += weights[i, s] * (P[i, s, e] - c[e])
+def _turn(M, bones, R, c, d):  # pragma: no cover - compiled
+    """Move the bones ``bones`` of ``M`` (K, 3, 4) by ``x -> R (x - c) + c + d``."""
+    for m in range(len(bones)):
+        b = bones[m]
+        G = M[b].copy()
         for e in range(3):
-            scale += u[e] * u[e]
-            for f in range(3):
-                H[e, f] += u[e] * (y[i, f] - v[i, f] + u[f])
-    for m in range(len(anchored)):
-        i = anchored[m]
-        a = anchor[i]
-        b = segments[i]
+            G[e, 3] -= c[e]
         for e in range(3):
-            u[e] = M[b, e, 0] * rest[i, 0] + M[b, e, 1] * rest[i, 1] + M[b, e, 2] * rest[i, 2] + M[b, e, 3] - c[e]
-        for e in range(3):
-            scale += a * u[e] * u[e]
-            for f in range(3):
-                H[e, f] += a * u[e] * (y[i, f] - c[f])
-    if scale <= 0.0:
-        return
-    R = _damped_rotation(H, scale)
-    _apply(M, P, v, weights, indices, R, c, np.zeros(3), bones, vertices, False)
+            for f in range(4):
+                M[b, e, f] = R[e, 0] * G[0, f] + R[e, 1] * G[1, f] + R[e, 2] * G[2, f]
+            M[b, e, 3] += c[e] + d[e]
 
 
 @numba.njit(cache=True, nogil=True)
-def _root_update(M, P, v, y, rest, indices, weights, segments, anchor):  # pragma: no cover - compiled
-    """Move the whole tree by the rigid motion that best fits the skinned mesh and the anchors to the frame."""
-    n = len(v)
-    S = 0.0
-    sx, sy = np.zeros(3), np.zeros(3)
-    Sxy = np.zeros((3, 3))
-    x = np.empty(3)
-    for i in range(n):
-        for pass_ in range(2):  # the skinned point (weight 1), then its anchor
-            a = 1.0
-            if pass_ == 0:
-                for e in range(3):
-                    x[e] = v[i, e]
-            else:
-                a = anchor[i]
-                if a <= 0:
-                    continue
-                b = segments[i]
-                for e in range(3):
-                    x[e] = M[b, e, 0] * rest[i, 0] + M[b, e, 1] * rest[i, 1] + M[b, e, 2] * rest[i, 2] + M[b, e, 3]
-            S += a
-            for e in range(3):
-                sx[e] += a * x[e]
-                sy[e] += a * y[i, e]
+def _joint_step(M, Q, A, own_Q, own_A, parent, pivot, inside, bones, nptr, near):  # pragma: no cover - compiled
+    """Turn the subtree ``bones`` (``inside`` (K,) bool) about its pivot, carried by ``parent``, by the rotation
+    that best fits what it moves: Kabsch on ``H = sum_i u_i t_i^T`` (module docstring), expanded over
+    the moments, with ``U_i = sum_{k in S} w_ik M_k p_i``, ``m_i = sum_{k in S} w_ik``, ``o_i`` the part
+    of vertex i outside the subtree: ``H = sum U y^T - sum U o^T - (sum m U) c^T - c (sum m y)^T
+    + c (sum m o)^T + (sum m^2) c c^T``, the anchors adding their own terms (no ``o``)."""
+    c = np.empty(3)
+    for e in range(3):
+        c[e] = M[parent, e, 0] * pivot[0] + M[parent, e, 1] * pivot[1] + M[parent, e, 2] * pivot[2] + M[parent, e, 3]
+    Uy, Uo = np.zeros((3, 3)), np.zeros((3, 3))
+    Um, my, mo = np.zeros(3), np.zeros(3), np.zeros(3)
+    mm = 0.0
+    for a in range(len(bones)):
+        k = bones[a]
+        mm += own_Q[k, 3, 3]
+        for e in range(3):
+            my[e] += A[k, e, 3] + own_A[k, e, 3]
+            for g in range(4):
+                Um[e] += M[k, e, g] * own_Q[k, g, 3]
                 for f in range(3):
-                    Sxy[e, f] += a * x[e] * y[i, f]
-    cx, cy = sx / S, sy / S
-    H = Sxy - S * np.outer(cx, cy)
+                    Uy[e, f] += M[k, e, g] * (A[k, f, g] + own_A[k, f, g])
+        for b in range(nptr[k], nptr[k + 1]):
+            l = near[b]
+            q = Q[k, l]
+            if inside[l]:
+                mm += q[3, 3]
+                for e in range(3):
+                    for g in range(4):
+                        Um[e] += M[k, e, g] * q[g, 3]
+            else:
+                for e in range(3):
+                    for g in range(4):
+                        mo[e] += M[l, e, g] * q[g, 3]
+                    for f in range(3):
+                        total = 0.0
+                        for g in range(4):
+                            row = 0.0
+                            for h in range(4):
+                                row += q[g, h] * M[l, f, h]
+                            total += M[k, e, g] * row
+                        Uo[e, f] += total
+    H = np.empty((3, 3))
     scale = 0.0
     for e in range(3):
-        scale += H[e, e] if H[e, e] > 0 else -H[e, e]
-    R = _damped_rotation(H, scale)
-    d = cy - cx
-    _apply(M, P, v, weights, indices, R, cx, d, np.zeros(M.shape[0], np.bool_), np.arange(n), True)
+        for f in range(3):
+            H[e, f] = Uy[e, f] - Uo[e, f] - Um[e] * c[f] - c[e] * my[f] + c[e] * mo[f] + mm * c[e] * c[f]
+            scale += H[e, f] * H[e, f]
+    if scale <= 0.0:
+        return
+    R = _damped_rotation(H, np.sqrt(scale))
+    _turn(M, bones, R, c, np.zeros(3))
 
 
-def _subtree_weights(indices: np.ndarray, weights: np.ndarray, below: np.ndarray) -> np.ndarray:
-    """(n, K) ``m_ia = sum_c w_ic [bone b_c is a or below a]``: how much of every vertex bone a's turn moves."""
-    n, k = indices.shape
-    K = len(below)
-    W = sp.csr_matrix((weights.ravel(), (np.repeat(np.arange(n), k), indices.ravel())), shape=(n, K))
-    return np.asarray(W @ below.T.astype(np.float64))
+@numba.njit(cache=True, nogil=True)
+def _root_step(M, Q, A, own_Q, own_A, n, ysum, nptr, near):  # pragma: no cover - compiled
+    """Move the whole tree by the rigid motion that best fits the skinned mesh (every vertex weight 1,
+    ``sum_i v_i = sum_k M_k sum_l Q_kl e_4`` as the weights sum to 1) and the anchors to the frame."""
+    K = M.shape[0]
+    S = n
+    sx, sy = np.zeros(3), ysum.copy()
+    Sxy = np.zeros((3, 3))
+    for k in range(K):
+        S += own_Q[k, 3, 3]
+        for e in range(3):
+            sy[e] += own_A[k, e, 3]
+            for g in range(4):
+                mass = own_Q[k, g, 3]
+                for b in range(nptr[k], nptr[k + 1]):
+                    mass += Q[k, near[b], g, 3]
+                sx[e] += M[k, e, g] * mass
+                for f in range(3):
+                    Sxy[e, f] += M[k, e, g] * (A[k, f, g] + own_A[k, f, g])
+    cx, cy = sx / S, sy / S
+    H = np.empty((3, 3))
+    scale = 0.0
+    for e in range(3):
+        for f in range(3):
+            H[e, f] = Sxy[e, f] - S * cx[e] * cy[f]
+            scale += H[e, f] * H[e, f]
+    R = _damped_rotation(H, np.sqrt(scale))
+    _turn(M, np.arange(K), R, cx, cy - cx)
 
 
-def refit_pivots(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray, indices: np.ndarray,
-                 weights: np.ndarray, parents: np.ndarray, order: np.ndarray, pivots: np.ndarray,
-                 ridge: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, order: np.ndarray,
+                 pivots: np.ndarray, n_vertices: int, ridge: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
     """The rest pivots of a chain motion refitted to the animation, the bones' world rotations kept.
 
-    With the rotations ``G_k(t)`` fixed, a chain bone's transform is ``M_k(p) = G_k p + tau_k`` with
-    ``tau_k = tau_parent + (G_parent - G_k) p_k`` (``tau_root(t)`` free), so the skinned mesh is linear
-    in the pivots and the root's translation: ``sum_c w_ic G_bc p_i + tau_root + sum_a m_ia D_a p_a``
-    (``D_a = G_parent(a) - G_a``, ``m_ia`` the weight of vertex i below bone a). The root's translation
-    is eliminated per frame (centring over the vertices), and the normal equations of the pivots separate
-    into a vertex part and a frame part, ``A_ab = (sum_i m~_ia m~_ib) (sum_t D_a^T D_b)``: one (3K, 3K)
-    solve. A ridge (``ridge`` times the mean diagonal) toward the given pivots keeps a pivot that no
-    motion determines (a joint that does not bend) where it was.
+    With the rotations ``G_k(t)`` fixed, a chain bone's transform is ``M_k = [G_k | tau_k]`` with
+    ``tau_k = tau_parent + D_k p_k``, ``D_k = G_parent(k) - G_k`` (``tau_root(t)`` free): the skinning
+    objective is quadratic in the pivots and the root's translation. In the moments of the weights
+    (:func:`kinskel.rig.motion.skinning_moments`) it reads ``tau^T (Q33 x I) tau + 2 tau^T g`` with
+    ``g_k = sum_l G_l Q_lk[:3, 3] - A_k e_4``; the root's translation is eliminated per frame, and the
+    normal equations of the pivots separate into a bone part and a frame part,
+    ``A_ab = (below C below^T)_ab sum_t D_a^T D_b`` with ``C = Q33 - m m^T / n`` (``m`` the bones'
+    weight sums): one (3K, 3K) solve, at a cost independent of the number of vertices. A ridge
+    (``ridge`` times the mean diagonal) toward the given pivots keeps a pivot that no motion determines
+    (a joint that does not bend) where it was.
 
     Parameters
     ----------
-    rest : (n, 3); frames : (T, n, 3); transforms : (T, K, 4, 4) a chain motion
-    indices, weights : (n, k); parents, order : (K,); pivots : (K, 3) rest pivots
+    transforms : (T, K, 4, 4) a chain motion
+    moments : (Q, A) of shapes (K, K, 4, 4), (K, T, 3, 4), the skinning moments of the weights
+    parents, order : (K,); pivots : (K, 3) rest pivots; n_vertices : int
     ridge : float
 
     Returns
     -------
     pivots : (K, 3) the refitted pivots (the root's unchanged); transforms : (T, K, 4, 4) the chain motion
-    with the same rotations about them
+    with the same rotations about them, and the root's best translation
     """
-    from ..geometry import linear_blend_skinning
-
+    Q, A = moments
     T, K = transforms.shape[:2]
-    below = subtree_matrix(parents)
-    moved = _subtree_weights(indices, weights, below)                         # (n, K)
-    share = moved.mean(axis=0)                                                 # (K,)
-    moved = moved - share
+    n = float(n_vertices)
+    below = subtree_matrix(parents).astype(np.float64)
     G = transforms[..., :3, :3]
-    turned = np.zeros_like(transforms)
-    turned[..., :3, :3] = G
-    turned[..., 3, 3] = 1.0
-    z = np.asarray(frames, dtype=np.float64) - linear_blend_skinning(rest, indices, weights, turned)
-    mean = z.mean(axis=1)                                                       # (T, 3)
-    z -= mean[:, None]                                                          # (T, n, 3)
-    D = G[:, np.maximum(parents, 0)] - G                                        # (T, K, 3, 3)
+    Q33 = Q[:, :, 3, 3]
+    mass = Q33.sum(axis=1)                                                       # (K,) sum_i w_ik
+    g = np.einsum("tlij,lkj->tki", G, Q[:, :, :3, 3]) - A[..., 3].transpose(1, 0, 2)   # (T, K, 3)
+    g_bar = g - mass[None, :, None] * g.sum(axis=1, keepdims=True) / n
     joints = np.flatnonzero(parents >= 0)
-    D = D[:, joints]
-    m = moved[:, joints]
     J = len(joints)
-    n = len(m)
-    Z = (m.T @ z.transpose(1, 0, 2).reshape(n, 3 * T)).reshape(J, T, 3).transpose(1, 0, 2)  # (T, J, 3)
-    rows = D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J)                       # [(t, i), (a, j)]
-    A = (rows.T @ rows).reshape(J, 3, J, 3) * (m.T @ m)[:, None, :, None]
-    A = A.reshape(3 * J, 3 * J)
-    b = np.einsum("taij,tai->aj", D, Z).ravel()
-    lam = ridge * max(float(np.mean(np.diag(A))), 1e-300)
+    D = (G[:, np.maximum(parents, 0)] - G)[:, joints]                            # (T, J, 3, 3)
+    C = below @ (Q33 - np.outer(mass, mass) / n) @ below.T
+    rows = D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J)                        # [(t, i), (a, j)]
+    normal = ((rows.T @ rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
+    below_g = np.einsum("ak,tki->tai", below[joints], g_bar)                     # (T, J, 3)
+    rhs = -np.einsum("taij,tai->aj", D, below_g).ravel()
+    lam = ridge * max(float(np.mean(np.diag(normal))), 1e-300)
     p0 = np.asarray(pivots, dtype=np.float64)
-    solved = np.linalg.solve(A + lam * np.eye(len(A)), b + lam * p0[joints].ravel())
+    solved = cho_solve(cho_factor(normal + lam * np.eye(3 * J)), rhs + lam * p0[joints].ravel())
     new_pivots = p0.copy()
     new_pivots[joints] = solved.reshape(-1, 3)
-    # the root's translation that the centring eliminated, then every bone hung from its parent
+    # the root's translation that the elimination left: tau_r = -(m . (L p) + sum_k g_k) / n
+    hung = np.einsum("al,tai->tli", below[joints], np.einsum("taij,aj->tai", D, new_pivots[joints]))
     out = np.array(transforms, dtype=np.float64)
     root = int(np.flatnonzero(parents < 0)[0])
-    out[:, root, :3, 3] = mean - np.einsum("a,taij,aj->ti", share[joints], D, new_pivots[joints])
+    out[:, root, :3, 3] = -(np.einsum("l,tli->ti", mass, hung) + g.sum(axis=1)) / n
     return new_pivots, chain_transforms(out, parents, order, new_pivots)
-

@@ -12,10 +12,20 @@ from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
 from .chain import chain_transforms, refit_chain, refit_pivots
 from .hierarchy import bone_hierarchy
-from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
+from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
+                     track_rows)
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
+
+CHAIN_SWEEPS = 4
+"""Passes over the bones per chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
+
+CHAIN_ROUNDS = 24
+"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`)."""
+
+CHAIN_INNER = 4
+"""Alternations of the chain's rotations and pivots per weight update."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -144,8 +154,9 @@ def _animation_arrays(animation_or_vertices, faces):
 
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
-              chain: bool = True, refine: bool = True, iterations: int = 8, sweeps: int = 1,
-              smoothing: int = 16, ridge: float = 1e-8, anchor: float = 1e-2, fps: float = 24.0) -> Rig:
+              chain: bool = True, refine: bool = True, iterations: int | None = None,
+              sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
+              anchor: float = 1e-2, fps: float = 24.0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -162,13 +173,18 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     refine : bool
         Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
         the blended segmentation); otherwise keep the blended segmentation.
-    iterations : int
-        With ``refine``: rounds of alternating updates of the bone motion (rigid, a Gauss-Seidel pass
-        over the bones against the skinning objective under the fitted weights) and the weights (0: the
-        segments' own rigid fits and one weight fit). Starting from the segmentation's rigid fits, a
-        few rounds do what Dem Bones needs its clustering and 30 rounds for.
-    sweeps : int
-        Passes over the bones per bone-motion update.
+    iterations : int, optional
+        With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
+        for free bones, 24 for the chain, which stops earlier when a round lowers the skinning error by
+        less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
+        the skinning objective under the fitted weights; the chain: its rotations and pivots
+        (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
+    sweeps : int, optional
+        Passes over the bones per bone-motion update (default: 1 for free bones, 4 for the chain, whose
+        updates turn whole subtrees and so need more passes to settle, at a cost independent of the
+        number of vertices).
+    tolerance : float
+        The chain fit's convergence test (see ``iterations``).
     smoothing : int
         Averaging steps of the segment indicators over the mesh graph (width of the blend, in rings).
     ridge : float
@@ -213,10 +229,15 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
+    if sweeps is None:
+        sweeps = CHAIN_SWEEPS if chain else 1
+    if iterations is None:
+        iterations = CHAIN_ROUNDS if chain else 8
     if chain and len(frames) > 1:
         transforms, weights, pivots = _fit_chain(rest, frames, transforms, indices, weights, segments, core,
                                                  hierarchy, pivots, iterations=iterations if refine else 0,
-                                                 sweeps=sweeps, ridge=ridge, anchor=anchor, refine=refine)
+                                                 sweeps=sweeps, ridge=ridge, anchor=anchor, refine=refine,
+                                                 tolerance=tolerance)
     elif refine and len(frames) > 1:
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
                                                       core, hierarchy.order, iterations=iterations,
@@ -298,21 +319,34 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
-               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool):
-    """:func:`_fit_weights_and_motion` for a chain motion (:func:`kinskel.rig.chain.refit_chain`): without
-    ``refine`` the weights stay ``prior`` and only the chain is fitted to them."""
+               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float):
+    """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
+    (:func:`kinskel.rig.chain.refit_chain`), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
+    weights; without ``refine`` the weights stay ``prior``. Returns (transforms, weights, pivots)."""
     tracks = track_rows(frames)
-    anchored = anchor * core
-    weights = prior
-    for _ in range(max(iterations, 1)):  # alternate: weights under the motion, chain motion under the weights
-        if refine:
-            weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
-        transforms, _ = refit_chain(rest, tracks, transforms, indices, weights, hierarchy.parents,
-                                    hierarchy.order, pivots, segments, anchored, sweeps=sweeps)
-        pivots, transforms = refit_pivots(rest, frames, transforms, indices, weights, hierarchy.parents,
-                                          hierarchy.order, pivots)
+    T, K = transforms.shape[:2]
+    own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
+    anchored = (anchor * own_Q, anchor * own_A)
+    sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     if refine:
-        weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
+                                          moments=True)
+    else:
+        weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
+    previous = np.inf
+    for _ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
+        for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
+            transforms, objective = refit_chain(transforms, moments, anchored, hierarchy.parents,
+                                                hierarchy.order, pivots, sums, sweeps=sweeps)
+            pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
+                                              len(rest))
+        objective = float(objective.sum())
+        if not refine or objective > (1.0 - tolerance) * previous:  # converged: a round gains < tolerance
+            break
+        previous = objective
+        if refine:
+            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                              tracks=tracks, moments=True)
     return transforms, weights, pivots
 
 
