@@ -10,9 +10,12 @@ from ..exchange import RIG_WRITERS
 DESCRIPTION = """\
 Build the rig of the animation that `kinskel extract` read into OUT (its skeleton.json names the input
 file; --input reads another copy): a joint per skeleton edge, rooted at the most central node of the
-largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy), each bone's rigid
-motion fitted to its segment, skin weights blended across the motion boundaries and fitted to the
-animation (at most 4 per vertex). Write it as a .glb (mesh, skin, animation; Blender,
+largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy), a kinematic chain
+(the root moves rigidly, every other joint only rotates about a pivot its parent carries; pivots and
+rotations fitted to the animation; --free-bones: every bone its own rigid motion), skin weights
+blended across the motion boundaries and fitted to the animation (at most 4 per vertex). Joints are
+oriented along their bones (Y toward the bone's end, X its bend axis) and named by place in the tree
+(root, spine_K, limbN_K, with _L/_R where the shape is mirror-symmetric). Write it as a .glb (mesh, skin, animation; Blender,
 three.js and game engines load it) or a .bvh (the skeleton's motion alone), and print how well the rig
 reproduces the animation."""
 
@@ -20,6 +23,9 @@ reproduces the animation."""
 def add_rig_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input", help="read the animation from here instead of skeleton.json's source")
     parser.add_argument("--mesh", help="base mesh that gives the faces of a point cache (.pc2, .mdd)")
+    parser.add_argument("--free-bones", dest="chain", action="store_false",
+                        help="every bone its own rigid motion (joints may drift from their parents; "
+                             "the default is a kinematic chain: joints only rotate, offsets constant)")
     parser.add_argument("--no-refine", dest="refine", action="store_false",
                         help="keep the blended segmentation as skin weights (no least-squares fit)")
     parser.add_argument("--smoothing", type=int, default=16,
@@ -47,7 +53,7 @@ def load_rig(args):
     saved = load_result(args.out)
     animation = saved.load_animation(args.input, getattr(args, "mesh", None))
     rig = build_rig(animation, skeleton=saved.skeleton, segments=saved.segments, refine=args.refine,
-                    smoothing=args.smoothing)
+                    smoothing=args.smoothing, chain=getattr(args, "chain", True))
     return animation, rig
 
 

@@ -19,14 +19,17 @@ animation. POSES.json:
   {"frames": 48,                      (optional; default: the last keyframe + 1)
    "fps": 24,                         (optional)
    "relative": false,                 (true: add the rotations to the recovered motion)
+   "axes": "local",                   ("world": rotations about the world axes)
    "keyframes": [
-     {"frame": 0,  "rotations": {"bone03_5_6": {"axis_angle": [0, 0, 30]}}},
+     {"frame": 0,  "rotations": {"limb1_2": {"axis_angle": [30, 0, 0]}}},
      {"frame": 47, "rotations": {"3": {"euler": [10, 0, 45], "order": "ZXY"}},
       "root_translation": [0, 0.1, 0]}]}
 
-Joints are named as `kinskel export` writes them (or given by index, or "root"); rotations are local
-(relative to the parent bone, from the rest pose = frame 0), in degrees: axis_angle is the axis times the
-angle, or {"axis": [...], "angle": a}, or Euler angles with scipy's order string. Between keys a joint is
+Joints are named as `kinskel export` writes them (root, spine_K, limbN_K with _L/_R where the shape is
+mirror-symmetric; or given by index); rotations are relative to the parent bone, from the rest pose
+(frame 0), about the joint's own axes (Y along the bone, X the axis it bent about in the animation, so
+[a, 0, 0] bends it), in degrees: axis_angle is the axis times the angle, or {"axis": [...], "angle": a},
+or Euler angles with scipy's order string. Between keys a joint is
 slerped; a joint never keyed stays at rest. NEW's extension picks the format: .npz, .pc2, .mdd, .glb
 (the re-posed rig), .bvh; anything else is a folder of frames (--frame-format)."""
 
@@ -85,7 +88,8 @@ def run(args) -> int:
     _, rig = load_rig(args)
     try:
         rotations, translations = keyframe_rotations(rig, doc["keyframes"], doc.get("frames"),
-                                                     relative=bool(doc.get("relative", False)))
+                                                     relative=bool(doc.get("relative", False)),
+                                                     axes=doc.get("axes", "local"))
     except (ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{args.poses}: {exc}") from None
     transforms = pose_transforms(rig, rotations, translations)

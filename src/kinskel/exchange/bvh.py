@@ -1,10 +1,14 @@
 """A rig's motion as BVH (Biovision hierarchy): joint offsets, then per-frame Euler angles.
 
 The root has 6 channels (``Xposition Yposition Zposition Zrotation Xrotation Yrotation``), every other
-joint 3 (``Zrotation Xrotation Yrotation``): the local rotation R = Rz Rx Ry in degrees (scipy's
-intrinsic ``"ZXY"``). Offsets are the rest offsets between pivots; a bone without children ends in an
-``End Site`` at its tail. BVH joints only rotate, so the small per-frame drift of a pivot relative to its
-parent's bone (present in the glTF export as a translation channel) is not in the file.
+joint 3 (``Zrotation Xrotation Yrotation``): the rotation R = Rz Rx Ry in degrees (scipy's intrinsic
+``"ZXY"``) of the joint's frame relative to its parent's frame. A joint's frame is its rest axes
+(:attr:`kinskel.rig.Rig.orientations`: Y along the bone, X its bend axis) at its pivot, so an offset is
+the pivot's rest position in the parent's frame, and the angles at rest are the rest axes' rotation
+relative to the parent's (BVH has no separate rest rotation); a bone without children ends in an
+``End Site`` at its tail. BVH joints only rotate: a chain rig (the default) is exactly what the file
+holds; with free bones (``build_rig(..., chain=False)``) the per-frame drift of a pivot relative to its
+parent (a translation channel in the glTF export) is not in the file.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ def _fmt(v) -> str:
 def _hierarchy_lines(rig, root: int) -> tuple[list, list]:
     """The HIERARCHY section's lines from joint ``root`` down, and the joints in the order written."""
     lines, order = ["HIERARCHY"], []
-    offsets, children = rig.rest_offsets, rig.children
+    offsets, children = rig.rest_local_matrices[:, :3, 3], rig.children
+    axes = rig.orientations
 
     def write(j: int, depth: int) -> None:  # recursion over joints (depth = tree height)
         pad = "  " * depth
@@ -47,7 +52,7 @@ def _hierarchy_lines(rig, root: int) -> tuple[list, list]:
         if not children[j]:
             lines.append(f"{pad}  End Site")
             lines.append(f"{pad}  {{")
-            lines.append(f"{pad}    OFFSET {_fmt(rig.tail_positions[j] - rig.rest_positions[j])}")
+            lines.append(f"{pad}    OFFSET {_fmt(axes[j].T @ (rig.tail_positions[j] - rig.rest_positions[j]))}")
             lines.append(f"{pad}  }}")
         lines.append(f"{pad}}}")
 

@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from ..geometry import linear_blend_skinning, translation_matrices, vertex_normals
+from ..geometry import linear_blend_skinning, vertex_normals
 
 __all__ = ["load", "read", "sample_channel", "quaternion_matrices", "weld_by_position", "export_rig",
            "matrices_to_quaternions", "READERS", "RIG_WRITERS"]
@@ -639,9 +639,11 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
 
 # ----------------------------------------------------------------------------------------- rig writer
 # Layout: node 0 holds the mesh and the skin; nodes 1..J are the joints (joint j is node j + 1), nested as
-# :attr:`Rig.parents` says, each at its pivot's rest offset from its parent with identity rotation. The
-# inverse bind matrices undo the rest pivots. One animation (``name``) has a translation and a rotation
-# channel for every joint node, sampled (LINEAR) at the frame times.
+# :attr:`Rig.parents` says, each at its rest frame relative to its parent's (:attr:`Rig.rest_local_matrices`:
+# the pivot, and the rest axes with Y along the bone, so Blender's bones lie along the limbs). The inverse
+# bind matrices undo the rest frames. One animation (``name``) has a rotation channel for every joint node
+# and a translation channel for the root (and, for a rig with free bones, for every joint), sampled
+# (LINEAR) at the frame times.
 _FLOAT, _USHORT, _UINT = 5126, 5123, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
@@ -746,11 +748,13 @@ def _add_joints(gltf, blob: _Blob, rig, name: str) -> None:
     """Nodes 1..J (the joints at their rest offsets), the skin with its inverse bind matrices, the scene."""
     gl = _pygltflib()
     J = rig.n_joints
-    inverse_bind = translation_matrices(-rig.rest_positions).transpose(0, 2, 1).astype(np.float32)  # column-major
+    inverse_bind = np.linalg.inv(rig.joint_frames).transpose(0, 2, 1).astype(np.float32)  # column-major
     ibm = blob.add(inverse_bind.reshape(J, 16), _FLOAT, "MAT4")
-    offsets = rig.rest_offsets
+    rest = rig.rest_local_matrices
+    turns = matrices_to_quaternions(rest[:, :3, :3])
     for j, children in enumerate(rig.children):
-        gltf.nodes.append(gl.Node(name=rig.joint_names[j], translation=offsets[j].astype(float).tolist(),
+        gltf.nodes.append(gl.Node(name=rig.joint_names[j], translation=rest[j, :3, 3].astype(float).tolist(),
+                                  rotation=turns[j].astype(float).tolist(),
                                   children=[c + 1 for c in children] or None))
     roots = [j + 1 for j in range(J) if rig.parents[j] < 0]
     gltf.skins.append(gl.Skin(name=name, inverseBindMatrices=ibm, joints=list(range(1, J + 1)),
@@ -760,7 +764,8 @@ def _add_joints(gltf, blob: _Blob, rig, name: str) -> None:
 
 
 def _add_animation(gltf, blob: _Blob, rig, transforms: np.ndarray, times: np.ndarray, name: str) -> None:
-    """A translation and a rotation channel for every joint node, sampled at ``times`` (T,)."""
+    """A rotation channel for every joint node, and a translation channel for the root (every joint
+    when the rig's bones are free), sampled at ``times`` (T,)."""
     gl = _pygltflib()
     local, rotations = rig.local_motion(transforms)
     rotations = matrices_to_quaternions(rotations).astype(np.float32)
@@ -768,8 +773,9 @@ def _add_animation(gltf, blob: _Blob, rig, transforms: np.ndarray, times: np.nda
     time_acc = blob.add(times.astype(np.float32), _FLOAT, "SCALAR", bounds=True)
     samplers, channels = [], []
     for j in range(rig.n_joints):  # a loop over joints
+        moves = rig.parents[j] < 0 or not getattr(rig, "chain", False)  # a chain's joints only turn
         for path_name, values, kind in (("translation", translations[:, j], "VEC3"),
-                                        ("rotation", rotations[:, j], "VEC4")):
+                                        ("rotation", rotations[:, j], "VEC4"))[0 if moves else 1:]:
             samplers.append(gl.AnimationSampler(input=time_acc, output=blob.add(values, _FLOAT, kind),
                                                 interpolation="LINEAR"))
             channels.append(gl.AnimationChannel(

@@ -255,8 +255,14 @@ def _root_step(M, Q, A, own_Q, own_A, n, ysum, nptr, near):  # pragma: no cover 
     _turn(M, np.arange(K), R, cx, cy - cx)
 
 
+PIVOT_RIDGE = 1e-3
+"""The pull of every pivot toward the skeleton's joint: moving a pivot by d costs as much as every vertex
+off by ``sqrt(PIVOT_RIDGE) d`` in every frame (see :func:`refit_pivots`)."""
+
+
 def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, order: np.ndarray,
-                 pivots: np.ndarray, n_vertices: int, ridge: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+                 pivots: np.ndarray, n_vertices: int, ridge: float | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """The rest pivots of a chain motion refitted to the animation, the bones' world rotations kept.
 
     With the rotations ``G_k(t)`` fixed, a chain bone's transform is ``M_k = [G_k | tau_k]`` with
@@ -267,15 +273,16 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     normal equations of the pivots separate into a bone part and a frame part,
     ``A_ab = (below C below^T)_ab sum_t D_a^T D_b`` with ``C = Q33 - m m^T / n`` (``m`` the bones'
     weight sums): one (3K, 3K) solve, at a cost independent of the number of vertices. A ridge
-    (``ridge`` times the mean diagonal) toward the given pivots keeps a pivot that no motion determines
-    (a joint that does not bend) where it was.
+    ``ridge * n * T`` toward the given pivots keeps a pivot that the motion hardly determines (a joint
+    that does not bend, or a hinge's pivot along its axis) near the skeleton's joint, instead of far
+    away where its turn would fake a translation.
 
     Parameters
     ----------
     transforms : (T, K, 4, 4) a chain motion
     moments : (Q, A) of shapes (K, K, 4, 4), (K, T, 3, 4), the skinning moments of the weights
     parents, order : (K,); pivots : (K, 3) rest pivots; n_vertices : int
-    ridge : float
+    ridge : float, default :data:`PIVOT_RIDGE`
 
     Returns
     -------
@@ -299,7 +306,7 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     normal = ((rows.T @ rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
     below_g = np.einsum("ak,tki->tai", below[joints], g_bar)                     # (T, J, 3)
     rhs = -np.einsum("taij,tai->aj", D, below_g).ravel()
-    lam = ridge * max(float(np.mean(np.diag(normal))), 1e-300)
+    lam = (PIVOT_RIDGE if ridge is None else ridge) * n * T
     p0 = np.asarray(pivots, dtype=np.float64)
     solved = cho_solve(cho_factor(normal + lam * np.eye(3 * J)), rhs + lam * p0[joints].ravel())
     new_pivots = p0.copy()

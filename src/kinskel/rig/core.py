@@ -10,6 +10,7 @@ import numpy as np
 from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
+from .bones import bone_names, rest_orientations
 from .chain import chain_transforms, refit_chain, refit_pivots
 from .hierarchy import bone_hierarchy
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
@@ -53,6 +54,9 @@ class Rig:
     rest_vertices : (n, 3) float64, faces : (m, 3) int64
     times : (T,) float64 seconds
     segments : (n,) int64, the bone that owns every vertex
+    rest_orientations : (J, 3, 3) float64, every joint's rest axes in the world (columns X: bend axis,
+        Y: along the bone, Z), see :mod:`kinskel.rig.bones`; None: the world axes
+    chain : bool, every non-root joint only rotates about a pivot its parent carries
     notes : list of str, what was approximated (loops cut, segments too small to fit)
     timings : dict, seconds per stage
     """
@@ -73,6 +77,8 @@ class Rig:
     times: np.ndarray
     segments: np.ndarray
     root: int = 0
+    rest_orientations: np.ndarray | None = None
+    chain: bool = False
     notes: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
 
@@ -101,9 +107,30 @@ class Rig:
         return self.rest_positions - parent_pos
 
     @property
+    def orientations(self) -> np.ndarray:
+        """(J, 3, 3) every joint's rest axes in the world (the identity when the rig has none)."""
+        if self.rest_orientations is None:
+            return np.broadcast_to(np.eye(3), (self.n_joints, 3, 3))
+        return self.rest_orientations
+
+    @property
+    def joint_frames(self) -> np.ndarray:
+        """(J, 4, 4) every joint's rest frame: its axes (:attr:`orientations`) at its pivot."""
+        frames = translation_matrices(self.rest_positions)
+        frames[:, :3, :3] = self.orientations
+        return frames
+
+    @property
+    def rest_local_matrices(self) -> np.ndarray:
+        """(J, 4, 4) every joint's rest frame relative to its parent's (what a node hierarchy stores)."""
+        frames = self.joint_frames
+        parent = np.where((self.parents < 0)[:, None, None], np.eye(4), frames[np.maximum(self.parents, 0)])
+        return np.linalg.solve(parent, frames)
+
+    @property
     def world_matrices(self) -> np.ndarray:
-        """(T, J, 4, 4) world matrix of every joint (its pivot frame; rest orientation = world axes)."""
-        return self.transforms @ translation_matrices(self.rest_positions)
+        """(T, J, 4, 4) world matrix of every joint (its rest frame carried by its bone)."""
+        return self.transforms @ self.joint_frames
 
     @property
     def local_matrices(self) -> np.ndarray:
@@ -113,7 +140,7 @@ class Rig:
     def local_matrices_of(self, transforms: np.ndarray) -> np.ndarray:
         """(T, J, 4, 4) :attr:`local_matrices` of the bone ``transforms`` (T, J, 4, 4) from the rest pose
         (the rig's own motion or a re-posed one)."""
-        world = transforms @ translation_matrices(self.rest_positions)
+        world = transforms @ self.joint_frames
         parent = np.where((self.parents < 0)[None, :, None, None], np.eye(4),
                           world[:, np.maximum(self.parents, 0)])
         return np.linalg.solve(parent, world)
@@ -249,7 +276,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "weights")
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
     rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
-                    segments)
+                    segments, chain)
     rig.notes, rig.timings = notes, timings
     timings["total"] = time.perf_counter() - clock
     return rig
@@ -363,7 +390,8 @@ def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.
     return np.where(count[:, None] > 0, ends / np.maximum(count, 1.0)[:, None], node_rest[tails])
 
 
-def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, faces, times, segments) -> Rig:
+def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, faces, times, segments,
+              chain: bool) -> Rig:
     """The :class:`Rig` of a fitted hierarchy: joint names, pivots carried through every frame, local
     rotations."""
     heads, tails = hierarchy.heads, hierarchy.tails
@@ -372,11 +400,13 @@ def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, 
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
                                 np.append(rest_positions, np.ones((K, 1)), axis=1))
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
-    names = [("root" if j == hierarchy.root else "bone") + f"{j:02d}_{heads[j]}_{tails[j]}" for j in range(K)]
-    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions,
-               _tail_positions(hierarchy, node_rest, rest_positions), transforms,
+    tail_positions = _tail_positions(hierarchy, node_rest, rest_positions)
+    spine = hierarchy.bodies == hierarchy.bodies[hierarchy.root]
+    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine, rest_positions, rest)
+    orientations = rest_orientations(rest_positions, tail_positions, hierarchy.parents, hierarchy.order, rotations)
+    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, tail_positions, transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
-               np.asarray(times, dtype=np.float64), segments, hierarchy.root)
+               np.asarray(times, dtype=np.float64), segments, hierarchy.root, orientations, chain)
 
 
 def _pivot(node) -> np.ndarray:

@@ -43,6 +43,7 @@ class Hierarchy:
     order : (K,) int64, bones with every parent before its children (the search order)
     root : int, the root bone
     loop_closures : list of int, bones whose tail was already reached by another bone (a cycle)
+    bodies : (K,) int64, the rigid body of every bone (bones joined at topological nodes share one)
     """
 
     parents: np.ndarray
@@ -51,6 +52,7 @@ class Hierarchy:
     order: np.ndarray
     root: int
     loop_closures: list = field(default_factory=list)
+    bodies: np.ndarray | None = None
 
 
 def _components(n_nodes: int, edges: np.ndarray, joined: np.ndarray) -> np.ndarray:
@@ -153,4 +155,5 @@ def bone_hierarchy(edges: np.ndarray, segment_sizes: np.ndarray, motion: np.ndar
                     reached.add(int(tails[j]))
                     order.append(j)
                     queue.append(j)
-    return Hierarchy(parents, heads, tails, np.asarray(order, dtype=np.int64), roots[0], closures)
+    return Hierarchy(parents, heads, tails, np.asarray(order, dtype=np.int64), roots[0], closures,
+                     np.asarray(bodies, dtype=np.int64))

@@ -89,8 +89,12 @@ def _joint_index(rig: Rig, key) -> int:
     raise ValueError(f"no joint named {key!r} (joints: {', '.join(rig.joint_names)})")
 
 
+AXES = ("local", "world")
+"""The axes a POSES.json rotation is read in: every joint's own rest axes, or the world's."""
+
+
 def keyframe_rotations(rig: Rig, keyframes: list, n_frames: int | None = None,
-                       relative: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                       relative: bool = False, axes: str = "local") -> tuple[np.ndarray, np.ndarray]:
     """Per-frame local rotations interpolated (slerp) between keyframes.
 
     Parameters
@@ -103,11 +107,16 @@ def keyframe_rotations(rig: Rig, keyframes: list, n_frames: int | None = None,
     relative : bool
         Compose the keyed rotations onto the rig's own motion (frame t of the animation, looped), so that
         an edit adds to the recovered animation instead of replacing it.
+    axes : {"local", "world"}
+        Read a keyed rotation in the joint's own rest axes (:attr:`Rig.orientations`: X the bend axis,
+        Y along the bone; a turn about X bends the limb as the animation did) or in the world's.
 
     Returns
     -------
-    rotations : (T, J, 3, 3), root_translations : (T, 3)
+    rotations : (T, J, 3, 3) in world axes (as :func:`pose_transforms` takes them), root_translations : (T, 3)
     """
+    if axes not in AXES:
+        raise ValueError(f"axes must be one of {', '.join(AXES)}, got {axes!r}")
     keyframes = sorted(keyframes, key=lambda k: int(k["frame"]))
     if not keyframes:
         raise ValueError("no keyframes")
@@ -126,6 +135,10 @@ def keyframe_rotations(rig: Rig, keyframes: list, n_frames: int | None = None,
             out[:, j] = mats[0]
             continue
         out[:, j] = Slerp(times, Rotation.from_matrix(mats))(np.clip(frames, times[0], times[-1])).as_matrix()
+    keyed = sorted(tracks)
+    if axes == "local" and keyed:  # a turn R about a joint's own axes O is O R O^T in the world's
+        O = rig.orientations[keyed]
+        out[:, keyed] = O @ out[:, keyed] @ np.swapaxes(O, -1, -2)
     translation_keys = [(int(k["frame"]), k["root_translation"]) for k in keyframes if "root_translation" in k]
     if translation_keys:
         kt = np.array([k for k, _ in translation_keys], dtype=float)
