@@ -1,0 +1,277 @@
+"""Tests of the kinematic-chain rig and its animator-facing bones: constant offsets, the BVH alone
+reproducing the glb, joints oriented along their bones (in the written glb, and in Blender when a bpy
+environment is installed), names by place in the tree, and a knee bent about its local axis."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import kinskel
+import kinskel.rig as kr
+from kinskel.exchange import bvh, gltf
+from kinskel.synth import generate
+
+
+@pytest.fixture(scope="module")
+def creature():
+    animal = generate("quadruped", faces=3000, frames=8, seed=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(animal.vertices, animal.faces)
+    return animal, result
+
+
+@pytest.fixture(scope="module")
+def rig(creature):
+    animal, result = creature
+    return kr.build_rig(animal.vertices, animal.faces, result)
+
+
+def diagonal(vertices) -> float:
+    return float(np.linalg.norm(vertices[0].max(0) - vertices[0].min(0)))
+
+
+# ------------------------------------------------------------------------------------------ the chain
+def test_every_joint_keeps_a_constant_offset_to_its_parent(rig, creature):
+    animal, result = creature
+    d = diagonal(animal.vertices)
+    local = rig.local_matrices[..., :3, 3]                                  # (T, J, 3) in the parent's frame
+    joints = rig.parents >= 0
+    assert rig.chain and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
+    free = kr.build_rig(animal.vertices, animal.faces, result, chain=False)
+    free_local = free.local_matrices[..., :3, 3]
+    assert not free.chain and np.abs(free_local[:, joints] - free_local[:1, joints]).max() > 1e-4 * d
+    assert kr.reconstruction_error(rig, animal.vertices)["rms"] < 0.1
+
+
+def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain():
+    """On a snake made by a true chain (its true pivots and weights), the true motion is a fixed point of
+    the fit, and from a perturbed start the fit recovers it."""
+    from kinskel.rig import chain
+    from kinskel.rig.motion import skinning_moments, track_rows
+
+    snake = generate("snake", faces=1500, frames=5, seed=3)
+    rest, idx, w = snake.rest_vertices, snake.skin_indices, snake.skin_weights
+    parents = np.asarray(snake.joint_parents)
+    order = np.argsort([_depth(parents, j) for j in range(len(parents))], kind="stable")
+    true = snake.transforms
+    pivots = np.zeros((len(parents), 3))
+    for j in np.flatnonzero(parents >= 0):  # a point of every joint's axis: M_j p = M_parent p
+        turn = (true[:, j, :3, :3] - true[:, parents[j], :3, :3]).reshape(-1, 3)
+        gap = (true[:, parents[j], :3, 3] - true[:, j, :3, 3]).ravel()
+        pivots[j] = np.linalg.lstsq(turn, gap, rcond=None)[0]
+    np.testing.assert_allclose(chain.chain_transforms(true, parents, order, pivots), true, atol=1e-9)
+    tracks = track_rows(snake.vertices)
+    moments = skinning_moments(rest, tracks, idx, w, len(parents))
+    K, T = len(parents), snake.n_frames
+    none = (np.zeros((K, 4, 4)), np.zeros((K, T, 3, 4)))
+    sums = (len(rest), snake.vertices.sum(axis=1), np.einsum("tni,tni->t", snake.vertices, snake.vertices))
+    kept, objective = chain.refit_chain(true, moments, none, parents, order, pivots, sums, sweeps=2)
+    np.testing.assert_allclose(kept, true, atol=1e-7)
+    shaken = true.copy()
+    shaken[1:, :, :3, :3] = Rotation.from_rotvec(np.full((K, 3), 0.05)).as_matrix() @ true[1:, :, :3, :3]
+    shaken = chain.chain_transforms(shaken, parents, order, pivots)
+    before = np.sum((kr.skin(rest, idx, w, shaken) - snake.vertices) ** 2)
+    fitted, objective = chain.refit_chain(shaken, moments, none, parents, order, pivots, sums, sweeps=8)
+    after = np.sum((kr.skin(rest, idx, w, fitted) - snake.vertices) ** 2)
+    assert after < 1e-6 * before and np.isclose(objective.sum(), after, rtol=1e-6, atol=1e-9)
+
+
+def _depth(parents, j) -> int:
+    return 0 if parents[j] < 0 else 1 + _depth(parents, parents[j])
+
+
+def read_bvh(text: str) -> dict:
+    """A BVH reader: joint names, parents, offsets, channel counts and the motion table."""
+    tokens = text.split()
+    names, parents, offsets, stack, k = [], [], [], [], 0
+    end_site = False
+    while tokens[k] != "MOTION":
+        word = tokens[k]
+        if word in ("ROOT", "JOINT"):
+            names.append(tokens[k + 1])
+            parents.append(stack[-1] if stack else -1)
+            k += 2
+        elif word == "End":
+            end_site = True
+            k += 2
+        elif word == "{":
+            stack.append(None if end_site else len(names) - 1)
+            k += 1
+        elif word == "}":
+            stack.pop()
+            end_site = False
+            k += 1
+        elif word == "OFFSET":
+            if not end_site:
+                offsets.append([float(x) for x in tokens[k + 1:k + 4]])
+            k += 4
+        elif word == "CHANNELS":
+            k += 2 + int(tokens[k + 1])
+        else:
+            k += 1
+    frames = int(tokens[k + 2])
+    table = np.array(tokens[k + 6:], dtype=float).reshape(frames, -1)
+    return {"names": names, "parents": np.array(parents), "offsets": np.array(offsets), "table": table}
+
+
+def bvh_world(parsed: dict) -> np.ndarray:
+    """(T, J, 4, 4) forward kinematics of a parsed BVH (ZXY Euler channels, 6 on the root, 3 elsewhere)."""
+    table, parents = parsed["table"], parsed["parents"]
+    T, J = len(table), len(parents)
+    angles = np.concatenate([table[:, 3:6], table[:, 6:]], axis=1).reshape(T, J, 3)
+    local = np.zeros((T, J, 4, 4))
+    local[..., :3, :3] = Rotation.from_euler("ZXY", angles.reshape(-1, 3), degrees=True).as_matrix().reshape(T, J, 3, 3)
+    local[..., :3, 3] = parsed["offsets"]
+    local[:, 0, :3, 3] = table[:, :3]
+    local[..., 3, 3] = 1.0
+    world = np.empty_like(local)
+    for j in range(J):  # parents come first in a BVH file
+        world[:, j] = local[:, j] if parents[j] < 0 else world[:, parents[j]] @ local[:, j]
+    return world
+
+
+def test_the_bvh_alone_drives_the_mesh_as_the_glb_does(rig, tmp_path):
+    parsed = read_bvh(bvh.export_rig(rig, tmp_path / "rig.bvh").read_text())
+    index = [parsed["names"].index(name) for name in rig.joint_names]
+    world = bvh_world(parsed)[:, index]                                     # (T, J, 4, 4) in rig order
+    skinned = kr.skin(rig.rest_vertices, rig.indices, rig.weights, world @ np.linalg.inv(rig.joint_frames))
+    from_glb = gltf.load(gltf.export_rig(rig, tmp_path / "rig.glb")).vertices
+    assert np.abs(skinned - from_glb).max() < 1e-3 * diagonal(from_glb)
+
+
+# ------------------------------------------------------------------------------------------ the bones
+def _glb_rest_frames(path) -> tuple[list, np.ndarray, list]:
+    """Joint names, world rest matrices (J, 4, 4) and children lists of a written glb's joint nodes."""
+    import pygltflib
+
+    doc = pygltflib.GLTF2().load(str(path))
+    joints = doc.skins[0].joints
+    local = {}
+    for j in joints:
+        node = doc.nodes[j]
+        M = np.eye(4)
+        M[:3, :3] = Rotation.from_quat(node.rotation or [0, 0, 0, 1]).as_matrix()
+        M[:3, 3] = node.translation or [0, 0, 0]
+        local[j] = M
+    parent = {c: j for j in joints for c in (doc.nodes[j].children or [])}
+    world = {}
+
+    def resolve(j):
+        if j not in world:
+            world[j] = local[j] if j not in parent else resolve(parent[j]) @ local[j]
+        return world[j]
+
+    return ([doc.nodes[j].name for j in joints], np.stack([resolve(j) for j in joints]),
+            [[joints.index(c) for c in (doc.nodes[j].children or [])] for j in joints])
+
+
+def _bone_ends(rig) -> dict:
+    """Joint -> the mean rest pivot of its children that start at its bone's end."""
+    ends = {}
+    for j, children in enumerate(rig.children):
+        at_end = [c for c in children if rig.heads[c] == rig.tails[j]]
+        if at_end:
+            ends[j] = rig.rest_positions[at_end].mean(axis=0)
+    return ends
+
+
+def test_each_joint_of_the_glb_points_along_its_bone_to_its_child(rig, tmp_path):
+    names, world, _ = _glb_rest_frames(gltf.export_rig(rig, tmp_path / "rig.glb"))
+    assert names == rig.joint_names
+    ends = _bone_ends(rig)
+    assert len(ends) >= 5
+    for j, end in ends.items():  # a loop over joints
+        direction = end - world[j, :3, 3]
+        cos = world[j, :3, 1] @ direction / np.linalg.norm(direction)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 5.0, rig.joint_names[j]
+    axes = world[:, :3, :3]
+    np.testing.assert_allclose(axes @ np.swapaxes(axes, 1, 2), np.broadcast_to(np.eye(3), axes.shape), atol=1e-6)
+
+
+BLENDER_BONES = '''
+import sys, json
+import bpy, numpy as np
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=sys.argv[1])
+armature = [o for o in bpy.data.objects if o.type == "ARMATURE"][0]
+bones = {b.name: {"head": [float(x) for x in b.head_local], "y": np.array(b.matrix_local)[:3, 1].tolist()}
+         for b in armature.data.bones}
+print("KINSKEL", json.dumps(bones))
+'''
+
+
+def test_blender_imports_bones_along_the_limbs(rig, tmp_path):
+    from kinskel.exchange.blender import INSTALL_HINT, bpy_python
+
+    python = bpy_python()
+    if python is None:
+        pytest.skip(f"no Python with bpy: {INSTALL_HINT}")
+    path = gltf.export_rig(rig, tmp_path / "rig.glb")
+    script = tmp_path / "bones.py"
+    script.write_text(BLENDER_BONES)
+    run = subprocess.run([python, str(script), str(path)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    bones = json.loads(run.stdout.split("KINSKEL", 1)[1].splitlines()[0])
+    to_blender = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])            # glTF's Y-up to Blender's Z-up
+    for j, end in _bone_ends(rig).items():  # a loop over joints
+        bone = bones[rig.joint_names[j]]
+        direction = to_blender @ end - np.array(bone["head"])
+        cos = np.array(bone["y"]) @ direction / np.linalg.norm(direction)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 5.0, rig.joint_names[j]
+
+
+def test_names_by_place_in_the_tree_are_unique_stable_and_sided(rig, creature):
+    animal, result = creature
+    names = rig.joint_names
+    assert len(set(names)) == len(names) and names[rig.root] == "root"
+    assert all(n == "root" or n.startswith(("spine_", "limb")) for n in names)
+    left = {n[:-2] for n in names if n.endswith("_L")}
+    right = {n[:-2] for n in names if n.endswith("_R")}
+    assert len(left) >= 4 and left == right                               # the legs, in mirror pairs
+    again = kr.build_rig(animal.vertices, animal.faces, result)
+    assert again.joint_names == names
+    for j in np.flatnonzero(rig.parents >= 0):  # a limb bone's predecessor in its limb is its parent
+        name = names[j]
+        if name.startswith("limb") and not name.split("_")[1].startswith("1"):
+            limb, k = name.split("_")[:2]
+            assert names[rig.parents[j]].split("_")[:2] == [limb, str(int(k) - 1)]
+
+
+def test_a_knee_bent_about_its_local_axis_bends_in_the_plane_of_the_animation(rig):
+    """The joint that bends most in the animation, and in one plane (a hinge): key it 40° about its
+    local X through POSES.json's keyframes; its bone's end moves in the plane the animation moved it in
+    (both seen from the parent bone)."""
+    best, plane = None, None
+    for j in np.flatnonzero(rig.parents >= 0):  # a loop over joints
+        parent = rig.parents[j]
+        tail = np.append(rig.tail_positions[j], 1.0)
+        seen = np.linalg.solve(rig.transforms[:, parent], (rig.transforms[:, j] @ tail)[..., None])[:, :3, 0]
+        arms = seen - rig.rest_positions[j]
+        turn = np.degrees(np.arccos(np.clip((arms @ arms[0]) / np.linalg.norm(arms, axis=1) / np.linalg.norm(arms[0]), -1, 1)))
+        s = np.linalg.svd(arms / np.linalg.norm(arms, axis=1, keepdims=True), compute_uv=False)
+        if turn.max() > 15 and s[2] < 0.05 * s[0] and (best is None or turn.max() > best[1]):
+            normal = np.linalg.svd(arms)[2][2]
+            best, plane = (j, turn.max()), normal
+    assert best is not None, "no joint bends like a hinge"
+    j = best[0]
+    keys = [{"frame": 0, "rotations": {rig.joint_names[j]: [0, 0, 0]}},
+            {"frame": 1, "rotations": {rig.joint_names[j]: {"axis_angle": [40, 0, 0]}}}]
+    rotations, moves = kr.keyframe_rotations(rig, keys)
+    posed = kr.pose_transforms(rig, rotations, moves)
+    tail = np.append(rig.tail_positions[j], 1.0)
+    seen = np.linalg.solve(posed[:, rig.parents[j]], (posed[:, j] @ tail)[..., None])[:, :3, 0]
+    bent = seen[1] - rig.rest_positions[j]
+    rest = seen[0] - rig.rest_positions[j]
+    assert np.degrees(np.arccos(np.clip(bent @ rest / np.linalg.norm(bent) / np.linalg.norm(rest), -1, 1))) > 30
+    normal = np.cross(rest, bent)
+    cos = abs(normal @ plane) / np.linalg.norm(normal)
+    assert np.degrees(np.arccos(min(cos, 1.0))) < 10.0
+    world, _ = kr.keyframe_rotations(rig, keys, axes="world")               # the old convention: world axes
+    np.testing.assert_allclose(world[1, j], Rotation.from_rotvec([np.radians(40), 0, 0]).as_matrix(), atol=1e-12)
