@@ -1,9 +1,11 @@
 """Rig benchmark: how well the rig's skinning reproduces the animation, and how fast, side by side with
 Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
 
-    /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem]
+    /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem] [--only samba,crane]
 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
+kinskel's rig is the default kinematic chain (joints only rotate, constant offsets); its free-bone
+variant (``build_rig(..., chain=False)``, every bone its own rigid motion) is reported beside it.
 kinskel's time is split into the extraction (skeleton, segmentation) and the rig (motion + weights);
 the generated creatures also report the angle error of the recovered bone rotations against the truth
 (global: world rotation per true bone; local: relative to the parent bone).
@@ -36,14 +38,21 @@ from kinskel.synth import generate  # noqa: E402
 DATA = ROOT.parent / "shared" / "data"
 
 
-def cases(quick: bool):
-    for name in ("horse-gallop", "cat-poses"):
+REAL = ("horse-gallop", "cat-poses", "samba", "crane", "cesiumman-walk")
+
+
+def cases(quick: bool, only=None):
+    for name in REAL:
+        if only and name not in only:
+            continue
         path = DATA / f"{name}.npz"
         if path.exists():
             with np.load(path) as d:
                 yield name, np.asarray(d["vertices"], np.float64), d["faces"], None
     faces, frames = (3000, 8) if quick else (8000, 24)
     for shape in ("hand", "humanoid", "quadruped", "snake", "ring"):
+        if only and f"synth-{shape}" not in only:
+            continue
         creature = generate(shape, faces=faces, frames=frames, seed=1)
         yield f"synth-{shape}", creature.vertices, creature.faces, creature
 
@@ -80,6 +89,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs of each case (median times)")
     parser.add_argument("--dem-iterations", type=int, default=30, help="Dem Bones' default")
     parser.add_argument("--no-dem", action="store_true")
+    parser.add_argument("--only", help="comma-separated case names (e.g. samba,crane,synth-hand)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     small = generate("snake", faces=600, frames=4, seed=0)
@@ -87,13 +97,15 @@ def main() -> None:
     kr.build_rig(small.vertices, small.faces, kinskel.extract(small.vertices, small.faces))
     print(f"warm-up (compiled kernels loaded or compiled, once per process, not in the times): "
           f"{time.perf_counter() - start:.2f} s\n")
-    header = (f"{'case':<16}{'n':>6}{'T':>4}{'bones':>6} | {'kinskel rms%':>12}{'max%':>7}{'extract s':>10}"
+    header = (f"{'case':<16}{'n':>6}{'T':>4}{'bones':>6} | {'chain rms%':>10}{'max%':>7}{'free rms%':>10}"
+              f"{'extract s':>10}"
               f"{'rig s':>7} | {'rot° glob':>9}{'loc':>6}{'max':>6} | {'dem rms%':>9}{'max%':>7}{'time s':>8}"
               f"{'bones':>8} | {'speed-up':>8}")
     print(header)
     print("-" * len(header))
     met = []
-    for name, vertices, faces, creature in cases(args.quick):
+    only = set(args.only.split(",")) if args.only else None
+    for name, vertices, faces, creature in cases(args.quick, only):
         t_extract, t_rig, t_dem, dem = [], [], [], None
         for _ in range(max(1, args.repeat)):  # interleaved, so both see the same load
             start = time.perf_counter()
@@ -109,13 +121,15 @@ def main() -> None:
                 t_dem.append(dem["time"])
         t_extract, t_rig = float(np.median(t_extract)), float(np.median(t_rig))
         error = kr.reconstruction_error(rig, vertices)
+        free = kr.reconstruction_error(kr.build_rig(vertices, faces, result, chain=False), vertices)
         rot = f"{'':>9}{'':>6}{'':>6}"
         if creature is not None:
             e = rotation_errors(rig, creature.transforms, creature.joint_parents, creature.skin_indices,
                                 creature.skin_weights)
             rot = f"{e['global_mean']:>9.2f}{e['local_mean']:>6.2f}{e['global_max']:>6.1f}"
         line = (f"{name:<16}{vertices.shape[1]:>6}{vertices.shape[0]:>4}{rig.n_joints:>6} | "
-                f"{error['rms']:>12.3f}{error['max']:>7.2f}{t_extract:>10.2f}{t_rig:>7.2f} | {rot} | ")
+                f"{error['rms']:>10.3f}{error['max']:>7.2f}{free['rms']:>10.3f}{t_extract:>10.2f}{t_rig:>7.2f} | "
+                f"{rot} | ")
         if args.no_dem:
             print(line + "(skipped)", flush=True)
             continue
@@ -123,13 +137,14 @@ def main() -> None:
             print(line + dem["error"], flush=True)
             continue
         speed = float(np.median(t_dem)) / (t_extract + t_rig)
-        met.append((name, error["rms"] <= dem["rms"], speed >= 5.0))
+        met.append((name, error["rms"] <= dem["rms"], speed >= 10.0))
         print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{np.median(t_dem):>8.2f}{dem['used']:>4}/{dem['bones']:<3} | "
               f"{speed:>7.1f}x", flush=True)
     print("\nbones: Dem Bones' bones with non-zero weight / returned, for the bone count kinskel found "
           "(it may return fewer); speed-up: Dem Bones' median time / kinskel's (extract + rig).")
     for name, rms_ok, speed_ok in met:
-        print(f"{name:<16} rms no worse: {'yes' if rms_ok else 'NO'}   >= 5x faster: {'yes' if speed_ok else 'NO'}")
+        print(f"{name:<16} chain rms no worse: {'yes' if rms_ok else 'NO'}   >= 10x faster: "
+              f"{'yes' if speed_ok else 'NO'}")
 
 
 if __name__ == "__main__":

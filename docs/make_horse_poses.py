@@ -3,9 +3,11 @@
     kinskel extract ../shared/data/horse-gallop.npz -o horse-out
     python docs/make_horse_poses.py horse-out docs/horse-poses.json
 
-Bone names come from skeleton node ids (``boneKK_HEAD_TAIL``), so they change whenever the skeleton does.
-Each body part of PARTS is a point of the rest pose in fractions of its bounding box (x across the body, y up,
-z from tail to head); the part's bone is the one whose midpoint at rest is nearest to it.
+Bone names come from the bones' places in the tree (``spine_2``, ``limb3_2_L``), so they change when the
+skeleton's shape does. Each body part of PARTS is a point of the rest pose in fractions of its bounding box
+(x across the body, y up, z from tail to head); the part's bone is the one whose midpoint at rest is nearest
+to it. The rotations are about the world axes (``"axes": "world"``), so the file reads the same whatever
+the joints' own axes are.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def main() -> None:
     specs = [spec for _, spec in PARTS.values()]
     moved = ",\n      ".join(f'"{name}": {json.dumps(spec)}' for name, spec in zip(names, specs))
     with open(args.json, "w") as out:
-        out.write(f'{{"frames": {FRAMES}, "fps": 24,\n "keyframes": [\n'
+        out.write(f'{{"frames": {FRAMES}, "fps": 24, "axes": "world",\n "keyframes": [\n'
                   f'   {{"frame": 0, "rotations": {{\n      {rest}}}}},\n'
                   f'   {{"frame": {FRAMES - 1}, "rotations": {{\n      {moved}}}}}]}}\n')
     print(f"wrote {args.json}")

@@ -128,7 +128,7 @@ def bone_names(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.nda
     ----------
     parents, order : (K,) the hierarchy; heads_nodes, tails_nodes : (K,) skeleton nodes of every bone
     spine : (K,) bool, the bones of the root's rigid body (the root included)
-    heads : (K, 3) rest pivots; vertices : (n, 3) the rest shape (for its mirror plane)
+    heads : (K, 3) rest positions of the head nodes; vertices : (n, 3) the rest shape (for its mirror plane)
 
     Returns
     -------

@@ -66,6 +66,25 @@ def chain_transforms(transforms: np.ndarray, parents: np.ndarray, order: np.ndar
     return out
 
 
+def joint_centres(transforms: np.ndarray, parents: np.ndarray, pivots: np.ndarray,
+                  ridge: float = 1e-3) -> np.ndarray:
+    """(K, 3) every joint's centre from free bone motions: the point that the bone and its parent move
+    alike, ``argmin_p sum_t |M_j(t) p - M_parent(t) p|^2 + ridge T |p - p0|^2`` (a 3 x 3 solve per
+    joint; the ridge keeps a joint that hardly bends, or a hinge's centre along its axis, near the
+    skeleton's ``pivots`` (K, 3)); the root keeps its pivot."""
+    joints = np.flatnonzero(parents >= 0)
+    T = len(transforms)
+    bone, parent = transforms[:, joints], transforms[:, parents[joints]]                # (T, J, 4, 4)
+    turn = bone[..., :3, :3] - parent[..., :3, :3]
+    gap = parent[..., :3, 3] - bone[..., :3, 3]
+    lam = ridge * T
+    normal = np.einsum("tjab,tjac->jbc", turn, turn) + lam * np.eye(3)
+    rhs = np.einsum("tjab,tja->jb", turn, gap) + lam * pivots[joints]
+    out = np.array(pivots, dtype=np.float64)
+    out[joints] = np.linalg.solve(normal, rhs[..., None])[..., 0]
+    return out
+
+
 def refit_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
                 pivots: np.ndarray, frame_sums: tuple, sweeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Chain bone motion refitted to the animation under fixed skin weights (see the module docstring).

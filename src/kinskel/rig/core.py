@@ -11,7 +11,7 @@ from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
 from .bones import bone_names, rest_orientations
-from .chain import chain_transforms, refit_chain, refit_pivots
+from .chain import chain_transforms, joint_centres, refit_chain, refit_pivots
 from .hierarchy import bone_hierarchy
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
@@ -22,7 +22,10 @@ __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matr
 CHAIN_SWEEPS = 4
 """Passes over the bones per chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
 
-CHAIN_ROUNDS = 24
+FREE_ROUNDS = 8
+"""Rounds of the free fit (the default for free bones, and the chain fit's start)."""
+
+CHAIN_ROUNDS = 12
 """Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`)."""
 
 CHAIN_INNER = 4
@@ -202,7 +205,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, 24 for the chain, which stops earlier when a round lowers the skinning error by
+        for free bones, 12 for the chain, which stops earlier when a round lowers the skinning error by
         less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
         the skinning objective under the fitted weights; the chain: its rotations and pivots
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
@@ -252,14 +255,19 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
     transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
     pivots = node_rest[hierarchy.heads]
-    if chain:
-        transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
     if sweeps is None:
         sweeps = CHAIN_SWEEPS if chain else 1
     if iterations is None:
-        iterations = CHAIN_ROUNDS if chain else 8
+        iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
+    if chain:
+        if refine and len(frames) > 1:  # start from the free fit, its joint centres, and the nearest chain
+            transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
+                                                          core, hierarchy.order, iterations=FREE_ROUNDS,
+                                                          sweeps=1, ridge=ridge, anchor=anchor)
+            pivots = joint_centres(transforms, hierarchy.parents, pivots)
+        transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
     if chain and len(frames) > 1:
         transforms, weights, pivots = _fit_chain(rest, frames, transforms, indices, weights, segments, core,
                                                  hierarchy, pivots, iterations=iterations if refine else 0,
@@ -402,7 +410,7 @@ def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, 
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
     tail_positions = _tail_positions(hierarchy, node_rest, rest_positions)
     spine = hierarchy.bodies == hierarchy.bodies[hierarchy.root]
-    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine, rest_positions, rest)
+    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine, node_rest[heads], rest)
     orientations = rest_orientations(rest_positions, tail_positions, hierarchy.parents, hierarchy.order, rotations)
     return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, tail_positions, transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
