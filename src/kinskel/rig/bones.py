@@ -13,8 +13,9 @@ topological nodes, :mod:`kinskel.rig.hierarchy`) are ``spine_1``, ``spine_2``, .
 order. Every other bone belongs to a *limb*, a chain of bones each the only child at its parent's end;
 limbs are numbered in the hierarchy's order and their bones counted from 1 (``limb2_3``). Where the rest
 shape has a mirror symmetry (a plane through its centroid, normal to one of its principal axes, that maps
-most of the surface onto itself; of those, the one that pairs the most limbs), two limbs that start at
-mirror points share a number and get the sides ``_L`` (the side the plane's normal points to: +x when
+most of the surface onto itself; of those, the one that pairs the most limbs), two limbs at mirror places
+(the mean of their bones' midpoints; a leg may start on the plane, at the saddle where it leaves the
+body) share a number and get the sides ``_L`` (the side the plane's normal points to: +x when
 the plane is x = const) and ``_R``. The names
 depend only on the skeleton's shape and the hierarchy, so a rerun on the same input gives the same names.
 """
@@ -31,9 +32,9 @@ MIRROR_TOLERANCE = 0.05
 """A shape is mirror-symmetric when the median distance of its reflected vertices to the surface is at
 most this fraction of its diagonal."""
 
-PAIR_TOLERANCE = 0.05
-"""Two limbs are mirror images when one's reflected start is this close (fraction of the diagonal) to
-the other's."""
+PAIR_TOLERANCE = 0.1
+"""Two limbs are mirror images when one's reflected place is this close (fraction of the diagonal) to
+the other's (and they are each other's nearest): loose, as the rest pose may be a step of a gait."""
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -121,14 +122,15 @@ def _limbs(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.ndarray
 
 
 def bone_names(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.ndarray, order: np.ndarray,
-               spine: np.ndarray, heads: np.ndarray, vertices: np.ndarray) -> list:
+               spine: np.ndarray, midpoints: np.ndarray, vertices: np.ndarray) -> list:
     """Names of the bones by their place in the tree (see the module docstring).
 
     Parameters
     ----------
     parents, order : (K,) the hierarchy; heads_nodes, tails_nodes : (K,) skeleton nodes of every bone
     spine : (K,) bool, the bones of the root's rigid body (the root included)
-    heads : (K, 3) rest positions of the head nodes; vertices : (n, 3) the rest shape (for its mirror plane)
+    midpoints : (K, 3) rest midpoint of every bone (between its skeleton nodes); vertices : (n, 3) the rest
+        shape (for its mirror plane)
 
     Returns
     -------
@@ -143,7 +145,7 @@ def bone_names(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.nda
     for i, j in enumerate(j for j in order if spine[j] and j != root):
         names[j] = f"spine_{i + 1}"
     limbs = _limbs(parents, heads_nodes, tails_nodes, order, spine)
-    sides = _mirror_pairs([heads[limb[0]] for limb in limbs], vertices)
+    sides = _mirror_pairs([midpoints[limb].mean(axis=0) for limb in limbs], vertices)
     number, numbers = 0, [0] * len(limbs)
     for a, limb in enumerate(limbs):  # a loop over limbs, in the hierarchy's order
         partner = sides[a][1]
@@ -160,7 +162,7 @@ def bone_names(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.nda
 
 
 def _mirror_pairs(starts: list, vertices: np.ndarray) -> list:
-    """For every limb start (3,), its side ('L', 'R' or '') and its mirror partner's index (or None), by
+    """For every limb's place (3,), its side ('L', 'R' or '') and its mirror partner's index (or None), by
     the candidate plane (:func:`mirror_planes`) that pairs the most limbs (a thin body is also nearly
     symmetric front to back; its limbs are not)."""
     best = [("", None)] * len(starts)
@@ -181,7 +183,7 @@ def _pairs_across(starts: np.ndarray, centre: np.ndarray, normal: np.ndarray, di
     offset = (starts - centre) @ normal
     reflected = starts - 2.0 * offset[:, None] * normal
     distance = np.linalg.norm(reflected[:, None] - starts[None], axis=2)     # (L, L)
-    away = np.abs(offset) > 0.5 * PAIR_TOLERANCE * diagonal
+    away = np.abs(offset) > 0.2 * PAIR_TOLERANCE * diagonal
     distance[~(away[:, None] & away[None] & (np.sign(offset)[:, None] != np.sign(offset)[None]))] = np.inf
     nearest = np.argmin(distance, axis=1)
     for a, b in enumerate(nearest):  # a loop over limbs

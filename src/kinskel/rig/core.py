@@ -254,29 +254,12 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "blend")
     core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
     transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
-    pivots = node_rest[hierarchy.heads]
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
-    if sweeps is None:
-        sweeps = CHAIN_SWEEPS if chain else 1
-    if iterations is None:
-        iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
-    if chain:
-        if refine and len(frames) > 1:  # start from the free fit, its joint centres, and the nearest chain
-            transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
-                                                          core, hierarchy.order, iterations=FREE_ROUNDS,
-                                                          sweeps=1, ridge=ridge, anchor=anchor)
-            pivots = joint_centres(transforms, hierarchy.parents, pivots)
-        transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
-    if chain and len(frames) > 1:
-        transforms, weights, pivots = _fit_chain(rest, frames, transforms, indices, weights, segments, core,
-                                                 hierarchy, pivots, iterations=iterations if refine else 0,
-                                                 sweeps=sweeps, ridge=ridge, anchor=anchor, refine=refine,
-                                                 tolerance=tolerance)
-    elif refine and len(frames) > 1:
-        transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
-                                                      core, hierarchy.order, iterations=iterations,
-                                                      sweeps=sweeps, ridge=ridge, anchor=anchor)
+    fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
+               tolerance=tolerance)
+    transforms, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
+                                              hierarchy, node_rest[hierarchy.heads], **fit)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)
@@ -288,6 +271,33 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     rig.notes, rig.timings = notes, timings
     timings["total"] = time.perf_counter() - clock
     return rig
+
+
+def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
+                sweeps, iterations, ridge, anchor, tolerance):
+    """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
+    and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres).
+    Returns (transforms, weights, pivots)."""
+    if sweeps is None:
+        sweeps = CHAIN_SWEEPS if chain else 1
+    if iterations is None:
+        iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
+    moving = len(frames) > 1
+    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor)
+    if refine and moving:
+        rounds = FREE_ROUNDS if chain else iterations
+        transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
+                                                      hierarchy.order, iterations=rounds, **free)
+        if chain:
+            pivots = joint_centres(transforms, hierarchy.parents, pivots)
+    if not chain:
+        return transforms, weights, pivots
+    transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
+    if not moving:
+        return transforms, weights, pivots
+    return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
+                      iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
+                      refine=refine, tolerance=tolerance)
 
 
 def _lap(timings: dict, clock: float, stage: str) -> None:
@@ -410,7 +420,8 @@ def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, 
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
     tail_positions = _tail_positions(hierarchy, node_rest, rest_positions)
     spine = hierarchy.bodies == hierarchy.bodies[hierarchy.root]
-    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine, node_rest[heads], rest)
+    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine,
+                       0.5 * (node_rest[heads] + node_rest[tails]), rest)
     orientations = rest_orientations(rest_positions, tail_positions, hierarchy.parents, hierarchy.order, rotations)
     return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, tail_positions, transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
