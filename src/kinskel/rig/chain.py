@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from .motion import _kabsch_rotation
 
@@ -315,19 +314,19 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     G = transforms[..., :3, :3]
     Q33 = Q[:, :, 3, 3]
     mass = Q33.sum(axis=1)                                                       # (K,) sum_i w_ik
-    g = np.einsum("tlij,lkj->tki", G, Q[:, :, :3, 3]) - A[..., 3].transpose(1, 0, 2)   # (T, K, 3)
+    g = _carried(np.ascontiguousarray(G), np.ascontiguousarray(Q[:, :, :3, 3])) - A[..., 3].transpose(1, 0, 2)
     g_bar = g - mass[None, :, None] * g.sum(axis=1, keepdims=True) / n
     joints = np.flatnonzero(parents >= 0)
     J = len(joints)
     D = (G[:, np.maximum(parents, 0)] - G)[:, joints]                            # (T, J, 3, 3)
-    C = below @ (Q33 - np.outer(mass, mass) / n) @ below.T
-    rows = D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J)                        # [(t, i), (a, j)]
-    normal = ((rows.T @ rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
+    C = np.einsum("ak,kl->al", np.einsum("ak,kl->al", below, Q33 - np.outer(mass, mass) / n), below.T)
+    rows = np.ascontiguousarray(D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J))  # [(t, i), (a, j)]
+    normal = (_gram(rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
     below_g = np.einsum("ak,tki->tai", below[joints], g_bar)                     # (T, J, 3)
     rhs = -np.einsum("taij,tai->aj", D, below_g).ravel()
     lam = (PIVOT_RIDGE if ridge is None else ridge) * n * T
     p0 = np.asarray(pivots, dtype=np.float64)
-    solved = cho_solve(cho_factor(normal + lam * np.eye(3 * J)), rhs + lam * p0[joints].ravel())
+    solved = _cholesky_solve(normal + lam * np.eye(3 * J), rhs + lam * p0[joints].ravel())
     new_pivots = p0.copy()
     new_pivots[joints] = solved.reshape(-1, 3)
     # the root's translation that the elimination left: tau_r = -(m . (L p) + sum_k g_k) / n
@@ -336,3 +335,59 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     root = int(np.flatnonzero(parents < 0)[0])
     out[:, root, :3, 3] = -(np.einsum("l,tli->ti", mass, hung) + g.sum(axis=1)) / n
     return new_pivots, chain_transforms(out, parents, order, new_pivots)
+
+
+# The pivot solve's products and its (3K, 3K) solve are small: compiled loops, not BLAS, whose threads
+# cost far more than these products on a loaded machine (tens of ms against a fraction of one).
+@numba.njit(cache=True, nogil=True)
+def _carried(G, q):  # pragma: no cover - compiled
+    """(T, K, 3) ``sum_l G_l(t) q[l, k]`` of rotations ``G`` (T, K, 3, 3) and vectors ``q`` (K, K, 3)."""
+    T, K = G.shape[:2]
+    out = np.zeros((T, K, 3))
+    for t in range(T):
+        for l in range(K):
+            for k in range(K):
+                for i in range(3):
+                    out[t, k, i] += G[t, l, i, 0] * q[l, k, 0] + G[t, l, i, 1] * q[l, k, 1] + G[t, l, i, 2] * q[l, k, 2]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _gram(X):  # pragma: no cover - compiled
+    """``X^T X`` of a (m, p) matrix."""
+    m, p = X.shape
+    out = np.zeros((p, p))
+    for r in range(m):
+        for a in range(p):
+            x = X[r, a]
+            if x != 0.0:
+                for b in range(p):
+                    out[a, b] += x * X[r, b]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _cholesky_solve(A, b):  # pragma: no cover - compiled
+    """``A^-1 b`` of a symmetric positive definite ``A`` (p, p) by its Cholesky factor."""
+    p = len(b)
+    L = np.zeros((p, p))
+    for j in range(p):
+        d = A[j, j]
+        for q in range(j):
+            d -= L[j, q] * L[j, q]
+        L[j, j] = np.sqrt(max(d, 1e-300))
+        for i in range(j + 1, p):
+            v = A[i, j]
+            for q in range(j):
+                v -= L[i, q] * L[j, q]
+            L[i, j] = v / L[j, j]
+    x = b.copy()
+    for i in range(p):
+        for q in range(i):
+            x[i] -= L[i, q] * x[q]
+        x[i] /= L[i, i]
+    for i in range(p - 1, -1, -1):
+        for q in range(i + 1, p):
+            x[i] -= L[q, i] * x[q]
+        x[i] /= L[i, i]
+    return x
