@@ -1,6 +1,8 @@
 """From kinematic skeleton to animation rig: hierarchy, bone motion, skin weights, re-animation, export.
 
-- :func:`build_rig` turns an extraction result into a :class:`Rig` (bones = skeleton edges);
+- :func:`build_rig` turns an extraction result into a :class:`Rig` (bones = skeleton edges), by default a
+  kinematic chain (:mod:`kinskel.rig.chain`) with joints oriented along their bones and named by place in
+  the tree (:mod:`kinskel.rig.bones`);
 - :func:`reconstruction_error` measures how well the rig's skinning reproduces the animation;
 - :func:`pose` re-animates the shape with new joint rotations (the paper's Fig. 7);
 - :mod:`kinskel.rig.glb` and :mod:`kinskel.rig.bvh` write the rig as glTF 2.0 binary and BVH (the writers

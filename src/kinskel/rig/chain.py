@@ -11,10 +11,15 @@ update rotates about ``c``, ``u_i = sum_{k in S(j)} w_ik (M_k p_i - c)``, and a 
 rotation ``dR`` minimises ``sum_i |dR u_i - (u_i + r_i)|^2`` (``r_i`` the residual): a Procrustes problem
 without translation (Kabsch's SVD of ``sum_i u_i (u_i + r_i)^T``), solved for every frame. The root's update
 is a rigid Procrustes of the whole skinned mesh onto the frame. Each update lowers the objective, so the
-passes converge; each pass costs O(T * (vertex influences) * tree depth), and the frames (independent
-once the weights are fixed) run in parallel. Every bone is also pulled toward its own segment's
-rigid fit (the ``anchor`` of :func:`kinskel.rig.motion.refit_transforms`), so that a bone its weights
-barely use keeps the motion of its segment.
+passes converge. The sums over vertices that ``H`` needs are sums of the skinning moments of the weights
+(:func:`kinskel.rig.motion.skinning_moments`), so a pass costs O(T * K * tree depth * neighbouring bones),
+nothing per vertex, and the frames (independent once the weights are fixed) run in parallel. Every bone is
+also pulled toward its own segment's rigid fit (the ``anchor`` of
+:func:`kinskel.rig.motion.refit_transforms`), so that a bone its weights barely use keeps the motion of
+its segment.
+
+The pivots are fitted with the rotations kept (:func:`refit_pivots`, one linear solve), after each pass;
+the fit starts from the free bones' joint centres (:func:`joint_centres`).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import numpy as np
 
 from .motion import _kabsch_rotation
 
-__all__ = ["chain_transforms", "refit_chain", "subtree_matrix"]
+__all__ = ["chain_transforms", "joint_centres", "refit_chain", "refit_pivots", "subtree_matrix"]
 
 
 def subtree_matrix(parents: np.ndarray) -> np.ndarray:
