@@ -10,11 +10,26 @@ import numpy as np
 from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
+from .bones import bone_names, rest_orientations
+from .chain import chain_transforms, joint_centres, refit_chain, refit_pivots
 from .hierarchy import bone_hierarchy
-from .motion import local_rotations, refit_transforms, rigid_fit, segment_moments, track_rows
+from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
+                     track_rows)
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
+
+CHAIN_SWEEPS = 4
+"""Passes over the bones per chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
+
+FREE_ROUNDS = 8
+"""Rounds of the free fit (the default for free bones, and the chain fit's start)."""
+
+CHAIN_ROUNDS = 12
+"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`)."""
+
+CHAIN_INNER = 4
+"""Alternations of the chain's rotations and pivots per weight update."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -42,6 +57,9 @@ class Rig:
     rest_vertices : (n, 3) float64, faces : (m, 3) int64
     times : (T,) float64 seconds
     segments : (n,) int64, the bone that owns every vertex
+    rest_orientations : (J, 3, 3) float64, every joint's rest axes in the world (columns X: bend axis,
+        Y: along the bone, Z), see :mod:`kinskel.rig.bones`; None: the world axes
+    chain : bool, every non-root joint only rotates about a pivot its parent carries
     notes : list of str, what was approximated (loops cut, segments too small to fit)
     timings : dict, seconds per stage
     """
@@ -62,6 +80,8 @@ class Rig:
     times: np.ndarray
     segments: np.ndarray
     root: int = 0
+    rest_orientations: np.ndarray | None = None
+    chain: bool = False
     notes: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
 
@@ -90,9 +110,30 @@ class Rig:
         return self.rest_positions - parent_pos
 
     @property
+    def orientations(self) -> np.ndarray:
+        """(J, 3, 3) every joint's rest axes in the world (the identity when the rig has none)."""
+        if self.rest_orientations is None:
+            return np.broadcast_to(np.eye(3), (self.n_joints, 3, 3))
+        return self.rest_orientations
+
+    @property
+    def joint_frames(self) -> np.ndarray:
+        """(J, 4, 4) every joint's rest frame: its axes (:attr:`orientations`) at its pivot."""
+        frames = translation_matrices(self.rest_positions)
+        frames[:, :3, :3] = self.orientations
+        return frames
+
+    @property
+    def rest_local_matrices(self) -> np.ndarray:
+        """(J, 4, 4) every joint's rest frame relative to its parent's (what a node hierarchy stores)."""
+        frames = self.joint_frames
+        parent = np.where((self.parents < 0)[:, None, None], np.eye(4), frames[np.maximum(self.parents, 0)])
+        return np.linalg.solve(parent, frames)
+
+    @property
     def world_matrices(self) -> np.ndarray:
-        """(T, J, 4, 4) world matrix of every joint (its pivot frame; rest orientation = world axes)."""
-        return self.transforms @ translation_matrices(self.rest_positions)
+        """(T, J, 4, 4) world matrix of every joint (its rest frame carried by its bone)."""
+        return self.transforms @ self.joint_frames
 
     @property
     def local_matrices(self) -> np.ndarray:
@@ -102,7 +143,7 @@ class Rig:
     def local_matrices_of(self, transforms: np.ndarray) -> np.ndarray:
         """(T, J, 4, 4) :attr:`local_matrices` of the bone ``transforms`` (T, J, 4, 4) from the rest pose
         (the rig's own motion or a re-posed one)."""
-        world = transforms @ translation_matrices(self.rest_positions)
+        world = transforms @ self.joint_frames
         parent = np.where((self.parents < 0)[None, :, None, None], np.eye(4),
                           world[:, np.maximum(self.parents, 0)])
         return np.linalg.solve(parent, world)
@@ -143,8 +184,9 @@ def _animation_arrays(animation_or_vertices, faces):
 
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
-              refine: bool = True, iterations: int = 8, sweeps: int = 1, smoothing: int = 16,
-              ridge: float = 1e-8, anchor: float = 1e-2, fps: float = 24.0) -> Rig:
+              chain: bool = True, refine: bool = True, iterations: int | None = None,
+              sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
+              anchor: float = 1e-2, fps: float = 24.0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -153,16 +195,26 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     faces : (m, 3) int, when vertices are given as an array
     result : ExtractionResult (or anything with ``skeleton`` and ``segments``); or give ``skeleton``
         and ``segments`` (n,) directly
+    chain : bool
+        A kinematic chain (default): the root bone moves rigidly and every other joint only rotates
+        about its pivot, which its parent carries (a constant offset in the parent's frame), fitted as
+        such (:mod:`kinskel.rig.chain`). False: every bone's own rigid motion (joints may drift from
+        their parents; a BVH of the rig drops that drift).
     refine : bool
         Fit the skin weights to the animation by non-negative least squares (on the <= 4 influences of
         the blended segmentation); otherwise keep the blended segmentation.
-    iterations : int
-        With ``refine``: rounds of alternating updates of the bone motion (rigid, a Gauss-Seidel pass
-        over the bones against the skinning objective under the fitted weights) and the weights (0: the
-        segments' own rigid fits and one weight fit). Starting from the segmentation's rigid fits, a
-        few rounds do what Dem Bones needs its clustering and 30 rounds for.
-    sweeps : int
-        Passes over the bones per bone-motion update.
+    iterations : int, optional
+        With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
+        for free bones, 12 for the chain, which stops earlier when a round lowers the skinning error by
+        less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
+        the skinning objective under the fitted weights; the chain: its rotations and pivots
+        (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
+    sweeps : int, optional
+        Passes over the bones per bone-motion update (default: 1 for free bones, 4 for the chain, whose
+        updates turn whole subtrees and so need more passes to settle, at a cost independent of the
+        number of vertices).
+    tolerance : float
+        The chain fit's convergence test (see ``iterations``).
     smoothing : int
         Averaging steps of the segment indicators over the mesh graph (width of the blend, in rings).
     ridge : float
@@ -204,20 +256,48 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
-    if refine and len(frames) > 1:
-        transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments,
-                                                      core, hierarchy.order, iterations=iterations,
-                                                      sweeps=sweeps, ridge=ridge, anchor=anchor)
+    fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
+               tolerance=tolerance)
+    transforms, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
+                                              hierarchy, node_rest[hierarchy.heads], **fit)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)
     weights = np.take_along_axis(weights, order, axis=1)
     _lap(timings, clock, "weights")
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
-    rig = _assemble(hierarchy, node_rest, transforms, indices, weights, rest, animation.faces, times, segments)
+    rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
+                    segments, chain)
     rig.notes, rig.timings = notes, timings
     timings["total"] = time.perf_counter() - clock
     return rig
+
+
+def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
+                sweeps, iterations, ridge, anchor, tolerance):
+    """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
+    and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres).
+    Returns (transforms, weights, pivots)."""
+    if sweeps is None:
+        sweeps = CHAIN_SWEEPS if chain else 1
+    if iterations is None:
+        iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
+    moving = len(frames) > 1
+    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor)
+    if refine and moving:
+        rounds = FREE_ROUNDS if chain else iterations
+        transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
+                                                      hierarchy.order, iterations=rounds, **free)
+        if chain:
+            pivots = joint_centres(transforms, hierarchy.parents, pivots)
+    if not chain:
+        return transforms, weights, pivots
+    transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
+    if not moving:
+        return transforms, weights, pivots
+    return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
+                      iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
+                      refine=refine, tolerance=tolerance)
 
 
 def _lap(timings: dict, clock: float, stage: str) -> None:
@@ -283,19 +363,69 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
     return transforms, weights
 
 
-def _assemble(hierarchy, node_rest, transforms, indices, weights, rest, faces, times, segments) -> Rig:
+def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
+               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float):
+    """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
+    (:func:`kinskel.rig.chain.refit_chain`), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
+    weights; without ``refine`` the weights stay ``prior``. Returns (transforms, weights, pivots)."""
+    tracks = track_rows(frames)
+    T, K = transforms.shape[:2]
+    own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
+    anchored = (anchor * own_Q, anchor * own_A)
+    sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
+    if refine:
+        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
+                                          moments=True)
+    else:
+        weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
+    previous = np.inf
+    for _ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
+        for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
+            transforms, objective = refit_chain(transforms, moments, anchored, hierarchy.parents,
+                                                hierarchy.order, pivots, sums, sweeps=sweeps)
+            pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
+                                              len(rest))
+        objective = float(objective.sum())
+        if not refine or objective > (1.0 - tolerance) * previous:  # converged: a round gains < tolerance
+            break
+        previous = objective
+        if refine:
+            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                              tracks=tracks, moments=True)
+    return transforms, weights, pivots
+
+
+def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.ndarray:
+    """(K, 3) the rest end of every bone: the mean pivot of the bones that start at its tail node (its
+    chain's next joints, whose pivots the fit may have moved off the node), else the node itself."""
+    tails, heads, parents = hierarchy.tails, hierarchy.heads, hierarchy.parents
+    K = len(tails)
+    ends = np.zeros((K, 3))
+    count = np.zeros(K)
+    at_tail = np.flatnonzero((parents >= 0) & (heads == tails[np.maximum(parents, 0)]))
+    np.add.at(ends, parents[at_tail], pivots[at_tail])
+    np.add.at(count, parents[at_tail], 1.0)
+    return np.where(count[:, None] > 0, ends / np.maximum(count, 1.0)[:, None], node_rest[tails])
+
+
+def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, faces, times, segments,
+              chain: bool) -> Rig:
     """The :class:`Rig` of a fitted hierarchy: joint names, pivots carried through every frame, local
     rotations."""
     heads, tails = hierarchy.heads, hierarchy.tails
     K = len(heads)
-    rest_positions = node_rest[heads]
+    rest_positions = np.asarray(pivots, dtype=np.float64)
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
                                 np.append(rest_positions, np.ones((K, 1)), axis=1))
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
-    names = [("root" if j == hierarchy.root else "bone") + f"{j:02d}_{heads[j]}_{tails[j]}" for j in range(K)]
-    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, node_rest[tails], transforms,
+    tail_positions = _tail_positions(hierarchy, node_rest, rest_positions)
+    spine = hierarchy.bodies == hierarchy.bodies[hierarchy.root]
+    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine,
+                       0.5 * (node_rest[heads] + node_rest[tails]), rest)
+    orientations = rest_orientations(rest_positions, tail_positions, hierarchy.parents, hierarchy.order, rotations)
+    return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, tail_positions, transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
-               np.asarray(times, dtype=np.float64), segments, hierarchy.root)
+               np.asarray(times, dtype=np.float64), segments, hierarchy.root, orientations, chain)
 
 
 def _pivot(node) -> np.ndarray:
