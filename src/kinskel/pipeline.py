@@ -24,6 +24,7 @@ import numpy as np
 
 from .animation import Animation, as_animation
 from .articulations import articulations
+from .bodies import join_pieces, plan_pieces
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
@@ -130,9 +131,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
-    kept = surface.kept()
-    if kept is not surface and surface.pieces.n_kept < surface.pieces.n_pieces:
-        notes.append(surface.pieces.describe())
+    plan = plan_pieces(surface, params.min_bend)  # pieces grouped by how they move (kinskel.bodies)
+    kept = plan.analysed_surface
+    notes.extend(plan.notes)
     clock.lap("topology")
 
     deviation = _deviation(surface, params, animation, notes)
@@ -175,9 +176,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
 
     for note in notes:
         warnings.warn(f"{animation.source}: {note}", stacklevel=2)
-    return _on_input(surface, kept, pieces, features, ExtractionResult(
+    return join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
         skeleton, deviation, f, segments, None, reeb, boundaries, contour_deviation, params, clock.timings,
-        notes, animation.summary(), surface.repairs))
+        notes, animation.summary(), surface.repairs)), params.min_bend)
 
 
 def _checked(params: ExtractParams | None, overrides: dict) -> ExtractParams:

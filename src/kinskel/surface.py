@@ -27,20 +27,27 @@ __all__ = ["Surface", "Pieces", "working_surface", "MIN_PIECE_FACES"]
 
 @dataclass
 class Pieces:
-    """The connected pieces of a surface, largest area first, and which of them are analysed.
+    """The connected pieces of a surface, largest area first, and what became of each.
 
-    A piece is kept when it has at least ``min_area`` of the total surface area (frame 0) and at least
-    :data:`MIN_PIECE_FACES` faces; when no piece is, the largest one is kept. The vertices of the other
-    pieces (separate eyes, teeth, specks) take part in nothing: segment -1, f 0.
+    As :func:`find_pieces` makes it, a piece is kept when it has at least ``min_area`` of the total
+    surface area (frame 0) and at least :data:`MIN_PIECE_FACES` faces (when no piece is, the largest
+    one): those are the pieces large enough for the single-surface method. :func:`kinskel.extract`
+    then groups the pieces by how they move (:mod:`kinskel.bodies`) and reports here what every piece
+    became (``role``): no piece is left out for being small, only when it is too small or flat to fit
+    and near no other piece (then its vertices take part in nothing: segment -1, f 0).
 
     Attributes
     ----------
     vertex_piece : (n,) int64, piece of every vertex (-1: in no face)
     faces, vertices : (P,) int64, size of every piece
     area : (P,) float64, fraction of the total surface area
-    kept : (P,) bool
-    diameter : (P,) float64, geodesic diameter (edge paths) of every kept piece, 0 for the others
+    kept : (P,) bool, pieces with a skeleton (not left out)
+    diameter : (P,) float64, geodesic diameter (edge paths) of every analysed piece, 0 for the others
     min_area : float
+    role : (P,) str or None, what every piece became: "analysed" (the single-surface method), "body" (in
+        a rigid body of pieces), "follows" (in the segment of a neighbour), "left out" (None: pieces
+        as :func:`find_pieces` found them)
+    skeleton : (P,) int64 or None, the connected skeleton that holds every piece (-1: none)
     """
 
     vertex_piece: np.ndarray
@@ -50,6 +57,8 @@ class Pieces:
     kept: np.ndarray
     diameter: np.ndarray
     min_area: float = 0.01
+    role: np.ndarray | None = None
+    skeleton: np.ndarray | None = None
 
     @property
     def n_pieces(self) -> int:
@@ -59,6 +68,13 @@ class Pieces:
     def n_kept(self) -> int:
         return int(self.kept.sum())
 
+    @property
+    def n_skeletons(self) -> int:
+        """Connected skeletons over the pieces (the kept pieces, when not known)."""
+        if self.skeleton is None:
+            return self.n_kept
+        return len(np.unique(self.skeleton[self.skeleton >= 0]))
+
     def left_out(self) -> dict:
         """Count, faces and vertices of the pieces left out."""
         out = ~self.kept
@@ -67,17 +83,26 @@ class Pieces:
 
     def to_dict(self) -> dict:
         kept = np.flatnonzero(self.kept)
-        return {"count": self.n_pieces, "kept": self.n_kept, "min_area": self.min_area,
-                "min_faces": MIN_PIECE_FACES, "left_out": self.left_out(),
-                "pieces": [{"id": int(p), "faces": int(self.faces[p]), "vertices": int(self.vertices[p]),
-                            "area": round(float(self.area[p]), 6),
-                            "diameter": round(float(self.diameter[p]), 9)} for p in kept]}
+        doc = {"count": self.n_pieces, "kept": self.n_kept, "min_area": self.min_area,
+               "min_faces": MIN_PIECE_FACES, "left_out": self.left_out(),
+               "pieces": [{"id": int(p), "faces": int(self.faces[p]), "vertices": int(self.vertices[p]),
+                           "area": round(float(self.area[p]), 6),
+                           "diameter": round(float(self.diameter[p]), 9)} for p in kept]}
+        if self.role is not None:
+            doc["skeletons"] = self.n_skeletons
+            for entry in doc["pieces"]:
+                entry["role"] = str(self.role[entry["id"]])
+                entry["skeleton"] = int(self.skeleton[entry["id"]]) if self.skeleton is not None else -1
+        return doc
 
     def describe(self) -> str | None:
         """A one-line note on the pieces left out, or None."""
         out = self.left_out()
         if not out["count"]:
             return None
+        if self.role is not None:
+            return (f"left out {out['count']} piece(s) too small or flat to fit and near no other piece "
+                    f"({out['faces']} faces, {out['vertices']} vertices): their vertices have segment -1")
         return (f"left out {out['count']} piece(s) under {self.min_area:.2%} of the surface area or "
                 f"{MIN_PIECE_FACES} faces ({out['faces']} faces, {out['vertices']} vertices): their "
                 f"vertices have segment -1")

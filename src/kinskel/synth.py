@@ -559,13 +559,14 @@ def _rigid(rotation: np.ndarray, pivot: np.ndarray) -> np.ndarray:
 
 
 def pose_transforms(creature: Creature, frames: int, amplitude: float, rng: np.random.Generator,
-                    global_rotation: float = 40.0, global_translation: float = 0.4) -> np.ndarray:
+                    global_rotation: float = 40.0, global_translation: float = 0.4,
+                    tilt: float = 0.2) -> np.ndarray:
     """World transform of every joint's segment in every frame.
 
     Each animated joint rotates about its rest position by ``amplitude * sin(2 pi (c t) + phase)``
     degrees (t in [0, 1] over the frames, c in [0.75, 1.5] cycles, random phase) about its hinge axis
-    tilted by a random perpendicular component (a fifth of the axis, so motions are not planar). The
-    whole body then turns by ``global_rotation * t`` degrees about a random axis through its rest
+    tilted by a random perpendicular component (``tilt`` times the axis: a fifth by default, so motions
+    are not planar; 0: hinges). The whole body then turns by ``global_rotation * t`` degrees about a random axis through its rest
     centre and translates by ``global_translation * height * t`` in a random direction; frame 0 is
     therefore unmoved globally.
 
@@ -577,11 +578,11 @@ def pose_transforms(creature: Creature, frames: int, amplitude: float, rng: np.r
     t = np.linspace(0.0, 1.0, frames) if frames > 1 else np.zeros(1)
     cycles = rng.uniform(0.75, 1.5, J)
     phases = rng.uniform(0.0, 2 * np.pi, J)
-    tilt = rng.normal(size=(J, 3))
+    wobble = rng.normal(size=(J, 3))
     axes = creature.hinge_axes
-    tilt -= np.einsum("jk,jk->j", tilt, axes)[:, None] * axes
-    tilt /= np.maximum(np.linalg.norm(tilt, axis=1, keepdims=True), 1e-12)
-    axes = axes + 0.2 * tilt
+    wobble -= np.einsum("jk,jk->j", wobble, axes)[:, None] * axes
+    wobble /= np.maximum(np.linalg.norm(wobble, axis=1, keepdims=True), 1e-12)
+    axes = axes + tilt * wobble
     axes /= np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-12)
     angles = np.radians(amplitude) * np.sin(2 * np.pi * cycles * t[:, None] + phases)  # (T, J)
     angles = np.where(creature.animated, angles, 0.0)

@@ -1,0 +1,348 @@
+"""Test characters made of many separate pieces, with a known ground truth (issue 17).
+
+Three families, each a list of rigid *pieces* (closed meshes of a capsule, an ellipsoid or a box), every
+one attached to the rigid segment of one joint of a skeleton and moved by that joint's transform (no
+skinning: every piece is rigid):
+
+- :func:`mannequin`: the humanoid or quadruped of :mod:`kinskel.synth` rebuilt as a mannequin of an
+  online character library: every bone a capsule of its own, the capsules shortened at every
+  articulation, where a *ball-joint* sphere (a piece of its own, on the parent's segment) fills the gap;
+  bone lengths and thicknesses vary with the seed;
+- :func:`creature_with_parts`: a skinned creature of :mod:`kinskel.synth` (one surface that bends) with
+  separate eyes and teeth that move with its head;
+- :func:`robot_arm`: a base, three links and a two-finger gripper joined by hinges (pure rotations about
+  fixed axes, in housings that are pieces of their own); link lengths vary with the seed.
+
+The ground truth is that of :class:`kinskel.synth.SynthAnimation` (joint positions in every frame,
+parents, articulations), so :func:`kinskel.evaluate.evaluate` and ``bench/accuracy.py`` score them as
+they score the single-surface creatures. ``skin_indices`` holds every vertex's segment (weight 1).
+
+Examples
+--------
+>>> from kinskel import synth_pieces
+>>> arm = synth_pieces.robot_arm(faces=3000, frames=8, seed=1)
+>>> int(arm.articulated.sum()), arm.params["pieces"]
+(5, 11)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from . import synth
+from ._synthcore import SynthAnimation
+from .errors import InputError
+from .geometry import linear_blend_skinning as skin
+
+__all__ = ["PIECE_FAMILIES", "generate_pieces", "mannequin", "creature_with_parts", "robot_arm",
+           "mesh_pieces"]
+
+PIECE_FAMILIES = ("mannequin-humanoid", "mannequin-quadruped", "parts-humanoid", "parts-quadruped",
+                  "robot")
+
+_BALL = 1.3
+"""A ball joint's radius over the thickest bone at it: a mannequin's balls stand out of its limbs."""
+
+
+# ------------------------------------------------------------------------------------------- meshes
+
+def _piece_area(prim: synth.Primitive) -> float:
+    p = prim.params
+    if prim.kind == "capsule":
+        r = 0.5 * (p["radius_a"] + p["radius_b"])
+        return float(2 * np.pi * r * np.linalg.norm(p["b"] - p["a"]) + 4 * np.pi * r * r)
+    if prim.kind == "ellipsoid":
+        a, b, c = p["radii"]
+        return float(4 * np.pi * ((a * b) ** 1.6 + (a * c) ** 1.6 + (b * c) ** 1.6) ** (1 / 1.6) / 3 ** (1 / 1.6))
+    e = 2 * p["half_extents"]
+    return float(2 * (e[0] * e[1] + e[1] * e[2] + e[0] * e[2]))
+
+
+def _frame(direction: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation taking +z to the unit vector ``direction``."""
+    z = direction / np.linalg.norm(direction)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def _mesh_piece(prim: synth.Primitive, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """A closed mesh (vertices (n, 3), faces (m, 3)) of one primitive with edges about ``spacing``."""
+    p = prim.params
+    if prim.kind == "capsule":
+        axis = p["b"] - p["a"]
+        r = 0.5 * (p["radius_a"] + p["radius_b"])
+        around = int(np.clip(np.ceil(2 * np.pi * r / spacing), 8, 64))
+        mesh = trimesh.creation.capsule(height=float(np.linalg.norm(axis)), radius=r,
+                                        count=[around, max(4, around // 2)])
+        return mesh.vertices @ _frame(axis).T + 0.5 * (p["a"] + p["b"]), np.asarray(mesh.faces)
+    if prim.kind == "ellipsoid":
+        level = int(np.clip(np.round(np.log(_piece_area(prim) / (0.43 * spacing ** 2 * 20)) / np.log(4)), 1, 5))
+        mesh = trimesh.creation.icosphere(subdivisions=level)
+        return (mesh.vertices * p["radii"]) @ p["rotation"].T + p["center"], np.asarray(mesh.faces)
+    box = trimesh.creation.box(extents=2 * p["half_extents"])
+    vertices, faces = trimesh.remesh.subdivide_to_size(box.vertices, box.faces, max_edge=spacing)
+    return vertices @ np.asarray(p["rotation"]).T + p["center"], np.asarray(faces)
+
+
+def mesh_pieces(primitives: list, faces: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every primitive as a mesh of its own, with about ``faces`` triangles in all.
+
+    Returns
+    -------
+    vertices : (n, 3) float64, faces : (m, 3) int64
+    segment : (n,) int64, the segment (joint) of every vertex
+    piece : (n,) int64, the primitive of every vertex
+    """
+    if faces < 200:
+        raise InputError(f"faces={faces}: at least 200 faces are needed")
+    area = sum(_piece_area(prim) for prim in primitives)
+    spacing = float(np.sqrt(4.0 * area / (np.sqrt(3.0) * faces)))
+    vertices, triangles, segment, piece, count = [], [], [], [], 0
+    for k, prim in enumerate(primitives):  # a loop over the pieces
+        v, f = _mesh_piece(prim, spacing)
+        vertices.append(v)
+        triangles.append(f + count)
+        segment.append(np.full(len(v), prim.segment))
+        piece.append(np.full(len(v), k))
+        count += len(v)
+    return (np.concatenate(vertices), np.concatenate(triangles).astype(np.int64),
+            np.concatenate(segment).astype(np.int64), np.concatenate(piece).astype(np.int64))
+
+
+def _animate(creature: synth.Creature, primitives: list, faces: int, frames: int, amplitude: float,
+             noise: float, rng, shape: str, tilt: float = 0.2, global_rotation: float = 40.0,
+             global_translation: float = 0.4, params: dict | None = None) -> SynthAnimation:
+    """The pieces of ``primitives`` moved rigidly by the joints of ``creature``, with the ground truth."""
+    rest, tris, segment, piece = mesh_pieces(primitives, faces)
+    transforms = synth.pose_transforms(creature, frames, amplitude, rng, global_rotation,
+                                       global_translation, tilt=tilt)
+    n = len(rest)
+    indices = np.repeat(segment[:, None], 4, axis=1)
+    weights = np.zeros((n, 4))
+    weights[:, 0] = 1.0
+    vertices = skin(rest, indices, weights, transforms)
+    if noise > 0:
+        diagonal = np.linalg.norm(np.ptp(vertices[0], axis=0))
+        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    parents = creature.joint_parents
+    carrier = np.where(parents >= 0, parents, np.arange(len(parents)))
+    rest_h = np.append(creature.rest_joints, np.ones((len(parents), 1)), axis=1)
+    joints = np.einsum("tjab,jb->tja", transforms[:, carrier, :3, :], rest_h)
+    articulated = creature.animated & (amplitude != 0) & (frames > 1)
+    info = {"shape": shape, "faces": faces, "frames": frames, "amplitude": amplitude, "noise": noise,
+            "pieces": int(piece.max()) + 1, **(params or {})}
+    return SynthAnimation(vertices, tris, joints, parents.copy(), articulated, list(creature.joint_names),
+                          shape, rest, indices, weights, transforms, 0, info)
+
+
+def _check(frames: int, noise: float) -> None:
+    if frames < 1:
+        raise InputError(f"frames={frames}: at least one frame is needed")
+    if noise < 0:
+        raise InputError(f"noise={noise}: the noise level must be >= 0")
+
+
+# ---------------------------------------------------------------------------------------- mannequins
+
+def _varied(creature: synth.Creature, rng) -> tuple[synth.Creature, np.ndarray]:
+    """The creature with every bone's length scaled by a factor in [0.85, 1.15] and every thickness by
+    one factor in [0.85, 1.2]; returns it and the (J,) length factors."""
+    old, parents = creature.rest_joints, creature.joint_parents
+    scale = rng.uniform(0.85, 1.15, creature.n_joints)
+    thickness = rng.uniform(0.85, 1.2)
+    new = old.copy()
+    for j in synth._topological_order(parents):  # parents first
+        if parents[j] >= 0:
+            new[j] = new[parents[j]] + scale[j] * (old[j] - old[parents[j]])
+    primitives = []
+    for prim in creature.primitives:  # a loop over the primitives
+        p = dict(prim.params)
+        if prim.kind == "capsule":
+            for end, radius in (("a", "radius_a"), ("b", "radius_b")):
+                p[end] = new[int(np.argmin(np.linalg.norm(old - p[end], axis=1)))]
+                p[radius] = p[radius] * thickness
+        else:
+            s = prim.segment
+            p["center"] = new[s] + scale[s] * (p["center"] - old[s])
+            p["radii"] = p["radii"] * thickness
+        primitives.append(synth.Primitive(prim.kind, prim.segment, p))
+    varied = synth.Creature(creature.name, list(creature.joint_names), new, parents.copy(),
+                            creature.hinge_axes.copy(), creature.animated.copy(), primitives, creature.blend)
+    return varied, scale
+
+
+def _mannequin_pieces(creature: synth.Creature) -> list:
+    """Every bone a capsule of its own, pulled back from every articulation by the radius of the ball
+    there; a ball (on the segment of the articulation's parent) at every articulation; the other
+    primitives as they are."""
+    rest, animated = creature.rest_joints, creature.animated
+    capsules = [prim for prim in creature.primitives if prim.kind == "capsule"]
+    thickest, shortest = np.zeros(creature.n_joints), np.full(creature.n_joints, np.inf)
+    ends = []
+    for prim in capsules:
+        p = prim.params
+        a = int(np.argmin(np.linalg.norm(rest - p["a"], axis=1)))
+        b = int(np.argmin(np.linalg.norm(rest - p["b"], axis=1)))
+        ends.append((a, b))
+        length = float(np.linalg.norm(p["b"] - p["a"]))
+        thickest[[a, b]] = np.maximum(thickest[[a, b]], [p["radius_a"], p["radius_b"]])
+        shortest[[a, b]] = np.minimum(shortest[[a, b]], length)
+    ball = np.minimum(_BALL * thickest, 0.3 * shortest)  # every bone keeps 40% of its length
+    pieces = []
+    for prim, (a, b) in zip(capsules, ends):
+        p = dict(prim.params)
+        direction = (p["b"] - p["a"]) / np.linalg.norm(p["b"] - p["a"])
+        p["a"] = p["a"] + (ball[a] if animated[a] else 0.0) * direction
+        p["b"] = p["b"] - (ball[b] if animated[b] else 0.0) * direction
+        pieces.append(synth.Primitive("capsule", prim.segment, p))
+    pieces += [prim for prim in creature.primitives if prim.kind != "capsule"]
+    for j in np.flatnonzero(animated):
+        pieces.append(synth.Primitive("ellipsoid", int(creature.joint_parents[j]), {
+            "center": rest[j].copy(), "radii": np.full(3, ball[j]), "rotation": np.eye(3)}))
+    return pieces
+
+
+def mannequin(kind: str = "humanoid", faces: int = 6000, frames: int = 12, amplitude: float = 30.0,
+              noise: float = 0.0, seed: int = 0, vary: bool = True) -> SynthAnimation:
+    """A mannequin of rigid pieces with ball joints (see the module docstring).
+
+    Parameters
+    ----------
+    kind : {"humanoid", "quadruped"}
+    faces : int, about this many triangles over all the pieces
+    frames, amplitude, noise, seed
+        As :func:`kinskel.synth.generate` (the seed also draws the proportions).
+    vary : bool, draw the bone lengths and thickness from the seed (else the creature's own)
+    """
+    if kind not in ("humanoid", "quadruped"):
+        raise InputError(f"mannequin kind {kind!r}: choose humanoid or quadruped")
+    _check(frames, noise)
+    rng = np.random.default_rng(seed)
+    creature = synth.build_creature(kind)
+    if vary:
+        creature, _ = _varied(creature, rng)
+    pieces = _mannequin_pieces(creature)
+    return _animate(creature, pieces, faces, frames, amplitude, noise, rng, f"mannequin-{kind}",
+                    params={"kind": kind, "seed": seed, "vary": vary})
+
+
+# ------------------------------------------------------------------------------- eyes, teeth, robots
+
+_HEADS = {"humanoid": ("neck", [0.0, 0.0, 1.0]), "quadruped": ("head", [1.0, 0.0, 0.0])}
+"""Per shape: the segment that carries the head ellipsoid, and the direction the face looks."""
+
+
+def _head_parts(creature: synth.Creature, shape: str, thickness: float) -> list:
+    """Two eyes, half sunk in the head ellipsoid above its front, and three teeth below it."""
+    segment_name, front = _HEADS[shape]
+    segment = creature.joint_names.index(segment_name)
+    head = next(prim for prim in creature.primitives if prim.kind == "ellipsoid" and prim.segment == segment)
+    centre, radii = head.params["center"], head.params["radii"]
+    front, up = np.asarray(front, float), np.array([0.0, 1.0, 0.0])
+    side = np.cross(front, up)
+    eye, tooth = 0.22 * radii.min() * thickness, 0.07 * radii.min() * thickness
+    parts = []
+    for s in (-1.0, 1.0):
+        d = 0.8 * front + 0.35 * up + 0.45 * s * side
+        parts.append(synth.Primitive("ellipsoid", segment, {
+            "center": centre + radii * d / np.linalg.norm(d), "radii": np.full(3, eye), "rotation": np.eye(3)}))
+    for s in (-0.25, 0.0, 0.25):
+        d = 0.9 * front - 0.4 * up + s * side
+        parts.append(synth.Primitive("box", segment, {
+            "center": centre + radii * d / np.linalg.norm(d), "half_extents": np.full(3, tooth),
+            "rounding": 0.0, "rotation": np.eye(3)}))
+    return parts
+
+
+def creature_with_parts(shape: str = "quadruped", faces: int = 5000, frames: int = 10,
+                        amplitude: float = 30.0, noise: float = 0.0, seed: int = 0) -> SynthAnimation:
+    """A skinned creature of :func:`kinskel.synth.generate` (one surface) with separate eyes (spheres)
+    and teeth (small boxes) that move rigidly with its head; the truth is the creature's. The seed
+    draws the motion and the parts' size (0.8-1.2 times their default)."""
+    if shape not in _HEADS:
+        raise InputError(f"shape {shape!r}: choose {' or '.join(_HEADS)}")
+    _check(frames, noise)
+    body = synth.generate(shape, faces=faces, frames=frames, amplitude=amplitude, seed=seed)
+    rng = np.random.default_rng([seed, 17])
+    creature = synth.build_creature(shape)
+    parts = _head_parts(creature, shape, rng.uniform(0.8, 1.2))
+    part_rest, part_faces, segment, _ = mesh_pieces(parts, max(200, faces // 20))
+    moved = np.einsum("tij,nj->tni", body.transforms[:, segment[0], :3, :3], part_rest) \
+        + body.transforms[:, segment[0], None, :3, 3]
+    n = body.vertices.shape[1]
+    vertices = np.concatenate([body.vertices, moved], axis=1)
+    if noise > 0:
+        diagonal = np.linalg.norm(np.ptp(vertices[0], axis=0))
+        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    indices = np.concatenate([body.skin_indices, np.repeat(segment[:, None], 4, axis=1)])
+    weights = np.concatenate([body.skin_weights, np.eye(4)[np.zeros(len(segment), int)]])
+    params = {**body.params, "shape": f"parts-{shape}", "noise": noise, "pieces": 1 + len(parts),
+              "body_vertices": n}
+    return SynthAnimation(vertices, np.concatenate([body.faces, part_faces + n]), body.joints,
+                          body.joint_parents, body.articulated, body.joint_names, f"parts-{shape}",
+                          np.concatenate([body.rest_vertices, part_rest]), indices, weights, body.transforms,
+                          0, params)
+
+
+def _robot(rng) -> tuple[synth.Creature, list]:
+    """A base, three links and a two-finger gripper on hinges (axes z, z, x, z, z), every hinge in a
+    housing (a short capsule along its axis, on the parent's segment) that the child's link reaches
+    into; the link lengths are 0.8-1.2 times their defaults."""
+    lengths = np.array([0.6, 0.5, 0.25, 0.16]) * rng.uniform(0.8, 1.2, 4)
+    names = ["base", "shoulder", "elbow", "wrist", "finger_l", "finger_r", "tip_l", "tip_r"]
+    parents = np.array([-1, 0, 1, 2, 3, 3, 4, 5])
+    rest = np.zeros((8, 3))
+    rest[1] = [0.0, 0.3, 0.0]
+    rest[2] = rest[1] + [0.0, lengths[0], 0.0]
+    rest[3] = rest[2] + [0.0, lengths[1], 0.0]
+    rest[4], rest[5] = rest[3] + [0.07, lengths[2], 0.0], rest[3] + [-0.07, lengths[2], 0.0]
+    rest[6], rest[7] = rest[4] + [0.0, lengths[3], 0.0], rest[5] + [0.0, lengths[3], 0.0]
+    axes = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 1], [1, 0, 0], [0, 0, 1], [0, 0, 1], [0, 0, 0], [0, 0, 0.]])
+    animated = np.array([False, True, True, True, True, True, False, False])
+    radius = np.array([0.0, 0.07, 0.06, 0.05, 0.025, 0.025])
+    parts = [_box(0, [0.0, 0.12, 0.0], [0.2, 0.12, 0.2])]
+    for j in range(1, 6):  # a housing on the parent's segment at every hinge
+        a = rest[j] - 0.8 * radius[j] * axes[j]
+        parts.append(synth.Primitive("capsule", int(parents[j]), {
+            "a": a, "b": rest[j] + 0.8 * radius[j] * axes[j], "radius_a": radius[j], "radius_b": radius[j]}))
+    parts.append(_box(0, [0.0, 0.5 * (0.24 + rest[1][1] - radius[1]), 0.0],
+                      [0.05, 0.5 * (rest[1][1] - radius[1] - 0.24) + 0.01, 0.05]))
+    for j, child, width in ((1, 2, 0.045), (2, 3, 0.04), (4, 6, 0.015), (5, 7, 0.015)):
+        # a link from inside its hinge's housing to the next housing
+        start, end = rest[j] + [0.0, 0.5 * radius[j], 0.0], rest[child] - [0.0, radius[child] if child < 6 else 0.0, 0.0]
+        parts.append(_box(j, 0.5 * (start + end), [width, 0.5 * (end[1] - start[1]), 0.6 * width]))
+    parts.append(_box(3, rest[3] + [0.0, 0.5 * lengths[2], 0.0], [0.11, 0.5 * lengths[2] - 0.03, 0.035]))
+    creature = synth.Creature("robot", names, rest, parents, axes, animated, parts, 0.0)
+    return creature, parts
+
+
+def _box(segment: int, centre, half_extents) -> synth.Primitive:
+    return synth.Primitive("box", segment, {"center": np.asarray(centre, float),
+                                            "half_extents": np.asarray(half_extents, float), "rounding": 0.0,
+                                            "rotation": np.eye(3)})
+
+
+def robot_arm(faces: int = 4000, frames: int = 12, amplitude: float = 40.0, noise: float = 0.0,
+              seed: int = 0, global_rotation: float = 15.0, global_translation: float = 0.1) -> SynthAnimation:
+    """A robot arm of rigid pieces on pure hinges (see the module docstring and :func:`_robot`); the
+    articulations are the shoulder, elbow, wrist and the two fingers."""
+    _check(frames, noise)
+    rng = np.random.default_rng(seed)
+    creature, parts = _robot(rng)
+    return _animate(creature, parts, faces, frames, amplitude, noise, rng, "robot", tilt=0.0,
+                    global_rotation=global_rotation, global_translation=global_translation,
+                    params={"seed": seed})
+
+
+def generate_pieces(family: str, **kwargs) -> SynthAnimation:
+    """The generated character ``family`` (one of :data:`PIECE_FAMILIES`) with ``kwargs`` passed on."""
+    if family.startswith("mannequin-"):
+        return mannequin(family.split("-", 1)[1], **kwargs)
+    if family.startswith("parts-"):
+        return creature_with_parts(family.split("-", 1)[1], **kwargs)
+    if family == "robot":
+        return robot_arm(**kwargs)
+    raise InputError(f"unknown family {family!r} (choose from {', '.join(PIECE_FAMILIES)})")
