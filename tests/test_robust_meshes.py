@@ -80,19 +80,21 @@ def three_pieces(creature):
 def test_every_piece_gets_the_skeleton_it_has_alone(creature, creature_result, three_pieces):
     vertices, faces, (R, offset), eye_faces, eye_vertices = three_pieces
     n = creature.vertices.shape[1]
-    with pytest.warns(UserWarning, match="left out 1 piece"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing is left out (issue 17): no warning
         r = kinskel.extract(vertices, faces)
     pieces = r.pieces
-    assert pieces.n_pieces == 3 and pieces.n_kept == 2
-    assert pieces.left_out() == {"count": 1, "faces": eye_faces, "vertices": eye_vertices}
-    # the skeleton has one connected component per kept piece, each node labelled with its piece
+    assert pieces.n_pieces == 3 and pieces.n_kept == 3 and pieces.left_out()["count"] == 0
+    assert list(pieces.role) == ["analysed", "analysed", "body"]
+    # the skeleton has one connected component per piece (three unrelated objects), each node
+    # labelled with its piece
     count, label = skeleton_components(r.skeleton)
-    assert count == 2
+    assert count == 3 and pieces.n_skeletons == 3
     node_piece = r.skeleton.pieces
     for component in range(count):
         assert len(set(node_piece[label == component])) == 1
-    assert set(node_piece) == {0, 1}
-    # ... and each is the skeleton of that piece extracted alone (the copy moved rigidly)
+    assert set(node_piece) == {0, 1, 2}
+    # ... and each creature's is the skeleton of that piece extracted alone (the copy moved rigidly)
     alone = creature_result.skeleton
     for piece, (rotation, shift) in enumerate([(np.eye(3), 0.0), (R, offset)]):
         ids = np.flatnonzero(node_piece == piece)
@@ -102,9 +104,11 @@ def test_every_piece_gets_the_skeleton_it_has_alone(creature, creature_result, t
         d = np.linalg.norm(moved[:, None] - sub.positions[0][None], axis=2)
         d[alone.kinds[:, None] != sub.kinds[None]] = np.inf
         assert d.min(axis=1).max() < 1e-6 * diagonal(vertices)
-    # the eye is left out: no segment, f 0; the creatures' vertices all have a segment
-    assert np.all(r.segments[2 * n:] == -1) and np.all(r.f[2 * n:] == 0)
-    assert np.all(r.segments[:2 * n] >= 0)
+    # the eye, small and moving with neither (it stays still), is an object of its own: one edge, no
+    # motion node, f 0 (the single-surface method does not run on it)
+    eye_nodes = np.flatnonzero(node_piece == 2)
+    assert len(eye_nodes) == 2 and not any(r.skeleton.nodes[i].kind == "motion" for i in eye_nodes)
+    assert np.all(r.segments >= 0) and np.all(r.f[2 * n:] == 0)
     assert np.all(pieces.vertex_piece[2 * n:] == 2)
 
 
@@ -114,28 +118,37 @@ def test_pieces_are_reported_in_skeleton_json(three_pieces, tmp_path):
     path = tmp_path / "skeleton.json"
     path.write_text(dumps(result_to_dict(r)))
     doc = json.loads(path.read_text())
-    assert doc["pieces"]["count"] == 3 and doc["pieces"]["kept"] == 2
-    assert doc["pieces"]["left_out"]["faces"] == eye_faces
+    assert doc["pieces"]["count"] == 3 and doc["pieces"]["kept"] == 3 and doc["pieces"]["skeletons"] == 3
+    assert doc["pieces"]["left_out"]["faces"] == 0
+    assert [p["role"] for p in doc["pieces"]["pieces"]] == ["analysed", "analysed", "body"]
     assert doc["parameters"]["min_piece_area"] == 0.01
-    assert any("left out 1 piece" in w for w in doc["warnings"])
     skeleton, _ = load_skeleton(path)
     assert np.array_equal(skeleton.pieces, r.skeleton.pieces)
 
 
 def test_min_piece_area_keeps_or_leaves_out_a_piece(three_pieces):
     vertices, faces, *_ = three_pieces
-    # with no area limit the eye (80 faces >= MIN_PIECE_FACES) gets its own skeleton
+    # with no area limit the eye (80 faces >= MIN_PIECE_FACES) runs the single-surface method
     r = extract(vertices, faces, min_piece_area=0.0)
     assert r.pieces.n_kept == 3 and skeleton_components(r.skeleton)[0] == 3
+    assert list(r.pieces.role) == ["analysed"] * 3
     assert np.all(r.segments >= 0)
     # a rigid piece has no motion nodes of its own
     assert not any(node.kind == "motion" for node in r.skeleton.nodes if node.piece == 2)
-    # a piece of fewer than MIN_PIECE_FACES faces is left out whatever its area
+    # a piece of fewer than MIN_PIECE_FACES faces does not, whatever its area: far from the others, it is
+    # an object of its own (one edge); a triangle too (it cannot be fitted) is left out
     tetra = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]]) + vertices.shape[1]
     big = np.repeat(np.array([[0, 0, 0], [50, 0, 0], [0, 50, 0], [0, 0, 50.0]])[None], len(vertices), 0)
-    r = extract(np.concatenate([vertices, big], 1), np.vstack([faces, tetra]), min_piece_area=0.0)
+    speck = np.repeat(np.array([[0, 0, -90], [1, 0, -90], [0, 1, -90.0]])[None], len(vertices), 0)
+    r = extract(np.concatenate([vertices, big, speck], 1),
+                np.vstack([faces, tetra, [[4, 5, 6]] + np.array(vertices.shape[1])]), min_piece_area=0.0)
     assert len(tetra) < MIN_PIECE_FACES
-    assert r.pieces.n_kept == 3 and np.all(r.segments[-4:] == -1)
+    role = r.pieces.role[r.pieces.vertex_piece]  # of every vertex
+    assert np.all(role[:-7] == "analysed") and np.all(role[-7:-3] == "body")
+    assert np.all(role[-3:] == "left out")
+    assert np.all(r.segments[-7:-3] >= 0) and np.all(r.segments[-3:] == -1)
+    assert skeleton_components(r.skeleton)[0] == 4 and r.pieces.left_out()["faces"] == 1
+    assert any("left out 1 piece(s) too small or flat to fit" in w for w in r.warnings)
 
 
 def test_rig_and_viewer_work_on_several_pieces(three_pieces):
@@ -221,7 +234,7 @@ def test_zero_area_faces_are_kept():
     assert np.all(r.segments >= 0) and np.all(np.isfinite(r.f))
 
 
-def test_a_non_manifold_flap_is_cut_off_and_left_out(creature, creature_result):
+def test_a_non_manifold_flap_is_cut_off_and_follows_the_creature(creature, creature_result):
     V, F = creature.vertices, creature.faces
     n = V.shape[1]
     a, b = F[0, 0], F[0, 1]
@@ -229,9 +242,11 @@ def test_a_non_manifold_flap_is_cut_off_and_left_out(creature, creature_result):
     r = extract(np.concatenate([V, tip], axis=1), np.vstack([F, [[a, b, n]]]))
     assert r.repairs.non_manifold_edges == 1
     assert r.repairs.non_manifold_vertices == 2 and r.repairs.vertex_copies == 2
-    assert r.pieces.n_pieces == 2 and r.pieces.left_out()["faces"] == 1
+    # the flap, one face, cannot be fitted: it follows the piece it touches (issue 17)
+    assert r.pieces.n_pieces == 2 and r.pieces.left_out()["faces"] == 0
+    assert list(r.pieces.role) == ["analysed", "follows"]
     same_result(creature_result, r, n, diagonal(V))
-    assert r.segments[n] == -1
+    assert r.segments[n] == r.segments[a]
 
 
 def test_a_non_manifold_vertex_is_split_and_each_side_has_a_skeleton():

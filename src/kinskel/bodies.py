@@ -12,7 +12,8 @@ are put back together by their motion (issue 17):
 2. two pieces are *near* when the distance between them, in every frame (at most
    :data:`TEST_FRAMES` frames, spread over the sequence), is at most :data:`NEAR` times the size of the
    smaller one, plus the larger of their mean edge lengths (the distance between the nearest vertices
-   of two surfaces that touch). The distance is that of the query piece's sampled vertices to a KD-tree of all the other
+   of two surfaces that touch; at most that same fraction, so that a coarse piece, a box of a few
+   faces, does not reach far). The distance is that of the query piece's sampled vertices to a KD-tree of all the other
    piece's vertices in its rest pose, the query's frames mapped back to it by its rigid motion: one
    query per pair, whatever the frame count;
 3. near rigid pieces whose relative motion is rigid (one's fit carries the other to within the noise)
@@ -84,6 +85,10 @@ over sqrt(MAX_SAMPLES), well under :data:`NEAR`."""
 
 TEST_FRAMES = 32
 """Frames (spread over the sequence, first and last included) on which nearness is tested."""
+
+_NO_BENDING = "the animation has no non-rigid motion"
+_RIGID_BODIES = ("every piece is rigid: the skeleton is that of its rigid bodies and the joints between "
+                 "them (kinskel.bodies)")
 
 _NUMERIC = 1e-6
 """Fraction of a piece's size that round-off alone can put into a residual (float32 input)."""
@@ -269,8 +274,8 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
     hi = np.array([rest[m].max(axis=0) for m in plan.members])
     box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None])),
                              axis=2)
-    reach = NEAR * np.minimum(plan.size[:, None], plan.size[None]) + \
-        np.maximum(plan.spacing[:, None], plan.spacing[None])
+    smaller = NEAR * np.minimum(plan.size[:, None], plan.size[None])
+    reach = smaller + np.minimum(np.maximum(plan.spacing[:, None], plan.spacing[None]), smaller)
     fitted = np.array([p in plan.motions for p in range(len(plan.size))])
     candidate = (box_gap <= reach) & rigid[:, None] & fitted[None]
     np.fill_diagonal(candidate, False)
@@ -298,9 +303,8 @@ def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray, min_bend: float)
     same = []
     for a, b in plan.near:  # a loop over near pairs
         if rigid[a] and rigid[b]:
-            s = plan.samples[b]
-            if _moves_with(plan, plan.motions[a], plan.motions[b], s, plan.residual[[a, b]],
-                           max(plan.size[a], plan.size[b]), min_bend):
+            if _moves_with(plan, (plan.motions[a], plan.samples[a]), (plan.motions[b], plan.samples[b]),
+                           plan.residual[[a, b]], max(plan.size[a], plan.size[b]), min_bend):
                 same.append((a, b))
     pairs = np.array(same, dtype=np.int64).reshape(-1, 2)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(P, P))
@@ -323,15 +327,16 @@ def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray, min_bend: float)
         plan.notes.append(note)
 
 
-def _moves_with(plan: PiecePlan, motion, other, index: np.ndarray, residuals, size: float,
-                min_bend: float) -> bool:
-    """True when ``motion`` carries the points ``index`` (moving by ``other``) to within the noise, or
-    the two motions turn less than ``min_bend`` degrees against each other."""
+def _moves_with(plan: PiecePlan, first, second, residuals, size: float, min_bend: float) -> bool:
+    """True when two parts ``first``, ``second`` (each ``(motion, points)``: its rigid motion and the
+    vertices it was fitted to) move as one: each one's motion carries the other's points to within the
+    fits' residuals (both ways: a ball turning about its own centre moves its points little, the limb
+    it turns against does not), or they turn less than ``min_bend`` degrees against each other."""
     rest, positions = plan.surface.rest, plan.surface.positions
-    carried = _carried(*motion, rest[index], positions[:, index])
-    if _explained(carried, *residuals, size=size):
+    if all(_explained(_carried(*motion, rest[index], positions[:, index]), *residuals, size=size)
+           for (motion, _), (_, index) in ((first, second), (second, first))):
         return True
-    return rotation_range(motion[0], other[0]) < min_bend
+    return rotation_range(first[0][0], second[0][0]) < min_bend
 
 
 def _followers(plan: PiecePlan, free: np.ndarray) -> None:
@@ -366,6 +371,7 @@ class _Unit:
     analysed: int = -1
     motion: tuple | None = None
     residual: float = 0.0
+    points: np.ndarray | None = None  # the vertices its motion was fitted to
     anchor: tuple | None = None  # an absorbed body: (analysed unit, segment) that carries it
 
 
@@ -391,7 +397,7 @@ def _units(plan: PiecePlan, segments: np.ndarray) -> list[_Unit]:
         fit = _spread(np.concatenate([plan.samples[p] for p in pieces]), 4 * MAX_SAMPLES)
         R, t, residual = _fit(rest, positions, fit)
         units.append(_Unit(np.sort(vertices), pieces, float(np.linalg.norm(np.ptp(rest[vertices], axis=0))),
-                           motion=(R, t), residual=residual))
+                           motion=(R, t), residual=residual, points=fit))
     if not plan.discard:
         for s in plan.analysed:
             units.append(_Unit(plan.members[s], np.array([s]), float(plan.size[s]), analysed=int(s)))
@@ -437,7 +443,7 @@ def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.nd
     if not _fittable(rest[use]):
         return None
     R, t, residual = _fit(rest, positions, use)
-    return k, (R, t), residual
+    return k, (R, t), residual, use
 
 
 def _candidates(plan: PiecePlan, units: list, segments: np.ndarray, min_bend: float) -> list[_Joint]:
@@ -472,21 +478,18 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int, min
     motion, or ``v``, a body, is absorbed by analysed ``u``)."""
     c0 = _contact(plan, b, a) if units[u].analysed >= 0 else _contact(plan, a, b)
     sides, anchors = [], []
-    for unit, mine, other in ((units[u], a, b), (units[v], b, a)):
+    for unit, other in ((units[u], b), (units[v], a)):
         if unit.analysed < 0:
-            sides.append((unit.motion, unit.residual, unit.size))
+            sides.append((unit.motion, unit.points, unit.residual, unit.size))
             anchors.append(None)
             continue
         patch = _patch(plan, unit, segments, other, c0)
         if patch is None:
             return None
-        sides.append((patch[1], patch[2], unit.size))
+        sides.append((patch[1], patch[3], patch[2], unit.size))
         anchors.append(patch[0])
-    (m1, r1, s1), (m2, r2, s2) = sides
-    body = units[v] if anchors[1] is None else units[u]
-    index = _spread(body.vertices, MAX_SAMPLES)
-    if _moves_with(plan, m1 if body is units[v] else m2, m2 if body is units[v] else m1, index, (r1, r2),
-                   max(s1, s2), min_bend):
+    (m1, p1, r1, s1), (m2, p2, r2, s2) = sides
+    if _moves_with(plan, (m1, p1), (m2, p2), (r1, r2), max(s1, s2), min_bend):
         if anchors[1] is not None:  # a body that a segment carries: absorbed into it
             units[u].anchor = (v, anchors[1])
         return None
@@ -496,8 +499,8 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int, min
     if not (np.isfinite(positions).all() and gap <= bound and np.linalg.norm(c - c0) <= min(s1, s2)):
         return None
     rest = plan.surface.rest
-    noise = np.hypot(rotation_noise(rest[index], np.full(len(index), r1 ** 2)),
-                     rotation_noise(rest[index], np.full(len(index), r2 ** 2)))
+    noise = np.hypot(rotation_noise(rest[p1], np.full(len(p1), r1 ** 2)),
+                     rotation_noise(rest[p2], np.full(len(p2), r2 ** 2)))
     return _Joint((u, v), tuple(anchors), positions, rotation_range(m1[0], m2[0]),
                   float(np.degrees(noise)), gap, 1.0 + gap / max(bound, 1e-300))
 
@@ -650,7 +653,10 @@ def _joined_result(plan: PiecePlan, result, skeleton: Skeleton, segments: np.nda
         on_input = np.where(analysed, result.segments, on_input)
     report = replace(report, kept=plan.role != "left out", role=plan.role.astype(str),
                      skeleton=_skeleton_of_piece(plan, skeleton, segments))
-    return replace(result, skeleton=skeleton, segments=on_input, pieces=report)
+    notes = list(result.warnings)
+    if skeleton.motion_nodes:  # rigid pieces that turn against each other do move, at their joints
+        notes = [_RIGID_BODIES if note.startswith(_NO_BENDING) else note for note in notes]
+    return replace(result, skeleton=skeleton, segments=on_input, pieces=report, warnings=notes)
 
 
 def _skeleton_of_piece(plan: PiecePlan, skeleton: Skeleton, segments: np.ndarray) -> np.ndarray:

@@ -174,11 +174,12 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         skeleton = refine_joints(skeleton, segments, kept.positions, f)
     clock.lap("joints")
 
-    for note in notes:
-        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
-    return join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
+    result = join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
         skeleton, deviation, f, segments, None, reeb, boundaries, contour_deviation, params, clock.timings,
         notes, animation.summary(), surface.repairs)), params.min_bend)
+    for note in result.warnings:
+        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
+    return result
 
 
 def _checked(params: ExtractParams | None, overrides: dict) -> ExtractParams:

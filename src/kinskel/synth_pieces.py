@@ -236,7 +236,7 @@ _HEADS = {"humanoid": ("neck", [0.0, 0.0, 1.0]), "quadruped": ("head", [1.0, 0.0
 
 
 def _head_parts(creature: synth.Creature, shape: str, thickness: float) -> list:
-    """Two eyes, half sunk in the head ellipsoid above its front, and three teeth below it."""
+    """Two eyes on the head ellipsoid above its front, and three teeth below it."""
     segment_name, front = _HEADS[shape]
     segment = creature.joint_names.index(segment_name)
     head = next(prim for prim in creature.primitives if prim.kind == "ellipsoid" and prim.segment == segment)
@@ -269,6 +269,9 @@ def creature_with_parts(shape: str = "quadruped", faces: int = 5000, frames: int
     rng = np.random.default_rng([seed, 17])
     creature = synth.build_creature(shape)
     parts = _head_parts(creature, shape, rng.uniform(0.8, 1.2))
+    for part in parts:  # centred on the skin (the smooth union is not the ellipsoid): half sunk in it
+        nearest = np.argmin(np.linalg.norm(body.rest_vertices - part.params["center"], axis=1))
+        part.params["center"] = body.rest_vertices[nearest].copy()
     part_rest, part_faces, segment, _ = mesh_pieces(parts, max(200, faces // 20))
     moved = np.einsum("tij,nj->tni", body.transforms[:, segment[0], :3, :3], part_rest) \
         + body.transforms[:, segment[0], None, :3, 3]
