@@ -226,7 +226,7 @@ def _gaps(tree: cKDTree, R, t, frames: np.ndarray) -> np.ndarray:
     return distance.reshape(frames.shape[:2]).min(axis=1)
 
 
-def plan_pieces(surface: Surface, min_bend: float = 5.0) -> PiecePlan:
+def plan_pieces(surface: Surface) -> PiecePlan:
     """The role of every piece of ``surface`` (see the module docstring, steps 1-4).
 
     A surface in one piece is analysed as it is, with no fit. Otherwise the pieces at least
@@ -260,7 +260,7 @@ def plan_pieces(surface: Surface, min_bend: float = 5.0) -> PiecePlan:
     plan.trees = {p: cKDTree(rest[members[p]]) for p in np.flatnonzero(rigid)}
     plan.near = _near_pairs(plan, rigid)
     big = pieces.kept & (pieces.faces >= MIN_PIECE_FACES)
-    _group(plan, rigid, big, min_bend)
+    _group(plan, rigid, big)
     return plan
 
 
@@ -296,7 +296,7 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
     return near
 
 
-def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray, min_bend: float) -> None:
+def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray) -> None:
     """Steps 3-4: rigid bodies, followers, the analysed pieces and those left out (in ``plan``)."""
     P = len(plan.size)
     rest, positions = plan.surface.rest, plan.surface.positions
@@ -304,7 +304,7 @@ def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray, min_bend: float)
     for a, b in plan.near:  # a loop over near pairs
         if rigid[a] and rigid[b]:
             if _moves_with(plan, (plan.motions[a], plan.samples[a]), (plan.motions[b], plan.samples[b]),
-                           plan.residual[[a, b]], max(plan.size[a], plan.size[b]), min_bend):
+                           plan.residual[[a, b]], max(plan.size[a], plan.size[b])):
                 same.append((a, b))
     pairs = np.array(same, dtype=np.int64).reshape(-1, 2)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(P, P))
@@ -327,16 +327,14 @@ def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray, min_bend: float)
         plan.notes.append(note)
 
 
-def _moves_with(plan: PiecePlan, first, second, residuals, size: float, min_bend: float) -> bool:
+def _moves_with(plan: PiecePlan, first, second, residuals, size: float) -> bool:
     """True when two parts ``first``, ``second`` (each ``(motion, points)``: its rigid motion and the
     vertices it was fitted to) move as one: each one's motion carries the other's points to within the
     fits' residuals (both ways: a ball turning about its own centre moves its points little, the limb
-    it turns against does not), or they turn less than ``min_bend`` degrees against each other."""
+    it turns against does not)."""
     rest, positions = plan.surface.rest, plan.surface.positions
-    if all(_explained(_carried(*motion, rest[index], positions[:, index]), *residuals, size=size)
-           for (motion, _), (_, index) in ((first, second), (second, first))):
-        return True
-    return rotation_range(first[0][0], second[0][0]) < min_bend
+    return all(_explained(_carried(*motion, rest[index], positions[:, index]), *residuals, size=size)
+               for (motion, _), (_, index) in ((first, second), (second, first)))
 
 
 def _followers(plan: PiecePlan, free: np.ndarray) -> None:
@@ -446,7 +444,7 @@ def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.nd
     return k, (R, t), residual, use
 
 
-def _candidates(plan: PiecePlan, units: list, segments: np.ndarray, min_bend: float) -> list[_Joint]:
+def _candidates(plan: PiecePlan, units: list, segments: np.ndarray) -> list[_Joint]:
     """Step 5: a joint for every pair of near units that move against each other in a way a joint
     explains; bodies that an analysed piece's segment carries rigidly are absorbed (``anchor``)."""
     unit_of = np.full(len(plan.role), -1)
@@ -467,13 +465,13 @@ def _candidates(plan: PiecePlan, units: list, segments: np.ndarray, min_bend: fl
         best[(min(u, v), max(u, v))] = (a, b) if u < v else (b, a)
     joints = []
     for (u, v), (a, b) in sorted(best.items()):  # a loop over near pairs of units
-        joint = _joint(plan, units, segments, u, v, a, b, min_bend)
+        joint = _joint(plan, units, segments, u, v, a, b)
         if joint is not None:
             joints.append(joint)
     return joints
 
 
-def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int, min_bend: float):
+def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
     """The joint of units ``u`` < ``v`` that meet at pieces ``a``, ``b`` (None: no joint explains their
     motion, or ``v``, a body, is absorbed by analysed ``u``)."""
     c0 = _contact(plan, b, a) if units[u].analysed >= 0 else _contact(plan, a, b)
@@ -489,7 +487,7 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int, min
         sides.append((patch[1], patch[3], patch[2], unit.size))
         anchors.append(patch[0])
     (m1, p1, r1, s1), (m2, p2, r2, s2) = sides
-    if _moves_with(plan, (m1, p1), (m2, p2), (r1, r2), max(s1, s2), min_bend):
+    if _moves_with(plan, (m1, p1), (m2, p2), (r1, r2), max(s1, s2)):
         if anchors[1] is not None:  # a body that a segment carries: absorbed into it
             units[u].anchor = (v, anchors[1])
         return None
@@ -538,7 +536,7 @@ class _Builder:
     def node(self, kind: str, positions: np.ndarray, piece: int, vertex=None, critical=None, joint=None):
         node = SkeletonNode(len(self.nodes), kind, np.asarray(positions, dtype=np.float64), critical=critical,
                             vertex=vertex, piece=int(piece))
-        if joint is not None:
+        if joint is not None and kind == "motion":
             node = replace(node, joint_positions=joint.positions.copy(), bend=joint.bend,
                            bend_noise=joint.bend_noise, fit_residual=joint.disagreement)
         self.nodes.append(node)
@@ -595,7 +593,8 @@ def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
     """The extraction ``result`` (on the input's vertices) with the pieces of ``plan`` joined: one
     skeleton per character (see the module docstring, steps 5-6); the pieces report says what every
-    piece became. A surface in one piece gives ``result`` itself."""
+    piece became. A joint whose two sides turn less than ``min_bend`` degrees against each other is a
+    topological node (it joins, it is no articulation). A surface in one piece gives ``result`` itself."""
     if plan.trivial:
         return result
     surface = plan.surface
@@ -606,12 +605,13 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
         segments = np.where(np.isin(surface.pieces.vertex_piece, plan.analysed),
                             np.asarray(result.segments)[surface.origin], -1)
     units = _units(plan, segments)
-    joints = _spanning_joints(_candidates(plan, units, segments, min_bend), len(units), units)
+    joints = _spanning_joints(_candidates(plan, units, segments), len(units), units)
     builder = _Builder(base, positions)
     joint_ids = {}
     for k, joint in enumerate(joints):  # a loop over the joints
-        piece = units[joint.units[1]].pieces[0]
-        joint_ids[k] = builder.node("motion", joint.positions, piece, joint=joint)
+        # one that turns less than min_bend is no articulation (kinskel.articulations' rule): it joins
+        kind = "motion" if joint.bend >= min_bend else "topological"
+        joint_ids[k] = builder.node(kind, joint.positions, units[joint.units[1]].pieces[0], joint=joint)
     for u, unit in enumerate(units):  # a loop over units
         mine = [joint_ids[k] for k, j in enumerate(joints) if u in j.units and unit.analysed < 0
                 and unit.anchor is None]

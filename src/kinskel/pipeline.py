@@ -131,7 +131,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
-    plan = plan_pieces(surface, params.min_bend)  # pieces grouped by how they move (kinskel.bodies)
+    plan = plan_pieces(surface)  # pieces grouped by how they move (kinskel.bodies)
     kept = plan.analysed_surface
     notes.extend(plan.notes)
     clock.lap("topology")
