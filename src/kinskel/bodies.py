@@ -250,8 +250,8 @@ def plan_pieces(surface: Surface) -> PiecePlan:
     length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
     spacing = np.bincount(edge_piece, length, P) / np.maximum(np.bincount(edge_piece, minlength=P), 1)
     plan = PiecePlan(surface, np.full(P, "", dtype=object), np.full(P, -1), np.full(P, -1),
-                     np.zeros(0, np.int64), size=size, spacing=spacing, noise=noise, samples=samples, members=members,
-                     residual=np.full(P, np.inf))
+                     np.zeros(0, np.int64), size=size, spacing=spacing, noise=noise, samples=samples,
+                     members=members, residual=np.full(P, np.inf))
     fittable = np.array([_fittable(rest[s]) for s in samples])
     for p in np.flatnonzero(fittable):  # a loop over pieces
         R, t, plan.residual[p] = _fit(rest, positions, samples[p])
@@ -474,7 +474,7 @@ def _candidates(plan: PiecePlan, units: list, segments: np.ndarray) -> list[_Joi
 def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
     """The joint of units ``u`` < ``v`` that meet at pieces ``a``, ``b`` (None: no joint explains their
     motion, or ``v``, a body, is absorbed by analysed ``u``)."""
-    c0 = _contact(plan, b, a) if units[u].analysed >= 0 else _contact(plan, a, b)
+    c0 = _contact(plan, a, b)  # u < v: u is a body, a rigid piece
     sides, anchors = [], []
     for unit, other in ((units[u], b), (units[v], a)):
         if unit.analysed < 0:

@@ -147,8 +147,10 @@ class ExtractParams:
         by more over the animation (the angle by which ``kinskel evaluate`` defines an articulation).
     min_piece_area : float, in [0, 1]
         A connected piece of the mesh with less than this fraction of the total surface area (or fewer
-        than :data:`kinskel.repair.MIN_PIECE_FACES` faces) is left out and reported; every other piece
-        gets its own skeleton (see :class:`kinskel.surface.Pieces`). The largest piece is always kept.
+        than :data:`kinskel.repair.MIN_PIECE_FACES` faces) does not run the single-surface method: it is
+        grouped with the pieces it moves with, joined to them at a joint, follows its nearest neighbour,
+        or (far from all and too small or flat to fit) is left out and reported (see
+        :mod:`kinskel.bodies`, :class:`kinskel.surface.Pieces`).
 
     Examples
     --------

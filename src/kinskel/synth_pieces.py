@@ -22,7 +22,7 @@ Examples
 >>> from kinskel import synth_pieces
 >>> arm = synth_pieces.robot_arm(faces=3000, frames=8, seed=1)
 >>> int(arm.articulated.sum()), arm.params["pieces"]
-(5, 11)
+(5, 12)
 """
 
 from __future__ import annotations

@@ -27,7 +27,8 @@ PARAM_HELP = {
     "articulations": "with --refine-joints: find articulations from the parts' rigid motions (at "
                      "junctions, inside segments), drop nodes whose parts do not turn, merge doubled ones",
     "min_bend": "degrees the rotation between a motion node's two parts must vary by",
-    "min_piece_area": "leave out mesh pieces with less than this fraction of the surface area",
+    "min_piece_area": "mesh pieces with less than this fraction of the surface area join the pieces "
+                      "they move with instead of getting a skeleton of their own",
 }
 
 

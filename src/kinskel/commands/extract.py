@@ -82,6 +82,6 @@ def mesh_lines(result) -> list[str]:
     pieces = result.pieces
     if pieces is not None and pieces.n_pieces > 1:
         out = pieces.left_out()
-        lines.append(f"mesh pieces: {pieces.n_pieces}, {pieces.n_kept} with a skeleton of their own"
+        lines.append(f"mesh pieces: {pieces.n_pieces} in {pieces.n_skeletons} skeleton(s)"
                      + (f", {out['count']} left out ({out['faces']} faces)" if out["count"] else ""))
     return lines
