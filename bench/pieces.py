@@ -1,7 +1,8 @@
 """Characters of many pieces (issue 17): one skeleton per character, its joints against the truth, the rig.
 
 Families (:mod:`kinskel.synth_pieces`): mannequins of rigid pieces with ball joints (humanoid,
-quadruped), skinned creatures with separate eyes and teeth, a robot arm on hinges. Each seed draws the
+quadruped), skinned creatures with separate eyes and teeth (eyes-*: the eyes turn in their sockets, two
+more articulations), a robot arm on hinges. Each seed draws the
 proportions and the motion; each runs without noise and with noise of 0.1% of the bounding-box diagonal.
 
     python bench/pieces.py             # held-out seeds 100-119 (report only, never tune on them)
@@ -42,6 +43,7 @@ HELDOUT = range(100, 120)
 TUNING = range(0, 10)
 SIZES = {"mannequin-humanoid": dict(faces=6000, frames=16), "mannequin-quadruped": dict(faces=6000, frames=16),
          "parts-humanoid": dict(faces=5000, frames=12), "parts-quadruped": dict(faces=5000, frames=12),
+         "eyes-quadruped": dict(faces=5000, frames=12),
          "robot": dict(faces=4000, frames=16)}
 HEAD = (f"{'family':<21}{'seed':>5}{'noise':>7}{'art':>5}{'nodes':>6}{'sk':>4} |{'bary: R':>7}{'P':>6}"
         f"{'3D%':>7}{'h%':>7} |{'fit: R':>7}{'P':>6}{'3D%':>7}{'h%':>7} |{'rig%':>7}{'s':>6}")

@@ -82,6 +82,17 @@ def test_eyes_and_teeth_join_the_head_and_change_nothing_else():
         assert np.all(r.segments[members] == r.segments[nearest]) and r.segments[nearest] == head
 
 
+def test_eyes_that_turn_in_their_sockets_get_joints_at_their_centres():
+    anim = synth_pieces.generate_pieces("eyes-quadruped", faces=3000, frames=6, seed=18)
+    r = extract(anim.vertices, anim.faces)
+    assert components(r.skeleton) == 1 and np.all(r.segments >= 0)
+    scores = {j.name: j for j in fitted(evaluate(r.skeleton, anim)).joints}
+    assert scores["eye_l"].distance_error < 0.05 and scores["eye_r"].distance_error < 0.05
+    # the joint on the head's skin is an edge (without vertices) to the head's segment: one tree for the rig
+    rig = kr.build_rig(anim.vertices, anim.faces, r, iterations=1)
+    assert (rig.parents < 0).sum() == 1
+
+
 # ---------------------------------------------------------------------------------- unrelated objects
 
 def test_two_unrelated_robots_stay_two_skeletons():

@@ -611,7 +611,8 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
     for k, joint in enumerate(joints):  # a loop over the joints
         # one that turns less than min_bend is no articulation (kinskel.articulations' rule): it joins
         kind = "motion" if joint.bend >= min_bend else "topological"
-        joint_ids[k] = builder.node(kind, joint.positions, units[joint.units[1]].pieces[0], joint=joint)
+        body = units[joint.units[1]] if units[joint.units[1]].analysed < 0 else units[joint.units[0]]
+        joint_ids[k] = builder.node(kind, joint.positions, body.pieces[0], joint=joint)
     for u, unit in enumerate(units):  # a loop over units
         mine = [joint_ids[k] for k, j in enumerate(joints) if u in j.units and unit.analysed < 0
                 and unit.anchor is None]

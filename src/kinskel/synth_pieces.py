@@ -9,7 +9,7 @@ skinning: every piece is rigid):
   articulation, where a *ball-joint* sphere (a piece of its own, on the parent's segment) fills the gap;
   bone lengths and thicknesses vary with the seed;
 - :func:`creature_with_parts`: a skinned creature of :mod:`kinskel.synth` (one surface that bends) with
-  separate eyes and teeth that move with its head;
+  separate eyes and teeth that move with its head (the eyes may also turn in their sockets);
 - :func:`robot_arm`: a base, three links and a two-finger gripper joined by hinges (pure rotations about
   fixed axes, in housings that are pieces of their own); link lengths vary with the seed.
 
@@ -39,7 +39,8 @@ __all__ = ["PIECE_FAMILIES", "generate_pieces", "mannequin", "creature_with_part
            "mesh_pieces"]
 
 PIECE_FAMILIES = ("mannequin-humanoid", "mannequin-quadruped", "parts-humanoid", "parts-quadruped",
-                  "robot")
+                  "eyes-quadruped", "robot")
+"""The families of :func:`generate_pieces`; ``eyes-*``: ``parts-*`` whose eyes turn in their sockets."""
 
 _BALL = 1.3
 """A ball joint's radius over the thickest bone at it: a mannequin's balls stand out of its limbs."""
@@ -258,10 +259,15 @@ def _head_parts(creature: synth.Creature, shape: str, thickness: float) -> list:
 
 
 def creature_with_parts(shape: str = "quadruped", faces: int = 5000, frames: int = 10,
-                        amplitude: float = 30.0, noise: float = 0.0, seed: int = 0) -> SynthAnimation:
+                        amplitude: float = 30.0, noise: float = 0.0, seed: int = 0,
+                        eye_turn: float = 0.0) -> SynthAnimation:
     """A skinned creature of :func:`kinskel.synth.generate` (one surface) with separate eyes (spheres)
-    and teeth (small boxes) that move rigidly with its head; the truth is the creature's. The seed
-    draws the motion and the parts' size (0.8-1.2 times their default)."""
+    and teeth (small boxes) that move with its head. The seed draws the motion and the parts' size
+    (0.8-1.2 times their default).
+
+    With ``eye_turn`` (degrees), each eye also turns in its socket about its centre (a random axis, a
+    sine of that amplitude): the truth then has two more articulations, ``eye_l`` and ``eye_r`` (each
+    with a leaf ``gaze_*`` in front of it); otherwise the truth is the creature's."""
     if shape not in _HEADS:
         raise InputError(f"shape {shape!r}: choose {' or '.join(_HEADS)}")
     _check(frames, noise)
@@ -272,22 +278,64 @@ def creature_with_parts(shape: str = "quadruped", faces: int = 5000, frames: int
     for part in parts:  # centred on the skin (the smooth union is not the ellipsoid): half sunk in it
         nearest = np.argmin(np.linalg.norm(body.rest_vertices - part.params["center"], axis=1))
         part.params["center"] = body.rest_vertices[nearest].copy()
+    head = parts[0].segment
+    J = len(body.joint_parents)
+    eyes = _eye_transforms(body.transforms[:, head], [part.params["center"] for part in parts[:2]],
+                           eye_turn, rng)                                    # (T, 2, 4, 4)
+    transforms = np.concatenate([body.transforms, eyes], axis=1)
+    for k in range(2):  # the eyes move with their own joints
+        parts[k] = synth.Primitive(parts[k].kind, J + k, parts[k].params)
     part_rest, part_faces, segment, _ = mesh_pieces(parts, max(200, faces // 20))
-    moved = np.einsum("tij,nj->tni", body.transforms[:, segment[0], :3, :3], part_rest) \
-        + body.transforms[:, segment[0], None, :3, 3]
+    part_indices = np.repeat(segment[:, None], 4, axis=1)
+    part_weights = np.eye(4)[np.zeros(len(segment), int)]  # rigid: one influence
     n = body.vertices.shape[1]
-    vertices = np.concatenate([body.vertices, moved], axis=1)
+    vertices = np.concatenate([body.vertices, skin(part_rest, part_indices, part_weights, transforms)], axis=1)
     if noise > 0:
         diagonal = np.linalg.norm(np.ptp(vertices[0], axis=0))
         vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
-    indices = np.concatenate([body.skin_indices, np.repeat(segment[:, None], 4, axis=1)])
-    weights = np.concatenate([body.skin_weights, np.eye(4)[np.zeros(len(segment), int)]])
+    indices = np.concatenate([body.skin_indices, part_indices])
+    weights = np.concatenate([body.skin_weights, part_weights])
+    joints, parents, articulated, names = _eye_truth(body, transforms, parts, eye_turn != 0 and frames > 1)
     params = {**body.params, "shape": f"parts-{shape}", "noise": noise, "pieces": 1 + len(parts),
-              "body_vertices": n}
-    return SynthAnimation(vertices, np.concatenate([body.faces, part_faces + n]), body.joints,
-                          body.joint_parents, body.articulated, body.joint_names, f"parts-{shape}",
-                          np.concatenate([body.rest_vertices, part_rest]), indices, weights, body.transforms,
-                          0, params)
+              "body_vertices": n, "eye_turn": eye_turn}
+    return SynthAnimation(vertices, np.concatenate([body.faces, part_faces + n]), joints, parents,
+                          articulated, names, f"parts-{shape}", np.concatenate([body.rest_vertices, part_rest]),
+                          indices, weights, transforms, 0, params)
+
+
+def _eye_transforms(head: np.ndarray, centres: list, amplitude: float, rng) -> np.ndarray:
+    """(T, E, 4, 4) world transforms of eyes at rest ``centres`` that the head's transforms ``head``
+    (T, 4, 4) carry, each turning about its centre by ``amplitude`` degrees (a sine) about its own
+    random axis."""
+    T = len(head)
+    t = np.linspace(0.0, 1.0, T) if T > 1 else np.zeros(1)
+    out = []
+    for centre in centres:  # a loop over the two eyes
+        axis = rng.normal(size=3)
+        angle = np.radians(amplitude) * np.sin(2 * np.pi * rng.uniform(0.75, 1.5) * t + rng.uniform(0, 2 * np.pi))
+        local = synth._rigid(synth._rotation_matrix(axis / np.linalg.norm(axis), angle), centre)
+        out.append(head @ local)
+    return np.stack(out, axis=1)
+
+
+def _eye_truth(body: SynthAnimation, transforms: np.ndarray, parts: list, turning: bool):
+    """The creature's truth, and when the eyes turn, an articulation at each eye's centre with a leaf
+    one eye radius in front of it: (joints (T, J', 3), parents, articulated, names)."""
+    if not turning:
+        return body.joints, body.joint_parents.copy(), body.articulated.copy(), list(body.joint_names)
+    J = len(body.joint_parents)
+    head = parts[2].segment  # the teeth's: the head's
+    centres, gazes = [], []
+    for k in range(2):  # a loop over the two eyes
+        centre, radius = parts[k].params["center"], float(parts[k].params["radii"][0])
+        out = (centre - body.joints[0, head]) / np.linalg.norm(centre - body.joints[0, head])
+        centres.append(np.einsum("tab,b->ta", transforms[:, head, :3], np.append(centre, 1.0)))
+        gazes.append(np.einsum("tab,b->ta", transforms[:, J + k, :3], np.append(centre + radius * out, 1.0)))
+    joints = np.concatenate([body.joints, np.stack(centres + gazes, axis=1)], axis=1)
+    parents = np.concatenate([body.joint_parents, [head, head, J, J + 1]])
+    articulated = np.concatenate([body.articulated, [True, True, False, False]])
+    names = list(body.joint_names) + ["eye_l", "eye_r", "gaze_l", "gaze_r"]
+    return joints, parents.astype(np.int64), articulated, names
 
 
 def _robot(rng) -> tuple[synth.Creature, list]:
@@ -346,6 +394,8 @@ def generate_pieces(family: str, **kwargs) -> SynthAnimation:
         return mannequin(family.split("-", 1)[1], **kwargs)
     if family.startswith("parts-"):
         return creature_with_parts(family.split("-", 1)[1], **kwargs)
+    if family.startswith("eyes-"):
+        return creature_with_parts(family.split("-", 1)[1], **{"eye_turn": 25.0, **kwargs})
     if family == "robot":
         return robot_arm(**kwargs)
     raise InputError(f"unknown family {family!r} (choose from {', '.join(PIECE_FAMILIES)})")
