@@ -43,7 +43,7 @@ from .geometry import linear_blend_skinning as skin
 from .synth_random import *  # noqa: F401,F403  the randomised family (held-out benchmark), public here too
 
 __all__ = ["SHAPES", "SynthAnimation", "GroundTruth", "Creature", "generate", "build_creature",
-           "polygonize", "skin_weights", "pose_transforms", "skin", "load_truth", "euler_genus"]
+           "polygonize", "skin_weights", "pose_transforms", "animate", "skin", "load_truth", "euler_genus"]
 
 SHAPES = ("hand", "humanoid", "quadruped", "snake", "ring")
 
@@ -643,6 +643,36 @@ def load_truth(path) -> GroundTruth:
     return GroundTruth(joints, parents, articulated, names, source=str(path))
 
 
+def animate(creature: Creature, rest_vertices: np.ndarray, indices: np.ndarray, weights: np.ndarray,
+            transforms: np.ndarray, noise: float, rng: np.random.Generator, amplitude: float):
+    """The frames of a creature's mesh and their ground truth.
+
+    Parameters
+    ----------
+    creature : Creature
+    rest_vertices : (n, 3) float; indices, weights : (n, k) its influences (:func:`skin_weights`)
+    transforms : (T, J, 4, 4) (:func:`pose_transforms`)
+    noise : float, Gaussian noise on every vertex, as a fraction of the frame-0 bounding-box diagonal
+    rng : numpy Generator, draws the noise
+    amplitude : float, the joints' rotation (0: no joint is an articulation)
+
+    Returns
+    -------
+    vertices : (T, n, 3) float64, joints : (T, J, 3) float64, articulated : (J,) bool
+    """
+    vertices = skin(rest_vertices, indices, weights, transforms)
+    if noise > 0:
+        diagonal = np.linalg.norm(vertices[0].max(0) - vertices[0].min(0))
+        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    parents = creature.joint_parents
+    # a joint rotates about its rest position, so its parent's transform carries it
+    carrier = np.where(parents >= 0, parents, np.arange(len(parents)))
+    rest_h = np.append(creature.rest_joints, np.ones((len(parents), 1)), axis=1)
+    joints = np.einsum("tjab,jb->tja", transforms[:, carrier, :3, :], rest_h)
+    articulated = creature.animated & (amplitude != 0) & (len(transforms) > 1)
+    return vertices, joints, articulated
+
+
 def generate(shape: str = "hand", faces: int = 10000, frames: int = 30, amplitude: float = 30.0,
              noise: float = 0.0, seed: int = 0, global_rotation: float = 40.0,
              global_translation: float = 0.4) -> SynthAnimation:
@@ -681,16 +711,9 @@ def generate(shape: str = "hand", faces: int = 10000, frames: int = 30, amplitud
     indices, weights = skin_weights(creature, rest_vertices)
     rng = np.random.default_rng(seed)
     transforms = pose_transforms(creature, frames, amplitude, rng, global_rotation, global_translation)
-    vertices = skin(rest_vertices, indices, weights, transforms)
-    if noise > 0:
-        diagonal = np.linalg.norm(vertices[0].max(0) - vertices[0].min(0))
-        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    vertices, joints, articulated = animate(creature, rest_vertices, indices, weights, transforms, noise,
+                                            rng, amplitude)
     parents = creature.joint_parents
-    # a joint rotates about its rest position, so its parent's transform carries it
-    carrier = np.where(parents >= 0, parents, np.arange(len(parents)))
-    rest_h = np.append(creature.rest_joints, np.ones((len(parents), 1)), axis=1)
-    joints = np.einsum("tjab,jb->tja", transforms[:, carrier, :3, :], rest_h)
-    articulated = creature.animated & (amplitude != 0) & (frames > 1)
     params = {"shape": shape, "faces": faces, "frames": frames, "amplitude": amplitude,
               "noise": noise, "seed": seed, "global_rotation": global_rotation,
               "global_translation": global_translation}

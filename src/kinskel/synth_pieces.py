@@ -124,15 +124,9 @@ def _animate(creature: synth.Creature, primitives: list, faces: int, frames: int
     indices = np.repeat(segment[:, None], 4, axis=1)
     weights = np.zeros((n, 4))
     weights[:, 0] = 1.0
-    vertices = skin(rest, indices, weights, transforms)
-    if noise > 0:
-        diagonal = np.linalg.norm(np.ptp(vertices[0], axis=0))
-        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    vertices, joints, articulated = synth.animate(creature, rest, indices, weights, transforms, noise, rng,
+                                                  amplitude)
     parents = creature.joint_parents
-    carrier = np.where(parents >= 0, parents, np.arange(len(parents)))
-    rest_h = np.append(creature.rest_joints, np.ones((len(parents), 1)), axis=1)
-    joints = np.einsum("tjab,jb->tja", transforms[:, carrier, :3, :], rest_h)
-    articulated = creature.animated & (amplitude != 0) & (frames > 1)
     info = {"shape": shape, "faces": faces, "frames": frames, "amplitude": amplitude, "noise": noise,
             "pieces": int(piece.max()) + 1, **(params or {})}
     return SynthAnimation(vertices, tris, joints, parents.copy(), articulated, list(creature.joint_names),
