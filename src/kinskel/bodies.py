@@ -112,6 +112,7 @@ class PiecePlan:
     spacing : (P,) float64, mean edge length of every piece in frame 0 (how far apart two touching
         pieces' nearest vertices can be)
     noise : float, the noise level (:func:`noise_level`)
+    take : (S,) int64, the test frames (:data:`TEST_FRAMES`); frames : (S, n, 3) float64, their positions
     notes : list of str
     """
 
@@ -125,9 +126,11 @@ class PiecePlan:
     spacing: np.ndarray = None
     noise: float = 0.0
     notes: list = field(default_factory=list)
-    samples: list = field(default_factory=list, repr=False)
-    members: list = field(default_factory=list, repr=False)
-    motions: dict = field(default_factory=dict, repr=False)
+    take: np.ndarray = None
+    frames: np.ndarray = field(default=None, repr=False)
+    samples: list = field(default_factory=list, repr=False)     # per piece: the vertices fitted
+    members: list = field(default_factory=list, repr=False)     # per piece: all its vertices
+    motions: dict = field(default_factory=dict, repr=False)     # piece: (R (S, 3, 3), t (S, 3)), test frames
     residual: np.ndarray = None
     near: dict = field(default_factory=dict, repr=False)
     trees: dict = field(default_factory=dict, repr=False)
@@ -240,21 +243,22 @@ def plan_pieces(surface: Surface) -> PiecePlan:
     if P <= 1 or surface.positions is None:
         return PiecePlan(surface, np.array(["analysed"] * P), np.full(P, -1), np.full(P, -1),
                          np.arange(P, dtype=np.int64))
-    rest, positions = surface.rest, surface.positions
+    rest, take = surface.rest, _test_frames(surface.n_frames)
+    frames = np.asarray(surface.positions[take], dtype=np.float64)  # the frames every test reads
     members = _piece_members(pieces.vertex_piece, P)
     size = np.array([np.linalg.norm(np.ptp(rest[m], axis=0)) for m in members])
     samples = [_spread(m, MAX_SAMPLES) for m in members]
-    noise = noise_level(positions, surface.edges)
+    noise = noise_level(frames, surface.edges)
     edges = surface.edges
     edge_piece = pieces.vertex_piece[edges[:, 0]]
     length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
     spacing = np.bincount(edge_piece, length, P) / np.maximum(np.bincount(edge_piece, minlength=P), 1)
     plan = PiecePlan(surface, np.full(P, "", dtype=object), np.full(P, -1), np.full(P, -1),
                      np.zeros(0, np.int64), size=size, spacing=spacing, noise=noise, samples=samples,
-                     members=members, residual=np.full(P, np.inf))
+                     members=members, residual=np.full(P, np.inf), take=take, frames=frames)
     fittable = np.array([_fittable(rest[s]) for s in samples])
-    for p in np.flatnonzero(fittable):  # a loop over pieces
-        R, t, plan.residual[p] = _fit(rest, positions, samples[p])
+    for p in np.flatnonzero(fittable):  # a loop over pieces, fitted on the test frames
+        R, t, plan.residual[p] = _fit(rest, frames, samples[p])
         plan.motions[p] = (R, t)
     rigid = fittable & (plan.residual <= RIGID_Z * np.sqrt(6.0) * noise + _NUMERIC * size)
     plan.trees = {p: cKDTree(rest[members[p]]) for p in np.flatnonzero(rigid)}
@@ -268,8 +272,7 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
     """{(a, b): (largest gap over the test frames, gap at rest)} for every pair of near pieces, ``a``
     rigid (its rest tree is queried), ``b`` fittable; candidates are pairs whose rest bounding boxes are
     within :data:`NEAR` of the smaller size."""
-    rest, positions = plan.surface.rest, plan.surface.positions
-    take = _test_frames(len(positions))
+    rest = plan.surface.rest
     lo = np.array([rest[m].min(axis=0) for m in plan.members])
     hi = np.array([rest[m].max(axis=0) for m in plan.members])
     box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None])),
@@ -290,7 +293,7 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
             continue
         index = _spread(index[inside], MAX_SAMPLES)
         R, t = plan.motions[a]
-        gaps = _gaps(plan.trees[a], R[take], t[take], np.asarray(positions[take][:, index]))
+        gaps = _gaps(plan.trees[a], R, t, plan.frames[:, index])
         if gaps.max() <= reach[a, b]:
             near[(int(a), int(b))] = (float(gaps.max()), float(gaps[0]))
     return near
@@ -299,7 +302,6 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
 def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray) -> None:
     """Steps 3-4: rigid bodies, followers, the analysed pieces and those left out (in ``plan``)."""
     P = len(plan.size)
-    rest, positions = plan.surface.rest, plan.surface.positions
     same = []
     for a, b in plan.near:  # a loop over near pairs
         if rigid[a] and rigid[b]:
@@ -332,8 +334,8 @@ def _moves_with(plan: PiecePlan, first, second, residuals, size: float) -> bool:
     vertices it was fitted to) move as one: each one's motion carries the other's points to within the
     fits' residuals (both ways: a ball turning about its own centre moves its points little, the limb
     it turns against does not)."""
-    rest, positions = plan.surface.rest, plan.surface.positions
-    return all(_explained(_carried(*motion, rest[index], positions[:, index]), *residuals, size=size)
+    rest, frames = plan.surface.rest, plan.frames
+    return all(_explained(_carried(*motion, rest[index], frames[:, index]), *residuals, size=size)
                for (motion, _), (_, index) in ((first, second), (second, first)))
 
 
@@ -487,7 +489,9 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
         sides.append((patch[1], patch[3], patch[2], unit.size))
         anchors.append(patch[0])
     (m1, p1, r1, s1), (m2, p2, r2, s2) = sides
-    if _moves_with(plan, (m1, p1), (m2, p2), (r1, r2), max(s1, s2)):
+    take = plan.take
+    if _moves_with(plan, ((m1[0][take], m1[1][take]), p1), ((m2[0][take], m2[1][take]), p2), (r1, r2),
+                   max(s1, s2)):
         if anchors[1] is not None:  # a body that a segment carries: absorbed into it
             units[u].anchor = (v, anchors[1])
         return None
