@@ -46,6 +46,7 @@ candidate pair (pairs whose rest bounding boxes are near); nothing is done for a
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -601,6 +602,7 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
     topological node (it joins, it is no articulation). A surface in one piece gives ``result`` itself."""
     if plan.trivial:
         return result
+    start = time.perf_counter()
     surface = plan.surface
     positions = surface.positions
     base = Skeleton() if plan.discard else result.skeleton
@@ -633,7 +635,8 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
             gaps = [np.linalg.norm(builder.nodes[e].positions[0] - joint.positions[0]) for e in ends]
             builder.edge(ends[int(np.argmin(gaps))], joint_ids[k])
     _follow_analysed(plan, segments)
-    return _joined_result(plan, result, builder.skeleton(), segments)
+    joined = _joined_result(plan, result, builder.skeleton(), segments)
+    return replace(joined, timings={**result.timings, "bodies": time.perf_counter() - start})
 
 
 def _follow_analysed(plan: PiecePlan, segments: np.ndarray) -> None:
