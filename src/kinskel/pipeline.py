@@ -2,8 +2,9 @@
 
 The pipeline knows nothing of files or screens: arrays in, a result of arrays and small dataclasses out.
 :func:`extract` checks the parameters, makes the working surface (:func:`kinskel.surface.working_surface`)
-and the surface of its kept pieces, runs the stages on it, and carries the result back to the input's
-vertices in one place (:func:`_on_input`).
+and the surface of the pieces the single-surface method runs on (:func:`kinskel.bodies.plan_pieces`),
+runs the stages on it, carries the result back to the input's vertices in one place (:func:`_on_input`)
+and joins the pieces into one skeleton per character (:func:`kinskel.bodies.join_pieces`).
 
 Some stages run on each kept piece alone: the feature points (and with them the piece's diameter, the
 unit of its persistence and smoothing) and the motion boundaries (a prominence is a fraction of the
@@ -63,8 +64,8 @@ class ExtractionResult:
     warnings : list of str
     input : dict, summary of the input animation
     repairs : Repairs, what :func:`kinskel.repair.repair_mesh` found and did
-    pieces : Pieces, the connected pieces of the repaired mesh and which were analysed (vertex_piece on
-        the input's vertices)
+    pieces : Pieces, the connected pieces of the repaired mesh, which were analysed and what became of
+        each (vertex_piece on the input's vertices)
     """
 
     skeleton: Skeleton

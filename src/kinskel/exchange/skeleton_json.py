@@ -19,7 +19,9 @@ Schema of ``skeleton.json`` (``schema_version`` 1; see docs/skeleton-json.md):
 - ``repairs``: counts of what :func:`kinskel.repair.repair_mesh` found and did (welded vertices, dropped
   degenerate and duplicate faces, cut non-manifold edges, split non-manifold vertices, ...)
 - ``pieces``: ``{"count", "kept", "min_area", "min_faces", "left_out": {"count", "faces", "vertices"},
-  "pieces": [{"id", "faces", "vertices", "area", "diameter"}, ...] (the kept ones)}``
+  "pieces": [{"id", "faces", "vertices", "area", "diameter"}, ...] (the kept ones)}``; for a mesh of
+  several pieces also ``"skeletons"`` and, per piece, ``"role"`` and ``"skeleton"`` (see
+  :class:`kinskel.surface.Pieces`)
 """
 
 from __future__ import annotations
