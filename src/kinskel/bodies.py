@@ -6,21 +6,20 @@ separate pieces that move together. The single-surface method sees each piece al
 are put back together by their motion (issue 17):
 
 1. every piece's rigid motion from frame 0 is fitted (Kabsch, :func:`kinskel.geometry.rigid_motions`,
-   on at most :data:`MAX_SAMPLES` of its vertices). A piece is *rigid* when its fit residual is at
-   the level of the noise (:func:`noise_level`, measured on the edge lengths of the whole mesh). A
-   piece with fewer than 4 vertices, or flat to a line, cannot be fitted;
-2. two pieces are *near* when the distance between them, in every frame (at most
-   :data:`TEST_FRAMES` frames, spread over the sequence), is at most :data:`NEAR` times the size of the
-   smaller one, plus the larger of their mean edge lengths (the distance between the nearest vertices
-   of two surfaces that touch; at most that same fraction, so that a coarse piece, a box of a few
-   faces, does not reach far). The distance is that of the query piece's sampled vertices to a KD-tree of all the other
-   piece's vertices in its rest pose, the query's frames mapped back to it by its rigid motion: one
-   query per pair, whatever the frame count;
-3. near rigid pieces whose relative motion is rigid (one's fit carries the other to within the noise)
-   are one *body*. A piece that cannot be fitted, or is too small for the single-surface method and
-   bends, follows the nearest piece (within :data:`NEAR` of that piece's size, plus the edge length);
-   with none, a piece that
-   cannot be fitted is left out, and said so;
+   on at most :data:`MAX_SAMPLES` of its vertices and :data:`TEST_FRAMES` frames spread over the
+   sequence). A piece is *rigid* when its fit residual is at the level of the noise
+   (:func:`noise_level`, read off the edge lengths of the whole mesh). A piece with fewer than 4
+   vertices, or flat to a line, cannot be fitted;
+2. two pieces are *near* when the distance between them, in every test frame, is at most :data:`NEAR`
+   times the size of the smaller one, plus the larger of their mean edge lengths (the distance between
+   the nearest vertices of two surfaces that touch; at most that same fraction, so that a coarse piece,
+   a box of a few faces, does not reach far). The distance is that of the one piece's vertices within
+   reach of the other's rest bounding box to a KD-tree of the other's vertices at rest, the frames
+   mapped back to its rest pose by its rigid motion: one query per pair, whatever the frame count;
+3. near rigid pieces that move as one (each one's motion carries the other's vertices to within the
+   fits' residuals, :data:`MATCH`) are one *body*. A piece that cannot be fitted, or is too small for
+   the single-surface method and bends, follows the nearest piece (within :data:`NEAR` of that piece's
+   size, plus the edge length); with none, a piece that cannot be fitted is left out, and said so;
 4. a piece that bends (a skin, a torso) and is large enough (``min_piece_area``, as before) runs the
    single-surface method, as does a single rigid piece that is near nothing (an unrelated object: its
    skeleton is the one it has alone, as before);
@@ -40,8 +39,9 @@ with no joint gets one edge along its longest axis. Each of its vertices is in t
 nearest edge. A joint on a bending piece is joined by an edge (without vertices) to the nearest end of
 that piece's segment at the contact.
 
-Cost: one rigid fit per piece and per body over all frames, one KD-tree per piece at rest, one query per
-candidate pair (pairs whose rest bounding boxes are near); nothing is done for a mesh in one piece.
+Cost: one rigid fit per piece on the test frames and one per body (and per bending piece's segment at a
+contact) over all frames, one KD-tree per rigid piece at rest, one query per candidate pair (pairs whose
+rest bounding boxes are near); nothing is done for a mesh in one piece.
 """
 
 from __future__ import annotations
@@ -429,7 +429,8 @@ def _contact(plan: PiecePlan, a: int, b: int) -> np.ndarray:
 
 def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.ndarray):
     """The segment of analysed ``unit`` where rigid piece ``a`` meets it, and that segment's rigid motion
-    near the contact ``c0``: ``(segment, (R, t), residual)``, or None when it has no segment there."""
+    near the contact ``c0`` (its vertices within twice ``a``'s size of it, or all): ``(segment, (R, t),
+    residual, vertices fitted)``, or None when it has no segment there."""
     rest, positions = plan.surface.rest, plan.surface.positions
     tree = cKDTree(rest[unit.vertices])
     _, nearest = tree.query(rest[plan.samples[a]])

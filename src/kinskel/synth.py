@@ -566,9 +566,9 @@ def pose_transforms(creature: Creature, frames: int, amplitude: float, rng: np.r
     Each animated joint rotates about its rest position by ``amplitude * sin(2 pi (c t) + phase)``
     degrees (t in [0, 1] over the frames, c in [0.75, 1.5] cycles, random phase) about its hinge axis
     tilted by a random perpendicular component (``tilt`` times the axis: a fifth by default, so motions
-    are not planar; 0: hinges). The whole body then turns by ``global_rotation * t`` degrees about a random axis through its rest
-    centre and translates by ``global_translation * height * t`` in a random direction; frame 0 is
-    therefore unmoved globally.
+    are not planar; 0: hinges). The whole body then turns by ``global_rotation * t`` degrees about a
+    random axis through its rest centre and translates by ``global_translation * height * t`` in a
+    random direction; frame 0 is therefore unmoved globally.
 
     Returns
     -------

@@ -357,7 +357,8 @@ def _robot(rng) -> tuple[synth.Creature, list]:
                       [0.05, 0.5 * (rest[1][1] - radius[1] - 0.24) + 0.01, 0.05]))
     for j, child, width in ((1, 2, 0.045), (2, 3, 0.04), (4, 6, 0.015), (5, 7, 0.015)):
         # a link from inside its hinge's housing to the next housing
-        start, end = rest[j] + [0.0, 0.5 * radius[j], 0.0], rest[child] - [0.0, radius[child] if child < 6 else 0.0, 0.0]
+        reach = radius[child] if child < len(radius) else 0.0  # a finger runs to its tip
+        start, end = rest[j] + [0.0, 0.5 * radius[j], 0.0], rest[child] - [0.0, reach, 0.0]
         parts.append(_box(j, 0.5 * (start + end), [width, 0.5 * (end[1] - start[1]), 0.6 * width]))
     parts.append(_box(3, rest[3] + [0.0, 0.5 * lengths[2], 0.0], [0.11, 0.5 * lengths[2] - 0.03, 0.035]))
     creature = synth.Creature("robot", names, rest, parents, axes, animated, parts, 0.0)
