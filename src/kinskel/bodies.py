@@ -324,7 +324,10 @@ def _group(plan: PiecePlan, rigid: np.ndarray, big: np.ndarray) -> None:
     _followers(plan, ~analysed & ~in_body)
     plan.analysed = np.flatnonzero(analysed).astype(np.int64)
     if not len(plan.analysed):  # the pipeline needs a surface: the largest piece runs, its skeleton goes
-        plan.analysed, plan.discard = np.array([0], dtype=np.int64), True
+        plan.analysed, plan.discard = np.array([0], dtype=np.int64), plan.role[0] != "left out"
+        if not plan.discard:  # ... unless it is left out: then it is analysed, as before
+            plan.role[0] = "analysed"
+
     note = replace(plan.surface.pieces, kept=plan.role != "left out", role=plan.role).describe()
     if note:
         plan.notes.append(note)
