@@ -1,7 +1,7 @@
 """Characters of many pieces (issue 17): one skeleton per character, its joints against the truth, the rig.
 
 Families (:mod:`kinskel.synth_pieces`): mannequins of rigid pieces with ball joints (humanoid,
-quadruped), skinned creatures with separate eyes and teeth (eyes-*: the eyes turn in their sockets, two
+quadruped, hand: fingers side by side), skinned creatures with separate eyes and teeth (eyes-*: the eyes turn in their sockets, two
 more articulations), a robot arm on hinges. Each seed draws the
 proportions and the motion; each runs without noise and with noise of 0.1% of the bounding-box diagonal.
 
@@ -42,6 +42,7 @@ from accuracy import NOISE, _cells, _pool, run_case  # noqa: E402
 HELDOUT = range(100, 120)
 TUNING = range(0, 10)
 SIZES = {"mannequin-humanoid": dict(faces=6000, frames=16), "mannequin-quadruped": dict(faces=6000, frames=16),
+         "mannequin-hand": dict(faces=6000, frames=16),
          "parts-humanoid": dict(faces=5000, frames=12), "parts-quadruped": dict(faces=5000, frames=12),
          "eyes-quadruped": dict(faces=5000, frames=12),
          "robot": dict(faces=4000, frames=16)}

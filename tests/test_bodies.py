@@ -156,8 +156,8 @@ def test_generated_characters_have_their_ground_truth():
     # the seed draws the proportions
     other = synth_pieces.mannequin("humanoid", faces=2000, frames=3, seed=3)
     assert not np.allclose(mannequin.joints[0], other.joints[0])
-    with pytest.raises(InputError, match="mannequin kind 'snake'"):
-        synth_pieces.mannequin("snake")
+    with pytest.raises(InputError, match="mannequin kind 'ring'"):
+        synth_pieces.mannequin("ring")
     with pytest.raises(InputError, match="unknown family 'cube'"):
         synth_pieces.generate_pieces("cube")
     with pytest.raises(InputError, match="noise=-1"):

@@ -38,9 +38,13 @@ from .geometry import linear_blend_skinning as skin
 __all__ = ["PIECE_FAMILIES", "generate_pieces", "mannequin", "creature_with_parts", "robot_arm",
            "mesh_pieces"]
 
-PIECE_FAMILIES = ("mannequin-humanoid", "mannequin-quadruped", "parts-humanoid", "parts-quadruped",
-                  "eyes-quadruped", "robot")
+PIECE_FAMILIES = ("mannequin-humanoid", "mannequin-quadruped", "mannequin-hand", "parts-humanoid",
+                  "parts-quadruped", "eyes-quadruped", "robot")
 """The families of :func:`generate_pieces`; ``eyes-*``: ``parts-*`` whose eyes turn in their sockets."""
+
+_MANNEQUINS = ("humanoid", "quadruped", "hand", "snake")
+"""The creatures of :mod:`kinskel.synth` that :func:`mannequin` rebuilds (the ring's torus is no piece
+kind here)."""
 
 _BALL = 1.3
 """A ball joint's radius over the thickest bone at it: a mannequin's balls stand out of its limbs."""
@@ -162,7 +166,8 @@ def _varied(creature: synth.Creature, rng) -> tuple[synth.Creature, np.ndarray]:
         else:
             s = prim.segment
             p["center"] = new[s] + scale[s] * (p["center"] - old[s])
-            p["radii"] = p["radii"] * thickness
+            size = "radii" if prim.kind == "ellipsoid" else "half_extents"
+            p[size] = p[size] * thickness
         primitives.append(synth.Primitive(prim.kind, prim.segment, p))
     varied = synth.Creature(creature.name, list(creature.joint_names), new, parents.copy(),
                             creature.hinge_axes.copy(), creature.animated.copy(), primitives, creature.blend)
@@ -206,14 +211,14 @@ def mannequin(kind: str = "humanoid", faces: int = 6000, frames: int = 12, ampli
 
     Parameters
     ----------
-    kind : {"humanoid", "quadruped"}
+    kind : {"humanoid", "quadruped", "hand", "snake"}, a creature of :mod:`kinskel.synth`
     faces : int, about this many triangles over all the pieces
     frames, amplitude, noise, seed
         As :func:`kinskel.synth.generate` (the seed also draws the proportions).
     vary : bool, draw the bone lengths and thickness from the seed (else the creature's own)
     """
-    if kind not in ("humanoid", "quadruped"):
-        raise InputError(f"mannequin kind {kind!r}: choose humanoid or quadruped")
+    if kind not in _MANNEQUINS:
+        raise InputError(f"mannequin kind {kind!r}: choose {', '.join(_MANNEQUINS)}")
     _check(frames, noise)
     rng = np.random.default_rng(seed)
     creature = synth.build_creature(kind)
