@@ -148,7 +148,8 @@ def _check(frames: int, noise: float) -> None:
 
 def _varied(creature: synth.Creature, rng) -> tuple[synth.Creature, np.ndarray]:
     """The creature with every bone's length scaled by a factor in [0.85, 1.15] and every thickness by
-    one factor in [0.85, 1.2]; returns it and the (J,) length factors."""
+    one factor in [0.85, 1.2] (a box, a palm, by its joint's length factor); returns it and the (J,)
+    length factors."""
     old, parents = creature.rest_joints, creature.joint_parents
     scale = rng.uniform(0.85, 1.15, creature.n_joints)
     thickness = rng.uniform(0.85, 1.2)
@@ -166,8 +167,10 @@ def _varied(creature: synth.Creature, rng) -> tuple[synth.Creature, np.ndarray]:
         else:
             s = prim.segment
             p["center"] = new[s] + scale[s] * (p["center"] - old[s])
-            size = "radii" if prim.kind == "ellipsoid" else "half_extents"
-            p[size] = p[size] * thickness
+            if prim.kind == "ellipsoid":
+                p["radii"] = p["radii"] * thickness
+            else:  # a palm grows with the bones that leave it, so that they still start on it
+                p["half_extents"] = p["half_extents"] * scale[s]
         primitives.append(synth.Primitive(prim.kind, prim.segment, p))
     varied = synth.Creature(creature.name, list(creature.joint_names), new, parents.copy(),
                             creature.hinge_axes.copy(), creature.animated.copy(), primitives, creature.blend)
