@@ -148,14 +148,20 @@ def _check(frames: int, noise: float) -> None:
 
 def _varied(creature: synth.Creature, rng) -> tuple[synth.Creature, np.ndarray]:
     """The creature with every bone's length scaled by a factor in [0.85, 1.15] and every thickness by
-    one factor in [0.85, 1.2] (a box, a palm, by its joint's length factor); returns it and the (J,)
-    length factors."""
+    one factor in [0.85, 1.2] (a box, a palm, and the joints on it that no bone reaches, by its joint's
+    length factor); returns it and the (J,) length factors."""
     old, parents = creature.rest_joints, creature.joint_parents
     scale = rng.uniform(0.85, 1.15, creature.n_joints)
     thickness = rng.uniform(0.85, 1.2)
+    boned = np.zeros(creature.n_joints, bool)  # joints a bone (a capsule) reaches from their parent
+    for prim in creature.primitives:
+        if prim.kind == "capsule":
+            boned[int(np.argmin(np.linalg.norm(old - prim.params["b"], axis=1)))] = True
     new = old.copy()
     for j in synth._topological_order(parents):  # parents first
         if parents[j] >= 0:
+            # a joint that no bone reaches (a knuckle on the palm) keeps its place on its parent's part
+            scale[j] = scale[j] if boned[j] else scale[parents[j]]
             new[j] = new[parents[j]] + scale[j] * (old[j] - old[parents[j]])
     primitives = []
     for prim in creature.primitives:  # a loop over the primitives
