@@ -2,8 +2,9 @@
 
 The pipeline knows nothing of files or screens: arrays in, a result of arrays and small dataclasses out.
 :func:`extract` checks the parameters, makes the working surface (:func:`kinskel.surface.working_surface`)
-and the surface of its kept pieces, runs the stages on it, and carries the result back to the input's
-vertices in one place (:func:`_on_input`).
+and the surface of the pieces the single-surface method runs on (:func:`kinskel.bodies.plan_pieces`),
+runs the stages on it, carries the result back to the input's vertices in one place (:func:`_on_input`)
+and joins the pieces into one skeleton per character (:func:`kinskel.bodies.join_pieces`).
 
 Some stages run on each kept piece alone: the feature points (and with them the piece's diameter, the
 unit of its persistence and smoothing) and the motion boundaries (a prominence is a fraction of the
@@ -24,6 +25,7 @@ import numpy as np
 
 from .animation import Animation, as_animation
 from .articulations import articulations
+from .bodies import join_pieces, plan_pieces
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
@@ -62,8 +64,8 @@ class ExtractionResult:
     warnings : list of str
     input : dict, summary of the input animation
     repairs : Repairs, what :func:`kinskel.repair.repair_mesh` found and did
-    pieces : Pieces, the connected pieces of the repaired mesh and which were analysed (vertex_piece on
-        the input's vertices)
+    pieces : Pieces, the connected pieces of the repaired mesh, which were analysed and what became of
+        each (vertex_piece on the input's vertices)
     """
 
     skeleton: Skeleton
@@ -130,11 +132,11 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
+    plan = plan_pieces(surface)  # pieces grouped by how they move (kinskel.bodies)
+    notes.extend(plan.notes)
     # above the vertex budget, the stages after L_d run on a simplified surface (kinskel.simplify)
-    full = surface.kept()
+    full = plan.analysed_surface
     kept, cluster = within_budget(full)
-    if kept is not surface and surface.pieces.n_kept < surface.pieces.n_pieces:
-        notes.append(surface.pieces.describe())
     clock.lap("topology")
 
     deviation = _deviation(surface, params, animation, notes)
@@ -180,11 +182,12 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         skeleton = refine_joints(skeleton, segments, kept.positions, f)
     clock.lap("joints")
 
-    for note in notes:
-        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
-    return _on_input(surface, kept, pieces, features, ExtractionResult(
+    result = join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
         skeleton, deviation, f, segments, None, reeb, boundaries, contour_deviation, params, clock.timings,
-        notes, animation.summary(), surface.repairs))
+        notes, animation.summary(), surface.repairs)), params.min_bend)
+    for note in result.warnings:
+        warnings.warn(f"{animation.source}: {note}", stacklevel=2)
+    return result
 
 
 def _checked(params: ExtractParams | None, overrides: dict) -> ExtractParams:
