@@ -6,7 +6,9 @@ A result folder (what ``kinskel extract -o OUT`` writes) holds:
   (schema in :mod:`kinskel.exchange.skeleton_json`);
 - ``fields.npz``: per-vertex arrays (n,) of the input mesh: ``deviation`` (L_d), ``f``, ``segments``
   (skeleton edge of each vertex, -1 for none), ``reeb_arc``; and ``feature_points`` (k,);
-- ``segments.ply``, ``segments.obj``, ``deviation.ply``: frame 0 coloured by segment and by L_d.
+- ``segments.ply``, ``segments.obj``, ``deviation.ply``: frame 0 coloured by segment and by L_d;
+- ``uvs.npz``, only for an input with UVs (a glTF or FBX file): how the file draws its surface, which
+  ``kinskel export`` gives the rig (``meta['uvs']`` of :func:`kinskel.exchange.gltf.load`).
 
 It holds no animation: a command that needs the frames reads them from where skeleton.json says they
 came from (:meth:`SavedResult.load_animation`). Reading never re-runs the extraction.
@@ -89,6 +91,17 @@ class SavedResult:
         raise InputError(f"{self.folder}: cannot find the animation (recorded source: {source!r}); "
                          "pass it with --input")
 
+    def uvs(self) -> dict | None:
+        """The arrays of ``uvs.npz`` (the input's UVs, file triangles and materials), None without it."""
+        path = self.folder / "uvs.npz"
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path) as data:
+                return {key: data[key] for key in data.files}
+        except (OSError, ValueError) as exc:
+            raise FormatError(f"{path}: not a readable .npz archive ({exc})") from None
+
     def load_animation(self, given=None, mesh=None):
         """Read the animation the result was extracted from (see :meth:`animation_path`; ``mesh`` is
         the base mesh of a point cache) and check that it is that one: same vertex and frame counts.
@@ -124,7 +137,11 @@ def write_files(folder, result, animation=None) -> list[str]:
     export_mesh(folder / "deviation.ply", rest, animation.faces,
                 scalar_colors(np.sqrt(result.deviation), cmap="Reds"))
     export_segmented_obj(folder / "segments.obj", rest, animation.faces, result.segments)
-    return ["skeleton.json", "fields.npz", "segments.ply", "deviation.ply", "segments.obj"]
+    files = ["skeleton.json", "fields.npz", "segments.ply", "deviation.ply", "segments.obj"]
+    if animation.meta.get("uvs") is not None:
+        np.savez_compressed(folder / "uvs.npz", **animation.meta["uvs"])
+        files.append("uvs.npz")
+    return files
 
 
 def save(result, folder, animation=None, overwrite: bool = False) -> list[str]:

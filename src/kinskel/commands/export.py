@@ -62,12 +62,15 @@ def load_rig(args):
 
 def run(args) -> int:
     from .._output import atomic_output_file, check_output_file
+    from ..result import load_result
     from ..rig import reconstruction_error
 
     target = check_output_file(args.output or Path(args.out) / f"rig.{args.format}", args.overwrite)
     animation, rig = load_rig(args)
+    # only the glb carries the input's UVs and materials (the result folder's uvs.npz) so far
+    uvs = load_result(args.out).uvs() if args.format == "glb" else None
     with atomic_output_file(target) as tmp:
-        RIG_WRITERS[f".{args.format}"](rig, tmp)
+        RIG_WRITERS[f".{args.format}"](rig, tmp, **({"uvs": uvs} if uvs is not None else {}))
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
         print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "

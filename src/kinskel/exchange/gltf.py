@@ -17,6 +17,7 @@ connected, and keeps the map back: ``meta['vertex_map'][i]`` is the welded verte
 from __future__ import annotations
 
 import base64
+import json
 import urllib.parse
 from pathlib import Path
 
@@ -581,7 +582,66 @@ def _read(file: _File, animation, fps, scene, dtype):
         offset += n
     info = {"index": index, "name": None if anim is None else anim.name,
             "animations": [a.name for a in doc.animations or []]}
+    info.update(_drawing(file, [(d[2], len(d[3]), len(d[4]), d[5]) for d in drawn]))
     return vertices, np.concatenate(faces), times, info
+
+
+def _drawing(file: _File, primitives) -> dict:
+    """What the file draws its surface with: ``uv`` (N, 2) float32 TEXCOORD_0 of every file vertex (None
+    when no primitive has one; zeros for a primitive without), ``face_material`` (m,) int64 material of
+    every triangle (-1: none) and ``materials`` (:func:`_material_arrays`, or None without materials).
+    ``primitives`` lists (primitive, vertex count, triangle count, where) in file order."""
+    uvs, face_material = [], []
+    for primitive, n, m, where in primitives:  # a loop over primitives
+        accessor = getattr(primitive.attributes, "TEXCOORD_0", None)
+        uv = None if accessor is None else file.accessor(accessor)
+        if uv is not None and uv.shape != (n, 2):
+            raise FormatError(f"{where}: TEXCOORD_0 has shape {uv.shape}, POSITION has {n} vertices")
+        uvs.append(uv)
+        face_material.append(np.full(m, -1 if primitive.material is None else int(primitive.material)))
+    if all(uv is None for uv in uvs):
+        return {"uv": None, "face_material": None, "materials": None}
+    uv = np.concatenate([np.zeros((p[1], 2)) if u is None else u for u, p in zip(uvs, primitives)])
+    return {"uv": uv.astype(np.float32), "face_material": np.concatenate(face_material).astype(np.int64),
+            "materials": _material_arrays(file) if file.doc.materials else None}
+
+
+def _material_arrays(file: _File) -> dict[str, np.ndarray]:
+    """The file's materials with their textures, samplers and images, as arrays an .npz holds:
+    ``materials`` a JSON string (lists ``materials``, ``textures``, ``samplers``, ``images`` without their
+    data, and the ``extensionsUsed``) and ``image_K`` (bytes,) uint8 the data of image K."""
+    doc = file.doc
+    images, data = [], {}
+    for k, image in enumerate(doc.images or []):  # a loop over images
+        raw, mime = _image_bytes(file, image, k)
+        images.append({"name": image.name, "mimeType": mime})
+        data[f"image_{k}"] = np.frombuffer(raw, dtype=np.uint8)
+    used = sorted(set(doc.extensionsUsed or []) - {"KHR_mesh_quantization"})
+    description = {"materials": [m.to_dict() for m in doc.materials or []],
+                   "textures": [t.to_dict() for t in doc.textures or []],
+                   "samplers": [s.to_dict() for s in doc.samplers or []], "images": images,
+                   "extensionsUsed": used}
+    return {"materials": np.array(json.dumps(description)), **data}
+
+
+def _image_bytes(file: _File, image, k: int) -> tuple[bytes, str]:
+    """The encoded data (PNG, JPEG...) of image ``k`` and its MIME type, wherever the file keeps it."""
+    uri = image.uri
+    if image.bufferView is not None:
+        view = file.doc.bufferViews[image.bufferView]
+        start = view.byteOffset or 0
+        raw = file.buffer(view.buffer)[start:start + view.byteLength]
+    elif uri and uri.startswith("data:"):
+        raw = base64.b64decode(uri.split(",", 1)[1])
+    elif uri:
+        try:
+            raw = (file.path.parent / urllib.parse.unquote(uri)).read_bytes()
+        except OSError:
+            raise FormatError(f"{file.path}: image {k}: external file {uri!r} cannot be read") from None
+    else:
+        raise FormatError(f"{file.path}: image {k} has neither a uri nor a buffer view")
+    mime = image.mimeType or ("image/png" if raw[:4] == b"\x89PNG" else "image/jpeg")
+    return raw, mime
 
 
 def load(path, animation=None, fps: float | None = None, weld: bool = True, weld_tolerance: float = 1e-7,
@@ -608,7 +668,10 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
     Returns
     -------
     Animation with ``times`` and ``meta``: ``vertex_map`` (file vertex -> welded vertex), ``animation``
-    (name), ``animation_index``, ``animations`` (all names).
+    (name), ``animation_index``, ``animations`` (all names); and when the file has TEXCOORD_0, ``uvs``: a
+    dict of arrays (an .npz holds it; :func:`export_rig` draws the rig with it) with ``uv`` (N, 2) per file
+    vertex, ``vertex_map`` (N,), ``faces`` (m, 3) the file's triangles of file vertices, ``face_material``
+    (m,) (-1: none), and, when the file has materials, ``materials`` (a JSON string) and ``image_K``.
 
     Examples
     --------
@@ -626,6 +689,7 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
     n_welded = int(vertex_map.max()) + 1
     representative = np.full(n_welded, n, dtype=np.int64)
     np.minimum.at(representative, vertex_map, np.arange(n))
+    file_faces = faces
     faces = vertex_map[faces]
     degenerate = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     if weld and n_welded < n:
@@ -634,6 +698,9 @@ def load(path, animation=None, fps: float | None = None, weld: bool = True, weld
                        source=str(path), times=times)
     result.meta.update({"vertex_map": vertex_map, "animation": info["name"],
                         "animation_index": info["index"], "animations": info["animations"]})
+    if info["uv"] is not None:
+        result.meta["uvs"] = {"uv": info["uv"], "vertex_map": vertex_map, "faces": file_faces,
+                              "face_material": info["face_material"], **(info["materials"] or {})}
     return result
 
 
@@ -668,17 +735,20 @@ class _Blob:
         self.gltf = gltf
         self.data = bytearray()
 
+    def view(self, raw: bytes, target=None) -> int:
+        """A buffer view of ``raw``, 4-byte aligned; returns its index."""
+        while len(self.data) % 4:
+            self.data.append(0)
+        view = _pygltflib().BufferView(buffer=0, byteOffset=len(self.data), byteLength=len(raw), target=target)
+        self.data += raw
+        self.gltf.bufferViews.append(view)
+        return len(self.gltf.bufferViews) - 1
+
     def add(self, array: np.ndarray, component: int, kind: str, target=None, bounds=False) -> int:
         gl = _pygltflib()
         array = np.ascontiguousarray(array)
-        while len(self.data) % 4:
-            self.data.append(0)
-        offset = len(self.data)
-        self.data += array.tobytes()
-        view = gl.BufferView(buffer=0, byteOffset=offset, byteLength=array.nbytes, target=target)
-        self.gltf.bufferViews.append(view)
         count = array.shape[0]
-        accessor = gl.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component,
+        accessor = gl.Accessor(bufferView=self.view(array.tobytes(), target), componentType=component,
                                count=count, type=kind)
         if bounds:
             flat = array.reshape(count, -1)
@@ -688,7 +758,7 @@ class _Blob:
         return len(self.gltf.accessors) - 1
 
 
-def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") -> Path:
+def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel", uvs=None) -> Path:
     """Write a :class:`kinskel.rig.Rig` as a ``.glb``: the rest mesh skinned to the joint hierarchy, and
     its animation.
 
@@ -701,6 +771,9 @@ def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") ->
     times : (T,) seconds, optional (default: the rig's times, or 24 fps for other transforms)
     name : str, of the mesh node; the mesh is ``NAME_mesh``, the skin ``NAME_rig`` (Blender names the
         armature after it) and the animation ``NAME_motion``, so each is found by its name
+    uvs : dict of arrays, optional, the input's own drawing (``Animation.meta['uvs']`` of :func:`load`, or
+        a result folder's ``uvs.npz``): the mesh is then written on the file's vertices (each skinned as
+        its welded vertex) and triangles, with TEXCOORD_0 and the file's materials
 
     Returns
     -------
@@ -716,7 +789,7 @@ def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") ->
         times = np.array([times[0], times[0] + 1.0 / 24.0])
     gltf = gl.GLTF2(asset=gl.Asset(version="2.0", generator="kinskel"))
     blob = _Blob(gltf)
-    _add_skinned_mesh(gltf, blob, rig, name)
+    _add_skinned_mesh(gltf, blob, rig, name, uvs)
     _add_joints(gltf, blob, rig, name)
     _add_animation(gltf, blob, rig, transforms, times, name)
     while len(blob.data) % 4:
@@ -728,23 +801,71 @@ def export_rig(rig, path, transforms=None, times=None, name: str = "kinskel") ->
     return path
 
 
-def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str) -> None:
-    """Node 0: the rest mesh with normals and its (at most 4) joint influences per vertex."""
+def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str, uvs=None) -> None:
+    """Node 0: the rest mesh with normals and its (at most 4) joint influences per vertex; with ``uvs``
+    (see :func:`export_rig`) on the file's own vertices, with TEXCOORD_0, a primitive per material."""
     gl = _pygltflib()
-    rest = rig.rest_vertices.astype(np.float32)
-    positions = blob.add(rest, _FLOAT, "VEC3", _ARRAY_BUFFER, bounds=True)
-    normals = blob.add(vertex_normals(rig.rest_vertices, rig.faces).astype(np.float32), _FLOAT, "VEC3",
-                       _ARRAY_BUFFER)
     weights = rig.weights.astype(np.float32)
     weights /= weights.sum(axis=1, keepdims=True)
-    indices = np.where(weights > 0, rig.indices, 0).astype(np.uint16)
-    joints = blob.add(indices, _USHORT, "VEC4", _ARRAY_BUFFER)
-    weights_acc = blob.add(weights, _FLOAT, "VEC4", _ARRAY_BUFFER)
-    faces = blob.add(rig.faces.astype(np.uint32).reshape(-1), _UINT, "SCALAR", _ELEMENT_ARRAY_BUFFER)
-    primitive = gl.Primitive(attributes=gl.Attributes(
-        POSITION=positions, NORMAL=normals, JOINTS_0=joints, WEIGHTS_0=weights_acc), indices=faces, mode=4)
-    gltf.meshes.append(gl.Mesh(name=f"{name}_mesh", primitives=[primitive]))
+    columns = {"POSITION": rig.rest_vertices.astype(np.float32),
+               "NORMAL": vertex_normals(rig.rest_vertices, rig.faces).astype(np.float32),
+               "JOINTS_0": np.where(weights > 0, rig.indices, 0).astype(np.uint16), "WEIGHTS_0": weights}
+    groups = [(rig.faces, None)]
+    if uvs is not None:
+        vertex_map = _check_uvs(uvs, rig.n_vertices)
+        columns = {key: value[vertex_map] for key, value in columns.items()}
+        columns["TEXCOORD_0"] = np.asarray(uvs["uv"], dtype=np.float32)
+        groups = _material_groups(uvs, vertex_map)
+        materials = _add_materials(gltf, blob, uvs)
+        groups = [(faces, m if 0 <= m < materials else None) for faces, m in groups]
+    kinds = {"POSITION": ("VEC3", _FLOAT), "NORMAL": ("VEC3", _FLOAT), "JOINTS_0": ("VEC4", _USHORT),
+             "WEIGHTS_0": ("VEC4", _FLOAT), "TEXCOORD_0": ("VEC2", _FLOAT)}
+    attributes = gl.Attributes(**{key: blob.add(value, kinds[key][1], kinds[key][0], _ARRAY_BUFFER,
+                                                bounds=key == "POSITION") for key, value in columns.items()})
+    primitives = [gl.Primitive(attributes=attributes, mode=4, material=material,
+                               indices=blob.add(faces.astype(np.uint32).reshape(-1), _UINT, "SCALAR",
+                                                _ELEMENT_ARRAY_BUFFER)) for faces, material in groups]
+    gltf.meshes.append(gl.Mesh(name=f"{name}_mesh", primitives=primitives))
     gltf.nodes.append(gl.Node(name=name, mesh=0, skin=0))
+
+
+def _check_uvs(uvs, n_vertices: int) -> np.ndarray:
+    """The (N,) int64 ``vertex_map`` of ``uvs``, checked against the rig's ``n_vertices`` and its UVs."""
+    vertex_map = np.asarray(uvs["vertex_map"], dtype=np.int64).reshape(-1)
+    if len(vertex_map) == 0 or vertex_map.min() < 0 or vertex_map.max() != n_vertices - 1:
+        raise InputError(f"uvs: the vertex map does not map onto the rig's {n_vertices} vertices")
+    if np.shape(uvs["uv"]) != (len(vertex_map), 2):
+        raise InputError(f"uvs: uv has shape {np.shape(uvs['uv'])}, the vertex map {len(vertex_map)} vertices")
+    return vertex_map
+
+
+def _material_groups(uvs, vertex_map: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """The file's triangles (k, 3) of each material, in material order (-1 first), without those that
+    welding made degenerate (the rig does not have them either)."""
+    faces = np.asarray(uvs["faces"], dtype=np.int64).reshape(-1, 3)
+    welded = vertex_map[faces]
+    keep = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
+    material = np.asarray(uvs.get("face_material", np.full(len(faces), -1)), dtype=np.int64)[keep]
+    faces = faces[keep]
+    return [(faces[material == m], int(m)) for m in np.unique(material)]
+
+
+def _add_materials(gltf, blob: _Blob, uvs) -> int:
+    """Copy the materials, textures, samplers and images of ``uvs`` (see :func:`_material_arrays`) into
+    ``gltf``, the images into the binary chunk; returns the number of materials."""
+    if "materials" not in uvs:
+        return 0
+    gl = _pygltflib()
+    description = json.loads(str(np.asarray(uvs["materials"])))
+    for k, image in enumerate(description["images"]):  # a loop over images
+        raw = np.asarray(uvs[f"image_{k}"], dtype=np.uint8).tobytes()
+        gltf.images.append(gl.Image(name=image.get("name"), mimeType=image["mimeType"], bufferView=blob.view(raw)))
+    gltf.samplers = [gl.Sampler.from_dict(s) for s in description["samplers"]]
+    gltf.textures = [gl.Texture.from_dict(t) for t in description["textures"]]
+    gltf.materials = [gl.Material.from_dict(m) for m in description["materials"]]
+    if description.get("extensionsUsed"):
+        gltf.extensionsUsed = list(description["extensionsUsed"])
+    return len(gltf.materials)
 
 
 def _add_joints(gltf, blob: _Blob, rig, name: str) -> None:
