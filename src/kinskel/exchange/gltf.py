@@ -812,7 +812,7 @@ def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str, uvs=None) -> None:
                "JOINTS_0": np.where(weights > 0, rig.indices, 0).astype(np.uint16), "WEIGHTS_0": weights}
     groups = [(rig.faces, None)]
     if uvs is not None:
-        vertex_map = _check_uvs(uvs, rig.n_vertices)
+        vertex_map = _check_uvs(uvs, len(rig.rest_vertices))
         columns = {key: value[vertex_map] for key, value in columns.items()}
         columns["TEXCOORD_0"] = np.asarray(uvs["uv"], dtype=np.float32)
         groups = _material_groups(uvs, vertex_map)
