@@ -177,6 +177,7 @@ def test_the_skinned_animation_is_the_same(exported):
     rms = np.sqrt(np.mean(np.sum((frames - original) ** 2, axis=2))) / diagonal
     welded = gltf.load(source).vertices
     rms_plain = np.sqrt(np.mean(np.sum((plain - welded) ** 2, axis=2))) / diagonal
+    print(f"glb: RMS {100 * rms:.3f}% (file vertices), {100 * rms_plain:.3f}% (welded, no UVs)")
     assert rms < 0.02 and rms == pytest.approx(rms_plain, rel=0.2)
 
 
@@ -198,3 +199,85 @@ def test_the_textured_rig_passes_the_khronos_validator(exported):
     assert run.returncode in (0, 1), run.stderr
     report = json.loads(run.stdout)
     assert report["errors"] == 0, report["messages"]
+
+
+# ------------------------------------------------------------------------------------------ FBX (bpy)
+MAKE_FBX = """
+import sys, bpy, numpy as np
+folder = sys.argv[1]
+data = np.load(folder + "/snake.npz")
+V, F = data["vertices"], data["faces"]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.frame_start, scene.frame_end, scene.render.fps = 1, len(V), 24
+mesh = bpy.data.meshes.new("snake")
+mesh.from_pydata(V[0].tolist(), [], F.tolist())
+centre = V[0][F].mean(axis=1)[:, 0]
+side = (centre > np.median(centre)).astype(int)
+for name, colour in (("red", (0.8, 0.1, 0.1, 1.0)), ("blue", (0.1, 0.2, 0.9, 1.0))):
+    material = bpy.data.materials.new(name)
+    material.use_nodes = True
+    material.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = colour
+    mesh.materials.append(material)
+mesh.polygons.foreach_set("material_index", side)
+corners = F.reshape(-1)
+lo, hi = V[0].min(0), V[0].max(0)
+uv = (V[0][corners][:, :2] - lo[:2]) / (hi - lo)[:2] * 0.5 + np.repeat(side, 3)[:, None] * [0.5, 0.0]
+layer = mesh.uv_layers.new(name="UVMap")
+layer.data.foreach_set("uv", uv.astype(np.float32).ravel())
+mesh.update()
+obj = bpy.data.objects.new("snake", mesh)
+scene.collection.objects.link(obj)
+obj.shape_key_add(name="basis")
+for t in range(1, len(V)):
+    key = obj.shape_key_add(name=f"frame{t + 1}")
+    key.data.foreach_set("co", V[t].ravel())
+    for f, value in ((t, 0.0), (t + 1, 1.0), (t + 2, 0.0)):
+        key.value = value
+        key.keyframe_insert("value", frame=f)
+np.savez(folder + "/truth.npz", corners=corners, uv=uv)
+bpy.ops.export_scene.fbx(filepath=folder + "/snake.fbx", bake_anim=True, add_leaf_bones=False,
+                         bake_anim_use_all_actions=False, bake_anim_use_nla_strips=False)
+"""
+
+
+def test_fbx_uvs_and_material_colours_reach_the_rig(tmp_path):
+    from kinskel.exchange import blender
+
+    python = blender.bpy_python()
+    if python is None:
+        pytest.skip("no bpy environment (" + blender.INSTALL_HINT + ")")
+    synth.generate("snake", faces=1500, frames=6, seed=2).save(tmp_path / "snake.npz")
+    run = subprocess.run([python, "-c", MAKE_FBX, str(tmp_path)], capture_output=True, text=True, timeout=600)
+    if run.returncode != 0 and "No module named 'bpy'" in run.stderr:
+        pytest.skip(f"{python} has no bpy")
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = tmp_path / "snake-skeleton"
+    assert main(["extract", str(tmp_path / "snake.fbx"), "-o", str(out), "-q"]) == 0
+    assert main(["export", str(out), "-q"]) == 0
+    truth = np.load(tmp_path / "truth.npz")
+    doc = pygltflib.GLTF2().load(str(out / "rig.glb"))
+    assert [(m.name, m.pbrMetallicRoughness.baseColorFactor) for m in doc.materials] == [
+        ("red", pytest.approx([0.8, 0.1, 0.1, 1.0], abs=1e-6)), ("blue", pytest.approx([0.1, 0.2, 0.9, 1.0], abs=1e-6))]
+    primitives = doc.meshes[0].primitives
+    assert [p.material for p in primitives] == [0, 1]
+    uv = _accessor(doc, primitives[0].attributes.TEXCOORD_0)
+    expected = truth["uv"] * [1.0, -1.0] + [0.0, 1.0]  # glTF's v runs down
+    assert len(uv) == len(np.unique(np.column_stack([truth["corners"], np.round(expected, 5)]), axis=0))
+    np.testing.assert_allclose(np.unique(np.round(uv, 5), axis=0), np.unique(np.round(expected, 5), axis=0),
+                               atol=2e-5)
+    uvs = np.load(out / "uvs.npz")
+    frames = gltf.read(out / "rig.glb")[0][:, :len(uv)]
+    welded = load_animation_of(out).vertices
+    assert len(welded) == 6 and np.abs(welded[-1] - welded[0]).max() > 0.1  # the shape keys came through
+    original = welded[:, uvs["vertex_map"]]
+    diagonal = np.linalg.norm(np.ptp(original[0], axis=0))
+    rms = np.sqrt(np.mean(np.sum((frames - original) ** 2, axis=2))) / diagonal
+    print(f"fbx: {len(uv)} file vertices of {welded.shape[1]}, rig RMS {100 * rms:.3f}%")
+    assert rms < 0.02
+
+
+def load_animation_of(out):
+    from kinskel.result import load_result
+
+    return load_result(out).load_animation()

@@ -106,6 +106,60 @@ def evaluate(np, objects, depsgraph, first=None, first_frame=None):
     return np.concatenate(positions), topologies, np.concatenate(tris)
 
 
+def triangle_drawing(np, mesh):
+    """Per loop triangle of ``mesh`` (triangulated): (m, 3, 2) UVs of its corners in the active UV layer
+    (None without one) and (m,) material slot."""
+    m = len(mesh.loop_triangles)
+    slots = np.empty(m, dtype=np.int64)
+    mesh.loop_triangles.foreach_get("material_index", slots)
+    layer = mesh.uv_layers.active
+    if layer is None:
+        return None, slots
+    loops = np.empty(m * 3, dtype=np.int64)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    uv = np.empty(len(mesh.loops) * 2, dtype=np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2)[loops].reshape(m, 3, 2), slots
+
+
+def base_colour(material):
+    """RGBA of a material: its Principled BSDF's Base Color when it has one, else its viewport colour."""
+    tree = material.node_tree
+    bsdf = next((n for n in tree.nodes if n.type == "BSDF_PRINCIPLED"), None) if tree else None
+    colour = bsdf.inputs["Base Color"].default_value if bsdf is not None else material.diffuse_color
+    return [float(c) for c in colour]
+
+
+def surface_drawing(np, objects, depsgraph):
+    """The objects' UVs and materials per triangle, in the order of ``evaluate``'s triangles: arrays
+    ``corner_uv`` (m, 3, 2), ``face_material`` (m,) (-1: none) and ``materials`` (a JSON list of names and
+    base colours) for the .npz; empty when no object has a UV layer."""
+    corner_uv, face_material, materials = [], [], {}
+    found = False
+    for obj in objects:
+        evaluated = obj.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        try:
+            mesh.calc_loop_triangles()
+            uv, slots = triangle_drawing(np, mesh)
+        finally:
+            evaluated.to_mesh_clear()
+        found = found or uv is not None
+        corner_uv.append(np.zeros((len(slots), 3, 2), dtype=np.float32) if uv is None else uv)
+        lookup = []
+        for slot in obj.material_slots:  # a loop over material slots
+            if slot.material is not None and slot.material.name not in materials:
+                materials[slot.material.name] = {"name": slot.material.name, "pbrMetallicRoughness": {
+                    "baseColorFactor": base_colour(slot.material)}}
+            lookup.append(-1 if slot.material is None else list(materials).index(slot.material.name))
+        lookup = np.array(lookup + [-1], dtype=np.int64)
+        face_material.append(lookup[np.where((slots >= 0) & (slots < len(lookup) - 1), slots, -1)])
+    if not found:
+        return {}
+    return {"corner_uv": np.concatenate(corner_uv), "face_material": np.concatenate(face_material),
+            "materials": np.array(json.dumps(list(materials.values())))}
+
+
 def frame_range(bpy, scene, source, options):
     if source.lower().endswith(".fbx") and bpy.data.actions:
         # the FBX import leaves the scene's range alone: take the range of the imported animation
@@ -139,6 +193,7 @@ def read(bpy, np, source, target, options):
     fps = scene.render.fps / scene.render.fps_base
     scene.frame_set(start)
     first, topologies, faces = evaluate(np, objects, bpy.context.evaluated_depsgraph_get())
+    drawing = surface_drawing(np, objects, bpy.context.evaluated_depsgraph_get())
     vertices = np.empty((end - start + 1, len(first), 3), dtype=np.float32)
     vertices[0] = first
     for index, frame in enumerate(range(start + 1, end + 1), start=1):
@@ -149,7 +204,7 @@ def read(bpy, np, source, target, options):
         vertices[index] = positions
     times = (np.arange(start, end + 1) - start) / fps
     np.savez(target, vertices=vertices, faces=faces.astype(np.int32), times=times,
-             objects=np.array([o.name for o in objects]), frames=np.arange(start, end + 1))
+             objects=np.array([o.name for o in objects]), frames=np.arange(start, end + 1), **drawing)
 
 
 # ----------------------------------------------------------------------------------------- rig export

@@ -113,12 +113,47 @@ def load(path, objects=None, fps: float | None = None, frame_start: int | None =
         with np.load(target) as data:
             vertices, faces, times = data["vertices"], data["faces"], data["times"]
             names, frames = data["objects"].tolist(), data["frames"]
+            uvs = None if "corner_uv" not in data.files else corner_uvs(
+                faces, data["corner_uv"], data["face_material"], str(data["materials"]))
     if y_up:
         vertices = vertices @ Y_UP_TO_Z_UP.astype(vertices.dtype)  # row vectors: @ C means C^T v
     animation = Animation(vertices, faces, source=str(path), times=times)
     animation.meta.update({"objects": names, "frames": frames,
                            "fps": frame_rate(times) if len(times) > 1 else options.get("fps")})
+    if uvs is not None:
+        animation.meta["uvs"] = uvs
     return animation
+
+
+def corner_uvs(faces, corner_uv, face_material, materials: str) -> dict:
+    """The drawing of a mesh whose UVs are per triangle corner (Blender's loops), in the form of
+    ``meta['uvs']`` of :func:`kinskel.exchange.gltf.load`: a file vertex for every distinct (vertex, UV)
+    pair, as a glTF file would split them.
+
+    Parameters
+    ----------
+    faces : (m, 3) int, triangles of the mesh's vertices
+    corner_uv : (m, 3, 2) float, UV of every corner, Blender's (v up; glTF's v runs down)
+    face_material : (m,) int, index into ``materials`` (-1: none)
+    materials : str, a JSON list of glTF materials
+
+    Returns
+    -------
+    dict of arrays: ``uv`` (N, 2) float32, ``vertex_map`` (N,), ``faces`` (m, 3) of file vertices,
+    ``face_material`` (m,) and, with materials, ``materials`` (JSON of :func:`gltf._material_arrays`'s form)
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    uv = np.asarray(corner_uv, dtype=np.float32).reshape(-1, 2) * [1.0, -1.0] + [0.0, 1.0]
+    keys = np.column_stack([faces.reshape(-1).astype(np.float64), uv])
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    out = {"uv": unique[:, 1:].astype(np.float32), "vertex_map": unique[:, 0].astype(np.int64),
+           "faces": inverse.reshape(-1, 3).astype(np.int64),
+           "face_material": np.asarray(face_material, dtype=np.int64)}
+    described = json.loads(materials)
+    if described:
+        out["materials"] = np.array(json.dumps({"materials": described, "textures": [], "samplers": [],
+                                                "images": [], "extensionsUsed": []}))
+    return out
 
 
 def _run_worker(mode: str, path: Path, source: Path, target: Path, options: dict, timeout: float) -> None:

@@ -832,7 +832,7 @@ def _add_skinned_mesh(gltf, blob: _Blob, rig, name: str, uvs=None) -> None:
 def _check_uvs(uvs, n_vertices: int) -> np.ndarray:
     """The (N,) int64 ``vertex_map`` of ``uvs``, checked against the rig's ``n_vertices`` and its UVs."""
     vertex_map = np.asarray(uvs["vertex_map"], dtype=np.int64).reshape(-1)
-    if len(vertex_map) == 0 or vertex_map.min() < 0 or vertex_map.max() != n_vertices - 1:
+    if len(vertex_map) == 0 or vertex_map.min() < 0 or vertex_map.max() >= n_vertices:
         raise InputError(f"uvs: the vertex map does not map onto the rig's {n_vertices} vertices")
     if np.shape(uvs["uv"]) != (len(vertex_map), 2):
         raise InputError(f"uvs: uv has shape {np.shape(uvs['uv'])}, the vertex map {len(vertex_map)} vertices")
