@@ -15,8 +15,8 @@ import pytest
 from kinskel import synth
 from kinskel.cli import main
 from kinskel.exchange import gltf
+from test_rig import VALIDATOR, _validator_or_skip
 
-VALIDATOR = Path(__file__).resolve().parents[1] / "tools" / "gltf_validate.mjs"
 
 
 def _png(width=4, height=4) -> bytes:
@@ -189,12 +189,7 @@ def test_an_input_without_uvs_keeps_no_uvs(exported, tmp_path):
 
 
 def test_the_textured_rig_passes_the_khronos_validator(exported):
-    if shutil.which("node") is None:
-        pytest.skip("node is not installed (the glTF validator runs on node)")
-    probe = subprocess.run(["node", "-e", "require.resolve('gltf-validator')"], cwd=VALIDATOR.parent,
-                           capture_output=True, text=True)
-    if probe.returncode != 0:
-        pytest.skip("the npm package gltf-validator is not installed: npm install --prefix tools")
+    _validator_or_skip()
     run = subprocess.run(["node", str(VALIDATOR), str(exported[4])], capture_output=True, text=True, timeout=60)
     assert run.returncode in (0, 1), run.stderr
     report = json.loads(run.stdout)
@@ -281,3 +276,15 @@ def load_animation_of(out):
     from kinskel.result import load_result
 
     return load_result(out).load_animation()
+
+
+def test_corner_uvs_split_a_vertex_where_its_corners_differ():
+    from kinskel.exchange.blender import corner_uvs
+
+    faces = np.array([[0, 1, 2], [2, 1, 3]])
+    corner_uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0.5, 1], [1, 0], [1, 1]]], dtype=np.float32)  # vertex 2 twice
+    uvs = corner_uvs(faces, corner_uv, np.array([0, -1]), '[{"name": "m"}]')
+    assert len(uvs["uv"]) == 5 and np.bincount(uvs["vertex_map"]).tolist() == [1, 1, 2, 1]
+    np.testing.assert_array_equal(uvs["vertex_map"][uvs["faces"]], faces)
+    np.testing.assert_allclose(uvs["uv"][uvs["faces"]], corner_uv * [1, -1] + [0, 1])  # glTF's v runs down
+    assert json.loads(str(uvs["materials"]))["materials"] == [{"name": "m"}]

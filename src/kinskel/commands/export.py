@@ -20,7 +20,8 @@ oriented along their bones (Y toward the bone's end, X its bend axis) and named 
 skin, animation; Blender, three.js and game engines load it), a .bvh (the skeleton's motion alone), an
 .fbx (armature, skin, baked animation, for Unity, Unreal and Maya; made by Blender's bpy) or a
 .usd/.usda/.usdc/.usdz (UsdSkel; needs usd-core), and print how well the rig reproduces the
-animation."""
+animation. The .glb of a glTF or FBX input with UVs is drawn on the file's own vertices, with its UVs and
+materials (OUT/uvs.npz)."""
 
 
 def add_rig_flags(parser: argparse.ArgumentParser) -> None:

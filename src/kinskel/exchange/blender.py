@@ -35,7 +35,7 @@ from ..animation import Animation
 from ..errors import FormatError, InputError
 from ._timing import frame_rate, rig_times
 
-__all__ = ["load", "export_rig", "alembic_frame_rate", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS",
+__all__ = ["load", "export_rig", "alembic_frame_rate", "corner_uvs", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS",
            "RIG_WRITERS"]
 
 ENV_VAR = "KINSKEL_BPY_PYTHON"
