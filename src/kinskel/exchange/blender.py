@@ -35,8 +35,8 @@ from ..animation import Animation
 from ..errors import FormatError, InputError
 from ._timing import frame_rate, rig_times
 
-__all__ = ["load", "export_rig", "alembic_frame_rate", "corner_uvs", "bpy_python", "INSTALL_HINT", "ENV_VAR", "READERS",
-           "RIG_WRITERS"]
+__all__ = ["load", "export_rig", "alembic_frame_rate", "corner_uvs", "bpy_python", "INSTALL_HINT", "ENV_VAR",
+           "READERS", "RIG_WRITERS"]
 
 ENV_VAR = "KINSKEL_BPY_PYTHON"
 DEFAULT_ENV = Path("~/.kinskel-bpy/bin/python")
