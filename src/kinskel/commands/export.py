@@ -20,7 +20,8 @@ oriented along their bones (Y toward the bone's end, X its bend axis) and named 
 skin, animation; Blender, three.js and game engines load it), a .bvh (the skeleton's motion alone), an
 .fbx (armature, skin, baked animation, for Unity, Unreal and Maya; made by Blender's bpy) or a
 .usd/.usda/.usdc/.usdz (UsdSkel; needs usd-core), and print how well the rig reproduces the
-animation."""
+animation. The .glb of a glTF or FBX input with UVs is drawn on the file's own vertices, with its UVs and
+materials (OUT/uvs.npz)."""
 
 
 def add_rig_flags(parser: argparse.ArgumentParser) -> None:
@@ -62,12 +63,15 @@ def load_rig(args):
 
 def run(args) -> int:
     from .._output import atomic_output_file, check_output_file
+    from ..result import load_result
     from ..rig import reconstruction_error
 
     target = check_output_file(args.output or Path(args.out) / f"rig.{args.format}", args.overwrite)
     animation, rig = load_rig(args)
+    # only the glb carries the input's UVs and materials (the result folder's uvs.npz) so far
+    uvs = load_result(args.out).uvs() if args.format == "glb" else None
     with atomic_output_file(target) as tmp:
-        RIG_WRITERS[f".{args.format}"](rig, tmp)
+        RIG_WRITERS[f".{args.format}"](rig, tmp, **({"uvs": uvs} if uvs is not None else {}))
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
         print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "
