@@ -40,10 +40,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, _residuals, _robust_motions, centre_disagreement, joint_centre,
-                     refine_joints, rigid_part, rotation_range)
+from .joints import (_MAX_TEST_FRAMES, RigidFits, _point_residuals, _Points, centre_disagreement,
+                     joint_centre, on_edges, quantile, refine_joints, rigid_part, rotation_range)
 from .reeb import ReebGraph
-from .skeleton import embed
+from .skeleton import Embedder, embed
 from .surface import Surface
 
 __all__ = ["junction_boundaries", "doubled_pairs"]
@@ -76,7 +76,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, 
 def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                         contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None,
                         margin: float = 1.0, band: float = 2.0, min_angle: float = 5.0,
-                        min_points: int = 12) -> dict:
+                        min_points: int = 12, fits: RigidFits | None = None) -> dict:
     """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
 
     Parameters
@@ -94,6 +94,8 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
         Degrees: collars whose relative rotation varies by less move together.
     min_points : int
         Fewest vertices a collar needs for its fit.
+    fits : RigidFits, optional
+        Rigid fits of ``surface.positions`` made so far, to reuse (by default new ones).
 
     Returns
     -------
@@ -105,7 +107,7 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
     context, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                                 margin, band, min_angle, min_points)
+                                 margin, band, min_angle, min_points, fits)
     edges, motion = context.edges, context.motion
     context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
@@ -116,8 +118,9 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
 
 
 def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded, margin, band,
-             min_angle, min_points):
-    """The record both tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now)."""
+             min_angle, min_points, fits=None):
+    """The record the tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now);
+    ``fits`` (:class:`kinskel.joints.RigidFits` of the surface's positions) or new ones."""
     positions = np.asarray(surface.positions)
     skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
     edges = np.asarray(skeleton.edges)
@@ -129,8 +132,14 @@ def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedde
                    motion, edge_arc, radius, contour_deviation, margin, band, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
     ctx.deviation = deviation
+    ctx.fits = RigidFits(positions) if fits is None else fits
     ctx.bending = _bending_zones(ctx, skeleton)
     return ctx, skeleton
+
+
+def _members(ctx, edges: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices of the segments of the skeleton edges ``edges``."""
+    return on_edges(ctx.segments, edges, len(ctx.edges))
 
 
 class _Context:
@@ -147,6 +156,7 @@ class _Context:
         self.noise_variance = 0.0
         self.bending = None
         self.deviation = None
+        self.fits = None
 
 
 def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
@@ -155,7 +165,7 @@ def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
     for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
         rho = ctx.radius[ctx.boundaries[k]]
         incident = np.flatnonzero((ctx.edges == node.id).any(axis=1))
-        bending |= np.isin(ctx.segments, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
+        bending |= _members(ctx, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
     return bending
 
 
@@ -186,13 +196,13 @@ def _junction(ctx: _Context, node: int) -> list:
         # close together) is continued by its side, near the junction
         use = (ctx.segments == edge) & ~ctx.bending
         if use.sum() < ctx.min_points:
-            use = np.isin(ctx.segments, side) & ~ctx.bending & \
+            use = _members(ctx, side) & ~ctx.bending & \
                 (distance <= (ctx.margin + ctx.band) * rho)
         if use.sum() < ctx.min_points:
             continue
         # its most rigid vertices (L_d near the side's floor): a wide blend is left out
         index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
-        R, t = _robust_motions(ctx.rest, ctx.positions, index)
+        R, t = ctx.fits.motions(index)
         collars[edge] = (R, rho, t, len(index))
     if len(collars) < 2:
         return []
@@ -205,7 +215,7 @@ def _junction(ctx: _Context, node: int) -> list:
     n_groups, group = connected_components(graph, directed=False)
     if n_groups < 2:
         return []
-    side_size = {edge: int(np.isin(ctx.segments, side).sum()) for edge, side in sides.items()}
+    side_size = {edge: int(_members(ctx, side).sum()) for edge, side in sides.items()}
     # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
     # tell) stays with the hub
     members = [[e for e in keys if group[label[e]] == g] for g in range(n_groups)]
@@ -288,7 +298,8 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None,
-                     min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12) -> dict:
+                     min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12,
+                     fits: RigidFits | None = None) -> dict:
     """Motion boundaries inside segments that hold two rigid parts.
 
     The segment of every skeleton edge should move rigidly. Its vertices outside the bending zones, in
@@ -298,7 +309,8 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     the segment's departure from one rigid motion beyond the noise (:data:`_EXPLAINED`) and its parts
     turn against each other by more than ``min_angle`` and ``noise_z`` (default :data:`NOISE_Z`) times
     the fits' rotation noise: the segment holds an articulation the L_d profile missed (a hip whose
-    contours encircle the pelvis, a joint that bends little).
+    contours encircle the pelvis, a joint that bends little). ``fits``: as for
+    :func:`junction_boundaries`.
 
     Returns
     -------
@@ -310,7 +322,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
         return {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points)
+                             1.0, 2.0, min_angle, min_points, fits)
     edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
@@ -331,7 +343,8 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
 def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                       deviation: np.ndarray, contour_deviation: np.ndarray, embedded,
                       min_angle: float = 5.0, noise_z: float | None = None,
-                      min_points: int = 12) -> tuple[dict, dict]:
+                      min_points: int = 12, fits: RigidFits | None = None,
+                      searched: dict | None = None) -> tuple[dict, dict]:
     """Articulations that no contour of f separates: a rigid part hidden in the side of a motion node.
 
     Where a limb leaves the body at a shallow angle, the contours of f near the junction encircle the
@@ -346,6 +359,10 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     of the side nearest its joint centre (the contours do not follow it; the joint centre is what
     places it) and the node whose side it was is fitted again without it.
 
+    ``fits`` is as for :func:`junction_boundaries`; ``searched``, a dict kept across calls with the same
+    animation, deviation and parameters, holds the search of every side already searched (a side and
+    node that a round left alone give the same answer).
+
     Returns
     -------
     new : dict, contour index of each new boundary (on the side's edge, the one whose barycenter is
@@ -359,9 +376,10 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
         return {}, {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points)
+                             1.0, 2.0, min_angle, min_points, fits)
     ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
     mesh_edges = surface.edges
+    searched = {} if searched is None else searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
     for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
@@ -374,7 +392,12 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             # the part's own width (its edge's contours), not that of the node's contour, which
             # near a junction encircles the body too
             width = _edge_radius(ctx, edge) or ctx.radius[contour]
-            found = _hidden_part(ctx, side, centre, node.positions[0], width, mesh_edges, noise_z)
+            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+            if key not in searched:
+                searched[key] = _hidden_part(ctx, members, centre, node.positions[0], width, mesh_edges,
+                                             noise_z)
+            found = searched[key]
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
@@ -392,25 +415,25 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     """The rigid motion of a node's side next to it (within ``margin + band`` radii, outside bending
     zones, its most rigid vertices), or None when too few vertices are left."""
-    use = np.isin(ctx.segments, side) & ~ctx.bending & \
+    use = _members(ctx, side) & ~ctx.bending & \
         (np.linalg.norm(ctx.rest - centre, axis=1) <= (ctx.margin + ctx.band) * rho)
     index = np.flatnonzero(use)
     if len(index) < ctx.min_points:
         return None
-    return _robust_motions(ctx.rest, ctx.positions, rigid_part(index, ctx.deviation, ctx.min_points))
+    return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points))
 
 
-def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter: np.ndarray, rho: float,
-                 mesh_edges, noise_z):
-    """The rigid part next to a node inside its side ``side`` that moves apart from the rest of the
-    side: (its joint centre with the rest, (R, t) of the rest and (R, t) of the part), or None.
+def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycenter: np.ndarray,
+                 rho: float, mesh_edges, noise_z):
+    """The rigid part next to a node inside one of its sides (``members``: the side's vertices outside
+    bending zones) that moves apart from the rest of the side: (its joint centre with the rest, (R, t)
+    of the rest and (R, t) of the part), or None.
 
     The side's vertices (outside bending zones) are ordered by their geodesic distance from the node's
     contour (along the side's own surface, from its vertices nearest the contour's ``barycenter``), and
     cut at the level d whose two rigid fits best explain the window up to 2d, from prefix sums as
     :func:`_split_segment` cuts in order of f. ``centre`` is the node's joint (or barycenter), ``rho``
     the side's width."""
-    members = np.flatnonzero(np.isin(ctx.segments, side) & ~ctx.bending)
     if len(members) < 4 * ctx.min_points:
         return None
     rest = ctx.rest
@@ -446,20 +469,20 @@ def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
-    RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
-    RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+    RH, tH, nH = ctx.fits.motions(part, with_noise=True)
+    RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
         return None  # nothing turns: no need to refine the parts
     window = members[:above[best]]
+    window_points = _Points(rest[window], ctx.positions, window)
     for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
         # joins the motion that carries it better, and both are fitted again
-        closer = _residuals(rest, ctx.positions, window, RH, tH) < \
-            _residuals(rest, ctx.positions, window, RT, tT)
+        closer = _point_residuals(window_points, RH, tH) < _point_residuals(window_points, RT, tT)
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
-        RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
-        RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+        RH, tH, nH = ctx.fits.motions(part, with_noise=True)
+        RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
         return None
     # a hinge leaves its axis free: there the joint keeps the coordinate of the ring of the part at the
@@ -552,8 +575,8 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
-    R1, t1, n1 = _robust_motions(ctx.rest, ctx.positions, lower, with_noise=True)
-    R2, t2, n2 = _robust_motions(ctx.rest, ctx.positions, upper, with_noise=True)
+    R1, t1, n1 = ctx.fits.motions(lower, with_noise=True)
+    R2, t2, n2 = ctx.fits.motions(upper, with_noise=True)
     bend = rotation_range(R1, R2)
     if bend < max(ctx.min_angle, noise_z * np.degrees(np.hypot(n1, n2))):
         return None
@@ -654,26 +677,29 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
     parts: dict = {}
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
+    # every round embeds, tests and fits again what the last round left mostly alone: the contours'
+    # barycenters, the rigid fits of point sets and the hidden-part searches are each done once
+    embedder = Embedder(reeb, surface, f, vertex_piece)
+    fits = RigidFits(surface.positions)
+    searched: dict = {}
 
     def order(bounds):
         bounds = np.unique(np.asarray(bounds, dtype=np.int64))
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
     def build(bounds):
-        skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
-        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
+        skeleton, segments = embedder(bounds)
+        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation, fits=fits)
         return _part_fits(skeleton, bounds, parts, radius, hidden), segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
-        embedded = embed(reeb, boundaries, surface, f, vertex_piece)
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    embedded=embedded, min_angle=min_angle)
-        if found:
-            embedded = None  # the split test sees the junctions' new boundaries
-        found.update(split_boundaries(reeb, order(np.union1d(boundaries, list(found))), surface, f,
-                                      deviation, contour_deviation, embedded=embedded,
-                                      min_angle=min_angle, noise_z=NOISE_Z))
+                                    embedded=embedder(boundaries), min_angle=min_angle, fits=fits)
+        with_junctions = order(np.union1d(boundaries, list(found)))  # the split test sees them
+        found.update(split_boundaries(reeb, with_junctions, surface, f, deviation, contour_deviation,
+                                      embedded=embedder(with_junctions), min_angle=min_angle,
+                                      noise_z=NOISE_Z, fits=fits))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
         if not found:
             break
@@ -682,7 +708,8 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):  # rigid parts that no contour separates from their side
         found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
-                                           (skeleton, segments), min_angle=min_angle)
+                                           (skeleton, segments), min_angle=min_angle, fits=fits,
+                                           searched=searched)
         if not found:
             break
         parts.update(changed)

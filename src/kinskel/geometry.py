@@ -143,23 +143,39 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     trans : (T, 3)
     """
     rest = np.asarray(rest, dtype=np.float64)
-    moving = np.asarray(moving)  # float32 or float64: einsum accumulates in float64, without a copy
+    moving = np.asarray(moving)
     w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
     w = w / max(w.sum(), 1e-300)
     p0 = w @ rest                                     # (3,)
-    q0 = np.einsum("n,tnk->tk", w, moving)            # (T, 3)
-    P = rest - p0
-    # cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T; the q0 term vanishes since sum_n w_n P_n = 0, so no
-    # centred (T, n, 3) copy of the frames is needed
-    H = np.einsum("n,ni,tnj->tij", w, P, moving)      # (T, 3, 3)
+    # the weighted centroid q0 (T, 3) and the cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T (T, 3, 3) in
+    # one matrix product; the q0 term of the latter vanishes since sum_n w_n P_n = 0, so no centred copy
+    # of the frames is needed
+    weighted = np.concatenate([w[:, None] * (rest - p0), w[:, None]], axis=1)     # (n, 4)
+    sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
+                           for begin in range(0, max(len(moving), 1), _CAST_FRAMES)])  # (T, 4, 3)
+    H, q0 = sums[:, :3], sums[:, 3]
     U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
-    d = np.where(d == 0, 1.0, d)
-    D = np.ones((len(H), 3))
-    D[:, 2] = d
-    R = np.einsum("tji,tj,tkj->tik", Vt, D, U)        # V diag(1,1,d) U^T
-    trans = q0 - np.einsum("tij,j->ti", R, p0)
+    d = np.sign(_det3(U) * _det3(Vt))
+    V = np.swapaxes(Vt, 1, 2)
+    V[:, :, 2] *= np.where(d == 0, 1.0, d)[:, None]
+    R = np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
+    trans = q0 - np.matmul(R, p0)
     return R, trans
+
+
+_CAST_FRAMES = 256  # frames cast to float64 at a time: a long float32 animation is not copied whole
+
+
+def _weighted_sums(weighted: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(T, k, 3): ``weighted.T @ frames[t]`` for ``weighted`` (n, k) and ``frames`` (T, n, 3), one matrix
+    product in float64 (BLAS, unlike einsum on mixed precisions)."""
+    block = np.asarray(frames, dtype=np.float64)
+    return np.tensordot(weighted, block, axes=([0], [1])).transpose(1, 0, 2)
+
+
+def _det3(M: np.ndarray) -> np.ndarray:
+    """(T,) determinants of (T, 3, 3) matrices (the triple product of their columns)."""
+    return np.einsum("ti,ti->t", M[:, :, 0], np.cross(M[:, :, 1], M[:, :, 2]))
 
 
 def translation_matrices(offsets: np.ndarray) -> np.ndarray:

@@ -30,23 +30,58 @@ __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise"]
 _FRAMES_PER_BLOCK = 256
 
 
-def _blockwise_motions(rest: np.ndarray, vertices: np.ndarray, index: np.ndarray):
-    """:func:`rigid_motions` of the points ``index`` from ``rest`` (n, 3) to every frame of ``vertices``
-    (T, n, 3), gathered a block of frames at a time: no (T, len(index), 3) copy of the frames."""
-    fits = [rigid_motions(rest[index], vertices[begin:begin + _FRAMES_PER_BLOCK][:, index])
-            for begin in range(0, len(vertices), _FRAMES_PER_BLOCK)]  # blocks of frames, not frames
+class _Points:
+    """Points ``index`` of an animation: at rest ``rest`` (k, 3) and in every frame of ``vertices`` (T, n,
+    3) as float64, gathered once when one block of :data:`_FRAMES_PER_BLOCK` frames holds the animation,
+    else a block at a time each time they are read (no (T, k, 3) copy of a long animation)."""
+
+    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, frames=None):
+        self.index, self.rest, self.vertices = index, rest, vertices
+        if frames is None and len(vertices) <= _FRAMES_PER_BLOCK:
+            frames = _gather(vertices, index)
+        self._frames = frames
+
+    def blocks(self):
+        """The points in every frame, as (block, k, 3) float64 arrays in the order of the frames."""
+        if self._frames is not None:
+            yield self._frames
+            return
+        for begin in range(0, len(self.vertices), _FRAMES_PER_BLOCK):  # blocks of frames, not frames
+            yield _gather(self.vertices[begin:begin + _FRAMES_PER_BLOCK], self.index)
+
+    def subset(self, keep: np.ndarray) -> "_Points":
+        """The points ``keep`` ((k,) bool) of these."""
+        return _Points(self.rest[keep], self.vertices, self.index[keep],
+                       None if self._frames is None else self._frames[:, keep])
+
+
+def _gather(vertices: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """(T, k, 3) float64: the vertices ``index`` of every frame of ``vertices`` (T, n, 3)."""
+    return np.take(vertices, index, axis=1).astype(np.float64, copy=False)
+
+
+def _fit(points: _Points):
+    """:func:`rigid_motions` of ``points`` from their rest positions to every frame."""
+    fits = [rigid_motions(points.rest, block) for block in points.blocks()]
     return np.concatenate([R for R, _ in fits]), np.concatenate([t for _, t in fits])
+
+
+def _point_residuals(points: _Points, R: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """(k,) mean squared distance of each point to its image under the motions ``R`` (T, 3, 3), ``trans``
+    (T, 3)."""
+    residual = np.zeros(len(points.index))
+    begin = 0
+    for block in points.blocks():  # blocks of frames: no (T, n, 3) temporaries
+        span = slice(begin, begin + len(block))
+        predicted = np.matmul(points.rest, np.swapaxes(R[span], 1, 2)) + trans[span, None]
+        residual += ((predicted - block) ** 2).sum(axis=2).sum(axis=0)
+        begin += len(block)
+    return residual / max(begin, 1)
 
 
 def _residuals(rest, vertices, index, R, trans) -> np.ndarray:
     """(len(index),) mean squared distance of each point to its image under the motions."""
-    points = rest[index]
-    residual = np.zeros(len(index))
-    for begin in range(0, len(vertices), _FRAMES_PER_BLOCK):  # blocks of frames: no (T, n, 3) temporaries
-        block = slice(begin, begin + _FRAMES_PER_BLOCK)
-        predicted = np.einsum("tij,nj->tni", R[block], points) + trans[block, None]
-        residual += ((predicted - vertices[block][:, index]) ** 2).sum(axis=2).sum(axis=0)
-    return residual / len(vertices)
+    return _point_residuals(_Points(rest[index], vertices, index), R, trans)
 
 
 def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False):
@@ -54,16 +89,63 @@ def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool =
     fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3).
 
     With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
-    R, trans = _blockwise_motions(rest, vertices, index)
+    points = _Points(rest[index], vertices, index)
+    R, trans = _fit(points)
     if len(index) >= 8 and keep < 1.0:
-        residual = _residuals(rest, vertices, index, R, trans)
-        inliers = residual <= np.quantile(residual, keep)
+        residual = _point_residuals(points, R, trans)
+        inliers = residual <= quantile(residual, keep)
         if inliers.sum() >= 4:
-            index = index[inliers]
-            R, trans = _blockwise_motions(rest, vertices, index)
+            points = points.subset(inliers)
+            R, trans = _fit(points)
     if not with_noise:
         return R, trans
-    return R, trans, rotation_noise(rest[index], _residuals(rest, vertices, index, R, trans))
+    return R, trans, rotation_noise(points.rest, _point_residuals(points, R, trans))
+
+
+class RigidFits:
+    """:func:`_robust_motions` of point sets of one animation, each set fitted once.
+
+    The tests of :mod:`kinskel.articulations` and every round's :func:`refine_joints` fit the same
+    sides again and again (a node whose neighbourhood a round left alone); a fit is a pure function of
+    its points, so the second request returns the first one's arrays (which no caller changes).
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float, the animation (in its own precision: not copied)
+    """
+
+    def __init__(self, vertices: np.ndarray):
+        self.vertices = np.asarray(vertices)
+        self.rest = self.vertices[0].astype(np.float64)
+        self._fits: dict = {}
+
+    def motions(self, index: np.ndarray, with_noise: bool = False):
+        """``(R (T, 3, 3), t (T, 3))`` of the points ``index`` (k,) int, and with ``with_noise`` the
+        rotation's standard error: :func:`_robust_motions` with its defaults."""
+        index = np.asarray(index, dtype=np.int64)
+        key = index.tobytes()
+        fit = self._fits.get(key)
+        if fit is None or (with_noise and len(fit) == 2):
+            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise)
+            self._fits[key] = fit
+        return fit if with_noise else fit[:2]
+
+
+def quantile(values: np.ndarray, q: float) -> float:
+    """``np.quantile(values, q)`` of a 1-D array (linear interpolation), to the last bit, from a
+    partial sort: numpy's own call costs more than the sort on the small arrays of a fit."""
+    n = len(values)
+    position = (n - 1) * q
+    if n == 0 or not 0.0 <= position < n - 1 or values.dtype != np.float64:  # numpy's own rules there
+        return float(np.quantile(values, q))
+    lo = int(np.floor(position))
+    part = np.partition(values, [lo, lo + 1, n - 1])
+    if np.isnan(part[-1]):
+        return float(np.quantile(values, q))
+    a, b = part[lo], part[lo + 1]
+    gamma = position - lo
+    # numpy's lerp: from b when gamma >= 0.5, so that gamma = 1 gives b exactly
+    return float(b - (b - a) * (1 - gamma) if gamma >= 0.5 else a + (b - a) * gamma)
 
 
 def rotation_noise(points: np.ndarray, residual: np.ndarray) -> float:
@@ -132,17 +214,16 @@ def centre_disagreement(R1, t1, R2, t2, c) -> float:
     return float(np.sqrt((gap ** 2).sum(axis=1).mean()))
 
 
-def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.ndarray]:
+def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list[np.ndarray]:
     """For each skeleton edge at motion node ``node``: the edges whose segments move with it.
 
     Between motion boundaries the surface moves rigidly, whatever topological nodes (saddles, tips)
     lie in it. The side of incident edge (node, other) is therefore the edge itself when ``other`` is a
     motion node, else every edge touching the piece of the skeleton that holds ``other`` once all
-    motion nodes are removed.
+    motion nodes are removed (``piece``, (N,) int: :func:`_rigid_pieces`, computed here if not given).
     """
-    n_nodes = len(motion)
-    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]]
-    _, piece = components(edges[keep], n_nodes)
+    if piece is None:
+        piece = _rigid_pieces(edges, motion)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1]
@@ -154,9 +235,24 @@ def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[np.nd
     return sides
 
 
+def _rigid_pieces(edges: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    """(N,) int: the piece of every skeleton node once the motion nodes are removed."""
+    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]]
+    return components(edges[keep], len(motion))[1]
+
+
+def on_edges(segments: np.ndarray, edges: np.ndarray, n_edges: int) -> np.ndarray:
+    """(n,) bool: the vertices whose segment (``segments`` (n,) int, -1 for none) is one of ``edges``;
+    ``np.isin`` by a lookup table of the ``n_edges`` skeleton edges."""
+    table = np.zeros(n_edges + 1, dtype=bool)  # the last entry stands for -1
+    table[np.asarray(edges, dtype=np.int64)] = True
+    return table[segments]
+
+
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
-                  max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None):
+                  max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
+                  fits: RigidFits | None = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -185,19 +281,22 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         Fewest vertices a side needs for its fit.
     deviation : (n,) float, optional
         L_d of every vertex: each side is fitted on its most rigid vertices (see :func:`rigid_part`).
+    fits : RigidFits, optional
+        The fits of ``vertices`` to reuse (those of earlier rounds); by default a new one.
 
     Returns
     -------
     Skeleton, a new one (:meth:`~kinskel.skeleton.Skeleton.with_joints`)
     """
-    vertices = np.asarray(vertices)  # in its own precision: a long float32 animation is not copied
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
-    if vertices.shape[0] < 2 or not skeleton.motion_nodes:
+    fits = RigidFits(vertices) if fits is None else fits
+    if fits.vertices.shape[0] < 2 or not skeleton.motion_nodes:
         return skeleton.with_joints({})
-    rest = vertices[0].astype(np.float64)
+    rest = fits.rest
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+    piece = _rigid_pieces(edges, motion)
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
@@ -209,13 +308,14 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         c0 = node.positions[0]
         ball = np.linalg.norm(rest - c0, axis=1) <= (margin + band) * rho
         motions = []
-        for side in _rigid_sides(edges, motion, node.id):
-            use = _side_points(np.isin(segments, side), ball, bending, f, node.f, margin * rho, min_points)
+        for side in _rigid_sides(edges, motion, node.id, piece):
+            use = _side_points(on_edges(segments, side, len(edges)), ball, bending, f, node.f,
+                               margin * rho, min_points)
             if use is None:
                 break
             if deviation is not None:
                 use = rigid_part(use, deviation, min_points)
-            motions.append(_robust_motions(rest, vertices, use, with_noise=True))
+            motions.append(fits.motions(use, with_noise=True))
         if len(motions) != 2:
             continue
         (R1, t1, noise1), (R2, t2, noise2) = motions
@@ -237,7 +337,7 @@ def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int) -> np.
     """The most rigid of the vertices ``index``: L_d at most :data:`RIGID_FACTOR` times their 10th
     percentile (all of them when fewer than ``min_points`` would be left)."""
     values = deviation[index]
-    rigid = index[values <= RIGID_FACTOR * np.quantile(values, 0.1)]
+    rigid = index[values <= RIGID_FACTOR * quantile(values, 0.1)]
     return rigid if len(rigid) >= min_points else index
 
 
@@ -246,11 +346,11 @@ def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int)
     nearest its level (nodes with too few vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
-        near = np.isin(segments, incident[node.id])
+        near = on_edges(segments, incident[node.id], len(skeleton.edges))
         if near.sum() < 2 * min_points:
             continue
         df = np.abs(f - node.f)
-        close = near & (df <= np.quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
+        close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
         value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
         if value > 0:
             radius[node.id] = value
@@ -261,7 +361,7 @@ def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: 
     """(n,) bool: vertices of a motion node's two segments within ``margin`` radii of it in f."""
     bending = np.zeros(len(f), dtype=bool)
     for node_id, rho in radius.items():  # a loop over the few motion nodes
-        bending |= np.isin(segments, incident[node_id]) & \
+        bending |= on_edges(segments, incident[node_id], len(skeleton.edges)) & \
             (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
     return bending
 

@@ -16,7 +16,7 @@ import numpy as np
 from .reeb import SADDLE, ReebGraph
 from .surface import Surface
 
-__all__ = ["SkeletonNode", "Skeleton", "embed"]
+__all__ = ["SkeletonNode", "Skeleton", "embed", "Embedder"]
 
 
 @dataclass
@@ -151,15 +151,47 @@ def embed(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarr
     skeleton : Skeleton
     segments : (n,) int64, skeleton edge of every vertex (-1 for vertices in no face)
     """
-    positions = np.asarray(surface.positions)  # float32 stays float32: what is gathered is float64
-    if vertex_piece is None:
-        vertex_piece = surface.pieces.vertex_piece
-    boundaries = np.asarray(boundaries, dtype=np.int64)
-    nodes = _topological_nodes(reeb, surface, positions, vertex_piece)
-    nodes += _motion_nodes(reeb, boundaries, positions, vertex_piece, len(nodes))
-    edges, edge_base = _edges_along_arcs(reeb, boundaries)
-    segments = _segments(reeb, boundaries, f, edge_base)
-    return Skeleton(nodes, edges), segments
+    return Embedder(reeb, surface, f, vertex_piece)(boundaries)
+
+
+class Embedder:
+    """:func:`embed` of one Reeb graph for many sets of boundaries (the rounds of
+    :func:`kinskel.articulations.articulations`): the topological nodes, and the barycenters of every
+    contour that was a boundary once, are computed once (each is a function of its own contour only).
+
+    Parameters are those of :func:`embed`; call it with the boundaries.
+    """
+
+    def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray,
+                 vertex_piece: np.ndarray | None = None):
+        self.reeb, self.surface, self.f = reeb, surface, f
+        self.positions = np.asarray(surface.positions)  # float32 stays float32: gathered as float64
+        self.vertex_piece = surface.pieces.vertex_piece if vertex_piece is None else vertex_piece
+        self._topological = None
+        self._centres: dict = {}
+
+    def __call__(self, boundaries: np.ndarray):
+        """``(skeleton, segments)`` of ``boundaries`` (B,) int, as :func:`embed` returns them."""
+        boundaries = np.asarray(boundaries, dtype=np.int64)
+        if self._topological is None:
+            self._topological = _topological_nodes(self.reeb, self.surface, self.positions,
+                                                   self.vertex_piece)
+        nodes = [replace(node, positions=node.positions.copy()) for node in self._topological]
+        nodes += _motion_nodes(self.reeb, boundaries, self._barycenters(boundaries), self.vertex_piece,
+                               len(nodes))
+        edges, edge_base = _edges_along_arcs(self.reeb, boundaries)
+        segments = _segments(self.reeb, boundaries, self.f, edge_base)
+        return Skeleton(nodes, edges), segments
+
+    def _barycenters(self, boundaries: np.ndarray) -> np.ndarray:
+        """(T, B, 3) barycenters of the contours ``boundaries`` in every frame."""
+        missing = [c for c in dict.fromkeys(boundaries.tolist()) if c not in self._centres]
+        if missing:
+            centres = self.reeb.contours.subset(np.array(missing, dtype=np.int64)).barycenters(self.positions)
+            self._centres.update({c: centres[:, k] for k, c in enumerate(missing)})
+        if not len(boundaries):
+            return np.zeros((self.positions.shape[0], 0, 3))
+        return np.stack([self._centres[c] for c in boundaries.tolist()], axis=1)
 
 
 def _topological_nodes(reeb: ReebGraph, surface: Surface, positions, vertex_piece) -> list[SkeletonNode]:
@@ -181,11 +213,11 @@ def _topological_nodes(reeb: ReebGraph, surface: Surface, positions, vertex_piec
     return nodes
 
 
-def _motion_nodes(reeb: ReebGraph, boundaries, positions, vertex_piece, first_id: int) -> list[SkeletonNode]:
-    """A node at the barycenter of every motion boundary, numbered from ``first_id``."""
+def _motion_nodes(reeb: ReebGraph, boundaries, centres, vertex_piece, first_id: int) -> list[SkeletonNode]:
+    """A node at the barycenter ``centres`` (T, B, 3) of every motion boundary, numbered from
+    ``first_id``."""
     if not len(boundaries):
         return []
-    centres = reeb.contours.subset(boundaries).barycenters(positions)
     b_arc = reeb.contour_arc[boundaries]
     b_f = reeb.contour_f[boundaries]
     nodes = []
