@@ -40,24 +40,27 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, RigidFits, _point_residuals, _Points, centre_disagreement,
-                     joint_centre, on_edges, quantile, refine_joints, rigid_part, rotation_range)
+from .joints import (_MAX_TEST_FRAMES, RigidFits, _point_residuals, _Points, _rigid_pieces,
+                     centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
+                     rotation_range)
 from .reeb import ReebGraph
-from .skeleton import Embedder, embed
+from .skeleton import Embedder
 from .surface import Surface
 
 __all__ = ["junction_boundaries", "doubled_pairs"]
 
 
 
-def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, np.ndarray]]:
+def _sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list[tuple[int, np.ndarray]]:
     """For each skeleton edge at ``node``: the edges on its side that move with it until the next motion
-    nodes (through topological nodes other than ``node``)."""
+    nodes (through topological nodes other than ``node``). At a motion node, ``piece`` may give
+    :func:`kinskel.joints._rigid_pieces` (the edges at it are left out with it anyway)."""
     n_nodes = len(motion)
-    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
-    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
-                          shape=(n_nodes, n_nodes))
-    _, piece = connected_components(graph, directed=False)
+    if piece is None or not motion[node]:
+        keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
+        graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
+                              shape=(n_nodes, n_nodes))
+        _, piece = connected_components(graph, directed=False)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
@@ -76,7 +79,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, 
 def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                         contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None,
                         margin: float = 1.0, band: float = 2.0, min_angle: float = 5.0,
-                        min_points: int = 12, fits: RigidFits | None = None) -> dict:
+                        min_points: int = 12, shared=None) -> dict:
     """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
 
     Parameters
@@ -94,8 +97,8 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
         Degrees: collars whose relative rotation varies by less move together.
     min_points : int
         Fewest vertices a collar needs for its fit.
-    fits : RigidFits, optional
-        Rigid fits of ``surface.positions`` made so far, to reuse (by default new ones).
+    shared : _Shared, optional
+        What earlier calls on the same surface computed (:class:`_Shared`; by default computed now).
 
     Returns
     -------
@@ -107,7 +110,7 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
     context, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                                 margin, band, min_angle, min_points, fits)
+                                 margin, band, min_angle, min_points, shared)
     edges, motion = context.edges, context.motion
     context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
@@ -118,21 +121,22 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
 
 
 def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded, margin, band,
-             min_angle, min_points, fits=None):
-    """The record the tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now);
-    ``fits`` (:class:`kinskel.joints.RigidFits` of the surface's positions) or new ones."""
+             min_angle, min_points, shared=None):
+    """The record the tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now),
+    with what ``shared`` (:class:`_Shared`, new if None) holds."""
     positions = np.asarray(surface.positions)
-    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
+    shared = _Shared(reeb, surface, f) if shared is None else shared
+    skeleton, segments = embedded if embedded is not None else shared.embed(boundaries)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes], dtype=bool).reshape(-1)
     per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
     edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
-    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    radius = shared.radius
     ctx = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments, edges,
                    motion, edge_arc, radius, contour_deviation, margin, band, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
     ctx.deviation = deviation
-    ctx.fits = RigidFits(positions) if fits is None else fits
+    ctx.fits, ctx.shared = shared.fits, shared
     ctx.bending = _bending_zones(ctx, skeleton)
     return ctx, skeleton
 
@@ -140,6 +144,20 @@ def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedde
 def _members(ctx, edges: np.ndarray) -> np.ndarray:
     """(n,) bool: the vertices of the segments of the skeleton edges ``edges``."""
     return on_edges(ctx.segments, edges, len(ctx.edges))
+
+
+class _Shared:
+    """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
+    the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
+    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
+    every side searched (``searched``)."""
+
+    def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
+        positions = np.asarray(surface.positions)
+        self.embed = Embedder(reeb, surface, f, vertex_piece)
+        self.fits = RigidFits(positions)
+        self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+        self.searched: dict = {}
 
 
 class _Context:
@@ -157,6 +175,7 @@ class _Context:
         self.bending = None
         self.deviation = None
         self.fits = None
+        self.shared = None
 
 
 def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
@@ -299,7 +318,7 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None,
                      min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12,
-                     fits: RigidFits | None = None) -> dict:
+                     shared=None) -> dict:
     """Motion boundaries inside segments that hold two rigid parts.
 
     The segment of every skeleton edge should move rigidly. Its vertices outside the bending zones, in
@@ -309,7 +328,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     the segment's departure from one rigid motion beyond the noise (:data:`_EXPLAINED`) and its parts
     turn against each other by more than ``min_angle`` and ``noise_z`` (default :data:`NOISE_Z`) times
     the fits' rotation noise: the segment holds an articulation the L_d profile missed (a hip whose
-    contours encircle the pelvis, a joint that bends little). ``fits``: as for
+    contours encircle the pelvis, a joint that bends little). ``shared``: as for
     :func:`junction_boundaries`.
 
     Returns
@@ -322,7 +341,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
         return {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points, fits)
+                             1.0, 2.0, min_angle, min_points, shared)
     edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
@@ -343,8 +362,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
 def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                       deviation: np.ndarray, contour_deviation: np.ndarray, embedded,
                       min_angle: float = 5.0, noise_z: float | None = None,
-                      min_points: int = 12, fits: RigidFits | None = None,
-                      searched: dict | None = None) -> tuple[dict, dict]:
+                      min_points: int = 12, shared=None) -> tuple[dict, dict]:
     """Articulations that no contour of f separates: a rigid part hidden in the side of a motion node.
 
     Where a limb leaves the body at a shallow angle, the contours of f near the junction encircle the
@@ -359,9 +377,8 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     of the side nearest its joint centre (the contours do not follow it; the joint centre is what
     places it) and the node whose side it was is fitted again without it.
 
-    ``fits`` is as for :func:`junction_boundaries`; ``searched``, a dict kept across calls with the same
-    animation, deviation and parameters, holds the search of every side already searched (a side and
-    node that a round left alone give the same answer).
+    ``shared`` is as for :func:`junction_boundaries`: it holds the search of every side searched
+    before (a side and node that a round left alone give the same answer).
 
     Returns
     -------
@@ -376,16 +393,17 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
         return {}, {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points, fits)
+                             1.0, 2.0, min_angle, min_points, shared)
     ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
     mesh_edges = surface.edges
-    searched = {} if searched is None else searched
+    searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
+    piece = _rigid_pieces(ctx.edges, ctx.motion)
     for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
         contour = int(boundaries[k])
         centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
-        sides = _sides(ctx.edges, ctx.motion, node.id)
+        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
         if len(sides) != 2:
             continue
         for s, (edge, side) in enumerate(sides):
@@ -637,8 +655,10 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     H = sum_pq - count[..., None, None, None] * np.einsum("...i,...sj->...sij", mean_p, mean_q)
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
-    U, S, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    # the singular values alone (no U, V: a third of the cost); the fit is a reflection where det(H) =
+    # det(U) det(V^T) (its singular values are >= 0) is negative, and gives up the smallest one
+    S = np.linalg.svd(H, compute_uv=False)
+    d = np.sign(np.linalg.det(H))
     S[..., 2] *= np.where(d == 0, 1.0, d)
     return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
 
@@ -674,32 +694,31 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     segments : (n,) int64
     boundaries : (B,) int64, the contours of its motion nodes
     """
-    radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
+    # every round embeds, tests and fits again what the last round left mostly alone
+    shared = _Shared(reeb, surface, f, vertex_piece)
+    radius = shared.radius
     parts: dict = {}
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
-    # every round embeds, tests and fits again what the last round left mostly alone: the contours'
-    # barycenters, the rigid fits of point sets and the hidden-part searches are each done once
-    embedder = Embedder(reeb, surface, f, vertex_piece)
-    fits = RigidFits(surface.positions)
-    searched: dict = {}
 
     def order(bounds):
         bounds = np.unique(np.asarray(bounds, dtype=np.int64))
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
     def build(bounds):
-        skeleton, segments = embedder(bounds)
-        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation, fits=fits)
+        skeleton, segments = shared.embed(bounds)
+        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
+                                 fits=shared.fits)
         return _part_fits(skeleton, bounds, parts, radius, hidden), segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    embedded=embedder(boundaries), min_angle=min_angle, fits=fits)
+                                    embedded=shared.embed(boundaries), min_angle=min_angle,
+                                    shared=shared)
         with_junctions = order(np.union1d(boundaries, list(found)))  # the split test sees them
         found.update(split_boundaries(reeb, with_junctions, surface, f, deviation, contour_deviation,
-                                      embedded=embedder(with_junctions), min_angle=min_angle,
-                                      noise_z=NOISE_Z, fits=fits))
+                                      embedded=shared.embed(with_junctions), min_angle=min_angle,
+                                      noise_z=NOISE_Z, shared=shared))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
         if not found:
             break
@@ -708,8 +727,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):  # rigid parts that no contour separates from their side
         found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
-                                           (skeleton, segments), min_angle=min_angle, fits=fits,
-                                           searched=searched)
+                                           (skeleton, segments), min_angle=min_angle, shared=shared)
         if not found:
             break
         parts.update(changed)

@@ -174,8 +174,9 @@ def _weighted_sums(weighted: np.ndarray, frames: np.ndarray) -> np.ndarray:
 
 
 def _det3(M: np.ndarray) -> np.ndarray:
-    """(T,) determinants of (T, 3, 3) matrices (the triple product of their columns)."""
-    return np.einsum("ti,ti->t", M[:, :, 0], np.cross(M[:, :, 1], M[:, :, 2]))
+    """(T,) determinants of (T, 3, 3) matrices, by cofactors along the first row."""
+    (a, b, c), (d, e, f), (g, h, i) = (M[:, k].T for k in range(3))
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def translation_matrices(offsets: np.ndarray) -> np.ndarray:
@@ -246,8 +247,12 @@ class ContourSet:
         """Segment end points: two (..., S, 3) float64 arrays for positions (..., n, 3)."""
         t1 = self.t1[:, None]
         t2 = self.t2[:, None]
-        p1 = (1 - t1) * positions[..., self.a1, :] + t1 * positions[..., self.b1, :]
-        p2 = (1 - t2) * positions[..., self.a2, :] + t2 * positions[..., self.b2, :]
+        positions = np.asarray(positions)
+
+        def at(index):  # np.take: the same gather as positions[..., index, :], several times faster
+            return np.take(positions, index, axis=-2)
+        p1 = (1 - t1) * at(self.a1) + t1 * at(self.b1)
+        p2 = (1 - t2) * at(self.a2) + t2 * at(self.b2)
         return p1, p2
 
     def _matrix(self) -> sp.csr_matrix:
