@@ -643,7 +643,7 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
 
     Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
     return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix((Qm ** 2).sum(axis=2)), prefix(np.einsum("mi,msj->msij", P, Qm)))
+            prefix((Qm ** 2).sum(axis=2)), prefix(P[:, None, :, None] * Qm[:, :, None, :]))  # outer products
 
 
 def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
@@ -652,7 +652,7 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     count = np.maximum(count, 1.0)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
-    H = sum_pq - count[..., None, None, None] * np.einsum("...i,...sj->...sij", mean_p, mean_q)
+    H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
     # the singular values alone (no U, V: a third of the cost); the fit is a reflection where det(H) =
