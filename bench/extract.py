@@ -3,8 +3,10 @@
     python bench/extract.py [--data ../shared/data/horse-gallop.npz] [--runs 5] [--no-scaling]
 
 Prints the median of several in-process runs per stage, on the input as it is and subdivided 4x and 16x
-(midpoint subdivision of every frame, so the motion is the same). Pin to one core for the paper's
-comparison: ``taskset -c 0 python bench/extract.py``.
+(midpoint subdivision of every frame, so the motion is the same), and the median CPU time of a run (on
+a loaded machine the wall time waits for other processes; the CPU time much less). Pin to one core for
+the paper's comparison: ``taskset -c 0 python bench/extract.py``; ``OPENBLAS_NUM_THREADS=1`` keeps
+OpenBLAS from spreading the many small products of the joint fits over busy cores.
 """
 
 from __future__ import annotations
@@ -39,15 +41,16 @@ def time_extract(vertices, faces, runs: int, **params):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         kinskel.extract(animation, **params)  # warm-up (imports, caches)
-        stages, totals, result = [], [], None
+        stages, totals, cpu, result = [], [], [], None
         for _ in range(runs):
             fresh = kinskel.Animation(animation.vertices, animation.faces)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             result = kinskel.extract(fresh, **params)
             totals.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
             stages.append(result.timings)
     median = {k: float(np.median([s[k] for s in stages])) for k in stages[0]}
-    return median, float(np.median(totals)), result
+    return median, float(np.median(totals)), float(np.median(cpu)), result
 
 
 def main() -> None:
@@ -69,20 +72,20 @@ def main() -> None:
     rows = []
     for label, v, f in cases:
         runs = args.runs if len(f) < 100_000 else max(1, args.runs // 2)
-        median, total, result = time_extract(v, f, runs)
-        rows.append((label, len(f), v.shape[0], median, total, result.skeleton.counts()))
+        median, total, cpu, result = time_extract(v, f, runs)
+        rows.append((label, len(f), v.shape[0], median, total, cpu, result.skeleton.counts()))
     stages = list(rows[0][3])
     print(f"{Path(args.data).name}: median of {args.runs} runs, seconds")
     print(f"{'mesh':>5} {'faces':>8} {'frames':>6} " + " ".join(f"{s:>10}" for s in stages)
-          + f" {'total':>8}  skeleton")
-    for label, m, T, median, total, counts in rows:
+          + f" {'total':>8} {'cpu':>8}  skeleton")
+    for label, m, T, median, total, cpu, counts in rows:
         print(f"{label:>5} {m:>8} {T:>6} " + " ".join(f"{median[s]:>10.4f}" for s in stages)
-              + f" {total:>8.3f}  {counts['motion']} motion, {counts['topological']} topological")
+              + f" {total:>8.3f} {cpu:>8.3f}  {counts['motion']} motion, {counts['topological']} topological")
     if args.compare:
         _compare(vertices, faces, args.runs, args.compare)
     if len(rows) > 1:
         print("growth per stage relative to 1x (faces x4 / x16; O(n log n) would be ~4.3 / ~19):")
-        for label, m, _, median, total, _ in rows[1:]:
+        for label, m, _, median, total, _, _ in rows[1:]:
             ratio = {s: median[s] / max(rows[0][3][s], 1e-9) for s in stages}
             print(f"{label:>5} " + " ".join(f"{s} {ratio[s]:.1f}" for s in stages)
                   + f" total {total / rows[0][4]:.1f}")

@@ -125,3 +125,33 @@ def test_noise_does_not_make_spurious_motion_nodes():
     paper = kinskel.extract(anim.vertices, anim.faces, deviation="paper", boundary_smoothing=0.0,
                             articulations=False)
     assert len(paper.skeleton.motion_nodes) > 1.5 * len(profiles.skeleton.motion_nodes)
+
+
+def test_quantile_is_numpys_to_the_last_bit():
+    from kinskel.joints import quantile
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 50, 301):
+        for values in (rng.random(n), rng.integers(0, 4, n).astype(float)):  # ties too
+            for q in (0.0, 0.1, 0.5, 0.7, 1.0, float(rng.random())):
+                assert quantile(values, q) == np.quantile(values, q)
+
+
+def test_rigid_fits_are_the_robust_fits_and_reused():
+    from kinskel.joints import RigidFits, _robust_motions
+    rest, A, _, _ = _two_bones([[0, 0, 1]] * 12, np.zeros(3))
+    index = np.arange(0, 200, 3)
+    fits = RigidFits(A)
+    R, t, noise = fits.motions(index, with_noise=True)
+    R0, t0, noise0 = _robust_motions(A[0].astype(float), A, index, with_noise=True)
+    assert np.array_equal(R, R0) and np.array_equal(t, t0) and noise == noise0
+    assert fits.motions(index)[0] is R  # the second request is the first fit
+    # frames gathered a block at a time fit as those gathered at once
+    import kinskel.joints as joints
+    whole = joints._robust_motions(A[0].astype(float), A, index, with_noise=True)
+    old, joints._FRAMES_PER_BLOCK = joints._FRAMES_PER_BLOCK, 5
+    try:
+        blocks = joints._robust_motions(A[0].astype(float), A, index, with_noise=True)
+    finally:
+        joints._FRAMES_PER_BLOCK = old
+    np.testing.assert_allclose(blocks[0], whole[0], atol=1e-12)
+    np.testing.assert_allclose(blocks[2], whole[2], rtol=1e-9)

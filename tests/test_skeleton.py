@@ -40,3 +40,17 @@ def test_with_joints_and_renumbered_return_new_skeletons():
     assert shifted.nodes[0].vertex == skeleton.nodes[0].vertex + 100 and shifted.nodes[0].piece == 5
     assert skeleton.nodes[0].piece == 0
     assert isinstance(shifted, Skeleton)
+
+
+def test_an_embedder_embeds_as_embed_does_round_after_round():
+    from kinskel.skeleton import Embedder
+    V, surface, f, reeb, boundaries, (skeleton, segments) = tube_skeleton()
+    embedder = Embedder(reeb, surface, f)
+    for bounds in (boundaries, boundaries[:0], boundaries):
+        got, got_segments = embedder(bounds)
+        want, want_segments = embed(reeb, bounds, surface, f)
+        assert np.array_equal(got_segments, want_segments)
+        assert np.array_equal(got.edges, want.edges)
+        assert [n.kind for n in got.nodes] == [n.kind for n in want.nodes]
+        assert all(np.array_equal(a.positions, b.positions) for a, b in zip(got.nodes, want.nodes))
+    assert got.nodes[0].positions is not embedder(boundaries)[0].nodes[0].positions  # copies
