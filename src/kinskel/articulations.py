@@ -475,13 +475,11 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ok.any():
         return None
     below, above = below[ok], above[ok]
-    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
-                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
-    stats = _kabsch_prefix(rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
-    whole = _kabsch_error(*(x[above] for x in stats))
-    split = _kabsch_error(*(x[below] for x in stats)) + \
-        _kabsch_error(*(x[above] - x[below] for x in stats))
-    floor = 3.0 * ctx.noise_variance * above * len(frames)
+    moved = _test_frames(ctx.positions, members)
+    stats = _kabsch_prefix(rest[members], moved)
+    whole, lower, upper = _kabsch_errors(stats, above, below, (above, below))
+    split = lower + upper
+    floor = 3.0 * ctx.noise_variance * above * len(moved)
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
@@ -579,17 +577,16 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not ok.any():
         return None
     ids, below = ids[ok], below[ok]
-    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
-                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
-    stats = _kabsch_prefix(ctx.rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
-    whole = _kabsch_error(*(x[-1] for x in stats))
-    left = _kabsch_error(*(x[below] for x in stats))
-    right = _kabsch_error(*(x[-1] - x[below] for x in stats))
+    moved = _test_frames(ctx.positions, members)
+    stats = _kabsch_prefix(ctx.rest[members], moved)
+    end = np.array([len(members)])
+    whole, left, right = _kabsch_errors(stats, end, below, (np.full(len(below), len(members)), below))
+    whole = whole[0]
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
     # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * len(members) * len(frames)
+    floor = 3.0 * ctx.noise_variance * len(members) * len(moved)
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
@@ -644,6 +641,26 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
     Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
     return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
             prefix((Qm ** 2).sum(axis=2)), prefix(P[:, None, :, None] * Qm[:, :, None, :]))  # outer products
+
+
+def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """(S, k, 3) float64: the points ``members`` in up to :data:`_MAX_TEST_FRAMES` frames evenly spread
+    over ``positions`` (T, n, 3) (the points are gathered first: no copy of whole frames)."""
+    T = positions.shape[0]
+    frames = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
+    return np.take(positions, members, axis=1)[frames].astype(np.float64)
+
+
+def _kabsch_errors(stats, *spans) -> list[np.ndarray]:
+    """:func:`_kabsch_error` of the points of several spans of the prefix sums ``stats``, in one batched
+    SVD: a span is an array of ends (the first points) or a pair ``(ends, starts)`` (the points between)."""
+    def sums(span):
+        if isinstance(span, tuple):
+            return [x[span[0]] - x[span[1]] for x in stats]
+        return [x[span] for x in stats]
+    picked = [sums(span) for span in spans]
+    errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
+    return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])
 
 
 def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
