@@ -30,7 +30,10 @@ A node added by 1 or 2 takes its joint centre from the two parts its test separa
 the segments on either side of its contour are not those parts.
 
 Cost: a few batched Kabsch fits per node and per segment (O(n T) in all), twice over; the skeleton is
-embedded and its joints fitted once per round.
+embedded and its joints fitted once per round. What a round leaves alone is not done again
+(:class:`_Shared`): a point set is fitted once, a contour's barycenters are computed once, a side is
+searched for a hidden part once. On the Horse (8k vertices, 49 frames) the SVDs of the 3 x 3 Kabsch
+matrices are then the largest single cost.
 """
 
 from __future__ import annotations
