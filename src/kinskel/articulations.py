@@ -30,7 +30,10 @@ A node added by 1 or 2 takes its joint centre from the two parts its test separa
 the segments on either side of its contour are not those parts.
 
 Cost: a few batched Kabsch fits per node and per segment (O(n T) in all), twice over; the skeleton is
-embedded and its joints fitted once per round.
+embedded and its joints fitted once per round. What a round leaves alone is not done again
+(:class:`_Shared`): a point set is fitted once, a contour's barycenters are computed once, a side is
+searched for a hidden part once. On the Horse (8k vertices, 49 frames) the SVDs of the 3 x 3 Kabsch
+matrices are then the largest single cost.
 """
 
 from __future__ import annotations
@@ -40,24 +43,27 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, _residuals, _robust_motions, centre_disagreement, joint_centre,
-                     refine_joints, rigid_part, rotation_range)
+from .joints import (_MAX_TEST_FRAMES, RigidFits, _point_residuals, _Points, _rigid_pieces,
+                     centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
+                     rotation_range)
 from .reeb import ReebGraph
-from .skeleton import embed
+from .skeleton import Embedder
 from .surface import Surface
 
 __all__ = ["junction_boundaries", "doubled_pairs"]
 
 
 
-def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, np.ndarray]]:
+def _sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list[tuple[int, np.ndarray]]:
     """For each skeleton edge at ``node``: the edges on its side that move with it until the next motion
-    nodes (through topological nodes other than ``node``)."""
+    nodes (through topological nodes other than ``node``). At a motion node, ``piece`` may give
+    :func:`kinskel.joints._rigid_pieces` (the edges at it are left out with it anyway)."""
     n_nodes = len(motion)
-    keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
-    graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
-                          shape=(n_nodes, n_nodes))
-    _, piece = connected_components(graph, directed=False)
+    if piece is None or not motion[node]:
+        keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
+        graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
+                              shape=(n_nodes, n_nodes))
+        _, piece = connected_components(graph, directed=False)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
@@ -76,7 +82,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int) -> list[tuple[int, 
 def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                         contour_deviation: np.ndarray, deviation: np.ndarray, embedded=None,
                         margin: float = 1.0, band: float = 2.0, min_angle: float = 5.0,
-                        min_points: int = 12) -> dict:
+                        min_points: int = 12, shared=None) -> dict:
     """Motion boundaries at the junctions of the Reeb graph where the meeting parts move apart.
 
     Parameters
@@ -94,6 +100,8 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
         Degrees: collars whose relative rotation varies by less move together.
     min_points : int
         Fewest vertices a collar needs for its fit.
+    shared : _Shared, optional
+        What earlier calls on the same surface computed (:class:`_Shared`; by default computed now).
 
     Returns
     -------
@@ -105,7 +113,7 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     if positions.shape[0] < 2 or len(reeb.arcs) == 0:
         return {}
     context, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                                 margin, band, min_angle, min_points)
+                                 margin, band, min_angle, min_points, shared)
     edges, motion = context.edges, context.motion
     context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
@@ -116,21 +124,43 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
 
 
 def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded, margin, band,
-             min_angle, min_points):
-    """The record both tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now)."""
+             min_angle, min_points, shared=None):
+    """The record the tests read, and the skeleton of ``boundaries`` (``embedded`` or embedded now),
+    with what ``shared`` (:class:`_Shared`, new if None) holds."""
     positions = np.asarray(surface.positions)
-    skeleton, segments = embedded if embedded is not None else embed(reeb, boundaries, surface, f)
+    shared = _Shared(reeb, surface, f) if shared is None else shared
+    skeleton, segments = embedded if embedded is not None else shared.embed(boundaries)
     edges = np.asarray(skeleton.edges)
     motion = np.array([node.kind == "motion" for node in skeleton.nodes], dtype=bool).reshape(-1)
     per_arc = np.bincount(reeb.contour_arc[boundaries], minlength=len(reeb.arcs)) + 1
     edge_arc = np.repeat(np.arange(len(reeb.arcs)), per_arc)
-    radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+    radius = shared.radius
     ctx = _Context(reeb, boundaries, positions, positions[0].astype(np.float64), f, segments, edges,
                    motion, edge_arc, radius, contour_deviation, margin, band, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
     ctx.deviation = deviation
+    ctx.fits, ctx.shared = shared.fits, shared
     ctx.bending = _bending_zones(ctx, skeleton)
     return ctx, skeleton
+
+
+def _members(ctx, edges: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices of the segments of the skeleton edges ``edges``."""
+    return on_edges(ctx.segments, edges, len(ctx.edges))
+
+
+class _Shared:
+    """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
+    the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
+    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
+    every side searched (``searched``)."""
+
+    def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
+        positions = np.asarray(surface.positions)
+        self.embed = Embedder(reeb, surface, f, vertex_piece)
+        self.fits = RigidFits(positions)
+        self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
+        self.searched: dict = {}
 
 
 class _Context:
@@ -147,6 +177,8 @@ class _Context:
         self.noise_variance = 0.0
         self.bending = None
         self.deviation = None
+        self.fits = None
+        self.shared = None
 
 
 def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
@@ -155,7 +187,7 @@ def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
     for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
         rho = ctx.radius[ctx.boundaries[k]]
         incident = np.flatnonzero((ctx.edges == node.id).any(axis=1))
-        bending |= np.isin(ctx.segments, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
+        bending |= _members(ctx, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
     return bending
 
 
@@ -186,13 +218,13 @@ def _junction(ctx: _Context, node: int) -> list:
         # close together) is continued by its side, near the junction
         use = (ctx.segments == edge) & ~ctx.bending
         if use.sum() < ctx.min_points:
-            use = np.isin(ctx.segments, side) & ~ctx.bending & \
+            use = _members(ctx, side) & ~ctx.bending & \
                 (distance <= (ctx.margin + ctx.band) * rho)
         if use.sum() < ctx.min_points:
             continue
         # its most rigid vertices (L_d near the side's floor): a wide blend is left out
         index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
-        R, t = _robust_motions(ctx.rest, ctx.positions, index)
+        R, t = ctx.fits.motions(index)
         collars[edge] = (R, rho, t, len(index))
     if len(collars) < 2:
         return []
@@ -205,7 +237,7 @@ def _junction(ctx: _Context, node: int) -> list:
     n_groups, group = connected_components(graph, directed=False)
     if n_groups < 2:
         return []
-    side_size = {edge: int(np.isin(ctx.segments, side).sum()) for edge, side in sides.items()}
+    side_size = {edge: int(_members(ctx, side).sum()) for edge, side in sides.items()}
     # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
     # tell) stays with the hub
     members = [[e for e in keys if group[label[e]] == g] for g in range(n_groups)]
@@ -288,7 +320,8 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                      deviation: np.ndarray, contour_deviation: np.ndarray, embedded=None,
-                     min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12) -> dict:
+                     min_angle: float = 5.0, noise_z: float | None = None, min_points: int = 12,
+                     shared=None) -> dict:
     """Motion boundaries inside segments that hold two rigid parts.
 
     The segment of every skeleton edge should move rigidly. Its vertices outside the bending zones, in
@@ -298,7 +331,8 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     the segment's departure from one rigid motion beyond the noise (:data:`_EXPLAINED`) and its parts
     turn against each other by more than ``min_angle`` and ``noise_z`` (default :data:`NOISE_Z`) times
     the fits' rotation noise: the segment holds an articulation the L_d profile missed (a hip whose
-    contours encircle the pelvis, a joint that bends little).
+    contours encircle the pelvis, a joint that bends little). ``shared``: as for
+    :func:`junction_boundaries`.
 
     Returns
     -------
@@ -310,7 +344,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
         return {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points)
+                             1.0, 2.0, min_angle, min_points, shared)
     edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
@@ -331,7 +365,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
 def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                       deviation: np.ndarray, contour_deviation: np.ndarray, embedded,
                       min_angle: float = 5.0, noise_z: float | None = None,
-                      min_points: int = 12) -> tuple[dict, dict]:
+                      min_points: int = 12, shared=None) -> tuple[dict, dict]:
     """Articulations that no contour of f separates: a rigid part hidden in the side of a motion node.
 
     Where a limb leaves the body at a shallow angle, the contours of f near the junction encircle the
@@ -346,6 +380,9 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     of the side nearest its joint centre (the contours do not follow it; the joint centre is what
     places it) and the node whose side it was is fitted again without it.
 
+    ``shared`` is as for :func:`junction_boundaries`: it holds the search of every side searched
+    before (a side and node that a round left alone give the same answer).
+
     Returns
     -------
     new : dict, contour index of each new boundary (on the side's edge, the one whose barycenter is
@@ -359,22 +396,29 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
         return {}, {}
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
-                             1.0, 2.0, min_angle, min_points)
+                             1.0, 2.0, min_angle, min_points, shared)
     ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
     mesh_edges = surface.edges
+    searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
+    piece = _rigid_pieces(ctx.edges, ctx.motion)
     for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
         contour = int(boundaries[k])
         centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
-        sides = _sides(ctx.edges, ctx.motion, node.id)
+        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
         if len(sides) != 2:
             continue
         for s, (edge, side) in enumerate(sides):
             # the part's own width (its edge's contours), not that of the node's contour, which
             # near a junction encircles the body too
             width = _edge_radius(ctx, edge) or ctx.radius[contour]
-            found = _hidden_part(ctx, side, centre, node.positions[0], width, mesh_edges, noise_z)
+            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+            if key not in searched:
+                searched[key] = _hidden_part(ctx, members, centre, node.positions[0], width, mesh_edges,
+                                             noise_z)
+            found = searched[key]
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
@@ -392,25 +436,25 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     """The rigid motion of a node's side next to it (within ``margin + band`` radii, outside bending
     zones, its most rigid vertices), or None when too few vertices are left."""
-    use = np.isin(ctx.segments, side) & ~ctx.bending & \
+    use = _members(ctx, side) & ~ctx.bending & \
         (np.linalg.norm(ctx.rest - centre, axis=1) <= (ctx.margin + ctx.band) * rho)
     index = np.flatnonzero(use)
     if len(index) < ctx.min_points:
         return None
-    return _robust_motions(ctx.rest, ctx.positions, rigid_part(index, ctx.deviation, ctx.min_points))
+    return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points))
 
 
-def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter: np.ndarray, rho: float,
-                 mesh_edges, noise_z):
-    """The rigid part next to a node inside its side ``side`` that moves apart from the rest of the
-    side: (its joint centre with the rest, (R, t) of the rest and (R, t) of the part), or None.
+def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycenter: np.ndarray,
+                 rho: float, mesh_edges, noise_z):
+    """The rigid part next to a node inside one of its sides (``members``: the side's vertices outside
+    bending zones) that moves apart from the rest of the side: (its joint centre with the rest, (R, t)
+    of the rest and (R, t) of the part), or None.
 
     The side's vertices (outside bending zones) are ordered by their geodesic distance from the node's
     contour (along the side's own surface, from its vertices nearest the contour's ``barycenter``), and
     cut at the level d whose two rigid fits best explain the window up to 2d, from prefix sums as
     :func:`_split_segment` cuts in order of f. ``centre`` is the node's joint (or barycenter), ``rho``
     the side's width."""
-    members = np.flatnonzero(np.isin(ctx.segments, side) & ~ctx.bending)
     if len(members) < 4 * ctx.min_points:
         return None
     rest = ctx.rest
@@ -434,32 +478,30 @@ def _hidden_part(ctx: _Context, side: np.ndarray, centre: np.ndarray, barycenter
     if not ok.any():
         return None
     below, above = below[ok], above[ok]
-    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
-                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
-    stats = _kabsch_prefix(rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
-    whole = _kabsch_error(*(x[above] for x in stats))
-    split = _kabsch_error(*(x[below] for x in stats)) + \
-        _kabsch_error(*(x[above] - x[below] for x in stats))
-    floor = 3.0 * ctx.noise_variance * above * len(frames)
+    moved = _test_frames(ctx.positions, members)
+    stats = _kabsch_prefix(rest[members], moved)
+    whole, lower, upper = _kabsch_errors(stats, above, below, (above, below))
+    split = lower + upper
+    floor = 3.0 * ctx.noise_variance * above * len(moved)
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
-    RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
-    RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+    RH, tH, nH = ctx.fits.motions(part, with_noise=True)
+    RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
         return None  # nothing turns: no need to refine the parts
     window = members[:above[best]]
+    window_points = _Points(rest[window], ctx.positions, window)
     for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
         # joins the motion that carries it better, and both are fitted again
-        closer = _residuals(rest, ctx.positions, window, RH, tH) < \
-            _residuals(rest, ctx.positions, window, RT, tT)
+        closer = _point_residuals(window_points, RH, tH) < _point_residuals(window_points, RT, tT)
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
-        RH, tH, nH = _robust_motions(rest, ctx.positions, part, with_noise=True)
-        RT, tT, nT = _robust_motions(rest, ctx.positions, rest_of_side, with_noise=True)
+        RH, tH, nH = ctx.fits.motions(part, with_noise=True)
+        RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
         return None
     # a hinge leaves its axis free: there the joint keeps the coordinate of the ring of the part at the
@@ -538,22 +580,21 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not ok.any():
         return None
     ids, below = ids[ok], below[ok]
-    frames = np.unique(np.linspace(0, ctx.positions.shape[0] - 1,
-                                   min(ctx.positions.shape[0], _MAX_TEST_FRAMES)).round().astype(np.int64))
-    stats = _kabsch_prefix(ctx.rest[members], np.asarray(ctx.positions[frames][:, members], dtype=np.float64))
-    whole = _kabsch_error(*(x[-1] for x in stats))
-    left = _kabsch_error(*(x[below] for x in stats))
-    right = _kabsch_error(*(x[-1] - x[below] for x in stats))
+    moved = _test_frames(ctx.positions, members)
+    stats = _kabsch_prefix(ctx.rest[members], moved)
+    end = np.array([len(members)])
+    whole, left, right = _kabsch_errors(stats, end, below, (np.full(len(below), len(members)), below))
+    whole = whole[0]
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
     # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * len(members) * len(frames)
+    floor = 3.0 * ctx.noise_variance * len(members) * len(moved)
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
-    R1, t1, n1 = _robust_motions(ctx.rest, ctx.positions, lower, with_noise=True)
-    R2, t2, n2 = _robust_motions(ctx.rest, ctx.positions, upper, with_noise=True)
+    R1, t1, n1 = ctx.fits.motions(lower, with_noise=True)
+    R2, t2, n2 = ctx.fits.motions(upper, with_noise=True)
     bend = rotation_range(R1, R2)
     if bend < max(ctx.min_angle, noise_z * np.degrees(np.hypot(n1, n2))):
         return None
@@ -602,7 +643,27 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
 
     Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
     return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix((Qm ** 2).sum(axis=2)), prefix(np.einsum("mi,msj->msij", P, Qm)))
+            prefix((Qm ** 2).sum(axis=2)), prefix(P[:, None, :, None] * Qm[:, :, None, :]))  # outer products
+
+
+def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """(S, k, 3) float64: the points ``members`` in up to :data:`_MAX_TEST_FRAMES` frames evenly spread
+    over ``positions`` (T, n, 3) (the points are gathered first: no copy of whole frames)."""
+    T = positions.shape[0]
+    frames = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
+    return np.take(positions, members, axis=1)[frames].astype(np.float64)
+
+
+def _kabsch_errors(stats, *spans) -> list[np.ndarray]:
+    """:func:`_kabsch_error` of the points of several spans of the prefix sums ``stats``, in one batched
+    SVD: a span is an array of ends (the first points) or a pair ``(ends, starts)`` (the points between)."""
+    def sums(span):
+        if isinstance(span, tuple):
+            return [x[span[0]] - x[span[1]] for x in stats]
+        return [x[span] for x in stats]
+    picked = [sums(span) for span in spans]
+    errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
+    return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])
 
 
 def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
@@ -611,11 +672,13 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     count = np.maximum(count, 1.0)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
-    H = sum_pq - count[..., None, None, None] * np.einsum("...i,...sj->...sij", mean_p, mean_q)
+    H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
-    U, S, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    # the singular values alone (no U, V: a third of the cost); the fit is a reflection where det(H) =
+    # det(U) det(V^T) (its singular values are >= 0) is negative, and gives up the smallest one
+    S = np.linalg.svd(H, compute_uv=False)
+    d = np.sign(np.linalg.det(H))
     S[..., 2] *= np.where(d == 0, 1.0, d)
     return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
 
@@ -651,7 +714,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     segments : (n,) int64
     boundaries : (B,) int64, the contours of its motion nodes
     """
-    radius = reeb.contours.lengths(np.asarray(surface.positions)[:1])[0] / (2 * np.pi)
+    # every round embeds, tests and fits again what the last round left mostly alone
+    shared = _Shared(reeb, surface, f, vertex_piece)
+    radius = shared.radius
     parts: dict = {}
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
 
@@ -660,20 +725,20 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
     def build(bounds):
-        skeleton, segments = embed(reeb, bounds, surface, f, vertex_piece)
-        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation)
+        skeleton, segments = shared.embed(bounds)
+        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
+                                 fits=shared.fits)
         return _part_fits(skeleton, bounds, parts, radius, hidden), segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
-        embedded = embed(reeb, boundaries, surface, f, vertex_piece)
         found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    embedded=embedded, min_angle=min_angle)
-        if found:
-            embedded = None  # the split test sees the junctions' new boundaries
-        found.update(split_boundaries(reeb, order(np.union1d(boundaries, list(found))), surface, f,
-                                      deviation, contour_deviation, embedded=embedded,
-                                      min_angle=min_angle, noise_z=NOISE_Z))
+                                    embedded=shared.embed(boundaries), min_angle=min_angle,
+                                    shared=shared)
+        with_junctions = order(np.union1d(boundaries, list(found)))  # the split test sees them
+        found.update(split_boundaries(reeb, with_junctions, surface, f, deviation, contour_deviation,
+                                      embedded=shared.embed(with_junctions), min_angle=min_angle,
+                                      noise_z=NOISE_Z, shared=shared))
         found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
         if not found:
             break
@@ -682,7 +747,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     skeleton, segments, boundaries = build(boundaries)
     for _ in range(rounds):  # rigid parts that no contour separates from their side
         found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
-                                           (skeleton, segments), min_angle=min_angle)
+                                           (skeleton, segments), min_angle=min_angle, shared=shared)
         if not found:
             break
         parts.update(changed)
