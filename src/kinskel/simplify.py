@@ -20,12 +20,9 @@ fixed fraction of what is left: O(n) in all.
 
 from __future__ import annotations
 
-import functools
 
 import numpy as np
-import scipy.sparse as sp
 
-from ._numba import load as load_numba
 from .geodesic import distance_field
 from .geometry import components, mesh_edges
 from .surface import Surface
@@ -44,95 +41,10 @@ VERTEX_BUDGET = 50_000
 GEODESIC_BUDGET = 100_000
 #: Pieces this small are not simplified (a collapse could close them).
 MIN_PIECE_VERTICES = 64
-_ROUNDS = 200
+#: Weight of the quadric error (mean squared distance to the planes of the two stars) against the
+#: squared edge length in a collapse's cost.
+QUADRIC_WEIGHT = 0.0
 _MIN_COS = 0.2  # a collapse may turn a face's normal by up to about 78 degrees
-
-
-def _shortest_edges(adjacency: sp.csr_matrix, movable):
-    """Per vertex, its shortest edge (the first in its row among equals): (squared length (n,),
-    neighbour (n,)); inf and -1 where it may not move. ``adjacency`` holds the squared lengths.
-
-    The shortest edges are collapsed first so that the surface stays evenly sampled, as the stages'
-    edge paths, contours and fits want (a quadric error would keep flat parts coarse and curved ones
-    fine: the feature points and the saddles of f then move)."""
-    n = adjacency.shape[0]
-    degree = np.diff(adjacency.indptr)
-    source = np.repeat(np.arange(n), degree)
-    rows = np.flatnonzero(degree > 0)
-    best_cost = np.full(n, np.inf)
-    best_cost[rows] = np.minimum.reduceat(adjacency.data, adjacency.indptr[rows])
-    best_cost[~movable] = np.inf
-    at_best = np.flatnonzero(adjacency.data == best_cost[source])
-    first = at_best[np.r_[True, source[at_best[1:]] != source[at_best[:-1]]]] if len(at_best) else at_best
-    best_target = np.full(n, -1, dtype=np.int64)
-    best_target[source[first]] = adjacency.indices[first]
-    return best_cost, best_target
-
-
-@functools.lru_cache(maxsize=None)
-def _greedy_kernel():
-    """The compiled greedy pass of :func:`_independent_collapses` (numba is imported only for meshes
-    above the budget, where its 0.5 s is a small part of the work; cached on disk)."""
-    numba = load_numba()
-
-    @numba.njit(cache=True, nogil=True)
-    def accept(order, target, indptr, indices, n):  # pragma: no cover - compiled
-        locked = np.zeros(n, dtype=np.bool_)
-        chosen = np.zeros(len(order), dtype=np.bool_)
-        for i in range(len(order)):  # cheapest first
-            u = order[i]
-            v = target[u]
-            if locked[u] or locked[v]:
-                continue
-            chosen[i] = True
-            locked[u] = True
-            locked[v] = True
-            for k in range(indptr[u], indptr[u + 1]):
-                locked[indices[k]] = True
-        return chosen
-
-    return accept
-
-
-def _independent_collapses(order, target, adjacency: sp.csr_matrix) -> np.ndarray:
-    """The collapses u -> target[u] for u in ``order`` (cheapest first) taken greedily so that none
-    touches the vertices another has changed: u and its target not yet in the star of a collapse taken
-    (u, its target and u's neighbours). Then the link condition and the faces around u, checked on the
-    mesh before the round, still hold after it. Returns the vertices taken, in ``order``'s order."""
-    chosen = _greedy_kernel()(order, target, adjacency.indptr, adjacency.indices, adjacency.shape[0])
-    return order[chosen]
-
-
-def _link_ok(adjacency: sp.csr_matrix, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(k,) bool: the collapse of each interior edge (u, v) keeps the topology: the two ends have exactly
-    two common neighbours, the vertices opposite the edge (the link condition)."""
-    pattern = adjacency.astype(bool)
-    common = np.asarray(pattern[u].multiply(pattern[v]).sum(axis=1)).ravel()
-    return common == 2
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-
-
-def _no_flip(rest, faces, target_of) -> np.ndarray:
-    """(n,) bool: moving each vertex u with ``target_of[u] >= 0`` alone onto it turns none of u's faces
-    that survive over (their normals turn by less than about 78 degrees)."""
-    bad = np.zeros(len(rest), dtype=bool)
-    touched = faces[(target_of[faces] >= 0).any(axis=1)]  # at most one moving corner each
-    for k in range(3):  # the faces whose corner k would move: (moved, next, previous) corners
-        moved = touched[target_of[touched[:, k]] >= 0]
-        u, b, c = moved[:, k], moved[:, (k + 1) % 3], moved[:, (k + 2) % 3]
-        v = target_of[u]
-        survives = (v != b) & (v != c)
-        u, b, c, v = u[survives], b[survives], c[survives], v[survives]
-        before = _cross(rest[b] - rest[u], rest[c] - rest[u])
-        after = _cross(rest[b] - rest[v], rest[c] - rest[v])
-        dot = np.einsum("fk,fk->f", before, after)
-        squares = np.einsum("fk,fk->f", before, before) * np.einsum("fk,fk->f", after, after)
-        bad[u[(dot <= 0) | (dot * dot <= _MIN_COS ** 2 * squares)]] = True
-    return ~bad
 
 
 def _fixed_vertices(faces: np.ndarray, edges: np.ndarray, face_edges: np.ndarray, n: int) -> np.ndarray:
@@ -146,43 +58,22 @@ def _fixed_vertices(faces: np.ndarray, edges: np.ndarray, face_edges: np.ndarray
     return fixed | (size[label] < MIN_PIECE_VERTICES)
 
 
-def _round(rest, faces, edges, movable, excess: int):
-    """One round of collapses on the mesh ``faces`` with ``edges`` (E, 2): (moved (k,), target (k,),
-    refused (r,)), at most ``excess`` moved; the refused ones broke the link condition or would turn a
-    face over."""
-    n = len(rest)
-    d = rest[edges[:, 0]] - rest[edges[:, 1]]
-    # squared lengths, kept apart from 0 so that the sparse matrix keeps every edge
-    length = np.maximum(np.einsum("ek,ek->e", d, d), 1e-300)
-    adjacency = sp.csr_matrix((np.concatenate([length, length]), (edges.ravel("F"), edges[:, ::-1].ravel("F"))),
-                              shape=(n, n))
-    cost, target = _shortest_edges(adjacency, movable)
-    u = np.flatnonzero(target >= 0)
-    # cheapest first; equal costs (a regular region) in a scrambled but fixed order, so that the
-    # collapses taken spread over the region instead of following the vertex numbering
-    scramble = (u * 2654435761) % 4294967296
-    u = _independent_collapses(u[np.lexsort((scramble, cost[u]))], np.maximum(target, 0), adjacency)
-    v = target[u]
-    ok = _link_ok(adjacency, u, v)
-    target_of = np.full(n, -1, dtype=np.int64)
-    target_of[u[ok]] = v[ok]
-    ok &= _no_flip(rest, faces, target_of)[u]
-    taken = np.flatnonzero(ok)[:excess]  # the shortest of those allowed
-    return u[taken], v[taken], u[~ok]
+def _quadrics(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 10) float64: per vertex, the area-weighted quadric of its faces' planes (Garland & Heckbert),
+    the upper triangle of sum_f area_f p_f p_f^T row by row, p_f = (unit normal, -normal . corner)."""
+    a, b, c = (rest[faces[:, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    twice_area = np.linalg.norm(normal, axis=1)
+    unit = normal / np.maximum(twice_area, 1e-300)[:, None]
+    plane = np.concatenate([unit, -np.einsum("fk,fk->f", unit, a)[:, None]], axis=1)
+    rows, cols = np.triu_indices(4)
+    per_face = 0.5 * twice_area[:, None] * plane[:, rows] * plane[:, cols]
+    corners = faces.ravel()
+    return np.stack([np.bincount(corners, weights=np.repeat(per_face[:, k], 3), minlength=len(rest))
+                     for k in range(10)], axis=1)
 
 
-def _collapsed_edges(edges: np.ndarray, target_of: np.ndarray) -> np.ndarray:
-    """The edges (E', 2) after every vertex u moved onto ``target_of[u]``: renamed, the collapsed ones
-    dropped, the doubled ones once, rows sorted as :func:`kinskel.geometry.mesh_edges` gives them."""
-    e = target_of[edges]
-    e = np.sort(e[e[:, 0] != e[:, 1]], axis=1)
-    n = int(target_of.shape[0])
-    codes = np.sort(e[:, 0] * n + e[:, 1])
-    codes = codes[np.r_[True, codes[1:] != codes[:-1]]]
-    return np.stack([codes // n, codes % n], axis=1)
-
-
-def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
+def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: float | None = None):
     """Half-edge collapses (see the module docstring) until at most ``budget`` vertices are left or no
     collapse is allowed.
 
@@ -191,6 +82,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
     rest : (n, 3) float, positions the collapses are judged on
     faces : (m, 3) int64, a manifold mesh (boundaries allowed)
     budget : int
+    quadric_weight : float, optional (default :data:`QUADRIC_WEIGHT`)
 
     Returns
     -------
@@ -199,32 +91,16 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
     cluster : (n,) int64, the index in ``keep`` of the vertex each vertex was collapsed into (-1: a vertex
         in no face)
     """
-    rest = np.asarray(rest, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
+    from ._collapse import collapse
+
+    rest = np.ascontiguousarray(rest, dtype=np.float64)
+    faces = np.array(faces, dtype=np.int64)  # a copy: the collapse renames it in place
     n = len(rest)
     edges, face_edges = mesh_edges(faces)
-    fixed = _fixed_vertices(faces, edges, face_edges, n)
-    alive = np.zeros(n, dtype=bool)
-    alive[faces.ravel()] = True
-    parent = np.arange(n)
-    refused = np.zeros(0, dtype=np.int64)
-    for _ in range(_ROUNDS):  # a loop over rounds, each removing a fraction of what is left
-        excess = int(alive.sum()) - budget
-        if excess <= 0:
-            break
-        movable = alive & ~fixed
-        movable[refused] = False  # refused last round: not again until the mesh around has changed
-        u, v, refused = _round(rest, faces, edges, movable, excess)
-        if len(u) == 0 and len(refused) == 0:
-            break
-        target_of = np.arange(n)
-        target_of[u] = v
-        faces = target_of[faces]
-        faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])]
-        edges = _collapsed_edges(edges, target_of)
-        parent[u] = v
-        alive[u] = False
-    while True:  # follow the collapses to the vertex left (a few steps: the depth of the rounds)
+    movable = ~_fixed_vertices(faces, edges, face_edges, n)
+    weight = QUADRIC_WEIGHT if quadric_weight is None else float(quadric_weight)
+    alive, dead, parent = collapse(rest, faces, movable, _quadrics(rest, faces), int(budget), weight, _MIN_COS)
+    while True:  # follow the collapses to the vertex left (pointer jumping: log of the chains' depth)
         grand = parent[parent]
         if np.array_equal(grand, parent):
             break
@@ -232,7 +108,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int):
     keep = np.flatnonzero(alive)
     local = np.full(n, -1, dtype=np.int64)
     local[keep] = np.arange(len(keep))
-    return keep, local[faces], local[parent]
+    return keep, local[faces[~dead]], local[parent]
 
 
 def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface, np.ndarray | None]:
