@@ -30,7 +30,7 @@ def _manifold(faces: np.ndarray) -> bool:
 def test_decimation_keeps_the_topology_and_carries_every_vertex(mesh):
     V, F = mesh()
     keep, faces, cluster = simplify.decimate(V, F, len(V) // 3)
-    assert len(keep) <= len(V) // 3 + len(V) // 50
+    assert len(keep) == len(V) // 3  # one pass from the queue reaches the budget exactly
     assert _euler(faces) == _euler(F) and _manifold(faces)
     assert np.array_equal(np.unique(faces), np.arange(len(keep)))
     assert (cluster >= 0).all() and np.array_equal(cluster[keep], np.arange(len(keep)))
@@ -103,3 +103,27 @@ def test_a_mesh_with_nothing_to_collapse_is_left_as_it_is():
     frames, F = bending_tube(nz=2)  # every vertex on a rim
     keep, faces, cluster = simplify.decimate(frames[0], F, 10)
     assert np.array_equal(keep, np.arange(len(frames[0]))) and np.array_equal(faces, F)
+
+
+def test_the_tips_of_the_diameter_maps_survive_the_simplification():
+    frames, F = bending_tube()
+    surface = working_surface(frames, F)
+    tips = simplify.sweep_extrema(surface)
+    working, _ = simplify.within_budget(surface, surface.n_vertices // 3)
+    kept = working.parent_vertex(np.arange(working.n_vertices))
+    assert len(tips) >= 2 and np.isin(surface.parent_vertex(tips), kept).all()
+
+
+def test_a_simplified_surface_measures_its_own_deviation():
+    """L_d grows as the square of the edge length: a simplified surface measures it on its own edges, as
+    an input that coarse would."""
+    from kinskel.deviation import edge_length_deviation
+
+    frames, F = bending_tube()
+    surface = working_surface(frames, F)
+    working, cluster = simplify.within_budget(surface, surface.n_vertices // 2)
+    full = edge_length_deviation(surface.positions, surface.edges, surface.n_vertices)[0]
+    on_working = simplify.budget_deviation(surface, working, cluster, full)
+    own = edge_length_deviation(working.positions, working.edges, working.n_vertices)[0]
+    np.testing.assert_allclose(on_working, own)
+    np.testing.assert_array_equal(simplify.budget_deviation(surface, surface, None, full), full)

@@ -34,7 +34,7 @@ from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
-from .simplify import budget_distance_field, coarse_sweep, on_full_surface, within_budget
+from .simplify import budget_deviation, budget_distance_field, coarse_sweep, on_full_surface, within_budget
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -160,7 +160,8 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
                       persistence=params.persistence * diameter[kept.pieces.vertex_piece])
     clock.lap("reeb")
 
-    kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
+    kept_deviation = budget_deviation(full, kept, cluster, deviation, params.deviation,
+                                      params.deviation_rings)
     contour_deviation = reeb.contours.mean(kept.rest, kept_deviation)
     still = 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2
     boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)

@@ -9,17 +9,21 @@ those vertices, and every input vertex is carried by the simplified vertex it wa
 (:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
 :meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate).
 
-The simplification is half-edge collapse (a vertex moves onto a neighbour, which stays where it is), the
-shortest edges first, in rounds: every round takes, all at once, collapses that touch no vertex another
-one has changed (taken greedily, shortest first), so that each can be checked on the mesh before the
-round: the link condition (the two ends share exactly the vertices opposite their edge, so the topology
-does not change) and no face turned over. Boundary vertices and pieces under
-:data:`MIN_PIECE_VERTICES` vertices are kept as they are. Cost O(n) per round, each round removing a
-fixed fraction of what is left: O(n) in all.
+The simplification is half-edge collapse (a vertex moves onto a neighbour, which stays where it is),
+cheapest first from a priority queue, in one pass (:mod:`kinskel._collapse`, compiled by numba and
+cached on disk), as in Garland & Heckbert's quadric simplification and its descendants (meshoptimizer,
+fast-simplification). A collapse's cost is its edge's squared length, plus :data:`QUADRIC_WEIGHT` times
+the mean squared distance of the target to the planes of both stars (0 by default: shortest edges first
+keep the surface evenly sampled, as the stages' edge paths, contours and fits want; a quadric keeps flat
+parts coarse, where contours then cross few, long triangles). Each collapse is checked when it leaves the
+queue: the link condition (the two ends share exactly the vertices opposite their edge, so the topology
+does not change) and no face turned over. After a collapse only its target and the target's neighbours
+are costed again. Boundary vertices and pieces under :data:`MIN_PIECE_VERTICES` vertices are kept as
+they are. Cost O(n log n) (the previous rounds of independent collapses were O(n) each and removed a
+sixth of what was left: 41 s for the 677k-vertex elephant, against 8.6 s on the same loaded machine).
 """
 
 from __future__ import annotations
-
 
 import numpy as np
 
@@ -28,7 +32,7 @@ from .geometry import components, mesh_edges
 from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
-           "budget_distance_field", "on_full_surface", "coarse_sweep"]
+           "budget_distance_field", "budget_deviation", "on_full_surface", "coarse_sweep", "sweep_extrema"]
 
 #: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
 #: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
@@ -73,7 +77,8 @@ def _quadrics(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
                      for k in range(10)], axis=1)
 
 
-def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: float | None = None):
+def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: float | None = None,
+             fixed: np.ndarray | None = None):
     """Half-edge collapses (see the module docstring) until at most ``budget`` vertices are left or no
     collapse is allowed.
 
@@ -83,6 +88,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     faces : (m, 3) int64, a manifold mesh (boundaries allowed)
     budget : int
     quadric_weight : float, optional (default :data:`QUADRIC_WEIGHT`)
+    fixed : (k,) int, optional, vertices that must stay (besides the boundaries and the small pieces)
 
     Returns
     -------
@@ -98,8 +104,11 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     n = len(rest)
     edges, face_edges = mesh_edges(faces)
     movable = ~_fixed_vertices(faces, edges, face_edges, n)
+    if fixed is not None:
+        movable[np.asarray(fixed, dtype=np.int64)] = False
     weight = QUADRIC_WEIGHT if quadric_weight is None else float(quadric_weight)
-    alive, dead, parent = collapse(rest, faces, movable, _quadrics(rest, faces), int(budget), weight, _MIN_COS)
+    quadrics = _quadrics(rest, faces) if weight > 0 else np.zeros((n, 10))
+    alive, dead, parent = collapse(rest, faces, movable, quadrics, int(budget), weight, _MIN_COS)
     while True:  # follow the collapses to the vertex left (pointer jumping: log of the chains' depth)
         grand = parent[parent]
         if np.array_equal(grand, parent):
@@ -109,6 +118,29 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     local = np.full(n, -1, dtype=np.int64)
     local[keep] = np.arange(len(keep))
     return keep, local[faces[~dead]], local[parent]
+
+
+def sweep_extrema(surface: Surface) -> np.ndarray:
+    """(k,) int64: the vertices of ``surface`` where a diameter map of their piece
+    (:attr:`~kinskel.surface.Surface.diameter_sweep`) is highest in its 1-ring, and the diameters' ends.
+    The feature points are among them (:func:`kinskel.features.feature_points` takes the full surface's
+    maps, :func:`coarse_sweep`): kept by the simplification, the tips stay where the full surface has
+    them instead of moving to a vertex up to a coarse edge away."""
+    found = []
+    for k in range(surface.pieces.n_pieces):  # a loop over the (few) pieces
+        piece = surface.piece(k) if surface.pieces.n_pieces > 1 else surface
+        # a piece numbers its vertices in the surface's order
+        on_surface = np.flatnonzero(surface.pieces.vertex_piece == k) if piece is not surface else None
+        a, b, dist_a, dist_b = piece.diameter_sweep
+        i, j = piece.edges.T
+        for dist in (dist_a, dist_b):
+            around = np.full(piece.n_vertices, -np.inf)
+            np.maximum.at(around, i, dist[j])
+            np.maximum.at(around, j, dist[i])
+            top = np.flatnonzero(np.isfinite(dist) & (dist >= around))
+            found.append(top if on_surface is None else on_surface[top])
+        found.append(np.array([a, b]) if on_surface is None else on_surface[[a, b]])
+    return np.unique(np.concatenate(found)).astype(np.int64)
 
 
 def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface, np.ndarray | None]:
@@ -126,12 +158,46 @@ def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface,
     budget = VERTEX_BUDGET if budget is None else int(budget)
     if surface.n_vertices <= budget:
         return surface, None
-    keep, faces, cluster = decimate(surface.rest, surface.faces, budget)
+    keep, faces, cluster = decimate(surface.rest, surface.faces, budget, fixed=sweep_extrema(surface))
     rep = surface.representative
     representative = np.where(rep >= 0, cluster[np.maximum(rep, 0)], -1)
     working = Surface(faces, surface.positions[:, keep], surface.origin[keep], representative,
                       surface.repairs, surface.min_piece_area, surface.piece_ids, surface.parent_vertex(keep))
     return working, cluster
+
+
+#: L_d of a simplified surface: measured on its own edges ("working"), the mean over the vertices
+#: collapsed into each vertex ("cluster"), or the full mesh's at its vertices ("vertex").
+DEVIATION_TRANSFER = "working"
+
+
+def budget_deviation(full: Surface, working: Surface, cluster: np.ndarray | None, deviation: np.ndarray,
+                     measure: str = "variance", rings: int = 1):
+    """L_d on ``working``'s vertices, for the motion boundaries and the joint fits: ``deviation`` (on the
+    vertices of the surface ``full`` was cut from) at them when ``working`` is ``full``; on a simplified
+    surface, L_d measured on its own edges (``measure``, ``rings`` as in
+    :func:`kinskel.deviation.edge_length_deviation`). L_d grows as the square of the edge length, and
+    the fits read the noise of the positions from its low quantiles: on the full mesh's shorter edges
+    both would see a motion four times as quiet at every 4x of faces, and the skeleton would change with
+    the resolution.
+
+    Returns
+    -------
+    (n_working,) float64
+    """
+    own = deviation[working.parent_vertex(np.arange(working.n_vertices))]
+    if working is full or DEVIATION_TRANSFER == "vertex":
+        return own
+    if DEVIATION_TRANSFER == "cluster":
+        on_full = deviation[full.parent_vertex(np.arange(full.n_vertices))]
+        carried = cluster >= 0
+        count = np.bincount(cluster[carried], minlength=working.n_vertices)
+        total = np.bincount(cluster[carried], weights=on_full[carried], minlength=working.n_vertices)
+        return np.where(count > 0, total / np.maximum(count, 1), own)
+    from .deviation import edge_length_deviation, ring_pairs
+
+    pairs = ring_pairs(working.edges, working.n_vertices, rings) if rings > 1 else working.edges
+    return edge_length_deviation(working.positions, pairs, working.n_vertices, measure=measure)[0]
 
 
 def _vertices_in(full: Surface, working: Surface) -> np.ndarray:
