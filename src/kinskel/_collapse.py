@@ -151,8 +151,9 @@ def _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok, around_w, 
 
 @_jit
 def _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
-          min_cos):  # pragma: no cover - compiled
-    # u's cheapest allowed collapse: (cost, target), target -1 when none is allowed
+          min_cos, check):  # pragma: no cover - compiled
+    # u's cheapest collapse: (cost, target), target -1 when none; with ``check``, the cheapest allowed
+    # (else it is checked when it leaves the queue: most never do, outbid by a neighbour's)
     tok[0] += 1
     k = _ring(u, F, dead, head, tail, nxt, mark, tok[0], around_u)
     if k < 0:
@@ -164,7 +165,7 @@ def _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around
         if costs[i] == np.inf:
             break
         w = around_u[i]
-        if _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok, around_w, min_cos):
+        if not check or _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok, around_w, min_cos):
             return costs[i], w
         costs[i] = np.inf
     return np.inf, -1
@@ -221,7 +222,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
     size, left = 0, alive.sum()
     for u in range(n):
         if movable[u] and alive[u]:
-            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos)
+            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos, False)
             queued[u], queued_cost[u] = w, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, 0)
@@ -237,7 +238,8 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         if not alive[w] or k < 0 or not _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok,
                                                around_w, min_cos):
             stamp[u] += 1
-            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos)
+            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos,
+                         True)
             queued[u], queued_cost[u] = w, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])
@@ -256,7 +258,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
             if not movable[x]:
                 continue
             c, t = _best(x, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
-                         min_cos)
+                         min_cos, False)
             if t == queued[x] and c == queued_cost[x]:
                 continue  # its entry in the queue still holds
             stamp[x] += 1
