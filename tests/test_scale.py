@@ -76,14 +76,15 @@ def _topology(result):
 
 
 @pytest.mark.parametrize("name, geodesic, motion", [("horse-gallop", None, 2), ("horse-gallop", 1000, 6),
-                                                    ("cat-poses", None, 2), ("cylinder-poses-1", None, 0)])
+                                                    ("cat-poses", None, 2), ("cylinder-poses-1", None, 1)])
 def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, motion, forced_budget):
     """Shared sets far below the budget, forced down to 60% of their vertices (f and the joint fits on
     the full surface, or with ``geodesic`` forced low too, everything on the simplified one): the same
     feature points, Reeb graph and topological nodes, these at the same places (median within 1.5% of
     the height; a saddle's contour can shift further), and ``motion`` nodes at most fewer or more
     (their tests weigh the fits' noise, which grows as a fit has fewer vertices: 21 of the Horse's 26
-    with every stage on 60% of its vertices)."""
+    with every stage on 60% of its vertices; the cylinder's profile of L_d, measured on the coarser
+    edges, has one more peak)."""
     with np.load(shared_file(f"{name}.npz")) as data:
         V, F = data["vertices"], data["faces"]
     height = float(np.ptp(V[0][:, 1]))

@@ -4,8 +4,9 @@ The stages after L_d (feature points, f, the Reeb graph and its contours, motion
 joint fits) depend on the shape's topology and a smooth f, not on the mesh's resolution: the elephant's
 skeleton has the same nodes at 42k vertices as at 677k. Above :data:`VERTEX_BUDGET` vertices they run on
 a simplified surface whose vertices are a subset of the input's, so that its T frames are those of the
-input at those vertices (no resampling of the motion), its L_d is the one measured on the full mesh at
-those vertices, and every input vertex is carried by the simplified vertex it was collapsed into
+input at those vertices (no resampling of the motion), its L_d is measured on its own edges
+(:func:`budget_deviation`), the tips of the full surface's diameter maps are among them
+(:func:`sweep_extrema`), and every input vertex is carried by the simplified vertex it was collapsed into
 (:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
 :meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate).
 
@@ -20,7 +21,7 @@ queue: the link condition (the two ends share exactly the vertices opposite thei
 does not change) and no face turned over. After a collapse only its target and the target's neighbours
 are costed again. Boundary vertices and pieces under :data:`MIN_PIECE_VERTICES` vertices are kept as
 they are. Cost O(n log n) (the previous rounds of independent collapses were O(n) each and removed a
-sixth of what was left: 41 s for the 677k-vertex elephant, against 8.6 s on the same loaded machine).
+sixth of what was left: 41 s for the 677k-vertex elephant on a loaded machine).
 """
 
 from __future__ import annotations
@@ -167,7 +168,8 @@ def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface,
 
 
 #: L_d of a simplified surface: measured on its own edges ("working"), the mean over the vertices
-#: collapsed into each vertex ("cluster"), or the full mesh's at its vertices ("vertex").
+#: collapsed into each vertex ("cluster"), or the full mesh's at its vertices ("vertex"). With
+#: "vertex", the elephant at 4x gives the same counts but the Cat forced to 60% loses 4 motion nodes.
 DEVIATION_TRANSFER = "working"
 
 
