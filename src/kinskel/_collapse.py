@@ -60,7 +60,8 @@ def _turns(P, u, w, b, d, min_cos):  # pragma: no cover - compiled
     n0, n1, n2 = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
     m0, m1, m2 = cy * ez - cz * ey, cz * ex - cx * ez, cx * ey - cy * ex
     dot = n0 * m0 + n1 * m1 + n2 * m2
-    return dot <= 0 or dot * dot <= min_cos * min_cos * (n0 * n0 + n1 * n1 + n2 * n2) * (m0 * m0 + m1 * m1 + m2 * m2)
+    squares = (n0 * n0 + n1 * n1 + n2 * n2) * (m0 * m0 + m1 * m1 + m2 * m2)
+    return dot <= 0 or dot * dot <= min_cos * min_cos * squares
 
 
 @_jit
@@ -222,7 +223,8 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
     size, left = 0, alive.sum()
     for u in range(n):
         if movable[u] and alive[u]:
-            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos, False)
+            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
+                         min_cos, False)
             queued[u], queued_cost[u] = w, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, 0)
@@ -238,8 +240,8 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         if not alive[w] or k < 0 or not _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok,
                                                around_w, min_cos):
             stamp[u] += 1
-            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs, min_cos,
-                         True)
+            c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
+                         min_cos, True)
             queued[u], queued_cost[u] = w, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])

@@ -21,7 +21,8 @@ queue: the link condition (the two ends share exactly the vertices opposite thei
 does not change) and no face turned over. After a collapse only its target and the target's neighbours
 are costed again. Boundary vertices and pieces under :data:`MIN_PIECE_VERTICES` vertices are kept as
 they are. Cost O(n log n) (the previous rounds of independent collapses were O(n) each and removed a
-sixth of what was left: 41 s for the 677k-vertex elephant on a loaded machine).
+sixth of what was left: 41 s for the 677k-vertex elephant, where the queue takes 10-13 s on the same
+loaded machine).
 """
 
 from __future__ import annotations
