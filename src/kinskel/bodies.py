@@ -91,6 +91,10 @@ _NO_BENDING = "the animation has no non-rigid motion"
 _RIGID_BODIES = ("every piece is rigid: the skeleton is that of its rigid bodies and the joints between "
                  "them (kinskel.bodies)")
 
+_PROBE = 64
+"""Vertices of a bending piece nearest the contact whose segments vote for its segment there (a cut's
+rim and the ring or two next to it, at the face counts the method is used at)."""
+
 _NUMERIC = 1e-6
 """Fraction of a piece's size that round-off alone can put into a residual (float32 input)."""
 
@@ -134,6 +138,7 @@ class PiecePlan:
     motions: dict = field(default_factory=dict, repr=False)     # piece: (R (S, 3, 3), t (S, 3)), test frames
     residual: np.ndarray = None
     near: dict = field(default_factory=dict, repr=False)
+    touching: dict = field(default_factory=dict, repr=False)  # near pairs of analysed bending pieces
     trees: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -266,13 +271,15 @@ def plan_pieces(surface: Surface) -> PiecePlan:
     plan.near = _near_pairs(plan, rigid)
     big = pieces.kept & (pieces.faces >= MIN_PIECE_FACES)
     _group(plan, rigid, big)
+    bending = np.zeros(P, bool)
+    bending[plan.analysed] = ~rigid[plan.analysed] & ~plan.discard
+    plan.touching = _touching_pairs(plan, bending)
     return plan
 
 
-def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
-    """{(a, b): (largest gap over the test frames, gap at rest)} for every pair of near pieces, ``a``
-    rigid (its rest tree is queried), ``b`` fittable; candidates are pairs whose rest bounding boxes are
-    within :data:`NEAR` of the smaller size."""
+def _boxes(plan: PiecePlan):
+    """Every piece's rest bounding box (lo, hi: (P, 3) each) and, per pair, the gap between the boxes
+    and the reach of nearness (the module docstring, step 2): (P, P) each."""
     rest = plan.surface.rest
     lo = np.array([rest[m].min(axis=0) for m in plan.members])
     hi = np.array([rest[m].max(axis=0) for m in plan.members])
@@ -280,6 +287,60 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
                              axis=2)
     smaller = NEAR * np.minimum(plan.size[:, None], plan.size[None])
     reach = smaller + np.minimum(np.maximum(plan.spacing[:, None], plan.spacing[None]), smaller)
+    return lo, hi, box_gap, reach
+
+
+def _within(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float) -> np.ndarray:
+    """(k,) bool: points (k, 3) within ``margin`` of the box lo, hi."""
+    return np.all((points >= lo - margin) & (points <= hi + margin), axis=1)
+
+
+def _touching_pairs(plan: PiecePlan, bending: np.ndarray) -> dict:
+    """{(a, b): (largest gap over the test frames, gap at rest)}, a < b, for every pair of near bending
+    pieces (a torso and a separate arm or head). No rigid motion maps their frames back to the rest
+    pose, so the distance is measured in every test frame: each piece's vertices within reach of the
+    other's rest box (those that can touch it), the query ones spread, against all the others in the
+    same frame. Candidates are pairs whose rest bounding boxes are near, as in :func:`_near_pairs`."""
+    lo, hi, box_gap, reach = _boxes(plan)
+    rest = plan.surface.rest
+    candidate = np.triu((box_gap <= reach) & bending[:, None] & bending[None], 1)
+    touching = {}
+    for a, b in zip(*np.nonzero(candidate)):  # a loop over the few candidate pairs
+        held = plan.members[a][_within(rest[plan.members[a]], lo[b], hi[b], reach[a, b])]
+        asked = plan.members[b][_within(rest[plan.members[b]], lo[a], hi[a], reach[a, b])]
+        if not len(held) or not len(asked):
+            continue
+        gaps = _frame_gaps(plan.frames[:, held], plan.frames[:, _spread(asked, MAX_SAMPLES)])
+        if gaps.max() <= reach[a, b]:
+            touching[(int(a), int(b))] = (float(gaps.max()), float(gaps[0]))
+    return touching
+
+
+def _frame_gaps(held: np.ndarray, asked: np.ndarray) -> np.ndarray:
+    """(S,) distance, in each frame, between points ``asked`` (S, q, 3) and ``held`` (S, k, 3).
+
+    One KD-tree holds every frame's points, the frame a fourth coordinate spaced farther apart than any
+    two points of a frame: a query point's nearest neighbour is in its own frame (a tree per frame,
+    without a loop over the frames)."""
+    S = len(held)
+    span = max(float(np.ptp(np.concatenate([held.reshape(-1, 3), asked.reshape(-1, 3)]), axis=0).max()),
+               1e-300)
+    level = 4.0 * span * np.arange(S, dtype=np.float64)
+
+    def lifted(points):
+        return np.concatenate([points, np.broadcast_to(level[:, None, None], points.shape[:2] + (1,))],
+                              axis=2).reshape(-1, 4)
+
+    distance, _ = cKDTree(lifted(held)).query(lifted(asked))
+    return distance.reshape(asked.shape[:2]).min(axis=1)
+
+
+def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
+    """{(a, b): (largest gap over the test frames, gap at rest)} for every pair of near pieces, ``a``
+    rigid (its rest tree is queried), ``b`` fittable; candidates are pairs whose rest bounding boxes are
+    within :data:`NEAR` of the smaller size."""
+    rest = plan.surface.rest
+    lo, hi, box_gap, reach = _boxes(plan)
     fitted = np.array([p in plan.motions for p in range(len(plan.size))])
     candidate = (box_gap <= reach) & rigid[:, None] & fitted[None]
     np.fill_diagonal(candidate, False)
@@ -289,7 +350,7 @@ def _near_pairs(plan: PiecePlan, rigid: np.ndarray) -> dict:
             continue
         # the query: b's vertices within reach of a's box at rest (where b can touch a), spread
         index = plan.members[b]
-        inside = np.all((rest[index] >= lo[a] - reach[a, b]) & (rest[index] <= hi[a] + reach[a, b]), axis=1)
+        inside = _within(rest[index], lo[a], hi[a], reach[a, b])
         if not inside.any():
             continue
         index = _spread(index[inside], MAX_SAMPLES)
@@ -388,6 +449,8 @@ class _Joint:
     bend_noise: float
     disagreement: float
     weight: float
+    link: bool = False     # two analysed pieces' segments that move as one: an edge, no joint node
+    reach: float = 0.0     # two analysed pieces: their motion nodes this near the joint are the joint
 
 
 def _units(plan: PiecePlan, segments: np.ndarray) -> list[_Unit]:
@@ -417,33 +480,42 @@ def _contact(plan: PiecePlan, a: int, b: int) -> np.ndarray:
     is the centre. Otherwise the centre is the mean of the sampled vertices of each piece within a tenth
     of the smaller size of its closest approach to the other."""
     rest = plan.surface.rest
-    band = 0.1 * min(plan.size[a], plan.size[b])
     tree_b = plan.trees.get(b) or cKDTree(rest[plan.members[b]])
     small, other = (a, tree_b) if plan.size[a] <= plan.size[b] else (b, plan.trees[a])
     centroid = rest[plan.members[small]].mean(axis=0)
     if other.query(centroid)[0] <= 0.25 * plan.size[small]:
         return centroid
-    d_b, _ = plan.trees[a].query(rest[plan.samples[b]])
+    return _closest_approach(plan, a, b, plan.trees[a], tree_b)
+
+
+def _closest_approach(plan: PiecePlan, a: int, b: int, tree_a: cKDTree, tree_b: cKDTree) -> np.ndarray:
+    """(3,) the mean of the sampled vertices of pieces ``a`` and ``b`` within a tenth of the smaller
+    size of their closest approach to the other (``tree_a``, ``tree_b``: their rest vertices)."""
+    rest = plan.surface.rest
+    band = 0.1 * min(plan.size[a], plan.size[b])
+    d_b, _ = tree_a.query(rest[plan.samples[b]])
     d_a, _ = tree_b.query(rest[plan.samples[a]])
     close = np.concatenate([rest[plan.samples[b]][d_b <= d_b.min() + band],
                             rest[plan.samples[a]][d_a <= d_a.min() + band]])
     return close.mean(axis=0)
 
 
-def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.ndarray):
-    """The segment of analysed ``unit`` where rigid piece ``a`` meets it, and that segment's rigid motion
-    near the contact ``c0`` (its vertices within twice ``a``'s size of it, or all): ``(segment, (R, t),
-    residual, vertices fitted)``, or None when it has no segment there."""
+def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.ndarray, probe=None,
+           radius=None):
+    """The segment of analysed ``unit`` where piece ``a`` meets it (the most of the segments nearest to
+    ``probe``, ``a``'s vertices near the contact: by default all its samples), and that segment's rigid
+    motion near the contact ``c0`` (its vertices within ``radius`` of it, by default twice ``a``'s size,
+    or all): ``(segment, (R, t), residual, vertices fitted)``, or None when it has no segment there."""
     rest, positions = plan.surface.rest, plan.surface.positions
     tree = cKDTree(rest[unit.vertices])
-    _, nearest = tree.query(rest[plan.samples[a]])
+    _, nearest = tree.query(rest[plan.samples[a] if probe is None else probe])
     labels = segments[unit.vertices[nearest]]
     labels = labels[labels >= 0]
     if not len(labels):
         return None
     k = int(np.bincount(labels).argmax())
     own = unit.vertices[segments[unit.vertices] == k]
-    local = own[np.linalg.norm(rest[own] - c0, axis=1) <= 2.0 * plan.size[a]]
+    local = own[np.linalg.norm(rest[own] - c0, axis=1) <= (2.0 * plan.size[a] if radius is None else radius)]
     use = _spread(local if len(local) >= 12 else own, MAX_SAMPLES)
     if not _fittable(rest[use]):
         return None
@@ -465,14 +537,15 @@ def _candidates(plan: PiecePlan, units: list, segments: np.ndarray) -> list[_Joi
         small = min(plan.size[a], plan.size[b])
         return gap0 > 0.1 * small, small, gap0
 
-    for (a, b), _ in sorted(plan.near.items(), key=order):
+    for (a, b), _ in sorted({**plan.near, **plan.touching}.items(), key=order):
         u, v = unit_of[a], unit_of[b]
         if u < 0 or v < 0 or u == v or (min(u, v), max(u, v)) in best:
             continue
         best[(min(u, v), max(u, v))] = (a, b) if u < v else (b, a)
     joints = []
     for (u, v), (a, b) in sorted(best.items()):  # a loop over near pairs of units
-        joint = _joint(plan, units, segments, u, v, a, b)
+        both = units[u].analysed >= 0  # u < v: the bodies come first
+        joint = (_bending_joint if both else _joint)(plan, units, segments, u, v, a, b)
         if joint is not None:
             joints.append(joint)
     return joints
@@ -500,6 +573,15 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
         if anchors[1] is not None:  # a body that a segment carries: absorbed into it
             units[u].anchor = (v, anchors[1])
         return None
+    return _articulation(plan, (u, v), tuple(anchors), c0, sides[0], sides[1])
+
+
+def _articulation(plan: PiecePlan, pair: tuple, anchors: tuple, c0: np.ndarray, first, second):
+    """The joint of the units ``pair`` whose sides ``first``, ``second`` (each: its motion (R, t) over all
+    frames, the vertices fitted, the fit residual, the unit's size) move against each other near the
+    rest contact ``c0``: at the point their motions agree on, kept when they carry it to within their
+    residuals of each other and it lies within the smaller unit's size of ``c0`` (else None)."""
+    (m1, p1, r1, s1), (m2, p2, r2, s2) = first, second
     c, positions, _ = joint_centre(m1[0], m1[1], m2[0], m2[1], c0)
     gap = centre_disagreement(m1[0], m1[1], m2[0], m2[1], c)
     bound = MATCH * np.hypot(r1, r2) + _NUMERIC * (s1 + s2)
@@ -508,8 +590,50 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
     rest = plan.surface.rest
     noise = np.hypot(rotation_noise(rest[p1], np.full(len(p1), r1 ** 2)),
                      rotation_noise(rest[p2], np.full(len(p2), r2 ** 2)))
-    return _Joint((u, v), tuple(anchors), positions, rotation_range(m1[0], m2[0]),
+    return _Joint(pair, anchors, positions, rotation_range(m1[0], m2[0]),
                   float(np.degrees(noise)), gap, 1.0 + gap / max(bound, 1e-300))
+
+
+def _rim_centre(plan: PiecePlan, a: int, b: int) -> np.ndarray:
+    """The rest-pose centre (3,) of the contact of bending pieces ``a`` and ``b``, and its radius: the
+    mean of each one's vertices within an edge length of its closest approach to the other (the rim of
+    a cut, the ring where a head mesh meets its neck), and their largest distance to it. The samples' closest approach (:func:`_closest_approach`) would
+    take a band a tenth of the smaller size deep, off the rim into both pieces."""
+    rest, spacing = plan.surface.rest, max(plan.spacing[a], plan.spacing[b])
+    rims = []
+    for one, other in ((a, b), (b, a)):
+        distance, _ = cKDTree(rest[plan.members[other]]).query(rest[plan.members[one]])
+        rims.append(rest[plan.members[one][distance <= distance.min() + spacing]])
+    rims = np.concatenate(rims)
+    centre = rims.mean(axis=0)
+    return centre, float(np.linalg.norm(rims - centre, axis=1).max(initial=0.0))
+
+
+def _bending_joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
+    """The joint of analysed units ``u``, ``v`` whose bending pieces ``a``, ``b`` touch: between their
+    segments at the contact (each one's motion fitted on its vertices within half the smaller piece's
+    size of it). Segments that move as one are a rigid attachment (a head mesh on its neck): a link, an
+    edge between their nearest nodes; otherwise an articulation (:func:`_articulation`)."""
+    rest, take = plan.surface.rest, plan.take
+    c0, rim = _rim_centre(plan, a, b)
+    radius = 0.5 * min(plan.size[a], plan.size[b])
+    sides = []
+    for unit, other in ((units[u], b), (units[v], a)):
+        # its own vertices nearest the contact decide which segment meets it: a cut's rim is often
+        # split among tiny segments, the nearest vertices to the other piece would pick one of them
+        probe = unit.vertices[np.argsort(np.linalg.norm(rest[unit.vertices] - c0, axis=1))[:_PROBE]]
+        patch = _patch(plan, unit, segments, other, c0, probe=probe, radius=radius)
+        if patch is None:
+            return None
+        sides.append(patch)
+    (k1, m1, r1, p1), (k2, m2, r2, p2) = sides
+    size = max(units[u].size, units[v].size)
+    if _moves_with(plan, ((m1[0][take], m1[1][take]), p1), ((m2[0][take], m2[1][take]), p2), (r1, r2), size):
+        return _Joint((u, v), (k1, k2), None, 0.0, 0.0, 0.0, 1.0, link=True)
+    joint = _articulation(plan, (u, v), (k1, k2), c0, (m1, p1, r1, units[u].size), (m2, p2, r2, units[v].size))
+    # each piece alone may have put a motion node where its side of the joint's blend ends, about a
+    # limb's radius from it: the same articulation, seen from one side
+    return None if joint is None else replace(joint, reach=2.0 * rim)
 
 
 def _spanning_joints(joints: list, n_units: int, units: list) -> list:
@@ -619,10 +743,14 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
     builder = _Builder(base, positions)
     joint_ids = {}
     for k, joint in enumerate(joints):  # a loop over the joints
+        if joint.link:  # a rigid attachment of two analysed pieces: an edge, below
+            continue
         # one that turns less than min_bend is no articulation (kinskel.articulations' rule): it joins
         kind = "motion" if joint.bend >= min_bend else "topological"
         body = units[joint.units[1]] if units[joint.units[1]].analysed < 0 else units[joint.units[0]]
         joint_ids[k] = builder.node(kind, joint.positions, body.pieces[0], joint=joint)
+        if kind == "motion" and joint.reach > 0:
+            _demote(builder, joint, [units[u].pieces[0] for u in joint.units], len(base.nodes))
     for u, unit in enumerate(units):  # a loop over units
         mine = [joint_ids[k] for k, j in enumerate(joints) if u in j.units and unit.analysed < 0
                 and unit.anchor is None]
@@ -631,6 +759,9 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
         elif unit.analysed < 0:
             segments[unit.vertices] = _body_skeleton(builder, unit, mine, surface.origin)
     for k, joint in enumerate(joints):  # a joint on an analysed piece: an edge to its segment's nearer end
+        if joint.link:
+            _link(builder, joint.anchors)
+            continue
         for side, u in enumerate(joint.units):
             segment = joint.anchors[side] if units[u].anchor is None else units[u].anchor[1]
             if segment is None:
@@ -641,6 +772,25 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
     _follow_analysed(plan, segments)
     joined = _joined_result(plan, result, builder.skeleton(), segments)
     return replace(joined, timings={**result.timings, "bodies": time.perf_counter() - start})
+
+
+def _demote(builder: _Builder, joint: _Joint, pieces: list, n_base: int) -> None:
+    """The analysed ``pieces``' own motion nodes (ids under ``n_base``) within ``joint.reach`` of a joint
+    between them (at rest) become topological: the joint, fitted to both sides, is that articulation."""
+    for i in range(n_base):  # a loop over the analysed pieces' nodes
+        node = builder.nodes[i]
+        if (node.kind == "motion" and node.piece in pieces
+                and np.linalg.norm(node.positions[0] - joint.positions[0]) <= joint.reach):
+            builder.nodes[i] = replace(node, kind="topological", joint_positions=None)
+
+
+def _link(builder: _Builder, segments: tuple) -> None:
+    """An edge between the nearest ends (at rest) of two segments (edge ids) that move as one."""
+    ends = [np.array(builder.edges[k]) for k in segments]
+    rest = [np.array([builder.nodes[e].positions[0] for e in end]) for end in ends]
+    gaps = np.linalg.norm(rest[0][:, None] - rest[1][None], axis=2)
+    i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+    builder.edge(ends[0][i], ends[1][j])
 
 
 def _follow_analysed(plan: PiecePlan, segments: np.ndarray) -> None:

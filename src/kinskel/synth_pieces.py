@@ -11,7 +11,10 @@ skinning: every piece is rigid):
 - :func:`creature_with_parts`: a skinned creature of :mod:`kinskel.synth` (one surface that bends) with
   separate eyes and teeth that move with its head (the eyes may also turn in their sockets);
 - :func:`robot_arm`: a base, three links and a two-finger gripper joined by hinges (pure rotations about
-  fixed axes, in housings that are pieces of their own); link lengths vary with the seed.
+  fixed axes, in housings that are pieces of their own); link lengths vary with the seed;
+- :func:`cut_creature`: a skinned creature of :mod:`kinskel.synth` cut into pieces that all bend (a
+  torso and separate arms, a separate head): each cut along an articulation, or across the middle of a
+  rigid bone (a cut that is no articulation).
 
 The ground truth is that of :class:`kinskel.synth.SynthAnimation` (joint positions in every frame,
 parents, articulations), so :func:`kinskel.evaluate.evaluate` and ``bench/accuracy.py`` score them as
@@ -28,19 +31,29 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import trimesh
 
 from . import synth
-from ._synthcore import SynthAnimation
+from ._synthcore import SynthAnimation, _topological_order
 from .errors import InputError
 from .geometry import linear_blend_skinning as skin
 
 __all__ = ["PIECE_FAMILIES", "generate_pieces", "mannequin", "creature_with_parts", "robot_arm",
-           "mesh_pieces"]
+           "cut_creature", "mesh_pieces", "CUTS"]
 
 PIECE_FAMILIES = ("mannequin-humanoid", "mannequin-quadruped", "mannequin-hand", "parts-humanoid",
-                  "parts-quadruped", "eyes-quadruped", "robot")
-"""The families of :func:`generate_pieces`; ``eyes-*``: ``parts-*`` whose eyes turn in their sockets."""
+                  "parts-quadruped", "eyes-quadruped", "robot", "cut-humanoid", "cut-quadruped",
+                  "split-humanoid")
+"""The families of :func:`generate_pieces`; ``eyes-*``: ``parts-*`` whose eyes turn in their sockets;
+``cut-*``, ``split-*``: :func:`cut_creature` cut at articulations, across rigid bones."""
+
+CUTS = {"cut-humanoid": ("humanoid", (("shoulder_l", 0.0), ("shoulder_r", 0.0))),
+        "cut-quadruped": ("quadruped", (("head", 0.0),)),
+        "split-humanoid": ("humanoid", (("shoulder_l", 0.5), ("shoulder_r", 0.5)))}
+"""Per family of :func:`cut_creature`: the creature and its cuts, (joint, fraction of its bone): each arm
+of the humanoid separate from the torso at the shoulder, or across the middle of the upper arm; the
+quadruped's head separate from its neck."""
 
 _MANNEQUINS = ("humanoid", "quadruped", "hand", "snake")
 """The creatures of :mod:`kinskel.synth` that :func:`mannequin` rebuilds (the ring's torus is no piece
@@ -397,6 +410,97 @@ def robot_arm(faces: int = 4000, frames: int = 12, amplitude: float = 40.0, nois
                     params={"seed": seed})
 
 
+# ------------------------------------------------------------------------------------- cut creatures
+
+def _subtree(parents: np.ndarray, joint: int) -> np.ndarray:
+    """(J,) bool: ``joint`` and its descendants."""
+    inside = np.zeros(len(parents), bool)
+    inside[joint] = True
+    for j in _topological_order(parents):  # parents first
+        inside[j] |= parents[j] >= 0 and inside[parents[j]]
+    return inside
+
+
+def _face_pieces(body: SynthAnimation, rest_joints: np.ndarray, cuts) -> np.ndarray:
+    """(m,) the piece of every face of ``body``: 0 for what no cut takes, k + 1 for what cut k
+    (joint name, fraction) takes: the faces whose main segment is the joint's subtree, and of those
+    on the joint's own segment (the bone to its first child, ``rest_joints`` (J, 3)), the ones beyond
+    that fraction of it."""
+    parents, rest = body.joint_parents, body.rest_vertices
+    # a face's segment: the one with the largest weight summed over its three vertices
+    J = len(parents)
+    weight = np.zeros((len(rest), J))
+    np.add.at(weight, (np.arange(len(rest))[:, None], body.skin_indices), body.skin_weights)
+    segment = weight[body.faces].sum(axis=1).argmax(axis=1)
+    centre = rest[body.faces].mean(axis=1)
+    piece = np.zeros(len(body.faces), np.int64)
+    for k, (name, fraction) in enumerate(cuts):  # a loop over the few cuts
+        j = body.joint_names.index(name)
+        taken = _subtree(parents, j)[segment]
+        if fraction > 0:
+            child = int(np.flatnonzero(parents == j)[0])
+            a, b = rest_joints[j], rest_joints[child]
+            along = (centre - a) @ (b - a) / np.dot(b - a, b - a)
+            taken &= (segment != j) | (along >= fraction)
+        piece[taken] = k + 1
+    return piece
+
+
+def _separate(faces: np.ndarray, piece: np.ndarray, rest: np.ndarray):
+    """The faces of every piece on vertices of their own: a vertex on faces of several pieces is copied
+    into each, and every copy but the first piece's moves a quarter of the way to the mean of its
+    neighbours in its own piece (so that no weld of coinciding vertices joins the pieces back).
+    Returns (source (n',) int64: the vertex every new one copies, rest (n', 3), faces (m, 3))."""
+    n = len(rest)
+    corner_piece = np.repeat(piece, 3)
+    key = np.unique(corner_piece * n + faces.ravel())   # (piece, vertex) pairs, by piece then vertex
+    source, owner = key % n, key // n
+    new_faces = np.searchsorted(key, corner_piece * n + faces.ravel()).reshape(-1, 3)
+    first = np.full(n, np.iinfo(np.int64).max)
+    np.minimum.at(first, source, owner)
+    moved = owner > first[source]
+    edges = new_faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    adjacency = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(key),) * 2).tocsr()
+    adjacency = ((adjacency + adjacency.T) > 0).astype(np.float64)
+    points = rest[source]
+    mean = adjacency @ points / np.maximum(adjacency.sum(axis=1).A, 1.0)
+    points[moved] += 0.25 * (mean[moved] - points[moved])
+    return source, points, new_faces
+
+
+def cut_creature(shape: str = "humanoid", cuts=CUTS["cut-humanoid"][1], faces: int = 5000, frames: int = 10,
+                 amplitude: float = 30.0, noise: float = 0.0, seed: int = 0) -> SynthAnimation:
+    """A skinned creature of :func:`kinskel.synth.generate` cut into separate surfaces that all bend.
+
+    Parameters
+    ----------
+    shape : {"humanoid", "quadruped", ...}, a creature of :mod:`kinskel.synth`
+    cuts : sequence of (joint name, fraction): each cut takes the joint's subtree as a piece of its own,
+        at the articulation (fraction 0) or across the joint's bone at that fraction of its length (a
+        rigid part: the cut is no articulation)
+    faces, frames, amplitude, noise, seed
+        As :func:`kinskel.synth.generate`; the truth is the uncut creature's.
+    """
+    _check(frames, noise)
+    body = synth.generate(shape, faces=faces, frames=frames, amplitude=amplitude, seed=seed)
+    names = body.joint_names
+    for name, fraction in cuts:
+        if name not in names or not 0.0 <= fraction < 1.0:
+            raise InputError(f"cut ({name!r}, {fraction}): a joint of the {shape} and a fraction in [0, 1)")
+    piece = _face_pieces(body, synth.build_creature(shape).rest_joints, cuts)
+    source, rest, tris = _separate(body.faces, piece, body.rest_vertices)
+    indices, weights = body.skin_indices[source], body.skin_weights[source]
+    vertices = skin(rest, indices, weights, body.transforms)
+    if noise > 0:
+        rng = np.random.default_rng([seed, 23])
+        diagonal = np.linalg.norm(np.ptp(vertices[0], axis=0))
+        vertices = vertices + rng.normal(scale=noise * diagonal, size=vertices.shape)
+    params = {**body.params, "shape": f"cut-{shape}", "noise": noise, "pieces": len(np.unique(piece)),
+              "cuts": [tuple(c) for c in cuts]}
+    return SynthAnimation(vertices, tris, body.joints, body.joint_parents.copy(), body.articulated.copy(),
+                          list(names), f"cut-{shape}", rest, indices, weights, body.transforms, 0, params)
+
+
 def generate_pieces(family: str, **kwargs) -> SynthAnimation:
     """The generated character ``family`` (one of :data:`PIECE_FAMILIES`) with ``kwargs`` passed on."""
     if family.startswith("mannequin-"):
@@ -407,4 +511,7 @@ def generate_pieces(family: str, **kwargs) -> SynthAnimation:
         return creature_with_parts(family.split("-", 1)[1], **{"eye_turn": 25.0, **kwargs})
     if family == "robot":
         return robot_arm(**kwargs)
+    if family in CUTS:
+        shape, cuts = CUTS[family]
+        return cut_creature(shape, cuts, **kwargs)
     raise InputError(f"unknown family {family!r} (choose from {', '.join(PIECE_FAMILIES)})")
