@@ -2,7 +2,10 @@
 
 Families (:mod:`kinskel.synth_pieces`): mannequins of rigid pieces with ball joints (humanoid,
 quadruped, hand: fingers side by side), skinned creatures with separate eyes and teeth (eyes-*: the eyes turn in their sockets, two
-more articulations), a robot arm on hinges. Each seed draws the
+more articulations), a robot arm on hinges, skinned creatures cut into pieces that all bend (cut-*: the
+humanoid's arms separate from its torso at the shoulders, the quadruped's head from its neck; split-*: the
+humanoid's arms cut across the middle of the upper arm, a cut that is no articulation), each followed by
+its creature uncut (uncut-*: the single-surface figures they are to match). Each seed draws the
 proportions and the motion; each runs without noise and with noise of 0.1% of the bounding-box diagonal.
 
     python bench/pieces.py             # held-out seeds 100-119 (report only, never tune on them)
@@ -36,6 +39,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import kinskel  # noqa: E402
 import kinskel.rig as kr  # noqa: E402
+from kinskel import synth  # noqa: E402
 from kinskel.synth_pieces import PIECE_FAMILIES, generate_pieces  # noqa: E402
 from accuracy import NOISE, _cells, _pool, run_case  # noqa: E402
 
@@ -45,7 +49,11 @@ SIZES = {"mannequin-humanoid": dict(faces=6000, frames=16), "mannequin-quadruped
          "mannequin-hand": dict(faces=6000, frames=16),
          "parts-humanoid": dict(faces=5000, frames=12), "parts-quadruped": dict(faces=5000, frames=12),
          "eyes-quadruped": dict(faces=5000, frames=12),
-         "robot": dict(faces=4000, frames=16)}
+         "robot": dict(faces=4000, frames=16),
+         "cut-humanoid": dict(faces=5000, frames=12), "cut-quadruped": dict(faces=5000, frames=12),
+         "split-humanoid": dict(faces=5000, frames=12)}
+UNCUT = {"cut-humanoid": "humanoid", "cut-quadruped": "quadruped", "split-humanoid": None}
+"""The creature a cut family is scored against (once per creature: split-humanoid's is cut-humanoid's)."""
 HEAD = (f"{'family':<21}{'seed':>5}{'noise':>7}{'art':>5}{'nodes':>6}{'sk':>4} |{'bary: R':>7}{'P':>6}"
         f"{'3D%':>7}{'h%':>7} |{'fit: R':>7}{'P':>6}{'3D%':>7}{'h%':>7} |{'rig%':>7}{'s':>6}")
 
@@ -58,7 +66,10 @@ def _skeletons(skeleton) -> int:
 
 
 def run(family: str, seed: int, noise: float) -> dict:
-    anim = generate_pieces(family, seed=seed, noise=noise, **SIZES[family])
+    if family.startswith("uncut-"):  # the single surface a cut family is to match
+        anim = synth.generate(family.split("-", 1)[1], seed=seed, noise=noise, **SIZES[f"cut-{family[6:]}"])
+    else:
+        anim = generate_pieces(family, seed=seed, noise=noise, **SIZES[family])
     start = time.perf_counter()
     case = run_case(anim.vertices, anim.faces, anim)
     case["seconds"] = time.perf_counter() - start
@@ -87,7 +98,9 @@ def main(argv=None) -> int:
     groups = defaultdict(list)
     print(HEAD)
     print("-" * len(HEAD))
-    for family in args.families:
+    families = [f for family in args.families
+                for f in [family] + ([f"uncut-{UNCUT[family]}"] if UNCUT.get(family) else [])]
+    for family in families:
         for noise in (0.0, NOISE):
             for seed in seeds:
                 case = run(family, seed, noise)

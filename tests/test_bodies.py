@@ -162,3 +162,61 @@ def test_generated_characters_have_their_ground_truth():
         synth_pieces.generate_pieces("cube")
     with pytest.raises(InputError, match="noise=-1"):
         synth_pieces.robot_arm(noise=-1)
+
+
+# ------------------------------------------------------------------------------------ bending pieces
+
+def _scores(anim):
+    r = extract(anim.vertices, anim.faces)
+    return r, fitted(evaluate(r.skeleton, anim))
+
+
+@pytest.mark.parametrize("family, seed", [("cut-humanoid", 3), ("cut-quadruped", 1)])
+def test_bending_pieces_cut_at_articulations_give_one_skeleton(family, seed):
+    anim = synth_pieces.generate_pieces(family, faces=4000, frames=8, seed=seed)
+    assert anim.params["pieces"] == len(synth_pieces.CUTS[family][1]) + 1
+    r, scores = _scores(anim)
+    assert components(r.skeleton) == 1 and r.pieces.n_skeletons == 1 and np.all(r.segments >= 0)
+    assert set(r.pieces.role) == {"analysed"}
+    # the articulations as the creature's single surface has them, within a small tolerance
+    whole = synth.generate(synth_pieces.CUTS[family][0], faces=4000, frames=8, seed=seed)
+    _, alone = _scores(whole)
+    assert scores.recall >= alone.recall - 0.08 and scores.precision >= alone.precision - 0.08
+    assert scores.mean_distance_error <= alone.mean_distance_error + 0.5
+
+
+def test_a_cut_across_a_rigid_bone_adds_no_articulation():
+    anim = synth_pieces.generate_pieces("split-humanoid", faces=4000, frames=8, seed=3)
+    r, scores = _scores(anim)
+    assert components(r.skeleton) == 1 and np.all(r.segments >= 0)
+    assert scores.recall >= 0.9 and scores.precision >= 0.9
+    # no motion node near either cut (the middle of the upper arm)
+    names = anim.joint_names
+    motion = np.array([node.positions[0] for node in r.skeleton.motion_nodes])
+    for side in "lr":
+        shoulder, elbow = anim.joints[0, [names.index(f"shoulder_{side}"), names.index(f"elbow_{side}")]]
+        gap = np.linalg.norm(motion - 0.5 * (shoulder + elbow), axis=1).min()
+        assert gap > 0.3 * np.linalg.norm(elbow - shoulder)
+
+
+def test_unrelated_bending_objects_stay_apart():
+    snake = synth.generate("snake", faces=1500, frames=6, seed=4)
+    hand = synth.generate("hand", faces=1500, frames=6, seed=5)
+    size = np.ptp(snake.vertices[0], axis=0).max()
+    # far apart; and side by side in the first frame, then drawn apart (near in some frames only)
+    for shift in (np.array([3.0 * size, 0, 0])[None], np.linspace([0, 0, 0], [2.0 * size, 0, 0], 6)):
+        start = snake.vertices[0, :, 0].max() - hand.vertices[0, :, 0].min() + 0.01 * size
+        V = np.concatenate([snake.vertices, hand.vertices + shift[:, None] + [start, 0, 0]], axis=1)
+        F = np.concatenate([snake.faces, hand.faces + snake.vertices.shape[1]])
+        r = extract(V, F)
+        assert components(r.skeleton) == 2 and r.pieces.n_skeletons == 2
+
+
+def test_cut_creatures_are_separate_surfaces_with_the_creature_truth():
+    anim = synth_pieces.cut_creature("humanoid", [("neck", 0.0)], faces=2000, frames=3, seed=2)
+    whole = synth.generate("humanoid", faces=2000, frames=3, seed=2)
+    assert anim.params["pieces"] == 2 and np.array_equal(anim.articulated, whole.articulated)
+    np.testing.assert_allclose(anim.joints, whole.joints)
+    assert working_surface(anim.vertices, anim.faces).pieces.n_pieces == 2
+    with pytest.raises(InputError, match="cut \\('tail', 0.5\\)"):
+        synth_pieces.cut_creature("humanoid", [("tail", 0.5)])

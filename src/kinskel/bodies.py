@@ -15,7 +15,10 @@ are put back together by their motion (issue 17):
    the nearest vertices of two surfaces that touch; at most that same fraction, so that a coarse piece,
    a box of a few faces, does not reach far). The distance is that of the one piece's vertices within
    reach of the other's rest bounding box to a KD-tree of the other's vertices at rest, the frames
-   mapped back to its rest pose by its rigid motion: one query per pair, whatever the frame count;
+   mapped back to its rest pose by its rigid motion: one query per pair, whatever the frame count.
+   Two bending pieces (a torso and a separate arm or head) have no rigid motion to map the frames back:
+   their distance is measured in every test frame, a spread of the one's vertices queried against the
+   other's in the same frame (one KD-tree for all the frames, :func:`_frame_gaps`);
 3. near rigid pieces that move as one (each one's motion carries the other's vertices to within the
    fits' residuals, :data:`MATCH`) are one *body*. A piece that cannot be fitted, or is too small for
    the single-surface method and bends, follows the nearest piece (within :data:`NEAR` of that piece's
@@ -28,7 +31,12 @@ are put back together by their motion (issue 17):
    bending piece's motion is that of its segment at the contact), kept when the two motions carry it
    to within their fit residuals of each other (:func:`kinskel.joints.centre_disagreement`) and it lies
    within the smaller unit's size of the contact. A body that a segment of a bending piece carries
-   rigidly (an eye in its head) joins that segment;
+   rigidly (an eye in its head) joins that segment. Two bending pieces meet between their segments at
+   the contact (the rim where they touch): segments that move as one are a rigid attachment (a head
+   mesh on its neck, a cut across a bone), joined by an edge between their nearest nodes and no
+   articulation; otherwise a joint as above, and each piece's own motion nodes within twice the rim's
+   radius of it (where its side of the blend ends) are that articulation seen from one side and become
+   topological nodes;
 6. the joints that are kept form a graph of the units; its minimum spanning tree (weights: the joints'
    disagreement over its bound) makes one tree per character. Units with no joint (far apart in every
    frame, or moving in a way no joint explains) stay separate skeletons.
@@ -41,7 +49,8 @@ that piece's segment at the contact.
 
 Cost: one rigid fit per piece on the test frames and one per body (and per bending piece's segment at a
 contact) over all frames, one KD-tree per rigid piece at rest, one query per candidate pair (pairs whose
-rest bounding boxes are near); nothing is done for a mesh in one piece.
+rest bounding boxes are near; for two bending pieces, one tree of their test frames' vertices near the
+other's box); nothing is done for a mesh in one piece.
 """
 
 from __future__ import annotations
@@ -594,11 +603,12 @@ def _articulation(plan: PiecePlan, pair: tuple, anchors: tuple, c0: np.ndarray, 
                   float(np.degrees(noise)), gap, 1.0 + gap / max(bound, 1e-300))
 
 
-def _rim_centre(plan: PiecePlan, a: int, b: int) -> np.ndarray:
+def _rim_centre(plan: PiecePlan, a: int, b: int) -> tuple[np.ndarray, float]:
     """The rest-pose centre (3,) of the contact of bending pieces ``a`` and ``b``, and its radius: the
     mean of each one's vertices within an edge length of its closest approach to the other (the rim of
-    a cut, the ring where a head mesh meets its neck), and their largest distance to it. The samples' closest approach (:func:`_closest_approach`) would
-    take a band a tenth of the smaller size deep, off the rim into both pieces."""
+    a cut, the ring where a head mesh meets its neck), and their largest distance to it. The samples'
+    closest approach (:func:`_closest_approach`) would take a band a tenth of the smaller size deep,
+    off the rim into both pieces."""
     rest, spacing = plan.surface.rest, max(plan.spacing[a], plan.spacing[b])
     rims = []
     for one, other in ((a, b), (b, a)):
