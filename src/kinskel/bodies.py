@@ -104,6 +104,10 @@ _PROBE = 64
 """Vertices of a bending piece nearest the contact whose segments vote for its segment there (a cut's
 rim and the ring or two next to it, at the face counts the method is used at)."""
 
+_PATCH = 12
+"""Vertices a segment of a bending piece needs for its motion at a contact to be fitted (on its vertices
+near the contact when it has that many there)."""
+
 _NUMERIC = 1e-6
 """Fraction of a piece's size that round-off alone can put into a residual (float32 input)."""
 
@@ -512,24 +516,24 @@ def _closest_approach(plan: PiecePlan, a: int, b: int, tree_a: cKDTree, tree_b: 
 def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.ndarray, probe=None,
            radius=None):
     """The segment of analysed ``unit`` where piece ``a`` meets it (the most of the segments nearest to
-    ``probe``, ``a``'s vertices near the contact: by default all its samples), and that segment's rigid
+    ``probe``, ``a``'s vertices near the contact: by default all its samples; of those with at least
+    :data:`_PATCH` vertices), and that segment's rigid
     motion near the contact ``c0`` (its vertices within ``radius`` of it, by default twice ``a``'s size,
     or all): ``(segment, (R, t), residual, vertices fitted)``, or None when it has no segment there."""
     rest, positions = plan.surface.rest, plan.surface.positions
     tree = cKDTree(rest[unit.vertices])
     _, nearest = tree.query(rest[plan.samples[a] if probe is None else probe])
     labels = segments[unit.vertices[nearest]]
-    labels = labels[labels >= 0]
-    if not len(labels):
-        return None
-    k = int(np.bincount(labels).argmax())
-    own = unit.vertices[segments[unit.vertices] == k]
-    local = own[np.linalg.norm(rest[own] - c0, axis=1) <= (2.0 * plan.size[a] if radius is None else radius)]
-    use = _spread(local if len(local) >= 12 else own, MAX_SAMPLES)
-    if not _fittable(rest[use]):
-        return None
-    R, t, residual = _fit(rest, positions, use)
-    return k, (R, t), residual, use
+    votes = np.bincount(labels[labels >= 0])
+    for k in np.argsort(-votes, kind="stable")[:np.count_nonzero(votes)]:  # the most voted first
+        own = unit.vertices[segments[unit.vertices] == k]
+        local = own[np.linalg.norm(rest[own] - c0, axis=1) <= (2.0 * plan.size[a] if radius is None else radius)]
+        use = _spread(local if len(local) >= _PATCH else own, MAX_SAMPLES)
+        # a cut's rim is often split among tiny segments (a few vertices each): the next one is taken
+        if len(own) >= _PATCH and _fittable(rest[use]):
+            R, t, residual = _fit(rest, positions, use)
+            return int(k), (R, t), residual, use
+    return None
 
 
 def _candidates(plan: PiecePlan, units: list, segments: np.ndarray) -> list[_Joint]:
@@ -582,7 +586,10 @@ def _joint(plan: PiecePlan, units, segments, u: int, v: int, a: int, b: int):
         if anchors[1] is not None:  # a body that a segment carries: absorbed into it
             units[u].anchor = (v, anchors[1])
         return None
-    return _articulation(plan, (u, v), tuple(anchors), c0, sides[0], sides[1])
+    joint = _articulation(plan, (u, v), tuple(anchors), c0, sides[0], sides[1])
+    if joint is None or anchors[1] is None:
+        return joint
+    return replace(joint, reach=2.0 * _rim_centre(plan, a, b)[1])  # as for two bending pieces
 
 
 def _articulation(plan: PiecePlan, pair: tuple, anchors: tuple, c0: np.ndarray, first, second):
@@ -760,7 +767,8 @@ def join_pieces(plan: PiecePlan, result, min_bend: float = 5.0):
         body = units[joint.units[1]] if units[joint.units[1]].analysed < 0 else units[joint.units[0]]
         joint_ids[k] = builder.node(kind, joint.positions, body.pieces[0], joint=joint)
         if kind == "motion" and joint.reach > 0:
-            _demote(builder, joint, [units[u].pieces[0] for u in joint.units], len(base.nodes))
+            analysed = [units[u].pieces[0] for u in joint.units if units[u].analysed >= 0]
+            _demote(builder, joint, analysed, len(base.nodes))
     for u, unit in enumerate(units):  # a loop over units
         mine = [joint_ids[k] for k, j in enumerate(joints) if u in j.units and unit.analysed < 0
                 and unit.anchor is None]
