@@ -105,7 +105,7 @@ _PROBE = 64
 rim and the ring or two next to it, at the face counts the method is used at)."""
 
 _PATCH = 12
-"""Vertices a segment of a bending piece needs for its motion at a contact to be fitted (on its vertices
+"""Vertices a segment of an analysed piece needs for its motion at a contact to be fitted (on its vertices
 near the contact when it has that many there)."""
 
 _NUMERIC = 1e-6
@@ -498,15 +498,8 @@ def _contact(plan: PiecePlan, a: int, b: int) -> np.ndarray:
     centroid = rest[plan.members[small]].mean(axis=0)
     if other.query(centroid)[0] <= 0.25 * plan.size[small]:
         return centroid
-    return _closest_approach(plan, a, b, plan.trees[a], tree_b)
-
-
-def _closest_approach(plan: PiecePlan, a: int, b: int, tree_a: cKDTree, tree_b: cKDTree) -> np.ndarray:
-    """(3,) the mean of the sampled vertices of pieces ``a`` and ``b`` within a tenth of the smaller
-    size of their closest approach to the other (``tree_a``, ``tree_b``: their rest vertices)."""
-    rest = plan.surface.rest
     band = 0.1 * min(plan.size[a], plan.size[b])
-    d_b, _ = tree_a.query(rest[plan.samples[b]])
+    d_b, _ = plan.trees[a].query(rest[plan.samples[b]])
     d_a, _ = tree_b.query(rest[plan.samples[a]])
     close = np.concatenate([rest[plan.samples[b]][d_b <= d_b.min() + band],
                             rest[plan.samples[a]][d_a <= d_a.min() + band]])
@@ -515,11 +508,11 @@ def _closest_approach(plan: PiecePlan, a: int, b: int, tree_a: cKDTree, tree_b: 
 
 def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.ndarray, probe=None,
            radius=None):
-    """The segment of analysed ``unit`` where piece ``a`` meets it (the most of the segments nearest to
-    ``probe``, ``a``'s vertices near the contact: by default all its samples; of those with at least
-    :data:`_PATCH` vertices), and that segment's rigid
-    motion near the contact ``c0`` (its vertices within ``radius`` of it, by default twice ``a``'s size,
-    or all): ``(segment, (R, t), residual, vertices fitted)``, or None when it has no segment there."""
+    """The segment of analysed ``unit`` where piece ``a`` meets it (of those with at least :data:`_PATCH`
+    vertices, the one most of the vertices nearest to ``probe`` are in; ``probe``: vertices near the
+    contact, by default ``a``'s samples), and that segment's rigid motion near the contact ``c0`` (its
+    vertices within ``radius`` of it, by default twice ``a``'s size, or all): ``(segment, (R, t),
+    residual, vertices fitted)``, or None when it has no segment there."""
     rest, positions = plan.surface.rest, plan.surface.positions
     tree = cKDTree(rest[unit.vertices])
     _, nearest = tree.query(rest[plan.samples[a] if probe is None else probe])
@@ -613,9 +606,8 @@ def _articulation(plan: PiecePlan, pair: tuple, anchors: tuple, c0: np.ndarray, 
 def _rim_centre(plan: PiecePlan, a: int, b: int) -> tuple[np.ndarray, float]:
     """The rest-pose centre (3,) of the contact of bending pieces ``a`` and ``b``, and its radius: the
     mean of each one's vertices within an edge length of its closest approach to the other (the rim of
-    a cut, the ring where a head mesh meets its neck), and their largest distance to it. The samples'
-    closest approach (:func:`_closest_approach`) would take a band a tenth of the smaller size deep,
-    off the rim into both pieces."""
+    a cut, the ring where a head mesh meets its neck), and their largest distance to it. (The band that
+    :func:`_contact` takes, a tenth of the smaller size deep, would reach off the rim into both.)"""
     rest, spacing = plan.surface.rest, max(plan.spacing[a], plan.spacing[b])
     rims = []
     for one, other in ((a, b), (b, a)):
