@@ -11,25 +11,29 @@ from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
 from .bones import bone_names, rest_orientations
-from .chain import chain_transforms, joint_centres, refit_chain, refit_pivots
+from .chain import chain_transforms, joint_centres, refit_pivots
 from .hierarchy import bone_hierarchy
+from .newton import newton_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
-CHAIN_SWEEPS = 4
-"""Passes over the bones per chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
+CHAIN_SWEEPS = 10
+"""Most Gauss-Newton steps per frame and chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
 
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 12
-"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`)."""
+CHAIN_ROUNDS = 30
+"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`): the alternation of weights and
+chain motion still gains 0.4-0.5% per round after 30 on CesiumMan and the Cat, each round a pass over
+the vertices (the weights) plus motion steps on the moments."""
 
 CHAIN_INNER = 4
-"""Alternations of the chain's rotations and pivots per weight update."""
+"""Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
+update."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -205,14 +209,14 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, 12 for the chain, which stops earlier when a round lowers the skinning error by
+        for free bones, 30 for the chain, which stops earlier when a round lowers the skinning error by
         less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
         the skinning objective under the fitted weights; the chain: its rotations and pivots
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
-        Passes over the bones per bone-motion update (default: 1 for free bones, 4 for the chain, whose
-        updates turn whole subtrees and so need more passes to settle, at a cost independent of the
-        number of vertices).
+        Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
+        Gauss-Newton steps per frame and update (default 10; a frame stops earlier when a step gains
+        nothing), at a cost independent of the number of vertices.
     tolerance : float
         The chain fit's convergence test (see ``iterations``).
     smoothing : int
@@ -366,7 +370,7 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
-    (:func:`kinskel.rig.chain.refit_chain`), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
+    (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
     weights; without ``refine`` the weights stay ``prior``. Returns (transforms, weights, pivots)."""
     tracks = track_rows(frames)
     T, K = transforms.shape[:2]
@@ -381,8 +385,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     previous = np.inf
     for _ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
         for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
-            transforms, objective = refit_chain(transforms, moments, anchored, hierarchy.parents,
-                                                hierarchy.order, pivots, sums, sweeps=sweeps)
+            transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents,
+                                                 hierarchy.order, pivots, sums, steps=sweeps)
             pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
                                               len(rest))
         objective = float(objective.sum())
