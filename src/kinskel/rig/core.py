@@ -16,7 +16,7 @@ from .hierarchy import bone_hierarchy
 from .newton import newton_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
-from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, top_influences
+from .weights import MAX_INFLUENCES, diffused_weights, fitted_influences, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
@@ -34,6 +34,10 @@ the vertices (the weights) plus motion steps on the moments."""
 CHAIN_INNER = 4
 """Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
 update."""
+
+INFLUENCE_REACH = 4
+"""How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
+the bones that carry a vertex (:func:`kinskel.rig.weights.fitted_influences`)."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -260,10 +264,11 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
     _lap(timings, clock, "motion")
     indices, weights = top_influences(dense, MAX_INFLUENCES)
+    wide = diffused_weights(segments, K, animation.edges, steps=INFLUENCE_REACH * smoothing) if chain else None
     fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
-               tolerance=tolerance)
-    transforms, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
-                                              hierarchy, node_rest[hierarchy.heads], **fit)
+               tolerance=tolerance, candidates=wide)
+    transforms, indices, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
+                                                       hierarchy, node_rest[hierarchy.heads], **fit)
     # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
     order = np.argsort(-weights, axis=1, kind="stable")
     indices = np.take_along_axis(indices, order, axis=1)
@@ -278,10 +283,10 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
 
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
-                sweeps, iterations, ridge, anchor, tolerance):
+                sweeps, iterations, ridge, anchor, tolerance, candidates):
     """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
-    and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres).
-    Returns (transforms, weights, pivots)."""
+    and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres;
+    its influences re-chosen among ``candidates`` (n, K)). Returns (transforms, indices, weights, pivots)."""
     if sweeps is None:
         sweeps = CHAIN_SWEEPS if chain else 1
     if iterations is None:
@@ -295,13 +300,13 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         if chain:
             pivots = joint_centres(transforms, hierarchy.parents, pivots)
     if not chain:
-        return transforms, weights, pivots
+        return transforms, indices, weights, pivots
     transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
     if not moving:
-        return transforms, weights, pivots
+        return transforms, indices, weights, pivots
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
-                      refine=refine, tolerance=tolerance)
+                      refine=refine, tolerance=tolerance, candidates=candidates)
 
 
 def _lap(timings: dict, clock: float, stage: str) -> None:
@@ -368,7 +373,8 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
-               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float):
+               iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
+               candidates=None):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
     (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
     weights; without ``refine`` the weights stay ``prior``. Returns (transforms, weights, pivots)."""
@@ -376,6 +382,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     T, K = transforms.shape[:2]
     own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
+    blend = (indices, prior)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     if refine:
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
@@ -393,10 +400,11 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
         if not refine or objective > (1.0 - tolerance) * previous:  # converged: a round gains < tolerance
             break
         previous = objective
-        if refine:
-            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
-                                              tracks=tracks, moments=True)
-    return transforms, weights, pivots
+        if candidates is not None:
+            indices, prior = fitted_influences(rest, tracks, transforms, candidates, blend)
+        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                          tracks=tracks, moments=True)
+    return transforms, indices, weights, pivots
 
 
 def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.ndarray:

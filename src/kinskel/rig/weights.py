@@ -348,3 +348,49 @@ def _on_plane(G, h, a, code, w, L, vectors, sel):  # pragma: no cover - compiled
     lam = (sum0 - 1.0) / sum1                                    # the multiplier of sum w = 1
     for i in range(s):
         w[sel[i]] = x0[i] - lam * x1[i]
+
+
+def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
+                      kept: tuple, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
+    """Every vertex's ``k`` influences: those of the blend (``kept``), and in the slots the blend leaves
+    empty, the bones of least ``sum_t |M_j(t) p_i - y_i(t)|^2`` (the bone's motion alone carrying the
+    vertex) among the ``candidates`` (a wide blend of the segments, so that the choice stays local).
+
+    The blended segmentation's top weights are where a vertex sits, not which bones move it: skin that
+    slides, or cloth that follows the other thigh, is carried best by a bone further off, which the
+    narrow blend never offers to the weight fit.
+
+    Parameters
+    ----------
+    rest : (n, 3), tracks : (n, T * 3) (:func:`kinskel.rig.motion.track_rows`), transforms : (T, K, 4, 4)
+    candidates : (n, K) float >= 0, the bones a vertex may use (> 0) and their prior weights
+    kept : (indices, prior), (n, k) each: the blend's influences, kept where their prior is > 0 (so that a
+        bone keeps the vertices of its own segment and its motion stays the segment's)
+
+    Returns
+    -------
+    indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights (> 0 on
+    every allowed slot, summing to 1; 0 on unused slots)
+    """
+    n, K = candidates.shape
+    T = transforms.shape[0]
+    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2)).reshape(K, 4, 3 * T)
+    rest_h = np.append(np.asarray(rest, dtype=np.float64), np.ones((n, 1)), axis=1)
+    # sum_t |M_j p_i - y_i|^2 less the vertex's constant sum_t |y_i|^2: p^T S_jj p - 2 y_i . (M_j p_i),
+    # one product with the tracks instead of (n, K, 3 T) skinned positions
+    carried = (tracks @ bones.reshape(4 * K, 3 * T).T).reshape(n, K, 4)
+    S = np.einsum("jfq,jgq->jfg", bones, bones)
+    cost = np.einsum("nf,jfg,ng->nj", rest_h, S, rest_h) - 2.0 * np.einsum("njf,nf->nj", carried, rest_h)
+    cost = np.where(candidates > 0, cost, np.inf)
+    kept_indices, kept_prior = kept
+    rows = np.repeat(np.arange(n), kept_indices.shape[1])
+    cost[rows[kept_prior.ravel() > 0], kept_indices.ravel()[kept_prior.ravel() > 0]] = -np.inf
+    k_used = min(k, K)
+    indices = np.argsort(cost, axis=1, kind="stable")[:, :k_used]
+    allowed = np.take_along_axis(cost, indices, axis=1) < np.inf
+    prior = np.where(allowed, np.maximum(np.take_along_axis(candidates, indices, axis=1), 1e-6), 0.0)
+    prior /= prior.sum(axis=1, keepdims=True)
+    if k_used < k:
+        indices = np.concatenate([indices, np.zeros((n, k - k_used), np.int64)], axis=1)
+        prior = np.concatenate([prior, np.zeros((n, k - k_used))], axis=1)
+    return indices.astype(np.int64), prior
