@@ -50,10 +50,17 @@ def test_every_joint_keeps_a_constant_offset_to_its_parent(rig, creature):
     assert kr.reconstruction_error(rig, animal.vertices)["rms"] < 0.1
 
 
-def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain():
+@pytest.mark.parametrize("solver", ["subtrees", "gauss-newton"])
+def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain(solver):
     """On a snake made by a true chain (its true pivots and weights), the true motion is a fixed point of
-    the fit, and from a perturbed start the fit recovers it."""
-    from kinskel.rig import chain
+    the fit, and from a perturbed start the fit recovers it: subtree by subtree
+    (:func:`kinskel.rig.chain.refit_chain`) or all joints at once (:func:`kinskel.rig.newton.newton_chain`)."""
+    from kinskel.rig import chain, newton
+
+    def refit(transforms, moments, anchor, parents, order, pivots, sums, sweeps):
+        if solver == "subtrees":
+            return chain.refit_chain(transforms, moments, anchor, parents, order, pivots, sums, sweeps=sweeps)
+        return newton.newton_chain(transforms, moments, anchor, parents, order, pivots, sums, steps=2 * sweeps)
     from kinskel.rig.motion import skinning_moments, track_rows
 
     snake = generate("snake", faces=1500, frames=5, seed=3)
@@ -72,13 +79,13 @@ def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain():
     K, T = len(parents), snake.n_frames
     none = (np.zeros((K, 4, 4)), np.zeros((K, T, 3, 4)))
     sums = (len(rest), snake.vertices.sum(axis=1), np.einsum("tni,tni->t", snake.vertices, snake.vertices))
-    kept, objective = chain.refit_chain(true, moments, none, parents, order, pivots, sums, sweeps=2)
+    kept, objective = refit(true, moments, none, parents, order, pivots, sums, sweeps=2)
     np.testing.assert_allclose(kept, true, atol=1e-7)
     shaken = true.copy()
     shaken[1:, :, :3, :3] = Rotation.from_rotvec(np.full((K, 3), 0.05)).as_matrix() @ true[1:, :, :3, :3]
     shaken = chain.chain_transforms(shaken, parents, order, pivots)
     before = np.sum((kr.skin(rest, idx, w, shaken) - snake.vertices) ** 2)
-    fitted, objective = chain.refit_chain(shaken, moments, none, parents, order, pivots, sums, sweeps=8)
+    fitted, objective = refit(shaken, moments, none, parents, order, pivots, sums, sweeps=8)
     after = np.sum((kr.skin(rest, idx, w, fitted) - snake.vertices) ** 2)
     assert after < 1e-6 * before and np.isclose(objective.sum(), after, rtol=1e-6, atol=1e-9)
 
@@ -275,3 +282,23 @@ def test_a_knee_bent_about_its_local_axis_bends_in_the_plane_of_the_animation(ri
     assert np.degrees(np.arccos(min(cos, 1.0))) < 10.0
     world, _ = kr.keyframe_rotations(rig, keys, axes="world")               # the old convention: world axes
     np.testing.assert_allclose(world[1, j], Rotation.from_rotvec([np.radians(40), 0, 0]).as_matrix(), atol=1e-12)
+
+
+def test_fitted_influences_keep_the_blend_and_offer_the_bone_that_carries_a_vertex():
+    from kinskel.rig.motion import track_rows
+    from kinskel.rig.weights import fitted_influences
+
+    rng = np.random.default_rng(7)
+    rest = rng.normal(size=(20, 3))
+    transforms = np.tile(np.eye(4), (3, 4, 1, 1))                         # (T, K, 4, 4)
+    transforms[:, 1, :3, 3] = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]           # bone 1 slides along x
+    transforms[:, 2, :3, 3] = [[0, 0, 0], [0, 1, 0], [0, 2, 0]]           # bone 2 along y
+    transforms[:, 3, :3, 3] = [[0, 0, 0], [0, 0, 1], [0, 0, 2]]           # bone 3 along z
+    frames = rest[None] + transforms[:, 2, :3, 3][:, None]                # every vertex rides bone 2
+    kept = (np.tile([0, 1, 2, 3], (20, 1)), np.tile([1.0, 0, 0, 0], (20, 1)))
+    candidates = np.ones((20, 4))
+    candidates[:10, 3] = 0.0                                               # bone 3 out of reach of half
+    indices, prior = fitted_influences(rest, track_rows(frames), transforms, candidates, kept, k=3)
+    assert np.all(indices[:, 0] == 0) and np.all(indices[:, 1] == 2)      # the blend's, then the carrier
+    assert np.all(indices[:10, 2] == 1) and np.all(prior > 0)
+    np.testing.assert_allclose(prior.sum(axis=1), 1.0)
