@@ -45,6 +45,14 @@ def subtree_matrix(parents: np.ndarray) -> np.ndarray:
     return S
 
 
+def ragged_rows(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The true columns of every row of ``mask`` (K, K) bool as a ragged array for compiled loops:
+    ``ptr`` (K + 1,) int64 and ``flat`` int64, row j's columns being ``flat[ptr[j]:ptr[j + 1]]``."""
+    rows = [np.flatnonzero(row) for row in mask]
+    ptr = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+    return ptr, np.concatenate(rows).astype(np.int64)
+
+
 def chain_transforms(transforms: np.ndarray, parents: np.ndarray, order: np.ndarray,
                      pivots: np.ndarray) -> np.ndarray:
     """The nearest chain motion of free bone motions: every bone keeps its world rotation, and every
@@ -116,19 +124,15 @@ def refit_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     n, ysum, yy = frame_sums
     T, K = transforms.shape[:2]
     below = subtree_matrix(parents)
-    members = [np.flatnonzero(below[j]) for j in range(K)]
-    mptr = np.concatenate([[0], np.cumsum([len(m) for m in members])]).astype(np.int64)
-    touching = np.any(Q != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
-    near = [np.flatnonzero(touching[j]) for j in range(K)]
-    nptr = np.concatenate([[0], np.cumsum([len(m) for m in near])]).astype(np.int64)
+    mptr, members = ragged_rows(below)
+    nptr, near = ragged_rows(np.any(Q != 0, axis=(2, 3)) | np.eye(K, dtype=bool))
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(T)
     _chain_frames(M, np.ascontiguousarray(Q), np.ascontiguousarray(A), np.ascontiguousarray(own_Q, dtype=np.float64),
                   np.ascontiguousarray(own_A, dtype=np.float64), float(n), np.ascontiguousarray(ysum, dtype=np.float64),
                   np.ascontiguousarray(yy, dtype=np.float64), np.asarray(order, dtype=np.int64),
                   np.asarray(parents, dtype=np.int64), np.ascontiguousarray(pivots, dtype=np.float64), below,
-                  mptr, np.concatenate(members).astype(np.int64), nptr, np.concatenate(near).astype(np.int64),
-                  int(sweeps), objective)
+                  mptr, members, nptr, near, int(sweeps), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .chain import _objective, _turn, subtree_matrix
+from .chain import _objective, _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
@@ -57,20 +57,15 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     Qc[np.arange(K), np.arange(K)] += own_Q
     Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
     below = subtree_matrix(parents)
-    touching = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
-    near = [np.flatnonzero(touching[j]) for j in range(K)]
-    nptr = np.concatenate([[0], np.cumsum([len(m) for m in near])]).astype(np.int64)
-    ancestors = [np.flatnonzero(below[:, k]) for k in range(K)]
-    aptr = np.concatenate([[0], np.cumsum([len(m) for m in ancestors])]).astype(np.int64)
-    members = [np.flatnonzero(below[j]) for j in range(K)]
-    mptr = np.concatenate([[0], np.cumsum([len(m) for m in members])]).astype(np.int64)
+    nptr, near = ragged_rows(np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool))
+    aptr, ancestors = ragged_rows(below.T)
+    mptr, members = ragged_rows(below)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
     _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
                    np.ascontiguousarray(yy, dtype=np.float64), np.asarray(order, dtype=np.int64),
                    np.asarray(parents, dtype=np.int64), np.ascontiguousarray(pivots, dtype=np.float64),
-                   nptr, np.concatenate(near).astype(np.int64), aptr, np.concatenate(ancestors).astype(np.int64),
-                   mptr, np.concatenate(members).astype(np.int64), int(steps), float(tolerance), objective)
+                   nptr, near, aptr, ancestors, mptr, members, int(steps), float(tolerance), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
