@@ -142,15 +142,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     deviation = _deviation(surface, params, animation, notes)
     clock.lap("deviation")
 
-    pieces = [kept.piece(k) for k in range(kept.pieces.n_pieces)] if kept.pieces.n_pieces > 1 else [kept]
-    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance,
-                               sweep=None if kept is full else coarse_sweep(full, kept, k))
-                for k, piece in enumerate(pieces)]  # a loop over the (few) kept pieces
+    pieces, features, sources = _features(full, kept, params)
     clock.lap("features")
 
-    # a piece's vertices in the kept surface's numbering (one piece is the kept surface itself)
-    sources = np.concatenate([found.vertices if piece is kept else piece.parent_vertex(found.vertices)
-                              for piece, found in zip(pieces, features)])
     f, f_full = budget_distance_field(full, kept, sources, params.geodesic)
     clock.lap("geodesic")
 
@@ -190,6 +184,17 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         warnings.warn(f"{animation.source}: {note}", stacklevel=2)
     return result
 
+
+def _features(full: Surface, kept: Surface, params: ExtractParams):
+    """Every kept piece (the kept surface itself when it is one piece), its feature points, and all
+    their vertices in the kept surface's numbering (the geodesic sources)."""
+    pieces = [kept.piece(k) for k in range(kept.pieces.n_pieces)] if kept.pieces.n_pieces > 1 else [kept]
+    features = [feature_points(piece, radius=params.feature_radius, tolerance=params.feature_tolerance,
+                               sweep=None if kept is full else coarse_sweep(full, kept, k))
+                for k, piece in enumerate(pieces)]  # a loop over the (few) kept pieces
+    sources = np.concatenate([found.vertices if piece is kept else piece.parent_vertex(found.vertices)
+                              for piece, found in zip(pieces, features)])
+    return pieces, features, sources
 
 def _checked(params: ExtractParams | None, overrides: dict) -> ExtractParams:
     """The parameters with ``overrides`` applied (ExtractParams checks every value as it enters)."""

@@ -231,8 +231,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     anchor : float
         Weight of every bone's own segment (its rigid fit to the segment's core) in the bone-motion
         update, relative to the skinning objective: a bone whose vertices the weights hand to its
-        neighbours keeps its segment's motion instead of drifting (which no vertex would show, but its
-        joint rotation would).
+        neighbours keeps its segment's motion instead of drifting.
     fps : float
         Frame rate when the animation has no times.
 
@@ -257,22 +256,13 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     rest = frames[0]
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
-    K = len(skeleton.edges)
-    dense = diffused_weights(segments, K, animation.edges, steps=smoothing)
-    _lap(timings, clock, "blend")
-    core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
-    transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
-    _lap(timings, clock, "motion")
-    indices, weights = top_influences(dense, MAX_INFLUENCES)
-    wide = diffused_weights(segments, K, animation.edges, steps=INFLUENCE_REACH * smoothing) if chain else None
+    core, transforms, indices, weights, wide = _start(animation, rest, frames, segments, hierarchy, notes,
+                                                      len(skeleton.edges), smoothing, chain, timings, clock)
     fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
                tolerance=tolerance, candidates=wide)
     transforms, indices, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
                                                        hierarchy, node_rest[hierarchy.heads], **fit)
-    # unused slots: zero weight on distinct bones already (top_influences); keep the order by weight
-    order = np.argsort(-weights, axis=1, kind="stable")
-    indices = np.take_along_axis(indices, order, axis=1)
-    weights = np.take_along_axis(weights, order, axis=1)
+    indices, weights = _by_weight(indices, weights)
     _lap(timings, clock, "weights")
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
     rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
@@ -281,6 +271,25 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     timings["total"] = time.perf_counter() - clock
     return rig
 
+
+def _by_weight(indices: np.ndarray, weights: np.ndarray):
+    """(n, k) influences sorted by decreasing weight (unused slots already hold zero weight on
+    distinct bones, :func:`top_influences`)."""
+    order = np.argsort(-weights, axis=1, kind="stable")
+    return np.take_along_axis(indices, order, axis=1), np.take_along_axis(weights, order, axis=1)
+
+def _start(animation, rest, frames, segments, hierarchy, notes, K: int, smoothing: int, chain: bool,
+           timings: dict, clock: float):
+    """The fit's starting point: the blended segmentation (its core weights, its <= 4 influences per
+    vertex), each segment's rigid motion, and for the chain the 4x wider blend its weights may reach."""
+    dense = diffused_weights(segments, K, animation.edges, steps=smoothing)
+    _lap(timings, clock, "blend")
+    core = dense[np.arange(len(rest)), segments] ** 2  # trust a segment's interior more than its blended rim
+    transforms = _segment_motions(rest, frames, segments, core, hierarchy, notes)
+    _lap(timings, clock, "motion")
+    indices, weights = top_influences(dense, MAX_INFLUENCES)
+    wide = diffused_weights(segments, K, animation.edges, steps=INFLUENCE_REACH * smoothing) if chain else None
+    return core, transforms, indices, weights, wide
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
                 sweeps, iterations, ridge, anchor, tolerance, candidates):
