@@ -57,11 +57,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
-from scipy.spatial import cKDTree
 
 from .geometry import rigid_motions
 from .joints import centre_disagreement, joint_centre, rotation_noise, rotation_range
@@ -71,6 +71,18 @@ from .surface import Surface
 
 __all__ = ["PiecePlan", "plan_pieces", "join_pieces", "noise_level", "NEAR", "RIGID_Z", "MATCH", "MAX_SAMPLES",
            "TEST_FRAMES"]
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
+
+
+def _kdtree(points: np.ndarray) -> "cKDTree":
+    """scipy's KD-tree of ``points`` (m, 3), imported when first needed: a mesh in one piece never
+    builds one, and scipy.spatial costs a whole ``kinskel extract`` about 0.06 s to import."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
+
 
 NEAR = 0.25
 """Two pieces are near when, in every frame, they are closer than this fraction of the smaller one's size
@@ -280,7 +292,7 @@ def plan_pieces(surface: Surface) -> PiecePlan:
         R, t, plan.residual[p] = _fit(rest, frames, samples[p])
         plan.motions[p] = (R, t)
     rigid = fittable & (plan.residual <= RIGID_Z * np.sqrt(6.0) * noise + _NUMERIC * size)
-    plan.trees = {p: cKDTree(rest[members[p]]) for p in np.flatnonzero(rigid)}
+    plan.trees = {p: _kdtree(rest[members[p]]) for p in np.flatnonzero(rigid)}
     plan.near = _near_pairs(plan, rigid)
     big = pieces.kept & (pieces.faces >= MIN_PIECE_FACES)
     _group(plan, rigid, big)
@@ -344,7 +356,7 @@ def _frame_gaps(held: np.ndarray, asked: np.ndarray) -> np.ndarray:
         return np.concatenate([points, np.broadcast_to(level[:, None, None], points.shape[:2] + (1,))],
                               axis=2).reshape(-1, 4)
 
-    distance, _ = cKDTree(lifted(held)).query(lifted(asked))
+    distance, _ = _kdtree(lifted(held)).query(lifted(asked))
     return distance.reshape(asked.shape[:2]).min(axis=1)
 
 
@@ -423,7 +435,7 @@ def _followers(plan: PiecePlan, free: np.ndarray) -> None:
     left out."""
     rest = plan.surface.rest
     hosts = np.flatnonzero(~free)
-    trees = {h: plan.trees.get(h) or cKDTree(rest[plan.members[h]]) for h in hosts}
+    trees = {h: plan.trees.get(h) or _kdtree(rest[plan.members[h]]) for h in hosts}
     for p in np.flatnonzero(free):  # a loop over the few small pieces
         points = rest[plan.samples[p]]
         gap = np.array([trees[h].query(points)[0].min() for h in hosts]) if len(hosts) else np.zeros(0)
@@ -493,7 +505,7 @@ def _contact(plan: PiecePlan, a: int, b: int) -> np.ndarray:
     is the centre. Otherwise the centre is the mean of the sampled vertices of each piece within a tenth
     of the smaller size of its closest approach to the other."""
     rest = plan.surface.rest
-    tree_b = plan.trees.get(b) or cKDTree(rest[plan.members[b]])
+    tree_b = plan.trees.get(b) or _kdtree(rest[plan.members[b]])
     small, other = (a, tree_b) if plan.size[a] <= plan.size[b] else (b, plan.trees[a])
     centroid = rest[plan.members[small]].mean(axis=0)
     if other.query(centroid)[0] <= 0.25 * plan.size[small]:
@@ -514,7 +526,7 @@ def _patch(plan: PiecePlan, unit: _Unit, segments: np.ndarray, a: int, c0: np.nd
     vertices within ``radius`` of it, by default twice ``a``'s size, or all): ``(segment, (R, t),
     residual, vertices fitted)``, or None when it has no segment there."""
     rest, positions = plan.surface.rest, plan.surface.positions
-    tree = cKDTree(rest[unit.vertices])
+    tree = _kdtree(rest[unit.vertices])
     _, nearest = tree.query(rest[plan.samples[a] if probe is None else probe])
     labels = segments[unit.vertices[nearest]]
     votes = np.bincount(labels[labels >= 0])
@@ -611,7 +623,7 @@ def _rim_centre(plan: PiecePlan, a: int, b: int) -> tuple[np.ndarray, float]:
     rest, spacing = plan.surface.rest, max(plan.spacing[a], plan.spacing[b])
     rims = []
     for one, other in ((a, b), (b, a)):
-        distance, _ = cKDTree(rest[plan.members[other]]).query(rest[plan.members[one]])
+        distance, _ = _kdtree(rest[plan.members[other]]).query(rest[plan.members[one]])
         rims.append(rest[plan.members[one][distance <= distance.min() + spacing]])
     rims = np.concatenate(rims)
     centre = rims.mean(axis=0)
@@ -810,7 +822,7 @@ def _follow_analysed(plan: PiecePlan, segments: np.ndarray) -> None:
         host = plan.follows[p]
         if plan.role[host] != "analysed" or plan.discard:
             continue
-        _, nearest = cKDTree(rest[plan.members[host]]).query(rest[plan.members[p]])
+        _, nearest = _kdtree(rest[plan.members[host]]).query(rest[plan.members[p]])
         segments[plan.members[p]] = segments[plan.members[host][nearest]]
 
 
