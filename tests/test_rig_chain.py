@@ -302,3 +302,25 @@ def test_fitted_influences_keep_the_blend_and_offer_the_bone_that_carries_a_vert
     assert np.all(indices[:, 0] == 0) and np.all(indices[:, 1] == 2)      # the blend's, then the carrier
     assert np.all(indices[:10, 2] == 1) and np.all(prior > 0)
     np.testing.assert_allclose(prior.sum(axis=1), 1.0)
+
+
+def test_chosen_influences_keep_the_bones_the_weight_fit_blends_not_the_one_that_carries_best_alone():
+    from kinskel.rig.motion import track_rows
+    from kinskel.rig.weights import chosen_influences, fitted_influences
+
+    rng = np.random.default_rng(8)
+    rest = rng.normal(size=(20, 3))
+    transforms = np.tile(np.eye(4), (3, 3, 1, 1))                         # (T, K, 4, 4)
+    transforms[:, 0, :3, 3] = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]           # bone 0 slides along +x
+    transforms[:, 1, :3, 3] = [[0, 0, 0], [-1, 0, 0], [-2, 0, 0]]         # bone 1 along -x
+    transforms[:, 2, :3, 3] = [[0, 0, 0], [0, 0.2, 0], [0, 0.4, 0]]       # bone 2 along y, a little
+    # the vertices rise a tenth as fast as bone 2: it carries them best alone, but of two bones, half
+    # each of bones 0 and 1 (which keeps them still) fits them ten times closer
+    frames = rest[None] + 0.1 * transforms[:, 2, :3, 3][:, None]
+    kept = (np.tile([0, 1], (20, 1)), np.zeros((20, 2)))
+    candidates = np.ones((20, 3))
+    alone, _ = fitted_influences(rest, track_rows(frames), transforms, candidates, kept, k=2)
+    assert np.all(alone[:, 0] == 2)                                       # the best carrier alone
+    indices, prior = chosen_influences(rest, track_rows(frames), transforms, candidates, kept, k=2)
+    assert np.all(np.sort(indices, axis=1) == [0, 1])                     # the pair whose blend fits
+    np.testing.assert_allclose(prior, 0.5, atol=1e-3)

@@ -16,7 +16,7 @@ from .hierarchy import bone_hierarchy
 from .newton import newton_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
-from .weights import MAX_INFLUENCES, diffused_weights, fitted_influences, refine_weights, top_influences
+from .weights import MAX_INFLUENCES, chosen_influences, diffused_weights, refine_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
@@ -37,7 +37,7 @@ update."""
 
 INFLUENCE_REACH = 4
 """How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
-the bones that carry a vertex (:func:`kinskel.rig.weights.fitted_influences`)."""
+the bones that carry a vertex (:func:`kinskel.rig.weights.chosen_influences`)."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -410,7 +410,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             break
         previous = objective
         if candidates is not None:
-            indices, prior = fitted_influences(rest, tracks, transforms, candidates, blend)
+            indices, prior = chosen_influences(rest, tracks, transforms, candidates, blend, ridge=ridge)
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                           tracks=tracks, moments=True)
     return transforms, indices, weights, pivots

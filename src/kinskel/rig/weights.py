@@ -8,7 +8,8 @@ import scipy.sparse as sp
 
 from .motion import add_moments, dot, moments_layout, track_rows
 
-__all__ = ["averaging_operator", "diffused_weights", "top_influences", "refine_weights", "MAX_INFLUENCES"]
+__all__ = ["averaging_operator", "diffused_weights", "top_influences", "refine_weights", "fitted_influences",
+           "chosen_influences", "MAX_INFLUENCES"]
 
 MAX_INFLUENCES = 4
 
@@ -394,3 +395,38 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
         indices = np.concatenate([indices, np.zeros((n, k - k_used), np.int64)], axis=1)
         prior = np.concatenate([prior, np.zeros((n, k - k_used))], axis=1)
     return indices.astype(np.int64), prior
+
+
+OFFERED = 2
+"""How many times the ``k`` influences a vertex keeps :func:`chosen_influences` offers to the weight fit."""
+
+
+def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
+                      kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:
+    """Every vertex's ``k`` influences chosen by the weight fit itself: offered ``OFFERED * k`` bones
+    (:func:`fitted_influences`: the blend's, then those that carry the vertex best alone), the
+    least-squares weights on all of them (:func:`refine_weights`), and the ``k`` of largest weight kept.
+
+    A bone that carries a vertex well alone is not always one the best blend uses (two bones on either
+    side of a sliding fold blend better than the one between them), and one the blend needs may carry
+    nothing alone; the fit on the wider set sees both, as Dem Bones' weight update (which solves over
+    more bones than it keeps) does.
+
+    Parameters
+    ----------
+    rest : (n, 3), tracks : (n, T * 3), transforms : (T, K, 4, 4), candidates : (n, K), kept : (indices,
+        prior) (n, k) each, as for :func:`fitted_influences`
+    ridge : the weight fit's pull toward the prior (see :func:`refine_weights`)
+
+    Returns
+    -------
+    indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights, the wide
+    fit's weights (> 0 on every allowed slot, summing to 1; 0 on unused slots)
+    """
+    offered, offered_prior = fitted_influences(rest, tracks, transforms, candidates, kept, OFFERED * k)
+    wide = refine_weights(rest, None, transforms, offered, offered_prior, ridge=ridge, tracks=tracks)
+    best = np.argsort(-wide, axis=1, kind="stable")[:, :k]
+    indices = np.take_along_axis(offered, best, axis=1)
+    allowed = np.take_along_axis(offered_prior, best, axis=1) > 0
+    prior = np.where(allowed, np.maximum(np.take_along_axis(wide, best, axis=1), 1e-6), 0.0)
+    return indices, prior / prior.sum(axis=1, keepdims=True)
