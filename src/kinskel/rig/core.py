@@ -20,8 +20,10 @@ from .weights import MAX_INFLUENCES, chosen_influences, diffused_weights, refine
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
-CHAIN_SWEEPS = 10
-"""Most Gauss-Newton steps per frame and chain-motion update (see ``sweeps`` of :func:`build_rig`)."""
+CHAIN_SWEEPS = 3
+"""Most Gauss-Newton steps per frame and chain-motion update (see ``sweeps`` of :func:`build_rig`): the
+weights change after every round, so settling each update closer gains nothing (chosen on the Horse and
+the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in half the time)."""
 
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
@@ -219,7 +221,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
-        Gauss-Newton steps per frame and update (default 10; a frame stops earlier when a step gains
+        Gauss-Newton steps per frame and update (default 3; a frame stops earlier when a step gains
         nothing), at a cost independent of the number of vertices.
     tolerance : float
         The chain fit's convergence test (see ``iterations``).
