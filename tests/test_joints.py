@@ -155,3 +155,29 @@ def test_rigid_fits_are_the_robust_fits_and_reused():
         joints._FRAMES_PER_BLOCK = old
     np.testing.assert_allclose(blocks[0], whole[0], atol=1e-12)
     np.testing.assert_allclose(blocks[2], whole[2], rtol=1e-9)
+
+
+def _tube(length=6.0, radius=1.0, rings=60, around=24):
+    """Vertices of a straight tube along x from 0 to ``length`` and their level f = x."""
+    x = np.repeat(np.linspace(0.0, length, rings), around)
+    angle = np.tile(np.linspace(0.0, 2 * np.pi, around, endpoint=False), rings)
+    points = np.stack([x, radius * np.cos(angle), radius * np.sin(angle)], axis=1)
+    return points, x
+
+
+def test_a_hinge_at_a_limb_root_sits_on_the_limbs_centreline():
+    from kinskel.joints import limb_anchor
+    points, f = _tube()
+    side = np.ones(len(points), dtype=bool)
+    off_axis = np.array([0.0, 0.7, 0.0])  # a contour around the limb's root that takes in some body
+    hinge = np.array([0.0, 1.0, 0.0])      # the axis of a bend in the x-z plane, across the limb
+    # the contour is wider than the limb: the joint goes to where the axis meets the centreline
+    anchor = limb_anchor(off_axis, hinge, [side], points, f, 0.0, off_axis, rho=1.5)
+    np.testing.assert_allclose(anchor, [0.0, 0.0, 0.0], atol=1e-9)
+    # a contour as wide as the limb is its cross-section: its barycenter stays
+    assert limb_anchor(off_axis, hinge, [side], points, f, 0.0, off_axis, rho=1.0) is None
+    # an axis along the bone does not cross it
+    assert limb_anchor(off_axis, np.array([1.0, 0.0, 0.0]), [side], points, f, 0.0, off_axis, rho=1.5) is None
+    # rings that widen at once (a palm, a body) are no limb: no centreline to follow
+    flared = points * np.c_[np.ones(len(points)), 1.0 + f, 1.0 + f]
+    assert limb_anchor(off_axis, hinge, [side], flared, f, 0.0, off_axis, rho=1.5) is None

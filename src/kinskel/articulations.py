@@ -43,7 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, RigidFits, _point_residuals, _Points, _rigid_pieces,
+from .joints import (_MAX_TEST_FRAMES, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
                      rotation_range)
 from .reeb import ReebGraph
@@ -728,7 +728,8 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         skeleton, segments = shared.embed(bounds)
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits)
-        return _part_fits(skeleton, bounds, parts, radius, hidden), segments, bounds
+        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f)
+        return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
@@ -769,7 +770,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     return skeleton, segments, boundaries
 
 
-def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset()):
+def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
     parts, where the contours of f do not follow the articulation): they do when those parts carry
@@ -779,7 +780,10 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset()):
         if int(contour) not in parts:
             continue
         R1, t1, R2, t2 = parts[int(contour)]
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
+        if anchors is None:
+            c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
+        else:
+            c, positions = anchors.centre(node, R1, t1, R2, t2)
         if not (np.isfinite(positions).all() and (int(contour) in hidden or
                 np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour])):
             continue

@@ -24,7 +24,8 @@ import numpy as np
 
 from .geometry import components, rigid_motions
 
-__all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise"]
+__all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
+           "limb_anchor", "LimbAnchors"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -207,6 +208,159 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
     return c, positions, float(eig[0] / top)
 
 
+def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2):
+    """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
+    hinge's axis), or None when the motion determines every direction or leaves more than one free."""
+    A = (R1 - R2).reshape(-1, 3)
+    eig, basis = np.linalg.eigh(A.T @ A)
+    free = eig <= regularization * max(float(eig[-1]), 1e-300)
+    return basis[:, 0] if free.sum() == 1 else None
+
+
+_RING_WIDTH = 0.25
+"""Width of the rings of f whose barycenters trace a side's centreline, in contour radii."""
+_RING_START = 0.5
+"""The rings start this many contour radii beyond the node's level: past its bending zone."""
+_RING_REACH = 3.0
+_TUBE = 0.25
+"""A side is a tube while its rings' radii stay within this fraction of the first one's (a tip's cap
+shrinks them, a body or a palm widens them), and its rings' barycenters lie on a line within this
+fraction of their radius."""
+
+_NARROWER = 0.9
+"""A node's contour is a cross-section of the limb beside it unless it is wider: its radius more than
+1 / this times that of the limb's first ring (a contour around a limb's root that takes in some of the
+body). Chosen on the random family's tuning seeds 0-39 and the hand-built creatures (0.8, 0.9, 1.0)."""
+
+
+def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
+    """The centreline of one side next to a node, from its vertices ``points`` (k, 3) at ``level`` (k,)
+    = |f - f_node|: (point, unit direction, ring radius) of the line through the barycenters of its
+    rings of f, from the first past the node's bending zone to the last of a tube's radius; None where
+    they do not trace a straight tube."""
+    take = (level >= _RING_START * rho) & (level < _RING_REACH * rho)
+    ring = np.floor((level[take] - _RING_START * rho) / (_RING_WIDTH * rho)).astype(np.int64)
+    points = points[take]
+    count = np.bincount(ring)
+    full = count >= 6
+    if full.sum() < 3 or not full[0]:
+        return None
+    sums = np.stack([np.bincount(ring, weights=points[:, k], minlength=len(count)) for k in range(3)], 1)
+    centres = sums / np.maximum(count, 1)[:, None]
+    spread = np.linalg.norm(points - centres[ring], axis=1)
+    radii = np.bincount(ring, weights=spread, minlength=len(count)) / np.maximum(count, 1)
+    tube = full & (np.abs(radii / radii[0] - 1.0) <= _TUBE)
+    last = len(tube) if tube.all() else int(np.argmin(tube))  # the rings up to the first that is not
+    if last < 3:
+        return None
+    centres, weight = centres[:last], count[:last] / count[:last].sum()
+    point = weight @ centres
+    _, sigma, axes = np.linalg.svd((centres - point) * np.sqrt(weight)[:, None], full_matrices=False)
+    radius = float(radii[:last].mean())
+    first = float(radii[0])
+    off = centres - point - np.outer((centres - point) @ axes[0], axes[0])
+    if not sigma[0] > 0 or np.sqrt(weight @ (off ** 2).sum(axis=1)) > _TUBE * radius:
+        return None
+    return point, axes[0], radius, first
+
+
+def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
+                node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0):
+    """Where on a hinge's axis the joint lies: the point of the line ``c + s axis`` nearest the
+    centreline of the thinner of the node's sides, or None.
+
+    The motion fixes a hinge's pivot in the plane of its bend only. A bone runs along the middle of
+    its limb and its joint is on it, so the pivot is where the axis meets the bone: the centreline of
+    the limb (the barycenters of its rings of f, :func:`_centreline`) next to the node. Of the two
+    sides, the thinner one is the limb: at a limb's root the other side is the body, whose rings
+    surround the body's axis, not the bone's.
+
+    Parameters
+    ----------
+    c : (3,) the joint centre the motion determined; axis : (3,) unit, its free direction
+    sides : list of (n,) bool, the vertices of each side
+    rest : (n, 3); f : (n,); node_f, barycenter (3,), rho: the node's level, contour barycenter and
+        contour radius; reach: only vertices within ``reach`` radii of the barycenter are used
+    """
+    near = np.linalg.norm(rest - barycenter, axis=1) <= reach * rho
+    lines = []
+    for members in sides:
+        index = np.flatnonzero(members & near)
+        line = _centreline(rest[index], np.abs(f[index] - node_f), rho)
+        if line is not None:
+            lines.append(line)
+    lines = [line for line in lines if line[3] < _NARROWER * rho]
+    if not lines:
+        return None  # a contour across a limb is its cross-section: its barycenter is on the bone
+    # the point of the axis nearest the lines, in least squares: both sides of a joint inside a limb
+    # trace its bones, which meet there
+    normal, rhs = 0.0, 0.0
+    for point, direction, _, _ in lines:
+        b = float(axis @ direction)
+        if 1.0 - b * b < 0.25:
+            continue  # the axis runs along this bone (within 30 degrees): it does not cross it
+        across = axis - b * direction  # d/ds of the offset from the line
+        w = c - point
+        normal += float(across @ across)
+        rhs -= float(across @ (w - (w @ direction) * direction))
+    if not normal > 0:
+        return None
+    s = rhs / normal
+    return c + s * axis
+
+
+class LimbAnchors:
+    """Joint centres at the motion nodes of one skeleton, a hinge's free coordinate taken from the
+    limb (:func:`limb_anchor`) where the node's contour is wider than the limb, else from the contour's
+    barycenter (:func:`joint_centre`).
+
+    Parameters
+    ----------
+    skeleton : Skeleton; segments : (n,) int, the skeleton edge of every vertex; rest : (n, 3) frame 0;
+    f : (n,) float; radius : dict, contour radius of motion nodes (computed when missing);
+    piece : (N,) int, :func:`_rigid_pieces` (computed when not given)
+    """
+
+    def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
+                 min_points: int = 12):
+        self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
+        self.edges = np.asarray(skeleton.edges)
+        self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
+        self.piece = _rigid_pieces(self.edges, self.motion) if piece is None else piece
+        self.radius = {} if radius is None else radius
+        self.min_points = min_points
+
+    def _rho(self, node):
+        if node.id not in self.radius:
+            incident = {node.id: np.flatnonzero((self.edges == node.id).any(axis=1))}
+            one = _contour_radii(_Only(node), incident, self.segments, self.rest, self.f, self.min_points,
+                                 len(self.edges))
+            self.radius[node.id] = one.get(node.id)
+        return self.radius[node.id]
+
+    def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2):
+        """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2."""
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization)
+        axis = free_direction(R1, R2, regularization)
+        rho = None if axis is None else self._rho(node)
+        if rho is None:
+            return c, positions
+        sides = [on_edges(self.segments, side, len(self.edges))
+                 for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+        anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho)
+        if anchor is None:
+            return c, positions
+        c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
+        return c, positions
+
+
+class _Only:
+    """A stand-in skeleton holding one motion node, for :func:`_contour_radii`."""
+
+    def __init__(self, node):
+        self.motion_nodes = [node]
+
+
 def centre_disagreement(R1, t1, R2, t2, c) -> float:
     """RMS over the frames of the distance between the images of the centre ``c`` under the two
     motions: 0 for the pivot of two rigid parts, larger when either part is not rigid."""
@@ -300,6 +454,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
+    anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece)
     fitted, bends = {}, {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
@@ -319,7 +474,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         if len(motions) != 2:
             continue
         (R1, t1, noise1), (R2, t2, noise2) = motions
-        c, positions, _ = joint_centre(R1, t1, R2, t2, c0, regularization)
+        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
         bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
                           centre_disagreement(R1, t1, R2, t2, c))
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
@@ -341,12 +496,12 @@ def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int) -> np.
     return rigid if len(rigid) >= min_points else index
 
 
-def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int) -> dict:
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, n_edges=None) -> dict:
     """Radius of every motion node's boundary contour: the distance from its barycenter to the vertices
     nearest its level (nodes with too few vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
-        near = on_edges(segments, incident[node.id], len(skeleton.edges))
+        near = on_edges(segments, incident[node.id], len(skeleton.edges) if n_edges is None else n_edges)
         if near.sum() < 2 * min_points:
             continue
         df = np.abs(f - node.f)
