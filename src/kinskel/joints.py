@@ -249,6 +249,8 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
     centres = sums / np.maximum(count, 1)[:, None]
     spread = np.linalg.norm(points - centres[ring], axis=1)
     radii = np.bincount(ring, weights=spread, minlength=len(count)) / np.maximum(count, 1)
+    if not radii[0] > 0:
+        return None  # the first ring is a point: no tube
     tube = full & (np.abs(radii / radii[0] - 1.0) <= _TUBE)
     last = len(tube) if tube.all() else int(np.argmin(tube))  # the rings up to the first that is not
     if last < 3:
