@@ -68,6 +68,8 @@ class Rig:
     rest_orientations : (J, 3, 3) float64, every joint's rest axes in the world (columns X: bend axis,
         Y: along the bone, Z), see :mod:`kinskel.rig.bones`; None: the world axes
     chain : bool, every non-root joint only rotates about a pivot its parent carries
+    helpers : int, the last ``helpers`` joints are helper bones (no skeleton edge, see
+        :mod:`kinskel.rig.helpers`)
     notes : list of str, what was approximated (loops cut, segments too small to fit)
     timings : dict, seconds per stage
     """
@@ -90,6 +92,7 @@ class Rig:
     root: int = 0
     rest_orientations: np.ndarray | None = None
     chain: bool = False
+    helpers: int = 0
     notes: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
 
@@ -194,7 +197,7 @@ def _animation_arrays(animation_or_vertices, faces):
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
-              anchor: float = 1e-2, fps: float = 24.0) -> Rig:
+              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -234,6 +237,11 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         neighbours keeps its segment's motion instead of drifting.
     fps : float
         Frame rate when the animation has no times.
+    helper_bones : int
+        Most helper bones to add where the skeleton's parts cannot explain the surface (a skirt, a
+        belly): placed where the fitted rig's residual is largest, each a child of the bone that carried
+        its vertices, then fitted with the rest (:mod:`kinskel.rig.helpers`); they are the last joints,
+        named ``helper_1``, ``helper_2``, ... (0: none).
 
     Returns
     -------
@@ -256,20 +264,53 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     rest = frames[0]
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
-    core, transforms, indices, weights, wide = _start(animation, rest, frames, segments, hierarchy, notes,
-                                                      len(skeleton.edges), smoothing, chain, timings, clock)
+    if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
+        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
     fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
-               tolerance=tolerance, candidates=wide)
-    transforms, indices, weights, pivots = _fit_motion(rest, frames, transforms, indices, weights, segments, core,
-                                                       hierarchy, node_rest[hierarchy.heads], **fit)
+               tolerance=tolerance)
+    parts = (animation, rest, frames, notes, smoothing, fit)
+    transforms, indices, weights, pivots = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
+    helper_tails = np.zeros((0, 3))
+    if helper_bones and len(frames) > 1:
+        hierarchy, segments, pivots, helper_tails = _add_helpers(rest, frames, transforms, indices, weights,
+                                                                 segments, hierarchy, pivots, animation.edges,
+                                                                 int(helper_bones))
+        _lap(timings, clock, "helpers")
+        transforms, indices, weights, pivots = _fit(*parts, segments, hierarchy, pivots, timings, prefix="helpers ")
     indices, weights = _by_weight(indices, weights)
-    _lap(timings, clock, "weights")
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
     rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
-                    segments, chain)
+                    segments, chain, helper_tails)
     rig.notes, rig.timings = notes, timings
     timings["total"] = time.perf_counter() - clock
     return rig
+
+
+def _fit(animation, rest, frames, notes, smoothing, fit, segments, hierarchy, pivots, timings, prefix=""):
+    """The blend, the segments' rigid fits, then the bone motion and weights of :func:`_fit_motion` for the
+    bones of ``hierarchy`` (rest ``pivots`` (K, 3)); the stages' seconds go to ``timings`` (``prefix``
+    before their names). Returns (transforms, indices, weights, pivots)."""
+    stages, start = {}, time.perf_counter()
+    core, transforms, indices, weights, wide = _start(animation, rest, frames, segments, hierarchy, notes,
+                                                      len(hierarchy.parents), smoothing, fit["chain"], stages, start)
+    out = _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
+                      candidates=wide, **fit)
+    _lap(stages, start, "weights")
+    timings.update({prefix + stage: seconds for stage, seconds in stages.items()})
+    return out
+
+
+def _add_helpers(rest, frames, transforms, indices, weights, segments, hierarchy, pivots, edges, count: int):
+    """The hierarchy, segments (n,), rest pivots (K + H, 3) and helper tails (H, 3) with up to ``count``
+    helper bones placed on the residual of the fitted rig (:func:`kinskel.rig.helpers.place_helpers`)."""
+    from .helpers import extend_hierarchy, own_costs, place_helpers, residuals
+
+    tracks = track_rows(frames)
+    residual = residuals(rest, frames, indices, weights, transforms)
+    own = own_costs(rest, tracks, transforms, indices[np.arange(len(rest)), np.argmax(weights, axis=1)])
+    helpers = place_helpers(rest, frames, tracks, residual, own, segments, len(hierarchy.parents), edges, count)
+    return (extend_hierarchy(hierarchy, helpers), helpers.segments, np.concatenate([pivots, helpers.pivots]),
+            helpers.tails)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -430,23 +471,35 @@ def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.
 
 
 def _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, faces, times, segments,
-              chain: bool) -> Rig:
+              chain: bool, helper_tails: np.ndarray) -> Rig:
     """The :class:`Rig` of a fitted hierarchy: joint names, pivots carried through every frame, local
-    rotations."""
+    rotations; its last ``len(helper_tails)`` bones are helpers (no skeleton node; rest ends (H, 3))."""
     heads, tails = hierarchy.heads, hierarchy.tails
     K = len(heads)
+    S = K - len(helper_tails)
     rest_positions = np.asarray(pivots, dtype=np.float64)
     joint_positions = np.einsum("tjab,jb->tja", transforms[..., :3, :],
                                 np.append(rest_positions, np.ones((K, 1)), axis=1))
     rotations = local_rotations(transforms[..., :3, :3], hierarchy.parents)
-    tail_positions = _tail_positions(hierarchy, node_rest, rest_positions)
-    spine = hierarchy.bodies == hierarchy.bodies[hierarchy.root]
-    names = bone_names(hierarchy.parents, heads, tails, hierarchy.order, spine,
-                       0.5 * (node_rest[heads] + node_rest[tails]), rest)
+    tail_positions = np.concatenate([_tail_positions(_skeleton_part(hierarchy, S), node_rest, rest_positions[:S]),
+                                     helper_tails])
+    spine = hierarchy.bodies[:S] == hierarchy.bodies[hierarchy.root]
+    names = bone_names(hierarchy.parents[:S], heads[:S], tails[:S], hierarchy.order[hierarchy.order < S], spine,
+                       0.5 * (node_rest[heads[:S]] + node_rest[tails[:S]]), rest)
+    names += [f"helper_{h + 1}" for h in range(K - S)]
     orientations = rest_orientations(rest_positions, tail_positions, hierarchy.parents, hierarchy.order, rotations)
     return Rig(names, hierarchy.parents.copy(), heads, tails, rest_positions, tail_positions, transforms,
                rotations, joint_positions, indices, weights, rest, faces.copy(),
-               np.asarray(times, dtype=np.float64), segments, hierarchy.root, orientations, chain)
+               np.asarray(times, dtype=np.float64), segments, hierarchy.root, orientations, chain,
+               helpers=K - S)
+
+
+def _skeleton_part(hierarchy, S: int):
+    """``hierarchy`` without its helper bones (those from ``S`` on, which come last and have no children)."""
+    from .hierarchy import Hierarchy
+
+    return Hierarchy(hierarchy.parents[:S], hierarchy.heads[:S], hierarchy.tails[:S],
+                     hierarchy.order[hierarchy.order < S], hierarchy.root)
 
 
 def _pivot(node) -> np.ndarray:
