@@ -2,6 +2,7 @@
 Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
 
     /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem] [--only samba,crane]
+    /work/venv/bin/python bench/rig.py --curve [--dem-cache FILE] [--plot docs/images/rig-curve.png]
 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
 kinskel's rig is the default kinematic chain (joints only rotate, constant offsets); its free-bone
@@ -15,6 +16,11 @@ at most 4 influences (as kinskel) and its own defaults otherwise (30 iterations,
 Each case runs both ``--repeat`` times, interleaved, and the times are medians (the machine may be
 shared); the speed-up is the ratio of the medians. A warm-up on a small creature first loads kinskel's
 compiled (numba) kernels, a once-per-process cost that is printed, not counted.
+
+``--curve``: RMS against bone count on the Horse and samba, kinskel's chain rig with 0, 4, 8 and 16
+helper bones (``build_rig(..., helper_bones=H)``) beside Dem Bones at the same counts; a table, and a
+plot (``--plot``). Dem Bones' results can be kept in a JSON file (``--dem-cache``, keyed
+``case:bones``), as they take minutes each and do not depend on kinskel's code.
 """
 
 from __future__ import annotations
@@ -39,6 +45,8 @@ DATA = ROOT.parent / "shared" / "data"
 
 
 REAL = ("horse-gallop", "cat-poses", "samba", "crane", "cesiumman-walk")
+CURVE_CASES = ("horse-gallop", "samba")
+CURVE_HELPERS = (0, 4, 8, 16)
 
 
 def cases(quick: bool, only=None):
@@ -83,6 +91,68 @@ def dem_bones(vertices, faces, bones: int, iterations: int):
             "influences": int((W > 0).sum(axis=0).max())}
 
 
+def curve(args) -> None:
+    """The table (and plot) of ``--curve``: RMS against bone count, kinskel with helper bones and Dem Bones."""
+    import json
+
+    cache_path = Path(args.dem_cache) if args.dem_cache else None
+    cache = json.loads(cache_path.read_text()) if cache_path and cache_path.exists() else {}
+    print(f"{'case':<14}{'helpers':>8}{'bones':>6} | {'kinskel rms%':>12}{'max%':>7}{'rig s':>7} | "
+          f"{'dem rms%':>9}{'max%':>7}{'time s':>8}")
+    rows = []
+    for name in CURVE_CASES:
+        with np.load(DATA / f"{name}.npz") as d:
+            vertices, faces = np.asarray(d["vertices"], np.float64), d["faces"]
+        result = kinskel.extract(vertices, faces)
+        for helpers in CURVE_HELPERS:
+            start = time.perf_counter()
+            rig = kr.build_rig(vertices, faces, result, helper_bones=helpers)
+            seconds = time.perf_counter() - start
+            error = kr.reconstruction_error(rig, vertices)
+            key = f"{name}:{rig.n_joints}"
+            if key not in cache and not args.no_dem:
+                cache[key] = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
+                if cache_path:
+                    cache_path.write_text(json.dumps(cache, indent=1, default=float))
+            dem = cache.get(key, {"error": "skipped"})
+            rows.append((name, rig.n_joints, error["rms"], dem.get("rms")))
+            tail = (f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{dem['time']:>8.1f}" if "rms" in dem else
+                    f"  {dem['error']}")
+            print(f"{name:<14}{rig.helpers:>8}{rig.n_joints:>6} | {error['rms']:>12.3f}{error['max']:>7.2f}"
+                  f"{seconds:>7.1f} | " + tail, flush=True)
+    if args.plot:
+        plot_curve(rows, Path(args.plot))
+
+
+def plot_curve(rows: list, path: Path) -> None:
+    """RMS (% of the diagonal) against bone count, one panel per case: rows of (case, bones, kinskel rms,
+    Dem Bones rms or None)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = list(dict.fromkeys(row[0] for row in rows))
+    figure = Figure(figsize=(4.2 * len(names), 3.2), dpi=110)
+    FigureCanvasAgg(figure)
+    for i, name in enumerate(names):
+        axes = figure.add_subplot(1, len(names), i + 1)
+        mine = [row for row in rows if row[0] == name]
+        bones = [row[1] for row in mine]
+        axes.plot(bones, [row[2] for row in mine], "o-", label="kinskel (skeleton + 0/4/8/16 helpers)")
+        dem = [(row[1], row[3]) for row in mine if row[3] is not None]
+        if dem:
+            axes.plot(*zip(*dem), "s--", label="Dem Bones")
+        axes.set_title({"horse-gallop": "Horse"}.get(name, name))
+        axes.set_xlabel("bones")
+        axes.set_ylabel("RMS, % of the diagonal")
+        axes.set_ylim(bottom=0)
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="small generated creatures (3000 faces, 8 frames)")
@@ -90,8 +160,14 @@ def main() -> None:
     parser.add_argument("--dem-iterations", type=int, default=30, help="Dem Bones' default")
     parser.add_argument("--no-dem", action="store_true")
     parser.add_argument("--only", help="comma-separated case names (e.g. samba,crane,synth-hand)")
+    parser.add_argument("--curve", action="store_true", help="RMS against bone count (helper bones), Horse and samba")
+    parser.add_argument("--dem-cache", help="with --curve: JSON file of Dem Bones' results, read and extended")
+    parser.add_argument("--plot", help="with --curve: write the plot here (e.g. docs/images/rig-curve.png)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    if args.curve:
+        curve(args)
+        return
     small = generate("snake", faces=600, frames=4, seed=0)
     start = time.perf_counter()  # once per process: numba's compiled kernels load from the cache (or compile)
     kr.build_rig(small.vertices, small.faces, kinskel.extract(small.vertices, small.faces))

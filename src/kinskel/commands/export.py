@@ -16,7 +16,8 @@ largest rigid body (edges joined at topological nodes; see kinskel.rig.hierarchy
 rotations fitted to the animation; --free-bones: every bone its own rigid motion), skin weights
 blended across the motion boundaries and fitted to the animation (at most 4 per vertex). Joints are
 oriented along their bones (Y toward the bone's end, X its bend axis) and named by place in the tree
-(root, spine_K, limbN_K, with _L/_R where the shape is mirror-symmetric). Write it as a .glb (mesh,
+(root, spine_K, limbN_K, with _L/_R where the shape is mirror-symmetric); --helper-bones K adds up to
+K joints (helper_1..) where the residual is largest, fitted with the rest. Write it as a .glb (mesh,
 skin, animation; Blender, three.js and game engines load it), a .bvh (the skeleton's motion alone), an
 .fbx (armature, skin, baked animation, for Unity, Unreal and Maya; made by Blender's bpy) or a
 .usd/.usda/.usdc/.usdz (UsdSkel; needs usd-core), and print how well the rig reproduces the
@@ -34,7 +35,22 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
                         help="keep the blended segmentation as skin weights (no least-squares fit)")
     parser.add_argument("--smoothing", type=int, default=16,
                         help="averaging steps of the segment indicators (width of the blend, in rings)")
+    parser.add_argument("--helper-bones", type=_count, default=0, metavar="K",
+                        help="add up to K helper bones where the skeleton's parts cannot explain the surface "
+                             "(a skirt, a belly), named helper_1.., each a joint under the bone it moves "
+                             "with (default 0)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output")
+
+
+def _count(text: str) -> int:
+    """An integer >= 0 from the command line, or a one-line error."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
 
 
 def add_parser(subparsers) -> None:
@@ -57,7 +73,8 @@ def load_rig(args):
     saved = load_result(args.out)
     animation = saved.load_animation(args.input, getattr(args, "mesh", None))
     rig = build_rig(animation, skeleton=saved.skeleton, segments=saved.segments, refine=args.refine,
-                    smoothing=args.smoothing, chain=getattr(args, "chain", True))
+                    smoothing=args.smoothing, chain=getattr(args, "chain", True),
+                    helper_bones=getattr(args, "helper_bones", 0))
     return animation, rig
 
 
@@ -74,7 +91,8 @@ def run(args) -> int:
         RIG_WRITERS[f".{args.format}"](rig, tmp, **({"uvs": uvs} if uvs is not None else {}))
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
-        print(f"rig: {rig.n_joints} joints, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "
+        helpers = f" ({rig.helpers} helper bones)" if rig.helpers else ""
+        print(f"rig: {rig.n_joints} joints{helpers}, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "
               f"max {error['max']:.3f}% of the bbox diagonal; {rig.timings['total']:.2f} s")
         for note in rig.notes:
             print(f"note: {note}")

@@ -254,6 +254,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     >>> rig = kinskel.rig.build_rig(anim, result=result)               # doctest: +SKIP
     >>> kinskel.rig.reconstruction_error(rig, anim.vertices)           # doctest: +SKIP
     """
+    if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
+        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
     clock = time.perf_counter()
     timings = {}
     animation, frames = _animation_arrays(animation_or_vertices, faces)
@@ -264,8 +266,6 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     rest = frames[0]
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
-    if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
-        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
     fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
                tolerance=tolerance)
     parts = (animation, rest, frames, notes, smoothing, fit)
