@@ -97,8 +97,8 @@ def curve(args) -> None:
 
     cache_path = Path(args.dem_cache) if args.dem_cache else None
     cache = json.loads(cache_path.read_text()) if cache_path and cache_path.exists() else {}
-    print(f"{'case':<14}{'helpers':>8}{'bones':>6} | {'kinskel rms%':>12}{'max%':>7}{'rig s':>7} | "
-          f"{'dem rms%':>9}{'max%':>7}{'time s':>8}")
+    print(f"{'case':<14}{'helpers':>8}{'bones':>6} | {'chain rms%':>10}{'max%':>7}{'rig s':>7} | {'free rms%':>9}"
+          f"{'rig s':>7} | {'dem rms%':>9}{'max%':>7}{'time s':>8}")
     rows = []
     for name in CURVE_CASES:
         with np.load(DATA / f"{name}.npz") as d:
@@ -109,24 +109,31 @@ def curve(args) -> None:
             rig = kr.build_rig(vertices, faces, result, helper_bones=helpers)
             seconds = time.perf_counter() - start
             error = kr.reconstruction_error(rig, vertices)
+            start = time.perf_counter()
+            free = kr.build_rig(vertices, faces, result, helper_bones=helpers, chain=False)
+            free_seconds = time.perf_counter() - start
+            free_rms = kr.reconstruction_error(free, vertices)["rms"]
             key = f"{name}:{rig.n_joints}"
+            if cache_path and cache_path.exists():  # re-read: another run may have added to it meanwhile
+                cache = json.loads(cache_path.read_text())
             if key not in cache and not args.no_dem:
                 cache[key] = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
                 if cache_path:
                     cache_path.write_text(json.dumps(cache, indent=1, default=float))
             dem = cache.get(key, {"error": "skipped"})
-            rows.append((name, rig.n_joints, error["rms"], dem.get("rms")))
+            rows.append((name, rig.n_joints, error["rms"], free_rms if free.n_joints == rig.n_joints else None,
+                         dem.get("rms")))
             tail = (f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{dem['time']:>8.1f}" if "rms" in dem else
                     f"  {dem['error']}")
-            print(f"{name:<14}{rig.helpers:>8}{rig.n_joints:>6} | {error['rms']:>12.3f}{error['max']:>7.2f}"
-                  f"{seconds:>7.1f} | " + tail, flush=True)
+            print(f"{name:<14}{rig.helpers:>8}{rig.n_joints:>6} | {error['rms']:>10.3f}{error['max']:>7.2f}"
+                  f"{seconds:>7.1f} | {free_rms:>9.3f}{free_seconds:>7.1f} | " + tail, flush=True)
     if args.plot:
         plot_curve(rows, Path(args.plot))
 
 
 def plot_curve(rows: list, path: Path) -> None:
-    """RMS (% of the diagonal) against bone count, one panel per case: rows of (case, bones, kinskel rms,
-    Dem Bones rms or None)."""
+    """RMS (% of the diagonal) against bone count, one panel per case: rows of (case, bones, kinskel's chain
+    rms, its free bones' rms (or None), Dem Bones' rms (or None))."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -137,10 +144,11 @@ def plot_curve(rows: list, path: Path) -> None:
         axes = figure.add_subplot(1, len(names), i + 1)
         mine = [row for row in rows if row[0] == name]
         bones = [row[1] for row in mine]
-        axes.plot(bones, [row[2] for row in mine], "o-", label="kinskel (skeleton + 0/4/8/16 helpers)")
-        dem = [(row[1], row[3]) for row in mine if row[3] is not None]
-        if dem:
-            axes.plot(*zip(*dem), "s--", label="Dem Bones")
+        axes.plot(bones, [row[2] for row in mine], "o-", label="kinskel, chain (skeleton + 0/4/8/16 helpers)")
+        for column, style, label in ((3, "^:", "kinskel, free bones"), (4, "s--", "Dem Bones")):
+            points = [(row[1], row[column]) for row in mine if row[column] is not None]
+            if points:
+                axes.plot(*zip(*points), style, label=label)
         axes.set_title({"horse-gallop": "Horse"}.get(name, name))
         axes.set_xlabel("bones")
         axes.set_ylabel("RMS, % of the diagonal")

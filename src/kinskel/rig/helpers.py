@@ -151,10 +151,12 @@ def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, resi
             continue
         motion = rigid_fit(rest[members], frames[:, members])
         own[members] = np.minimum(own[members], rigid_costs(rest[members], tracks[members], motion))
-        residual[members] = 0.0  # taken: the next seed is looked for elsewhere
+        # taken: the next seed is looked for elsewhere (splitting a helper's vertices again, as Dem Bones
+        # splits its clusters, gained nothing on samba with free bones: 0.316% against 0.308% RMS)
+        residual[members] = 0.0
+        held[members] = True
         parents.append(int(np.argmax(np.bincount(segments[members], minlength=n_bones))))
         segments[members] = n_bones + len(counts)
-        held[members] = True
         centre = rest[members].mean(axis=0)
         pivots.append(centre)
         tails.append(centre)
