@@ -115,3 +115,21 @@ def test_helper_bones_must_be_a_count(flap_case):
     for bad in (-1, 1.5, True):
         with pytest.raises(ValueError, match="helper_bones"):
             kr.build_rig(vertices, faces, helper_bones=bad)
+
+
+def test_cli_export_with_helper_bones(flap_case, tmp_path, capsys):
+    from kinskel.animation import Animation
+    from kinskel.exchange import npz
+    from test_rig import _cli
+
+    vertices, faces, _, _, _ = flap_case
+    source = tmp_path / "flap.npz"
+    npz.export(Animation(vertices, faces), source)
+    out = tmp_path / "flap-out"
+    assert _cli("extract", source, "-o", out, "-q") == 0
+    assert _cli("export", out, "--format", "bvh", "--helper-bones", "1") == 0
+    assert "(1 helper bone)" in capsys.readouterr().out
+    assert "JOINT helper_1" in (out / "rig.bvh").read_text()
+    with pytest.raises(SystemExit):
+        _cli("export", out, "--helper-bones", "-2")
+    assert "must be an integer >= 0" in capsys.readouterr().err

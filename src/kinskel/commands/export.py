@@ -91,7 +91,7 @@ def run(args) -> int:
         RIG_WRITERS[f".{args.format}"](rig, tmp, **({"uvs": uvs} if uvs is not None else {}))
     if not args.quiet:
         error = reconstruction_error(rig, animation.vertices)
-        helpers = f" ({rig.helpers} helper bones)" if rig.helpers else ""
+        helpers = f" ({rig.helpers} helper bone{'s' if rig.helpers > 1 else ''})" if rig.helpers else ""
         print(f"rig: {rig.n_joints} joints{helpers}, {rig.n_frames} frames; skinning error RMS {error['rms']:.3f}% "
               f"max {error['max']:.3f}% of the bbox diagonal; {rig.timings['total']:.2f} s")
         for note in rig.notes:
