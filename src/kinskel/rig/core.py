@@ -238,10 +238,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     fps : float
         Frame rate when the animation has no times.
     helper_bones : int
-        Most helper bones to add where the skeleton's parts cannot explain the surface (a skirt, a
-        belly): placed where the fitted rig's residual is largest, each a child of the bone that carried
-        its vertices, then fitted with the rest (:mod:`kinskel.rig.helpers`); they are the last joints,
-        named ``helper_1``, ``helper_2``, ... (0: none).
+        Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
+        largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none).
 
     Returns
     -------
@@ -254,10 +252,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     >>> rig = kinskel.rig.build_rig(anim, result=result)               # doctest: +SKIP
     >>> kinskel.rig.reconstruction_error(rig, anim.vertices)           # doctest: +SKIP
     """
-    if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
-        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
-    clock = time.perf_counter()
-    timings = {}
+    _check_count(helper_bones)
+    clock, timings = time.perf_counter(), {}
     animation, frames = _animation_arrays(animation_or_vertices, faces)
     if result is not None:
         skeleton, segments = result.skeleton, result.segments
@@ -266,18 +262,12 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     rest = frames[0]
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
-    fit = dict(chain=chain, refine=refine, sweeps=sweeps, iterations=iterations, ridge=ridge, anchor=anchor,
-               tolerance=tolerance)
-    parts = (animation, rest, frames, notes, smoothing, fit)
-    transforms, indices, weights, pivots = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
-    helper_tails = np.zeros((0, 3))
-    if helper_bones and len(frames) > 1:
-        hierarchy, segments, pivots, helper_tails = _add_helpers(rest, frames, transforms, indices, weights,
-                                                                 segments, hierarchy, pivots, animation.edges,
-                                                                 int(helper_bones))
-        _lap(timings, clock, "helpers")
-        transforms, indices, weights, pivots = _fit(*parts, segments, hierarchy, pivots, timings, prefix="helpers ")
-    indices, weights = _by_weight(indices, weights)
+    parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
+             iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance))
+    fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
+    hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
+                                                              timings, clock)
+    transforms, (indices, weights), pivots = fitted[0], _by_weight(fitted[1], fitted[2]), fitted[3]
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
     rig = _assemble(hierarchy, node_rest, pivots, transforms, indices, weights, rest, animation.faces, times,
                     segments, chain, helper_tails)
@@ -300,17 +290,32 @@ def _fit(animation, rest, frames, notes, smoothing, fit, segments, hierarchy, pi
     return out
 
 
-def _add_helpers(rest, frames, transforms, indices, weights, segments, hierarchy, pivots, edges, count: int):
-    """The hierarchy, segments (n,), rest pivots (K + H, 3) and helper tails (H, 3) with up to ``count``
-    helper bones placed on the residual of the fitted rig (:func:`kinskel.rig.helpers.place_helpers`)."""
+def _check_count(helper_bones) -> None:
+    if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
+        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
+
+
+def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count: int, timings: dict, clock: float):
+    """Up to ``count`` helper bones placed on the residual of the ``fitted`` rig (transforms, indices,
+    weights, pivots; :func:`kinskel.rig.helpers.place_helpers`), then everything fitted again. Returns the
+    hierarchy, segments (n,), the new fit and the helpers' rest ends (H, 3) (as given, and no helpers,
+    for ``count`` 0 or a single frame)."""
     from .helpers import extend_hierarchy, own_costs, place_helpers, residuals
 
+    animation, rest, frames = parts[:3]
+    if count == 0 or len(frames) < 2:
+        return hierarchy, segments, fitted, np.zeros((0, 3))
+    transforms, indices, weights, pivots = fitted
     tracks = track_rows(frames)
     residual = residuals(rest, frames, indices, weights, transforms)
     own = own_costs(rest, tracks, transforms, indices[np.arange(len(rest)), np.argmax(weights, axis=1)])
-    helpers = place_helpers(rest, frames, tracks, residual, own, segments, len(hierarchy.parents), edges, count)
-    return (extend_hierarchy(hierarchy, helpers), helpers.segments, np.concatenate([pivots, helpers.pivots]),
-            helpers.tails)
+    helpers = place_helpers(rest, frames, tracks, residual, own, segments, len(hierarchy.parents),
+                            animation.edges, count)
+    hierarchy = extend_hierarchy(hierarchy, helpers)
+    _lap(timings, clock, "helpers")
+    fitted = _fit(*parts, helpers.segments, hierarchy, np.concatenate([pivots, helpers.pivots]), timings,
+                  prefix="helpers ")
+    return hierarchy, helpers.segments, fitted, helpers.tails
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
