@@ -80,7 +80,7 @@ def _quadrics(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: float | None = None,
-             fixed: np.ndarray | None = None):
+             fixed: np.ndarray | None = None, topology=None):
     """Half-edge collapses (see the module docstring) until at most ``budget`` vertices are left or no
     collapse is allowed.
 
@@ -91,6 +91,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     budget : int
     quadric_weight : float, optional (default :data:`QUADRIC_WEIGHT`)
     fixed : (k,) int, optional, vertices that must stay (besides the boundaries and the small pieces)
+    topology : (edges, face_edges), optional, :func:`~kinskel.geometry.mesh_edges` of ``faces`` when known
 
     Returns
     -------
@@ -104,7 +105,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     rest = np.ascontiguousarray(rest, dtype=np.float64)
     faces = np.array(faces, dtype=np.int64)  # a copy: the collapse renames it in place
     n = len(rest)
-    edges, face_edges = mesh_edges(faces)
+    edges, face_edges = mesh_edges(faces) if topology is None else topology
     movable = ~_fixed_vertices(faces, edges, face_edges, n)
     if fixed is not None:
         movable[np.asarray(fixed, dtype=np.int64)] = False
@@ -160,10 +161,13 @@ def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface,
     budget = VERTEX_BUDGET if budget is None else int(budget)
     if surface.n_vertices <= budget:
         return surface, None
-    keep, faces, cluster = decimate(surface.rest, surface.faces, budget, fixed=sweep_extrema(surface))
+    keep, faces, cluster = decimate(surface.rest, surface.faces, budget, fixed=sweep_extrema(surface),
+                                   topology=(surface.edges, surface.face_edges))
     rep = surface.representative
     representative = np.where(rep >= 0, cluster[np.maximum(rep, 0)], -1)
-    working = Surface(faces, surface.positions[:, keep], surface.origin[keep], representative,
+    # np.take keeps the frames C-ordered; positions[:, keep] would put the vertices outermost in memory
+    # and every later gather of points (the joint fits, the barycenters) would stride across frames
+    working = Surface(faces, np.take(surface.positions, keep, axis=1), surface.origin[keep], representative,
                       surface.repairs, surface.min_piece_area, surface.piece_ids, surface.parent_vertex(keep))
     return working, cluster
 

@@ -316,7 +316,7 @@ class Surface:
         kept = np.flatnonzero(keep_vertex)
         rep = self.representative
         rep = np.where(rep >= 0, np.where(keep_vertex[np.maximum(rep, 0)], local[np.maximum(rep, 0)], -1), -1)
-        positions = None if self.positions is None else self.positions[..., kept, :]
+        positions = None if self.positions is None else np.take(self.positions, kept, axis=1)  # C-ordered
         return Surface(local[self.faces[face_keep]], positions, self.origin[kept], rep, self.repairs,
                        self.min_piece_area, self.piece_id(pieces), kept)
 
@@ -378,7 +378,8 @@ def working_surface(vertices: np.ndarray, faces: np.ndarray, min_piece_area: flo
     itself when there are none)
     """
     repaired = repair_mesh(vertices, faces, edges, face_edges)
-    positions = vertices[..., repaired.origin, :] if len(repaired.origin) > vertices.shape[1] else vertices
+    positions = np.take(vertices, repaired.origin, axis=1) if len(repaired.origin) > vertices.shape[1] \
+        else vertices  # np.take: C-ordered frames, as the input's
     surface = Surface(repaired.faces, positions, repaired.origin, repaired.representative,
                       repaired.repairs, min_piece_area)
     if not repaired.repairs.changed and edges is not None and face_edges is not None:
