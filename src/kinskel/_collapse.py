@@ -214,7 +214,8 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         alive[F[c // 3, c % 3]] = True
     parent, stamp, mark = np.arange(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     tok = np.zeros(1, dtype=np.int64)
-    queued, queued_cost = np.full(n, -1), np.full(n, np.inf)  # each vertex's entry in the queue
+    # each vertex's cheapest collapse, and the cost its entry in the queue was queued at (at most that)
+    queued, queued_cost, keyed = np.full(n, -1), np.full(n, np.inf), np.full(n, np.inf)
     around_u, around_w, costs = np.empty(512, dtype=np.int64), np.empty(512, dtype=np.int64), np.empty(512)
     changed = np.empty(513, dtype=np.int64)
     cap = 2 * n + 1024
@@ -225,7 +226,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         if movable[u] and alive[u]:
             c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
                          min_cos, False)
-            queued[u], queued_cost[u] = w, c
+            queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, 0)
     while left > budget and size > 0:
@@ -235,6 +236,12 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         _sift_down(hc, hu, hw, hs, size, 0)
         if not alive[u] or s != stamp[u]:
             continue
+        if w != queued[u] or c != queued_cost[u]:  # its cost rose after it was queued: queue it again
+            stamp[u] += 1
+            keyed[u] = queued_cost[u]
+            if queued[u] >= 0:
+                size = _push(hc, hu, hw, hs, size, queued_cost[u], u, queued[u], stamp[u])
+            continue
         tok[0] += 1
         k = _ring(u, F, dead, head, tail, nxt, mark, tok[0], around_u)
         if not alive[w] or k < 0 or not _valid(u, w, k, around_u, P, F, dead, head, tail, nxt, mark, tok,
@@ -242,7 +249,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
             stamp[u] += 1
             c, w = _best(u, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
                          min_cos, True)
-            queued[u], queued_cost[u] = w, c
+            queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])
             continue
@@ -251,11 +258,14 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
             Q[w, i] += Q[u, i]
         alive[u], parent[u], left = False, w, left - 1
         stamp[u] += 1
-        tok[0] += 1
-        k = _ring(w, F, dead, head, tail, nxt, mark, tok[0], around_w)
         changed[0] = w
-        changed[1:max(k, 0) + 1] = around_w[:max(k, 0)]
-        for i in range(max(k, 0) + 1):  # w and its neighbours: their costs and checks may have changed
+        if weight > 0:  # w's quadric changed: every neighbour's collapse onto w costs more
+            tok[0] += 1
+            k = _ring(w, F, dead, head, tail, nxt, mark, tok[0], around_w)
+            changed[1:max(k, 0) + 1] = around_w[:max(k, 0)]
+        else:  # w stayed put: only u's neighbours (now w's) changed rings
+            changed[1:k + 1] = around_u[:k]
+        for i in range(max(k, 0) + 1):  # w and the vertices whose cheapest collapse may have changed
             x = changed[i]
             if not movable[x]:
                 continue
@@ -263,8 +273,11 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                          min_cos, False)
             if t == queued[x] and c == queued_cost[x]:
                 continue  # its entry in the queue still holds
-            stamp[x] += 1
             queued[x], queued_cost[x] = t, c
+            if c >= keyed[x]:
+                continue  # an entry no dearer is queued: it is queued again when it leaves (lazy increase)
+            stamp[x] += 1
+            keyed[x] = c
             if t >= 0:
                 if size + 1 >= cap:
                     size = _compact(hc, hu, hw, hs, size, stamp, alive)
