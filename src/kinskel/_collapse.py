@@ -5,7 +5,12 @@ The mesh is held as faces (m, 3) that are renamed in place and a flag per dead f
 a linked list of its corners (corner 3 f + k is corner k of face f), to which the corners of a vertex
 collapsed into it are appended; corners of dead faces are unlinked when a list is next walked. The
 queue is a binary heap of (cost, vertex, target, stamp): a vertex's entry is stale once its stamp has
-moved on, and the heap is compacted when it fills.
+moved on, and the heap is compacted when it fills. Every vertex's cheapest collapse is kept as its ring
+changes: after u collapses onto w (w does not move), a neighbour of u whose cheapest was not u compares
+it with w alone, and w compares its own with u's neighbours; only one whose cheapest was u walks its
+ring again (about 6 ring walks per collapse before, 2 now). A cheapest collapse that grows dearer leaves
+the vertex's entry in the queue, to be queued again at its cost when it leaves (a lazy increase: the
+order of the collapses is the same, with about half the heap's entries).
 """
 
 from __future__ import annotations
@@ -195,23 +200,50 @@ def _merge(u, w, F, dead, head, tail, nxt):  # pragma: no cover - compiled
 
 
 @_jit
+def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive):  # pragma: no cover
+    # x's cheapest collapse is now (c, t): queued when it is cheaper than x's entry in the queue, else
+    # x's entry is queued again at its cost when it leaves (a lazy increase: most costs only rise)
+    if t == queued[x] and c == queued_cost[x]:
+        return size
+    queued[x], queued_cost[x] = t, c
+    if c >= keyed[x]:
+        return size
+    stamp[x] += 1
+    keyed[x] = c
+    if t < 0:
+        return size
+    if size + 1 >= len(hc):
+        size = _compact(hc, hu, hw, hs, size, stamp, alive)
+    return _push(hc, hu, hw, hs, size, c, x, t, stamp[x])
+
+
+@_jit
+def _corner_lists(F, n):  # pragma: no cover - compiled
+    # every vertex's corners as a linked list in corner order (head, tail, next), the vertices in a face,
+    # and a flag per face (none dead yet)
+    m = len(F)
+    head, tail, nxt = np.full(n, -1), np.full(n, -1), np.full(3 * m, -1)
+    for c in range(3 * m - 1, -1, -1):
+        v = F[c // 3, c % 3]
+        nxt[c] = head[v]
+        head[v] = c
+        if tail[v] < 0:
+            tail[v] = c
+    alive = np.zeros(n, dtype=np.bool_)
+    for c in range(3 * m):
+        alive[F[c // 3, c % 3]] = True
+    return head, tail, nxt, alive, np.zeros(m, dtype=np.bool_)
+
+
+@_jit
 def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - compiled
     """Half-edge collapses, cheapest first, until ``budget`` vertices are left or none is allowed.
 
     P (n, 3) float64, F (m, 3) int64 (renamed in place), movable (n,) bool, Q (n, 10) float64 quadrics
     (summed in place). Returns (alive (n,) bool, dead (m,) bool, parent (n,) int64: the vertex each
     collapsed into, itself when it stayed)."""
-    n, m = len(P), len(F)
-    head, tail, nxt = np.full(n, -1), np.full(n, -1), np.full(3 * m, -1)
-    for c in range(3 * m - 1, -1, -1):  # lists in corner order
-        v = F[c // 3, c % 3]
-        nxt[c] = head[v]
-        head[v] = c
-        if tail[v] < 0:
-            tail[v] = c
-    dead, alive = np.zeros(m, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
-    for c in range(3 * m):
-        alive[F[c // 3, c % 3]] = True
+    n = len(P)
+    head, tail, nxt, alive, dead = _corner_lists(F, n)
     parent, stamp, mark = np.arange(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     tok = np.zeros(1, dtype=np.int64)
     # each vertex's cheapest collapse, and the cost its entry in the queue was queued at (at most that)
@@ -262,24 +294,25 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
         if weight > 0:  # w's quadric changed: every neighbour's collapse onto w costs more
             tok[0] += 1
             k = _ring(w, F, dead, head, tail, nxt, mark, tok[0], around_w)
-            changed[1:max(k, 0) + 1] = around_w[:max(k, 0)]
         else:  # w stayed put: only u's neighbours (now w's) changed rings
-            changed[1:k + 1] = around_u[:k]
+            around_w[:k] = around_u[:k]
+        changed[1:max(k, 0) + 1] = around_w[:max(k, 0)]
         for i in range(max(k, 0) + 1):  # w and the vertices whose cheapest collapse may have changed
             x = changed[i]
             if not movable[x]:
                 continue
-            c, t = _best(x, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w, costs,
-                         min_cos, False)
-            if t == queued[x] and c == queued_cost[x]:
-                continue  # its entry in the queue still holds
-            queued[x], queued_cost[x] = t, c
-            if c >= keyed[x]:
-                continue  # an entry no dearer is queued: it is queued again when it leaves (lazy increase)
-            stamp[x] += 1
-            keyed[x] = c
-            if t >= 0:
-                if size + 1 >= cap:
-                    size = _compact(hc, hu, hw, hs, size, stamp, alive)
-                size = _push(hc, hu, hw, hs, size, c, x, t, stamp[x])
+            if weight > 0 or queued[x] == u or queued[x] < 0:
+                c, t = _best(x, P, Q, weight, F, dead, head, tail, nxt, mark, tok, around_u, around_w,
+                             costs, min_cos, False)
+            else:  # its ring lost u, not its cheapest, and gained w (at w: u's neighbours)
+                c, t = queued_cost[x], queued[x]
+                for j in range(1, k + 1):
+                    y = changed[j] if x == w else w
+                    if y != x:
+                        cost = _cost(x, y, P, Q, weight)
+                        if cost < c:
+                            c, t = cost, y
+                    if x != w:
+                        break
+            size = _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive)
     return alive, dead, parent
