@@ -7,9 +7,13 @@ The elephant (42k vertices, 49 frames) at 1x, 4x and 16x midpoint subdivision (e
 same way, so the motion is the same), its frames x2 and x4 (forward, then back), and one case of at least
 1M vertices x 100 frames (16x, then a third of the faces split at their centroid). Every case is written
 as a memory-mapped .npy of frames (T, n, 3) float32 and a base mesh into a temporary folder, and extracted
-by `kinskel extract` in a fresh process. Printed per case: wall time, peak RSS of that process (/usr/bin/time),
-the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far each
-node of frame 0 lies from its match in the 1x result (as a fraction of the 1x mesh's height). Then the
+by `kinskel extract` in a fresh process. Printed per case: wall time, CPU seconds (user + system: on a
+loaded machine, about the wall time it would take alone) and peak RSS of that process (/usr/bin/time),
+the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far the
+nodes of frame 0 lie from their matches in the 1x result, one to one, as fractions of the 1x mesh's
+height: the median over the topological nodes, the median over the joint centres (motion nodes, where
+the rig puts its joints), and how many joints moved by more than 5% (the tolerance within which
+bench/accuracy.py counts a joint found). Then the
 growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
 ``--quick`` runs 1x, 4x and 1x with frames x2 and x4 (under a minute). Nothing is kept unless ``--tmp``.
 """
@@ -100,7 +104,7 @@ def run_case(folder: Path, extra: list[str]) -> dict:
     out = folder / "out"
     # /usr/bin/time measures the process alone: a child forked from this one would count the pages
     # this process holds (the frames it wrote) in its own peak
-    command = ["/usr/bin/time", "-f", "maxrss %M", sys.executable, "-m", "kinskel", "extract",
+    command = ["/usr/bin/time", "-f", "maxrss %M cpu %U %S", sys.executable, "-m", "kinskel", "extract",
                str(folder / "anim.npy"), "--mesh", str(folder / "base.npz"), "-o", str(out), "-q",
                "--overwrite", *extra]
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
@@ -109,22 +113,39 @@ def run_case(folder: Path, extra: list[str]) -> dict:
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         raise SystemExit(f"{folder.name}: kinskel extract failed ({proc.returncode}): {proc.stderr.strip()}")
-    rss = int(proc.stderr.strip().splitlines()[-1].split()[-1]) * 1024
+    words = proc.stderr.strip().splitlines()[-1].split()
+    rss, cpu = int(words[1]) * 1024, float(words[3]) + float(words[4])
     skeleton = json.loads((out / "skeleton.json").read_text())
     positions = np.array([node["position"] for node in skeleton["nodes"]], dtype=float).reshape(-1, 3)
+    joints = np.array([node.get("joint_position") or node["position"] for node in skeleton["nodes"]],
+                      dtype=float).reshape(-1, 3)
     kinds = [node["kind"] for node in skeleton["nodes"]]
-    return {"wall": wall, "rss": rss, "timings": skeleton["timings"],
-            "counts": skeleton["counts"], "positions": positions, "kinds": kinds}
+    return {"wall": wall, "cpu": cpu, "rss": rss, "timings": skeleton["timings"],
+            "counts": skeleton["counts"], "positions": positions, "joints": joints, "kinds": kinds}
 
 
-def node_offsets(result: dict, reference: dict) -> np.ndarray:
-    """Distance from every node of ``reference`` to the nearest node of ``result`` of the same kind."""
-    offsets = []
-    for p, kind in zip(reference["positions"], reference["kinds"]):
-        same = np.array([k == kind for k in result["kinds"]], dtype=bool)
-        candidates = result["positions"][same]
-        offsets.append(np.linalg.norm(candidates - p, axis=1).min() if len(candidates) else np.inf)
-    return np.array(offsets)
+def node_offsets(result: dict, reference: dict, kind: str) -> np.ndarray:
+    """Distance from every node of ``kind`` of ``reference`` to its match among those of ``result``, one
+    to one (a node matched once: the nearest-node distance let two nodes share one match and hid a joint
+    that moved). Motion nodes are compared at their joint centres where fitted, as the rig places its
+    joints (``joint_position``, else the barycenter); a node left unmatched is at inf."""
+    from scipy.optimize import linear_sum_assignment
+
+    ours = [k for k, found in enumerate(reference["kinds"]) if found == kind]
+    theirs = [k for k, found in enumerate(result["kinds"]) if found == kind]
+    distance = np.linalg.norm(reference["joints"][ours][:, None] - result["joints"][theirs][None], axis=2)
+    offsets = np.full(len(ours), np.inf)
+    rows, cols = linear_sum_assignment(distance)
+    offsets[rows] = distance[rows, cols]
+    return offsets
+
+
+def offset_summary(row: dict, reference: dict, height: float) -> tuple[float, float, int]:
+    """(median of the topological nodes' offsets, median of the joint centres', joints moved by more than
+    5% of the height: the accuracy benchmark's tolerance for a joint found), offsets over the height."""
+    topological = node_offsets(row, reference, "topological") / height
+    joints = node_offsets(row, reference, "motion") / height
+    return float(np.median(topological)), float(np.median(joints)), int((joints > 0.05).sum())
 
 
 def exponent(sizes, values) -> float:
@@ -165,8 +186,9 @@ def main() -> None:
     rows = {}
     print(f"{Path(args.data).name}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
           f"offsets: fraction of the 1x height {height:.3f}")
-    print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'RSS GB':>7} "
-          f"{'slowest stage':>20} {'nodes':>5} {'motion':>6} {'max offset':>10}")
+    print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'CPU s':>6} "
+          f"{'RSS GB':>7} {'slowest stage':>20} {'nodes':>5} {'motion':>6} {'topo off':>8} {'joint off':>9} "
+          f"{'moved':>5}")
     try:
         for name in names:
             folder = base / name
@@ -175,13 +197,13 @@ def main() -> None:
             row = run_case(folder, args.extra)
             row.update(vertices=n, frames=T, size=T * n * 12)
             rows[name] = row
-            offset = node_offsets(row, rows["1x"]).max() / height
+            topological, joints, moved = offset_summary(row, rows["1x"], height)
             slow = max(row["timings"], key=row["timings"].get)
-            print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} "
+            print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} {row['cpu']:>6.1f} "
                   f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
-                  f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {offset:>10.4f}", flush=True)
-            print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items())
-                  + f"; node offsets: median {np.median(node_offsets(row, rows['1x'])) / height:.4f}")
+                  f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {topological:>8.4f} "
+                  f"{joints:>9.4f} {moved:>5}", flush=True)
+            print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items()))
             if not args.tmp:
                 shutil.rmtree(folder)
     finally:
