@@ -142,7 +142,8 @@ def node_offsets(result: dict, reference: dict, kind: str) -> np.ndarray:
 
 def offset_summary(row: dict, reference: dict, height: float) -> tuple[float, float, int]:
     """(median of the topological nodes' offsets, median of the joint centres', joints moved by more than
-    5% of the height: the accuracy benchmark's tolerance for a joint found), offsets over the height."""
+    5% of the height: the accuracy benchmark's tolerance for a joint found; a joint of ``reference``
+    left unmatched counts as moved), offsets over the height."""
     topological = node_offsets(row, reference, "topological") / height
     joints = node_offsets(row, reference, "motion") / height
     return float(np.median(topological)), float(np.median(joints)), int((joints > 0.05).sum())
@@ -166,6 +167,12 @@ def _print_growth(rows: dict) -> None:
               f"{exponent(sizes, [r['wall'] for r in have]):.2f}, peak RSS ~ {axis}^"
               f"{exponent(sizes, [r['rss'] for r in have]):.2f}; per stage: "
               + ", ".join(f"{s} {e:.2f}" for s, e in stages.items()))
+    if "4x" in rows and "16x" in rows:  # both simplified (1x is not): the growth per 4x of faces alone
+        low, high = rows["4x"], rows["16x"]
+        print("16x / 4x (both on the simplified surface): CPU x"
+              f"{high['cpu'] / max(low['cpu'], 1e-9):.2f}; per stage (wall): "
+              + ", ".join(f"{s} x{high['timings'][s] / max(low['timings'][s], 1e-9):.2f}"
+                          for s in low["timings"]))
 
 
 def main() -> None:
