@@ -43,6 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from .geometry import kabsch_trace
 from .joints import (_MAX_TEST_FRAMES, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
                      rotation_range)
@@ -675,12 +676,8 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
-    # the singular values alone (no U, V: a third of the cost); the fit is a reflection where det(H) =
-    # det(U) det(V^T) (its singular values are >= 0) is negative, and gives up the smallest one
-    S = np.linalg.svd(H, compute_uv=False)
-    d = np.sign(np.linalg.det(H))
-    S[..., 2] *= np.where(d == 0, 1.0, d)
-    return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
+    # the best rotation's trace(R^T H) alone, no rotation: closed form, not an SVD per cut and frame
+    return np.maximum(spread - 2.0 * kabsch_trace(H), 0.0).sum(axis=-1)
 
 
 

@@ -15,7 +15,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "translation_matrices",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace",
+           "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
 
 FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
@@ -161,6 +162,53 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R = np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
     trans = q0 - np.matmul(R, p0)
     return R, trans
+
+
+def kabsch_trace(H: np.ndarray) -> np.ndarray:
+    """(...,) float64: the largest ``trace(R^T H)`` over rotations R (det +1) of the 3 x 3 matrices ``H``
+    (..., 3, 3): the sum of their singular values, the smallest negated where det H < 0 (Kabsch's
+    correction). A least-squares rigid fit leaves ``spread - 2 kabsch_trace(H)`` of squared residual
+    (H its cross-covariance), so a fit's quality needs no rotation and no SVD.
+
+    The value is the largest root p of ``((p^2 - |H|^2) / 2)^2 - 2 det(H) p - |cof H|^2`` (the
+    characteristic quartic of Horn's quaternion matrix, as Theobald's QCP method solves it; its roots
+    are S1 + S2 + S3', S1 - S2 - S3', -S1 + S2 - S3', -S1 - S2 + S3' with S3' = sign(det H) S3), by
+    Newton's method from the upper bound ``sqrt(|H|^2 + 2 sqrt(3) |cof H|)``: the quartic is convex
+    beyond its largest root, so p falls monotonically to it, to the last bits in a few vectorised steps,
+    where LAPACK's SVD loops over the matrices one by one. Where det H < 0 the root is double when
+    S2 = S3, and Newton's method finds only half its digits: those matrices, and any not converged, are
+    left to the SVD.
+
+    Examples
+    --------
+    >>> kabsch_trace(np.diag([3.0, 2.0, -1.0])[None]).round(12).tolist()
+    [4.0]
+    """
+    H = np.asarray(H, dtype=np.float64)
+    rows = [H[..., k, :] for k in range(3)]
+    cof = [np.cross(rows[(k + 1) % 3], rows[(k + 2) % 3]) for k in range(3)]  # rows of cof H
+    two_det = 2.0 * np.einsum("...k,...k->...", rows[0], cof[0])
+    norm2 = np.einsum("...ij,...ij->...", H, H)
+    cof2 = sum(np.einsum("...k,...k->...", c, c) for c in cof)
+    p = np.sqrt(norm2 + 2.0 * np.sqrt(3.0 * cof2))
+    done = np.zeros(p.shape, dtype=bool)
+    for _ in range(_NEWTON_STEPS):  # a loop over Newton steps, each on every matrix
+        a = p * p - norm2
+        slope = p * a - two_det
+        step = np.divide(0.25 * a * a - two_det * p - cof2, slope, out=np.zeros_like(p), where=slope > 0)
+        p = np.where(done, p, p - step)
+        # quadratic convergence: a step below 1e-13 of p leaves an error far below the last bit
+        done |= ~(np.abs(step) > 1e-13 * p)
+        if done.all():
+            break
+    redo = ~done | (two_det < 0)
+    if redo.any():
+        S = np.linalg.svd(H[redo], compute_uv=False)
+        p[redo] = S[:, 0] + S[:, 1] + np.where(two_det[redo] < 0, -1.0, 1.0) * S[:, 2]
+    return p
+
+
+_NEWTON_STEPS = 30
 
 
 _CAST_FRAMES = 256  # frames cast to float64 at a time: a long float32 animation is not copied whole
