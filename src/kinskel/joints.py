@@ -34,18 +34,27 @@ _FRAMES_PER_BLOCK = 256
 class _Points:
     """Points ``index`` of an animation: at rest ``rest`` (k, 3) and in every frame of ``vertices`` (T, n,
     3) as float64, gathered once when one block of :data:`_FRAMES_PER_BLOCK` frames holds the animation,
-    else a block at a time each time they are read (no (T, k, 3) copy of a long animation)."""
+    else a block at a time each time they are read (no (T, k, 3) copy of a long animation).
 
-    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, frames=None):
+    A gathered block is held point-major, (k, block, 3) in memory (``by_point``): a fit's matrix product
+    and a point's residual over the frames then read it without a transposed copy."""
+
+    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, by_point=None):
         self.index, self.rest, self.vertices = index, rest, vertices
-        if frames is None and len(vertices) <= _FRAMES_PER_BLOCK:
-            frames = _gather(vertices, index)
-        self._frames = frames
+        if by_point is None and len(vertices) <= _FRAMES_PER_BLOCK:
+            by_point = _gather(vertices, index)
+        self._by_point = by_point
 
     def blocks(self):
-        """The points in every frame, as (block, k, 3) float64 arrays in the order of the frames."""
-        if self._frames is not None:
-            yield self._frames
+        """The points in every frame, as (block, k, 3) float64 arrays (views of (k, block, 3) ones) in
+        the order of the frames."""
+        for by_point in self._point_blocks():
+            yield by_point.transpose(1, 0, 2)
+
+    def _point_blocks(self):
+        """The (k, block, 3) float64 arrays of :meth:`blocks`."""
+        if self._by_point is not None:
+            yield self._by_point
             return
         for begin in range(0, len(self.vertices), _FRAMES_PER_BLOCK):  # blocks of frames, not frames
             yield _gather(self.vertices[begin:begin + _FRAMES_PER_BLOCK], self.index)
@@ -53,12 +62,12 @@ class _Points:
     def subset(self, keep: np.ndarray) -> "_Points":
         """The points ``keep`` ((k,) bool) of these."""
         return _Points(self.rest[keep], self.vertices, self.index[keep],
-                       None if self._frames is None else self._frames[:, keep])
+                       None if self._by_point is None else self._by_point[keep])
 
 
 def _gather(vertices: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """(T, k, 3) float64: the vertices ``index`` of every frame of ``vertices`` (T, n, 3)."""
-    return np.take(vertices, index, axis=1).astype(np.float64, copy=False)
+    """(k, T, 3) float64: the vertices ``index`` (k,) of every frame of ``vertices`` (T, n, 3), point-major."""
+    return np.take(vertices, index, axis=1).astype(np.float64).transpose(1, 0, 2).copy()
 
 
 def _fit(points: _Points):
@@ -72,11 +81,16 @@ def _point_residuals(points: _Points, R: np.ndarray, trans: np.ndarray) -> np.nd
     (T, 3)."""
     residual = np.zeros(len(points.index))
     begin = 0
-    for block in points.blocks():  # blocks of frames: no (T, n, 3) temporaries
-        span = slice(begin, begin + len(block))
-        predicted = np.matmul(points.rest, np.swapaxes(R[span], 1, 2)) + trans[span, None]
-        residual += ((predicted - block) ** 2).sum(axis=2).sum(axis=0)
-        begin += len(block)
+    for block in points._point_blocks():  # blocks of frames: no (T, n, 3) temporaries
+        span = slice(begin, begin + block.shape[1])
+        # the images in every frame of the block in one matrix product, (k, 3) @ (3, block * 3), and
+        # the squares summed in place: a few passes over one (k, block, 3) array
+        error = (points.rest @ R[span].transpose(2, 0, 1).reshape(3, -1)).reshape(block.shape)
+        error += trans[span]
+        error -= block
+        error *= error
+        residual += error.reshape(len(error), -1).sum(axis=1)
+        begin += block.shape[1]
     return residual / max(begin, 1)
 
 
