@@ -635,16 +635,22 @@ def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
 
 def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
     """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
-    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, S, 3, 3); ``P`` (m, 3),
-    ``Q`` (S, m, 3)."""
+    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, 3, S * 3: entry (a, 3 s +
+    b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (S, m, 3)."""
     def prefix(values):
         out = np.zeros((len(values) + 1,) + values.shape[1:])
         np.cumsum(values, axis=0, out=out[1:])
         return out
 
-    Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
+    Qm = np.ascontiguousarray(np.moveaxis(Q, 1, 0))                      # (m, S, 3)
+    # the outer products are written where their prefix sums go and summed there in place, frames and
+    # coordinates of Q in one axis (numpy's loops are slow on axes of length 3)
+    outer = np.zeros((len(P) + 1, 3, Qm.shape[1] * 3))
+    np.multiply(P[:, :, None], Qm.reshape(len(P), 1, -1), out=outer[1:])
+    np.cumsum(outer[1:], axis=0, out=outer[1:])
+    squares = Qm * Qm
     return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix((Qm ** 2).sum(axis=2)), prefix(P[:, None, :, None] * Qm[:, :, None, :]))  # outer products
+            prefix(squares[..., 0] + squares[..., 1] + squares[..., 2]), outer)
 
 
 def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
@@ -671,6 +677,7 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
     :func:`_kabsch_prefix` (leading axes: the cuts)."""
     count = np.maximum(count, 1.0)
+    sum_pq = np.swapaxes(sum_pq.reshape(sum_pq.shape[:-1] + (-1, 3)), -3, -2)   # (..., S, 3, 3)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
     H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])

@@ -185,27 +185,30 @@ def kabsch_trace(H: np.ndarray) -> np.ndarray:
     [4.0]
     """
     H = np.asarray(H, dtype=np.float64)
-    rows = [H[..., k, :] for k in range(3)]
-    cof = [np.cross(rows[(k + 1) % 3], rows[(k + 2) % 3]) for k in range(3)]  # rows of cof H
-    two_det = 2.0 * np.einsum("...k,...k->...", rows[0], cof[0])
-    norm2 = np.einsum("...ij,...ij->...", H, H)
-    cof2 = sum(np.einsum("...k,...k->...", c, c) for c in cof)
+    shape, H = H.shape[:-2], H.reshape(-1, 3, 3)
+    a, b, c, d, e, f, g, h, i = np.ascontiguousarray(H.reshape(-1, 9).T)  # entries, row by row
+    cof = (e * i - f * h, f * g - d * i, d * h - e * g, c * h - b * i, a * i - c * g, b * g - a * h,
+           b * f - c * e, c * d - a * f, a * e - b * d)
+    two_det = 2.0 * (a * cof[0] + b * cof[1] + c * cof[2])
+    norm2 = sum(x * x for x in (a, b, c, d, e, f, g, h, i))
+    cof2 = sum(x * x for x in cof)
     p = np.sqrt(norm2 + 2.0 * np.sqrt(3.0 * cof2))
-    done = np.zeros(p.shape, dtype=bool)
+    reflected = two_det < 0  # left to the SVD
+    done = reflected.copy()
     for _ in range(_NEWTON_STEPS):  # a loop over Newton steps, each on every matrix
-        a = p * p - norm2
-        slope = p * a - two_det
-        step = np.divide(0.25 * a * a - two_det * p - cof2, slope, out=np.zeros_like(p), where=slope > 0)
+        excess = p * p - norm2
+        slope = p * excess - two_det
+        step = np.divide(0.25 * excess * excess - two_det * p - cof2, slope, out=np.zeros_like(p), where=slope > 0)
         p = np.where(done, p, p - step)
         # quadratic convergence: a step below 1e-13 of p leaves an error far below the last bit
         done |= ~(np.abs(step) > 1e-13 * p)
         if done.all():
             break
-    redo = ~done | (two_det < 0)
+    redo = ~done | reflected
     if redo.any():
         S = np.linalg.svd(H[redo], compute_uv=False)
-        p[redo] = S[:, 0] + S[:, 1] + np.where(two_det[redo] < 0, -1.0, 1.0) * S[:, 2]
-    return p
+        p[redo] = S[:, 0] + S[:, 1] + np.where(reflected[redo], -1.0, 1.0) * S[:, 2]
+    return p.reshape(shape)
 
 
 _NEWTON_STEPS = 30
