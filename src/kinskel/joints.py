@@ -99,12 +99,14 @@ def _residuals(rest, vertices, index, R, trans) -> np.ndarray:
     return _point_residuals(_Points(rest[index], vertices, index), R, trans)
 
 
-def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False):
+def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False, by_point=None):
     """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
-    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3).
+    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3); ``by_point``, optional, the same
+    frames point-major (n, T, 3) (:func:`_point_major`), to gather from.
 
     With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
-    points = _Points(rest[index], vertices, index)
+    gathered = None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64)
+    points = _Points(rest[index], vertices, index, gathered)
     R, trans = _fit(points)
     if len(index) >= 8 and keep < 1.0:
         residual = _point_residuals(points, R, trans)
@@ -132,6 +134,7 @@ class RigidFits:
     def __init__(self, vertices: np.ndarray):
         self.vertices = np.asarray(vertices)
         self.rest = self.vertices[0].astype(np.float64)
+        self._by_point = _point_major(self.vertices)
         self._fits: dict = {}
 
     def motions(self, index: np.ndarray, with_noise: bool = False):
@@ -141,9 +144,23 @@ class RigidFits:
         key = index.tobytes()
         fit = self._fits.get(key)
         if fit is None or (with_noise and len(fit) == 2):
-            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise)
+            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise,
+                                  by_point=self._by_point)
             self._fits[key] = fit
         return fit if with_noise else fit[:2]
+
+
+_POINT_MAJOR_BYTES = 64 << 20
+
+
+def _point_major(vertices: np.ndarray):
+    """(n, T, 3) ``vertices`` (T, n, 3) copied point-major, in their own precision, or None when they
+    are over :data:`_POINT_MAJOR_BYTES` or more than one block of frames: a point set is then gathered
+    in rows of T * 3 values, not T strided pieces (a fifth of the cost of a fit on the Horse), and a
+    long or large animation is never copied whole."""
+    if len(vertices) > _FRAMES_PER_BLOCK or vertices.nbytes > _POINT_MAJOR_BYTES:
+        return None
+    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
 
 
 def quantile(values: np.ndarray, q: float) -> float:
