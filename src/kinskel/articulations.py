@@ -537,12 +537,15 @@ def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, r
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
     those nearest the node (``to_node`` within half a radius of the least); inf where not reached."""
     n = len(rest)
+    inside = np.zeros(n, dtype=bool)
+    inside[members] = True
+    # one pass of boolean lookups over the mesh's edges; the rest on the few between members
+    edges = mesh_edges[np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])]
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
-    a, b = local[mesh_edges[:, 0]], local[mesh_edges[:, 1]]
-    keep = (a >= 0) & (b >= 0)
-    length = np.linalg.norm(rest[mesh_edges[keep, 0]] - rest[mesh_edges[keep, 1]], axis=1)
-    graph = sp.coo_matrix((length, (a[keep], b[keep])), shape=(len(members), len(members))).tocsr()
+    length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
+                          shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
     return dijkstra(graph, directed=False, indices=sources, min_only=True)
 
