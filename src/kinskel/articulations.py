@@ -43,7 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .geometry import kabsch_trace
+from .geometry import kabsch_trace, row_norms
 from .joints import (_MAX_TEST_FRAMES, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
                      rotation_range)
@@ -543,7 +543,7 @@ def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, r
     edges = mesh_edges[np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])]
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
-    length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]])
     graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
                           shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
 
@@ -129,6 +129,14 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         np.add.at(normals, faces[:, corner], c)
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     return np.where(length > 1e-30, normals / np.maximum(length, 1e-300), [0.0, 0.0, 1.0])
+
+
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """(...,) float64 Euclidean lengths of the rows of ``x`` (..., 3): ``np.linalg.norm(x, axis=-1)`` to
+    the last bit (the same sum, (x0^2 + x1^2) + x2^2), four times faster on many rows (numpy's
+    reductions over an axis of length 3 are slow)."""
+    x = np.asarray(x)
+    return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
 
 
 def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
@@ -338,7 +346,7 @@ class ContourSet:
         """(..., C) length of each contour."""
         def compute(block):
             p1, p2 = self.points(block)
-            return self._sums(np.linalg.norm(p2 - p1, axis=-1)[..., None])[..., 0]
+            return self._sums(row_norms(p2 - p1)[..., None])[..., 0]
         return self._per_frame(positions, compute)
 
     def barycenters(self, positions: np.ndarray) -> np.ndarray:
@@ -350,7 +358,7 @@ class ContourSet:
 
         def compute(block):
             p1, p2 = self.points(block)
-            seg = np.linalg.norm(p2 - p1, axis=-1)[..., None]
+            seg = row_norms(p2 - p1)[..., None]
             mid = 0.5 * (p1 + p2)
             num = self._sums(seg * mid)
             den = self._sums(seg)
@@ -361,7 +369,7 @@ class ContourSet:
     def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
         """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""
         p1, p2 = self.points(positions)
-        seg = np.linalg.norm(p2 - p1, axis=-1)
+        seg = row_norms(p2 - p1)
         v1 = (1 - self.t1) * values[self.a1] + self.t1 * values[self.b1]
         v2 = (1 - self.t2) * values[self.a2] + self.t2 * values[self.b2]
         v = 0.5 * (v1 + v2)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import components, rigid_motions
+from .geometry import components, rigid_motions, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors"]
@@ -494,7 +494,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
             continue
         rho = radius[node.id]
         c0 = node.positions[0]
-        ball = np.linalg.norm(rest - c0, axis=1) <= (margin + band) * rho
+        ball = row_norms(rest - c0) <= (margin + band) * rho
         motions = []
         for side in _rigid_sides(edges, motion, node.id, piece):
             use = _side_points(on_edges(segments, side, len(edges)), ball, bending, f, node.f,
@@ -539,7 +539,7 @@ def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int,
             continue
         df = np.abs(f - node.f)
         close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
-        value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
+        value = float(row_norms(rest[close] - node.positions[0]).mean())
         if value > 0:
             radius[node.id] = value
     return radius
