@@ -20,6 +20,28 @@ def test_segments_get_distinct_stable_colours():
     assert np.array_equal(segment_colors([3])[0], segment_colors(np.arange(5))[3])  # same k, same colour
 
 
+def test_segment_palette_is_matplotlibs_without_importing_it():
+    from matplotlib.colors import hsv_to_rgb
+
+    from kinskel.render.colors import _palette
+
+    tab = colormaps["tab10"](np.arange(10))[:, :3]
+    tab = np.concatenate([tab, colormaps["tab20"](np.arange(1, 20, 2))[:, :3]])
+    k = np.arange(280)
+    hsv = np.stack([np.mod(0.13 + k * 0.618033988749895, 1.0), 0.55 + 0.35 * (k % 3) / 2,
+                    0.95 - 0.25 * ((k // 3) % 2)], axis=1)
+    expected = np.round(np.concatenate([tab, hsv_to_rgb(hsv)]) * 255).astype(np.uint8)
+    assert np.array_equal(_palette(300), expected) and np.array_equal(_palette(7), expected[:7])
+
+
+def test_own_colour_maps_are_matplotlibs():
+    from kinskel.render.colors import _ANCHORS, _matplotlib_colormap, _own_colormap
+
+    x = np.r_[np.linspace(0, 1, 2049), np.random.default_rng(0).random(1000)]
+    for name in _ANCHORS:
+        assert np.array_equal(_own_colormap(name)(x), _matplotlib_colormap(name)(x)), name
+
+
 def test_scalar_colours_follow_the_colour_map():
     values = np.array([0.0, 2.0, 4.0, np.nan])
     colors = scalar_colors(values, cmap="magma")
