@@ -360,8 +360,12 @@ class ContourSet:
             p1, p2 = self.points(block)
             seg = row_norms(p2 - p1)[..., None]
             mid = 0.5 * (p1 + p2)
-            num = self._sums(seg * mid)
-            den = self._sums(seg)
+            # the weighted sums and the weights in one product; the plain means only for the contours
+            # of zero length, if any
+            sums = self._sums(np.concatenate([seg * mid, seg], axis=-1))
+            num, den = sums[..., :3], sums[..., 3:]
+            if (den > 1e-300).all():
+                return num / den
             plain = self._sums(mid) / np.maximum(count, 1)[:, None]
             return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
         return self._per_frame(positions, compute)
