@@ -16,6 +16,7 @@ from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
            "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
+           "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
 
@@ -137,6 +138,16 @@ def row_norms(x: np.ndarray) -> np.ndarray:
     reductions over an axis of length 3 are slow)."""
     x = np.asarray(x)
     return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
+
+
+def point_major(vertices: np.ndarray, max_bytes: int = 64 << 20, max_frames: int = 256):
+    """(n, T, 3) ``vertices`` (T, n, 3) copied point-major in their own precision, or None when they
+    are over ``max_bytes`` or ``max_frames`` (a long or large animation is not copied whole). A point
+    set is then read in rows of T * 3 values, not in T strided pieces."""
+    vertices = np.asarray(vertices)
+    if vertices.ndim != 3 or len(vertices) > max_frames or vertices.nbytes > max_bytes:
+        return None
+    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
 
 
 def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
@@ -349,26 +360,41 @@ class ContourSet:
             return self._sums(row_norms(p2 - p1)[..., None])[..., 0]
         return self._per_frame(positions, compute)
 
-    def barycenters(self, positions: np.ndarray) -> np.ndarray:
+    def barycenters(self, positions: np.ndarray, by_point: np.ndarray | None = None) -> np.ndarray:
         """(..., C, 3) barycenter of each contour as a curve (segments weighted by length).
 
-        A contour of zero length (a single point) gives the mean of its points.
+        A contour of zero length (a single point) gives the mean of its points. ``by_point``, optional:
+        the same positions (T, n, 3) point-major, (n, T, 3) (:func:`point_major`), read instead of
+        them: the segments' points are gathered in rows and summed without transposed copies.
         """
         count = np.bincount(self.segment_contour, minlength=self.n_contours)
+        if by_point is not None:
+            ends = [np.take(by_point, index, axis=0) for index in (self.a1, self.b1, self.a2, self.b2)]
+            p1 = (1 - self.t1[:, None, None]) * ends[0] + self.t1[:, None, None] * ends[1]
+            p2 = (1 - self.t2[:, None, None]) * ends[2] + self.t2[:, None, None] * ends[3]
+            n_frames = by_point.shape[1]
 
-        def compute(block):
-            p1, p2 = self.points(block)
-            seg = row_norms(p2 - p1)[..., None]
-            mid = 0.5 * (p1 + p2)
-            # the weighted sums and the weights in one product; the plain means only for the contours
-            # of zero length, if any
-            sums = self._sums(np.concatenate([seg * mid, seg], axis=-1))
-            num, den = sums[..., :3], sums[..., 3:]
-            if (den > 1e-300).all():
-                return num / den
-            plain = self._sums(mid) / np.maximum(count, 1)[:, None]
-            return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
-        return self._per_frame(positions, compute)
+            def by_segment(values):  # (S, T, k) -> (C, T, k): the sums of _sums, in the same order
+                flat = values.reshape(len(values), -1)
+                return np.asarray(self._matrix() @ flat).reshape(self.n_contours, n_frames, -1)
+            return self._curve_barycenters(p1, p2, by_segment, count[:, None, None]).transpose(1, 0, 2)
+        return self._per_frame(positions, lambda block: self._curve_barycenters(
+            *self.points(block), self._sums, count[:, None]))
+
+    @staticmethod
+    def _curve_barycenters(p1, p2, sums, count) -> np.ndarray:
+        """Barycenters from the segments' end points ``p1``, ``p2`` by the per-contour ``sums`` (which
+        sum over the segments' axis), ``count`` the segments per contour shaped to broadcast."""
+        seg = row_norms(p2 - p1)[..., None]
+        mid = 0.5 * (p1 + p2)
+        # the weighted sums and the weights in one product; the plain means only for the contours of
+        # zero length, if any
+        both = sums(np.concatenate([seg * mid, seg], axis=-1))
+        num, den = both[..., :3], both[..., 3:]
+        if (den > 1e-300).all():
+            return num / den
+        plain = sums(mid) / np.maximum(count, 1)
+        return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
 
     def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
         """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""

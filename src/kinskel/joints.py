@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import components, rigid_motions, row_norms
+from .geometry import components, point_major, rigid_motions, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors"]
@@ -102,7 +102,7 @@ def _residuals(rest, vertices, index, R, trans) -> np.ndarray:
 def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False, by_point=None):
     """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
     fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3); ``by_point``, optional, the same
-    frames point-major (n, T, 3) (:func:`_point_major`), to gather from.
+    frames point-major (n, T, 3) (:func:`kinskel.geometry.point_major`), to gather from.
 
     With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
     gathered = None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64)
@@ -134,7 +134,7 @@ class RigidFits:
     def __init__(self, vertices: np.ndarray):
         self.vertices = np.asarray(vertices)
         self.rest = self.vertices[0].astype(np.float64)
-        self._by_point = _point_major(self.vertices)
+        self._by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._fits: dict = {}
 
     def motions(self, index: np.ndarray, with_noise: bool = False):
@@ -148,19 +148,6 @@ class RigidFits:
                                   by_point=self._by_point)
             self._fits[key] = fit
         return fit if with_noise else fit[:2]
-
-
-_POINT_MAJOR_BYTES = 64 << 20
-
-
-def _point_major(vertices: np.ndarray):
-    """(n, T, 3) ``vertices`` (T, n, 3) copied point-major, in their own precision, or None when they
-    are over :data:`_POINT_MAJOR_BYTES` or more than one block of frames: a point set is then gathered
-    in rows of T * 3 values, not T strided pieces (a fifth of the cost of a fit on the Horse), and a
-    long or large animation is never copied whole."""
-    if len(vertices) > _FRAMES_PER_BLOCK or vertices.nbytes > _POINT_MAJOR_BYTES:
-        return None
-    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
 
 
 def quantile(values: np.ndarray, q: float) -> float:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .geometry import point_major
 from .reeb import SADDLE, ReebGraph
 from .surface import Surface
 
@@ -166,6 +167,7 @@ class Embedder:
                  vertex_piece: np.ndarray | None = None):
         self.reeb, self.surface, self.f = reeb, surface, f
         self.positions = np.asarray(surface.positions)  # float32 stays float32: gathered as float64
+        self.by_point = point_major(self.positions)  # the contours' points gathered in rows, if small
         self.vertex_piece = surface.pieces.vertex_piece if vertex_piece is None else vertex_piece
         self._topological = None
         self._centres: dict = {}
@@ -175,7 +177,7 @@ class Embedder:
         boundaries = np.asarray(boundaries, dtype=np.int64)
         if self._topological is None:
             self._topological = _topological_nodes(self.reeb, self.surface, self.positions,
-                                                   self.vertex_piece)
+                                                   self.vertex_piece, self.by_point)
         nodes = [replace(node, positions=node.positions.copy()) for node in self._topological]
         nodes += _motion_nodes(self.reeb, boundaries, self._barycenters(boundaries), self.vertex_piece,
                                len(nodes))
@@ -187,17 +189,19 @@ class Embedder:
         """(T, B, 3) barycenters of the contours ``boundaries`` in every frame."""
         missing = [c for c in dict.fromkeys(boundaries.tolist()) if c not in self._centres]
         if missing:
-            centres = self.reeb.contours.subset(np.array(missing, dtype=np.int64)).barycenters(self.positions)
+            centres = self.reeb.contours.subset(np.array(missing, dtype=np.int64)).barycenters(
+                self.positions, self.by_point)
             self._centres.update({c: centres[:, k] for k, c in enumerate(missing)})
         if not len(boundaries):
             return np.zeros((self.positions.shape[0], 0, 3))
         return np.stack([self._centres[c] for c in boundaries.tolist()], axis=1)
 
 
-def _topological_nodes(reeb: ReebGraph, surface: Surface, positions, vertex_piece) -> list[SkeletonNode]:
+def _topological_nodes(reeb: ReebGraph, surface: Surface, positions, vertex_piece,
+                       by_point=None) -> list[SkeletonNode]:
     """A node at every Reeb node: a saddle at its critical contour's barycenter, a tip on a rim at the
-    rim's, any other at its vertex."""
-    saddle_centres = reeb.node_contours.barycenters(positions)  # (T, N, 3)
+    rim's, any other at its vertex (``by_point``: the positions point-major, if at hand)."""
+    saddle_centres = reeb.node_contours.barycenters(positions, by_point)  # (T, N, 3)
     saddle_length = reeb.node_contours.lengths(positions[:1])[0]
     rim_centres, node_rim = _rim_tips(reeb, surface, positions)
     nodes = []
