@@ -44,9 +44,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
-from .joints import (_MAX_TEST_FRAMES, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
-                     centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
-                     rotation_range)
+from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
+                     joint_centre, on_edges, quantile, refine_joints, rigid_part, rotation_range,
+                     sampled_frames)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -657,11 +657,12 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
 
 
 def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
-    """(S, k, 3) float64: the points ``members`` in up to :data:`_MAX_TEST_FRAMES` frames evenly spread
-    over ``positions`` (T, n, 3) (the points are gathered first: no copy of whole frames)."""
-    T = positions.shape[0]
-    frames = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
-    return np.take(positions, members, axis=1)[frames].astype(np.float64)
+    """(S, k, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
+    :func:`kinskel.joints.sampled_frames` picks (the points are gathered first: no copy of whole
+    frames)."""
+    frames = sampled_frames(positions.shape[0])
+    gathered = np.take(positions, members, axis=1)
+    return (gathered if len(frames) == len(gathered) else gathered[frames]).astype(np.float64)
 
 
 def _kabsch_errors(stats, *spans) -> list[np.ndarray]:

@@ -20,6 +20,8 @@ it, too little relative motion) is rejected and the node keeps only its barycent
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .geometry import components, point_major, rigid_motions, row_norms
@@ -180,6 +182,16 @@ def rotation_noise(points: np.ndarray, residual: np.ndarray) -> float:
 _MAX_TEST_FRAMES = 64
 
 
+@functools.lru_cache(maxsize=64)
+def sampled_frames(n_frames: int) -> np.ndarray:
+    """(S,) int64, read-only: up to :data:`_MAX_TEST_FRAMES` frames evenly spread over ``n_frames``
+    (all of them when there are no more), the frames that the tests of a motion compare."""
+    count = min(n_frames, _MAX_TEST_FRAMES)
+    frames = np.unique(np.linspace(0, n_frames - 1, count).round().astype(np.int64))
+    frames.flags.writeable = False
+    return frames
+
+
 def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     """Degrees: the largest change, between any two frames, of the rotation of part 2 relative to part 1.
 
@@ -190,8 +202,10 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     T = len(R1)
     if T < 2:
         return 0.0
-    take = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
-    Q = np.einsum("tji,tjk->tik", R1[take], R2[take])                  # (S, 3, 3)
+    take = sampled_frames(T)
+    if len(take) < T:
+        R1, R2 = R1[take], R2[take]
+    Q = np.einsum("tji,tjk->tik", R1, R2)                              # (S, 3, 3)
     trace = np.einsum("sji,tji->st", Q, Q)                             # trace(Q_s^T Q_t)
     cos = np.clip((trace - 1.0) * 0.5, -1.0, 1.0)
     return float(np.degrees(np.arccos(cos.min())))
