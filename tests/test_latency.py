@@ -55,6 +55,16 @@ def test_an_extraction_imports_no_heavy_module():
     assert found <= {"numpy"}, err
 
 
+def test_writing_a_result_folder_imports_no_matplotlib(tmp_path):
+    found, err = _imported_after(
+        "import numpy as np, kinskel\nfrom kinskel import synth\n"
+        "a = synth.generate('snake', faces=1500, frames=6, seed=1)\n"
+        "animation = kinskel.Animation(a.vertices, a.faces)\n"
+        f"kinskel.save(kinskel.extract(animation), {str(tmp_path / 'out')!r}, animation)\n"
+        "sys.modules.pop('kinskel.pipeline')")
+    assert found <= {"numpy"}, err
+
+
 def test_the_command_table_gives_each_command_its_own_one_line_help():
     from kinskel import cli
 
