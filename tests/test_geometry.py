@@ -4,7 +4,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from kinskel.geometry import (boundary_edges, boundary_loops, face_areas, face_labels, face_normals,
-                              level_segments, mesh_edges, rigid_motions, vertex_normals)
+                              kabsch_trace, level_segments, mesh_edges, point_major, rigid_motions,
+                              row_norms, vertex_normals)
 from meshes import bending_tube, torus
 
 
@@ -73,6 +74,44 @@ def test_kabsch_ignores_points_of_zero_weight():
     weights = np.r_[np.zeros(5), np.ones(25)]
     R_fit, _ = rigid_motions(rest, moving, weights)
     assert np.allclose(R_fit[0], R)
+
+
+def test_kabsch_trace_is_the_fits_signed_sum_of_singular_values():
+    rng = np.random.default_rng(4)
+    H = rng.normal(size=(400, 3, 3)) * 10.0 ** rng.uniform(-3, 3, size=(400, 1, 1))
+    H = np.concatenate([H, [np.zeros((3, 3)), np.diag([1.0, 0, 0]), np.diag([1.0, 1, -1]), np.eye(3)]])
+    S = np.linalg.svd(H, compute_uv=False)
+    expected = S[:, 0] + S[:, 1] + np.where(np.linalg.det(H) < 0, -1.0, 1.0) * S[:, 2]
+    np.testing.assert_allclose(kabsch_trace(H), expected, rtol=1e-13, atol=1e-13 * S[:, :1].max())
+    # the residual of a rigid fit: what spread - 2 trace leaves is the Kabsch fit's
+    rest = rng.normal(size=(40, 3))
+    moving = rest @ Rotation.random(random_state=5).as_matrix().T + 0.01 * rng.normal(size=(40, 3))
+    R, t = rigid_motions(rest, moving[None])
+    P, Q = rest - rest.mean(axis=0), moving - moving.mean(axis=0)
+    residual = (P ** 2).sum() + (Q ** 2).sum() - 2 * kabsch_trace(P.T @ Q)
+    assert np.isclose(residual, ((rest @ R[0].T + t[0] - moving) ** 2).sum())
+    assert kabsch_trace(H.reshape(2, 202, 3, 3)).shape == (2, 202)
+
+
+def test_row_norms_and_point_major_copies():
+    x = np.random.default_rng(6).normal(size=(7, 50, 3)) * 1e3
+    assert np.array_equal(row_norms(x), np.linalg.norm(x, axis=-1))
+    assert np.array_equal(point_major(x), x.transpose(1, 0, 2)) and point_major(x).flags.c_contiguous
+    assert point_major(x, max_bytes=100) is None and point_major(x, max_frames=3) is None
+
+
+def test_contour_barycenters_from_point_major_frames_are_the_same():
+    V, F = bending_tube(n_frames=5, nu=16, nz=20)
+    f = V[0, :, 2]
+    corners = np.take_along_axis(F, np.argsort(f[F], axis=1), axis=1)
+    value = 0.5 * (f[corners[:, 0]] + f[corners[:, 2]])
+    crossed = (f[corners[:, 0]] < value) & (value < f[corners[:, 2]])
+    corners, value = corners[crossed], value[crossed]
+    contours = level_segments(corners, f, value, f[corners[:, 1]] > value, np.arange(len(value)) % 3, 3)
+    assert np.array_equal(contours.barycenters(V, point_major(V)), contours.barycenters(V))
+    empty = contours.subset(np.zeros(0, dtype=np.int64))
+    assert contours.barycenters(V, point_major(V)).shape == (5, 3, 3)
+    assert empty.barycenters(V, point_major(V)).shape == (5, 0, 3)
 
 
 def test_boundary_loops_of_an_open_tube_are_its_two_rims():

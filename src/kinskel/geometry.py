@@ -376,7 +376,7 @@ class ContourSet:
 
             def by_segment(values):  # (S, T, k) -> (C, T, k): the sums of _sums, in the same order
                 flat = values.reshape(len(values), n_frames * values.shape[-1])
-                return np.asarray(self._matrix() @ flat).reshape(self.n_contours, n_frames, -1)
+                return np.asarray(self._matrix() @ flat).reshape(self.n_contours, n_frames, values.shape[-1])
             return self._curve_barycenters(p1, p2, by_segment, count[:, None, None]).transpose(1, 0, 2)
         return self._per_frame(positions, lambda block: self._curve_barycenters(
             *self.points(block), self._sums, count[:, None]))
