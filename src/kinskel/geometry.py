@@ -140,10 +140,11 @@ def row_norms(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
 
 
-def point_major(vertices: np.ndarray, max_bytes: int = 64 << 20, max_frames: int = 256):
+def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int = 256):
     """(n, T, 3) ``vertices`` (T, n, 3) copied point-major in their own precision, or None when they
-    are over ``max_bytes`` or ``max_frames`` (a long or large animation is not copied whole). A point
-    set is then read in rows of T * 3 values, not in T strided pieces."""
+    are over ``max_bytes`` or ``max_frames`` (a long or large animation is not copied whole: the
+    joint fits and the embedding hold one copy each, 64 MB at most). A point set is then read in rows
+    of T * 3 values, not in T strided pieces."""
     vertices = np.asarray(vertices)
     if vertices.ndim != 3 or len(vertices) > max_frames or vertices.nbytes > max_bytes:
         return None
