@@ -43,9 +43,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .joints import (_MAX_TEST_FRAMES, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
-                     centre_disagreement, joint_centre, on_edges, quantile, refine_joints, rigid_part,
-                     rotation_range)
+from .geometry import kabsch_trace, row_norms
+from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
+                     joint_centre, on_edges, quantile, refine_joints, rigid_part, rotation_range,
+                     sampled_frames)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -536,12 +537,15 @@ def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, r
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
     those nearest the node (``to_node`` within half a radius of the least); inf where not reached."""
     n = len(rest)
+    inside = np.zeros(n, dtype=bool)
+    inside[members] = True
+    # one pass of boolean lookups over the mesh's edges; the rest on the few between members
+    edges = mesh_edges[np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])]
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
-    a, b = local[mesh_edges[:, 0]], local[mesh_edges[:, 1]]
-    keep = (a >= 0) & (b >= 0)
-    length = np.linalg.norm(rest[mesh_edges[keep, 0]] - rest[mesh_edges[keep, 1]], axis=1)
-    graph = sp.coo_matrix((length, (a[keep], b[keep])), shape=(len(members), len(members))).tocsr()
+    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]])
+    graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
+                          shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
     return dijkstra(graph, directed=False, indices=sources, min_only=True)
 
@@ -634,24 +638,31 @@ def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
 
 def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
     """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
-    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, S, 3, 3); ``P`` (m, 3),
-    ``Q`` (S, m, 3)."""
+    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, 3, S * 3: entry (a, 3 s +
+    b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (S, m, 3)."""
     def prefix(values):
         out = np.zeros((len(values) + 1,) + values.shape[1:])
         np.cumsum(values, axis=0, out=out[1:])
         return out
 
-    Qm = np.moveaxis(Q, 1, 0)                                           # (m, S, 3)
+    Qm = np.ascontiguousarray(np.moveaxis(Q, 1, 0))                      # (m, S, 3)
+    # the outer products are written where their prefix sums go and summed there in place, frames and
+    # coordinates of Q in one axis (numpy's loops are slow on axes of length 3)
+    outer = np.zeros((len(P) + 1, 3, Qm.shape[1] * 3))
+    np.multiply(P[:, :, None], Qm.reshape(len(P), 1, -1), out=outer[1:])
+    np.cumsum(outer[1:], axis=0, out=outer[1:])
+    squares = Qm * Qm
     return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix((Qm ** 2).sum(axis=2)), prefix(P[:, None, :, None] * Qm[:, :, None, :]))  # outer products
+            prefix(squares[..., 0] + squares[..., 1] + squares[..., 2]), outer)
 
 
 def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
-    """(S, k, 3) float64: the points ``members`` in up to :data:`_MAX_TEST_FRAMES` frames evenly spread
-    over ``positions`` (T, n, 3) (the points are gathered first: no copy of whole frames)."""
-    T = positions.shape[0]
-    frames = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
-    return np.take(positions, members, axis=1)[frames].astype(np.float64)
+    """(S, k, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
+    :func:`kinskel.joints.sampled_frames` picks (the points are gathered first: no copy of whole
+    frames)."""
+    frames = sampled_frames(positions.shape[0])
+    gathered = np.take(positions, members, axis=1)
+    return (gathered if len(frames) == len(gathered) else gathered[frames]).astype(np.float64)
 
 
 def _kabsch_errors(stats, *spans) -> list[np.ndarray]:
@@ -670,17 +681,14 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
     :func:`_kabsch_prefix` (leading axes: the cuts)."""
     count = np.maximum(count, 1.0)
+    sum_pq = np.swapaxes(sum_pq.reshape(sum_pq.shape[:-1] + (-1, 3)), -3, -2)   # (..., S, 3, 3)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
     H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
-    # the singular values alone (no U, V: a third of the cost); the fit is a reflection where det(H) =
-    # det(U) det(V^T) (its singular values are >= 0) is negative, and gives up the smallest one
-    S = np.linalg.svd(H, compute_uv=False)
-    d = np.sign(np.linalg.det(H))
-    S[..., 2] *= np.where(d == 0, 1.0, d)
-    return np.maximum(spread - 2.0 * S.sum(axis=-1), 0.0).sum(axis=-1)
+    # the best rotation's trace(R^T H) alone, no rotation: closed form, not an SVD per cut and frame
+    return np.maximum(spread - 2.0 * kabsch_trace(H), 0.0).sum(axis=-1)
 
 
 

@@ -15,7 +15,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "translation_matrices",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
+           "point_major",
+           "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
 
 FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
@@ -130,6 +132,25 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(length > 1e-30, normals / np.maximum(length, 1e-300), [0.0, 0.0, 1.0])
 
 
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """(...,) float64 Euclidean lengths of the rows of ``x`` (..., 3): ``np.linalg.norm(x, axis=-1)`` to
+    the last bit (the same sum, (x0^2 + x1^2) + x2^2), four times faster on many rows (numpy's
+    reductions over an axis of length 3 are slow)."""
+    x = np.asarray(x)
+    return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
+
+
+def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int = 256):
+    """(n, T, 3) ``vertices`` (T, n, 3) copied point-major in their own precision, or None when they
+    are over ``max_bytes`` or ``max_frames`` (a long or large animation is not copied whole: the
+    joint fits and the embedding hold one copy each, 64 MB at most). A point set is then read in rows
+    of T * 3 values, not in T strided pieces."""
+    vertices = np.asarray(vertices)
+    if vertices.ndim != 3 or len(vertices) > max_frames or vertices.nbytes > max_bytes:
+        return None
+    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
+
+
 def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares rigid transforms from ``rest`` (n, 3) to every frame of ``moving`` (T, n, 3).
@@ -161,6 +182,56 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R = np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
     trans = q0 - np.matmul(R, p0)
     return R, trans
+
+
+def kabsch_trace(H: np.ndarray) -> np.ndarray:
+    """(...,) float64: the largest ``trace(R^T H)`` over rotations R (det +1) of the 3 x 3 matrices ``H``
+    (..., 3, 3): the sum of their singular values, the smallest negated where det H < 0 (Kabsch's
+    correction). A least-squares rigid fit leaves ``spread - 2 kabsch_trace(H)`` of squared residual
+    (H its cross-covariance), so a fit's quality needs no rotation and no SVD.
+
+    The value is the largest root p of ``((p^2 - |H|^2) / 2)^2 - 2 det(H) p - |cof H|^2`` (the
+    characteristic quartic of Horn's quaternion matrix, as Theobald's QCP method solves it; its roots
+    are S1 + S2 + S3', S1 - S2 - S3', -S1 + S2 - S3', -S1 - S2 + S3' with S3' = sign(det H) S3), by
+    Newton's method from the upper bound ``sqrt(|H|^2 + 2 sqrt(3) |cof H|)``: the quartic is convex
+    beyond its largest root, so p falls monotonically to it, to the last bits in a few vectorised steps,
+    where LAPACK's SVD loops over the matrices one by one. Where det H < 0 the root is double when
+    S2 = S3, and Newton's method finds only half its digits: those matrices, and any not converged, are
+    left to the SVD.
+
+    Examples
+    --------
+    >>> kabsch_trace(np.diag([3.0, 2.0, -1.0])[None]).round(12).tolist()
+    [4.0]
+    """
+    H = np.asarray(H, dtype=np.float64)
+    shape, H = H.shape[:-2], H.reshape(-1, 3, 3)
+    a, b, c, d, e, f, g, h, i = np.ascontiguousarray(H.reshape(-1, 9).T)  # entries, row by row
+    cof = (e * i - f * h, f * g - d * i, d * h - e * g, c * h - b * i, a * i - c * g, b * g - a * h,
+           b * f - c * e, c * d - a * f, a * e - b * d)
+    two_det = 2.0 * (a * cof[0] + b * cof[1] + c * cof[2])
+    norm2 = sum(x * x for x in (a, b, c, d, e, f, g, h, i))
+    cof2 = sum(x * x for x in cof)
+    p = np.sqrt(norm2 + 2.0 * np.sqrt(3.0 * cof2))
+    reflected = two_det < 0  # left to the SVD
+    done = reflected.copy()
+    for _ in range(_NEWTON_STEPS):  # a loop over Newton steps, each on every matrix
+        excess = p * p - norm2
+        slope = p * excess - two_det
+        step = np.divide(0.25 * excess * excess - two_det * p - cof2, slope, out=np.zeros_like(p), where=slope > 0)
+        p = np.where(done, p, p - step)
+        # quadratic convergence: a step below 1e-13 of p leaves an error far below the last bit
+        done |= ~(np.abs(step) > 1e-13 * p)
+        if done.all():
+            break
+    redo = ~done | reflected
+    if redo.any():
+        S = np.linalg.svd(H[redo], compute_uv=False)
+        p[redo] = S[:, 0] + S[:, 1] + np.where(reflected[redo], -1.0, 1.0) * S[:, 2]
+    return p.reshape(shape)
+
+
+_NEWTON_STEPS = 30
 
 
 _CAST_FRAMES = 256  # frames cast to float64 at a time: a long float32 animation is not copied whole
@@ -287,30 +358,49 @@ class ContourSet:
         """(..., C) length of each contour."""
         def compute(block):
             p1, p2 = self.points(block)
-            return self._sums(np.linalg.norm(p2 - p1, axis=-1)[..., None])[..., 0]
+            return self._sums(row_norms(p2 - p1)[..., None])[..., 0]
         return self._per_frame(positions, compute)
 
-    def barycenters(self, positions: np.ndarray) -> np.ndarray:
+    def barycenters(self, positions: np.ndarray, by_point: np.ndarray | None = None) -> np.ndarray:
         """(..., C, 3) barycenter of each contour as a curve (segments weighted by length).
 
-        A contour of zero length (a single point) gives the mean of its points.
+        A contour of zero length (a single point) gives the mean of its points. ``by_point``, optional:
+        the same positions (T, n, 3) point-major, (n, T, 3) (:func:`point_major`), read instead of
+        them: the segments' points are gathered in rows and summed without transposed copies.
         """
         count = np.bincount(self.segment_contour, minlength=self.n_contours)
+        if by_point is not None:
+            ends = [np.take(by_point, index, axis=0) for index in (self.a1, self.b1, self.a2, self.b2)]
+            p1 = (1 - self.t1[:, None, None]) * ends[0] + self.t1[:, None, None] * ends[1]
+            p2 = (1 - self.t2[:, None, None]) * ends[2] + self.t2[:, None, None] * ends[3]
+            n_frames = by_point.shape[1]
 
-        def compute(block):
-            p1, p2 = self.points(block)
-            seg = np.linalg.norm(p2 - p1, axis=-1)[..., None]
-            mid = 0.5 * (p1 + p2)
-            num = self._sums(seg * mid)
-            den = self._sums(seg)
-            plain = self._sums(mid) / np.maximum(count, 1)[:, None]
-            return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
-        return self._per_frame(positions, compute)
+            def by_segment(values):  # (S, T, k) -> (C, T, k): the sums of _sums, in the same order
+                flat = values.reshape(len(values), n_frames * values.shape[-1])
+                return np.asarray(self._matrix() @ flat).reshape(self.n_contours, n_frames, values.shape[-1])
+            return self._curve_barycenters(p1, p2, by_segment, count[:, None, None]).transpose(1, 0, 2)
+        return self._per_frame(positions, lambda block: self._curve_barycenters(
+            *self.points(block), self._sums, count[:, None]))
+
+    @staticmethod
+    def _curve_barycenters(p1, p2, sums, count) -> np.ndarray:
+        """Barycenters from the segments' end points ``p1``, ``p2`` by the per-contour ``sums`` (which
+        sum over the segments' axis), ``count`` the segments per contour shaped to broadcast."""
+        seg = row_norms(p2 - p1)[..., None]
+        mid = 0.5 * (p1 + p2)
+        # the weighted sums and the weights in one product; the plain means only for the contours of
+        # zero length, if any
+        both = sums(np.concatenate([seg * mid, seg], axis=-1))
+        num, den = both[..., :3], both[..., 3:]
+        if (den > 1e-300).all():
+            return num / den
+        plain = sums(mid) / np.maximum(count, 1)
+        return np.where(den > 1e-300, num / np.maximum(den, 1e-300), plain)
 
     def mean(self, positions: np.ndarray, values: np.ndarray) -> np.ndarray:
         """(C,) length-weighted mean over each contour of a per-vertex field ``values`` (n,)."""
         p1, p2 = self.points(positions)
-        seg = np.linalg.norm(p2 - p1, axis=-1)
+        seg = row_norms(p2 - p1)
         v1 = (1 - self.t1) * values[self.a1] + self.t1 * values[self.b1]
         v2 = (1 - self.t2) * values[self.a2] + self.t2 * values[self.b2]
         v = 0.5 * (v1 + v2)

@@ -20,9 +20,11 @@ it, too little relative motion) is rejected and the node keeps only its barycent
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-from .geometry import components, rigid_motions
+from .geometry import components, point_major, rigid_motions, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors"]
@@ -34,18 +36,27 @@ _FRAMES_PER_BLOCK = 256
 class _Points:
     """Points ``index`` of an animation: at rest ``rest`` (k, 3) and in every frame of ``vertices`` (T, n,
     3) as float64, gathered once when one block of :data:`_FRAMES_PER_BLOCK` frames holds the animation,
-    else a block at a time each time they are read (no (T, k, 3) copy of a long animation)."""
+    else a block at a time each time they are read (no (T, k, 3) copy of a long animation).
 
-    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, frames=None):
+    A gathered block is held point-major, (k, block, 3) in memory (``by_point``): a fit's matrix product
+    and a point's residual over the frames then read it without a transposed copy."""
+
+    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, by_point=None):
         self.index, self.rest, self.vertices = index, rest, vertices
-        if frames is None and len(vertices) <= _FRAMES_PER_BLOCK:
-            frames = _gather(vertices, index)
-        self._frames = frames
+        if by_point is None and len(vertices) <= _FRAMES_PER_BLOCK:
+            by_point = _gather(vertices, index)
+        self._by_point = by_point
 
     def blocks(self):
-        """The points in every frame, as (block, k, 3) float64 arrays in the order of the frames."""
-        if self._frames is not None:
-            yield self._frames
+        """The points in every frame, as (block, k, 3) float64 arrays (views of (k, block, 3) ones) in
+        the order of the frames."""
+        for by_point in self._point_blocks():
+            yield by_point.transpose(1, 0, 2)
+
+    def _point_blocks(self):
+        """The (k, block, 3) float64 arrays of :meth:`blocks`."""
+        if self._by_point is not None:
+            yield self._by_point
             return
         for begin in range(0, len(self.vertices), _FRAMES_PER_BLOCK):  # blocks of frames, not frames
             yield _gather(self.vertices[begin:begin + _FRAMES_PER_BLOCK], self.index)
@@ -53,12 +64,12 @@ class _Points:
     def subset(self, keep: np.ndarray) -> "_Points":
         """The points ``keep`` ((k,) bool) of these."""
         return _Points(self.rest[keep], self.vertices, self.index[keep],
-                       None if self._frames is None else self._frames[:, keep])
+                       None if self._by_point is None else self._by_point[keep])
 
 
 def _gather(vertices: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """(T, k, 3) float64: the vertices ``index`` of every frame of ``vertices`` (T, n, 3)."""
-    return np.take(vertices, index, axis=1).astype(np.float64, copy=False)
+    """(k, T, 3) float64: the vertices ``index`` (k,) of every frame of ``vertices`` (T, n, 3), point-major."""
+    return np.take(vertices, index, axis=1).astype(np.float64).transpose(1, 0, 2).copy()
 
 
 def _fit(points: _Points):
@@ -72,11 +83,16 @@ def _point_residuals(points: _Points, R: np.ndarray, trans: np.ndarray) -> np.nd
     (T, 3)."""
     residual = np.zeros(len(points.index))
     begin = 0
-    for block in points.blocks():  # blocks of frames: no (T, n, 3) temporaries
-        span = slice(begin, begin + len(block))
-        predicted = np.matmul(points.rest, np.swapaxes(R[span], 1, 2)) + trans[span, None]
-        residual += ((predicted - block) ** 2).sum(axis=2).sum(axis=0)
-        begin += len(block)
+    for block in points._point_blocks():  # blocks of frames: no (T, n, 3) temporaries
+        span = slice(begin, begin + block.shape[1])
+        # the images in every frame of the block in one matrix product, (k, 3) @ (3, block * 3), and
+        # the squares summed in place: a few passes over one (k, block, 3) array
+        error = (points.rest @ R[span].transpose(2, 0, 1).reshape(3, -1)).reshape(block.shape)
+        error += trans[span]
+        error -= block
+        error *= error
+        residual += error.reshape(len(error), -1).sum(axis=1)
+        begin += block.shape[1]
     return residual / max(begin, 1)
 
 
@@ -85,12 +101,14 @@ def _residuals(rest, vertices, index, R, trans) -> np.ndarray:
     return _point_residuals(_Points(rest[index], vertices, index), R, trans)
 
 
-def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False):
+def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool = False, by_point=None):
     """Rigid motions of the points ``index`` fitted twice: on all of them, then on the ``keep``
-    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3).
+    fraction that fit best. ``rest`` (n, 3), ``vertices`` (T, n, 3); ``by_point``, optional, the same
+    frames point-major (n, T, 3) (:func:`kinskel.geometry.point_major`), to gather from.
 
     With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
-    points = _Points(rest[index], vertices, index)
+    gathered = None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64)
+    points = _Points(rest[index], vertices, index, gathered)
     R, trans = _fit(points)
     if len(index) >= 8 and keep < 1.0:
         residual = _point_residuals(points, R, trans)
@@ -118,6 +136,7 @@ class RigidFits:
     def __init__(self, vertices: np.ndarray):
         self.vertices = np.asarray(vertices)
         self.rest = self.vertices[0].astype(np.float64)
+        self._by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._fits: dict = {}
 
     def motions(self, index: np.ndarray, with_noise: bool = False):
@@ -127,7 +146,8 @@ class RigidFits:
         key = index.tobytes()
         fit = self._fits.get(key)
         if fit is None or (with_noise and len(fit) == 2):
-            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise)
+            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise,
+                                  by_point=self._by_point)
             self._fits[key] = fit
         return fit if with_noise else fit[:2]
 
@@ -162,6 +182,16 @@ def rotation_noise(points: np.ndarray, residual: np.ndarray) -> float:
 _MAX_TEST_FRAMES = 64
 
 
+@functools.lru_cache(maxsize=64)
+def sampled_frames(n_frames: int) -> np.ndarray:
+    """(S,) int64, read-only: up to :data:`_MAX_TEST_FRAMES` frames evenly spread over ``n_frames``
+    (all of them when there are no more), the frames that the tests of a motion compare."""
+    count = min(n_frames, _MAX_TEST_FRAMES)
+    frames = np.unique(np.linspace(0, n_frames - 1, count).round().astype(np.int64))
+    frames.flags.writeable = False
+    return frames
+
+
 def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     """Degrees: the largest change, between any two frames, of the rotation of part 2 relative to part 1.
 
@@ -172,8 +202,10 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     T = len(R1)
     if T < 2:
         return 0.0
-    take = np.unique(np.linspace(0, T - 1, min(T, _MAX_TEST_FRAMES)).round().astype(np.int64))
-    Q = np.einsum("tji,tjk->tik", R1[take], R2[take])                  # (S, 3, 3)
+    take = sampled_frames(T)
+    if len(take) < T:
+        R1, R2 = R1[take], R2[take]
+    Q = np.einsum("tji,tjk->tik", R1, R2)                              # (S, 3, 3)
     trace = np.einsum("sji,tji->st", Q, Q)                             # trace(Q_s^T Q_t)
     cos = np.clip((trace - 1.0) * 0.5, -1.0, 1.0)
     return float(np.degrees(np.arccos(cos.min())))
@@ -463,7 +495,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
             continue
         rho = radius[node.id]
         c0 = node.positions[0]
-        ball = np.linalg.norm(rest - c0, axis=1) <= (margin + band) * rho
+        ball = row_norms(rest - c0) <= (margin + band) * rho
         motions = []
         for side in _rigid_sides(edges, motion, node.id, piece):
             use = _side_points(on_edges(segments, side, len(edges)), ball, bending, f, node.f,
@@ -508,7 +540,7 @@ def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int,
             continue
         df = np.abs(f - node.f)
         close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
-        value = float(np.linalg.norm(rest[close] - node.positions[0], axis=1).mean())
+        value = float(row_norms(rest[close] - node.positions[0]).mean())
         if value > 0:
             radius[node.id] = value
     return radius
