@@ -39,12 +39,24 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]
     """
     faces = np.asarray(faces, dtype=np.int64)
-    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    sides.sort(axis=1)
-    n = int(faces.max(initial=-1)) + 1
-    keys, inverse = np.unique(sides[:, 0] * n + sides[:, 1], return_inverse=True)
-    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
-    return edges, inverse.reshape(-1, 3)
+    start, end = faces.ravel(), faces[:, [1, 2, 0]].ravel()  # side 3 f + k: corner k to corner k + 1
+    n = max(int(faces.max(initial=-1)) + 1, 1)
+    keys, inverse = _unique_inverse(np.minimum(start, end) * n + np.maximum(start, end))
+    return np.stack(np.divmod(keys, n), axis=1), inverse.reshape(-1, 3)
+
+
+def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(U,) sorted unique values of int64 ``keys`` (k,) and (k,) int64 index of each key among them:
+    np.unique(keys, return_inverse=True) with one unstable sort (the inverse does not depend on the
+    order among equal keys)."""
+    order = np.argsort(keys)
+    ordered = keys[order]
+    new = np.empty(len(keys), dtype=bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return ordered[new], inverse
 
 
 def edge_face_counts(face_edges: np.ndarray, n_edges: int) -> np.ndarray:

@@ -45,6 +45,7 @@ __all__ = ["Repairs", "RepairedMesh", "repair_mesh", "duplicate_vertices", "face
 WELD_TOLERANCE = 1e-6
 ZERO_AREA = 1e-9
 MIN_PIECE_FACES = 20
+FACE_BLOCK = 1 << 16  # faces per block of the per-face passes: their temporaries stay in cache
 
 
 @dataclass
@@ -206,6 +207,11 @@ def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> tup
     return partner, n_bad
 
 
+def _face_blocks(m: int):
+    """Slices of at most ``FACE_BLOCK`` faces covering range(m)."""
+    return (slice(start, min(start + FACE_BLOCK, m)) for start in range(0, m, FACE_BLOCK))
+
+
 def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """(3 m,) fan label of every corner (3 f + k): the corners of one vertex whose faces are joined,
     side by side, around it share a label.
@@ -214,25 +220,33 @@ def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """
     n_corners = 3 * len(faces)
     corner_vertex = faces.ravel()
-    corners = np.arange(n_corners, dtype=np.int64)
-    following = corners.reshape(-1, 3)[:, [1, 2, 0]].ravel()  # side k runs from corner k to this one
-    neighbours = []
-    # A corner's two sides: the one that starts at it (side k) and the one that ends at it (side k - 1).
-    for side in (partner, partner.reshape(-1, 3)[:, [2, 0, 1]].ravel()):
-        other = np.maximum(side, 0)
-        across = np.where(corner_vertex[other] == corner_vertex, other, following[other])
-        neighbours.append(np.where(side >= 0, across, corners))
-    graph = sp.csr_matrix((np.ones(2 * n_corners), np.stack(neighbours, axis=1).ravel(),
-                           np.arange(0, 2 * n_corners + 1, 2)), shape=(n_corners, n_corners))
+    partner = np.asarray(partner).reshape(-1, 3)
+    index = np.int32 if 2 * n_corners < np.iinfo(np.int32).max else np.int64  # what scipy keeps
+    neighbours = np.empty((len(faces), 3, 2), dtype=index)
+    for block in _face_blocks(len(faces)):
+        corners = np.arange(3 * block.start, 3 * block.stop).reshape(-1, 3)
+        # A corner's two sides: the one that starts at it (side k) and the one that ends at it (side k - 1).
+        for j, side in enumerate((partner[block], partner[block][:, [2, 0, 1]])):
+            other = np.maximum(side, 0)
+            following = other - other % 3 + (other % 3 + 1) % 3  # the corner where side `other` ends
+            across = np.where(corner_vertex[other] == corner_vertex[corners], other, following)
+            neighbours[block, :, j] = np.where(side >= 0, across, corners)
+    graph = sp.csr_matrix((np.ones(2 * n_corners), neighbours.ravel(),
+                           np.arange(0, 2 * n_corners + 1, 2, dtype=index)), shape=(n_corners, n_corners))
     return connected_components(graph, directed=False)[1]
 
 
 def _zero_area(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(m,) bool faces of zero area in frame 0: at most ``ZERO_AREA`` times the squared longest side."""
-    p = [rest[faces[:, k]].astype(np.float64) for k in range(3)]
-    u, v = p[1] - p[0], p[2] - p[0]
-    longest = np.stack([np.einsum("ij,ij->i", w, w) for w in (u, v, v - u)]).max(axis=0)
-    return 2.0 * face_areas(rest, faces) <= ZERO_AREA * longest
+    rest = np.asarray(rest, dtype=np.float64)
+    zero = np.empty(len(faces), dtype=bool)
+    for block in _face_blocks(len(faces)):
+        p = [rest[faces[block, k]] for k in range(3)]
+        u, v = p[1] - p[0], p[2] - p[0]
+        longest = np.maximum(np.maximum(np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)),
+                             np.einsum("ij,ij->i", v - u, v - u))
+        zero[block] = 2.0 * face_areas(rest, faces[block]) <= ZERO_AREA * longest
+    return zero
 
 
 def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> np.ndarray:
