@@ -45,7 +45,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
 from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
-                     joint_centre, on_edges, quantile, refine_joints, rigid_part, rotation_range,
+                     joint_centre, on_edges, refine_joints, rigid_part, rotation_range,
                      sampled_frames)
 from .reeb import ReebGraph
 from .skeleton import Embedder
