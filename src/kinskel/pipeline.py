@@ -166,10 +166,12 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         kept = full
         kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
     vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
-    skeleton, segments = embed(reeb, boundaries, kept, f, vertex_piece)
+    tests = params.refine_joints and params.articulations and kept.n_frames > 1
+    if not tests:  # the articulation tests embed every skeleton they try, this one first
+        skeleton, segments = embed(reeb, boundaries, kept, f, vertex_piece)
     clock.lap("embedding")
 
-    if params.refine_joints and params.articulations and kept.n_frames > 1:
+    if tests:
         skeleton, segments, boundaries = articulations(reeb, boundaries, kept, f, kept_deviation,
                                                        contour_deviation, vertex_piece,
                                                        min_angle=params.min_bend)
