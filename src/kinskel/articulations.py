@@ -734,9 +734,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
+        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f)  # the part fits use its radii too
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
-                                 fits=shared.fits)
-        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f)
+                                 fits=shared.fits, anchors=anchors)
         return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds
 
     boundaries = order(boundaries)

@@ -300,14 +300,15 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
 
 def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
                 node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0):
-    """Where on a hinge's axis the joint lies: the point of the line ``c + s axis`` nearest the
-    centreline of the thinner of the node's sides, or None.
+    """Where on a hinge's axis the joint lies: the point of the line ``c + s axis`` nearest (in least
+    squares) the centrelines of the node's sides that are narrower than its contour, or None where
+    none is (the contour is then the limb's cross-section, and its barycenter stays).
 
     The motion fixes a hinge's pivot in the plane of its bend only. A bone runs along the middle of
     its limb and its joint is on it, so the pivot is where the axis meets the bone: the centreline of
-    the limb (the barycenters of its rings of f, :func:`_centreline`) next to the node. Of the two
-    sides, the thinner one is the limb: at a limb's root the other side is the body, whose rings
-    surround the body's axis, not the bone's.
+    the limb (the barycenters of its rings of f, :func:`_centreline`) next to the node. A side whose
+    first ring is wider than :data:`_NARROWER` of the contour is not the limb the contour wraps: at a
+    limb's root it is the body, whose rings surround the body's axis, not the bone's.
 
     Parameters
     ----------
@@ -366,10 +367,9 @@ class LimbAnchors:
 
     def _rho(self, node):
         if node.id not in self.radius:
-            incident = {node.id: np.flatnonzero((self.edges == node.id).any(axis=1))}
-            one = _contour_radii(_Only(node), incident, self.segments, self.rest, self.f, self.min_points,
-                                 len(self.edges))
-            self.radius[node.id] = one.get(node.id)
+            incident = np.flatnonzero((self.edges == node.id).any(axis=1))
+            self.radius[node.id] = _contour_radius(node, incident, len(self.edges), self.segments, self.rest,
+                                                   self.f, self.min_points)
         return self.radius[node.id]
 
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2):
@@ -386,13 +386,6 @@ class LimbAnchors:
             return c, positions
         c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
         return c, positions
-
-
-class _Only:
-    """A stand-in skeleton holding one motion node, for :func:`_contour_radii`."""
-
-    def __init__(self, node):
-        self.motion_nodes = [node]
 
 
 def centre_disagreement(R1, t1, R2, t2, c) -> float:
@@ -440,7 +433,7 @@ def on_edges(segments: np.ndarray, edges: np.ndarray, n_edges: int) -> np.ndarra
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
                   max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
-                  fits: RigidFits | None = None):
+                  fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -471,6 +464,9 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         L_d of every vertex: each side is fitted on its most rigid vertices (see :func:`rigid_part`).
     fits : RigidFits, optional
         The fits of ``vertices`` to reuse (those of earlier rounds); by default a new one.
+    anchors : LimbAnchors, optional
+        Where hinges take their free coordinate, for this skeleton and ``segments``; given, it keeps the
+        contour radii computed here for its later calls; by default a new one.
 
     Returns
     -------
@@ -488,7 +484,10 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
-    anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece)
+    if anchors is None:
+        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece)
+    else:
+        anchors.radius.update(radius)
     fitted, bends = {}, {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
@@ -530,20 +529,27 @@ def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int) -> np.
     return rigid if len(rigid) >= min_points else index
 
 
-def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, n_edges=None) -> dict:
-    """Radius of every motion node's boundary contour: the distance from its barycenter to the vertices
-    nearest its level (nodes with too few vertices around are left out)."""
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int) -> dict:
+    """Radius of every motion node's boundary contour (:func:`_contour_radius`; nodes with too few
+    vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
-        near = on_edges(segments, incident[node.id], len(skeleton.edges) if n_edges is None else n_edges)
-        if near.sum() < 2 * min_points:
-            continue
-        df = np.abs(f - node.f)
-        close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
-        value = float(row_norms(rest[close] - node.positions[0]).mean())
-        if value > 0:
+        value = _contour_radius(node, incident[node.id], len(skeleton.edges), segments, rest, f, min_points)
+        if value is not None:
             radius[node.id] = value
     return radius
+
+
+def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int):
+    """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
+    nearest its level, or None when fewer than ``2 min_points`` vertices are around."""
+    near = on_edges(segments, incident, n_edges)
+    if near.sum() < 2 * min_points:
+        return None
+    df = np.abs(f - node.f)
+    close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
+    value = float(row_norms(rest[close] - node.positions[0]).mean())
+    return value if value > 0 else None
 
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
