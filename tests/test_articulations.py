@@ -50,6 +50,18 @@ def test_a_random_chain_gives_one_node_per_joint():
     assert fitted.recall == 1.0
 
 
+def test_a_wide_blend_read_twice_gives_one_node():
+    # random creature 32 (tuning seed; wide inverse-distance blends): the L_d profile of the joint
+    # limb4_1 peaks twice, 3.4% of the height apart, more than the limb's radius; the part between the
+    # two nodes has no rigid vertex, so they are one joint (articulations._one_bend)
+    animation = synth.generate_random(32)
+    assert animation.params["skinning"] == "wide"
+    result = _extract(animation)
+    fitted = evaluate(result.skeleton, animation).joint_positions
+    assert len(result.skeleton.motion_nodes) == int(animation.articulated.sum())
+    assert fitted.recall == 1.0 and fitted.precision == 1.0
+
+
 def test_limbs_that_do_not_move_give_no_articulation():
     # only the global rigid motion: no junction (shoulder, hip, tail root) and no segment bends
     animation = synth.generate("quadruped", faces=8000, frames=12, amplitude=0.0, seed=1)

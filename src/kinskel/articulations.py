@@ -23,7 +23,8 @@ articulation *is*: **two parts that each move rigidly, but not together**.
    varies by at least ``min_angle`` (the angle by which ``kinskel evaluate`` defines an articulation)
    and by :data:`NOISE_Z` standard errors of the fits; others are dropped.
 4. **One node per joint** (:func:`doubled_pairs`). Two motion nodes that bound the same rigid part with
-   joint centres closer than a contour radius are merged.
+   joint centres closer than a contour radius are merged; so are two nodes of one limb closer than a
+   contour's diameter when the part between them has no rigid vertex (a wide blend read twice).
 
 A node added by 1 or 2 takes its joint centre from the two parts its test separated
 (:func:`kinskel.joints.joint_centre`): where the contours of f do not follow the articulation (a hip),
@@ -45,7 +46,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
 from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
-                     joint_centre, on_edges, refine_joints, rigid_part, rotation_range,
+                     joint_centre, on_edges, refine_joints, RIGID_FACTOR, quantile, rigid_part, rotation_range,
                      sampled_frames)
 from .reeb import ReebGraph
 from .skeleton import Embedder
@@ -278,14 +279,18 @@ def _bending_contour(ctx: _Context, node: int, edge: int, rho: float):
     return int(ids[near][np.argmax(ctx.contour_deviation[ids[near]])])
 
 
-def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[tuple[int, int]]:
+def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None) -> list[tuple[int, int]]:
     """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
 
     Two motion nodes that bound the same rigid part (joined by skeleton edges through topological nodes
-    only) and whose joint centres (fitted, else the barycenters) lie closer than the smaller of their
+    only), whose joint centres (fitted, else the barycenters) lie closer than the smaller of their
     contour radii: the part between them is shorter than it is wide, which no rigid motion of its own can
     be told from the bending zone of one joint. This is why merging them is safe: two real joints closer
     than that are one joint for the data (the bending zone of a wide blend peaks twice, once each side).
+
+    With ``ctx`` (the tests' record, :func:`_context`), also the pairs whose centres lie closer than a
+    contour's diameter when the part between them is nowhere rigid (:func:`_one_bend`): a wide blend's two
+    peaks can lie that far apart, and a short bone between two real joints can be as short.
     """
     motion_nodes = skeleton.motion_nodes
     if len(motion_nodes) < 2:
@@ -314,9 +319,42 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list[
             if j <= i:
                 continue
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
-            if share and np.linalg.norm(centre[i] - centre[j]) < min(rho[i], rho[j]):
+            gap = np.linalg.norm(centre[i] - centre[j])
+            width = min(rho[i], rho[j])
+            if share and (gap < width or (ctx is not None and gap < 2.0 * width and
+                                          _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i],
+                                                    centre[j], rho[i], rho[j]))):
                 pairs.add((i, j))
     return sorted(pairs)
+
+
+def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: float) -> bool:
+    """Whether the part between two neighbouring motion nodes of one limb (no other part leaves it) is
+    nowhere rigid where the parts beyond them are: its L_d floor (10th percentile) above :data:`kinskel.joints.RIGID_FACTOR` times theirs
+    (each within ``margin + band`` radii of its node). Then it is one joint's bending zone, read twice
+    (a wide blend), not a bone: a bone between two real joints has rigid vertices, at the floor of its
+    neighbours'. Under noise every floor is the noise's, and no pair passes."""
+    piece = _rigid_pieces(ctx.edges, ctx.motion)
+    floors, middle = [], None
+    for node, other, c, rho in ((node_i, node_j, centre_i, rho_i), (node_j, node_i, centre_j, rho_j)):
+        sides = [side for _, side in _sides(ctx.edges, ctx.motion, node.id, piece)]
+        toward = [(ctx.edges[side] == other.id).any() for side in sides]
+        if len(sides) != 2 or sum(toward) != 1:
+            return False
+        middle = sides[toward.index(True)] if middle is None else middle
+        away = _members(ctx, sides[toward.index(False)]) & \
+            (row_norms(ctx.rest - c) <= (ctx.margin + ctx.band) * rho)
+        if away.sum() < ctx.min_points:
+            return False
+        floors.append(quantile(ctx.deviation[away], 0.1))
+    ends = np.unique(ctx.edges[middle])
+    degree = np.bincount(ctx.edges.ravel(), minlength=len(ctx.motion))[ends]
+    if set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id} or (degree[~ctx.motion[ends]] != 2).any():
+        return False  # not a stretch of one limb between the two: a body that other parts leave
+    between = _members(ctx, middle)
+    if between.sum() < ctx.min_points:
+        return False
+    return quantile(ctx.deviation[between], 0.1) > RIGID_FACTOR * max(floors)
 
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
@@ -770,7 +808,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
             break
         skeleton, segments, boundaries = build(order(boundaries[turns]))
     for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
-        pairs = doubled_pairs(skeleton, radius, boundaries)
+        ctx, _ = _context(reeb, boundaries, surface, f, contour_deviation, deviation, (skeleton, segments),
+                          1.0, 2.0, min_angle, 12, shared)
+        pairs = doubled_pairs(skeleton, radius, boundaries, ctx)
         if not pairs:
             break
         losers = _losers(skeleton, pairs, boundaries, contour_deviation)
