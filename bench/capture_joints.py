@@ -1,0 +1,501 @@
+"""Does the capture bend the joints kinskel misses? A measured study of samba and crane (issue 11).
+
+For every expected joint that kinskel misses on the two performance captures (samba: both hips; crane:
+both elbows, the wrist and the ankle it does not find), and for a joint it finds (a knee, a wrist) as a
+check of the measure, the two body parts either side of the joint are taken on the rest mesh (frame 0)
+along the limb, by f (kinskel's geodesic distance to the nearest feature point, which along a limb is
+the distance from the hand or foot tip), and each part's rigid motion is fitted over the frames
+(:func:`kinskel.geometry.rigid_motions`). The table gives, per joint:
+
+- ``range``: max - min over the frames of the angle between the two parts' axes (degrees; the bend as
+  :func:`kinskel.evaluate.articulations_from_joints` measures it, blind to a twist about a bone),
+  with ``twist`` held by the row: the same of the angle of the relative rotation ``R1_t^T R2_t`` (degrees,
+  from frame 0), and ``rot``: :func:`kinskel.joints.rotation_range`, the largest change of that rotation
+  between two frames, the bend kinskel's articulation tests compare with ``min_bend`` (5 degrees);
+- ``noise``: the standard error of that rotation from the fits' residuals, as kinskel computes it
+  (:func:`kinskel.joints.rotation_noise`); kinskel keeps a bend of at least max(5, 8 x noise);
+- each part's size (vertices, length in f) and fit residual (RMS over vertices and frames, in % of the
+  bounding-box diagonal): a rigid part leaves about the capture's noise, cloth much more;
+- what the tests that would have to propose it see there: the L_d profile along the limb (the contours'
+  RMS L_d, smoothed as :func:`kinskel.boundaries.motion_boundaries` smooths it; the prominence of the
+  nearest local maximum against the 0.1 x range a boundary needs), and the split test of
+  :func:`kinskel.articulations.split_boundaries` on the segment that holds the joint (a local maximum of
+  L_d within a contour radius; two rigid fits leaving < 0.5 of one fit's residual over the noise).
+
+A joint kinskel misses lies between two of its nodes (or a tip); where it is, the split is searched:
+the cut in that interval whose two parts (each at most ``PART`` long, ``GAP`` away from the cut and from
+the neighbouring joints) turn the most against each other. Left and right are those of the Fig. 4
+figures (``kinskel extract CAPTURE --figures``): +z is the figure's left on both captures.
+
+    python bench/capture_joints.py                 # both captures, table + docs/images/*-joints-bend.png
+    python bench/capture_joints.py --capture crane --no-figures
+
+Reads ../shared/data in place; about 30 s (two extractions of about 6 s each, then small fits).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import kinskel
+from kinskel.boundaries import prominent_peaks, smooth_profile
+from kinskel.geometry import rigid_motions
+from kinskel.joints import rotation_noise, rotation_range, sampled_frames
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+IMAGES = ROOT / "docs" / "images"
+
+GAP = 0.01
+"""Fraction of the bbox diagonal (about 2 cm): each part starts this far (in f) from the cut and from the
+neighbouring joints, outside the skin that folds at a joint."""
+PART = 0.08
+"""Fraction of the bbox diagonal: the longest a part reaches from the cut (about a forearm's length)."""
+MIN_PART = 0.02
+"""Fraction of the bbox diagonal: the shortest a part may be."""
+STEP = 0.004
+"""Fraction of the bbox diagonal: the spacing of the cuts tried in a search."""
+MIN_BEND, NOISE_Z = 5.0, 8.0  # kinskel's min_bend and articulations.NOISE_Z
+FOOT_HEIGHT = 0.2
+"""A tip lower than this fraction of the height is a foot; the highest tip is the head."""
+
+
+@dataclass
+class Joint:
+    """One joint of the study: on ``limb`` (``"hand+z"`` ...), between ``lo`` and ``hi``.
+
+    ``lo``/``hi`` name the neighbouring joints: ``"tip"``, ``("node", k)`` kinskel's k-th motion node on
+    the limb in order of f (negative: counted from the top, the limb's end at the body), or the name of a joint found earlier in the list. ``at`` fixes the cut
+    at kinskel's node (a found joint, for comparison) or in the ``"middle"`` of the window (a control:
+    a cut inside one rigid part, to see what the measure gives where nothing bends); else the cut is searched in the fraction
+    ``window`` of the interval. ``hip``: the upper part is the pelvis (a band of the body above the
+    legs), not the limb."""
+
+    name: str
+    limb: str
+    lo: object
+    hi: object
+    missed: bool = True
+    at: object = None
+    window: tuple = (0.0, 1.0)
+    hip: bool = False
+
+
+STUDIES = {
+    "samba": [
+        Joint("hip, fig. left", "foot+z", ("node", -2), ("node", -1), hip=True),
+        Joint("hip, fig. right", "foot-z", ("node", -2), ("node", -1), hip=True),
+        Joint("knee, fig. left (found)", "foot+z", ("node", -3), ("node", -1), missed=False,
+              at=("node", -2)),
+        Joint("mid-shank, fig. left (control)", "foot+z", ("node", -3), ("node", -2), missed=False,
+              at="middle"),
+    ],
+    "crane": [
+        Joint("elbow, fig. right", "hand-z", ("node", -2), ("node", -1)),
+        # searched where the other arm's wrist is (f 0.158 of 0.554): higher, the upper part reaches
+        # over the elbow
+        Joint("wrist, fig. left", "hand+z", "tip", ("node", -1), window=(0.1, 0.35)),
+        Joint("elbow, fig. left", "hand+z", "wrist, fig. left", ("node", -1)),
+        Joint("ankle, fig. right", "foot-z", "tip", ("node", -2), window=(0.05, 0.45)),
+        Joint("wrist, fig. right (found)", "hand-z", "tip", "elbow, fig. right", missed=False,
+              at=("node", -2)),
+        Joint("knee, fig. left (found)", "foot+z", ("node", -3), ("node", -1), missed=False,
+              at=("node", -2)),
+        Joint("mid-forearm, fig. right (control)", "hand-z", "wrist, fig. right (found)",
+              "elbow, fig. right", missed=False, at="middle"),
+        Joint("mid-shank, fig. right (control)", "foot-z", "ankle, fig. right", ("node", -2),
+              missed=False, at="middle", window=(0.0, 0.6)),  # its parts clear of the knee's bend
+    ],
+}
+"""What is studied on each capture. Pelvis of a hip: PELVIS. The node ranks, from the limb's top, are those of
+today's skeletons (printed with the table): samba's legs end at the dress's hem in a motion node, below
+it the knee; crane's fig.-right arm has a wrist and a shoulder node, its fig.-left arm only a shoulder
+node, its fig.-left leg an ankle, a knee and a hip node, its fig.-right leg a knee and a hip node."""
+PELVIS = (0.52, 0.60)
+"""Fractions of the height: the band of the body (limbs left out) that stands for the pelvis, just above
+the hip joints (about 0.5 of a standing person's height)."""
+
+
+@dataclass
+class Limb:
+    """A limb: its vertices (k,), their f (k,), its Reeb arcs, kinskel's motion nodes on it in order
+    of f (id, f, bend) from the tip, and f on every vertex (n,)."""
+
+    vertices: np.ndarray
+    f: np.ndarray
+    arcs: np.ndarray
+    nodes: list
+    field: np.ndarray
+
+
+@dataclass
+class Part:
+    """A rigid part: vertices (k,), its rotations from frame 0 (T, 3, 3), translations (T, 3), RMS
+    residual (fraction of the diagonal), rotation noise (radians), the span of f it covers, and its
+    axis (3,) at rest: a unit vector along the limb, towards higher f (the bone's direction)."""
+
+    vertices: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    residual: float
+    noise: float
+    span: tuple
+    axis: np.ndarray
+
+
+def fit_part(V: np.ndarray, vertices: np.ndarray, diagonal: float, f: np.ndarray | None = None,
+             span=(0.0, 0.0)) -> Part:
+    """The rigid motion of ``vertices`` over the frames of ``V`` (T, n, 3), from frame 0; its axis from
+    the centroid of its lowest quarter in ``f`` (n,) to that of its highest (the up axis y without f)."""
+    rest, moving = V[0, vertices], V[:, vertices]
+    R, t = rigid_motions(rest, moving)
+    error = np.einsum("tij,nj->tni", R, rest) + t[:, None] - moving          # (T, k, 3)
+    per_point = (error ** 2).sum(axis=2).mean(axis=0)                         # (k,)
+    if f is None:
+        axis = np.array([0.0, 1.0, 0.0])
+    else:
+        low, high = np.quantile(f[vertices], [0.25, 0.75])
+        axis = rest[f[vertices] >= high].mean(axis=0) - rest[f[vertices] <= low].mean(axis=0)
+        axis /= np.linalg.norm(axis)
+    return Part(vertices, R, t, float(np.sqrt(per_point.mean()) / diagonal),
+                rotation_noise(rest, per_point), span, axis)
+
+
+def bone_angle(first: Part, second: Part) -> np.ndarray:
+    """(T,) degrees: the angle between the two parts' axes in every frame (0: in line), as
+    :func:`kinskel.evaluate.articulations_from_joints` measures a joint (a twist about a bone does not
+    change it; a near-cylinder's twist is also what its rigid fit determines worst)."""
+    a = np.einsum("tij,j->ti", first.R, first.axis)
+    b = np.einsum("tij,j->ti", second.R, second.axis)
+    return np.degrees(np.arccos(np.clip(np.einsum("ti,ti->t", a, b), -1.0, 1.0)))
+
+
+def relative_angle(first: Part, second: Part) -> np.ndarray:
+    """(T,) degrees: the angle of the rotation of ``second`` relative to ``first`` in every frame (0 in
+    frame 0, where both rotations are the identity)."""
+    Q = np.einsum("tji,tjk->tik", first.R, second.R)
+    return np.degrees(np.arccos(np.clip((np.einsum("tii->t", Q) - 1.0) * 0.5, -1.0, 1.0)))
+
+
+def _chain(reeb, node: int, short: float) -> list:
+    """The arcs from the tip ``node`` up: through saddles lower than ``short`` in f (a foot's toe and
+    heel meet there), up to the first higher node."""
+    arcs = []
+    while True:
+        up = np.flatnonzero(reeb.arcs[:, 0] == node)
+        if len(up) == 0:
+            return arcs
+        arcs.append(int(up[0]))
+        node = int(reeb.arcs[up[0], 1])
+        if reeb.node_kind[node] != "saddle" or reeb.node_f[node] >= short:
+            return arcs
+
+
+def find_limbs(result, V: np.ndarray, diagonal: float) -> dict:
+    """``{"hand+z": Limb, "hand-z": ..., "foot+z": ..., "foot-z": ...}`` from the skeleton's tips (y up:
+    both captures stand on the y axis). A limb is the union of the Reeb arcs of its tips' chains."""
+    reeb, rest = result.reeb, V[0]
+    tips = [node for node in result.skeleton.topological_nodes if node.critical == "minimum"]
+    height = np.ptp(rest[:, 1])
+    head = max(tips, key=lambda node: node.position[1])
+    middle = np.median(rest[:, 2])
+    limbs: dict = {}
+    for node in tips:
+        if node is head:
+            continue
+        kind = "foot" if node.position[1] - rest[:, 1].min() < FOOT_HEIGHT * height else "hand"
+        name = kind + ("+z" if node.position[2] > middle else "-z")
+        reeb_node = int(np.flatnonzero(reeb.node_vertex == node.vertex)[0])
+        limbs.setdefault(name, set()).update(_chain(reeb, reeb_node, 0.1 * diagonal))
+    out = {}
+    for name, arcs in sorted(limbs.items()):
+        arcs = np.array(sorted(arcs))
+        vertices = np.flatnonzero(np.isin(reeb.vertex_arc, arcs))
+        nodes = sorted((node.f, node.id, node.bend) for node in result.skeleton.motion_nodes
+                       if node.arc in set(arcs.tolist()))
+        out[name] = Limb(vertices, result.f[vertices], arcs, [(i, f, b) for f, i, b in nodes], result.f)
+    return out
+
+
+def _bound(bound, limb: Limb, found: dict) -> float:
+    """The f of a neighbouring joint named as in :class:`Joint`."""
+    if bound == "tip":
+        return float(limb.f.min())
+    if isinstance(bound, tuple):
+        return float(limb.nodes[bound[1]][1])
+    return float(found[bound])
+
+
+def _band(limb: Limb, lo: float, hi: float) -> np.ndarray:
+    return limb.vertices[(limb.f >= lo) & (limb.f <= hi)]
+
+
+def _parts(limb: Limb, V, diagonal: float, cut: float, lo: float, hi: float):
+    """The parts either side of ``cut`` in the interval (lo, hi) of f, or None where one is too short."""
+    gap, reach = GAP * diagonal, PART * diagonal
+    below = (max(lo + gap, cut - gap - reach), cut - gap)
+    above = (cut + gap, min(hi - gap, cut + gap + reach))
+    if min(below[1] - below[0], above[1] - above[0]) < MIN_PART * diagonal:
+        return None
+    first, second = _band(limb, *below), _band(limb, *above)
+    if min(len(first), len(second)) < 12:
+        return None
+    return (fit_part(V, first, diagonal, limb.field, below),
+            fit_part(V, second, diagonal, limb.field, above))
+
+
+def _best_cut(joint: Joint, limb: Limb, V, diagonal: float, lo: float, hi: float):
+    """The cut in the joint's window of (lo, hi) whose parts turn the most against each other (the
+    range of their relative angle), with its parts; (None, None) when no cut leaves two parts."""
+    begin, end = lo + joint.window[0] * (hi - lo), lo + joint.window[1] * (hi - lo)
+    best, best_range = (None, None), -1.0
+    for cut in np.arange(begin, end, STEP * diagonal):  # a loop over a few tens of cuts
+        parts = _parts(limb, V, diagonal, cut, lo, hi)
+        if parts is not None and np.ptp(bone_angle(*parts)) > best_range:
+            best, best_range = (float(cut), parts), float(np.ptp(bone_angle(*parts)))
+    return best
+
+
+def pelvis(result, V: np.ndarray, limbs: dict, diagonal: float) -> Part:
+    """The pelvis: the vertices of the body (no limb) in the height band :data:`PELVIS`."""
+    rest = V[0]
+    y = (rest[:, 1] - rest[:, 1].min()) / np.ptp(rest[:, 1])
+    in_limb = np.zeros(len(rest), bool)
+    for limb in limbs.values():
+        in_limb[limb.vertices] = True
+    body = np.flatnonzero(~in_limb & (y >= PELVIS[0]) & (y <= PELVIS[1]) & (result.reeb.vertex_arc >= 0))
+    return fit_part(V, body, diagonal)
+
+
+def _contour_radius(V: np.ndarray, limb: Limb, cut: float, diagonal: float) -> float:
+    """The limb's radius at ``cut``: RMS distance of the vertices near that level of f from their
+    centroid (a contour's radius, as kinskel's tests scale their widths)."""
+    near = _band(limb, cut - 0.25 * GAP * diagonal, cut + 0.25 * GAP * diagonal)
+    ring = V[0, near]
+    return float(np.sqrt(((ring - ring.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+
+def profile_peak(result, limb: Limb, cut: float, radius: float) -> dict:
+    """The L_d profile of the limb's arc at ``cut`` as :func:`kinskel.boundaries.motion_boundaries` reads
+    it (the contours' RMS L_d in order of f, smoothed; not extended through the arc's nodes): the nearest
+    local maximum to ``cut``, its prominence and the prominence a boundary needs."""
+    reeb, params = result.reeb, result.params
+    root = np.sqrt(np.maximum(result.contour_deviation, 0.0))
+    sigma = params.boundary_smoothing * result.features.diameter / reeb.spacing
+    arcs = np.unique(reeb.contour_arc[reeb.contour_arc >= 0])
+    smoothed = {int(a): smooth_profile(root[reeb.arc_contours(a)], sigma) for a in arcs}
+    spread = np.ptp(np.concatenate(list(smoothed.values())))
+    near = np.abs(result.f[limb.vertices] - cut) < radius
+    arc = int(np.bincount(result.reeb.vertex_arc[limb.vertices[near]]).argmax())
+    ids, values = reeb.arc_contours(arc), smoothed[arc]
+    peaks, left, right = prominent_peaks(values, 0.0)
+    out = {"arc": arc, "levels": reeb.contour_f[ids], "profile": values, "needed": 0.1 * spread}
+    if len(peaks) == 0:
+        return {**out, "peak": None, "prominence": 0.0}
+    nearest = int(np.argmin(np.abs(reeb.contour_f[ids[peaks]] - cut)))
+    prominence = values[peaks] - np.maximum(values[left], values[right])
+    return {**out, "peak": float(reeb.contour_f[ids[peaks[nearest]]]),
+            "prominence": float(prominence[nearest])}
+
+
+def _sse(V: np.ndarray, vertices: np.ndarray, frames: np.ndarray) -> float:
+    """Squared residual of one rigid fit to ``vertices`` over ``frames``, summed over points and frames."""
+    rest, moving = V[0, vertices], V[frames][:, vertices]
+    R, t = rigid_motions(rest, moving)
+    return float(((np.einsum("tij,nj->tni", R, rest) + t[:, None] - moving) ** 2).sum())
+
+
+def split_test(result, V: np.ndarray, limb: Limb, cut: float, radius: float) -> dict:
+    """What :func:`kinskel.articulations.split_boundaries` sees cutting the segment that holds ``cut``
+    there: the nearest contour whose L_d is a local maximum within a contour radius (the only cuts
+    the test tries), and the two
+    parts' residual over one fit's, beyond the noise floor (< 0.5 makes a cut). Bending zones are not
+    left out here, so the ratio is an upper bound of the test's."""
+    near = _band(limb, cut - radius, cut + radius)
+    segment = int(np.bincount(result.segments[near][result.segments[near] >= 0]).argmax())
+    members = np.flatnonzero(result.segments == segment)
+    frames = sampled_frames(len(V))
+    noise_variance = float(np.quantile(result.deviation, 0.1)) / (2.0 * len(V))
+    floor = 3.0 * noise_variance * len(members) * len(frames)
+    lower, upper = members[result.f[members] < cut], members[result.f[members] >= cut]
+    whole = _sse(V, members, frames)
+    split = _sse(V, lower, frames) + _sse(V, upper, frames) if min(len(lower), len(upper)) >= 12 else whole
+    reeb = result.reeb
+    ids = reeb.arc_contours(int(np.bincount(reeb.vertex_arc[near]).argmax()))
+    level, values = reeb.contour_f[ids], result.contour_deviation[ids]
+    # the split test's rule: a contour whose L_d is the largest within a contour radius of it
+    near_levels = np.abs(level[:, None] - level[None, :]) <= radius
+    maxima = level[values >= np.where(near_levels, values[None, :], -np.inf).max(axis=1)]
+    nearest = float(maxima[np.argmin(np.abs(maxima - cut))]) if len(maxima) else None
+    return {"segment": segment, "members": len(members), "local_max": nearest,
+            "explained": (split - floor) / max(whole - floor, 1e-300)}
+
+
+def skirt(V: np.ndarray, limbs: dict, diagonal: float, body: Part) -> Part:
+    """The dress between the legs' top and the pelvis: the body's vertices (no limb) below the pelvis
+    band and above the legs."""
+    rest = V[0]
+    in_limb = np.zeros(len(rest), bool)
+    for limb in limbs.values():
+        in_limb[limb.vertices] = True
+    below = rest[:, 1] < V[0, body.vertices, 1].min()
+    return fit_part(V, np.flatnonzero(~in_limb & below), diagonal)
+
+
+def measure(result, V: np.ndarray, joint: Joint, limbs: dict, found: dict, diagonal: float) -> dict:
+    """One joint of the study: its parts, the relative angle over the frames, and the diagnostics."""
+    limb = limbs[joint.limb]
+    lo, hi = _bound(joint.lo, limb, found), _bound(joint.hi, limb, found)
+    row = {"joint": joint, "limb": limb, "interval": (lo, hi)}
+    if joint.hip:
+        gap = GAP * diagonal
+        thigh = fit_part(V, _band(limb, lo + gap, hi - gap), diagonal, limb.field, (lo + gap, hi - gap))
+        body = pelvis(result, V, limbs, diagonal)
+        row.update(cut=None, parts=(thigh, body), skirt=skirt(V, limbs, diagonal, body))
+    else:
+        if joint.at is not None:
+            middle = lo + 0.5 * (joint.window[0] + joint.window[1]) * (hi - lo)
+            cut = middle if joint.at == "middle" else _bound(joint.at, limb, found)
+            parts = _parts(limb, V, diagonal, cut, lo, hi)
+        else:
+            cut, parts = _best_cut(joint, limb, V, diagonal, lo, hi)
+        found[joint.name] = cut
+        radius = _contour_radius(V, limb, cut, diagonal)
+        row.update(cut=cut, parts=parts, radius=radius, profile=profile_peak(result, limb, cut, radius),
+                   split=split_test(result, V, limb, cut, radius))
+    first, second = row["parts"]
+    angle = bone_angle(first, second)
+    row.update(angle=angle, range=float(np.ptp(angle)), rot=rotation_range(first.R, second.R),
+               twist=float(np.ptp(relative_angle(first, second))),
+               noise=float(np.degrees(np.hypot(first.noise, second.noise))))
+    row["bends"] = row["range"] >= max(MIN_BEND, NOISE_Z * row["noise"])
+    return row
+
+
+def study(name: str) -> tuple:
+    """Extract the capture ``name`` and measure its joints; returns (result, V, limbs, rows)."""
+    data = np.load(DATA / f"{name}.npz")
+    V = data["vertices"].astype(np.float64)
+    result = kinskel.extract(V, data["faces"])
+    diagonal = float(np.linalg.norm(np.ptp(V[0], axis=0)))
+    limbs = find_limbs(result, V, diagonal)
+    found: dict = {}
+    rows = [measure(result, V, joint, limbs, found, diagonal) for joint in STUDIES[name]]
+    return result, V, limbs, rows, diagonal
+
+
+def _height(V: np.ndarray, part: Part) -> float:
+    rest = V[0]
+    return float((rest[part.vertices, 1].mean() - rest[:, 1].min()) / np.ptp(rest[:, 1]) * 100)
+
+
+def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: float) -> None:
+    print(f"\n{name}: {V.shape[0]} frames, {V.shape[1]} vertices, bbox diagonal {diagonal:.3f}")
+    for limb_name, limb in limbs.items():
+        nodes = ", ".join(f"{i} (f {f:.3f}, bend {b:.0f})" if b is not None else f"{i} (f {f:.3f})"
+                          for i, f, b in limb.nodes)
+        print(f"  {limb_name}: arcs {limb.arcs.tolist()}, {len(limb.vertices)} vertices, kinskel's motion "
+              f"nodes from the tip: {nodes}")
+    print("  joint                       cut f  parts: vertices, f span, height %, residual % diag"
+          "                  range   rot  noise >=max(5,8 noise)  profile peak (f, prominence/needed)  split test")
+    for row in rows:
+        first, second = row["parts"]
+        parts = "  |  ".join(f"{len(p.vertices):4d} v, " + (f"f {p.span[0]:.2f}-{p.span[1]:.2f}, "
+                             if p.span[1] > p.span[0] else "pelvis band,  ")
+                             + f"h {_height(V, p):4.1f}%, {100 * p.residual:.2f}%" for p in (first, second))
+        cut = "  -  " if row["cut"] is None else f"{row['cut']:.3f}"
+        line = (f"  {row['joint'].name:26s} {cut}  {parts}  {row['range']:5.1f} {row['rot']:5.1f} "
+                f"{row['noise']:5.2f}  {'yes' if row['bends'] else 'no ':3s}")
+        if row["cut"] is not None:
+            prof, split = row["profile"], row["split"]
+            peak = "none" if prof["peak"] is None else \
+                f"{prof['peak']:.3f}, {prof['prominence'] / prof['needed']:.2f}"
+            line += f"  arc {prof['arc']}: {peak:14s}"
+            if row["joint"].missed:
+                local = "none" if split["local_max"] is None else f"{split['local_max']:.3f}"
+                line += (f"  seg {split['segment']}: nearest L_d max {local} (radius "
+                         f"{row['radius']:.3f}), explained {split['explained']:.2f}")
+        else:
+            line += f"  dress (hem to pelvis): {len(row['skirt'].vertices)} v, residual " \
+                    f"{100 * row['skirt'].residual:.2f}%"
+        print(line)
+
+
+def figure(name: str, rows: list, out: Path) -> None:
+    """Relative angle over the frames per joint (left), part residuals (middle), L_d profiles (right)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (left, middle, right) = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [3, 2, 3]})
+    colours = plt.cm.tab10(np.arange(len(rows)))
+    for row, colour in zip(rows, colours):
+        style = "-" if row["joint"].missed else ":"
+        left.plot(row["angle"], style, color=colour, lw=1.6,
+                  label=f"{row['joint'].name}: range {row['range']:.0f}°")
+    left.set(xlabel="frame", ylabel="angle between the two parts' axes (°)",
+             title=f"{name}: bend of each joint (solid: missed; dotted: found, controls)")
+    left.legend(fontsize=7, loc="upper left")
+    labels = [row["joint"].name.replace(" (found)", "*") for row in rows]
+    below = [100 * row["parts"][0].residual for row in rows]
+    above = [100 * row["parts"][1].residual for row in rows]
+    x = np.arange(len(rows))
+    middle.bar(x - 0.2, below, 0.4, label="part below (distal)")
+    middle.bar(x + 0.2, above, 0.4, label="part above (pelvis for a hip)")
+    for row in rows:
+        if "skirt" in row:
+            middle.axhline(100 * row["skirt"].residual, color="k", ls="--", lw=1,
+                           label="dress, hem to pelvis (one fit)")
+            break
+    middle.set_xticks(x, labels, rotation=30, ha="right", fontsize=7)
+    middle.set(ylabel="rigid-fit residual (% of bbox diagonal)", title="how rigid each part is")
+    middle.legend(fontsize=7)
+    drawn = set()
+    for row, colour in zip(rows, colours):
+        if row["cut"] is None:
+            continue
+        prof = row["profile"]
+        if prof["arc"] not in drawn:  # one curve per arc, in the colour of its first joint
+            drawn.add(prof["arc"])
+            right.plot(prof["levels"], prof["profile"], color=colour, lw=1.2,
+                       label=f"{row['joint'].limb} (arc {prof['arc']})")
+        right.axvline(row["cut"], color=colour, ls="-" if row["joint"].missed else ":", lw=1)
+        right.plot([f for _, f, _ in row["limb"].nodes], np.interp([f for _, f, _ in row["limb"].nodes],
+                   prof["levels"], prof["profile"]), "o", color=colour, ms=4)
+    right.set(xlabel="f (geodesic distance from the tip)", ylabel="contour RMS L_d, smoothed",
+              title="L_d along the limb (dots: kinskel's nodes; lines: the cuts)")
+    right.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    print(f"  wrote {out}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--capture", choices=sorted(STUDIES), action="append",
+                        help="capture to study (repeatable; default both)")
+    parser.add_argument("--no-figures", action="store_true", help="print the table only")
+    parser.add_argument("--images", type=Path, default=IMAGES, help="folder of the figures")
+    args = parser.parse_args(argv)
+    for name in args.capture or sorted(STUDIES):
+        if not (DATA / f"{name}.npz").is_file():
+            print(f"capture_joints: {DATA / name}.npz not found (the captures are read in place)",
+                  file=sys.stderr)
+            return 2
+        start = time.perf_counter()
+        result, V, limbs, rows, diagonal = study(name)
+        print_table(name, V, limbs, rows, diagonal)
+        if not args.no_figures:
+            figure(name, rows, args.images / f"{name}-joints-bend.png")
+        print(f"  ({time.perf_counter() - start:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
