@@ -7,11 +7,10 @@ along the limb, by f (kinskel's geodesic distance to the nearest feature point, 
 the distance from the hand or foot tip), and each part's rigid motion is fitted over the frames
 (:func:`kinskel.geometry.rigid_motions`). The table gives, per joint:
 
-- ``range``: max - min over the frames of the angle between the two parts' axes (degrees; the bend as
-  :func:`kinskel.evaluate.articulations_from_joints` measures it, blind to a twist about a bone),
-  with ``twist`` held by the row: the same of the angle of the relative rotation ``R1_t^T R2_t`` (degrees,
-  from frame 0), and ``rot``: :func:`kinskel.joints.rotation_range`, the largest change of that rotation
-  between two frames, the bend kinskel's articulation tests compare with ``min_bend`` (5 degrees);
+- ``range``: max - min over the frames of the angle between the two parts' axes (degrees): the bend as
+  :func:`kinskel.evaluate.articulations_from_joints` measures a joint, blind to a twist about a bone;
+  ``rot``: :func:`kinskel.joints.rotation_range` of the relative rotation ``R1_t^T R2_t`` (twist
+  included), the bend kinskel's articulation tests compare with ``min_bend`` (5 degrees);
 - ``noise``: the standard error of that rotation from the fits' residuals, as kinskel computes it
   (:func:`kinskel.joints.rotation_noise`); kinskel keeps a bend of at least max(5, 8 x noise);
 - each part's size (vertices, length in f) and fit residual (RMS over vertices and frames, in % of the
@@ -27,10 +26,14 @@ the cut in that interval whose two parts (each at most ``PART`` long, ``GAP`` aw
 the neighbouring joints) turn the most against each other. Left and right are those of the Fig. 4
 figures (``kinskel extract CAPTURE --figures``): +z is the figure's left on both captures.
 
+Controls: a cut in the middle of a bone (a forearm, a shank) gives what the measure reads where nothing
+bends (8-13 degrees here: the captured surfaces are not rigid on the bones, cloth and fitting slide), so
+a joint bends when its range stands clear of its capture's controls, not merely above 5 degrees.
+
     python bench/capture_joints.py                 # both captures, table + docs/images/*-joints-bend.png
     python bench/capture_joints.py --capture crane --no-figures
 
-Reads ../shared/data in place; about 30 s (two extractions of about 6 s each, then small fits).
+Reads ../shared/data in place; about 25 s at a load of 5 on 2 cores (two extractions, then small fits).
 """
 
 from __future__ import annotations
@@ -314,7 +317,8 @@ def _sse(V: np.ndarray, vertices: np.ndarray, frames: np.ndarray) -> float:
 def split_test(result, V: np.ndarray, limb: Limb, cut: float, radius: float) -> dict:
     """What :func:`kinskel.articulations.split_boundaries` sees cutting the segment that holds ``cut``
     there: the nearest contour whose L_d is a local maximum within a contour radius (the only cuts
-    the test tries), and the two
+    the test tries), how many contour radii it leaves to the segment's nearer end (the test needs 2),
+    and the two
     parts' residual over one fit's, beyond the noise floor (< 0.5 makes a cut). Bending zones are not
     left out here, so the ratio is an upper bound of the test's."""
     near = _band(limb, cut - radius, cut + radius)
@@ -333,7 +337,10 @@ def split_test(result, V: np.ndarray, limb: Limb, cut: float, radius: float) -> 
     near_levels = np.abs(level[:, None] - level[None, :]) <= radius
     maxima = level[values >= np.where(near_levels, values[None, :], -np.inf).max(axis=1)]
     nearest = float(maxima[np.argmin(np.abs(maxima - cut))]) if len(maxima) else None
-    return {"segment": segment, "members": len(members), "local_max": nearest,
+    ends = np.sort([result.skeleton.nodes[k].f for k in result.skeleton.edges[segment]])
+    room = (nearest if nearest is not None else cut) - ends  # the test's cut: each part 2 radii long
+    return {"segment": segment, "members": len(members), "local_max": nearest, "ends": ends,
+            "room": float(min(room[0], -room[1]) / radius),
             "explained": (split - floor) / max(whole - floor, 1e-300)}
 
 
@@ -419,8 +426,9 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
             line += f"  arc {prof['arc']}: {peak:14s}"
             if row["joint"].missed:
                 local = "none" if split["local_max"] is None else f"{split['local_max']:.3f}"
-                line += (f"  seg {split['segment']}: nearest L_d max {local} (radius "
-                         f"{row['radius']:.3f}), explained {split['explained']:.2f}")
+                line += (f"  seg {split['segment']} (f {split['ends'][0]:.3f}-{split['ends'][1]:.3f}): "
+                         f"nearest L_d max {local} (radius {row['radius']:.3f}, {split['room']:.1f} "
+                         f"radii from the segment's nearer end), explained {split['explained']:.2f}")
         else:
             line += f"  dress (hem to pelvis): {len(row['skirt'].vertices)} v, residual " \
                     f"{100 * row['skirt'].residual:.2f}%"
