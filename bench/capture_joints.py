@@ -5,7 +5,9 @@ both elbows, the wrist and the ankle it does not find), and for a joint it finds
 check of the measure, the two body parts either side of the joint are taken on the rest mesh (frame 0)
 along the limb, by f (kinskel's geodesic distance to the nearest feature point, which along a limb is
 the distance from the hand or foot tip), and each part's rigid motion is fitted over the frames
-(:func:`kinskel.geometry.rigid_motions`). The table gives, per joint:
+(:func:`kinskel.geometry.rigid_motions`). A hip of samba has no thigh surface to fit (the dress
+reaches the knees): its bend is that of the thigh's direction, from a hip point of the pelvis to the
+knee (the leg's top ring, under the hem), in the pelvis's frame. The table gives, per joint:
 
 - ``range``: max - min over the frames of the angle between the two parts' axes (degrees): the bend as
   :func:`kinskel.evaluate.articulations_from_joints` measures a joint, blind to a twist about a bone;
@@ -77,8 +79,8 @@ class Joint:
     the limb in order of f (negative: counted from the top, the limb's end at the body), or the name of a joint found earlier in the list. ``at`` fixes the cut
     at kinskel's node (a found joint, for comparison) or in the ``"middle"`` of the window (a control:
     a cut inside one rigid part, to see what the measure gives where nothing bends); else the cut is searched in the fraction
-    ``window`` of the interval. ``hip``: the upper part is the pelvis (a band of the body above the
-    legs), not the limb."""
+    ``window`` of the interval. ``hip``: a hip under a dress, measured from the knee's path in the
+    pelvis's frame (:func:`_hip_row`)."""
 
     name: str
     limb: str
@@ -94,7 +96,7 @@ STUDIES = {
     "samba": [
         Joint("hip, fig. left", "foot+z", ("node", -2), ("node", -1), hip=True),
         Joint("hip, fig. right", "foot-z", ("node", -2), ("node", -1), hip=True),
-        Joint("knee, fig. left (found)", "foot+z", ("node", -3), ("node", -1), missed=False,
+        Joint("'knee' node, fig. left (found)", "foot+z", ("node", -3), ("node", -1), missed=False,
               at=("node", -2)),
         Joint("mid-shank, fig. left (control)", "foot+z", ("node", -3), ("node", -2), missed=False,
               at="middle"),
@@ -355,33 +357,62 @@ def skirt(V: np.ndarray, limbs: dict, diagonal: float, body: Part) -> Part:
     return fit_part(V, np.flatnonzero(~in_limb & below), diagonal)
 
 
+HIP_HEIGHT = 0.5
+"""Fraction of the height: where the hip joint stands at rest (a standing person's hip centre, about
+half the height), above the knee."""
+
+
+def _hip_row(result, V: np.ndarray, limb: Limb, limbs: dict, hi: float, diagonal: float) -> dict:
+    """A hip under a dress: the thigh has no surface of its own, so its direction is that from the hip
+    (a point of the pelvis, :data:`HIP_HEIGHT` above the floor over the knee at rest) to the knee (the
+    centroid of the leg's top ring, just below the hem at ``hi``), seen in the pelvis's frame."""
+    gap = GAP * diagonal
+    knee = fit_part(V, _band(limb, hi - 3 * gap, hi - gap), diagonal, limb.field, (hi - 3 * gap, hi - gap))
+    body = pelvis(result, V, limbs, diagonal)
+    rest = V[0]
+    knee_path = V[:, knee.vertices].mean(axis=1)                                  # (T, 3)
+    hip = knee_path[0].copy()
+    hip[1] = rest[:, 1].min() + HIP_HEIGHT * np.ptp(rest[:, 1])
+    thigh = np.einsum("tji,tj->ti", body.R, knee_path - body.t) - hip             # (T, 3), pelvis frame
+    length = np.linalg.norm(thigh, axis=1)
+    angle = np.degrees(np.arccos(np.clip(-thigh[:, 1] / length, -1.0, 1.0)))     # 0: hanging straight
+    return {"cut": None, "parts": (knee, body), "skirt": skirt(V, limbs, diagonal, body), "angle": angle,
+            "thigh": (float(length.mean()), float(length.std()))}
+
+
+def _cut_row(result, V: np.ndarray, joint: Joint, limb: Limb, lo: float, hi: float, found: dict,
+             diagonal: float) -> dict:
+    """A joint along a limb: the parts either side of its cut (fixed or searched) and their bend."""
+    if joint.at is not None:
+        middle = lo + 0.5 * (joint.window[0] + joint.window[1]) * (hi - lo)
+        cut = middle if joint.at == "middle" else _bound(joint.at, limb, found)
+        parts = _parts(limb, V, diagonal, cut, lo, hi)
+    else:
+        cut, parts = _best_cut(joint, limb, V, diagonal, lo, hi)
+    if parts is None:
+        raise ValueError(f"{joint.name}: no two parts of at least {MIN_PART} x the diagonal either side "
+                         f"of f={cut} in ({lo:.3f}, {hi:.3f})")
+    found[joint.name] = cut
+    radius = _contour_radius(V, limb, cut, diagonal)
+    first, second = parts
+    return {"cut": cut, "parts": parts, "radius": radius, "angle": bone_angle(first, second),
+            "profile": profile_peak(result, limb, cut, radius), "split": split_test(result, V, limb, cut, radius),
+            "rot": rotation_range(first.R, second.R), "twist": float(np.ptp(relative_angle(first, second))),
+            "noise": float(np.degrees(np.hypot(first.noise, second.noise)))}
+
+
 def measure(result, V: np.ndarray, joint: Joint, limbs: dict, found: dict, diagonal: float) -> dict:
-    """One joint of the study: its parts, the relative angle over the frames, and the diagnostics."""
+    """One joint of the study: its parts, the bend over the frames, and the diagnostics."""
     limb = limbs[joint.limb]
     lo, hi = _bound(joint.lo, limb, found), _bound(joint.hi, limb, found)
-    row = {"joint": joint, "limb": limb, "interval": (lo, hi)}
+    row = {"joint": joint, "limb": limb, "interval": (lo, hi), "rot": np.nan, "twist": np.nan,
+           "noise": np.nan}
     if joint.hip:
-        gap = GAP * diagonal
-        thigh = fit_part(V, _band(limb, lo + gap, hi - gap), diagonal, limb.field, (lo + gap, hi - gap))
-        body = pelvis(result, V, limbs, diagonal)
-        row.update(cut=None, parts=(thigh, body), skirt=skirt(V, limbs, diagonal, body))
+        row.update(_hip_row(result, V, limb, limbs, hi, diagonal))
     else:
-        if joint.at is not None:
-            middle = lo + 0.5 * (joint.window[0] + joint.window[1]) * (hi - lo)
-            cut = middle if joint.at == "middle" else _bound(joint.at, limb, found)
-            parts = _parts(limb, V, diagonal, cut, lo, hi)
-        else:
-            cut, parts = _best_cut(joint, limb, V, diagonal, lo, hi)
-        found[joint.name] = cut
-        radius = _contour_radius(V, limb, cut, diagonal)
-        row.update(cut=cut, parts=parts, radius=radius, profile=profile_peak(result, limb, cut, radius),
-                   split=split_test(result, V, limb, cut, radius))
-    first, second = row["parts"]
-    angle = bone_angle(first, second)
-    row.update(angle=angle, range=float(np.ptp(angle)), rot=rotation_range(first.R, second.R),
-               twist=float(np.ptp(relative_angle(first, second))),
-               noise=float(np.degrees(np.hypot(first.noise, second.noise))))
-    row["bends"] = row["range"] >= max(MIN_BEND, NOISE_Z * row["noise"])
+        row.update(_cut_row(result, V, joint, limb, lo, hi, found, diagonal))
+    row["range"] = float(np.ptp(row["angle"]))
+    row["bends"] = row["range"] >= max(MIN_BEND, NOISE_Z * np.nan_to_num(row["noise"]))
     return row
 
 
@@ -430,56 +461,93 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
                          f"nearest L_d max {local} (radius {row['radius']:.3f}, {split['room']:.1f} "
                          f"radii from the segment's nearer end), explained {split['explained']:.2f}")
         else:
-            line += f"  dress (hem to pelvis): {len(row['skirt'].vertices)} v, residual " \
-                    f"{100 * row['skirt'].residual:.2f}%"
+            line += (f"  thigh (hip to knee) {row['thigh'][0]:.3f} +- {row['thigh'][1]:.3f}; dress (hem to "
+                     f"pelvis): {len(row['skirt'].vertices)} v, residual {100 * row['skirt'].residual:.2f}%")
         print(line)
 
 
-def figure(name: str, rows: list, out: Path) -> None:
-    """Relative angle over the frames per joint (left), part residuals (middle), L_d profiles (right)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (left, middle, right) = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [3, 2, 3]})
-    colours = plt.cm.tab10(np.arange(len(rows)))
+SCAN = 0.04
+"""Fraction of the bbox diagonal: the length of each part in the bend profile along a limb."""
+
+
+def bend_profile(limb: Limb, V: np.ndarray, diagonal: float) -> tuple[np.ndarray, np.ndarray]:
+    """The bend along a limb: for cuts every :data:`STEP` in f, the range of the angle between the axes
+    of the two parts :data:`SCAN` long either side (:data:`GAP` away); (cuts (K,), ranges (K,))."""
+    gap, reach = GAP * diagonal, SCAN * diagonal
+    cuts = np.arange(limb.f.min() + gap + MIN_PART * diagonal, limb.f.max() - gap - MIN_PART * diagonal,
+                     STEP * diagonal)
+    ranges = np.full(len(cuts), np.nan)
+    for k, cut in enumerate(cuts):  # a loop over a hundred cuts, each two small fits
+        first, second = _band(limb, cut - gap - reach, cut - gap), _band(limb, cut + gap, cut + gap + reach)
+        if min(len(first), len(second)) >= 12:
+            ranges[k] = np.ptp(bone_angle(fit_part(V, first, diagonal, limb.field),
+                                          fit_part(V, second, diagonal, limb.field)))
+    return cuts, ranges
+
+
+def _angle_panel(ax, name: str, rows: list, colours) -> None:
     for row, colour in zip(rows, colours):
-        style = "-" if row["joint"].missed else ":"
-        left.plot(row["angle"], style, color=colour, lw=1.6,
-                  label=f"{row['joint'].name}: range {row['range']:.0f}°")
-    left.set(xlabel="frame", ylabel="angle between the two parts' axes (°)",
-             title=f"{name}: bend of each joint (solid: missed; dotted: found, controls)")
-    left.legend(fontsize=7, loc="upper left")
+        ax.plot(row["angle"], "-" if row["joint"].missed else ":", color=colour, lw=1.6,
+                label=f"{row['joint'].name}: range {row['range']:.0f}°")
+    ax.set(xlabel="frame", ylabel="angle between the two parts' axes (°)",
+           title=f"{name}: bend of each joint (solid: missed)")
+    ax.legend(fontsize=7, loc="upper left", framealpha=0.6)
+
+
+def _residual_panel(ax, rows: list) -> None:
     labels = [row["joint"].name.replace(" (found)", "*") for row in rows]
-    below = [100 * row["parts"][0].residual for row in rows]
-    above = [100 * row["parts"][1].residual for row in rows]
     x = np.arange(len(rows))
-    middle.bar(x - 0.2, below, 0.4, label="part below (distal)")
-    middle.bar(x + 0.2, above, 0.4, label="part above (pelvis for a hip)")
-    for row in rows:
-        if "skirt" in row:
-            middle.axhline(100 * row["skirt"].residual, color="k", ls="--", lw=1,
-                           label="dress, hem to pelvis (one fit)")
-            break
-    middle.set_xticks(x, labels, rotation=30, ha="right", fontsize=7)
-    middle.set(ylabel="rigid-fit residual (% of bbox diagonal)", title="how rigid each part is")
-    middle.legend(fontsize=7)
+    ax.bar(x - 0.2, [100 * row["parts"][0].residual for row in rows], 0.4, label="part below (a hip: the leg below the hem)")
+    ax.bar(x + 0.2, [100 * row["parts"][1].residual for row in rows], 0.4,
+           label="part above (pelvis for a hip)")
+    dress = [row["skirt"] for row in rows if "skirt" in row]
+    if dress:
+        ax.axhline(100 * dress[0].residual, color="k", ls="--", lw=1, label="dress, hem to pelvis (one fit)")
+    ax.set_xticks(x, labels, rotation=30, ha="right", fontsize=7)
+    ax.set(ylabel="rigid-fit residual (% of bbox diagonal)", title="how rigid each part is (*: found)")
+    ax.legend(fontsize=7)
+
+
+def _limb_panels(bend_ax, profile_ax, rows: list, colours, V: np.ndarray, diagonal: float) -> None:
+    """Per studied limb: the bend along it (``bend_ax``) and its L_d profile (``profile_ax``), with the
+    cuts (lines: solid missed, dotted found or control) and kinskel's nodes (dots)."""
     drawn = set()
     for row, colour in zip(rows, colours):
         if row["cut"] is None:
             continue
-        prof = row["profile"]
-        if prof["arc"] not in drawn:  # one curve per arc, in the colour of its first joint
-            drawn.add(prof["arc"])
-            right.plot(prof["levels"], prof["profile"], color=colour, lw=1.2,
-                       label=f"{row['joint'].limb} (arc {prof['arc']})")
-        right.axvline(row["cut"], color=colour, ls="-" if row["joint"].missed else ":", lw=1)
-        right.plot([f for _, f, _ in row["limb"].nodes], np.interp([f for _, f, _ in row["limb"].nodes],
-                   prof["levels"], prof["profile"]), "o", color=colour, ms=4)
-    right.set(xlabel="f (geodesic distance from the tip)", ylabel="contour RMS L_d, smoothed",
-              title="L_d along the limb (dots: kinskel's nodes; lines: the cuts)")
-    right.legend(fontsize=7)
+        limb, prof = row["limb"], row["profile"]
+        nodes = np.array([f for _, f, _ in limb.nodes])
+        if row["joint"].limb not in drawn:  # one curve per limb, in the colour of its first joint
+            drawn.add(row["joint"].limb)
+            cuts, ranges = bend_profile(limb, V, diagonal)
+            bend_ax.plot(cuts, ranges, color=colour, lw=1.2, label=row["joint"].limb)
+            bend_ax.plot(nodes, np.interp(nodes, cuts, ranges), "o", color=colour, ms=4)
+            profile_ax.plot(prof["levels"], prof["profile"], color=colour, lw=1.2,
+                            label=f"{row['joint'].limb} (arc {prof['arc']})")
+            profile_ax.plot(nodes, np.interp(nodes, prof["levels"], prof["profile"]), "o", color=colour,
+                            ms=4)
+        for ax in (bend_ax, profile_ax):
+            ax.axvline(row["cut"], color=colour, ls="-" if row["joint"].missed else ":", lw=1)
+    bend_ax.set(xlabel="f (geodesic distance from the tip)", ylabel="bend range (°)",
+                title=f"bend along the limb (parts {SCAN:g} x diagonal long)")
+    profile_ax.set(xlabel="f (geodesic distance from the tip)", ylabel="contour RMS L_d, smoothed",
+                   title="L_d along the limb (dots: kinskel's nodes)")
+    bend_ax.legend(fontsize=7)
+    profile_ax.legend(fontsize=7)
+
+
+def figure(name: str, rows: list, V: np.ndarray, diagonal: float, out: Path) -> None:
+    """Bend over the frames per joint, part residuals, bend and L_d profiles along the limbs."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4.8), gridspec_kw={"width_ratios": [3, 2, 3, 3]})
+    colours = plt.cm.tab10(np.arange(len(rows)))
+    _angle_panel(axes[0], name, rows, colours)
+    _residual_panel(axes[1], rows)
+    _limb_panels(axes[2], axes[3], rows, colours, V, diagonal)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=100)
     plt.close(fig)
     print(f"  wrote {out}")
 
@@ -500,7 +568,7 @@ def main(argv=None) -> int:
         result, V, limbs, rows, diagonal = study(name)
         print_table(name, V, limbs, rows, diagonal)
         if not args.no_figures:
-            figure(name, rows, args.images / f"{name}-joints-bend.png")
+            figure(name, rows, V, diagonal, args.images / f"{name}-joints-bend.png")
         print(f"  ({time.perf_counter() - start:.1f} s)")
     return 0
 
