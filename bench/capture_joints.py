@@ -28,6 +28,10 @@ the cut in that interval whose two parts (each at most ``PART`` long, ``GAP`` aw
 the neighbouring joints) turn the most against each other. Left and right are those of the Fig. 4
 figures (``kinskel extract CAPTURE --figures``): +z is the figure's left on both captures.
 
+Checks: crane has one motion node per arm above the wrist's (the README's shoulders); the arm above the
+elbow's cut (that node's part) is measured against the chest, to see whether that node could stand for
+both joints.
+
 Controls: a cut in the middle of a bone (a forearm, a shank) gives what the measure reads where nothing
 bends (8-13 degrees here: the captured surfaces are not rigid on the bones, cloth and fitting slide), so
 a joint bends when its range stands clear of its capture's controls, not merely above 5 degrees.
@@ -76,11 +80,14 @@ class Joint:
     """One joint of the study: on ``limb`` (``"hand+z"`` ...), between ``lo`` and ``hi``.
 
     ``lo``/``hi`` name the neighbouring joints: ``"tip"``, ``("node", k)`` kinskel's k-th motion node on
-    the limb in order of f (negative: counted from the top, the limb's end at the body), or the name of a joint found earlier in the list. ``at`` fixes the cut
-    at kinskel's node (a found joint, for comparison) or in the ``"middle"`` of the window (a control:
-    a cut inside one rigid part, to see what the measure gives where nothing bends); else the cut is searched in the fraction
-    ``window`` of the interval. ``hip``: a hip under a dress, measured from the knee's path in the
-    pelvis's frame (:func:`_hip_row`)."""
+    the limb in order of f (negative: counted from the top, the limb's end at the body), or the name of a
+    joint found earlier in the list. ``at`` fixes the cut at kinskel's node (a found joint, for
+    comparison) or in the ``"middle"`` of the window (a control: a cut inside one rigid part, to see what
+    the measure gives where nothing bends); else the cut is searched in the fraction ``window`` of the
+    interval. ``hip``: a hip under a dress, measured from the knee's path in the pelvis's frame
+    (:func:`_hip_row`); ``shoulder``: the limb above ``lo`` (to the arc's end) against the chest
+    (:data:`CHEST`), whose axis is the up axis. ``plot``: drawn in the figure's first panel (the table
+    has every joint)."""
 
     name: str
     limb: str
@@ -90,6 +97,8 @@ class Joint:
     at: object = None
     window: tuple = (0.0, 1.0)
     hip: bool = False
+    shoulder: bool = False
+    plot: bool = True
 
 
 STUDIES = {
@@ -109,9 +118,13 @@ STUDIES = {
         Joint("elbow, fig. left", "hand+z", "wrist, fig. left", ("node", -1)),
         Joint("ankle, fig. right", "foot-z", "tip", ("node", -2), window=(0.05, 0.45)),
         Joint("wrist, fig. right (found)", "hand-z", "tip", "elbow, fig. right", missed=False,
-              at=("node", -2)),
+              at=("node", -2), plot=False),
         Joint("knee, fig. left (found)", "foot+z", ("node", -3), ("node", -1), missed=False,
               at=("node", -2)),
+        Joint("shoulder, fig. right (check)", "hand-z", "elbow, fig. right", "tip", missed=False,
+              shoulder=True, plot=False),
+        Joint("shoulder, fig. left (check)", "hand+z", "elbow, fig. left", "tip", missed=False,
+              shoulder=True, plot=False),
         Joint("mid-forearm, fig. right (control)", "hand-z", "wrist, fig. right (found)",
               "elbow, fig. right", missed=False, at="middle"),
         Joint("mid-shank, fig. right (control)", "foot-z", "ankle, fig. right", ("node", -2),
@@ -123,6 +136,9 @@ today's skeletons (printed with the table): samba's legs end at the dress's hem 
 it the knee; crane's fig.-right arm has a wrist and a shoulder node, its fig.-left arm only a shoulder
 node, its fig.-left leg an ankle, a knee and a hip node, its fig.-right leg a knee and a hip node."""
 PELVIS = (0.52, 0.60)
+CHEST = (0.57, 0.69)
+"""Fractions of the height: the band of crane's body (arms left out) that stands for the chest, below
+the shoulders (its arms leave the body above it)."""
 """Fractions of the height: the band of the body (limbs left out) that stands for the pelvis, just above
 the hip joints (about 0.5 of a standing person's height)."""
 
@@ -267,14 +283,15 @@ def _best_cut(joint: Joint, limb: Limb, V, diagonal: float, lo: float, hi: float
     return best
 
 
-def pelvis(result, V: np.ndarray, limbs: dict, diagonal: float) -> Part:
-    """The pelvis: the vertices of the body (no limb) in the height band :data:`PELVIS`."""
+def body_band(result, V: np.ndarray, limbs: dict, diagonal: float, band: tuple) -> Part:
+    """The vertices of the body (no limb) in the height ``band`` (fractions of the height), fitted: the
+    pelvis (:data:`PELVIS`) or the chest (:data:`CHEST`)."""
     rest = V[0]
     y = (rest[:, 1] - rest[:, 1].min()) / np.ptp(rest[:, 1])
     in_limb = np.zeros(len(rest), bool)
     for limb in limbs.values():
         in_limb[limb.vertices] = True
-    body = np.flatnonzero(~in_limb & (y >= PELVIS[0]) & (y <= PELVIS[1]) & (result.reeb.vertex_arc >= 0))
+    body = np.flatnonzero(~in_limb & (y >= band[0]) & (y <= band[1]) & (result.reeb.vertex_arc >= 0))
     return fit_part(V, body, diagonal)
 
 
@@ -368,7 +385,7 @@ def _hip_row(result, V: np.ndarray, limb: Limb, limbs: dict, hi: float, diagonal
     centroid of the leg's top ring, just below the hem at ``hi``), seen in the pelvis's frame."""
     gap = GAP * diagonal
     knee = fit_part(V, _band(limb, hi - 3 * gap, hi - gap), diagonal, limb.field, (hi - 3 * gap, hi - gap))
-    body = pelvis(result, V, limbs, diagonal)
+    body = body_band(result, V, limbs, diagonal, PELVIS)
     rest = V[0]
     knee_path = V[:, knee.vertices].mean(axis=1)                                  # (T, 3)
     hip = knee_path[0].copy()
@@ -396,7 +413,8 @@ def _cut_row(result, V: np.ndarray, joint: Joint, limb: Limb, lo: float, hi: flo
     radius = _contour_radius(V, limb, cut, diagonal)
     first, second = parts
     return {"cut": cut, "parts": parts, "radius": radius, "angle": bone_angle(first, second),
-            "profile": profile_peak(result, limb, cut, radius), "split": split_test(result, V, limb, cut, radius),
+            "profile": profile_peak(result, limb, cut, radius),
+            "split": split_test(result, V, limb, cut, radius),
             "rot": rotation_range(first.R, second.R), "twist": float(np.ptp(relative_angle(first, second))),
             "noise": float(np.degrees(np.hypot(first.noise, second.noise)))}
 
@@ -409,6 +427,12 @@ def measure(result, V: np.ndarray, joint: Joint, limbs: dict, found: dict, diago
            "noise": np.nan}
     if joint.hip:
         row.update(_hip_row(result, V, limb, limbs, hi, diagonal))
+    elif joint.shoulder:
+        span = (lo + GAP * diagonal, float(limb.f.max()))
+        arm = fit_part(V, _band(limb, *span), diagonal, limb.field, span)
+        chest = body_band(result, V, limbs, diagonal, CHEST)
+        row.update(cut=None, parts=(arm, chest), angle=bone_angle(arm, chest),
+                   rot=rotation_range(chest.R, arm.R))
     else:
         row.update(_cut_row(result, V, joint, limb, lo, hi, found, diagonal))
     row["range"] = float(np.ptp(row["angle"]))
@@ -440,15 +464,16 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
                           for i, f, b in limb.nodes)
         print(f"  {limb_name}: arcs {limb.arcs.tolist()}, {len(limb.vertices)} vertices, kinskel's motion "
               f"nodes from the tip: {nodes}")
-    print("  joint                       cut f  parts: vertices, f span, height %, residual % diag"
-          "                  range   rot  noise >=max(5,8 noise)  profile peak (f, prominence/needed)  split test")
+    print("  joint                              cut f  parts: vertices, f span, height %, residual % diag"
+          "                  range   rot  noise >=max(5,8 noise)"
+          "  profile peak (f, prominence/needed)  split test")
     for row in rows:
         first, second = row["parts"]
         parts = "  |  ".join(f"{len(p.vertices):4d} v, " + (f"f {p.span[0]:.2f}-{p.span[1]:.2f}, "
-                             if p.span[1] > p.span[0] else "pelvis band,  ")
+                             if p.span[1] > p.span[0] else "body band,    ")
                              + f"h {_height(V, p):4.1f}%, {100 * p.residual:.2f}%" for p in (first, second))
         cut = "  -  " if row["cut"] is None else f"{row['cut']:.3f}"
-        line = (f"  {row['joint'].name:26s} {cut}  {parts}  {row['range']:5.1f} {row['rot']:5.1f} "
+        line = (f"  {row['joint'].name:33s} {cut}  {parts}  {row['range']:5.1f} {row['rot']:5.1f} "
                 f"{row['noise']:5.2f}  {'yes' if row['bends'] else 'no ':3s}")
         if row["cut"] is not None:
             prof, split = row["profile"], row["split"]
@@ -460,9 +485,11 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
                 line += (f"  seg {split['segment']} (f {split['ends'][0]:.3f}-{split['ends'][1]:.3f}): "
                          f"nearest L_d max {local} (radius {row['radius']:.3f}, {split['room']:.1f} "
                          f"radii from the segment's nearer end), explained {split['explained']:.2f}")
-        else:
+        elif "thigh" in row:
             line += (f"  thigh (hip to knee) {row['thigh'][0]:.3f} +- {row['thigh'][1]:.3f}; dress (hem to "
                      f"pelvis): {len(row['skirt'].vertices)} v, residual {100 * row['skirt'].residual:.2f}%")
+        else:
+            line += "  the arm above the elbow's cut (with kinskel's top node) against the chest band"
         print(line)
 
 
@@ -487,8 +514,9 @@ def bend_profile(limb: Limb, V: np.ndarray, diagonal: float) -> tuple[np.ndarray
 
 def _angle_panel(ax, name: str, rows: list, colours) -> None:
     for row, colour in zip(rows, colours):
-        ax.plot(row["angle"], "-" if row["joint"].missed else ":", color=colour, lw=1.6,
-                label=f"{row['joint'].name}: range {row['range']:.0f}°")
+        if row["joint"].plot:
+            ax.plot(row["angle"], "-" if row["joint"].missed else ":", color=colour, lw=1.6,
+                    label=f"{row['joint'].name}: range {row['range']:.0f}°")
     ax.set(xlabel="frame", ylabel="angle between the two parts' axes (°)",
            title=f"{name}: bend of each joint (solid: missed)")
     ax.legend(fontsize=7, loc="upper left", framealpha=0.6)
@@ -497,9 +525,10 @@ def _angle_panel(ax, name: str, rows: list, colours) -> None:
 def _residual_panel(ax, rows: list) -> None:
     labels = [row["joint"].name.replace(" (found)", "*") for row in rows]
     x = np.arange(len(rows))
-    ax.bar(x - 0.2, [100 * row["parts"][0].residual for row in rows], 0.4, label="part below (a hip: the leg below the hem)")
+    ax.bar(x - 0.2, [100 * row["parts"][0].residual for row in rows], 0.4,
+           label="part below (a hip: the leg below the hem)")
     ax.bar(x + 0.2, [100 * row["parts"][1].residual for row in rows], 0.4,
-           label="part above (pelvis for a hip)")
+           label="part above (a hip, a shoulder: the body's band)")
     dress = [row["skirt"] for row in rows if "skirt" in row]
     if dress:
         ax.axhline(100 * dress[0].residual, color="k", ls="--", lw=1, label="dress, hem to pelvis (one fit)")
@@ -541,7 +570,7 @@ def figure(name: str, rows: list, V: np.ndarray, diagonal: float, out: Path) -> 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 4, figsize=(20, 4.8), gridspec_kw={"width_ratios": [3, 2, 3, 3]})
+    fig, axes = plt.subplots(1, 4, figsize=(20, 5.4), gridspec_kw={"width_ratios": [3, 2, 3, 3]})
     colours = plt.cm.tab10(np.arange(len(rows)))
     _angle_panel(axes[0], name, rows, colours)
     _residual_panel(axes[1], rows)
@@ -553,7 +582,8 @@ def figure(name: str, rows: list, V: np.ndarray, diagonal: float, out: Path) -> 
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--capture", choices=sorted(STUDIES), action="append",
                         help="capture to study (repeatable; default both)")
     parser.add_argument("--no-figures", action="store_true", help="print the table only")
