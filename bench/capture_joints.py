@@ -333,34 +333,40 @@ def _sse(V: np.ndarray, vertices: np.ndarray, frames: np.ndarray) -> float:
     return float(((np.einsum("tij,nj->tni", R, rest) + t[:, None] - moving) ** 2).sum())
 
 
+def _explained(V: np.ndarray, members: np.ndarray, f: np.ndarray, cut: float, floor: float) -> float:
+    """The two parts' squared residual, cutting ``members`` at ``cut`` in ``f``, over one fit's, both
+    beyond the noise ``floor``: :func:`kinskel.articulations.split_boundaries` cuts below 0.5."""
+    frames = sampled_frames(len(V))
+    lower, upper = members[f[members] < cut], members[f[members] >= cut]
+    whole = _sse(V, members, frames)
+    split = _sse(V, lower, frames) + _sse(V, upper, frames) if min(len(lower), len(upper)) >= 12 else whole
+    return (split - floor) / max(whole - floor, 1e-300)
+
+
 def split_test(result, V: np.ndarray, limb: Limb, cut: float, radius: float) -> dict:
-    """What :func:`kinskel.articulations.split_boundaries` sees cutting the segment that holds ``cut``
-    there: the nearest contour whose L_d is a local maximum within a contour radius (the only cuts
-    the test tries), how many contour radii it leaves to the segment's nearer end (the test needs 2),
-    and the two
-    parts' residual over one fit's, beyond the noise floor (< 0.5 makes a cut). Bending zones are not
-    left out here, so the ratio is an upper bound of the test's."""
+    """What :func:`kinskel.articulations.split_boundaries` sees on the segment that holds ``cut``: the
+    nearest contour whose L_d is a local maximum within a contour radius (the only cuts the test tries),
+    how many contour radii it leaves to the segment's nearer end (the test needs 2), and the residual
+    ratio of :func:`_explained` at that contour and at ``cut``. Bending zones are not left out here, so
+    the ratios are upper bounds of the test's."""
     near = _band(limb, cut - radius, cut + radius)
     segment = int(np.bincount(result.segments[near][result.segments[near] >= 0]).argmax())
     members = np.flatnonzero(result.segments == segment)
-    frames = sampled_frames(len(V))
     noise_variance = float(np.quantile(result.deviation, 0.1)) / (2.0 * len(V))
-    floor = 3.0 * noise_variance * len(members) * len(frames)
-    lower, upper = members[result.f[members] < cut], members[result.f[members] >= cut]
-    whole = _sse(V, members, frames)
-    split = _sse(V, lower, frames) + _sse(V, upper, frames) if min(len(lower), len(upper)) >= 12 else whole
+    floor = 3.0 * noise_variance * len(members) * len(sampled_frames(len(V)))
     reeb = result.reeb
     ids = reeb.arc_contours(int(np.bincount(reeb.vertex_arc[near]).argmax()))
     level, values = reeb.contour_f[ids], result.contour_deviation[ids]
     # the split test's rule: a contour whose L_d is the largest within a contour radius of it
     near_levels = np.abs(level[:, None] - level[None, :]) <= radius
     maxima = level[values >= np.where(near_levels, values[None, :], -np.inf).max(axis=1)]
-    nearest = float(maxima[np.argmin(np.abs(maxima - cut))]) if len(maxima) else None
+    nearest = float(maxima[np.argmin(np.abs(maxima - cut))]) if len(maxima) else cut
     ends = np.sort([result.skeleton.nodes[k].f for k in result.skeleton.edges[segment]])
-    room = (nearest if nearest is not None else cut) - ends  # the test's cut: each part 2 radii long
+    room = nearest - ends  # the test's cut: each part 2 radii long
     return {"segment": segment, "members": len(members), "local_max": nearest, "ends": ends,
             "room": float(min(room[0], -room[1]) / radius),
-            "explained": (split - floor) / max(whole - floor, 1e-300)}
+            "explained_max": _explained(V, members, result.f, nearest, floor),
+            "explained": _explained(V, members, result.f, cut, floor)}
 
 
 def skirt(V: np.ndarray, limbs: dict, diagonal: float, body: Part) -> Part:
@@ -481,10 +487,10 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
                 f"{prof['peak']:.3f}, {prof['prominence'] / prof['needed']:.2f}"
             line += f"  arc {prof['arc']}: {peak:14s}"
             if row["joint"].missed:
-                local = "none" if split["local_max"] is None else f"{split['local_max']:.3f}"
                 line += (f"  seg {split['segment']} (f {split['ends'][0]:.3f}-{split['ends'][1]:.3f}): "
-                         f"nearest L_d max {local} (radius {row['radius']:.3f}, {split['room']:.1f} "
-                         f"radii from the segment's nearer end), explained {split['explained']:.2f}")
+                         f"nearest L_d max {split['local_max']:.3f} (radius {row['radius']:.3f}, "
+                         f"{split['room']:.1f} radii from the segment's nearer end), explained there "
+                         f"{split['explained_max']:.2f}, at the cut {split['explained']:.2f}")
         elif "thigh" in row:
             line += (f"  thigh (hip to knee) {row['thigh'][0]:.3f} +- {row['thigh'][1]:.3f}; dress (hem to "
                      f"pelvis): {len(row['skirt'].vertices)} v, residual {100 * row['skirt'].residual:.2f}%")
