@@ -14,6 +14,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ._fits import kabsch_rotations
+
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
            "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
            "point_major",
@@ -187,11 +189,7 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
                            for begin in range(0, max(len(moving), 1), _CAST_FRAMES)])  # (T, 4, 3)
     H, q0 = sums[:, :3], sums[:, 3]
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(_det3(U) * _det3(Vt))
-    V = np.swapaxes(Vt, 1, 2)
-    V[:, :, 2] *= np.where(d == 0, 1.0, d)[:, None]
-    R = np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
+    R = kabsch_rotations(H)                          # V diag(1,1,d) U^T of H = U S V^T
     trans = q0 - np.matmul(R, p0)
     return R, trans
 
@@ -254,12 +252,6 @@ def _weighted_sums(weighted: np.ndarray, frames: np.ndarray) -> np.ndarray:
     product in float64 (BLAS, unlike einsum on mixed precisions)."""
     block = np.asarray(frames, dtype=np.float64)
     return np.tensordot(weighted, block, axes=([0], [1])).transpose(1, 0, 2)
-
-
-def _det3(M: np.ndarray) -> np.ndarray:
-    """(T,) determinants of (T, 3, 3) matrices, by cofactors along the first row."""
-    (a, b, c), (d, e, f), (g, h, i) = (M[:, k].T for k in range(3))
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def translation_matrices(offsets: np.ndarray) -> np.ndarray:

@@ -317,10 +317,11 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     rest : (n, 3); f : (n,); node_f, barycenter (3,), rho: the node's level, contour barycenter and
         contour radius; reach: only vertices within ``reach`` radii of the barycenter are used
     """
-    near = np.linalg.norm(rest - barycenter, axis=1) <= reach * rho
     lines = []
     for members in sides:
-        index = np.flatnonzero(members & near)
+        # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
+        index = np.flatnonzero(members)
+        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
         line = _centreline(rest[index], np.abs(f[index] - node_f), rho)
         if line is not None:
             lines.append(line)

@@ -1,0 +1,102 @@
+"""Batched kernels of the rigid (Kabsch) fits: the best rotations of many 3 x 3 cross-covariances at once.
+
+The joint fits and the articulation tests fit some hundred point sets over every frame, so several
+thousand 3 x 3 Kabsch problems per extraction. LAPACK's SVD takes about 5 us per 3 x 3 matrix (numpy
+loops over the stack one matrix at a time); the polar iteration below runs on all the matrices at once
+in a few vectorised passes, about 1 us per matrix on stacks of a thousand (and a quarter faster than
+the SVD on one fit's 49 frames), and gives the same rotation to ~1e-14.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["kabsch_rotations"]
+
+
+def _cofactor_index():
+    """Four (9,) index arrays: entry k of the cofactor matrix of a row-major 3 x 3 ``x`` is
+    ``x[a[k]] * x[b[k]] - x[c[k]] * x[d[k]]``."""
+    a, b, c, d = [], [], [], []
+    for i in range(3):
+        for j in range(3):
+            r, s = ((i + 1) % 3, (i + 2) % 3), ((j + 1) % 3, (j + 2) % 3)
+            a.append(3 * r[0] + s[0])
+            b.append(3 * r[1] + s[1])
+            c.append(3 * r[0] + s[1])
+            d.append(3 * r[1] + s[0])
+    return tuple(np.array(x) for x in (a, b, c, d))
+
+
+_COFACTOR = _cofactor_index()
+_TRANSPOSE = np.array([0, 3, 6, 1, 4, 7, 2, 5, 8])
+_POLAR_STEPS = 16
+_POLAR_TOLERANCE = 1e-9
+"""Largest entry change of a Newton step (entries of order 1) after which one more step, the
+iteration converging quadratically, leaves the polar factor to the last bits."""
+
+
+def kabsch_rotations(H: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations R (det +1) maximising ``trace(R H)`` for the cross-covariances ``H`` (N, 3, 3)
+    (``H[a, b] = sum_i P_ia Q_ib``, so that ``Q_i ~ R P_i``): Kabsch's ``V diag(1, 1, d) U^T`` of
+    ``H = U S V^T``, d the sign of ``det(U) det(V)``.
+
+    Where det H > 0 that is the polar factor of ``H^T``, found by Newton's iteration
+    ``X <- (X / g + g X^-T) / 2`` (g = det(X)^(1/3), Higham's determinant scaling), vectorised over the
+    matrices with X^-T from cofactors; the matrices with det H <= 0 (a reflection is then closer, and
+    Kabsch's correction applies) or that do not converge go to the SVD.
+    """
+    H = np.asarray(H, dtype=np.float64)
+    N = len(H)
+    R = np.empty((N, 3, 3))
+    if N == 0:
+        return R
+    X, ok = _polar(np.ascontiguousarray(H.reshape(N, 9).T)[_TRANSPOSE])
+    R[:] = X.T.reshape(N, 3, 3)
+    if not ok.all():
+        R[~ok] = _svd_rotations(H[~ok])
+    return R
+
+
+def _polar(X: np.ndarray):
+    """The polar factors of the 3 x 3 matrices whose row-major entries are the rows of ``X`` (9, N):
+    ``(factors (9, N), ok (N,))``, ok False where det <= 0 or the iteration did not converge."""
+    a, b, c, d = _COFACTOR
+    cof = X[a] * X[b]
+    cof -= X[c] * X[d]
+    det = X[0] * cof[0] + X[1] * cof[1] + X[2] * cof[2]
+    ok = det > 0  # also False for NaN
+    if not ok.all():
+        X, cof, det = X.copy(), cof.copy(), det.copy()
+        X[:, ~ok], cof[:, ~ok], det[~ok] = np.eye(3).reshape(9, 1), np.eye(3).reshape(9, 1), 1.0
+    for _ in range(_POLAR_STEPS):  # a loop over Newton steps, each on every matrix
+        g = np.cbrt(det)
+        new = X / g
+        new += cof * (g / det)
+        new *= 0.5
+        change = np.abs(new - X).max(axis=0)
+        X = new
+        cof = X[a] * X[b]
+        cof -= X[c] * X[d]
+        det = X[0] * cof[0] + X[1] * cof[1] + X[2] * cof[2]
+        if change.max() < _POLAR_TOLERANCE:
+            break
+    ok &= change < _POLAR_TOLERANCE
+    # one unscaled step more: quadratic convergence from 1e-9 takes the factor to rounding
+    X = 0.5 * (X + cof / det)
+    return X, ok
+
+
+def _svd_rotations(H: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) Kabsch rotations of ``H`` (N, 3, 3) by LAPACK's SVD, with the reflection correction."""
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(_det3(U) * _det3(Vt))
+    V = np.swapaxes(Vt, 1, 2)
+    V[:, :, 2] *= np.where(d == 0, 1.0, d)[:, None]
+    return np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
+
+
+def _det3(M: np.ndarray) -> np.ndarray:
+    """(T,) determinants of (T, 3, 3) matrices, by cofactors along the first row."""
+    (a, b, c), (d, e, f), (g, h, i) = (M[:, k].T for k in range(3))
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
