@@ -118,9 +118,13 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     edges, motion = context.edges, context.motion
     context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
+    junctions = [int(node) for node in np.flatnonzero(~motion & (degree >= 2))]
+    collars = {node: _collar_points(context, node) for node in junctions}
+    # every junction's collars fitted at once (one batch of rotations), then tested one by one
+    context.fits.prefetch([index for _, points in collars.values() for index, _ in points.values()])
     found = []
-    for node in np.flatnonzero(~motion & (degree >= 2)):  # a loop over the few junctions
-        found.extend(_junction(context, int(node)))
+    for node in junctions:  # a loop over the few junctions
+        found.extend(_junction(context, node, *collars[node]))
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
 
 
@@ -205,11 +209,12 @@ def _edge_radius(ctx: _Context, edge: int) -> float:
     return float(np.median(ctx.radius[ids]))
 
 
-def _junction(ctx: _Context, node: int) -> list:
-    """New boundary contours at one topological node (see :func:`junction_boundaries`)."""
-    collars = {}
+def _collar_points(ctx: _Context, node: int):
+    """The sides of a topological node (edge -> the edges on its side, :func:`_sides`) and the collar of
+    each edge that has one: edge -> (its points (k,) int, the edge's radius)."""
+    points = {}
     centre = ctx.centres[node]
-    distance = np.linalg.norm(ctx.rest - centre, axis=1)
+    distance = None  # from the node, over the whole mesh: only for a segment too small to fit
     sides = dict(_sides(ctx.edges, ctx.motion, node))
     for edge, side in sides.items():
         rho = _edge_radius(ctx, edge)
@@ -219,12 +224,21 @@ def _junction(ctx: _Context, node: int) -> list:
         # close together) is continued by its side, near the junction
         use = (ctx.segments == edge) & ~ctx.bending
         if use.sum() < ctx.min_points:
+            distance = np.linalg.norm(ctx.rest - centre, axis=1) if distance is None else distance
             use = _members(ctx, side) & ~ctx.bending & \
                 (distance <= (ctx.margin + ctx.band) * rho)
         if use.sum() < ctx.min_points:
             continue
         # its most rigid vertices (L_d near the side's floor): a wide blend is left out
-        index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
+        points[edge] = (rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points), rho)
+    return sides, points
+
+
+def _junction(ctx: _Context, node: int, sides: dict, points: dict) -> list:
+    """New boundary contours at one topological node (see :func:`junction_boundaries`), from its sides
+    and collars (:func:`_collar_points`)."""
+    collars = {}
+    for edge, (index, rho) in points.items():
         R, t = ctx.fits.motions(index)
         collars[edge] = (R, rho, t, len(index))
     if len(collars) < 2:
@@ -489,6 +503,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
+    ctx.fits.prefetch([part, rest_of_side], with_noise=True)  # both in one batch
     RH, tH, nH = ctx.fits.motions(part, with_noise=True)
     RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
@@ -501,6 +516,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
+        ctx.fits.prefetch([part, rest_of_side], with_noise=True)
         RH, tH, nH = ctx.fits.motions(part, with_noise=True)
         RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
@@ -597,6 +613,7 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
+    ctx.fits.prefetch([lower, upper], with_noise=True)  # both in one batch
     R1, t1, n1 = ctx.fits.motions(lower, with_noise=True)
     R2, t2, n2 = ctx.fits.motions(upper, with_noise=True)
     bend = rotation_range(R1, R2)

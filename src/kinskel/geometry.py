@@ -17,7 +17,8 @@ from scipy.sparse.csgraph import connected_components
 from ._fits import kabsch_rotations
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_sums", "kabsch_trace",
+           "row_norms",
            "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
@@ -177,21 +178,33 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R : (T, 3, 3) rotations (det +1)
     trans : (T, 3)
     """
+    H, q0, p0 = kabsch_sums(rest, moving, weights)
+    R = kabsch_rotations(H)                          # V diag(1,1,d) U^T of H = U S V^T
+    return R, q0 - np.matmul(R, p0)
+
+
+def kabsch_sums(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None):
+    """What :func:`rigid_motions` fits its rotations to: the weighted cross-covariances H (T, 3, 3) of
+    ``rest`` (n, 3) with every frame of ``moving`` (T, n, 3), the frames' weighted centroids q0 (T, 3)
+    and the rest's p0 (3,); the transform of frame t is ``R_t = kabsch_rotations(H)[t]``,
+    ``trans_t = q0_t - R_t p0``. Fits of several point sets stack their H for one batch of rotations."""
     rest = np.asarray(rest, dtype=np.float64)
     moving = np.asarray(moving)
-    w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / max(w.sum(), 1e-300)
+    # ones / n, as ones / ones.sum() gives them
+    w = np.full(len(rest), 1.0 / max(len(rest), 1)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if weights is not None:
+        w = w / max(w.sum(), 1e-300)
     p0 = w @ rest                                     # (3,)
     # the weighted centroid q0 (T, 3) and the cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T (T, 3, 3) in
     # one matrix product; the q0 term of the latter vanishes since sum_n w_n P_n = 0, so no centred copy
     # of the frames is needed
     weighted = np.concatenate([w[:, None] * (rest - p0), w[:, None]], axis=1)     # (n, 4)
-    sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
-                           for begin in range(0, max(len(moving), 1), _CAST_FRAMES)])  # (T, 4, 3)
-    H, q0 = sums[:, :3], sums[:, 3]
-    R = kabsch_rotations(H)                          # V diag(1,1,d) U^T of H = U S V^T
-    trans = q0 - np.matmul(R, p0)
-    return R, trans
+    if len(moving) <= _CAST_FRAMES:
+        sums = _weighted_sums(weighted, moving)
+    else:
+        sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
+                               for begin in range(0, len(moving), _CAST_FRAMES)])  # (T, 4, 3)
+    return sums[:, :3], sums[:, 3], p0
 
 
 def kabsch_trace(H: np.ndarray) -> np.ndarray:

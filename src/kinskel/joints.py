@@ -24,7 +24,8 @@ import functools
 
 import numpy as np
 
-from .geometry import components, point_major, rigid_motions, row_norms
+from ._fits import kabsch_rotations
+from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors"]
@@ -74,8 +75,23 @@ def _gather(vertices: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 def _fit(points: _Points):
     """:func:`rigid_motions` of ``points`` from their rest positions to every frame."""
-    fits = [rigid_motions(points.rest, block) for block in points.blocks()]
-    return np.concatenate([R for R, _ in fits]), np.concatenate([t for _, t in fits])
+    return _fit_many([points])[0]
+
+
+def _fit_many(point_sets: list) -> list:
+    """:func:`_fit` of every ``_Points`` of ``point_sets``: ``[(R (T, 3, 3), t (T, 3)), ...]``, the
+    rotations of all sets and frames found in one batch (:func:`kinskel._fits.kabsch_rotations` is
+    vectorised over its matrices, where an SVD costs the same for each)."""
+    sums = [[kabsch_sums(points.rest, block) for block in points.blocks()] for points in point_sets]
+    H = [h for per_set in sums for h, _, _ in per_set]
+    R = np.split(kabsch_rotations(np.concatenate(H)), np.cumsum([len(h) for h in H])[:-1])
+    fits, k = [], 0
+    for per_set in sums:  # a loop over the point sets and their blocks of frames
+        rotations = R[k:k + len(per_set)]
+        trans = [q0 - np.matmul(r, p0) for r, (_, q0, p0) in zip(rotations, per_set)]
+        fits.append((np.concatenate(rotations), np.concatenate(trans)))
+        k += len(per_set)
+    return fits
 
 
 def _point_residuals(points: _Points, R: np.ndarray, trans: np.ndarray) -> np.ndarray:
@@ -107,18 +123,33 @@ def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool =
     frames point-major (n, T, 3) (:func:`kinskel.geometry.point_major`), to gather from.
 
     With ``with_noise``, also the rotation's standard error (radians, :func:`rotation_noise`)."""
-    gathered = None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64)
-    points = _Points(rest[index], vertices, index, gathered)
-    R, trans = _fit(points)
-    if len(index) >= 8 and keep < 1.0:
-        residual = _point_residuals(points, R, trans)
-        inliers = residual <= quantile(residual, keep)
-        if inliers.sum() >= 4:
-            points = points.subset(inliers)
-            R, trans = _fit(points)
+    return _robust_motions_many(rest, vertices, [index], keep, with_noise, by_point)[0]
+
+
+def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_noise: bool = False,
+                         by_point=None) -> list:
+    """:func:`_robust_motions` of every point set of ``indexes`` (a list of (k,) int), each round of
+    fits of all the sets in one batch of rotations (:func:`_fit_many`)."""
+    if not indexes:
+        return []
+    points = [_Points(rest[index], vertices, index,
+                      None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64))
+              for index in indexes]
+    fits = _fit_many(points)
+    trimmed = []
+    for k, (R, trans) in enumerate(fits):  # a loop over the point sets
+        if len(points[k].index) >= 8 and keep < 1.0:
+            residual = _point_residuals(points[k], R, trans)
+            inliers = residual <= quantile(residual, keep)
+            if inliers.sum() >= 4:
+                points[k] = points[k].subset(inliers)
+                trimmed.append(k)
+    if trimmed:
+        for k, fit in zip(trimmed, _fit_many([points[k] for k in trimmed])):
+            fits[k] = fit
     if not with_noise:
-        return R, trans
-    return R, trans, rotation_noise(points.rest, _point_residuals(points, R, trans))
+        return fits
+    return [(R, trans, rotation_noise(p.rest, _point_residuals(p, R, trans))) for p, (R, trans) in zip(points, fits)]
 
 
 class RigidFits:
@@ -126,7 +157,8 @@ class RigidFits:
 
     The tests of :mod:`kinskel.articulations` and every round's :func:`refine_joints` fit the same
     sides again and again (a node whose neighbourhood a round left alone); a fit is a pure function of
-    its points, so the second request returns the first one's arrays (which no caller changes).
+    its points, so the second request returns the first one's arrays (which no caller changes). Sets
+    known ahead (:meth:`prefetch`) are fitted together, their rotations in one batch.
 
     Parameters
     ----------
@@ -143,13 +175,22 @@ class RigidFits:
         """``(R (T, 3, 3), t (T, 3))`` of the points ``index`` (k,) int, and with ``with_noise`` the
         rotation's standard error: :func:`_robust_motions` with its defaults."""
         index = np.asarray(index, dtype=np.int64)
-        key = index.tobytes()
-        fit = self._fits.get(key)
-        if fit is None or (with_noise and len(fit) == 2):
-            fit = _robust_motions(self.rest, self.vertices, index, with_noise=with_noise,
-                                  by_point=self._by_point)
-            self._fits[key] = fit
+        self.prefetch([index], with_noise)
+        fit = self._fits[index.tobytes()]
         return fit if with_noise else fit[:2]
+
+    def prefetch(self, indexes, with_noise: bool = False) -> None:
+        """Fit, all at once, the point sets of ``indexes`` (an iterable of (k,) int) not fitted yet
+        (or fitted without the noise ``with_noise`` asks for)."""
+        todo = {}
+        for index in indexes:
+            index = np.asarray(index, dtype=np.int64)
+            fit = self._fits.get(index.tobytes())
+            if fit is None or (with_noise and len(fit) == 2):
+                todo[index.tobytes()] = index
+        fits = _robust_motions_many(self.rest, self.vertices, list(todo.values()), with_noise=with_noise,
+                                    by_point=self._by_point)
+        self._fits.update(zip(todo, fits))
 
 
 def quantile(values: np.ndarray, q: float) -> float:
@@ -489,14 +530,13 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece)
     else:
         anchors.radius.update(radius)
-    fitted, bends = {}, {}
+    chosen = []  # (node, the points of its two sides), all fitted in one batch below
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
         rho = radius[node.id]
-        c0 = node.positions[0]
-        ball = row_norms(rest - c0) <= (margin + band) * rho
-        motions = []
+        ball = row_norms(rest - node.positions[0]) <= (margin + band) * rho
+        uses = []
         for side in _rigid_sides(edges, motion, node.id, piece):
             use = _side_points(on_edges(segments, side, len(edges)), ball, bending, f, node.f,
                                margin * rho, min_points)
@@ -504,10 +544,14 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                 break
             if deviation is not None:
                 use = rigid_part(use, deviation, min_points)
-            motions.append(fits.motions(use, with_noise=True))
-        if len(motions) != 2:
-            continue
-        (R1, t1, noise1), (R2, t2, noise2) = motions
+            uses.append(use)
+        if len(uses) == 2:
+            chosen.append((node, uses))
+    fits.prefetch([use for _, uses in chosen for use in uses], with_noise=True)
+    fitted, bends = {}, {}
+    for node, uses in chosen:
+        (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
+        rho, c0 = radius[node.id], node.positions[0]
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
         bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
                           centre_disagreement(R1, t1, R2, t2, c))
