@@ -493,11 +493,10 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ok.any():
         return None
     below, above = below[ok], above[ok]
-    moved = _test_frames(ctx.positions, members)
-    stats = _kabsch_prefix(rest[members], moved)
-    whole, lower, upper = _kabsch_errors(stats, above, below, (above, below))
+    moved = _test_points(ctx.fits, ctx.positions, members)
+    whole, lower, upper = _kabsch_errors(rest[members], moved, above, below, (above, below))
     split = lower + upper
-    floor = 3.0 * ctx.noise_variance * above * len(moved)
+    floor = 3.0 * ctx.noise_variance * above * moved.shape[1]
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
@@ -600,16 +599,16 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not ok.any():
         return None
     ids, below = ids[ok], below[ok]
-    moved = _test_frames(ctx.positions, members)
-    stats = _kabsch_prefix(ctx.rest[members], moved)
+    moved = _test_points(ctx.fits, ctx.positions, members)
     end = np.array([len(members)])
-    whole, left, right = _kabsch_errors(stats, end, below, (np.full(len(below), len(members)), below))
+    whole, left, right = _kabsch_errors(ctx.rest[members], moved, end, below,
+                                        (np.full(len(below), len(members)), below))
     whole = whole[0]
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
     # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * len(members) * len(moved)
+    floor = 3.0 * ctx.noise_variance * len(members) * moved.shape[1]
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
@@ -653,42 +652,67 @@ def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
     return index[order[:: int(np.ceil(len(index) / most))]]
 
 
-def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
-    """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
-    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, 3, S * 3: entry (a, 3 s +
-    b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (S, m, 3)."""
+def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray):
+    """Prefix sums over the points (in order) of what a Kabsch fit needs, at the point counts ``cuts``
+    (C,) (sorted, distinct, from 0): counts (C,), sums of P (C, 3), of |P|^2, of Q (C, S, 3), of |Q|^2
+    (C, S) and of P Q^T (C, 3, S * 3: entry (a, 3 s + b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (m,
+    S, 3) point-major.
+
+    The sums over the blocks of points between consecutive cuts are one sparse product (an indicator
+    of the blocks, and the same weighted by each coordinate of P, times Q), so no (m, 3, S * 3) array
+    of outer products is formed; the prefix sums add up the few blocks."""
+    size, n_blocks = int(cuts[-1]), len(cuts) - 1
+    Q = Q[:size].reshape(size, -1)
+    P = P[:size]
+    if n_blocks == 0:
+        zero = np.zeros((1,))
+        return (zero, np.zeros((1, 3)), zero, np.zeros((1,) + (Q.shape[1] // 3, 3)),
+                np.zeros((1, Q.shape[1] // 3)), np.zeros((1, 3, Q.shape[1])))
+    starts = cuts[:-1]
+    # rows: the blocks (count, then weighted by P_0, P_1, P_2); each block's points are a run of columns
+    indptr = np.concatenate([starts + k * size for k in range(4)] + [[4 * size]])
+    weights = sp.csr_matrix((np.concatenate([np.ones(size), P[:, 0], P[:, 1], P[:, 2]]),
+                             np.tile(np.arange(size), 4), indptr), shape=(4 * n_blocks, size))
+    blocks = np.asarray(weights @ Q).reshape(4, n_blocks, -1)
+    squares = Q * Q
+    q_squares = squares[:, 0::3] + squares[:, 1::3] + squares[:, 2::3]
+    sums = (np.diff(cuts).astype(np.float64), np.add.reduceat(P, starts, axis=0),
+            np.add.reduceat((P ** 2).sum(axis=1), starts), blocks[0].reshape(n_blocks, -1, 3),
+            np.add.reduceat(q_squares, starts, axis=0), blocks[1:].transpose(1, 0, 2))
+
     def prefix(values):
         out = np.zeros((len(values) + 1,) + values.shape[1:])
         np.cumsum(values, axis=0, out=out[1:])
         return out
-
-    Qm = np.ascontiguousarray(np.moveaxis(Q, 1, 0))                      # (m, S, 3)
-    # the outer products are written where their prefix sums go and summed there in place, frames and
-    # coordinates of Q in one axis (numpy's loops are slow on axes of length 3)
-    outer = np.zeros((len(P) + 1, 3, Qm.shape[1] * 3))
-    np.multiply(P[:, :, None], Qm.reshape(len(P), 1, -1), out=outer[1:])
-    np.cumsum(outer[1:], axis=0, out=outer[1:])
-    squares = Qm * Qm
-    return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix(squares[..., 0] + squares[..., 1] + squares[..., 2]), outer)
+    return tuple(prefix(x) for x in sums)
 
 
-def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
-    """(S, k, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
-    :func:`kinskel.joints.sampled_frames` picks (the points are gathered first: no copy of whole
-    frames)."""
+def _test_points(fits: RigidFits, positions: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """(k, S, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
+    :func:`kinskel.joints.sampled_frames` picks, point-major (gathered in rows from the fits' point-major
+    copy where it has one)."""
     frames = sampled_frames(positions.shape[0])
-    gathered = np.take(positions, members, axis=1)
-    return (gathered if len(frames) == len(gathered) else gathered[frames]).astype(np.float64)
+    by_point = fits.by_point
+    if by_point is None:
+        gathered = np.take(positions, members, axis=1).transpose(1, 0, 2)
+    else:
+        gathered = np.take(by_point, members, axis=0)
+    return (gathered if len(frames) == gathered.shape[1] else gathered[:, frames]).astype(np.float64)
 
 
-def _kabsch_errors(stats, *spans) -> list[np.ndarray]:
-    """:func:`_kabsch_error` of the points of several spans of the prefix sums ``stats``, in one batched
-    SVD: a span is an array of ends (the first points) or a pair ``(ends, starts)`` (the points between)."""
+def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans) -> list[np.ndarray]:
+    """:func:`_kabsch_error` of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3) (:func:`_test_points`)
+    in several spans of them, in one batch: a span is an array of ends (the first points) or a pair
+    ``(ends, starts)`` (the points between)."""
+    bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
+    cuts = np.unique(np.concatenate([[0]] + bounds))
+    stats = _kabsch_prefix(P, Q, cuts)
+
     def sums(span):
         if isinstance(span, tuple):
-            return [x[span[0]] - x[span[1]] for x in stats]
-        return [x[span] for x in stats]
+            end, begin = (np.searchsorted(cuts, b) for b in span)
+            return [x[end] - x[begin] for x in stats]
+        return [x[np.searchsorted(cuts, span)] for x in stats]
     picked = [sums(span) for span in spans]
     errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
     return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])

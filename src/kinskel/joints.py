@@ -171,6 +171,12 @@ class RigidFits:
         self._by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._fits: dict = {}
 
+    @property
+    def by_point(self):
+        """The frames point-major, (n, T, 3) in their own precision, or None for a long or large
+        animation (:func:`kinskel.geometry.point_major`)."""
+        return self._by_point
+
     def motions(self, index: np.ndarray, with_noise: bool = False):
         """``(R (T, 3, 3), t (T, 3))`` of the points ``index`` (k,) int, and with ``with_noise`` the
         rotation's standard error: :func:`_robust_motions` with its defaults."""
