@@ -163,12 +163,16 @@ class RigidFits:
     Parameters
     ----------
     vertices : (T, n, 3) float, the animation (in its own precision: not copied)
+    by_point : (n, T, 3), optional, the same frames point-major (:func:`kinskel.geometry.point_major`),
+        where another user holds that copy already (at most :data:`_FRAMES_PER_BLOCK` frames)
     """
 
-    def __init__(self, vertices: np.ndarray):
+    def __init__(self, vertices: np.ndarray, by_point: np.ndarray | None = None):
         self.vertices = np.asarray(vertices)
         self.rest = self.vertices[0].astype(np.float64)
-        self._by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
+        if by_point is None:
+            by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
+        self._by_point = by_point
         self._fits: dict = {}
 
     @property
@@ -541,11 +545,11 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
         rho = radius[node.id]
-        ball = row_norms(rest - node.positions[0]) <= (margin + band) * rho
+        sides = [on_edges(segments, side, len(edges)) for side in _rigid_sides(edges, motion, node.id, piece)]
+        ball = _ball(rest, np.logical_or.reduce(sides), node.positions[0], (margin + band) * rho)
         uses = []
-        for side in _rigid_sides(edges, motion, node.id, piece):
-            use = _side_points(on_edges(segments, side, len(edges)), ball, bending, f, node.f,
-                               margin * rho, min_points)
+        for members in sides:
+            use = _side_points(members, ball, bending, f, node.f, margin * rho, min_points)
             if use is None:
                 break
             if deviation is not None:
@@ -594,11 +598,11 @@ def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int)
 def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int):
     """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
     nearest its level, or None when fewer than ``2 min_points`` vertices are around."""
-    near = on_edges(segments, incident, n_edges)
-    if near.sum() < 2 * min_points:
+    near = np.flatnonzero(on_edges(segments, incident, n_edges))
+    if len(near) < 2 * min_points:
         return None
-    df = np.abs(f - node.f)
-    close = near & (df <= quantile(df[near], min(1.0, 2.0 * min_points / near.sum())))
+    df = np.abs(f[near] - node.f)
+    close = near[df <= quantile(df, min(1.0, 2.0 * min_points / len(near)))]
     value = float(row_norms(rest[close] - node.positions[0]).mean())
     return value if value > 0 else None
 
@@ -610,6 +614,15 @@ def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: 
         bending |= on_edges(segments, incident[node_id], len(skeleton.edges)) & \
             (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
     return bending
+
+
+def _ball(rest: np.ndarray, among: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """(n,) bool: the vertices of ``among`` (n,) bool within ``radius`` of ``centre`` (3,) in ``rest`` (n, 3)
+    (the distances of those only; the others are False)."""
+    index = np.flatnonzero(among)
+    ball = np.zeros(len(rest), dtype=bool)
+    ball[index] = row_norms(rest[index] - centre) <= radius
+    return ball
 
 
 def _side_points(members, ball, bending, f, node_f: float, zone: float, min_points: int):
