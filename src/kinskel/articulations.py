@@ -158,7 +158,8 @@ class _Shared:
     """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
     the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
     (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
-    every side searched (``searched``)."""
+    every side searched (``searched``), the radius of every skeleton edge measured, the barycenters of
+    contours in frame 0 and the lengths of the mesh's edges in frame 0."""
 
     def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
         positions = np.asarray(surface.positions)
@@ -167,6 +168,11 @@ class _Shared:
         self.fits = RigidFits(positions, self.embed.by_point if shares else None)  # one point-major copy
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
+        self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
+        self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
+        self.mesh_edges = np.asarray(surface.edges)
+        rest = positions[0].astype(np.float64)
+        self.edge_length = row_norms(rest[self.mesh_edges[:, 0]] - rest[self.mesh_edges[:, 1]])
 
 
 class _Context:
@@ -202,12 +208,13 @@ def _edge_radius(ctx: _Context, edge: int) -> float:
     thickness of the part it runs through. The contours next to a saddle encircle several parts at
     once; the median is that of the part itself."""
     arc = int(ctx.edge_arc[edge])
-    ids = ctx.reeb.arc_contours(arc)
     lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
-    ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
-    if len(ids) == 0:
-        return 0.0
-    return float(np.median(ctx.radius[ids]))
+    key = (arc, lo, hi)  # the same edge in every skeleton the rounds try: measured once
+    if key not in ctx.shared.edge_radius:
+        ids = ctx.reeb.arc_contours(arc)
+        ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
+        ctx.shared.edge_radius[key] = float(np.median(ctx.radius[ids])) if len(ids) else 0.0
+    return ctx.shared.edge_radius[key]
 
 
 def _collar_points(ctx: _Context, node: int):
@@ -477,7 +484,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
     # be off where the side is not rigid, and levels of f recur on other limbs)
     distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
-                              mesh_edges)
+                              mesh_edges, _edge_lengths(ctx, mesh_edges))
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
     if len(members) < 4 * ctx.min_points:
@@ -548,18 +555,27 @@ holds some of the blend). Chosen on the random family's tuning seeds 0-39 among 
 (recall under noise 0.89, 0.91, 0.91, 0.90; precision noise-free 0.91, 0.91, 0.90, 0.89)."""
 
 
+def _edge_lengths(ctx: _Context, mesh_edges: np.ndarray):
+    """(E,) the frame-0 lengths of ``mesh_edges`` when they are the surface's edges that the shared
+    record measured once, else None."""
+    shared = ctx.shared
+    return shared.edge_length if shared is not None and mesh_edges is shared.mesh_edges else None
+
+
 def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
-                   mesh_edges: np.ndarray) -> np.ndarray:
+                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None) -> np.ndarray:
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
-    those nearest the node (``to_node`` within half a radius of the least); inf where not reached."""
+    those nearest the node (``to_node`` within half a radius of the least); inf where not reached.
+    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known."""
     n = len(rest)
     inside = np.zeros(n, dtype=bool)
     inside[members] = True
     # one pass of boolean lookups over the mesh's edges; the rest on the few between members
-    edges = mesh_edges[np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])]
+    between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    edges = mesh_edges[between]
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
-    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]])
+    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
     graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
                           shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
@@ -573,7 +589,12 @@ def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: 
     ids = np.array([c for c in np.unique(ids) if int(c) not in taken], dtype=np.int64)
     if len(ids) == 0:
         return None
-    centres = ctx.reeb.contours.subset(ids).barycenters(ctx.positions[:1])[0]
+    known = ctx.shared.rest_centres  # each contour's barycenter in frame 0, computed once
+    missing = [int(c) for c in ids if int(c) not in known]
+    if missing:
+        found = ctx.reeb.contours.subset(np.array(missing, dtype=np.int64)).barycenters(ctx.positions[:1])[0]
+        known.update(zip(missing, found))
+    centres = np.array([known[int(c)] for c in ids])
     return int(ids[np.argmin(np.linalg.norm(centres - joint, axis=1))])
 
 
