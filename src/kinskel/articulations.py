@@ -459,9 +459,9 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     """The rigid motion of a node's side next to it (within ``margin + band`` radii, outside bending
     zones, its most rigid vertices), or None when too few vertices are left."""
-    use = _members(ctx, side) & ~ctx.bending & \
-        (np.linalg.norm(ctx.rest - centre, axis=1) <= (ctx.margin + ctx.band) * rho)
-    index = np.flatnonzero(use)
+    index = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+    # the distances of those only (row_norms: np.linalg.norm's values)
+    index = index[row_norms(ctx.rest[index] - centre) <= (ctx.margin + ctx.band) * rho]
     if len(index) < ctx.min_points:
         return None
     return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points))
