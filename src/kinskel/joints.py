@@ -256,8 +256,8 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     take = sampled_frames(T)
     if len(take) < T:
         R1, R2 = R1[take], R2[take]
-    Q = np.einsum("tji,tjk->tik", R1, R2)                              # (S, 3, 3)
-    trace = np.einsum("sji,tji->st", Q, Q)                             # trace(Q_s^T Q_t)
+    Q = np.matmul(np.swapaxes(R1, 1, 2), R2).reshape(len(R1), 9)       # (S, 9): R1_t^T R2_t
+    trace = Q @ Q.T                                                    # trace(Q_s^T Q_t), by BLAS
     cos = np.clip((trace - 1.0) * 0.5, -1.0, 1.0)
     return float(np.degrees(np.arccos(cos.min())))
 
