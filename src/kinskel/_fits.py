@@ -15,8 +15,9 @@ __all__ = ["kabsch_rotations"]
 
 
 def _cofactor_index():
-    """Four (9,) index arrays: entry k of the cofactor matrix of a row-major 3 x 3 ``x`` is
-    ``x[a[k]] * x[b[k]] - x[c[k]] * x[d[k]]``."""
+    """(36,) index array: rows k, 9 + k, 18 + k, 27 + k of ``x[index]`` are the four entries whose
+    products give entry k of the cofactor matrix of a row-major 3 x 3 ``x``:
+    ``x[a] * x[b] - x[c] * x[d]``."""
     a, b, c, d = [], [], [], []
     for i in range(3):
         for j in range(3):
@@ -25,7 +26,7 @@ def _cofactor_index():
             b.append(3 * r[1] + s[1])
             c.append(3 * r[0] + s[1])
             d.append(3 * r[1] + s[0])
-    return tuple(np.array(x) for x in (a, b, c, d))
+    return np.array(a + b + c + d)
 
 
 _COFACTOR = _cofactor_index()
@@ -61,30 +62,39 @@ def kabsch_rotations(H: np.ndarray) -> np.ndarray:
 def _polar(X: np.ndarray):
     """The polar factors of the 3 x 3 matrices whose row-major entries are the rows of ``X`` (9, N):
     ``(factors (9, N), ok (N,))``, ok False where det <= 0 or the iteration did not converge."""
-    a, b, c, d = _COFACTOR
-    cof = X[a] * X[b]
-    cof -= X[c] * X[d]
-    det = X[0] * cof[0] + X[1] * cof[1] + X[2] * cof[2]
+    cof, det = _cofactors(X)
     ok = det > 0  # also False for NaN
     if not ok.all():
         X, cof, det = X.copy(), cof.copy(), det.copy()
         X[:, ~ok], cof[:, ~ok], det[~ok] = np.eye(3).reshape(9, 1), np.eye(3).reshape(9, 1), 1.0
-    for _ in range(_POLAR_STEPS):  # a loop over Newton steps, each on every matrix
+    for step in range(_POLAR_STEPS):  # a loop over Newton steps, each on every matrix
         g = np.cbrt(det)
         new = X / g
         new += cof * (g / det)
         new *= 0.5
-        change = np.abs(new - X).max(axis=0)
+        # the test only from the 4th step (fewer do not converge from the H of a fit; a converged
+        # matrix stays where it is)
+        change = np.abs(new - X).max(axis=0) if step >= 3 else None
         X = new
-        cof = X[a] * X[b]
-        cof -= X[c] * X[d]
-        det = X[0] * cof[0] + X[1] * cof[1] + X[2] * cof[2]
-        if change.max() < _POLAR_TOLERANCE:
+        cof, det = _cofactors(X)
+        if change is not None and change.max() < _POLAR_TOLERANCE:
             break
-    ok &= change < _POLAR_TOLERANCE
+    ok &= change is not None and change < _POLAR_TOLERANCE
     # one unscaled step more: quadratic convergence from 1e-9 takes the factor to rounding
     X = 0.5 * (X + cof / det)
     return X, ok
+
+
+def _cofactors(X: np.ndarray):
+    """The cofactor matrices (9, N) and determinants (N,) of the matrices of ``X`` (9, N) (row-major
+    entries in rows), from one gather of the entries they multiply."""
+    a, b, c, d = X[_COFACTOR].reshape(4, 9, -1)
+    cof = a * b
+    cof -= c * d
+    det = X[0] * cof[0]
+    det += X[1] * cof[1]
+    det += X[2] * cof[2]
+    return cof, det
 
 
 def _svd_rotations(H: np.ndarray) -> np.ndarray:
