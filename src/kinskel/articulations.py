@@ -744,10 +744,12 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
     :func:`_kabsch_prefix` (leading axes: the cuts)."""
     count = np.maximum(count, 1.0)
-    sum_pq = np.swapaxes(sum_pq.reshape(sum_pq.shape[:-1] + (-1, 3)), -3, -2)   # (..., S, 3, 3)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
-    H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
+    # the centring term in sum_pq's own layout (..., 3, S * 3): products over rows of S * 3, not over
+    # axes of length 3 (numpy's inner loops are slow there)
+    H = sum_pq - (count[..., None] * mean_p)[..., :, None] * mean_q.reshape(mean_q.shape[:-2] + (1, -1))
+    H = np.swapaxes(H.reshape(H.shape[:-1] + (-1, 3)), -3, -2)                 # (..., S, 3, 3)
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
     # the best rotation's trace(R^T H) alone, no rotation: closed form, not an SVD per cut and frame
