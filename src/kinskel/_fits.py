@@ -30,6 +30,9 @@ def _cofactor_index():
 
 
 _COFACTOR = _cofactor_index()
+BATCH = 2048
+"""Matrices per pass of the iteration (a few (9, BATCH) float64 temporaries, ~0.15 MB each): enough to
+run the fits of a short animation's sides together, bounded on a long one."""
 _TRANSPOSE = np.array([0, 3, 6, 1, 4, 7, 2, 5, 8])
 _POLAR_STEPS = 16
 _POLAR_TOLERANCE = 1e-9
@@ -48,14 +51,13 @@ def kabsch_rotations(H: np.ndarray) -> np.ndarray:
     Kabsch's correction applies) or that do not converge go to the SVD.
     """
     H = np.asarray(H, dtype=np.float64)
-    N = len(H)
-    R = np.empty((N, 3, 3))
-    if N == 0:
-        return R
-    X, ok = _polar(np.ascontiguousarray(H.reshape(N, 9).T)[_TRANSPOSE])
-    R[:] = X.T.reshape(N, 3, 3)
-    if not ok.all():
-        R[~ok] = _svd_rotations(H[~ok])
+    R = np.empty((len(H), 3, 3))
+    for begin in range(0, len(H), BATCH):  # blocks of matrices: the iteration's temporaries stay small
+        block = H[begin:begin + BATCH]
+        X, ok = _polar(np.ascontiguousarray(block.reshape(len(block), 9).T)[_TRANSPOSE])
+        R[begin:begin + len(block)] = X.T.reshape(len(block), 3, 3)
+        if not ok.all():
+            R[begin + np.flatnonzero(~ok)] = _svd_rotations(block[~ok])
     return R
 
 

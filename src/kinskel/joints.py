@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from ._fits import kabsch_rotations
+from ._fits import BATCH, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
@@ -80,8 +80,22 @@ def _fit(points: _Points):
 
 def _fit_many(point_sets: list) -> list:
     """:func:`_fit` of every ``_Points`` of ``point_sets``: ``[(R (T, 3, 3), t (T, 3)), ...]``, the
-    rotations of all sets and frames found in one batch (:func:`kinskel._fits.kabsch_rotations` is
-    vectorised over its matrices, where an SVD costs the same for each)."""
+    rotations of all sets and frames found in batches (:func:`kinskel._fits.kabsch_rotations` is
+    vectorised over its matrices, where an SVD costs the same for each) of up to
+    :data:`kinskel._fits.BATCH` matrices (a long animation's sets are fitted one by one)."""
+    fits, batch, size = [], [], 0
+    for points in point_sets:  # a loop over the point sets
+        frames = len(points.vertices)
+        if batch and size + frames > BATCH:
+            fits.extend(_fit_batch(batch))
+            batch, size = [], 0
+        batch.append(points)
+        size += frames
+    return fits + (_fit_batch(batch) if batch else [])
+
+
+def _fit_batch(point_sets: list) -> list:
+    """:func:`_fit_many` of a few point sets, all their rotations in one call."""
     sums = [[kabsch_sums(points.rest, block) for block in points.blocks()] for points in point_sets]
     H = [h for per_set in sums for h, _, _ in per_set]
     R = np.split(kabsch_rotations(np.concatenate(H)), np.cumsum([len(h) for h in H])[:-1])
