@@ -12,6 +12,7 @@ OpenBLAS from spreading the many small products of the joint fits over busy core
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import warnings
 from pathlib import Path
@@ -75,7 +76,8 @@ def main() -> None:
         median, total, cpu, result = time_extract(v, f, runs)
         rows.append((label, len(f), v.shape[0], median, total, cpu, result.skeleton.counts()))
     stages = list(rows[0][3])
-    print(f"{Path(args.data).name}: median of {args.runs} runs, seconds")
+    load = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"{Path(args.data).name}: median of {args.runs} runs, seconds (load average {load} at the end)")
     print(f"{'mesh':>5} {'faces':>8} {'frames':>6} " + " ".join(f"{s:>10}" for s in stages)
           + f" {'total':>8} {'cpu':>8}  skeleton")
     for label, m, T, median, total, cpu, counts in rows:
