@@ -44,7 +44,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
-from .joints import (_FRAMES_PER_BLOCK, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
+from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
                      joint_centre, on_edges, refine_joints, rigid_part, rotation_range,
                      sampled_frames)
 from .reeb import ReebGraph
@@ -164,8 +164,7 @@ class _Shared:
     def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
         positions = np.asarray(surface.positions)
         self.embed = Embedder(reeb, surface, f, vertex_piece)
-        shares = self.embed.by_point is not None and self.embed.by_point.shape[1] <= _FRAMES_PER_BLOCK
-        self.fits = RigidFits(positions, self.embed.by_point if shares else None)  # one point-major copy
+        self.fits = RigidFits(positions, self.embed.by_point)  # one point-major copy for both
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`

@@ -178,13 +178,13 @@ class RigidFits:
     ----------
     vertices : (T, n, 3) float, the animation (in its own precision: not copied)
     by_point : (n, T, 3), optional, the same frames point-major (:func:`kinskel.geometry.point_major`),
-        where another user holds that copy already (at most :data:`_FRAMES_PER_BLOCK` frames)
+        where another user holds that copy already (used when T is at most :data:`_FRAMES_PER_BLOCK`)
     """
 
     def __init__(self, vertices: np.ndarray, by_point: np.ndarray | None = None):
         self.vertices = np.asarray(vertices)
         self.rest = self.vertices[0].astype(np.float64)
-        if by_point is None:
+        if by_point is None or by_point.shape[1] > _FRAMES_PER_BLOCK:
             by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._by_point = by_point
         self._fits: dict = {}
