@@ -119,9 +119,13 @@ def junction_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surfac
     edges, motion = context.edges, context.motion
     context.centres = np.array([node.positions[0] for node in skeleton.nodes])
     degree = np.bincount(edges.ravel(), minlength=len(motion))
+    junctions = [int(node) for node in np.flatnonzero(~motion & (degree >= 2))]
+    collars = {node: _collar_points(context, node) for node in junctions}
+    # every junction's collars fitted at once (one batch of rotations), then tested one by one
+    context.fits.prefetch([index for _, points in collars.values() for index, _ in points.values()])
     found = []
-    for node in np.flatnonzero(~motion & (degree >= 2)):  # a loop over the few junctions
-        found.extend(_junction(context, int(node)))
+    for node in junctions:  # a loop over the few junctions
+        found.extend(_junction(context, node, *collars[node]))
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
 
 
@@ -155,14 +159,20 @@ class _Shared:
     """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
     the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
     (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
-    every side searched (``searched``)."""
+    every side searched (``searched``), the radius of every skeleton edge measured, the barycenters of
+    contours in frame 0 and the lengths of the mesh's edges in frame 0."""
 
     def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
         positions = np.asarray(surface.positions)
         self.embed = Embedder(reeb, surface, f, vertex_piece)
-        self.fits = RigidFits(positions)
+        self.fits = RigidFits(positions, self.embed.by_point)  # one point-major copy for both
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
+        self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
+        self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
+        self.mesh_edges = np.asarray(surface.edges)
+        rest = positions[0].astype(np.float64)
+        self.edge_length = row_norms(rest[self.mesh_edges[:, 0]] - rest[self.mesh_edges[:, 1]])
 
 
 class _Context:
@@ -198,19 +208,21 @@ def _edge_radius(ctx: _Context, edge: int) -> float:
     thickness of the part it runs through. The contours next to a saddle encircle several parts at
     once; the median is that of the part itself."""
     arc = int(ctx.edge_arc[edge])
-    ids = ctx.reeb.arc_contours(arc)
     lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
-    ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
-    if len(ids) == 0:
-        return 0.0
-    return float(np.median(ctx.radius[ids]))
+    key = (arc, lo, hi)  # the same edge in every skeleton the rounds try: measured once
+    if key not in ctx.shared.edge_radius:
+        ids = ctx.reeb.arc_contours(arc)
+        ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
+        ctx.shared.edge_radius[key] = float(np.median(ctx.radius[ids])) if len(ids) else 0.0
+    return ctx.shared.edge_radius[key]
 
 
-def _junction(ctx: _Context, node: int) -> list:
-    """New boundary contours at one topological node (see :func:`junction_boundaries`)."""
-    collars = {}
+def _collar_points(ctx: _Context, node: int):
+    """The sides of a topological node (edge -> the edges on its side, :func:`_sides`) and the collar of
+    each edge that has one: edge -> (its points (k,) int, the edge's radius)."""
+    points = {}
     centre = ctx.centres[node]
-    distance = np.linalg.norm(ctx.rest - centre, axis=1)
+    distance = None  # from the node, over the whole mesh: only for a segment too small to fit
     sides = dict(_sides(ctx.edges, ctx.motion, node))
     for edge, side in sides.items():
         rho = _edge_radius(ctx, edge)
@@ -220,12 +232,21 @@ def _junction(ctx: _Context, node: int) -> list:
         # close together) is continued by its side, near the junction
         use = (ctx.segments == edge) & ~ctx.bending
         if use.sum() < ctx.min_points:
+            distance = np.linalg.norm(ctx.rest - centre, axis=1) if distance is None else distance
             use = _members(ctx, side) & ~ctx.bending & \
                 (distance <= (ctx.margin + ctx.band) * rho)
         if use.sum() < ctx.min_points:
             continue
         # its most rigid vertices (L_d near the side's floor): a wide blend is left out
-        index = rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points)
+        points[edge] = (rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points), rho)
+    return sides, points
+
+
+def _junction(ctx: _Context, node: int, sides: dict, points: dict) -> list:
+    """New boundary contours at one topological node (see :func:`junction_boundaries`), from its sides
+    and collars (:func:`_collar_points`)."""
+    collars = {}
+    for edge, (index, rho) in points.items():
         R, t = ctx.fits.motions(index)
         collars[edge] = (R, rho, t, len(index))
     if len(collars) < 2:
@@ -475,9 +496,9 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     """The rigid motion of a node's side next to it (within ``margin + band`` radii, outside bending
     zones, its most rigid vertices), or None when too few vertices are left."""
-    use = _members(ctx, side) & ~ctx.bending & \
-        (np.linalg.norm(ctx.rest - centre, axis=1) <= (ctx.margin + ctx.band) * rho)
-    index = np.flatnonzero(use)
+    index = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+    # the distances of those only (row_norms: np.linalg.norm's values)
+    index = index[row_norms(ctx.rest[index] - centre) <= (ctx.margin + ctx.band) * rho]
     if len(index) < ctx.min_points:
         return None
     return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points))
@@ -500,7 +521,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
     # be off where the side is not rigid, and levels of f recur on other limbs)
     distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
-                              mesh_edges)
+                              mesh_edges, _edge_lengths(ctx, mesh_edges))
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
     if len(members) < 4 * ctx.min_points:
@@ -517,16 +538,16 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ok.any():
         return None
     below, above = below[ok], above[ok]
-    moved = _test_frames(ctx.positions, members)
-    stats = _kabsch_prefix(rest[members], moved)
-    whole, lower, upper = _kabsch_errors(stats, above, below, (above, below))
+    moved = _test_points(ctx.fits, ctx.positions, members)
+    whole, lower, upper = _kabsch_errors(rest[members], moved, above, below, (above, below))
     split = lower + upper
-    floor = 3.0 * ctx.noise_variance * above * len(moved)
+    floor = 3.0 * ctx.noise_variance * above * moved.shape[1]
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
+    ctx.fits.prefetch([part, rest_of_side], with_noise=True)  # both in one batch
     RH, tH, nH = ctx.fits.motions(part, with_noise=True)
     RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
@@ -539,6 +560,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
+        ctx.fits.prefetch([part, rest_of_side], with_noise=True)
         RH, tH, nH = ctx.fits.motions(part, with_noise=True)
         RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
@@ -570,18 +592,27 @@ holds some of the blend). Chosen on the random family's tuning seeds 0-39 among 
 (recall under noise 0.89, 0.91, 0.91, 0.90; precision noise-free 0.91, 0.91, 0.90, 0.89)."""
 
 
+def _edge_lengths(ctx: _Context, mesh_edges: np.ndarray):
+    """(E,) the frame-0 lengths of ``mesh_edges`` when they are the surface's edges that the shared
+    record measured once, else None."""
+    shared = ctx.shared
+    return shared.edge_length if shared is not None and mesh_edges is shared.mesh_edges else None
+
+
 def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
-                   mesh_edges: np.ndarray) -> np.ndarray:
+                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None) -> np.ndarray:
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
-    those nearest the node (``to_node`` within half a radius of the least); inf where not reached."""
+    those nearest the node (``to_node`` within half a radius of the least); inf where not reached.
+    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known."""
     n = len(rest)
     inside = np.zeros(n, dtype=bool)
     inside[members] = True
     # one pass of boolean lookups over the mesh's edges; the rest on the few between members
-    edges = mesh_edges[np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])]
+    between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    edges = mesh_edges[between]
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
-    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]])
+    length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
     graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
                           shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
@@ -595,7 +626,12 @@ def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: 
     ids = np.array([c for c in np.unique(ids) if int(c) not in taken], dtype=np.int64)
     if len(ids) == 0:
         return None
-    centres = ctx.reeb.contours.subset(ids).barycenters(ctx.positions[:1])[0]
+    known = ctx.shared.rest_centres  # each contour's barycenter in frame 0, computed once
+    missing = [int(c) for c in ids if int(c) not in known]
+    if missing:
+        found = ctx.reeb.contours.subset(np.array(missing, dtype=np.int64)).barycenters(ctx.positions[:1])[0]
+        known.update(zip(missing, found))
+    centres = np.array([known[int(c)] for c in ids])
     return int(ids[np.argmin(np.linalg.norm(centres - joint, axis=1))])
 
 
@@ -622,19 +658,20 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if not ok.any():
         return None
     ids, below = ids[ok], below[ok]
-    moved = _test_frames(ctx.positions, members)
-    stats = _kabsch_prefix(ctx.rest[members], moved)
+    moved = _test_points(ctx.fits, ctx.positions, members)
     end = np.array([len(members)])
-    whole, left, right = _kabsch_errors(stats, end, below, (np.full(len(below), len(members)), below))
+    whole, left, right = _kabsch_errors(ctx.rest[members], moved, end, below,
+                                        (np.full(len(below), len(members)), below))
     whole = whole[0]
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
     # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * len(members) * len(moved)
+    floor = 3.0 * ctx.noise_variance * len(members) * moved.shape[1]
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
+    ctx.fits.prefetch([lower, upper], with_noise=True)  # both in one batch
     R1, t1, n1 = ctx.fits.motions(lower, with_noise=True)
     R2, t2, n2 = ctx.fits.motions(upper, with_noise=True)
     bend = rotation_range(R1, R2)
@@ -674,42 +711,67 @@ def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
     return index[order[:: int(np.ceil(len(index) / most))]]
 
 
-def _kabsch_prefix(P: np.ndarray, Q: np.ndarray):
-    """Prefix sums over the points (in order) of what a Kabsch fit needs: counts (m+1,), sums of P
-    (m+1, 3), of |P|^2, of Q (m+1, S, 3), of |Q|^2 (m+1, S) and of P Q^T (m+1, 3, S * 3: entry (a, 3 s +
-    b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (S, m, 3)."""
+def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray):
+    """Prefix sums over the points (in order) of what a Kabsch fit needs, at the point counts ``cuts``
+    (C,) (sorted, distinct, from 0): counts (C,), sums of P (C, 3), of |P|^2, of Q (C, S, 3), of |Q|^2
+    (C, S) and of P Q^T (C, 3, S * 3: entry (a, 3 s + b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (m,
+    S, 3) point-major.
+
+    The sums over the blocks of points between consecutive cuts are one sparse product (an indicator
+    of the blocks, and the same weighted by each coordinate of P, times Q), so no (m, 3, S * 3) array
+    of outer products is formed; the prefix sums add up the few blocks."""
+    size, n_blocks = int(cuts[-1]), len(cuts) - 1
+    Q = Q[:size].reshape(size, -1)
+    P = P[:size]
+    if n_blocks == 0:
+        zero = np.zeros((1,))
+        return (zero, np.zeros((1, 3)), zero, np.zeros((1,) + (Q.shape[1] // 3, 3)),
+                np.zeros((1, Q.shape[1] // 3)), np.zeros((1, 3, Q.shape[1])))
+    starts = cuts[:-1]
+    # rows: the blocks (count, then weighted by P_0, P_1, P_2); each block's points are a run of columns
+    indptr = np.concatenate([starts + k * size for k in range(4)] + [[4 * size]])
+    weights = sp.csr_matrix((np.concatenate([np.ones(size), P[:, 0], P[:, 1], P[:, 2]]),
+                             np.tile(np.arange(size), 4), indptr), shape=(4 * n_blocks, size))
+    blocks = np.asarray(weights @ Q).reshape(4, n_blocks, -1)
+    squares = Q * Q
+    q_squares = squares[:, 0::3] + squares[:, 1::3] + squares[:, 2::3]
+    sums = (np.diff(cuts).astype(np.float64), np.add.reduceat(P, starts, axis=0),
+            np.add.reduceat((P ** 2).sum(axis=1), starts), blocks[0].reshape(n_blocks, -1, 3),
+            np.add.reduceat(q_squares, starts, axis=0), blocks[1:].transpose(1, 0, 2))
+
     def prefix(values):
         out = np.zeros((len(values) + 1,) + values.shape[1:])
         np.cumsum(values, axis=0, out=out[1:])
         return out
-
-    Qm = np.ascontiguousarray(np.moveaxis(Q, 1, 0))                      # (m, S, 3)
-    # the outer products are written where their prefix sums go and summed there in place, frames and
-    # coordinates of Q in one axis (numpy's loops are slow on axes of length 3)
-    outer = np.zeros((len(P) + 1, 3, Qm.shape[1] * 3))
-    np.multiply(P[:, :, None], Qm.reshape(len(P), 1, -1), out=outer[1:])
-    np.cumsum(outer[1:], axis=0, out=outer[1:])
-    squares = Qm * Qm
-    return (prefix(np.ones(len(P))), prefix(P), prefix((P ** 2).sum(axis=1)), prefix(Qm),
-            prefix(squares[..., 0] + squares[..., 1] + squares[..., 2]), outer)
+    return tuple(prefix(x) for x in sums)
 
 
-def _test_frames(positions: np.ndarray, members: np.ndarray) -> np.ndarray:
-    """(S, k, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
-    :func:`kinskel.joints.sampled_frames` picks (the points are gathered first: no copy of whole
-    frames)."""
+def _test_points(fits: RigidFits, positions: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """(k, S, 3) float64: the points ``members`` in the frames of ``positions`` (T, n, 3) that
+    :func:`kinskel.joints.sampled_frames` picks, point-major (gathered in rows from the fits' point-major
+    copy where it has one)."""
     frames = sampled_frames(positions.shape[0])
-    gathered = np.take(positions, members, axis=1)
-    return (gathered if len(frames) == len(gathered) else gathered[frames]).astype(np.float64)
+    by_point = fits.by_point
+    if by_point is None:
+        gathered = np.take(positions, members, axis=1).transpose(1, 0, 2)
+    else:
+        gathered = np.take(by_point, members, axis=0)
+    return (gathered if len(frames) == gathered.shape[1] else gathered[:, frames]).astype(np.float64)
 
 
-def _kabsch_errors(stats, *spans) -> list[np.ndarray]:
-    """:func:`_kabsch_error` of the points of several spans of the prefix sums ``stats``, in one batched
-    SVD: a span is an array of ends (the first points) or a pair ``(ends, starts)`` (the points between)."""
+def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans) -> list[np.ndarray]:
+    """:func:`_kabsch_error` of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3) (:func:`_test_points`)
+    in several spans of them, in one batch: a span is an array of ends (the first points) or a pair
+    ``(ends, starts)`` (the points between)."""
+    bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
+    cuts = np.unique(np.concatenate([[0]] + bounds))
+    stats = _kabsch_prefix(P, Q, cuts)
+
     def sums(span):
         if isinstance(span, tuple):
-            return [x[span[0]] - x[span[1]] for x in stats]
-        return [x[span] for x in stats]
+            end, begin = (np.searchsorted(cuts, b) for b in span)
+            return [x[end] - x[begin] for x in stats]
+        return [x[np.searchsorted(cuts, span)] for x in stats]
     picked = [sums(span) for span in spans]
     errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
     return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])
@@ -719,10 +781,12 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
     """Sum over frames of the least-squares rigid fit's squared residual, from the sums of
     :func:`_kabsch_prefix` (leading axes: the cuts)."""
     count = np.maximum(count, 1.0)
-    sum_pq = np.swapaxes(sum_pq.reshape(sum_pq.shape[:-1] + (-1, 3)), -3, -2)   # (..., S, 3, 3)
     mean_p = sum_p / count[..., None]
     mean_q = sum_q / count[..., None, None]
-    H = sum_pq - count[..., None, None, None] * (mean_p[..., None, :, None] * mean_q[..., :, None, :])
+    # the centring term in sum_pq's own layout (..., 3, S * 3): products over rows of S * 3, not over
+    # axes of length 3 (numpy's inner loops are slow there)
+    H = sum_pq - (count[..., None] * mean_p)[..., :, None] * mean_q.reshape(mean_q.shape[:-2] + (1, -1))
+    H = np.swapaxes(H.reshape(H.shape[:-1] + (-1, 3)), -3, -2)                 # (..., S, 3, 3)
     spread = (sum_pp - count * (mean_p ** 2).sum(axis=-1))[..., None] + \
         sum_qq - count[..., None] * (mean_q ** 2).sum(axis=-1)
     # the best rotation's trace(R^T H) alone, no rotation: closed form, not an SVD per cut and frame

@@ -14,8 +14,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ._fits import kabsch_rotations
+
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
-           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_trace", "row_norms",
+           "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_sums", "kabsch_trace",
+           "row_norms",
            "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
@@ -175,25 +178,33 @@ def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | No
     R : (T, 3, 3) rotations (det +1)
     trans : (T, 3)
     """
+    H, q0, p0 = kabsch_sums(rest, moving, weights)
+    R = kabsch_rotations(H)                          # V diag(1,1,d) U^T of H = U S V^T
+    return R, q0 - np.matmul(R, p0)
+
+
+def kabsch_sums(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None):
+    """What :func:`rigid_motions` fits its rotations to: the weighted cross-covariances H (T, 3, 3) of
+    ``rest`` (n, 3) with every frame of ``moving`` (T, n, 3), the frames' weighted centroids q0 (T, 3)
+    and the rest's p0 (3,); the transform of frame t is ``R_t = kabsch_rotations(H)[t]``,
+    ``trans_t = q0_t - R_t p0``. Fits of several point sets stack their H for one batch of rotations."""
     rest = np.asarray(rest, dtype=np.float64)
     moving = np.asarray(moving)
-    w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / max(w.sum(), 1e-300)
+    # ones / n, as ones / ones.sum() gives them
+    w = np.full(len(rest), 1.0 / max(len(rest), 1)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if weights is not None:
+        w = w / max(w.sum(), 1e-300)
     p0 = w @ rest                                     # (3,)
     # the weighted centroid q0 (T, 3) and the cross-covariance sum_n w_n P_n (Q_tn - q0_t)^T (T, 3, 3) in
     # one matrix product; the q0 term of the latter vanishes since sum_n w_n P_n = 0, so no centred copy
     # of the frames is needed
     weighted = np.concatenate([w[:, None] * (rest - p0), w[:, None]], axis=1)     # (n, 4)
-    sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
-                           for begin in range(0, max(len(moving), 1), _CAST_FRAMES)])  # (T, 4, 3)
-    H, q0 = sums[:, :3], sums[:, 3]
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(_det3(U) * _det3(Vt))
-    V = np.swapaxes(Vt, 1, 2)
-    V[:, :, 2] *= np.where(d == 0, 1.0, d)[:, None]
-    R = np.matmul(V, np.swapaxes(U, 1, 2))           # V diag(1,1,d) U^T
-    trans = q0 - np.matmul(R, p0)
-    return R, trans
+    if len(moving) <= _CAST_FRAMES:
+        sums = _weighted_sums(weighted, moving)
+    else:
+        sums = np.concatenate([_weighted_sums(weighted, moving[begin:begin + _CAST_FRAMES])
+                               for begin in range(0, len(moving), _CAST_FRAMES)])  # (T, 4, 3)
+    return sums[:, :3], sums[:, 3], p0
 
 
 def kabsch_trace(H: np.ndarray) -> np.ndarray:
@@ -254,12 +265,6 @@ def _weighted_sums(weighted: np.ndarray, frames: np.ndarray) -> np.ndarray:
     product in float64 (BLAS, unlike einsum on mixed precisions)."""
     block = np.asarray(frames, dtype=np.float64)
     return np.tensordot(weighted, block, axes=([0], [1])).transpose(1, 0, 2)
-
-
-def _det3(M: np.ndarray) -> np.ndarray:
-    """(T,) determinants of (T, 3, 3) matrices, by cofactors along the first row."""
-    (a, b, c), (d, e, f), (g, h, i) = (M[:, k].T for k in range(3))
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def translation_matrices(offsets: np.ndarray) -> np.ndarray:
