@@ -11,8 +11,11 @@ world pivot ``c_a``, ``anc(k)`` k and its ancestors, ``d`` the root's shift), an
 ``sum_kl tr(M_k Q_kl M_l^T) - 2 sum_k tr(M_k A_k^T) + const`` is quadratic in the ``M_k``, so its
 gradient and Gauss-Newton matrix in the ``3 K + 3`` parameters come from the moments alone: for every
 pair of bones (k, l) that share vertices and every pair of their ancestors (a, b), with
-``X = (M_k - c_a e4^T) Q_kl (M_l - c_b e4^T)^T``, the block ``H_ab += tr(X) I - X^T``. A step costs
-O(pairs * depth^2 + K^3) per frame, nothing per vertex. The step is applied exactly (each joint's
+``X = (M_k - c_a e4^T) Q_kl (M_l - c_b e4^T)^T``, the block ``H_ab += tr(X) I - X^T``. ``X`` is affine
+in the pivots, so the sums over the subtrees of a and b are taken once for all joints, leaves first, and
+the damped system is factored in the order that keeps every subtree together (its Cholesky factor stays
+in the envelope of a tree's coupling). A step costs O(pairs + K^2 + envelope) per frame, nothing per
+vertex. The step is applied exactly (each joint's
 subtree turned about its pivot, leaves first, then the root), so the result is a chain again, and it
 is kept only when it lowers the objective (else the damping grows), so the fit never gets worse.
 """
@@ -57,22 +60,25 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     Qc[np.arange(K), np.arange(K)] += own_Q
     Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
     below = subtree_matrix(parents)
-    nptr, near = ragged_rows(np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool))
-    aptr, ancestors = ragged_rows(below.T)
+    coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    nptr, near = ragged_rows(coupled)
     mptr, members = ragged_rows(below)
+    order = np.asarray(order, dtype=np.int64)
+    parents = np.asarray(parents, dtype=np.int64)
+    perm, first = solve_order(parents, coupled)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
     _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
-                   np.ascontiguousarray(yy, dtype=np.float64), np.asarray(order, dtype=np.int64),
-                   np.asarray(parents, dtype=np.int64), np.ascontiguousarray(pivots, dtype=np.float64),
-                   nptr, near, aptr, ancestors, mptr, members, int(steps), float(tolerance), objective)
+                   np.ascontiguousarray(yy, dtype=np.float64), order, parents,
+                   np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, mptr, members, perm, first,
+                   int(steps), float(tolerance), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr, anc, mptr, members, steps,
+def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr, members, perm, first, steps,
                    tolerance, objective):  # pragma: no cover - compiled
     """:func:`newton_chain` frame by frame in parallel (frame t reads and writes only ``M[t]``)."""
     K = M.shape[1]
@@ -82,19 +88,23 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr
         f = _objective(Mt, Qc, Ac[:, t], 0.0, nptr, near)
         lam = 1e-6
         accepted = 0
-        H = np.empty((P, P))
-        g = np.empty(P)
+        H, g, L = np.empty((P, P)), np.empty(P), np.zeros((P, P))
+        Z, Y = np.empty((K, K, 16)), np.empty((K, 12))
         centres = np.empty((K, 3))
+        moved = True
+        scale = 0.0
         for _ in range(4 * steps):  # tries, rejected ones included
             if accepted >= steps:
                 break
-            _pivot_positions(Mt, parents, pivots, centres)
-            _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, aptr, anc, H, g)
-            scale = 0.0
-            for p in range(P):
-                scale = max(scale, H[p, p])
+            if moved:  # a rejected step leaves the frame, and its normal equations, as they were
+                _pivot_positions(Mt, parents, pivots, centres)
+                _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, parents, order, H, g, Z, Y)
+                scale = 0.0
+                for p in range(P):
+                    scale = max(scale, H[p, p])
+            moved = False
             trial = Mt.copy()
-            theta = _damped_solve(H, g, lam, 1e-12 * scale)
+            theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
             _apply_step(trial, theta, order, parents, centres, mptr, members)
             f_new = _objective(trial, Qc, Ac[:, t], 0.0, nptr, near)
             if f_new < f:
@@ -102,6 +112,7 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr
                 Mt[:, :, :] = trial
                 f = f_new
                 accepted += 1
+                moved = True
                 lam = max(lam / 3.0, 1e-9)
                 if gain <= tolerance * (abs(f) + yy[t]):
                     break
@@ -122,15 +133,11 @@ def _pivot_positions(M, parents, pivots, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _normal_equations(M, Q, A, c, nptr, near, aptr, anc, H, g):  # pragma: no cover - compiled
-    """The gradient ``g`` (3K+3,) and Gauss-Newton matrix ``H`` of the frame's objective in the turns of
-    every joint about its pivot ``c`` (K, 3) and the root's shift (module docstring)."""
-    K = M.shape[0]
-    s0 = 3 * K
-    H[:, :] = 0.0
-    g[:] = 0.0
-    G = np.empty((K, 3, 4))
-    for k in range(K):  # G_k = 2 (sum_l M_l Q_lk - A_k), the objective's gradient in M_k
+def _bone_gradients(M, Q, A, nptr, near, Y):  # pragma: no cover - compiled
+    """``Y`` (K, 12): every bone's ``[M_k G_k^T (row-major 9), G_k e4 (3)]``, ``G_k = 2 (sum_l M_l Q_lk - A_k)``
+    the objective's gradient in ``M_k``."""
+    G = np.empty((3, 4))
+    for k in range(M.shape[0]):
         for e in range(3):
             for h in range(4):
                 v = -A[k, e, h]
@@ -138,79 +145,189 @@ def _normal_equations(M, Q, A, c, nptr, near, aptr, anc, H, g):  # pragma: no co
                     l = near[m]
                     for q in range(4):
                         v += M[l, e, q] * Q[l, k, q, h]
-                G[k, e, h] = 2.0 * v
-    X = np.empty((3, 3))
-    for k in range(K):
-        for m in range(aptr[k], aptr[k + 1]):  # g_a += axial((M_k - c_a e4^T) G_k^T)
-            a = anc[m]
-            for e in range(3):
-                for f in range(3):
-                    v = -c[a, e] * G[k, f, 3]
-                    for q in range(4):
-                        v += M[k, e, q] * G[k, f, q]
-                    X[e, f] = v
-            g[3 * a] += X[1, 2] - X[2, 1]
-            g[3 * a + 1] += X[2, 0] - X[0, 2]
-            g[3 * a + 2] += X[0, 1] - X[1, 0]
+                G[e, h] = 2.0 * v
         for e in range(3):
-            g[s0 + e] += G[k, e, 3]
-    P0 = np.empty((3, 3))
-    u, w = np.empty(3), np.empty(3)
-    for k in range(K):
+            for f in range(3):
+                Y[k, 3 * e + f] = M[k, e, 0] * G[f, 0] + M[k, e, 1] * G[f, 1] + M[k, e, 2] * G[f, 2] + M[k, e, 3] * G[f, 3]
+            Y[k, 9 + e] = G[e, 3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _pair_moments(M, Q, nptr, near, Z):  # pragma: no cover - compiled
+    """``Z`` (K, K, 16): for every pair of bones sharing vertices, ``[M_k q M_l^T (row-major 9), M_k q e4,
+    M_l q^T e4, q_33]`` with ``q = Q_kl``; zero elsewhere. Computed for ``k <= l`` and mirrored (``Q_lk =
+    Q_kl^T``)."""
+    Z[:, :, :] = 0.0
+    qM = np.empty((4, 3))
+    for k in range(M.shape[0]):
         for m in range(nptr[k], nptr[k + 1]):
             l = near[m]
+            if l < k:
+                continue
             q = Q[k, l]
-            s = q[3, 3]
-            for e in range(3):
-                u[e], w[e] = 0.0, 0.0
-                for h in range(4):
-                    u[e] += M[k, e, h] * q[h, 3]
-                    w[e] += M[l, e, h] * q[3, h]
+            for h in range(4):
                 for f in range(3):
-                    v = 0.0
-                    for h in range(4):
-                        row = 0.0
-                        for r in range(4):
-                            row += q[h, r] * M[l, f, r]
-                        v += M[k, e, h] * row
-                    P0[e, f] = v
+                    qM[h, f] = q[h, 0] * M[l, f, 0] + q[h, 1] * M[l, f, 1] + q[h, 2] * M[l, f, 2] + q[h, 3] * M[l, f, 3]
+            z, y = Z[k, l], Z[l, k]
             for e in range(3):
-                H[s0 + e, s0 + e] += s
-            for ia in range(aptr[k], aptr[k + 1]):
-                a = anc[ia]
-                # the shift's cross block: (e_i x (u - s c_a))_j
-                z0, z1, z2 = u[0] - s * c[a, 0], u[1] - s * c[a, 1], u[2] - s * c[a, 2]
-                H[3 * a, s0 + 1] += -z2
-                H[3 * a, s0 + 2] += z1
-                H[3 * a + 1, s0] += z2
-                H[3 * a + 1, s0 + 2] += -z0
-                H[3 * a + 2, s0] += -z1
-                H[3 * a + 2, s0 + 1] += z0
-                for ib in range(aptr[l], aptr[l + 1]):
-                    b = anc[ib]
-                    for e in range(3):
-                        for f in range(3):
-                            X[e, f] = P0[e, f] - u[e] * c[b, f] - c[a, e] * w[f] + s * c[a, e] * c[b, f]
-                    trace = X[0, 0] + X[1, 1] + X[2, 2]
-                    for i in range(3):
-                        for j in range(3):
-                            H[3 * a + i, 3 * b + j] += (trace if i == j else 0.0) - X[j, i]
+                u, w = 0.0, 0.0
+                for h in range(4):
+                    u += M[k, e, h] * q[h, 3]
+                    w += M[l, e, h] * q[3, h]
+                z[9 + e], z[12 + e] = u, w
+                y[9 + e], y[12 + e] = w, u
+                for f in range(3):
+                    v = M[k, e, 0] * qM[0, f] + M[k, e, 1] * qM[1, f] + M[k, e, 2] * qM[2, f] + M[k, e, 3] * qM[3, f]
+                    z[3 * e + f] = v
+                    y[3 * f + e] = v
+            z[15] = y[15] = q[3, 3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _subtree_sums(Z, Y, parents, order):  # pragma: no cover - compiled
+    """Sum ``Z`` (K, K, 16) over the subtrees of both bones and ``Y`` (K, 12) over the subtree, in place,
+    leaves first: afterwards ``Z[a, b] = sum_{k in S(a), l in S(b)} Z_kl``."""
+    K = Z.shape[0]
+    for r in range(K - 1, -1, -1):
+        k = order[r]
+        p = parents[k]
+        if p < 0:
+            continue
+        for e in range(Y.shape[1]):
+            Y[p, e] += Y[k, e]
+        for l in range(K):
+            for e in range(16):
+                Z[p, l, e] += Z[k, l, e]
+    for r in range(K - 1, -1, -1):
+        l = order[r]
+        p = parents[l]
+        if p < 0:
+            continue
+        for k in range(K):
+            for e in range(16):
+                Z[k, p, e] += Z[k, l, e]
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_equations(M, Q, A, c, nptr, near, parents, order, H, g, Z, Y):  # pragma: no cover - compiled
+    """The gradient ``g`` (3K+3,) and Gauss-Newton matrix ``H`` of the frame's objective in the turns of
+    every joint about its pivot ``c`` (K, 3) and the root's shift (module docstring). The sums over the
+    bones below each joint are taken once over the tree (:func:`_subtree_sums`), so the block of joints
+    (a, b) is ``tr(X) I - X^T`` with ``X = P - u c_b^T - c_a w^T + s c_a c_b^T`` of the subtree sums
+    ``[P, u, w, s]`` of :func:`_pair_moments`; ``Z`` (K, K, 16) and ``Y`` (K, 12) are workspace."""
+    K = M.shape[0]
+    s0 = 3 * K
+    _bone_gradients(M, Q, A, nptr, near, Y)
+    _pair_moments(M, Q, nptr, near, Z)
+    _subtree_sums(Z, Y, parents, order)
+    root = order[0]
+    X = np.empty((3, 3))
+    for a in range(K):
+        for e in range(3):
+            for f in range(3):
+                X[e, f] = Y[a, 3 * e + f] - c[a, e] * Y[a, 9 + f]
+        g[3 * a], g[3 * a + 1], g[3 * a + 2] = X[1, 2] - X[2, 1], X[2, 0] - X[0, 2], X[0, 1] - X[1, 0]
+        z = Z[a, root]  # the shift's cross block: (e_i x (u - s c_a))_j summed over the whole mesh
+        z0, z1, z2 = z[9] - z[15] * c[a, 0], z[10] - z[15] * c[a, 1], z[11] - z[15] * c[a, 2]
+        H[3 * a, s0], H[3 * a, s0 + 1], H[3 * a, s0 + 2] = 0.0, -z2, z1
+        H[3 * a + 1, s0], H[3 * a + 1, s0 + 1], H[3 * a + 1, s0 + 2] = z2, 0.0, -z0
+        H[3 * a + 2, s0], H[3 * a + 2, s0 + 1], H[3 * a + 2, s0 + 2] = -z1, z0, 0.0
+        for b in range(a, K):  # the upper blocks, mirrored
+            z = Z[a, b]
+            for e in range(3):
+                for f in range(3):
+                    X[e, f] = z[3 * e + f] - z[9 + e] * c[b, f] - c[a, e] * z[12 + f] + z[15] * c[a, e] * c[b, f]
+            trace = X[0, 0] + X[1, 1] + X[2, 2]
+            for i in range(3):
+                for j in range(3):
+                    v = (trace if i == j else 0.0) - X[j, i]
+                    H[3 * a + i, 3 * b + j] = v
+                    H[3 * b + j, 3 * a + i] = v
+    for e in range(3):
+        g[s0 + e] = Y[root, 9 + e]
+        for f in range(3):
+            H[s0 + e, s0 + f] = Z[root, root, 15] if e == f else 0.0
     for p in range(s0):  # the shift's blocks mirrored
         for e in range(3):
             H[s0 + e, p] = H[p, s0 + e]
 
 
-@numba.njit(cache=True, nogil=True)
-def _damped_solve(H, g, lam, floor):  # pragma: no cover - compiled
+def postorder(parents: np.ndarray) -> np.ndarray:
+    """(K,) the bones of the tree ``parents`` (K,) depth first, every bone after the bones below it (so
+    every subtree is a run of consecutive bones)."""
+    K = len(parents)
+    children = [[] for _ in range(K)]
+    for j in range(K):  # a loop over bones
+        if parents[j] >= 0:
+            children[parents[j]].append(j)
+    stack, visit = [j for j in range(K) if parents[j] < 0], []
+    while stack:  # preorder with the children reversed, read backwards: a postorder
+        j = stack.pop()
+        visit.append(j)
+        stack.extend(children[j])
+    return np.asarray(visit[::-1], dtype=np.int64)
+
+
+def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The order in which :func:`_damped_solve` factors :func:`_normal_equations`' matrix, and its envelope.
+
+    Joints a and b couple only when some bone below a shares vertices with some bone below b. With every
+    subtree a run of consecutive parameters (depth first, the root's shift last), a joint's row reaches
+    back only to the first bone of its subtree, or to the bones beside it, and the Cholesky factor stays
+    in that envelope (on the Horse its work is a fifth of a dense factor's).
+
+    Parameters
+    ----------
+    parents : (K,) the hierarchy; near : (K, K) bool, the bones that share vertices (and the diagonal)
+
+    Returns
+    -------
+    perm : (3K+3,) int64, the parameters in that order
+    first : (3K+3,) int64, the first column of every row of the permuted matrix that may be non-zero
+    """
+    K = len(parents)
+    below = subtree_matrix(parents).astype(np.float64)
+    coupled = np.ones((K + 1, K + 1), dtype=bool)
+    coupled[:K, :K] = (below @ np.asarray(near, dtype=np.float64) @ below.T) > 0
+    blocks = np.append(postorder(parents), K)
+    first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
+    perm = (3 * blocks[:, None] + np.arange(3)).ravel()
+    return perm.astype(np.int64), np.repeat(3 * first, 3).astype(np.int64)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _damped_solve(H, g, lam, floor, perm, first, L):  # pragma: no cover - compiled
     """``theta = -(H + lam diag(H) + floor I)^-1 g / 2``, the minimiser of the damped model
-    ``g . theta + theta^T H theta``."""
+    ``g . theta + theta^T H theta``, by the Cholesky factor of the matrix in the order ``perm``, row i
+    from column ``first[i]`` on (:func:`solve_order`; a factor's rows keep the envelope of the matrix's);
+    ``L`` (P, P) is workspace."""
     P = len(g)
-    Hd = H.copy()
-    for p in range(P):
-        Hd[p, p] += lam * H[p, p] + floor + 1e-300
-    theta = np.linalg.solve(Hd, g)
-    for p in range(P):
-        theta[p] *= -0.5
+    for i in range(P):
+        Li, Hi = L[i], H[perm[i]]
+        for j in range(first[i], i + 1):
+            Li[j] = Hi[perm[j]]
+        Li[i] += lam * Li[i] + floor
+    for i in range(P):
+        Li, fi = L[i], first[i]
+        for j in range(fi, i + 1):
+            Lj = L[j]
+            v = Li[j]
+            for q in range(max(fi, first[j]), j):
+                v -= Li[q] * Lj[q]
+            Li[j] = v / Lj[j] if j < i else np.sqrt(max(v, 1e-300))
+    x = np.empty(P)
+    for i in range(P):
+        v = g[perm[i]]
+        for q in range(first[i], i):
+            v -= L[i, q] * x[q]
+        x[i] = v / L[i, i]
+    for i in range(P - 1, -1, -1):
+        x[i] /= L[i, i]
+        for q in range(first[i], i):
+            x[q] -= L[i, q] * x[i]
+    theta = np.empty(P)
+    for i in range(P):
+        theta[perm[i]] = -0.5 * x[i]
     return theta
 
 
