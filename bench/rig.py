@@ -2,6 +2,7 @@
 Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
 
     /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem] [--only samba,crane]
+                                       [--dem-cache FILE]
     /work/venv/bin/python bench/rig.py --curve [--dem-cache FILE] [--plot docs/images/rig-curve.png]
 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
@@ -20,7 +21,8 @@ compiled (numba) kernels, a once-per-process cost that is printed, not counted.
 ``--curve``: RMS against bone count on the Horse and samba, kinskel's chain rig with 0, 4, 8 and 16
 helper bones (``build_rig(..., helper_bones=H)``) beside Dem Bones at the same counts; a table, and a
 plot (``--plot``). Dem Bones' results can be kept in a JSON file (``--dem-cache``, keyed
-``case:bones``), as they take minutes each and do not depend on kinskel's code.
+``case:bones``, for the table too), as they take minutes each and do not depend on kinskel's code; a
+cached result keeps the time of the run that made it (under that run's load).
 """
 
 from __future__ import annotations
@@ -91,12 +93,24 @@ def dem_bones(vertices, faces, bones: int, iterations: int):
             "influences": int((W > 0).sum(axis=0).max())}
 
 
-def curve(args) -> None:
-    """The table (and plot) of ``--curve``: RMS against bone count, kinskel with helper bones and Dem Bones."""
+def cached_dem_bones(args, name: str, vertices, faces, bones: int) -> dict:
+    """:func:`dem_bones` of a case, or its result from the JSON file ``args.dem_cache`` (keyed
+    ``case:bones``; a new result is added to it); ``{"error": "skipped"}`` with ``--no-dem`` and no cached
+    result."""
     import json
 
-    cache_path = Path(args.dem_cache) if args.dem_cache else None
-    cache = json.loads(cache_path.read_text()) if cache_path and cache_path.exists() else {}
+    path = Path(args.dem_cache) if args.dem_cache else None
+    key = f"{name}:{bones}"
+    cache = json.loads(path.read_text()) if path and path.exists() else {}  # re-read: another run may add
+    if key not in cache and not args.no_dem:
+        cache[key] = dem_bones(vertices, faces, bones, args.dem_iterations)
+        if path:
+            path.write_text(json.dumps(cache, indent=1, default=float))
+    return cache.get(key, {"error": "skipped"})
+
+
+def curve(args) -> None:
+    """The table (and plot) of ``--curve``: RMS against bone count, kinskel with helper bones and Dem Bones."""
     print(f"{'case':<14}{'helpers':>8}{'bones':>6} | {'chain rms%':>10}{'max%':>7}{'rig s':>7} | {'free rms%':>9}"
           f"{'rig s':>7} | {'dem rms%':>9}{'max%':>7}{'time s':>8}")
     rows = []
@@ -113,14 +127,7 @@ def curve(args) -> None:
             free = kr.build_rig(vertices, faces, result, helper_bones=helpers, chain=False)
             free_seconds = time.perf_counter() - start
             free_rms = kr.reconstruction_error(free, vertices)["rms"]
-            key = f"{name}:{rig.n_joints}"
-            if cache_path and cache_path.exists():  # re-read: another run may have added to it meanwhile
-                cache = json.loads(cache_path.read_text())
-            if key not in cache and not args.no_dem:
-                cache[key] = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
-                if cache_path:
-                    cache_path.write_text(json.dumps(cache, indent=1, default=float))
-            dem = cache.get(key, {"error": "skipped"})
+            dem = cached_dem_bones(args, name, vertices, faces, rig.n_joints)
             rows.append((name, rig.n_joints, error["rms"], free_rms if free.n_joints == rig.n_joints else None,
                          dem.get("rms")))
             tail = (f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{dem['time']:>8.1f}" if "rms" in dem else
@@ -169,7 +176,8 @@ def main() -> None:
     parser.add_argument("--no-dem", action="store_true")
     parser.add_argument("--only", help="comma-separated case names (e.g. samba,crane,synth-hand)")
     parser.add_argument("--curve", action="store_true", help="RMS against bone count (helper bones), Horse and samba")
-    parser.add_argument("--dem-cache", help="with --curve: JSON file of Dem Bones' results, read and extended")
+    parser.add_argument("--dem-cache", help="JSON file of Dem Bones' results, read and extended (a cached result's "
+                        "time is the one it was run in)")
     parser.add_argument("--plot", help="with --curve: write the plot here (e.g. docs/images/rig-curve.png)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -198,11 +206,11 @@ def main() -> None:
             start = time.perf_counter()
             rig = kr.build_rig(vertices, faces, result)
             t_rig.append(time.perf_counter() - start)
-            if not args.no_dem:
-                dem = dem_bones(vertices, faces, rig.n_joints, args.dem_iterations)
+            if not args.no_dem or args.dem_cache:  # a cached result counts with the time it was run in
+                dem = cached_dem_bones(args, name, vertices, faces, rig.n_joints)
+                t_dem.append(dem.get("time", np.nan))
                 if "error" in dem:
                     break
-                t_dem.append(dem["time"])
         t_extract, t_rig = float(np.median(t_extract)), float(np.median(t_rig))
         error = kr.reconstruction_error(rig, vertices)
         free = kr.reconstruction_error(kr.build_rig(vertices, faces, result, chain=False), vertices)
@@ -214,7 +222,7 @@ def main() -> None:
         line = (f"{name:<16}{vertices.shape[1]:>6}{vertices.shape[0]:>4}{rig.n_joints:>6} | "
                 f"{error['rms']:>10.3f}{error['max']:>7.2f}{free['rms']:>10.3f}{t_extract:>10.2f}{t_rig:>7.2f} | "
                 f"{rot} | ")
-        if args.no_dem:
+        if dem is None:
             print(line + "(skipped)", flush=True)
             continue
         if "error" in dem:

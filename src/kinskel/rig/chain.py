@@ -48,9 +48,9 @@ def subtree_matrix(parents: np.ndarray) -> np.ndarray:
 def ragged_rows(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The true columns of every row of ``mask`` (K, K) bool as a ragged array for compiled loops:
     ``ptr`` (K + 1,) int64 and ``flat`` int64, row j's columns being ``flat[ptr[j]:ptr[j + 1]]``."""
-    rows = [np.flatnonzero(row) for row in mask]
-    ptr = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
-    return ptr, np.concatenate(rows).astype(np.int64)
+    mask = np.asarray(mask, dtype=bool)
+    ptr = np.concatenate([[0], np.cumsum(mask.sum(axis=1))]).astype(np.int64)
+    return ptr, np.nonzero(mask)[1].astype(np.int64)  # row-major: every row's columns, ascending
 
 
 def chain_transforms(transforms: np.ndarray, parents: np.ndarray, order: np.ndarray,
@@ -69,13 +69,24 @@ def chain_transforms(transforms: np.ndarray, parents: np.ndarray, order: np.ndar
     (T, K, 4, 4) transforms with ``M_j(t) p_j = M_parent(t) p_j`` for every non-root bone j (a new array)
     """
     out = np.array(transforms, dtype=np.float64)
-    for j in order:  # a loop over bones, parents first
-        parent = parents[j]
-        if parent < 0:
-            continue
-        carried = out[:, parent, :3, :3] @ pivots[j] + out[:, parent, :3, 3]         # (T, 3)
-        out[:, j, :3, 3] = carried - out[:, j, :3, :3] @ pivots[j]
+    _carry_pivots(out, np.asarray(parents, dtype=np.int64), np.asarray(order, dtype=np.int64),
+                  np.ascontiguousarray(pivots, dtype=np.float64))
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _carry_pivots(out, parents, order, pivots):  # pragma: no cover - compiled
+    """:func:`chain_transforms` in place on ``out`` (T, K, 4, 4): ``tau_j = tau_parent + (G_parent - G_j) p_j``."""
+    for t in range(out.shape[0]):
+        for r in range(len(order)):  # parents first
+            j, parent = order[r], parents[order[r]]
+            if parent < 0:
+                continue
+            for e in range(3):
+                v = out[t, parent, e, 3]
+                for f in range(3):
+                    v += (out[t, parent, e, f] - out[t, j, e, f]) * pivots[j, f]
+                out[t, j, e, 3] = v
 
 
 def joint_centres(transforms: np.ndarray, parents: np.ndarray, pivots: np.ndarray,
@@ -328,10 +339,10 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     joints = np.flatnonzero(parents >= 0)
     J = len(joints)
     D = (G[:, np.maximum(parents, 0)] - G)[:, joints]                            # (T, J, 3, 3)
-    C = np.einsum("ak,kl->al", np.einsum("ak,kl->al", below, Q33 - np.outer(mass, mass) / n), below.T)
+    C = below @ (Q33 - np.outer(mass, mass) / n) @ below.T
     rows = np.ascontiguousarray(D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J))  # [(t, i), (a, j)]
     normal = (_gram(rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
-    below_g = np.einsum("ak,tki->tai", below[joints], g_bar)                     # (T, J, 3)
+    below_g = below[joints] @ g_bar                                              # (T, J, 3)
     rhs = -np.einsum("taij,tai->aj", D, below_g).ravel()
     lam = (PIVOT_RIDGE if ridge is None else ridge) * n * T
     p0 = np.asarray(pivots, dtype=np.float64)
@@ -339,10 +350,10 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     new_pivots = p0.copy()
     new_pivots[joints] = solved.reshape(-1, 3)
     # the root's translation that the elimination left: tau_r = -(m . (L p) + sum_k g_k) / n
-    hung = np.einsum("al,tai->tli", below[joints], np.einsum("taij,aj->tai", D, new_pivots[joints]))
+    hung = below[joints].T @ (D @ new_pivots[joints][..., None])[..., 0]         # (T, K, 3)
     out = np.array(transforms, dtype=np.float64)
     root = int(np.flatnonzero(parents < 0)[0])
-    out[:, root, :3, 3] = -(np.einsum("l,tli->ti", mass, hung) + g.sum(axis=1)) / n
+    out[:, root, :3, 3] = -(mass @ hung + g.sum(axis=1)) / n
     return new_pivots, chain_transforms(out, parents, order, new_pivots)
 
 

@@ -29,10 +29,17 @@ from .chain import _objective, _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
+STEP_TOLERANCE = 1e-3
+"""A frame's steps stop when one gains less than this fraction of the frame's skinning residual: most
+frames of a warm start are there after one or two steps (the weights change after every round, so
+settling further gains nothing); a frame far from its optimum takes all its steps. Chosen on the Horse,
+the Cat, samba, crane and CesiumMan: their chain RMS within 0.5% of the fixed three steps' with a third
+fewer steps."""
+
 
 def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
                  pivots: np.ndarray, frame_sums: tuple, steps: int = 10,
-                 tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+                 tolerance: float = STEP_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Chain bone motion refitted to the animation under fixed skin weights by damped Gauss-Newton steps
     (see the module docstring); the same contract as :func:`kinskel.rig.chain.refit_chain`.
 
@@ -44,7 +51,7 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     parents, order : (K,) the hierarchy; pivots : (K, 3) rest pivots
     frame_sums : (n, ysum, yy) as for :func:`~kinskel.rig.chain.refit_chain`
     steps : most accepted steps per frame
-    tolerance : a frame stops when a step gains less than this fraction of its objective
+    tolerance : a frame stops when a step gains less than this fraction of its skinning residual
 
     Returns
     -------
@@ -114,7 +121,8 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr
                 accepted += 1
                 moved = True
                 lam = max(lam / 3.0, 1e-9)
-                if gain <= tolerance * (abs(f) + yy[t]):
+                # converged when a step gains little of what is left to explain, the frame's residual
+                if gain <= tolerance * _objective(Mt, Q, A[:, t], yy[t], nptr, near):
                     break
             else:
                 lam *= 10.0
