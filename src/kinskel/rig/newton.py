@@ -290,8 +290,9 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
 
     Returns
     -------
-    perm : (3K+3,) int64, the parameters in that order
-    first : (3K+3,) int64, the first column of every row of the permuted matrix that may be non-zero
+    perm : (3K+3,) int64, the parameters in that order (3 per joint, the root's shift last)
+    first : (K+1,) int64, the first block column (of 3) of every block row of the permuted matrix that
+        may be non-zero
     """
     K = len(parents)
     below = subtree_matrix(parents).astype(np.float64)
@@ -300,43 +301,79 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
     blocks = np.append(postorder(parents), K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
-    return perm.astype(np.int64), np.repeat(3 * first, 3).astype(np.int64)
+    return perm.astype(np.int64), first.astype(np.int64)
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _damped_solve(H, g, lam, floor, perm, first, L):  # pragma: no cover - compiled
     """``theta = -(H + lam diag(H) + floor I)^-1 g / 2``, the minimiser of the damped model
-    ``g . theta + theta^T H theta``, by the Cholesky factor of the matrix in the order ``perm``, row i
-    from column ``first[i]`` on (:func:`solve_order`; a factor's rows keep the envelope of the matrix's);
-    ``L`` (P, P) is workspace."""
+    ``g . theta + theta^T H theta``, by the Cholesky factor of :func:`_block_factor` (``L`` (P, P)
+    workspace) and two substitutions in its envelope."""
     P = len(g)
-    for i in range(P):
-        Li, Hi = L[i], H[perm[i]]
-        for j in range(first[i], i + 1):
-            Li[j] = Hi[perm[j]]
-        Li[i] += lam * Li[i] + floor
-    for i in range(P):
-        Li, fi = L[i], first[i]
-        for j in range(fi, i + 1):
-            Lj = L[j]
-            v = Li[j]
-            for q in range(max(fi, first[j]), j):
-                v -= Li[q] * Lj[q]
-            Li[j] = v / Lj[j] if j < i else np.sqrt(max(v, 1e-300))
+    _block_factor(H, lam, floor, perm, first, L)
     x = np.empty(P)
     for i in range(P):
-        v = g[perm[i]]
-        for q in range(first[i], i):
-            v -= L[i, q] * x[q]
-        x[i] = v / L[i, i]
+        Li, v = L[i], g[perm[i]]
+        for q in range(3 * first[i // 3], i):
+            v -= Li[q] * x[q]
+        x[i] = v / Li[i]
     for i in range(P - 1, -1, -1):
-        x[i] /= L[i, i]
-        for q in range(first[i], i):
-            x[q] -= L[i, q] * x[i]
+        Li = L[i]
+        x[i] /= Li[i]
+        for q in range(3 * first[i // 3], i):
+            x[q] -= Li[q] * x[i]
     theta = np.empty(P)
     for i in range(P):
         theta[perm[i]] = -0.5 * x[i]
     return theta
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _block_factor(H, lam, floor, perm, first, L):  # pragma: no cover - compiled
+    """The lower Cholesky factor ``L`` (P, P) of ``H + lam diag(H) + floor I`` in the order ``perm``, by
+    3 x 3 blocks (a joint's turn): block row I from block column ``first[I]`` on (:func:`solve_order`; a
+    factor keeps the envelope of its matrix). Every block is ``S = H_IJ - sum_Q L_IQ L_JQ^T`` (nine
+    running sums over the shared columns), then ``L_IJ = S L_JJ^-T``, or ``S``'s own factor on the
+    diagonal; entries above the diagonal are not written."""
+    S = np.empty((3, 3))
+    for I in range(len(perm) // 3):
+        r0, r1, r2 = L[3 * I], L[3 * I + 1], L[3 * I + 2]
+        for J in range(first[I], I + 1):
+            c0, c1, c2 = L[3 * J], L[3 * J + 1], L[3 * J + 2]
+            for a in range(3):
+                for b in range(3):
+                    S[a, b] = H[perm[3 * I + a], perm[3 * J + b]]
+                if J == I:
+                    S[a, a] += lam * S[a, a] + floor
+            s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
+            for q in range(3 * max(first[I], first[J]), 3 * J):
+                x0, x1, x2, y0, y1, y2 = r0[q], r1[q], r2[q], c0[q], c1[q], c2[q]
+                s00 += x0 * y0
+                s01 += x0 * y1
+                s02 += x0 * y2
+                s10 += x1 * y0
+                s11 += x1 * y1
+                s12 += x1 * y2
+                s20 += x2 * y0
+                s21 += x2 * y1
+                s22 += x2 * y2
+            S[0, 0], S[0, 1], S[0, 2] = S[0, 0] - s00, S[0, 1] - s01, S[0, 2] - s02
+            S[1, 0], S[1, 1], S[1, 2] = S[1, 0] - s10, S[1, 1] - s11, S[1, 2] - s12
+            S[2, 0], S[2, 1], S[2, 2] = S[2, 0] - s20, S[2, 1] - s21, S[2, 2] - s22
+            if J < I:
+                for a in range(3):
+                    row = L[3 * I + a]
+                    x0 = S[a, 0] / c0[3 * J]
+                    x1 = (S[a, 1] - x0 * c1[3 * J]) / c1[3 * J + 1]
+                    row[3 * J], row[3 * J + 1] = x0, x1
+                    row[3 * J + 2] = (S[a, 2] - x0 * c2[3 * J] - x1 * c2[3 * J + 1]) / c2[3 * J + 2]
+                continue
+            l00 = np.sqrt(max(S[0, 0], 1e-300))
+            l10, l20 = S[1, 0] / l00, S[2, 0] / l00
+            l11 = np.sqrt(max(S[1, 1] - l10 * l10, 1e-300))
+            l21 = (S[2, 1] - l20 * l10) / l11
+            r0[3 * I], r1[3 * I], r1[3 * I + 1] = l00, l10, l11
+            r2[3 * I], r2[3 * I + 1], r2[3 * I + 2] = l20, l21, np.sqrt(max(S[2, 2] - l20 * l20 - l21 * l21, 1e-300))
 
 
 @numba.njit(cache=True, nogil=True)
