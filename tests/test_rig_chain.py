@@ -90,6 +90,62 @@ def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain(solver):
     assert after < 1e-6 * before and np.isclose(objective.sum(), after, rtol=1e-6, atol=1e-9)
 
 
+def test_gauss_newton_system_is_the_skinned_vertices_own_and_its_solve_exact():
+    """On a branching tree with bones that share vertices across branches, the gradient and Gauss-Newton
+    matrix that :mod:`kinskel.rig.newton` sums over subtrees equal those of the skinned vertices
+    themselves (central differences of exact turns), and its envelope factor solves the damped system
+    as a dense solve does."""
+    from kinskel.rig import chain, newton
+    from kinskel.rig.motion import skinning_moments, track_rows
+
+    rng = np.random.default_rng(4)
+    parents = np.array([-1, 0, 1, 0, 3, 4, 0, 6])
+    order = np.array([0, 1, 3, 6, 2, 4, 7, 5])
+    K, n, T = len(parents), 300, 2
+    rest = rng.normal(size=(n, 3))
+    own = rng.integers(0, K, n)
+    idx = np.stack([own, np.where(parents[own] >= 0, parents[own], 1)], axis=1)  # a bone and its parent ...
+    idx[:2] = [[5, 7], [7, 5]]                                                   # ... and across branches
+    w = rng.uniform(0.2, 1.0, size=(n, 2))
+    w /= w.sum(axis=1, keepdims=True)
+    pivots = rng.normal(size=(K, 3))
+    transforms = np.tile(np.eye(4), (T, K, 1, 1))
+    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.4, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
+    transforms[:, 0, :3, 3] = rng.normal(size=(T, 3))
+    transforms = chain.chain_transforms(transforms, parents, order, pivots)
+    frames = kr.skin(rest, idx, w, transforms) + rng.normal(scale=0.1, size=(T, n, 3))
+    Q, A = skinning_moments(rest, track_rows(frames), idx, w, K)
+    coupled = np.any(Q != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    nptr, near = chain.ragged_rows(coupled)
+    mptr, members = chain.ragged_rows(chain.subtree_matrix(parents))
+    perm, first = newton.solve_order(parents, coupled)
+    assert first.max() > 0  # an envelope, not a dense factor
+    P = 3 * K + 3
+    M = np.ascontiguousarray(transforms[1, :, :3, :])
+    centres = np.empty((K, 3))
+    newton._pivot_positions(M, parents, pivots, centres)
+    H, g = np.empty((P, P)), np.empty(P)
+    newton._normal_equations(M, Q, np.ascontiguousarray(A[:, 1]), centres, nptr, near, parents, order, H, g,
+                             np.empty((K, K, 16)), np.empty((K, 12)))
+
+    def skinned(theta):
+        moved = M.copy()
+        newton._apply_step(moved, theta, order, parents, centres, mptr, members)
+        full = np.tile(np.eye(4), (1, K, 1, 1))
+        full[0, :, :3, :] = moved
+        return kr.skin(rest, idx, w, full)[0].ravel()
+
+    eps = 1e-6
+    J = np.stack([(skinned(eps * e) - skinned(-eps * e)) / (2 * eps) for e in np.eye(P)], axis=1)
+    residual = skinned(np.zeros(P)) - frames[1].ravel()
+    np.testing.assert_allclose(g, 2 * J.T @ residual, rtol=1e-6, atol=1e-6 * np.abs(g).max())
+    np.testing.assert_allclose(H, J.T @ J, rtol=1e-6, atol=1e-6 * np.abs(H).max())
+    lam, floor = 1e-3, 1e-9
+    dense = -0.5 * np.linalg.solve(H + lam * np.diag(np.diag(H)) + floor * np.eye(P), g)
+    theta = newton._damped_solve(H, g, lam, floor, perm, first, np.zeros((P, P)))
+    np.testing.assert_allclose(theta, dense, rtol=1e-8, atol=1e-10 * np.abs(dense).max())
+
+
 def _depth(parents, j) -> int:
     return 0 if parents[j] < 0 else 1 + _depth(parents, parents[j])
 
