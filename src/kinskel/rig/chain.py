@@ -339,7 +339,8 @@ def refit_pivots(transforms: np.ndarray, moments: tuple, parents: np.ndarray, or
     joints = np.flatnonzero(parents >= 0)
     J = len(joints)
     D = (G[:, np.maximum(parents, 0)] - G)[:, joints]                            # (T, J, 3, 3)
-    C = below @ (Q33 - np.outer(mass, mass) / n) @ below.T
+    # (K, K) products by einsum, not BLAS, whose threads cost more than these on a loaded machine
+    C = np.einsum("ak,kl->al", np.einsum("ak,kl->al", below, Q33 - np.outer(mass, mass) / n), below.T)
     rows = np.ascontiguousarray(D.transpose(0, 2, 1, 3).reshape(3 * T, 3 * J))  # [(t, i), (a, j)]
     normal = (_gram(rows).reshape(J, 3, J, 3) * C[np.ix_(joints, joints)][:, None, :, None]).reshape(3 * J, 3 * J)
     below_g = below[joints] @ g_bar                                              # (T, J, 3)

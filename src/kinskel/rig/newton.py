@@ -295,9 +295,9 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
         may be non-zero
     """
     K = len(parents)
-    below = subtree_matrix(parents).astype(np.float64)
+    below = subtree_matrix(parents).astype(np.int64)  # integer products: no BLAS threads for a pattern
     coupled = np.ones((K + 1, K + 1), dtype=bool)
-    coupled[:K, :K] = (below @ np.asarray(near, dtype=np.float64) @ below.T) > 0
+    coupled[:K, :K] = (below @ np.asarray(near, dtype=np.int64) @ below.T) > 0
     blocks = np.append(postorder(parents), K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
