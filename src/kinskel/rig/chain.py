@@ -198,14 +198,15 @@ def _damped_rotation(H, scale):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True)
 def _turn(M, bones, R, c, d):  # pragma: no cover - compiled
     """Move the bones ``bones`` of ``M`` (K, 3, 4) by ``x -> R (x - c) + c + d``."""
-    for m in range(len(bones)):
+    for m in range(len(bones)):  # column by column, in place (no copy of the bone: this runs per step)
         b = bones[m]
-        G = M[b].copy()
+        for f in range(4):
+            g0, g1, g2 = M[b, 0, f], M[b, 1, f], M[b, 2, f]
+            if f == 3:
+                g0, g1, g2 = g0 - c[0], g1 - c[1], g2 - c[2]
+            for e in range(3):
+                M[b, e, f] = R[e, 0] * g0 + R[e, 1] * g1 + R[e, 2] * g2
         for e in range(3):
-            G[e, 3] -= c[e]
-        for e in range(3):
-            for f in range(4):
-                M[b, e, f] = R[e, 0] * G[0, f] + R[e, 1] * G[1, f] + R[e, 2] * G[2, f]
             M[b, e, 3] += c[e] + d[e]
 
 

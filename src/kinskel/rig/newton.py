@@ -377,11 +377,12 @@ def _block_factor(H, lam, floor, perm, first, L):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _rotation(x, y, z):  # pragma: no cover - compiled
-    """The rotation of axis-angle vector (x, y, z) (Rodrigues)."""
+def _rotation(x, y, z, R):  # pragma: no cover - compiled
+    """``R`` (3, 3): the rotation of axis-angle vector (x, y, z) (Rodrigues), in place."""
     angle = np.sqrt(x * x + y * y + z * z)
-    R = np.eye(3)
     if angle < 1e-300:
+        R[:, :] = 0.0
+        R[0, 0] = R[1, 1] = R[2, 2] = 1.0
         return R
     kx, ky, kz = x / angle, y / angle, z / angle
     s, c = np.sin(angle), np.cos(angle)
@@ -397,14 +398,14 @@ def _apply_step(M, theta, order, parents, c, mptr, members):  # pragma: no cover
     """Turn every joint's subtree about its pivot ``c`` (K, 3), leaves first (a joint's pivot stays put
     until its ancestors turn), then move the whole tree by the root's turn and shift."""
     K = M.shape[0]
-    zero = np.zeros(3)
+    zero, R = np.zeros(3), np.empty((3, 3))
     for r in range(K - 1, -1, -1):
         a = order[r]
         if parents[a] < 0:
             continue
-        R = _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2])
-        _turn(M, members[mptr[a]:mptr[a + 1]], R, c[a], zero)
+        _turn(M, members[mptr[a]:mptr[a + 1]], _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2], R),
+              c[a], zero)
     for a in range(K):
         if parents[a] < 0:
-            R = _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2])
+            _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2], R)
             _turn(M, np.arange(K), R, c[a], theta[3 * K:3 * K + 3].copy())
