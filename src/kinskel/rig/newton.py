@@ -11,8 +11,11 @@ world pivot ``c_a``, ``anc(k)`` k and its ancestors, ``d`` the root's shift), an
 ``sum_kl tr(M_k Q_kl M_l^T) - 2 sum_k tr(M_k A_k^T) + const`` is quadratic in the ``M_k``, so its
 gradient and Gauss-Newton matrix in the ``3 K + 3`` parameters come from the moments alone: for every
 pair of bones (k, l) that share vertices and every pair of their ancestors (a, b), with
-``X = (M_k - c_a e4^T) Q_kl (M_l - c_b e4^T)^T``, the block ``H_ab += tr(X) I - X^T``. A step costs
-O(pairs * depth^2 + K^3) per frame, nothing per vertex. The step is applied exactly (each joint's
+``X = (M_k - c_a e4^T) Q_kl (M_l - c_b e4^T)^T``, the block ``H_ab += tr(X) I - X^T``. ``X`` is affine
+in the pivots, so the sums over the subtrees of a and b are taken once for all joints, leaves first, and
+the damped system is factored in the order that keeps every subtree together (its Cholesky factor stays
+in the envelope of a tree's coupling). A step costs O(pairs + K^2 + envelope) per frame, nothing per
+vertex. The step is applied exactly (each joint's
 subtree turned about its pivot, leaves first, then the root), so the result is a chain again, and it
 is kept only when it lowers the objective (else the damping grows), so the fit never gets worse.
 """
@@ -26,10 +29,17 @@ from .chain import _objective, _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
+STEP_TOLERANCE = 1e-3
+"""A frame's steps stop when one gains less than this fraction of the frame's skinning residual: most
+frames of a warm start are there after one or two steps (the weights change after every round, so
+settling further gains nothing); a frame far from its optimum takes all its steps. Chosen on the Horse,
+the Cat, samba, crane and CesiumMan: their chain RMS within 0.5% of the fixed three steps' with a third
+fewer steps."""
+
 
 def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
                  pivots: np.ndarray, frame_sums: tuple, steps: int = 10,
-                 tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+                 tolerance: float = STEP_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Chain bone motion refitted to the animation under fixed skin weights by damped Gauss-Newton steps
     (see the module docstring); the same contract as :func:`kinskel.rig.chain.refit_chain`.
 
@@ -41,7 +51,7 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     parents, order : (K,) the hierarchy; pivots : (K, 3) rest pivots
     frame_sums : (n, ysum, yy) as for :func:`~kinskel.rig.chain.refit_chain`
     steps : most accepted steps per frame
-    tolerance : a frame stops when a step gains less than this fraction of its objective
+    tolerance : a frame stops when a step gains less than this fraction of its skinning residual
 
     Returns
     -------
@@ -57,22 +67,25 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     Qc[np.arange(K), np.arange(K)] += own_Q
     Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
     below = subtree_matrix(parents)
-    nptr, near = ragged_rows(np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool))
-    aptr, ancestors = ragged_rows(below.T)
+    coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    nptr, near = ragged_rows(coupled)
     mptr, members = ragged_rows(below)
+    order = np.asarray(order, dtype=np.int64)
+    parents = np.asarray(parents, dtype=np.int64)
+    perm, first = solve_order(parents, coupled)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
     _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
-                   np.ascontiguousarray(yy, dtype=np.float64), np.asarray(order, dtype=np.int64),
-                   np.asarray(parents, dtype=np.int64), np.ascontiguousarray(pivots, dtype=np.float64),
-                   nptr, near, aptr, ancestors, mptr, members, int(steps), float(tolerance), objective)
+                   np.ascontiguousarray(yy, dtype=np.float64), order, parents,
+                   np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, mptr, members, perm, first,
+                   int(steps), float(tolerance), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr, anc, mptr, members, steps,
+def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr, members, perm, first, steps,
                    tolerance, objective):  # pragma: no cover - compiled
     """:func:`newton_chain` frame by frame in parallel (frame t reads and writes only ``M[t]``)."""
     K = M.shape[1]
@@ -82,19 +95,23 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr
         f = _objective(Mt, Qc, Ac[:, t], 0.0, nptr, near)
         lam = 1e-6
         accepted = 0
-        H = np.empty((P, P))
-        g = np.empty(P)
+        H, g, L = np.empty((P, P)), np.empty(P), np.zeros((P, P))
+        Z, Y = np.empty((K, K, 16)), np.empty((K, 12))
         centres = np.empty((K, 3))
+        moved = True
+        scale = 0.0
         for _ in range(4 * steps):  # tries, rejected ones included
             if accepted >= steps:
                 break
-            _pivot_positions(Mt, parents, pivots, centres)
-            _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, aptr, anc, H, g)
-            scale = 0.0
-            for p in range(P):
-                scale = max(scale, H[p, p])
+            if moved:  # a rejected step leaves the frame, and its normal equations, as they were
+                _pivot_positions(Mt, parents, pivots, centres)
+                _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, parents, order, H, g, Z, Y)
+                scale = 0.0
+                for p in range(P):
+                    scale = max(scale, H[p, p])
+            moved = False
             trial = Mt.copy()
-            theta = _damped_solve(H, g, lam, 1e-12 * scale)
+            theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
             _apply_step(trial, theta, order, parents, centres, mptr, members)
             f_new = _objective(trial, Qc, Ac[:, t], 0.0, nptr, near)
             if f_new < f:
@@ -102,8 +119,10 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, aptr
                 Mt[:, :, :] = trial
                 f = f_new
                 accepted += 1
+                moved = True
                 lam = max(lam / 3.0, 1e-9)
-                if gain <= tolerance * (abs(f) + yy[t]):
+                # converged when a step gains little of what is left to explain, the frame's residual
+                if gain <= tolerance * _objective(Mt, Q, A[:, t], yy[t], nptr, near):
                     break
             else:
                 lam *= 10.0
@@ -122,15 +141,11 @@ def _pivot_positions(M, parents, pivots, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _normal_equations(M, Q, A, c, nptr, near, aptr, anc, H, g):  # pragma: no cover - compiled
-    """The gradient ``g`` (3K+3,) and Gauss-Newton matrix ``H`` of the frame's objective in the turns of
-    every joint about its pivot ``c`` (K, 3) and the root's shift (module docstring)."""
-    K = M.shape[0]
-    s0 = 3 * K
-    H[:, :] = 0.0
-    g[:] = 0.0
-    G = np.empty((K, 3, 4))
-    for k in range(K):  # G_k = 2 (sum_l M_l Q_lk - A_k), the objective's gradient in M_k
+def _bone_gradients(M, Q, A, nptr, near, Y):  # pragma: no cover - compiled
+    """``Y`` (K, 12): every bone's ``[M_k G_k^T (row-major 9), G_k e4 (3)]``, ``G_k = 2 (sum_l M_l Q_lk - A_k)``
+    the objective's gradient in ``M_k``."""
+    G = np.empty((3, 4))
+    for k in range(M.shape[0]):
         for e in range(3):
             for h in range(4):
                 v = -A[k, e, h]
@@ -138,88 +153,236 @@ def _normal_equations(M, Q, A, c, nptr, near, aptr, anc, H, g):  # pragma: no co
                     l = near[m]
                     for q in range(4):
                         v += M[l, e, q] * Q[l, k, q, h]
-                G[k, e, h] = 2.0 * v
-    X = np.empty((3, 3))
-    for k in range(K):
-        for m in range(aptr[k], aptr[k + 1]):  # g_a += axial((M_k - c_a e4^T) G_k^T)
-            a = anc[m]
-            for e in range(3):
-                for f in range(3):
-                    v = -c[a, e] * G[k, f, 3]
-                    for q in range(4):
-                        v += M[k, e, q] * G[k, f, q]
-                    X[e, f] = v
-            g[3 * a] += X[1, 2] - X[2, 1]
-            g[3 * a + 1] += X[2, 0] - X[0, 2]
-            g[3 * a + 2] += X[0, 1] - X[1, 0]
+                G[e, h] = 2.0 * v
         for e in range(3):
-            g[s0 + e] += G[k, e, 3]
-    P0 = np.empty((3, 3))
-    u, w = np.empty(3), np.empty(3)
-    for k in range(K):
+            for f in range(3):
+                Y[k, 3 * e + f] = M[k, e, 0] * G[f, 0] + M[k, e, 1] * G[f, 1] + M[k, e, 2] * G[f, 2] + M[k, e, 3] * G[f, 3]
+            Y[k, 9 + e] = G[e, 3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _pair_moments(M, Q, nptr, near, Z):  # pragma: no cover - compiled
+    """``Z`` (K, K, 16): for every pair of bones sharing vertices, ``[M_k q M_l^T (row-major 9), M_k q e4,
+    M_l q^T e4, q_33]`` with ``q = Q_kl``; zero elsewhere. Computed for ``k <= l`` and mirrored (``Q_lk =
+    Q_kl^T``)."""
+    Z[:, :, :] = 0.0
+    qM = np.empty((4, 3))
+    for k in range(M.shape[0]):
         for m in range(nptr[k], nptr[k + 1]):
             l = near[m]
+            if l < k:
+                continue
             q = Q[k, l]
-            s = q[3, 3]
-            for e in range(3):
-                u[e], w[e] = 0.0, 0.0
-                for h in range(4):
-                    u[e] += M[k, e, h] * q[h, 3]
-                    w[e] += M[l, e, h] * q[3, h]
+            for h in range(4):
                 for f in range(3):
-                    v = 0.0
-                    for h in range(4):
-                        row = 0.0
-                        for r in range(4):
-                            row += q[h, r] * M[l, f, r]
-                        v += M[k, e, h] * row
-                    P0[e, f] = v
+                    qM[h, f] = q[h, 0] * M[l, f, 0] + q[h, 1] * M[l, f, 1] + q[h, 2] * M[l, f, 2] + q[h, 3] * M[l, f, 3]
+            z, y = Z[k, l], Z[l, k]
             for e in range(3):
-                H[s0 + e, s0 + e] += s
-            for ia in range(aptr[k], aptr[k + 1]):
-                a = anc[ia]
-                # the shift's cross block: (e_i x (u - s c_a))_j
-                z0, z1, z2 = u[0] - s * c[a, 0], u[1] - s * c[a, 1], u[2] - s * c[a, 2]
-                H[3 * a, s0 + 1] += -z2
-                H[3 * a, s0 + 2] += z1
-                H[3 * a + 1, s0] += z2
-                H[3 * a + 1, s0 + 2] += -z0
-                H[3 * a + 2, s0] += -z1
-                H[3 * a + 2, s0 + 1] += z0
-                for ib in range(aptr[l], aptr[l + 1]):
-                    b = anc[ib]
-                    for e in range(3):
-                        for f in range(3):
-                            X[e, f] = P0[e, f] - u[e] * c[b, f] - c[a, e] * w[f] + s * c[a, e] * c[b, f]
-                    trace = X[0, 0] + X[1, 1] + X[2, 2]
-                    for i in range(3):
-                        for j in range(3):
-                            H[3 * a + i, 3 * b + j] += (trace if i == j else 0.0) - X[j, i]
+                u, w = 0.0, 0.0
+                for h in range(4):
+                    u += M[k, e, h] * q[h, 3]
+                    w += M[l, e, h] * q[3, h]
+                z[9 + e], z[12 + e] = u, w
+                y[9 + e], y[12 + e] = w, u
+                for f in range(3):
+                    v = M[k, e, 0] * qM[0, f] + M[k, e, 1] * qM[1, f] + M[k, e, 2] * qM[2, f] + M[k, e, 3] * qM[3, f]
+                    z[3 * e + f] = v
+                    y[3 * f + e] = v
+            z[15] = y[15] = q[3, 3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _subtree_sums(Z, Y, parents, order):  # pragma: no cover - compiled
+    """Sum ``Z`` (K, K, 16) over the subtrees of both bones and ``Y`` (K, 12) over the subtree, in place,
+    leaves first: afterwards ``Z[a, b] = sum_{k in S(a), l in S(b)} Z_kl``."""
+    K = Z.shape[0]
+    for r in range(K - 1, -1, -1):
+        k = order[r]
+        p = parents[k]
+        if p < 0:
+            continue
+        for e in range(Y.shape[1]):
+            Y[p, e] += Y[k, e]
+        for l in range(K):
+            for e in range(16):
+                Z[p, l, e] += Z[k, l, e]
+    for r in range(K - 1, -1, -1):
+        l = order[r]
+        p = parents[l]
+        if p < 0:
+            continue
+        for k in range(K):
+            for e in range(16):
+                Z[k, p, e] += Z[k, l, e]
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_equations(M, Q, A, c, nptr, near, parents, order, H, g, Z, Y):  # pragma: no cover - compiled
+    """The gradient ``g`` (3K+3,) and Gauss-Newton matrix ``H`` of the frame's objective in the turns of
+    every joint about its pivot ``c`` (K, 3) and the root's shift (module docstring). The sums over the
+    bones below each joint are taken once over the tree (:func:`_subtree_sums`), so the block of joints
+    (a, b) is ``tr(X) I - X^T`` with ``X = P - u c_b^T - c_a w^T + s c_a c_b^T`` of the subtree sums
+    ``[P, u, w, s]`` of :func:`_pair_moments`; ``Z`` (K, K, 16) and ``Y`` (K, 12) are workspace."""
+    K = M.shape[0]
+    s0 = 3 * K
+    _bone_gradients(M, Q, A, nptr, near, Y)
+    _pair_moments(M, Q, nptr, near, Z)
+    _subtree_sums(Z, Y, parents, order)
+    root = order[0]
+    X = np.empty((3, 3))
+    for a in range(K):
+        for e in range(3):
+            for f in range(3):
+                X[e, f] = Y[a, 3 * e + f] - c[a, e] * Y[a, 9 + f]
+        g[3 * a], g[3 * a + 1], g[3 * a + 2] = X[1, 2] - X[2, 1], X[2, 0] - X[0, 2], X[0, 1] - X[1, 0]
+        z = Z[a, root]  # the shift's cross block: (e_i x (u - s c_a))_j summed over the whole mesh
+        z0, z1, z2 = z[9] - z[15] * c[a, 0], z[10] - z[15] * c[a, 1], z[11] - z[15] * c[a, 2]
+        H[3 * a, s0], H[3 * a, s0 + 1], H[3 * a, s0 + 2] = 0.0, -z2, z1
+        H[3 * a + 1, s0], H[3 * a + 1, s0 + 1], H[3 * a + 1, s0 + 2] = z2, 0.0, -z0
+        H[3 * a + 2, s0], H[3 * a + 2, s0 + 1], H[3 * a + 2, s0 + 2] = -z1, z0, 0.0
+        for b in range(a, K):  # the upper blocks, mirrored
+            z = Z[a, b]
+            for e in range(3):
+                for f in range(3):
+                    X[e, f] = z[3 * e + f] - z[9 + e] * c[b, f] - c[a, e] * z[12 + f] + z[15] * c[a, e] * c[b, f]
+            trace = X[0, 0] + X[1, 1] + X[2, 2]
+            for i in range(3):
+                for j in range(3):
+                    v = (trace if i == j else 0.0) - X[j, i]
+                    H[3 * a + i, 3 * b + j] = v
+                    H[3 * b + j, 3 * a + i] = v
+    for e in range(3):
+        g[s0 + e] = Y[root, 9 + e]
+        for f in range(3):
+            H[s0 + e, s0 + f] = Z[root, root, 15] if e == f else 0.0
     for p in range(s0):  # the shift's blocks mirrored
         for e in range(3):
             H[s0 + e, p] = H[p, s0 + e]
 
 
-@numba.njit(cache=True, nogil=True)
-def _damped_solve(H, g, lam, floor):  # pragma: no cover - compiled
+def postorder(parents: np.ndarray) -> np.ndarray:
+    """(K,) the bones of the tree ``parents`` (K,) depth first, every bone after the bones below it (so
+    every subtree is a run of consecutive bones)."""
+    K = len(parents)
+    children = [[] for _ in range(K)]
+    for j in range(K):  # a loop over bones
+        if parents[j] >= 0:
+            children[parents[j]].append(j)
+    stack, visit = [j for j in range(K) if parents[j] < 0], []
+    while stack:  # preorder with the children reversed, read backwards: a postorder
+        j = stack.pop()
+        visit.append(j)
+        stack.extend(children[j])
+    return np.asarray(visit[::-1], dtype=np.int64)
+
+
+def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The order in which :func:`_damped_solve` factors :func:`_normal_equations`' matrix, and its envelope.
+
+    Joints a and b couple only when some bone below a shares vertices with some bone below b. With every
+    subtree a run of consecutive parameters (depth first, the root's shift last), a joint's row reaches
+    back only to the first bone of its subtree, or to the bones beside it, and the Cholesky factor stays
+    in that envelope (on the Horse its work is a fifth of a dense factor's).
+
+    Parameters
+    ----------
+    parents : (K,) the hierarchy; near : (K, K) bool, the bones that share vertices (and the diagonal)
+
+    Returns
+    -------
+    perm : (3K+3,) int64, the parameters in that order (3 per joint, the root's shift last)
+    first : (K+1,) int64, the first block column (of 3) of every block row of the permuted matrix that
+        may be non-zero
+    """
+    K = len(parents)
+    below = subtree_matrix(parents).astype(np.int64)  # integer products: no BLAS threads for a pattern
+    coupled = np.ones((K + 1, K + 1), dtype=bool)
+    coupled[:K, :K] = (below @ np.asarray(near, dtype=np.int64) @ below.T) > 0
+    blocks = np.append(postorder(parents), K)
+    first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
+    perm = (3 * blocks[:, None] + np.arange(3)).ravel()
+    return perm.astype(np.int64), first.astype(np.int64)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _damped_solve(H, g, lam, floor, perm, first, L):  # pragma: no cover - compiled
     """``theta = -(H + lam diag(H) + floor I)^-1 g / 2``, the minimiser of the damped model
-    ``g . theta + theta^T H theta``."""
+    ``g . theta + theta^T H theta``, by the Cholesky factor of :func:`_block_factor` (``L`` (P, P)
+    workspace) and two substitutions in its envelope."""
     P = len(g)
-    Hd = H.copy()
-    for p in range(P):
-        Hd[p, p] += lam * H[p, p] + floor + 1e-300
-    theta = np.linalg.solve(Hd, g)
-    for p in range(P):
-        theta[p] *= -0.5
+    _block_factor(H, lam, floor, perm, first, L)
+    x = np.empty(P)
+    for i in range(P):
+        Li, v = L[i], g[perm[i]]
+        for q in range(3 * first[i // 3], i):
+            v -= Li[q] * x[q]
+        x[i] = v / Li[i]
+    for i in range(P - 1, -1, -1):
+        Li = L[i]
+        x[i] /= Li[i]
+        for q in range(3 * first[i // 3], i):
+            x[q] -= Li[q] * x[i]
+    theta = np.empty(P)
+    for i in range(P):
+        theta[perm[i]] = -0.5 * x[i]
     return theta
 
 
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _block_factor(H, lam, floor, perm, first, L):  # pragma: no cover - compiled
+    """The lower Cholesky factor ``L`` (P, P) of ``H + lam diag(H) + floor I`` in the order ``perm``, by
+    3 x 3 blocks (a joint's turn): block row I from block column ``first[I]`` on (:func:`solve_order`; a
+    factor keeps the envelope of its matrix). Every block is ``S = H_IJ - sum_Q L_IQ L_JQ^T`` (nine
+    running sums over the shared columns), then ``L_IJ = S L_JJ^-T``, or ``S``'s own factor on the
+    diagonal; entries above the diagonal are not written."""
+    S = np.empty((3, 3))
+    for I in range(len(perm) // 3):
+        r0, r1, r2 = L[3 * I], L[3 * I + 1], L[3 * I + 2]
+        for J in range(first[I], I + 1):
+            c0, c1, c2 = L[3 * J], L[3 * J + 1], L[3 * J + 2]
+            for a in range(3):
+                for b in range(3):
+                    S[a, b] = H[perm[3 * I + a], perm[3 * J + b]]
+                if J == I:
+                    S[a, a] += lam * S[a, a] + floor
+            s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
+            for q in range(3 * max(first[I], first[J]), 3 * J):
+                x0, x1, x2, y0, y1, y2 = r0[q], r1[q], r2[q], c0[q], c1[q], c2[q]
+                s00 += x0 * y0
+                s01 += x0 * y1
+                s02 += x0 * y2
+                s10 += x1 * y0
+                s11 += x1 * y1
+                s12 += x1 * y2
+                s20 += x2 * y0
+                s21 += x2 * y1
+                s22 += x2 * y2
+            S[0, 0], S[0, 1], S[0, 2] = S[0, 0] - s00, S[0, 1] - s01, S[0, 2] - s02
+            S[1, 0], S[1, 1], S[1, 2] = S[1, 0] - s10, S[1, 1] - s11, S[1, 2] - s12
+            S[2, 0], S[2, 1], S[2, 2] = S[2, 0] - s20, S[2, 1] - s21, S[2, 2] - s22
+            if J < I:
+                for a in range(3):
+                    row = L[3 * I + a]
+                    x0 = S[a, 0] / c0[3 * J]
+                    x1 = (S[a, 1] - x0 * c1[3 * J]) / c1[3 * J + 1]
+                    row[3 * J], row[3 * J + 1] = x0, x1
+                    row[3 * J + 2] = (S[a, 2] - x0 * c2[3 * J] - x1 * c2[3 * J + 1]) / c2[3 * J + 2]
+                continue
+            l00 = np.sqrt(max(S[0, 0], 1e-300))
+            l10, l20 = S[1, 0] / l00, S[2, 0] / l00
+            l11 = np.sqrt(max(S[1, 1] - l10 * l10, 1e-300))
+            l21 = (S[2, 1] - l20 * l10) / l11
+            r0[3 * I], r1[3 * I], r1[3 * I + 1] = l00, l10, l11
+            r2[3 * I], r2[3 * I + 1], r2[3 * I + 2] = l20, l21, np.sqrt(max(S[2, 2] - l20 * l20 - l21 * l21, 1e-300))
+
+
 @numba.njit(cache=True, nogil=True)
-def _rotation(x, y, z):  # pragma: no cover - compiled
-    """The rotation of axis-angle vector (x, y, z) (Rodrigues)."""
+def _rotation(x, y, z, R):  # pragma: no cover - compiled
+    """``R`` (3, 3): the rotation of axis-angle vector (x, y, z) (Rodrigues), in place."""
     angle = np.sqrt(x * x + y * y + z * z)
-    R = np.eye(3)
     if angle < 1e-300:
+        R[:, :] = 0.0
+        R[0, 0] = R[1, 1] = R[2, 2] = 1.0
         return R
     kx, ky, kz = x / angle, y / angle, z / angle
     s, c = np.sin(angle), np.cos(angle)
@@ -235,14 +398,14 @@ def _apply_step(M, theta, order, parents, c, mptr, members):  # pragma: no cover
     """Turn every joint's subtree about its pivot ``c`` (K, 3), leaves first (a joint's pivot stays put
     until its ancestors turn), then move the whole tree by the root's turn and shift."""
     K = M.shape[0]
-    zero = np.zeros(3)
+    zero, R = np.zeros(3), np.empty((3, 3))
     for r in range(K - 1, -1, -1):
         a = order[r]
         if parents[a] < 0:
             continue
-        R = _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2])
-        _turn(M, members[mptr[a]:mptr[a + 1]], R, c[a], zero)
+        _turn(M, members[mptr[a]:mptr[a + 1]], _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2], R),
+              c[a], zero)
     for a in range(K):
         if parents[a] < 0:
-            R = _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2])
+            _rotation(theta[3 * a], theta[3 * a + 1], theta[3 * a + 2], R)
             _turn(M, np.arange(K), R, c[a], theta[3 * K:3 * K + 3].copy())
