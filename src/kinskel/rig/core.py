@@ -439,7 +439,6 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     T, K = transforms.shape[:2]
     own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
-    blend = (indices, prior)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     if refine:
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
@@ -458,7 +457,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             break
         previous = objective
         if candidates is not None:
-            indices, prior = chosen_influences(rest, tracks, transforms, candidates, blend, ridge=ridge)
+            # the influences the weights use stay on offer: a re-choice that dropped one would undo
+            # part of the last weight fit (samba 0.535 -> 0.528% RMS, the Horse 0.1105 -> 0.1092)
+            indices, prior = chosen_influences(rest, tracks, transforms, candidates, (indices, weights),
+                                               ridge=ridge)
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                           tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
