@@ -402,3 +402,35 @@ def test_blender_imports_the_glb(rigged, tmp_path):
     expected = rig.skin()
     assert blender.shape == expected.shape
     assert np.abs(blender - expected).max() < 1e-4 * diagonal(expected)
+
+
+def test_chosen_influences_keep_the_ones_a_fit_uses_so_a_re_choice_never_undoes_it():
+    # what the chain fit relies on when it re-chooses influences from the current ones: vertices
+    # skinned exactly by 4 of 12 moving bones keep those 4 (and their exact weights); offered 4 other
+    # bones instead (as the blend's were), the re-choice recovers them for only 15% of the vertices
+    from scipy.spatial.transform import Rotation
+
+    from kinskel.rig.motion import track_rows
+    from kinskel.rig.weights import chosen_influences, refine_weights
+
+    rng = np.random.default_rng(3)
+    n, T, K = 200, 6, 12
+    rest = rng.normal(size=(n, 3))
+    angles = rng.normal(scale=0.4, size=(T, K, 3))
+    angles[0] = 0.0
+    transforms = np.tile(np.eye(4), (T, K, 1, 1))
+    transforms[..., :3, :3] = Rotation.from_rotvec(angles.reshape(-1, 3)).as_matrix().reshape(T, K, 3, 3)
+    transforms[1:, :, :3, 3] = rng.normal(scale=0.5, size=(T - 1, K, 3))
+    used = np.stack([rng.permutation(K)[:4] for _ in range(n)])           # (n, 4) the true influences
+    true = rng.dirichlet(np.ones(4), size=n)
+    frames = kr.skin(rest, used, true, transforms)
+    tracks = track_rows(frames)
+    current = np.clip(true + rng.normal(scale=0.05, size=true.shape), 0.01, None)   # a fit close to it
+    indices, prior = chosen_influences(rest, tracks, transforms, np.ones((n, K)),
+                                       (used, current / current.sum(1, keepdims=True)))
+    assert np.all(np.sort(indices, axis=1) == np.sort(used, axis=1))
+    weights = refine_weights(rest, frames, transforms, indices, prior, ridge=0.0, tracks=tracks)
+    np.testing.assert_allclose(kr.skin(rest, indices, weights, transforms), frames, atol=1e-6)
+    others = np.stack([rng.permutation(np.setdiff1d(np.arange(K), u))[:4] for u in used])
+    indices, _ = chosen_influences(rest, tracks, transforms, np.ones((n, K)), (others, np.full((n, 4), 0.25)))
+    assert np.mean(np.all(np.sort(indices, axis=1) == np.sort(used, axis=1), axis=1)) < 0.5

@@ -353,8 +353,7 @@ def _on_plane(G, h, a, code, w, L, vectors, sel):  # pragma: no cover - compiled
 
 def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
                       kept: tuple, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
-    """Every vertex's ``k`` influences: those of the blend (``kept``), and in the slots the blend leaves
-    empty, the bones of least ``sum_t |M_j(t) p_i - y_i(t)|^2`` (the bone's motion alone carrying the
+    """Every vertex's ``k`` influences: those of ``kept``, and in the slots they leave empty, the bones of least ``sum_t |M_j(t) p_i - y_i(t)|^2`` (the bone's motion alone carrying the
     vertex) among the ``candidates`` (a wide blend of the segments, so that the choice stays local).
 
     The blended segmentation's top weights are where a vertex sits, not which bones move it: skin that
@@ -365,8 +364,9 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     ----------
     rest : (n, 3), tracks : (n, T * 3) (:func:`kinskel.rig.motion.track_rows`), transforms : (T, K, 4, 4)
     candidates : (n, K) float >= 0, the bones a vertex may use (> 0) and their prior weights
-    kept : (indices, prior), (n, k) each: the blend's influences, kept where their prior is > 0 (so that a
-        bone keeps the vertices of its own segment and its motion stays the segment's)
+    kept : (indices, prior), (n, k) each: influences that stay on offer where their prior is > 0 (the
+        chain fit passes the ones its weights use, so that a re-choice cannot undo the last weight fit;
+        the blend's would keep a bone on the vertices of its own segment)
 
     Returns
     -------
@@ -404,7 +404,7 @@ OFFERED = 2
 def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
                       kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:
     """Every vertex's ``k`` influences chosen by the weight fit itself: offered ``OFFERED * k`` bones
-    (:func:`fitted_influences`: the blend's, then those that carry the vertex best alone), the
+    (:func:`fitted_influences`: the ``kept`` ones, then those that carry the vertex best alone), the
     least-squares weights on all of them (:func:`refine_weights`), and the ``k`` of largest weight kept.
 
     A bone that carries a vertex well alone is not always one the best blend uses (two bones on either
