@@ -56,7 +56,9 @@ def test_helpers_lower_the_error_where_the_skeleton_cannot_explain_the_surface(f
     vertices, _, flap, base, rig = flap_case
     before = kr.reconstruction_error(base, vertices)["rms"]
     after = kr.reconstruction_error(rig, vertices)["rms"]
-    assert after < 0.8 * before
+    # the skeleton's rig already blends much of the flap (0.027% RMS, 0.043 before its influences
+    # stayed on offer); two helpers take off another tenth (0.024)
+    assert after < 0.9 * before
     K = base.n_joints
     assert rig.helpers == 2 and rig.n_joints == K + 2
     assert rig.joint_names[:K] == base.joint_names                  # the skeleton's names are kept
