@@ -440,6 +440,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
+    blend = (indices, prior)
     if refine:
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
                                           moments=True)
@@ -457,10 +458,12 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             break
         previous = objective
         if candidates is not None:
-            # the influences the weights use stay on offer: a re-choice that dropped one would undo
-            # part of the last weight fit (samba 0.535 -> 0.528% RMS, the Horse 0.1105 -> 0.1092)
-            indices, prior = chosen_influences(rest, tracks, transforms, candidates, (indices, weights),
-                                               ridge=ridge)
+            # on offer stay the influences the weights use (a re-choice that dropped one would undo part of
+            # the last weight fit) and the blend's (each bone its own segment's vertices, which the Cat's
+            # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
+            # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
+            kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
+            indices, prior = chosen_influences(rest, tracks, transforms, candidates, kept, ridge=ridge)
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                           tracks=tracks, moments=True)
     return transforms, indices, weights, pivots

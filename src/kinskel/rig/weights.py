@@ -364,9 +364,9 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     ----------
     rest : (n, 3), tracks : (n, T * 3) (:func:`kinskel.rig.motion.track_rows`), transforms : (T, K, 4, 4)
     candidates : (n, K) float >= 0, the bones a vertex may use (> 0) and their prior weights
-    kept : (indices, prior), (n, k) each: influences that stay on offer where their prior is > 0 (the
-        chain fit passes the ones its weights use, so that a re-choice cannot undo the last weight fit;
-        the blend's would keep a bone on the vertices of its own segment)
+    kept : (indices, prior), (n, c) each (any c; a bone may repeat): influences that stay on offer where
+        their prior is > 0 (the chain fit passes the ones its weights use, so that a re-choice cannot
+        undo the last weight fit, and the blend's, so that a bone keeps its own segment's vertices)
 
     Returns
     -------
@@ -415,7 +415,7 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     Parameters
     ----------
     rest : (n, 3), tracks : (n, T * 3), transforms : (T, K, 4, 4), candidates : (n, K), kept : (indices,
-        prior) (n, k) each, as for :func:`fitted_influences`
+        prior) (n, c) each, as for :func:`fitted_influences`
     ridge : the weight fit's pull toward the prior (see :func:`refine_weights`)
 
     Returns
