@@ -46,8 +46,8 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
 from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
-                     joint_centre, on_edges, refine_joints, RIGID_FACTOR, quantile, rigid_part, rotation_range,
-                     sampled_frames)
+                     joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
+                     sampled_frames, weighted_quantile)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -145,7 +145,7 @@ def _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedde
                    motion, edge_arc, radius, contour_deviation, margin, band, min_angle, min_points, None)
     ctx.node_f = np.array([node.f for node in skeleton.nodes])
     ctx.deviation = deviation
-    ctx.fits, ctx.shared = shared.fits, shared
+    ctx.fits, ctx.shared, ctx.weights = shared.fits, shared, shared.weights
     ctx.bending = _bending_zones(ctx, skeleton)
     return ctx, skeleton
 
@@ -162,10 +162,11 @@ class _Shared:
     every side searched (``searched``), the radius of every skeleton edge measured, the barycenters of
     contours in frame 0 and the lengths of the mesh's edges in frame 0."""
 
-    def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None):
+    def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None, weights=None):
         positions = np.asarray(surface.positions)
         self.embed = Embedder(reeb, surface, f, vertex_piece)
-        self.fits = RigidFits(positions, self.embed.by_point)  # one point-major copy for both
+        self.weights = weights
+        self.fits = RigidFits(positions, self.embed.by_point, weights)  # one point-major copy for both
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
@@ -191,6 +192,7 @@ class _Context:
         self.deviation = None
         self.fits = None
         self.shared = None
+        self.weights = None
 
 
 def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
@@ -238,7 +240,7 @@ def _collar_points(ctx: _Context, node: int):
         if use.sum() < ctx.min_points:
             continue
         # its most rigid vertices (L_d near the side's floor): a wide blend is left out
-        points[edge] = (rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points), rho)
+        points[edge] = (rigid_part(np.flatnonzero(use), ctx.deviation, ctx.min_points, ctx.weights), rho)
     return sides, points
 
 
@@ -260,7 +262,8 @@ def _junction(ctx: _Context, node: int, sides: dict, points: dict) -> list:
     n_groups, group = connected_components(graph, directed=False)
     if n_groups < 2:
         return []
-    side_size = {edge: int(_members(ctx, side).sum()) for edge, side in sides.items()}
+    side_size = {edge: int(_members(ctx, side).sum()) if ctx.weights is None else
+                 float(ctx.weights[_members(ctx, side)].sum()) for edge, side in sides.items()}
     # every edge at the node belongs to the group of its collar; an edge with no collar (too short to
     # tell) stays with the hub
     members = [[e for e in keys if group[label[e]] == g] for g in range(n_groups)]
@@ -367,7 +370,8 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
             (row_norms(ctx.rest - c) <= (ctx.margin + ctx.band) * rho)
         if away.sum() < ctx.min_points:
             return False
-        floors.append(quantile(ctx.deviation[away], 0.1))
+        floors.append(weighted_quantile(ctx.deviation[away], 0.1,
+                                        None if ctx.weights is None else ctx.weights[away]))
     ends = np.unique(ctx.edges[middle])
     degree = np.bincount(ctx.edges.ravel(), minlength=len(ctx.motion))[ends]
     if set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id} or (degree[~ctx.motion[ends]] != 2).any():
@@ -375,7 +379,9 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
     between = _members(ctx, middle)
     if between.sum() < ctx.min_points:
         return False
-    return quantile(ctx.deviation[between], 0.1) > RIGID_FACTOR * max(floors)
+    floor = weighted_quantile(ctx.deviation[between], 0.1,
+                              None if ctx.weights is None else ctx.weights[between])
+    return floor > RIGID_FACTOR * max(floors)
 
 
 def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
@@ -408,7 +414,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
-    ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
     bending = ctx.bending
     order = np.argsort(segments, kind="stable")
     starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
@@ -457,7 +463,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
-    ctx.noise_variance = float(np.quantile(deviation, 0.1)) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
     mesh_edges = surface.edges
     searched = ctx.shared.searched
     new, changed = {}, {}
@@ -501,7 +507,7 @@ def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
     index = index[row_norms(ctx.rest[index] - centre) <= (ctx.margin + ctx.band) * rho]
     if len(index) < ctx.min_points:
         return None
-    return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points))
+    return ctx.fits.motions(rigid_part(index, ctx.deviation, ctx.min_points, ctx.weights))
 
 
 def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycenter: np.ndarray,
@@ -539,9 +545,11 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
         return None
     below, above = below[ok], above[ok]
     moved = _test_points(ctx.fits, ctx.positions, members)
-    whole, lower, upper = _kabsch_errors(rest[members], moved, above, below, (above, below))
+    w = None if ctx.weights is None else ctx.weights[members]
+    whole, lower, upper = _kabsch_errors(rest[members], moved, above, below, (above, below), weights=w)
     split = lower + upper
-    floor = 3.0 * ctx.noise_variance * above * moved.shape[1]
+    mass = above if w is None else np.concatenate([[0.0], np.cumsum(w)])[above]
+    floor = 3.0 * ctx.noise_variance * mass * moved.shape[1]
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
@@ -570,7 +578,9 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     ring = _border(part, rest_of_side, mesh_edges, len(rest))
     if len(ring) < 3:
         ring = members[:below[best]][distance[:below[best]] >= levels[ok][best] - rho]
-    joint, _, _ = joint_centre(RT, tT, RH, tH, rest[ring].mean(axis=0))
+    c0 = rest[ring].mean(axis=0) if ctx.weights is None else np.average(rest[ring], axis=0,
+                                                                         weights=ctx.weights[ring])
+    joint, _, _ = joint_centre(RT, tT, RH, tH, c0)
     if np.linalg.norm(joint - centre) < _MIN_PART * rho:
         return None  # the part is shorter than it is wide: a bending zone, not a bone
     return joint, (RT, tT, RH, tH)
@@ -660,14 +670,15 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     ids, below = ids[ok], below[ok]
     moved = _test_points(ctx.fits, ctx.positions, members)
     end = np.array([len(members)])
+    w = None if ctx.weights is None else ctx.weights[members]
     whole, left, right = _kabsch_errors(ctx.rest[members], moved, end, below,
-                                        (np.full(len(below), len(members)), below))
+                                        (np.full(len(below), len(members)), below), weights=w)
     whole = whole[0]
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
     # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * len(members) * moved.shape[1]
+    floor = 3.0 * ctx.noise_variance * (len(members) if w is None else float(w.sum())) * moved.shape[1]
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
@@ -711,7 +722,7 @@ def _subsample(index: np.ndarray, f: np.ndarray, most: int) -> np.ndarray:
     return index[order[:: int(np.ceil(len(index) / most))]]
 
 
-def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray):
+def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray, weights: np.ndarray | None = None):
     """Prefix sums over the points (in order) of what a Kabsch fit needs, at the point counts ``cuts``
     (C,) (sorted, distinct, from 0): counts (C,), sums of P (C, 3), of |P|^2, of Q (C, S, 3), of |Q|^2
     (C, S) and of P Q^T (C, 3, S * 3: entry (a, 3 s + b) is that of P_a Q_sb); ``P`` (m, 3), ``Q`` (m,
@@ -719,10 +730,12 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray):
 
     The sums over the blocks of points between consecutive cuts are one sparse product (an indicator
     of the blocks, and the same weighted by each coordinate of P, times Q), so no (m, 3, S * 3) array
-    of outer products is formed; the prefix sums add up the few blocks."""
+    of outer products is formed; the prefix sums add up the few blocks. With ``weights`` (m,), every sum
+    weighted (a weighted point is that many copies of it; the counts are then the weights' sums)."""
     size, n_blocks = int(cuts[-1]), len(cuts) - 1
     Q = Q[:size].reshape(size, -1)
     P = P[:size]
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)[:size]
     if n_blocks == 0:
         zero = np.zeros((1,))
         return (zero, np.zeros((1, 3)), zero, np.zeros((1,) + (Q.shape[1] // 3, 3)),
@@ -730,13 +743,18 @@ def _kabsch_prefix(P: np.ndarray, Q: np.ndarray, cuts: np.ndarray):
     starts = cuts[:-1]
     # rows: the blocks (count, then weighted by P_0, P_1, P_2); each block's points are a run of columns
     indptr = np.concatenate([starts + k * size for k in range(4)] + [[4 * size]])
-    weights = sp.csr_matrix((np.concatenate([np.ones(size), P[:, 0], P[:, 1], P[:, 2]]),
-                             np.tile(np.arange(size), 4), indptr), shape=(4 * n_blocks, size))
-    blocks = np.asarray(weights @ Q).reshape(4, n_blocks, -1)
+    ones, Pw = (np.ones(size), P) if w is None else (w, P * w[:, None])
+    block_weights = sp.csr_matrix((np.concatenate([ones, Pw[:, 0], Pw[:, 1], Pw[:, 2]]),
+                                   np.tile(np.arange(size), 4), indptr), shape=(4 * n_blocks, size))
+    blocks = np.asarray(block_weights @ Q).reshape(4, n_blocks, -1)
     squares = Q * Q
     q_squares = squares[:, 0::3] + squares[:, 1::3] + squares[:, 2::3]
-    sums = (np.diff(cuts).astype(np.float64), np.add.reduceat(P, starts, axis=0),
-            np.add.reduceat((P ** 2).sum(axis=1), starts), blocks[0].reshape(n_blocks, -1, 3),
+    p_squares = (P ** 2).sum(axis=1)
+    counts = np.diff(cuts).astype(np.float64) if w is None else np.add.reduceat(w, starts)
+    if w is not None:
+        p_squares, q_squares = p_squares * w, q_squares * w[:, None]
+    sums = (counts, np.add.reduceat(Pw, starts, axis=0),
+            np.add.reduceat(p_squares, starts), blocks[0].reshape(n_blocks, -1, 3),
             np.add.reduceat(q_squares, starts, axis=0), blocks[1:].transpose(1, 0, 2))
 
     def prefix(values):
@@ -759,13 +777,13 @@ def _test_points(fits: RigidFits, positions: np.ndarray, members: np.ndarray) ->
     return (gathered if len(frames) == gathered.shape[1] else gathered[:, frames]).astype(np.float64)
 
 
-def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans) -> list[np.ndarray]:
+def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans, weights: np.ndarray | None = None) -> list[np.ndarray]:
     """:func:`_kabsch_error` of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3) (:func:`_test_points`)
     in several spans of them, in one batch: a span is an array of ends (the first points) or a pair
-    ``(ends, starts)`` (the points between)."""
+    ``(ends, starts)`` (the points between); ``weights`` (m,), optional, as for :func:`_kabsch_prefix`."""
     bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
     cuts = np.unique(np.concatenate([[0]] + bounds))
-    stats = _kabsch_prefix(P, Q, cuts)
+    stats = _kabsch_prefix(P, Q, cuts, weights)
 
     def sums(span):
         if isinstance(span, tuple):
@@ -804,7 +822,7 @@ neighbouring vertices are not, so noise alone makes larger excursions than a Gau
 
 def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                   deviation: np.ndarray, contour_deviation: np.ndarray, vertex_piece: np.ndarray,
-                  min_angle: float = 5.0, rounds: int = 2):
+                  min_angle: float = 5.0, rounds: int = 2, weights: np.ndarray | None = None):
     """The skeleton whose motion nodes are the articulations the motion shows, one node each.
 
     Starting from the boundaries of the L_d profiles (:func:`kinskel.boundaries.motion_boundaries`):
@@ -818,6 +836,10 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     3. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
        higher contour deviation.
 
+    ``weights`` (n,), optional: what each vertex stands for in every fit and sum (the input vertices
+    a vertex of a simplified surface carries, :func:`kinskel.simplify.carried_weights`); None: every
+    vertex alike.
+
     Returns
     -------
     skeleton : Skeleton, with joint centres (:func:`kinskel.joints.refine_joints`)
@@ -825,7 +847,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     boundaries : (B,) int64, the contours of its motion nodes
     """
     # every round embeds, tests and fits again what the last round left mostly alone
-    shared = _Shared(reeb, surface, f, vertex_piece)
+    shared = _Shared(reeb, surface, f, vertex_piece, weights)
     radius = shared.radius
     parts: dict = {}
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
@@ -836,9 +858,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
-        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f)  # the part fits use its radii too
+        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights)  # radii reused below
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
-                                 fits=shared.fits, anchors=anchors)
+                                 fits=shared.fits, anchors=anchors, weights=weights)
         return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds
 
     boundaries = order(boundaries)
@@ -919,3 +941,10 @@ def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
         score_j = (nodes[j].joint_positions is not None, contour_deviation[boundaries[j]])
         drop.add(j if score_i >= score_j else i)
     return sorted(drop)
+
+
+def _noise_floor(deviation: np.ndarray, weights=None) -> float:
+    """The 10th percentile of L_d (weighted by ``weights`` if given): the rigid parts' L_d, that of
+    the noise."""
+    return float(np.quantile(deviation, 0.1)) if weights is None else weighted_quantile(deviation, 0.1,
+                                                                                        weights)

@@ -40,10 +40,12 @@ class _Points:
     else a block at a time each time they are read (no (T, k, 3) copy of a long animation).
 
     A gathered block is held point-major, (k, block, 3) in memory (``by_point``): a fit's matrix product
-    and a point's residual over the frames then read it without a transposed copy."""
+    and a point's residual over the frames then read it without a transposed copy. ``weights`` (k,),
+    optional: what each point stands for in a fit (:func:`weighted_quantile`)."""
 
-    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, by_point=None):
-        self.index, self.rest, self.vertices = index, rest, vertices
+    def __init__(self, rest: np.ndarray, vertices: np.ndarray, index: np.ndarray, by_point=None,
+                 weights: np.ndarray | None = None):
+        self.index, self.rest, self.vertices, self.weights = index, rest, vertices, weights
         if by_point is None and len(vertices) <= _FRAMES_PER_BLOCK:
             by_point = _gather(vertices, index)
         self._by_point = by_point
@@ -65,7 +67,8 @@ class _Points:
     def subset(self, keep: np.ndarray) -> "_Points":
         """The points ``keep`` ((k,) bool) of these."""
         return _Points(self.rest[keep], self.vertices, self.index[keep],
-                       None if self._by_point is None else self._by_point[keep])
+                       None if self._by_point is None else self._by_point[keep],
+                       None if self.weights is None else self.weights[keep])
 
 
 def _gather(vertices: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -96,7 +99,8 @@ def _fit_many(point_sets: list) -> list:
 
 def _fit_batch(point_sets: list) -> list:
     """:func:`_fit_many` of a few point sets, all their rotations in one call."""
-    sums = [[kabsch_sums(points.rest, block) for block in points.blocks()] for points in point_sets]
+    sums = [[kabsch_sums(points.rest, block, points.weights) for block in points.blocks()]
+            for points in point_sets]
     H = [h for per_set in sums for h, _, _ in per_set]
     R = np.split(kabsch_rotations(np.concatenate(H)), np.cumsum([len(h) for h in H])[:-1])
     fits, k = [], 0
@@ -141,20 +145,22 @@ def _robust_motions(rest, vertices, index, keep: float = 0.7, with_noise: bool =
 
 
 def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_noise: bool = False,
-                         by_point=None) -> list:
+                         by_point=None, weights: np.ndarray | None = None) -> list:
     """:func:`_robust_motions` of every point set of ``indexes`` (a list of (k,) int), each round of
-    fits of all the sets in one batch of rotations (:func:`_fit_many`)."""
+    fits of all the sets in one batch of rotations (:func:`_fit_many`); ``weights`` (n,), optional,
+    what each vertex stands for (:func:`weighted_quantile`)."""
     if not indexes:
         return []
     points = [_Points(rest[index], vertices, index,
-                      None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64))
+                      None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64),
+                      None if weights is None else weights[index])
               for index in indexes]
     fits = _fit_many(points)
     trimmed = []
     for k, (R, trans) in enumerate(fits):  # a loop over the point sets
         if len(points[k].index) >= 8 and keep < 1.0:
             residual = _point_residuals(points[k], R, trans)
-            inliers = residual <= quantile(residual, keep)
+            inliers = residual <= weighted_quantile(residual, keep, points[k].weights)
             if inliers.sum() >= 4:
                 points[k] = points[k].subset(inliers)
                 trimmed.append(k)
@@ -163,7 +169,8 @@ def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_
             fits[k] = fit
     if not with_noise:
         return fits
-    return [(R, trans, rotation_noise(p.rest, _point_residuals(p, R, trans))) for p, (R, trans) in zip(points, fits)]
+    return [(R, trans, rotation_noise(p.rest, _point_residuals(p, R, trans), p.weights))
+            for p, (R, trans) in zip(points, fits)]
 
 
 class RigidFits:
@@ -179,10 +186,13 @@ class RigidFits:
     vertices : (T, n, 3) float, the animation (in its own precision: not copied)
     by_point : (n, T, 3), optional, the same frames point-major (:func:`kinskel.geometry.point_major`),
         where another user holds that copy already (used when T is at most :data:`_FRAMES_PER_BLOCK`)
+    weights : (n,) float, optional, what each vertex stands for in every fit (:func:`weighted_quantile`)
     """
 
-    def __init__(self, vertices: np.ndarray, by_point: np.ndarray | None = None):
+    def __init__(self, vertices: np.ndarray, by_point: np.ndarray | None = None,
+                 weights: np.ndarray | None = None):
         self.vertices = np.asarray(vertices)
+        self.weights = weights
         self.rest = self.vertices[0].astype(np.float64)
         if by_point is None or by_point.shape[1] > _FRAMES_PER_BLOCK:
             by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
@@ -213,7 +223,7 @@ class RigidFits:
             if fit is None or (with_noise and len(fit) == 2):
                 todo[index.tobytes()] = index
         fits = _robust_motions_many(self.rest, self.vertices, list(todo.values()), with_noise=with_noise,
-                                    by_point=self._by_point)
+                                    by_point=self._by_point, weights=self.weights)
         self._fits.update(zip(todo, fits))
 
 
@@ -234,10 +244,32 @@ def quantile(values: np.ndarray, q: float) -> float:
     return float(b - (b - a) * (1 - gamma) if gamma >= 0.5 else a + (b - a) * gamma)
 
 
-def rotation_noise(points: np.ndarray, residual: np.ndarray) -> float:
+def weighted_quantile(values: np.ndarray, q: float, weights: np.ndarray | None = None) -> float:
+    """:func:`quantile` of ``values`` (k,) with each value repeated as often as its ``weights`` (k,)
+    (the input vertices a vertex of a simplified surface carries: a fit over it stands for a fit over
+    them); :func:`quantile` itself when ``weights`` is None."""
+    if weights is None:
+        return quantile(values, q)
+    order = np.argsort(values, kind="stable")
+    mass = np.cumsum(weights[order])
+    position = (mass[-1] - 1.0) * q if len(mass) else 0.0
+    if len(mass) == 0 or not mass[-1] > 1.0:
+        return quantile(values, q)
+    lo = np.floor(position)
+    # the repeated values at positions lo and lo + 1, interpolated as numpy's linear method does
+    a, b = values[order[np.minimum(np.searchsorted(mass, [lo, lo + 1.0], side="right"), len(mass) - 1)]]
+    return float(a + (b - a) * (position - lo))
+
+
+def rotation_noise(points: np.ndarray, residual: np.ndarray, weights: np.ndarray | None = None) -> float:
     """Radians: the standard error of a rigid fit's rotation, from its points (N, 3) at rest and their
     mean squared residuals (N,): the residuals' RMS over the points' RMS distance from their centroid,
-    over sqrt(N) (a rotation by w moves a point at distance r by about r w)."""
+    over sqrt(N) (a rotation by w moves a point at distance r by about r w). With ``weights`` (N,), the
+    means are weighted; N stays the number of points (their noise is independent, not their weights')."""
+    if weights is not None:
+        w = weights / max(float(weights.sum()), 1e-300)
+        spread = np.sqrt(w @ ((points - w @ points) ** 2).sum(axis=1))
+        return float(np.sqrt(w @ residual) / (spread * np.sqrt(len(points)))) if spread > 0 else np.inf
     spread = np.sqrt(((points - points.mean(axis=0)) ** 2).sum(axis=1).mean())
     if not spread > 0:
         return np.inf
@@ -330,11 +362,12 @@ _NARROWER = 0.9
 body). Chosen on the random family's tuning seeds 0-39 and the hand-built creatures (0.8, 0.9, 1.0)."""
 
 
-def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
+def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.ndarray | None = None):
     """The centreline of one side next to a node, from its vertices ``points`` (k, 3) at ``level`` (k,)
-    = |f - f_node|: (point, unit direction, ring radius) of the line through the barycenters of its
-    rings of f, from the first past the node's bending zone to the last of a tube's radius; None where
-    they do not trace a straight tube."""
+    = |f - f_node| (``weights`` (k,), optional: what each stands for in the rings' means): (point, unit
+    direction, ring radius) of the line through the barycenters of its rings of f, from the first past
+    the node's bending zone to the last of a tube's radius; None where they do not trace a straight
+    tube."""
     take = (level >= _RING_START * rho) & (level < _RING_REACH * rho)
     ring = np.floor((level[take] - _RING_START * rho) / (_RING_WIDTH * rho)).astype(np.int64)
     points = points[take]
@@ -342,10 +375,15 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
     full = count >= 6
     if full.sum() < 3 or not full[0]:
         return None
-    sums = np.stack([np.bincount(ring, weights=points[:, k], minlength=len(count)) for k in range(3)], 1)
+    w = None if weights is None else weights[take]
+    if w is not None:  # the rings' means over the input vertices; ``full`` above counts the points
+        count = np.bincount(ring, weights=w, minlength=len(count))
+    sums = np.stack([np.bincount(ring, weights=points[:, k] if w is None else points[:, k] * w,
+                                 minlength=len(count)) for k in range(3)], 1)
     centres = sums / np.maximum(count, 1)[:, None]
     spread = np.linalg.norm(points - centres[ring], axis=1)
-    radii = np.bincount(ring, weights=spread, minlength=len(count)) / np.maximum(count, 1)
+    radii = np.bincount(ring, weights=spread if w is None else spread * w, minlength=len(count)) / \
+        np.maximum(count, 1)
     if not radii[0] > 0:
         return None  # the first ring is a point: no tube
     tube = full & (np.abs(radii / radii[0] - 1.0) <= _TUBE)
@@ -364,7 +402,8 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float):
 
 
 def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
-                node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0):
+                node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0,
+                weights: np.ndarray | None = None):
     """Where on a hinge's axis the joint lies: the point of the line ``c + s axis`` nearest (in least
     squares) the centrelines of the node's sides that are narrower than its contour, or None where
     none is (the contour is then the limb's cross-section, and its barycenter stays).
@@ -380,14 +419,16 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     c : (3,) the joint centre the motion determined; axis : (3,) unit, its free direction
     sides : list of (n,) bool, the vertices of each side
     rest : (n, 3); f : (n,); node_f, barycenter (3,), rho: the node's level, contour barycenter and
-        contour radius; reach: only vertices within ``reach`` radii of the barycenter are used
+        contour radius; reach: only vertices within ``reach`` radii of the barycenter are used;
+    weights : (n,) float, optional, what each vertex stands for (:func:`weighted_quantile`)
     """
     lines = []
     for members in sides:
         # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
         index = np.flatnonzero(members)
         index = index[row_norms(rest[index] - barycenter) <= reach * rho]
-        line = _centreline(rest[index], np.abs(f[index] - node_f), rho)
+        line = _centreline(rest[index], np.abs(f[index] - node_f), rho,
+                           None if weights is None else weights[index])
         if line is not None:
             lines.append(line)
     lines = [line for line in lines if line[3] < _NARROWER * rho]
@@ -419,23 +460,25 @@ class LimbAnchors:
     ----------
     skeleton : Skeleton; segments : (n,) int, the skeleton edge of every vertex; rest : (n, 3) frame 0;
     f : (n,) float; radius : dict, contour radius of motion nodes (computed when missing);
-    piece : (N,) int, :func:`_rigid_pieces` (computed when not given)
+    piece : (N,) int, :func:`_rigid_pieces` (computed when not given); weights : (n,) float, optional,
+    what each vertex stands for (:func:`weighted_quantile`)
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
-                 min_points: int = 12):
+                 min_points: int = 12, weights: np.ndarray | None = None):
         self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
         self.edges = np.asarray(skeleton.edges)
         self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
         self.piece = _rigid_pieces(self.edges, self.motion) if piece is None else piece
         self.radius = {} if radius is None else radius
         self.min_points = min_points
+        self.weights = weights
 
     def _rho(self, node):
         if node.id not in self.radius:
             incident = np.flatnonzero((self.edges == node.id).any(axis=1))
             self.radius[node.id] = _contour_radius(node, incident, len(self.edges), self.segments, self.rest,
-                                                   self.f, self.min_points)
+                                                   self.f, self.min_points, self.weights)
         return self.radius[node.id]
 
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2):
@@ -447,7 +490,8 @@ class LimbAnchors:
             return c, positions
         sides = [on_edges(self.segments, side, len(self.edges))
                  for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
-        anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho)
+        anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
+                             weights=self.weights)
         if anchor is None:
             return c, positions
         c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
@@ -499,7 +543,8 @@ def on_edges(segments: np.ndarray, edges: np.ndarray, n_edges: int) -> np.ndarra
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
                   max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
-                  fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None):
+                  fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None,
+                  weights: np.ndarray | None = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -533,6 +578,10 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     anchors : LimbAnchors, optional
         Where hinges take their free coordinate, for this skeleton and ``segments``; given, it keeps the
         contour radii computed here for its later calls; by default a new one.
+    weights : (n,) float, optional
+        What each vertex stands for in the fits and means (:func:`weighted_quantile`: the input
+        vertices carried by a vertex of a simplified surface); None: every vertex alike. A given
+        ``fits`` has its own.
 
     Returns
     -------
@@ -540,7 +589,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     """
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
-    fits = RigidFits(vertices) if fits is None else fits
+    fits = RigidFits(vertices, weights=weights) if fits is None else fits
     if fits.vertices.shape[0] < 2 or not skeleton.motion_nodes:
         return skeleton.with_joints({})
     rest = fits.rest
@@ -548,10 +597,10 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     piece = _rigid_pieces(edges, motion)
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
-    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points)
+    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
-        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece)
+        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights)
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, the points of its two sides), all fitted in one batch below
@@ -567,7 +616,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
             if use is None:
                 break
             if deviation is not None:
-                use = rigid_part(use, deviation, min_points)
+                use = rigid_part(use, deviation, min_points, weights)
             uses.append(use)
         if len(uses) == 2:
             chosen.append((node, uses))
@@ -590,34 +639,41 @@ noise, L_d of rigid vertices is that of the noise, within a factor well under 2;
 blend) is well above it."""
 
 
-def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int) -> np.ndarray:
+def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int,
+               weights: np.ndarray | None = None) -> np.ndarray:
     """The most rigid of the vertices ``index``: L_d at most :data:`RIGID_FACTOR` times their 10th
-    percentile (all of them when fewer than ``min_points`` would be left)."""
+    percentile (weighted by ``weights`` (n,) if given; all of them when fewer than ``min_points``
+    would be left)."""
     values = deviation[index]
-    rigid = index[values <= RIGID_FACTOR * quantile(values, 0.1)]
+    floor = weighted_quantile(values, 0.1, None if weights is None else weights[index])
+    rigid = index[values <= RIGID_FACTOR * floor]
     return rigid if len(rigid) >= min_points else index
 
 
-def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int) -> dict:
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, weights=None) -> dict:
     """Radius of every motion node's boundary contour (:func:`_contour_radius`; nodes with too few
     vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
-        value = _contour_radius(node, incident[node.id], len(skeleton.edges), segments, rest, f, min_points)
+        value = _contour_radius(node, incident[node.id], len(skeleton.edges), segments, rest, f, min_points,
+                                weights)
         if value is not None:
             radius[node.id] = value
     return radius
 
 
-def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int):
+def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int,
+                    weights=None):
     """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
-    nearest its level, or None when fewer than ``2 min_points`` vertices are around."""
+    nearest its level (their mean weighted by ``weights`` (n,) if given), or None when fewer than
+    ``2 min_points`` vertices are around."""
     near = np.flatnonzero(on_edges(segments, incident, n_edges))
     if len(near) < 2 * min_points:
         return None
     df = np.abs(f[near] - node.f)
     close = near[df <= quantile(df, min(1.0, 2.0 * min_points / len(near)))]
-    value = float(row_norms(rest[close] - node.positions[0]).mean())
+    distance = row_norms(rest[close] - node.positions[0])
+    value = float(distance.mean() if weights is None else np.average(distance, weights=weights[close]))
     return value if value > 0 else None
 
 

@@ -34,7 +34,8 @@ from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
-from .simplify import budget_deviation, budget_distance_field, coarse_sweep, on_full_surface, within_budget
+from .simplify import (budget_deviation, budget_distance_field, carried_weights, coarse_sweep, on_full_surface,
+                       within_budget)
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -137,6 +138,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     # above the vertex budget, the stages after L_d run on a simplified surface (kinskel.simplify)
     full = plan.analysed_surface
     kept, cluster = within_budget(full)
+    weights = carried_weights(kept, cluster)  # the fits' sums stand for sums over the full surface
     clock.lap("topology")
 
     deviation = _deviation(surface, params, animation, notes)
@@ -163,7 +165,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
 
     if f_full is not None and kept is not full:  # the embedding and joint fits on every vertex
         reeb, f = on_full_surface(full, kept, cluster, reeb, f_full)
-        kept = full
+        kept, weights = full, None
         kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
     vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
     tests = params.refine_joints and params.articulations and kept.n_frames > 1
@@ -174,9 +176,9 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     if tests:
         skeleton, segments, boundaries = articulations(reeb, boundaries, kept, f, kept_deviation,
                                                        contour_deviation, vertex_piece,
-                                                       min_angle=params.min_bend)
+                                                       min_angle=params.min_bend, weights=weights)
     elif params.refine_joints:
-        skeleton = refine_joints(skeleton, segments, kept.positions, f)
+        skeleton = refine_joints(skeleton, segments, kept.positions, f, weights=weights)
     clock.lap("joints")
 
     result = join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(

@@ -34,7 +34,8 @@ from .geometry import components, mesh_edges
 from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
-           "budget_distance_field", "budget_deviation", "on_full_surface", "coarse_sweep", "sweep_extrema"]
+           "budget_distance_field", "budget_deviation", "on_full_surface", "coarse_sweep", "sweep_extrema",
+           "carried_weights"]
 
 #: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
 #: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
@@ -170,6 +171,21 @@ def within_budget(surface: Surface, budget: int | None = None) -> tuple[Surface,
     working = Surface(faces, np.take(surface.positions, keep, axis=1), surface.origin[keep], representative,
                       surface.repairs, surface.min_piece_area, surface.piece_ids, surface.parent_vertex(keep))
     return working, cluster
+
+
+def carried_weights(working: Surface, cluster: np.ndarray | None) -> np.ndarray | None:
+    """(n_working,) float64: how many vertices of the surface ``working`` simplifies each of its vertices
+    carries (``cluster`` from :func:`within_budget`), or None when ``working`` is not simplified.
+
+    A simplified surface is not evenly sampled: the shortest edges go first, so a vertex of a finely
+    meshed part (a foot, an ear) carries more input vertices than one of a coarse part. The joint fits
+    and the articulation tests sum over vertices as a stand-in for sums over the input's: weighted by
+    these counts, their sums are those over the input's vertices, and the skeleton does not move with
+    the budget (unweighted, the joint centres of the elephant at 4x moved 3.2% of its height)."""
+    if cluster is None:
+        return None
+    carried = cluster >= 0
+    return np.bincount(cluster[carried], minlength=working.n_vertices).astype(np.float64)
 
 
 #: L_d of a simplified surface: measured on its own edges ("working"), the mean over the vertices
