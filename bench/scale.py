@@ -11,9 +11,10 @@ by `kinskel extract` in a fresh process. Printed per case: wall time, CPU second
 loaded machine, about the wall time it would take alone) and peak RSS of that process (/usr/bin/time),
 the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far the
 nodes of frame 0 lie from their matches in the 1x result, one to one, as fractions of the 1x mesh's
-height: the median over the topological nodes, the median over the joint centres (motion nodes, where
-the rig puts its joints), and how many joints moved by more than 5% (the tolerance within which
-bench/accuracy.py counts a joint found). Then the
+height: the median over the topological nodes other than the tips, the median and max over the tips
+(feature points), the median and max over the joint centres (motion nodes, where the rig puts its
+joints), and how many joints moved by more than 5% (the tolerance within which bench/accuracy.py counts a
+joint found; a joint left unmatched counts, and makes the max inf). Then the
 growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
 ``--quick`` runs 1x, 4x and 1x with frames x2 and x4 (under a minute). Nothing is kept unless ``--tmp``.
 """
@@ -119,7 +120,10 @@ def run_case(folder: Path, extra: list[str]) -> dict:
     positions = np.array([node["position"] for node in skeleton["nodes"]], dtype=float).reshape(-1, 3)
     joints = np.array([node.get("joint_position") or node["position"] for node in skeleton["nodes"]],
                       dtype=float).reshape(-1, 3)
-    kinds = [node["kind"] for node in skeleton["nodes"]]
+    # a tip (a feature point, a minimum of f) is told apart from the other topological nodes: its place
+    # is one vertex, where a saddle's is a contour's barycenter
+    kinds = ["tip" if node["kind"] == "topological" and node.get("critical") == "minimum" else node["kind"]
+             for node in skeleton["nodes"]]
     return {"wall": wall, "cpu": cpu, "rss": rss, "timings": skeleton["timings"],
             "counts": skeleton["counts"], "positions": positions, "joints": joints, "kinds": kinds}
 
@@ -140,13 +144,17 @@ def node_offsets(result: dict, reference: dict, kind: str) -> np.ndarray:
     return offsets
 
 
-def offset_summary(row: dict, reference: dict, height: float) -> tuple[float, float, int]:
-    """(median of the topological nodes' offsets, median of the joint centres', joints moved by more than
-    5% of the height: the accuracy benchmark's tolerance for a joint found; a joint of ``reference``
-    left unmatched counts as moved), offsets over the height."""
-    topological = node_offsets(row, reference, "topological") / height
-    joints = node_offsets(row, reference, "motion") / height
-    return float(np.median(topological)), float(np.median(joints)), int((joints > 0.05).sum())
+def offset_summary(row: dict, reference: dict, height: float) -> dict:
+    """Offsets over the height: median of the other topological nodes' (saddles, maxima), median and
+    max of the tips' and of the joint centres', and the joints moved by more than 5% of the height
+    (the accuracy benchmark's tolerance for a joint found; a joint of ``reference`` left unmatched
+    counts as moved, at inf)."""
+    offsets = {kind: node_offsets(row, reference, kind) / height for kind in ("topological", "tip", "motion")}
+    empty = np.zeros(1)
+    topological, tips, joints = (offsets[k] if len(offsets[k]) else empty
+                                 for k in ("topological", "tip", "motion"))
+    return {"topo": float(np.median(topological)), "tip": float(np.median(tips)), "tip max": float(tips.max()),
+            "joint": float(np.median(joints)), "joint max": float(joints.max()), "moved": int((joints > 0.05).sum())}
 
 
 def exponent(sizes, values) -> float:
@@ -194,8 +202,8 @@ def main() -> None:
     print(f"{Path(args.data).name}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
           f"offsets: fraction of the 1x height {height:.3f}")
     print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'CPU s':>6} "
-          f"{'RSS GB':>7} {'slowest stage':>20} {'nodes':>5} {'motion':>6} {'topo off':>8} {'joint off':>9} "
-          f"{'moved':>5}")
+          f"{'RSS GB':>7} {'slowest stage':>20} {'nodes':>5} {'motion':>6} {'topo off':>8} {'tip off':>7} "
+          f"{'tip max':>7} {'joint off':>9} {'joint max':>9} {'moved':>5}")
     try:
         for name in names:
             folder = base / name
@@ -204,12 +212,13 @@ def main() -> None:
             row = run_case(folder, args.extra)
             row.update(vertices=n, frames=T, size=T * n * 12)
             rows[name] = row
-            topological, joints, moved = offset_summary(row, rows["1x"], height)
+            off = offset_summary(row, rows["1x"], height)
             slow = max(row["timings"], key=row["timings"].get)
             print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} {row['cpu']:>6.1f} "
                   f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
-                  f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {topological:>8.4f} "
-                  f"{joints:>9.4f} {moved:>5}", flush=True)
+                  f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {off['topo']:>8.4f} "
+                  f"{off['tip']:>7.4f} {off['tip max']:>7.4f} {off['joint']:>9.4f} {off['joint max']:>9.4f} "
+                  f"{off['moved']:>5}", flush=True)
             print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items()))
             if not args.tmp:
                 shutil.rmtree(folder)

@@ -98,6 +98,58 @@ def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, mot
     assert np.median(offsets) < 0.015 * height and offsets.max() < 0.1 * height
     assert abs(simple.skeleton.counts()["motion"] - full.skeleton.counts()["motion"]) <= motion
     assert simple.f.shape == full.f.shape and (simple.segments >= 0).all()
+    # the joint centres (the rig's joints), one to one: the fits weigh each vertex by the input vertices
+    # it carries (simplify.carried_weights); measured 0.27-0.90% of the height on the Horse and the Cat,
+    # 7.9% on the cylinder whose extra peak moves both its nodes
+    joints = _joint_offsets(full, simple) / height
+    assert np.median(joints) < (0.012 if name != "cylinder-poses-1" else 0.1)
+
+
+def _joint_offsets(reference, result) -> np.ndarray:
+    """Distance from every joint centre (else barycenter) of ``reference`` to its one-to-one match in
+    ``result`` (frame 0; inf when unmatched), as bench/scale.py measures them."""
+    from scipy.optimize import linear_sum_assignment
+
+    def joints(r):
+        return np.array([(node.joint_positions if node.joint_positions is not None else node.positions)[0]
+                         for node in r.skeleton.motion_nodes]).reshape(-1, 3)
+    a, b = joints(reference), joints(result)
+    distance = np.linalg.norm(a[:, None] - b[None], axis=2)
+    rows, cols = linear_sum_assignment(distance)
+    offsets = np.full(len(a), np.inf)
+    offsets[rows] = distance[rows, cols]
+    return offsets
+
+
+def test_the_weights_of_a_simplified_surface_count_what_each_vertex_carries():
+    frames, F = bending_tube()
+    surface = working_surface(frames, F)
+    assert simplify.carried_weights(surface, None) is None
+    working, cluster = simplify.within_budget(surface, surface.n_vertices // 3)
+    weights = simplify.carried_weights(working, cluster)
+    assert weights.shape == (working.n_vertices,) and (weights >= 1).all()
+    assert weights.sum() == (cluster >= 0).sum()
+
+
+def test_unit_weights_change_no_fit(monkeypatch):
+    """Weights of 1 everywhere (what the full route's None stands for) give the same skeleton and joint
+    centres, to 1e-9 of the height: the weighted sums are the unweighted ones."""
+    from kinskel import pipeline
+
+    with np.load(shared_file("horse-gallop.npz")) as data:
+        V, F = data["vertices"], data["faces"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = kinskel.extract(V, F)
+        monkeypatch.setattr(pipeline, "carried_weights", lambda working, cluster: np.ones(working.n_vertices))
+        unit = kinskel.extract(V, F)
+    assert plain.skeleton.counts() == unit.skeleton.counts()
+    height = float(np.ptp(V[0][:, 1]))
+    np.testing.assert_allclose(unit.skeleton.positions, plain.skeleton.positions, rtol=0, atol=1e-9 * height)
+    for a, b in zip(plain.skeleton.motion_nodes, unit.skeleton.motion_nodes):
+        assert (a.joint_positions is None) == (b.joint_positions is None)
+        if a.joint_positions is not None:
+            np.testing.assert_allclose(b.joint_positions, a.joint_positions, rtol=0, atol=1e-9 * height)
 
 
 def test_a_mesh_with_nothing_to_collapse_is_left_as_it_is():
@@ -128,3 +180,27 @@ def test_a_simplified_surface_measures_its_own_deviation():
     own = edge_length_deviation(working.positions, working.edges, working.n_vertices)[0]
     np.testing.assert_allclose(on_working, own)
     np.testing.assert_array_equal(simplify.budget_deviation(surface, surface, None, full), full)
+
+
+def test_a_weighted_fit_is_the_fit_of_its_points_repeated():
+    """Integer weights stand for copies of the points: the weighted quantile, rigid fit and Kabsch
+    prefix sums (kinskel.joints, kinskel.articulations) are those of the repeated points."""
+    from kinskel.articulations import _kabsch_errors, _kabsch_prefix
+    from kinskel.geometry import rigid_motions
+    from kinskel.joints import weighted_quantile
+
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(30, 3))
+    Q = P[None] + 0.05 * rng.normal(size=(4, 30, 3))
+    w = rng.integers(1, 4, size=30)
+    copies = np.repeat(np.arange(30), w)
+    for q in (0.0, 0.1, 0.5, 0.7, 1.0):
+        assert np.isclose(weighted_quantile(P[:, 0], q, w.astype(float)), np.quantile(P[copies, 0], q))
+    R, t = rigid_motions(P, Q, w)
+    R_copies, t_copies = rigid_motions(P[copies], Q[:, copies])
+    np.testing.assert_allclose(R, R_copies, atol=1e-12)
+    np.testing.assert_allclose(t, t_copies, atol=1e-12)
+    cuts = np.array([5, 12, 30])
+    weighted = _kabsch_errors(_kabsch_prefix(P, Q, w.astype(float)), cuts)[0]
+    repeated = _kabsch_errors(_kabsch_prefix(P[copies], Q[:, copies]), np.cumsum(w)[cuts - 1])[0]
+    np.testing.assert_allclose(weighted, repeated, rtol=1e-9, atol=1e-12)
