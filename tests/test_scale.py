@@ -75,16 +75,17 @@ def _topology(result):
             result.skeleton.positions[0][kinds == "topological"])
 
 
-@pytest.mark.parametrize("name, geodesic, motion", [("horse-gallop", None, 2), ("horse-gallop", 1000, 6),
-                                                    ("cat-poses", None, 2), ("cylinder-poses-1", None, 1)])
-def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, motion, forced_budget):
+@pytest.mark.parametrize("name, geodesic, motion, joint", [
+    ("horse-gallop", None, 1, 0.01), ("horse-gallop", 1000, 2, 0.015), ("cat-poses", None, 2, 0.01),
+    ("cylinder-poses-1", None, 0, 0.05)])
+def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, motion, joint, forced_budget):
     """Shared sets far below the budget, forced down to 60% of their vertices (f and the joint fits on
     the full surface, or with ``geodesic`` forced low too, everything on the simplified one): the same
     feature points, Reeb graph and topological nodes, these at the same places (median within 1.5% of
-    the height; a saddle's contour can shift further), and ``motion`` nodes at most fewer or more
-    (their tests weigh the fits' noise, which grows as a fit has fewer vertices: 21 of the Horse's 26
-    with every stage on 60% of its vertices; the cylinder's profile of L_d, measured on the coarser
-    edges, has one more peak)."""
+    the height; a saddle's contour can shift further), ``motion`` nodes at most fewer or more (measured:
+    the Horse 33 of 33, 32 with every stage on 60% of its vertices; the Cat 21 of 23; the cylinder 2 of
+    2), and the joint centres (the rig's joints, one to one) within ``joint`` of the height in the
+    median (measured 0.48%, 1.22%, 0.27%, 4.2%: the cylinder's 420 vertices leave 252)."""
     with np.load(shared_file(f"{name}.npz")) as data:
         V, F = data["vertices"], data["faces"]
     height = float(np.ptp(V[0][:, 1]))
@@ -98,11 +99,8 @@ def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, mot
     assert np.median(offsets) < 0.015 * height and offsets.max() < 0.1 * height
     assert abs(simple.skeleton.counts()["motion"] - full.skeleton.counts()["motion"]) <= motion
     assert simple.f.shape == full.f.shape and (simple.segments >= 0).all()
-    # the joint centres (the rig's joints), one to one: the fits weigh each vertex by the input vertices
-    # it carries (simplify.carried_weights); measured 0.27-0.90% of the height on the Horse and the Cat,
-    # 7.9% on the cylinder whose extra peak moves both its nodes
-    joints = _joint_offsets(full, simple) / height
-    assert np.median(joints) < (0.012 if name != "cylinder-poses-1" else 0.1)
+    # the fits weigh each vertex by the input vertices it carries (simplify.carried_weights)
+    assert np.median(_joint_offsets(full, simple)) < joint * height
 
 
 def _joint_offsets(reference, result) -> np.ndarray:

@@ -35,7 +35,7 @@ from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
 from .simplify import (budget_deviation, budget_distance_field, carried_weights, coarse_sweep, on_full_surface,
-                       within_budget)
+                       profile_deviation, within_budget)
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -160,7 +160,10 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
                                       params.deviation_rings)
     contour_deviation = reeb.contours.mean(kept.rest, kept_deviation)
     still = 1e-12 * max(animation.bbox_diagonal, 1e-30) ** 2
-    boundaries = _boundaries(reeb, contour_deviation, kept, kept_deviation, diameter, still, params)
+    # the profiles read the full surface's L_d, the articulation tests the kept one's (kinskel.simplify)
+    profile = profile_deviation(full, kept, deviation, kept_deviation)
+    profile_means = contour_deviation if profile is kept_deviation else reeb.contours.mean(kept.rest, profile)
+    boundaries = _boundaries(reeb, profile_means, kept, profile, diameter, still, params)
     clock.lap("boundaries")
 
     if f_full is not None and kept is not full:  # the embedding and joint fits on every vertex

@@ -8,7 +8,8 @@ input at those vertices (no resampling of the motion), its L_d is measured on it
 (:func:`budget_deviation`), the tips of the full surface's diameter maps are among them
 (:func:`sweep_extrema`), and every input vertex is carried by the simplified vertex it was collapsed into
 (:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
-:meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate).
+:meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate). The joint fits weigh each of its
+vertices by the input vertices it carries (:func:`carried_weights`).
 
 The simplification is half-edge collapse (a vertex moves onto a neighbour, which stays where it is),
 cheapest first from a priority queue, in one pass (:mod:`kinskel._collapse`, compiled by numba and
@@ -35,7 +36,7 @@ from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
            "budget_distance_field", "budget_deviation", "on_full_surface", "coarse_sweep", "sweep_extrema",
-           "carried_weights"]
+           "carried_weights", "profile_deviation"]
 
 #: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
 #: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
@@ -177,11 +178,13 @@ def carried_weights(working: Surface, cluster: np.ndarray | None) -> np.ndarray 
     """(n_working,) float64: how many vertices of the surface ``working`` simplifies each of its vertices
     carries (``cluster`` from :func:`within_budget`), or None when ``working`` is not simplified.
 
-    A simplified surface is not evenly sampled: the shortest edges go first, so a vertex of a finely
-    meshed part (a foot, an ear) carries more input vertices than one of a coarse part. The joint fits
-    and the articulation tests sum over vertices as a stand-in for sums over the input's: weighted by
-    these counts, their sums are those over the input's vertices, and the skeleton does not move with
-    the budget (unweighted, the joint centres of the elephant at 4x moved 3.2% of its height)."""
+    A simplified surface is not sampled as the input is: the shortest edges go first, so a vertex of a
+    finely meshed part carries more input vertices than one of a coarse part. The joint fits and the
+    articulation tests sum over vertices as a stand-in for sums over the input's: weighted by these
+    counts, their sums are those over the input's vertices. (On the elephant at 4x and 16x, run with
+    the full mesh's L_d so that both runs have the same motion boundaries, the joint centres' median
+    offset from the 1x ones fell from 3.3% to 2.1% and from 7.0% to 4.8% of the height; what moves
+    them most is which boundaries the L_d profiles give.)"""
     if cluster is None:
         return None
     carried = cluster >= 0
@@ -208,7 +211,7 @@ def budget_deviation(full: Surface, working: Surface, cluster: np.ndarray | None
     -------
     (n_working,) float64
     """
-    own = deviation[working.parent_vertex(np.arange(working.n_vertices))]
+    own = _at_vertices(working, deviation)
     if working is full or DEVIATION_TRANSFER == "vertex":
         return own
     if DEVIATION_TRANSFER == "cluster":
@@ -221,6 +224,30 @@ def budget_deviation(full: Surface, working: Surface, cluster: np.ndarray | None
 
     pairs = ring_pairs(working.edges, working.n_vertices, rings) if rings > 1 else working.edges
     return edge_length_deviation(working.positions, pairs, working.n_vertices, measure=measure)[0]
+
+
+def _at_vertices(working: Surface, deviation: np.ndarray) -> np.ndarray:
+    """(n_working,) ``deviation`` (on the vertices of the surface ``working`` was cut from) at the
+    vertices of ``working``."""
+    return deviation[working.parent_vertex(np.arange(working.n_vertices))]
+
+
+def profile_deviation(full: Surface, working: Surface, deviation: np.ndarray, working_deviation: np.ndarray):
+    """(n_working,) L_d for the profiles of the motion boundaries: ``working_deviation``
+    (:func:`budget_deviation`) itself when ``working`` is ``full``, else the full surface's L_d
+    ``deviation`` at ``working``'s vertices.
+
+    The profiles are the contours' means of L_d, and their peaks are judged against each other: L_d
+    measured on a simplified surface's own edges grows as their squared lengths, which the
+    simplification leaves uneven (long where it was coarsest), and moves the peaks there; the full
+    surface's L_d is the one the full route reads. On the elephant at 4x, 8 of the 9 peaks of the 1x
+    profiles then lie within 0.7% of the height of theirs (4 of 8 with the working edges' L_d), and the
+    joint centres' median offset from the 1x ones falls from 4.6% to 2.3% (3.9% at 16x either way);
+    with every stage on 60% of their vertices, the Cat and the cylinder keep 22 of 23 and 2 of 2 motion
+    nodes (20 and 3 before). The tests and the fits of :mod:`kinskel.articulations` keep
+    ``working_deviation``: their noise floor reads its low quantiles, on the same vertices as their fits
+    (with the full surface's there too, the Cat forced to 60% of its vertices has 19 motion nodes)."""
+    return working_deviation if working is full else _at_vertices(working, deviation)
 
 
 def _vertices_in(full: Surface, working: Surface) -> np.ndarray:
