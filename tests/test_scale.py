@@ -183,7 +183,7 @@ def test_a_simplified_surface_measures_its_own_deviation():
 def test_a_weighted_fit_is_the_fit_of_its_points_repeated():
     """Integer weights stand for copies of the points: the weighted quantile, rigid fit and Kabsch
     prefix sums (kinskel.joints, kinskel.articulations) are those of the repeated points."""
-    from kinskel.articulations import _kabsch_errors, _kabsch_prefix
+    from kinskel.articulations import _kabsch_errors
     from kinskel.geometry import rigid_motions
     from kinskel.joints import weighted_quantile
 
@@ -199,6 +199,9 @@ def test_a_weighted_fit_is_the_fit_of_its_points_repeated():
     np.testing.assert_allclose(R, R_copies, atol=1e-12)
     np.testing.assert_allclose(t, t_copies, atol=1e-12)
     cuts = np.array([5, 12, 30])
-    weighted = _kabsch_errors(_kabsch_prefix(P, Q, w.astype(float)), cuts)[0]
-    repeated = _kabsch_errors(_kabsch_prefix(P[copies], Q[:, copies]), np.cumsum(w)[cuts - 1])[0]
-    np.testing.assert_allclose(weighted, repeated, rtol=1e-9, atol=1e-12)
+    moving = np.ascontiguousarray(Q.transpose(1, 0, 2))  # point-major, as the tests gather them
+    weighted = _kabsch_errors(P, moving, cuts, (cuts, np.array([0, 5, 12])), weights=w.astype(float))
+    repeated = _kabsch_errors(P[copies], moving[copies], np.cumsum(w)[cuts - 1],
+                              (np.cumsum(w)[cuts - 1], np.array([0, *np.cumsum(w)[[4, 11]]])))
+    for a, b in zip(weighted, repeated):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
