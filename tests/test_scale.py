@@ -83,9 +83,9 @@ def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, mot
     the full surface, or with ``geodesic`` forced low too, everything on the simplified one): the same
     feature points, Reeb graph and topological nodes, these at the same places (median within 1.5% of
     the height; a saddle's contour can shift further), ``motion`` nodes at most fewer or more (measured:
-    the Horse 33 of 33, 32 with every stage on 60% of its vertices; the Cat 21 of 23; the cylinder 2 of
+    the Horse 33 of 33, 32 with every stage on 60% of its vertices; the Cat 20 of 22; the cylinder 2 of
     2), and the joint centres (the rig's joints, one to one) within ``joint`` of the height in the
-    median (measured 0.48%, 1.22%, 0.27%, 4.2%: the cylinder's 420 vertices leave 252)."""
+    median (measured 0.48%, 1.22%, 0.30%, 4.2%: the cylinder's 420 vertices leave 252)."""
     with np.load(shared_file(f"{name}.npz")) as data:
         V, F = data["vertices"], data["faces"]
     height = float(np.ptp(V[0][:, 1]))
