@@ -354,8 +354,8 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
 
 def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: float) -> bool:
     """Whether the part between two neighbouring motion nodes of one limb (no other part leaves it) is
-    nowhere rigid where the parts beyond them are: its L_d floor (10th percentile) above :data:`kinskel.joints.RIGID_FACTOR` times theirs
-    (each within ``margin + band`` radii of its node). Then it is one joint's bending zone, read twice
+    nowhere rigid where the parts beyond them are: its L_d floor (10th percentile) above
+    :data:`kinskel.joints.RIGID_FACTOR` times theirs (each within ``margin + band`` radii of its node). Then it is one joint's bending zone, read twice
     (a wide blend), not a bone: a bone between two real joints has rigid vertices, at the floor of its
     neighbours'. Under noise every floor is the noise's, and no pair passes."""
     piece = _rigid_pieces(ctx.edges, ctx.motion)
@@ -374,7 +374,8 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
                                         None if ctx.weights is None else ctx.weights[away]))
     ends = np.unique(ctx.edges[middle])
     degree = np.bincount(ctx.edges.ravel(), minlength=len(ctx.motion))[ends]
-    if set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id} or (degree[~ctx.motion[ends]] != 2).any():
+    others = set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id}
+    if others or (degree[~ctx.motion[ends]] != 2).any():
         return False  # not a stretch of one limb between the two: a body that other parts leave
     between = _members(ctx, middle)
     if between.sum() < ctx.min_points:

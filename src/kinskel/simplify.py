@@ -244,7 +244,8 @@ def profile_deviation(full: Surface, working: Surface, deviation: np.ndarray, wo
     profiles then lie within 0.7% of the height of theirs (4 of 8 with the working edges' L_d), and the
     joint centres' median offset from the 1x ones falls from 4.6% to 2.3% (3.9% at 16x either way);
     with every stage on 60% of their vertices, the Cat and the cylinder kept 22 of 23 and 2 of 2 motion
-    nodes (20 and 3 with the working edges' L_d; measured before the Cat's tail root became one node). The tests and the fits of :mod:`kinskel.articulations` keep
+    nodes (20 and 3 with the working edges' L_d; measured before the Cat's tail root became one node).
+    The tests and the fits of :mod:`kinskel.articulations` keep
     ``working_deviation``: their noise floor reads its low quantiles, on the same vertices as their fits
     (with the full surface's there too, the Cat forced to 60% of its vertices has 19 motion nodes)."""
     return working_deviation if working is full else _at_vertices(working, deviation)

@@ -353,7 +353,8 @@ def _on_plane(G, h, a, code, w, L, vectors, sel):  # pragma: no cover - compiled
 
 def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
                       kept: tuple, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
-    """Every vertex's ``k`` influences: those of ``kept``, and in the slots they leave empty, the bones of least ``sum_t |M_j(t) p_i - y_i(t)|^2`` (the bone's motion alone carrying the
+    """Every vertex's ``k`` influences: those of ``kept``, and in the slots they leave empty, the bones
+    of least ``sum_t |M_j(t) p_i - y_i(t)|^2`` (the bone's motion alone carrying the
     vertex) among the ``candidates`` (a wide blend of the segments, so that the choice stays local).
 
     The blended segmentation's top weights are where a vertex sits, not which bones move it: skin that
