@@ -181,3 +181,37 @@ def test_a_hinge_at_a_limb_root_sits_on_the_limbs_centreline():
     # rings that widen at once (a palm, a body) are no limb: no centreline to follow
     flared = points * np.c_[np.ones(len(points)), 1.0 + f, 1.0 + f]
     assert limb_anchor(off_axis, hinge, [side], flared, f, 0.0, off_axis, rho=1.5) is None
+
+
+def _closed_tube(length=6.0, radius=1.0, rings=61, around=32):
+    """A closed triangle mesh of a tube along x (two fans close its ends): vertices and faces."""
+    points, _ = _tube(length, radius, rings, around)
+    ring = np.arange(around)
+    quads = [(r * around + ring, r * around + (ring + 1) % around, (r + 1) * around + (ring + 1) % around,
+              (r + 1) * around + ring) for r in range(rings - 1)]
+    faces = np.concatenate([np.stack([a, b, c], 1) for a, b, c, _ in quads] +
+                           [np.stack([a, c, d], 1) for a, _, c, d in quads])
+    ends = np.array([[0.0, 0.0, 0.0], [length, 0.0, 0.0]])
+    first, last = len(points), len(points) + 1
+    top = (rings - 1) * around
+    caps = np.concatenate([np.stack([np.full(around, first), (ring + 1) % around, ring], 1),
+                           np.stack([np.full(around, last), top + ring, top + (ring + 1) % around], 1)])
+    return np.concatenate([points, ends]), np.concatenate([faces, caps])
+
+
+def test_a_hinges_axis_crosses_its_limb_at_the_chords_middle():
+    from kinskel.joints import Chords
+    points, faces = _closed_tube()
+    chords = Chords(points, faces)
+    across = np.array([0.0, 0.0, 1.0])
+    # a pivot found off the bone (the motion fixes it in the bend's plane only): the middle of the
+    # chord along the axis is on the bone, wherever along the axis the pivot was found
+    for start in ([3.0, 0.2, 0.6], [3.0, 0.2, -0.9], [2.5, -0.4, 0.0]):
+        middle = chords.middle(np.array(start), across, longest=2.5)
+        np.testing.assert_allclose(middle, [start[0], start[1], 0.0], atol=1e-9)
+    # the chord across a limb through its middle is a diameter (2 radii): a shorter limit rejects it
+    assert chords.middle(np.array([3.0, 0.0, 0.3]), across, longest=1.9) is None
+    # an axis along the limb runs to its ends, 6 radii apart: not a crossing
+    assert chords.middle(np.array([3.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), longest=2.5) is None
+    # a point outside the surface has no crossing behind it
+    assert chords.middle(np.array([3.0, 0.0, -1.5]), across, longest=2.5) is None

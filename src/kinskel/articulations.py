@@ -45,8 +45,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .geometry import kabsch_trace, row_norms
-from .joints import (LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, centre_disagreement,
-                     joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
+from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
+                     centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
                      sampled_frames, weighted_quantile)
 from .reeb import ReebGraph
 from .skeleton import Embedder
@@ -174,6 +174,15 @@ class _Shared:
         self.mesh_edges = np.asarray(surface.edges)
         rest = positions[0].astype(np.float64)
         self.edge_length = row_norms(rest[self.mesh_edges[:, 0]] - rest[self.mesh_edges[:, 1]])
+        self._faces = surface.faces
+        self._chords = None
+
+    @property
+    def chords(self) -> Chords:
+        """The surface's :class:`kinskel.joints.Chords` in frame 0 (built when first asked for)."""
+        if self._chords is None:
+            self._chords = Chords(self.fits.rest, self._faces)
+        return self._chords
 
 
 class _Context:
@@ -306,9 +315,10 @@ def _bending_contour(ctx: _Context, node: int, edge: int, rho: float):
 def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None) -> list[tuple[int, int]]:
     """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
 
-    Two motion nodes that bound the same rigid part (joined by skeleton edges through topological nodes
-    only), whose joint centres (fitted, else the barycenters) lie closer than the smaller of their
-    contour radii: the part between them is shorter than it is wide, which no rigid motion of its own can
+    Any two motion nodes whose joint centres (fitted, else the barycenters) lie within
+    :data:`_SAME_PIVOT` of the smaller of their contour radii; and two that bound the same rigid part
+    (joined by skeleton edges through topological nodes only), whose centres lie closer than that
+    radius: the part between them is shorter than it is wide, which no rigid motion of its own can
     be told from the bending zone of one joint. This is why merging them is safe: two real joints closer
     than that are one joint for the data (the bending zone of a wide blend peaks twice, once each side).
 
@@ -345,11 +355,19 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
             gap = np.linalg.norm(centre[i] - centre[j])
             width = min(rho[i], rho[j])
-            if share and (gap < width or (ctx is not None and gap < 2.0 * width and
-                                          _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i],
-                                                    centre[j], rho[i], rho[j]))):
+            one_bend = share and ctx is not None and gap < 2.0 * width and \
+                _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i], centre[j], rho[i], rho[j])
+            if gap < _SAME_PIVOT * width or (share and gap < width) or one_bend:
                 pairs.add((i, j))
     return sorted(pairs)
+
+
+_SAME_PIVOT = 0.5
+"""Two motion nodes whose joint centres lie within this fraction of the smaller contour radius are one
+articulation wherever they sit (two nodes that turn the same limb against the body, one on the limb's
+arc and one at the junction): distinct joints are a bone apart, and no bone is shorter than half its
+width. Measured on the random family's tuning seeds 0-39: one doubled pair (0.47% apart) gone, mean 3D
+error 0.544 -> 0.545% noise-free, 0.805 -> 0.791% with noise."""
 
 
 def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: float) -> bool:
@@ -859,7 +877,8 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
-        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights)  # radii reused below
+        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
+                              chords=shared.chords)  # radii reused below
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights)
         return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds

@@ -28,7 +28,7 @@ from ._fits import BATCH, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
-           "limb_anchor", "LimbAnchors"]
+           "limb_anchor", "LimbAnchors", "Chords"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -461,11 +461,13 @@ class LimbAnchors:
     skeleton : Skeleton; segments : (n,) int, the skeleton edge of every vertex; rest : (n, 3) frame 0;
     f : (n,) float; radius : dict, contour radius of motion nodes (computed when missing);
     piece : (N,) int, :func:`_rigid_pieces` (computed when not given); weights : (n,) float, optional,
-    what each vertex stands for (:func:`weighted_quantile`)
+    what each vertex stands for (:func:`weighted_quantile`); chords : Chords, optional, the surface's
+    chords: where the hinge's axis crosses the limb within :data:`_CHORD` contour radii, the joint is
+    at the middle of that chord (without it, the anchor or barycenter stays)
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
-                 min_points: int = 12, weights: np.ndarray | None = None):
+                 min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None):
         self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
         self.edges = np.asarray(skeleton.edges)
         self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
@@ -473,6 +475,7 @@ class LimbAnchors:
         self.radius = {} if radius is None else radius
         self.min_points = min_points
         self.weights = weights
+        self.chords = chords
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -492,10 +495,80 @@ class LimbAnchors:
                  for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
         anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                              weights=self.weights)
-        if anchor is None:
-            return c, positions
-        c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
+        if anchor is not None:
+            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
+        middle = None if self.chords is None else self.chords.middle(c, axis, _CHORD * rho)
+        if middle is not None:  # the axis crosses the limb: the joint is halfway across
+            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization)
         return c, positions
+
+
+_CHORD = 2.5
+"""A hinge's axis crosses its limb when the surface's chord along it is at most this many contour
+radii long: a round limb's diameter is 2 radii through its middle, an oblique or flattened one's a
+little more; a chord across the body at a limb's root is longer. Chosen on the random family's tuning
+seeds 0-39 among 2, 2.5, 3 and 4 (mean 3D error of the fitted centres noise-free 0.568, 0.544, 0.573,
+0.606%; with noise 0.865, 0.805, 0.817, 0.846%; without chords 0.621 and 0.888%)."""
+
+
+class Chords:
+    """The chords that lines cut from a surface (frame 0): for a hinge, where its axis enters and
+    leaves the limb.
+
+    A bone runs along the middle of its limb and a hinge's axis crosses the bone at the joint, so
+    along the axis the joint is halfway between the two places where the axis leaves the surface: the
+    motion fixes the pivot in the bend's plane only, the limb's own shape fixes it across.
+
+    Parameters
+    ----------
+    rest : (n, 3) float, the vertices in frame 0; faces : (m, 3) int
+    """
+
+    def __init__(self, rest: np.ndarray, faces: np.ndarray):
+        from scipy.spatial import cKDTree  # imported when first needed
+        import scipy.sparse as sp
+
+        self.rest = np.asarray(rest, dtype=np.float64)
+        self.faces = np.asarray(faces, dtype=np.int64)
+        self.tree = cKDTree(self.rest)
+        m = len(self.faces)
+        # the faces of every vertex (CSR rows), and the longest edge: a face crossed within a distance
+        # d of a point has a vertex within d plus that
+        self.vertex_faces = sp.csr_matrix((np.ones(3 * m, dtype=np.int8),
+                                           (self.faces.ravel(), np.repeat(np.arange(m), 3))),
+                                          shape=(len(self.rest), m))
+        corners = self.rest[self.faces]
+        self.longest_edge = float(max((row_norms(corners[:, k] - corners[:, (k + 1) % 3]).max()
+                                       for k in range(3)), default=0.0)) if m else 0.0
+
+    def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
+        """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
+        surface, between its nearest crossings on either side of ``point``; None when a side has none
+        or the chord is longer than ``longest``."""
+        near = self.tree.query_ball_point(point, longest + self.longest_edge)
+        if not len(near):
+            return None
+        faces = self.faces[np.unique(self.vertex_faces[np.asarray(near)].indices)]
+        a, b, c = (self.rest[faces[:, k]] for k in range(3))
+        # Moller-Trumbore on every face at once: the line's parameter t at its crossing of each
+        e1, e2 = b - a, c - a
+        p = np.cross(direction, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = np.abs(det) > 1e-300
+        inv = 1.0 / np.where(ok, det, 1.0)
+        s = point - a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        v = (q @ direction) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
+        ahead, behind = t[crossed & (t > 0)], t[crossed & (t < 0)]
+        if not len(ahead) or not len(behind):
+            return None
+        front, back = float(ahead.min()), float(behind.max())
+        if front - back > longest:
+            return None
+        return point + 0.5 * (front + back) * direction
 
 
 def centre_disagreement(R1, t1, R2, t2, c) -> float:
@@ -544,7 +617,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
                   max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
                   fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None,
-                  weights: np.ndarray | None = None):
+                  weights: np.ndarray | None = None, faces: np.ndarray | None = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -582,6 +655,9 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         What each vertex stands for in the fits and means (:func:`weighted_quantile`: the input
         vertices carried by a vertex of a simplified surface); None: every vertex alike. A given
         ``fits`` has its own.
+    faces : (m, 3) int, optional
+        The surface's faces: a hinge's free coordinate is then the middle of its axis's chord across
+        the limb where it has one (:class:`Chords`; a given ``anchors`` has its own).
 
     Returns
     -------
@@ -600,7 +676,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
-        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights)
+        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights,
+                              chords=None if faces is None else Chords(rest, faces))
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, the points of its two sides), all fitted in one batch below

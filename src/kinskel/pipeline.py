@@ -181,7 +181,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
                                                        contour_deviation, vertex_piece,
                                                        min_angle=params.min_bend, weights=weights)
     elif params.refine_joints:
-        skeleton = refine_joints(skeleton, segments, kept.positions, f, weights=weights)
+        skeleton = refine_joints(skeleton, segments, kept.positions, f, weights=weights, faces=kept.faces)
     clock.lap("joints")
 
     result = join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
