@@ -12,8 +12,9 @@ loaded machine, about the wall time it would take alone) and peak RSS of that pr
 the size of its frames, the slowest stage (the pipeline's timings), the node counts, and how far the
 nodes of frame 0 lie from their matches in the 1x result, one to one, as fractions of the 1x mesh's
 height: the median over the topological nodes other than the tips, the median and max over the tips
-(feature points), the median and max over the joint centres (motion nodes, where the rig puts its
-joints), and how many joints moved by more than 5% (the tolerance within which bench/accuracy.py counts a
+(feature points), the median over the motion nodes at their boundaries' barycenters (where the motion
+boundaries are: this tells the Reeb graph and L_d profiles apart from the joint fits), the median and max
+over the joint centres (motion nodes, where the rig puts its joints), and how many joints moved by more than 5% (the tolerance within which bench/accuracy.py counts a
 joint found; a joint left unmatched counts, and makes the max inf). Then the
 growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
 ``--quick`` runs 1x, 4x and 1x with frames x2 and x4 (under a minute). Nothing is kept unless ``--tmp``.
@@ -128,16 +129,17 @@ def run_case(folder: Path, extra: list[str]) -> dict:
             "counts": skeleton["counts"], "positions": positions, "joints": joints, "kinds": kinds}
 
 
-def node_offsets(result: dict, reference: dict, kind: str) -> np.ndarray:
+def node_offsets(result: dict, reference: dict, kind: str, at: str = "joints") -> np.ndarray:
     """Distance from every node of ``kind`` of ``reference`` to its match among those of ``result``, one
     to one (a node matched once: the nearest-node distance let two nodes share one match and hid a joint
     that moved). Motion nodes are compared at their joint centres where fitted, as the rig places its
-    joints (``joint_position``, else the barycenter); a node left unmatched is at inf."""
+    joints (``joint_position``, else the barycenter; ``at="positions"``: the barycenters); a node left
+    unmatched is at inf."""
     from scipy.optimize import linear_sum_assignment
 
     ours = [k for k, found in enumerate(reference["kinds"]) if found == kind]
     theirs = [k for k, found in enumerate(result["kinds"]) if found == kind]
-    distance = np.linalg.norm(reference["joints"][ours][:, None] - result["joints"][theirs][None], axis=2)
+    distance = np.linalg.norm(reference[at][ours][:, None] - result[at][theirs][None], axis=2)
     offsets = np.full(len(ours), np.inf)
     rows, cols = linear_sum_assignment(distance)
     offsets[rows] = distance[rows, cols]
@@ -153,7 +155,9 @@ def offset_summary(row: dict, reference: dict, height: float) -> dict:
     empty = np.zeros(1)
     topological, tips, joints = (offsets[k] if len(offsets[k]) else empty
                                  for k in ("topological", "tip", "motion"))
+    bary = node_offsets(row, reference, "motion", at="positions") / height
     return {"topo": float(np.median(topological)), "tip": float(np.median(tips)), "tip max": float(tips.max()),
+            "bary": float(np.median(bary)) if len(bary) else 0.0,
             "joint": float(np.median(joints)), "joint max": float(joints.max()), "moved": int((joints > 0.05).sum())}
 
 
@@ -203,7 +207,7 @@ def main() -> None:
           f"offsets: fraction of the 1x height {height:.3f}")
     print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'CPU s':>6} "
           f"{'RSS GB':>7} {'slowest stage':>20} {'nodes':>5} {'motion':>6} {'topo off':>8} {'tip off':>7} "
-          f"{'tip max':>7} {'joint off':>9} {'joint max':>9} {'moved':>5}")
+          f"{'tip max':>7} {'bary off':>8} {'joint off':>9} {'joint max':>9} {'moved':>5}")
     try:
         for name in names:
             folder = base / name
@@ -217,7 +221,7 @@ def main() -> None:
             print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} {row['cpu']:>6.1f} "
                   f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
                   f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {off['topo']:>8.4f} "
-                  f"{off['tip']:>7.4f} {off['tip max']:>7.4f} {off['joint']:>9.4f} {off['joint max']:>9.4f} "
+                  f"{off['tip']:>7.4f} {off['tip max']:>7.4f} {off['bary']:>8.4f} {off['joint']:>9.4f} {off['joint max']:>9.4f} "
                   f"{off['moved']:>5}", flush=True)
             print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items()))
             if not args.tmp:
