@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from kinskel.geometry import mesh_edges  # noqa: E402
+from kinskel.simplify import VERTEX_BUDGET  # noqa: E402
 
 #: name: (midpoint subdivisions, frames factor, total frames or None, vertices to reach by centroids)
 CASES = {
@@ -179,7 +180,9 @@ def _print_growth(rows: dict) -> None:
               f"{exponent(sizes, [r['wall'] for r in have]):.2f}, peak RSS ~ {axis}^"
               f"{exponent(sizes, [r['rss'] for r in have]):.2f}; per stage: "
               + ", ".join(f"{s} {e:.2f}" for s, e in stages.items()))
-    if "4x" in rows and "16x" in rows:  # both simplified (1x is not): the growth per 4x of faces alone
+    # both simplified (the elephant's 1x is not; the Horse's 4x is not either): the growth per 4x of
+    # faces alone
+    if "4x" in rows and "16x" in rows and rows["4x"]["vertices"] > VERTEX_BUDGET:
         low, high = rows["4x"], rows["16x"]
         print("16x / 4x (both on the simplified surface): CPU x"
               f"{high['cpu'] / max(low['cpu'], 1e-9):.2f}; per stage (wall): "
