@@ -14,9 +14,13 @@ nodes of frame 0 lie from their matches in the 1x result, one to one, as fractio
 height: the median over the topological nodes other than the tips, the median and max over the tips
 (feature points), the median over the motion nodes at their boundaries' barycenters (where the motion
 boundaries are: this tells the Reeb graph and L_d profiles apart from the joint fits), the median and max
-over the joint centres (motion nodes, where the rig puts its joints), and how many joints moved by more than 5% (the tolerance within which bench/accuracy.py counts a
-joint found; a joint left unmatched counts, and makes the max inf). Then the
-growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1, x2, x4 at 4x), total and per stage.
+over the joint centres (motion nodes, where the rig puts its joints), how many joints moved by more
+than 5% (the tolerance within which bench/accuracy.py counts a joint found; a joint left unmatched
+counts, and makes the max inf), and whether the diameter's ends came out of the farthest-point sweeps in
+1x's order (``ends``: the other tips are maxima of the map from one of them; swapped, a tip on a sole or
+an ear rim is elsewhere). Then the growth exponents fitted in vertices (1x, 4x, 16x) and in frames (x1,
+x2, x4 at 4x), total and per stage.
+``--nodes`` prints every motion node of 1x with its barycenter's and joint centre's offsets.
 ``--quick`` runs 1x, 4x and 1x with frames x2 and x4 (under a minute). Nothing is kept unless ``--tmp``.
 """
 
@@ -126,8 +130,11 @@ def run_case(folder: Path, extra: list[str]) -> dict:
     # is one vertex, where a saddle's is a contour's barycenter
     kinds = ["tip" if node["kind"] == "topological" and node.get("critical") == "minimum" else node["kind"]
              for node in skeleton["nodes"]]
+    with np.load(folder / "base.npz") as base:  # the diameter's ends (b, a), as the sweeps ordered them
+        ends = np.asarray(base["vertices"][np.asarray(skeleton["feature_points"][:2], dtype=np.int64)],
+                          dtype=float)
     return {"wall": wall, "cpu": cpu, "rss": rss, "timings": skeleton["timings"],
-            "counts": skeleton["counts"], "positions": positions, "joints": joints, "kinds": kinds}
+            "counts": skeleton["counts"], "positions": positions, "joints": joints, "kinds": kinds, "ends": ends}
 
 
 def node_offsets(result: dict, reference: dict, kind: str, at: str = "joints") -> np.ndarray:
@@ -157,9 +164,37 @@ def offset_summary(row: dict, reference: dict, height: float) -> dict:
     topological, tips, joints = (offsets[k] if len(offsets[k]) else empty
                                  for k in ("topological", "tip", "motion"))
     bary = node_offsets(row, reference, "motion", at="positions") / height
-    return {"topo": float(np.median(topological)), "tip": float(np.median(tips)), "tip max": float(tips.max()),
+    # the other tips are maxima of the map from the end a: with the ends swapped, a sole's or an ear
+    # rim's tip is the maximum of the other map
+    first = row["ends"][0]
+    swapped = np.linalg.norm(first - reference["ends"][1]) < np.linalg.norm(first - reference["ends"][0])
+    return {"ends": "swapped" if swapped else "same", "topo": float(np.median(topological)),
+            "tip": float(np.median(tips)), "tip max": float(tips.max()),
             "bary": float(np.median(bary)) if len(bary) else 0.0,
             "joint": float(np.median(joints)), "joint max": float(joints.max()), "moved": int((joints > 0.05).sum())}
+
+
+def _print_nodes(row: dict, reference: dict, height: float) -> None:
+    """Every motion node of ``reference``, matched one to one at the barycenters: the offsets of its
+    barycenter and of its joint centre over ``height``, and how far its joint centre lies from its own
+    barycenter in ``reference`` (a fit far from its boundary moves most)."""
+    from scipy.optimize import linear_sum_assignment
+
+    ours = [k for k, kind in enumerate(reference["kinds"]) if kind == "motion"]
+    theirs = [k for k, kind in enumerate(row["kinds"]) if kind == "motion"]
+    distance = np.linalg.norm(reference["positions"][ours][:, None] - row["positions"][theirs][None], axis=2)
+    rows, cols = linear_sum_assignment(distance)
+    matched = dict(zip(rows.tolist(), cols.tolist()))
+    for i, k in enumerate(ours):  # a loop over the few motion nodes
+        fit = np.linalg.norm(reference["joints"][k] - reference["positions"][k]) / height
+        if i not in matched:
+            print(f"{'':>16}node at {np.round(reference['positions'][k], 3)}: unmatched (fit {fit:.4f} from it)")
+            continue
+        j = theirs[matched[i]]
+        joint = np.linalg.norm(reference["joints"][k] - row["joints"][j]) / height
+        print(f"{'':>16}node at {np.round(reference['positions'][k], 3)}: barycenter "
+              f"{distance[i, matched[i]] / height:.4f}, joint centre {joint:.4f} (fit {fit:.4f} from the "
+              "barycenter at 1x)")
 
 
 def exponent(sizes, values) -> float:
@@ -196,6 +231,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="1x, 4x, and 1x with frames x2, x4")
     parser.add_argument("--cases", nargs="+", choices=list(CASES), help="the cases to run (default all)")
     parser.add_argument("--tmp", help="write the cases here and keep them (default: a temporary folder)")
+    parser.add_argument("--nodes", action="store_true",
+                        help="per motion node of 1x: its barycenter's and joint centre's offsets")
     parser.add_argument("extra", nargs="*", help="after --: flags for kinskel extract")
     args = parser.parse_args()
     names = args.cases or (QUICK if args.quick else list(CASES))
@@ -210,7 +247,7 @@ def main() -> None:
           f"offsets: fraction of the 1x height {height:.3f}")
     print(f"{'case':>14} {'vertices':>9} {'frames':>6} {'frames MB':>9} {'wall s':>7} {'CPU s':>6} "
           f"{'RSS GB':>7} {'slowest stage':>20} {'nodes':>5} {'motion':>6} {'topo off':>8} {'tip off':>7} "
-          f"{'tip max':>7} {'bary off':>8} {'joint off':>9} {'joint max':>9} {'moved':>5}")
+          f"{'tip max':>7} {'bary off':>8} {'joint off':>9} {'joint max':>9} {'moved':>5} {'ends':>7}")
     try:
         for name in names:
             folder = base / name
@@ -224,8 +261,10 @@ def main() -> None:
             print(f"{name:>14} {n:>9} {T:>6} {row['size'] / 1e6:>9.0f} {row['wall']:>7.2f} {row['cpu']:>6.1f} "
                   f"{row['rss'] / 1e9:>7.2f} {slow + ' ' + format(row['timings'][slow], '.2f'):>20} "
                   f"{row['counts']['nodes']:>5} {row['counts']['motion']:>6} {off['topo']:>8.4f} "
-                  f"{off['tip']:>7.4f} {off['tip max']:>7.4f} {off['bary']:>8.4f} {off['joint']:>9.4f} {off['joint max']:>9.4f} "
-                  f"{off['moved']:>5}", flush=True)
+                  f"{off['tip']:>7.4f} {off['tip max']:>7.4f} {off['bary']:>8.4f} {off['joint']:>9.4f} "
+                  f"{off['joint max']:>9.4f} {off['moved']:>5} {off['ends']:>7}", flush=True)
+            if args.nodes and name != "1x":
+                _print_nodes(row, rows["1x"], height)
             print(f"{'':>14} stages: " + ", ".join(f"{k} {v:.2f}" for k, v in row["timings"].items()))
             if not args.tmp:
                 shutil.rmtree(folder)
