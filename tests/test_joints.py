@@ -215,3 +215,15 @@ def test_a_hinges_axis_crosses_its_limb_at_the_chords_middle():
     assert chords.middle(np.array([3.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), longest=2.5) is None
     # a point outside the surface has no crossing behind it
     assert chords.middle(np.array([3.0, 0.0, -1.5]), across, longest=2.5) is None
+
+
+def test_a_point_is_inside_a_limb_when_its_line_leaves_the_surface_first():
+    from kinskel.joints import Chords
+    points, faces = _closed_tube()
+    toward_axis = np.array([0.0, -1.0, 0.0])
+    for chords in (Chords(points, faces), Chords(points, faces[:, ::-1])):  # either orientation
+        assert chords.inside(np.array([3.0, 0.5, 0.0]), toward_axis, reach=3.0) is True
+        # a pivot outside the limb: the line toward the limb's middle enters it first
+        assert chords.inside(np.array([3.0, 1.4, 0.0]), toward_axis, reach=3.0) is False
+        # nothing crossed within reach: unknown
+        assert chords.inside(np.array([3.0, 5.0, 0.0]), toward_axis, reach=2.0) is None

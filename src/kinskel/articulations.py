@@ -937,7 +937,7 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
         if anchors is None:
             c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
         else:
-            c, positions = anchors.centre(node, R1, t1, R2, t2)
+            c, positions = anchors.centre(node, R1, t1, R2, t2, noise=np.radians(node.bend_noise or 0.0))
         if not (np.isfinite(positions).all() and (int(contour) in hidden or
                 np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour])):
             continue

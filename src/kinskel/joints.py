@@ -308,7 +308,7 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(cos.min())))
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0):
     """The point carried to the same place by both rigid motions, in least squares.
 
     Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
@@ -329,21 +329,39 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2):
     eig, basis = np.linalg.eigh(normal)
     top = max(float(eig[-1]), 1e-300)
     # in the eigenbasis: determined directions are solved exactly, the others (eigenvalue below the
-    # ``regularization`` fraction of the largest: a hinge's axis) keep the barycenter's coordinate
-    strong = eig > regularization * top
+    # ``regularization`` fraction of the largest, or below what the fits' noise makes: a hinge's axis)
+    # keep the barycenter's coordinate
+    strong = _determined(eig, regularization, noise, len(R1))
     rhs = basis.T @ (A.T @ b - normal @ c0)
     c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
     positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
     return c, positions, float(eig[0] / top)
 
 
-def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2):
+def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2, noise: float = 0.0):
     """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
     hinge's axis), or None when the motion determines every direction or leaves more than one free."""
     A = (R1 - R2).reshape(-1, 3)
     eig, basis = np.linalg.eigh(A.T @ A)
-    free = eig <= regularization * max(float(eig[-1]), 1e-300)
+    free = ~_determined(eig, regularization, noise, len(R1))
     return basis[:, 0] if free.sum() == 1 else None
+
+
+AXIS_Z = 4.0
+"""A direction is fixed by the motion only where the rotation across it exceeds this many standard
+errors of the fits: below that, the pivot's coordinate along it is the noise's, and a hinge's axis is
+free. Chosen on the random family's tuning seeds 0-39 among 0 (the ``regularization`` test alone), 3,
+4, 6 and 8 (with the chords: recall / precision under noise 0.90 / 0.91, 0.92 / 0.93, 0.92 / 0.93,
+0.92 / 0.92, 0.91 / 0.90; mean 3D error 0.79, 0.77, 0.75, 0.77, 0.75%)."""
+
+
+def _determined(eig: np.ndarray, regularization: float, noise: float, frames: int) -> np.ndarray:
+    """(3,) bool: the eigenvalues of :func:`joint_centre`'s normal matrix that fix their direction.
+    An eigenvalue sums over the frames the squared rotation across its direction; it fixes it when it
+    is above ``regularization`` times the largest and above what a rotation error of ``noise``
+    (radians, :func:`rotation_noise`) in every frame makes at :data:`AXIS_Z` standard errors."""
+    top = max(float(eig[-1]), 1e-300)
+    return eig > max(regularization * top, AXIS_Z ** 2 * frames * noise ** 2)
 
 
 _RING_WIDTH = 0.25
@@ -484,22 +502,40 @@ class LimbAnchors:
                                                    self.f, self.min_points, self.weights)
         return self.radius[node.id]
 
-    def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2):
-        """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2."""
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization)
-        axis = free_direction(R1, R2, regularization)
+    def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2, noise: float = 0.0):
+        """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2, whose
+        rotation has the standard error ``noise`` (radians, see :func:`joint_centre`); positions NaN
+        when the centre lies outside the surface."""
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise)
+        axis = free_direction(R1, R2, regularization, noise)
         rho = None if axis is None else self._rho(node)
         if rho is None:
-            return c, positions
+            return self._inside(node, c, positions)
         sides = [on_edges(self.segments, side, len(self.edges))
                  for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
         anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                              weights=self.weights)
         if anchor is not None:
-            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise)
         middle = None if self.chords is None else self.chords.middle(c, axis, _CHORD * rho)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise)
+        return self._inside(node, c, positions)
+
+    def _inside(self, node, c, positions):
+        """``(c, positions)``, the positions NaN (no fit) where ``c`` lies outside the surface: the
+        line from it toward the node's barycenter enters the surface first. A joint is inside its
+        limb; a pivot outside is one the fits' noise or a flap that is no limb (an ear) put there."""
+        if self.chords is None:
+            return c, positions
+        b = node.positions[0]
+        toward = b - c
+        gap = float(np.linalg.norm(toward))
+        if not gap > 0:
+            return c, positions
+        rho = self._rho(node) or gap
+        if self.chords.inside(c, toward / gap, gap + 3.0 * rho) is False:
+            return c, np.full_like(positions, np.nan)
         return c, positions
 
 
@@ -537,20 +573,38 @@ class Chords:
         self.vertex_faces = sp.csr_matrix((np.ones(3 * m, dtype=np.int8),
                                            (self.faces.ravel(), np.repeat(np.arange(m), 3))),
                                           shape=(len(self.rest), m))
+        self._orientation = None
         corners = self.rest[self.faces]
         self.longest_edge = float(max((row_norms(corners[:, k] - corners[:, (k + 1) % 3]).max()
                                        for k in range(3)), default=0.0)) if m else 0.0
 
-    def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
-        """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
-        surface, between its nearest crossings on either side of ``point``; None when a side has none
-        or the chord is longer than ``longest``."""
-        near = self.tree.query_ball_point(point, longest + self.longest_edge)
-        if not len(near):
+    def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
+        """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
+        the surface at its nearest crossing ahead (the face there turns outward along it), by the
+        faces' orientation (outward where the enclosed volume is positive); None when it crosses
+        nothing within ``reach``."""
+        t, faces = self._crossings(point, direction, reach)
+        ahead = (t > 0) & (t <= reach)
+        if not ahead.any():
             return None
-        faces = self.faces[np.unique(self.vertex_faces[np.asarray(near)].indices)]
+        k = np.flatnonzero(ahead)[np.argmin(t[ahead])]
+        a, b, c = (self.rest[faces[k, j]] for j in range(3))
+        return bool(np.cross(b - a, c - a) @ direction * self.orientation > 0)
+
+    @property
+    def orientation(self) -> float:
+        """+1 when the faces turn outward (the volume they enclose is positive), else -1."""
+        if self._orientation is None:
+            a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
+            self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
+        return self._orientation
+
+    def _crossings(self, point, direction, reach: float):
+        """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces within
+        ``reach`` of ``point`` (Moller-Trumbore on all of them at once), and those faces."""
+        near = np.asarray(self.tree.query_ball_point(point, reach + self.longest_edge), dtype=np.int64)
+        faces = self.faces[np.unique(self.vertex_faces[near].indices)]
         a, b, c = (self.rest[faces[:, k]] for k in range(3))
-        # Moller-Trumbore on every face at once: the line's parameter t at its crossing of each
         e1, e2 = b - a, c - a
         p = np.cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
@@ -562,7 +616,14 @@ class Chords:
         v = (q @ direction) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-        ahead, behind = t[crossed & (t > 0)], t[crossed & (t < 0)]
+        return t[crossed], faces[crossed]
+
+    def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
+        """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
+        surface, between its nearest crossings on either side of ``point``; None when a side has none
+        or the chord is longer than ``longest``."""
+        t, _ = self._crossings(point, direction, longest)
+        ahead, behind = t[t > 0], t[t < 0]
         if not len(ahead) or not len(behind):
             return None
         front, back = float(ahead.min()), float(behind.max())
@@ -702,7 +763,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     for node, uses in chosen:
         (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         rho, c0 = radius[node.id], node.positions[0]
-        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
+        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
         bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
                           centre_disagreement(R1, t1, R2, t2, c))
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
