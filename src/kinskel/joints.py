@@ -151,6 +151,9 @@ def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_
     what each vertex stands for (:func:`weighted_quantile`)."""
     if not indexes:
         return []
+    if by_point is not None:  # the same fits with less bookkeeping per set
+        from ._pointfits import robust_fits
+        return robust_fits(rest, by_point, indexes, keep, with_noise, weights)
     points = [_Points(rest[index], vertices, index,
                       None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64),
                       None if weights is None else weights[index])
