@@ -49,19 +49,24 @@ def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
     """Yield the (b, E) float64 lengths of the edges in consecutive blocks of b frames of ``vertices``
     (T, n, 3), in float64 whatever the frames' precision (float32 frames are not copied whole).
 
-    The differences along the edges are a sparse product (each row of the incidence matrix holds +1 and
-    -1, so every difference is exact), twice as fast as gathering both ends."""
+    Per coordinate, the frames' (b, n) values are gathered at both ends of every edge along rows: a
+    row of one coordinate of one frame stays in cache while its edges read it, and the lengths come
+    out frame-major, with no transposed copy. The sums are those of ``((0 + dx^2) + dy^2) + dz^2``."""
     block = max(1, min(BLOCK_LENGTHS // max(len(edges), 1), BLOCK_FRAMES))
-    n_edges, n = len(edges), vertices.shape[1]
-    incidence = sp.csr_matrix((np.tile([1.0, -1.0], n_edges), edges.ravel(),
-                               np.arange(0, 2 * n_edges + 1, 2)), shape=(n_edges, n))
+    first, second = np.ascontiguousarray(edges[:, 0]), np.ascontiguousarray(edges[:, 1])
     for start in range(0, vertices.shape[0], block):  # a loop over blocks of frames
         frames = np.asarray(vertices[start:start + block])
-        squared = np.zeros((n_edges, len(frames)))
+        squared = None
         for k in range(3):  # per coordinate: no (b, E, 3) temporary
-            d = incidence @ np.ascontiguousarray(frames[:, :, k].T, dtype=np.float64)
-            squared += d * d
-        yield np.ascontiguousarray(np.sqrt(squared, out=squared).T)
+            values = np.ascontiguousarray(frames[:, :, k], dtype=np.float64)
+            d = np.take(values, first, axis=1)
+            d -= np.take(values, second, axis=1)
+            d *= d
+            if squared is None:
+                squared = d
+            else:
+                squared += d
+        yield np.sqrt(squared, out=squared)
 
 
 @functools.lru_cache(maxsize=None)
