@@ -163,7 +163,12 @@ def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int
     vertices = np.asarray(vertices)
     if vertices.ndim != 3 or len(vertices) > max_frames or vertices.nbytes > max_bytes:
         return None
-    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
+    if vertices.shape[2] != 3 or vertices.dtype.hasobject:
+        return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
+    # each point's three coordinates moved as one item: a third of the element copies
+    T, n = vertices.shape[:2]
+    items = np.ascontiguousarray(vertices).view(np.dtype((np.void, 3 * vertices.itemsize)))[..., 0]
+    return np.ascontiguousarray(items.T).view(vertices.dtype).reshape(n, T, 3)
 
 
 def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
