@@ -642,10 +642,12 @@ def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, r
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
     length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
-    graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
+    # both directions stored: scipy's directed search skips the transposed copy an undirected one makes
+    a, b = local[edges[:, 0]], local[edges[:, 1]]
+    graph = sp.coo_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))),
                           shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
-    return dijkstra(graph, directed=False, indices=sources, min_only=True)
+    return dijkstra(graph, directed=True, indices=sources, min_only=True)
 
 
 def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: set):
