@@ -116,13 +116,17 @@ def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, ch
     t, mean, total = 0, np.zeros(len(edges)), np.zeros(len(edges))
     previous, step_sums = None, []
     for lengths in _length_blocks(vertices, edges):
-        if measure == "paper" or changes:
+        if measure == "paper" or (changes and previous is not None):
             steps = np.diff(lengths, axis=0, prepend=lengths[:1] if previous is None else previous[None])
             previous = lengths[-1]
             if changes:
                 step_sums.append(np.einsum("te,te->t", steps, steps))
             if measure == "paper":
                 total += np.einsum("te,te->e", steps, steps)
+        elif changes:  # the first block: no step into its first frame, and no copy of it to prepend one
+            steps = lengths[1:] - lengths[:-1]
+            previous = lengths[-1]
+            step_sums += [np.zeros(1), np.einsum("te,te->t", steps, steps)]
         if measure == "variance":
             for length in lengths:  # per frame, vectorised over the edges
                 t += 1
