@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from .geometry import kabsch_trace, row_norms
+from .geometry import kabsch_trace, row_norms, sorted_quantiles
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
                      sampled_frames, weighted_quantile)
@@ -557,7 +557,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(np.quantile(distance, np.linspace(0.02, 0.98, 49)))
+    levels = np.unique(sorted_quantiles(distance, np.linspace(0.02, 0.98, 49)))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -580,7 +580,9 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if rotation_range(RT, RH) < ctx.min_angle:
         return None  # nothing turns: no need to refine the parts
     window = members[:above[best]]
-    window_points = _Points(rest[window], ctx.positions, window)
+    # the window's points in every frame are the first of ``moved`` when it holds every frame
+    window_points = _Points(rest[window], ctx.positions, window,
+                            moved[:above[best]] if moved.shape[1] == ctx.positions.shape[0] else None)
     for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
         # joins the motion that carries it better, and both are fitted again
         closer = _point_residuals(window_points, RH, tH) < _point_residuals(window_points, RT, tT)

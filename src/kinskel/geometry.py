@@ -18,7 +18,7 @@ from ._fits import kabsch_rotations
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
            "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_sums", "kabsch_trace",
-           "row_norms",
+           "row_norms", "sorted_quantiles",
            "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
@@ -153,6 +153,23 @@ def row_norms(x: np.ndarray) -> np.ndarray:
     reductions over an axis of length 3 are slow)."""
     x = np.asarray(x)
     return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
+
+
+def sorted_quantiles(values: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(Q,) ``np.quantile(values, q)`` (linear interpolation) of values (k,) float64 already sorted and
+    free of NaN, for quantiles ``q`` (Q,) in [0, 1], to the last bit: numpy's virtual indices, bounds
+    and lerp, without the partition (on sorted values a no-op) that costs most of its call."""
+    n = len(values)
+    virtual = (n - 1) * np.asarray(q, dtype=np.float64)
+    previous = np.floor(virtual)
+    following = previous + 1
+    previous[virtual >= n - 1] = following[virtual >= n - 1] = -1
+    previous[virtual < 0] = following[virtual < 0] = 0
+    previous, following = previous.astype(np.intp), following.astype(np.intp)
+    a, b = values[previous], values[following]
+    gamma = virtual - previous
+    step = b - a
+    return np.where(gamma >= 0.5, b - step * (1 - gamma), a + step * gamma)
 
 
 def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int = 256):
