@@ -42,9 +42,9 @@ from __future__ import annotations
 import numpy as np
 
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import dijkstra
 
-from .geometry import kabsch_trace, row_norms, sorted_quantiles
+from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
                      sampled_frames, weighted_quantile)
@@ -63,9 +63,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list
     n_nodes = len(motion)
     if piece is None or not motion[node]:
         keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
-        graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
-                              shape=(n_nodes, n_nodes))
-        _, piece = connected_components(graph, directed=False)
+        _, piece = components(edges[keep], n_nodes)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
@@ -266,9 +264,7 @@ def _junction(ctx: _Context, node: int, sides: dict, points: dict) -> list:
     label = {e: i for i, e in enumerate(keys)}
     pairs = [(label[a], label[b]) for i, a in enumerate(keys) for b in keys[i + 1:]
              if rotation_range(collars[a][0], collars[b][0]) < ctx.min_angle]
-    graph = sp.coo_matrix((np.ones(len(pairs)), tuple(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)),
-                          shape=(len(keys), len(keys)))
-    n_groups, group = connected_components(graph, directed=False)
+    n_groups, group = components(np.array(pairs, dtype=np.int64).reshape(-1, 2), len(keys))
     if n_groups < 2:
         return []
     side_size = {edge: int(_members(ctx, side).sum()) if ctx.weights is None else
@@ -333,9 +329,7 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     topo_edges = edges[~motion[edges[:, 0]] & ~motion[edges[:, 1]]]
     n_nodes = len(motion)
-    graph = sp.coo_matrix((np.ones(len(topo_edges)), (topo_edges[:, 0], topo_edges[:, 1])),
-                          shape=(n_nodes, n_nodes))
-    _, piece = connected_components(graph, directed=False)
+    _, piece = components(topo_edges, n_nodes)
     index = {node.id: k for k, node in enumerate(motion_nodes)}
     centre = np.array([(node.joint_positions if node.joint_positions is not None else node.positions)[0]
                        for node in motion_nodes])

@@ -78,9 +78,35 @@ def components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
     """Connected components of the graph of ``edges`` (E, 2) on ``n_vertices`` vertices: their count and
     the (n,) int label of every vertex (labels in order of each component's lowest vertex)."""
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if n_vertices + len(edges) <= _SMALL_GRAPH:
+        return _small_components(edges, n_vertices)
     graph = sp.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
                           shape=(n_vertices, n_vertices))
     return connected_components(graph, directed=False)
+
+
+_SMALL_GRAPH = 256
+"""Vertices plus edges up to which :func:`components` joins the edges one by one (a skeleton's graph):
+scipy's sparse matrix and validation cost some 100 us a call, ten times the few joins."""
+
+
+def _small_components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """:func:`components` of a small graph, as scipy gives them (int32 labels in order of each
+    component's lowest vertex), by union-find with the lower root kept."""
+    root = list(range(n_vertices))
+
+    def find(x):
+        while root[x] != x:
+            root[x] = root[root[x]]
+            x = root[x]
+        return x
+    for a, b in edges.tolist():  # a loop over the few edges of a small graph
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            root[max(ra, rb)] = min(ra, rb)
+    lowest = np.array([find(v) for v in range(n_vertices)], dtype=np.int64)
+    ids, label = np.unique(lowest, return_inverse=True)
+    return len(ids), label.astype(np.int32)
 
 
 def boundary_loops(rim: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int]:
