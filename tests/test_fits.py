@@ -4,7 +4,7 @@ matrices included (those go to the SVD)."""
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from kinskel._fits import _svd_rotations, kabsch_rotations
+from kinskel._fits import _svd_rotations, batches, kabsch_rotations
 
 
 def test_rotations_are_the_svds_on_fits_reflections_and_degenerate_matrices():
@@ -23,3 +23,9 @@ def test_rotations_are_the_svds_on_fits_reflections_and_degenerate_matrices():
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(got), 1.0, atol=1e-12)
     assert kabsch_rotations(np.zeros((0, 3, 3))).shape == (0, 3, 3)
+
+
+def test_batches_group_consecutive_sets_up_to_the_limit():
+    assert batches([]) == []
+    assert batches([3, 3, 3, 5, 1], limit=6) == [[0, 1], [2], [3, 4]]
+    assert batches([10, 2], limit=6) == [[0], [1]]  # a set over the limit is fitted alone

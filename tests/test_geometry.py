@@ -3,9 +3,12 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from kinskel.geometry import (boundary_edges, boundary_loops, face_areas, face_labels, face_normals,
-                              kabsch_trace, level_segments, mesh_edges, point_major, rigid_motions,
-                              row_norms, vertex_normals)
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from kinskel.geometry import (boundary_edges, boundary_loops, components, face_areas, face_labels,
+                              face_normals, kabsch_trace, level_segments, mesh_edges, point_major,
+                              rigid_motions, row_norms, sorted_quantiles, vertex_normals)
 from meshes import bending_tube, torus
 
 
@@ -98,6 +101,28 @@ def test_row_norms_and_point_major_copies():
     assert np.array_equal(row_norms(x), np.linalg.norm(x, axis=-1))
     assert np.array_equal(point_major(x), x.transpose(1, 0, 2)) and point_major(x).flags.c_contiguous
     assert point_major(x, max_bytes=100) is None and point_major(x, max_frames=3) is None
+    for y in (x.astype(np.float32), x.astype(np.float16), x[:, ::2], np.zeros((3, 0, 3))):
+        assert np.array_equal(point_major(y), y.transpose(1, 0, 2)) and point_major(y).dtype == y.dtype
+
+
+def test_sorted_quantiles_are_numpys_to_the_last_bit():
+    rng = np.random.default_rng(3)
+    q = np.concatenate([np.linspace(0.02, 0.98, 49), [0.0, 0.5, 1.0], rng.uniform(size=20)])
+    for n in (1, 2, 3, 10, 49, 1000):
+        for values in (rng.normal(size=n) * 1e3, np.round(rng.normal(size=n), 1)):  # ties too
+            values = np.sort(values)
+            assert np.array_equal(sorted_quantiles(values, q), np.quantile(values, q))
+
+
+def test_components_of_small_graphs_are_scipys_labels():
+    rng = np.random.default_rng(4)
+    for _ in range(300):  # small graphs take the union-find, with self-loops and repeated edges
+        n = int(rng.integers(1, 60))
+        edges = rng.integers(0, n, size=(int(rng.integers(0, 80)), 2))
+        graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+        count, label = connected_components(graph, directed=False)
+        got_count, got = components(edges, n)
+        assert got_count == count and np.array_equal(got, label) and got.dtype == label.dtype
 
 
 def test_contour_barycenters_from_point_major_frames_are_the_same():

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kabsch_rotations"]
+__all__ = ["kabsch_rotations", "batches"]
 
 
 def _cofactor_index():
@@ -38,6 +38,21 @@ _POLAR_STEPS = 16
 _POLAR_TOLERANCE = 1e-9
 """Largest entry change of a Newton step (entries of order 1) after which one more step, the
 iteration converging quadratically, leaves the polar factor to the last bits."""
+
+
+def batches(sizes, limit: int = BATCH) -> list[list[int]]:
+    """The items of ``sizes`` (their matrix counts, in order) grouped into consecutive batches of at most
+    ``limit`` matrices (an item larger than that alone): lists of item indices. The polar iteration
+    steps a whole batch until its slowest matrix converges, so a fit's rotations depend on its batch:
+    every caller groups its point sets the same way."""
+    groups, size = [], 0
+    for k, count in enumerate(sizes):  # a loop over the point sets
+        if not groups or size + count > limit:
+            groups.append([])
+            size = 0
+        groups[-1].append(k)
+        size += count
+    return groups
 
 
 def kabsch_rotations(H: np.ndarray) -> np.ndarray:

@@ -1,20 +1,60 @@
-"""The robust rigid fits of :class:`kinskel.joints.RigidFits` on an animation held point-major: the same
-arithmetic as :func:`kinskel.joints._robust_motions_many` (the same matrix products, the same batches of
-rotations, so the same rotations to the last bit), with the per-set bookkeeping cut to a few calls.
+"""The robust rigid fits of :class:`kinskel.joints.RigidFits`: fitted on all points, then again on the
+fraction that fit best (:func:`trimmed_fits`), on an animation held point-major by the same arithmetic
+as the general path of :func:`kinskel.joints._robust_motions_many` (the same matrix products, the same
+batches of rotations, so the same rotations to the last bit) with the per-set bookkeeping cut.
 
 The fits of one extraction are many small ones (on the Horse some 150 sets of a median 45 points, in
-40-odd calls of one to forty sets), so their cost is the number of numpy calls per set, not the
+40-odd calls of one to forty sets), so their cost is the number of numpy calls per set more than the
 arithmetic: one gather of every set's points, each set's cross-covariance by one matrix product, and
-views instead of the generic path's blocks of frames, splits and copies.
+views instead of the general path's blocks of frames, splits and copies.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._fits import BATCH, kabsch_rotations
+from ._fits import batches, kabsch_rotations
 
-__all__ = ["robust_fits"]
+__all__ = ["robust_fits", "trimmed_fits"]
+
+
+def trimmed_fits(sets: list, fit_many, residuals, keep: float = 0.7, with_noise: bool = False) -> list:
+    """The robust fits of the point sets ``sets`` (each with ``rest`` (k, 3), ``weights`` (k,) or None and
+    ``subset(mask)``): ``fit_many(sets)`` gives their ``(R, t)``; a set of 8 points or more is fitted
+    again on the ``keep`` fraction of smallest ``residuals(set, R, t)`` (k,) (weighted, when at least 4),
+    all the second fits in one call. With ``with_noise``, each fit also carries its rotation's standard
+    error (:func:`kinskel.joints.rotation_noise`). ``sets`` is changed (the trimmed sets replace theirs)."""
+    from .joints import rotation_noise, weighted_quantile
+
+    fits = fit_many(sets)
+    trimmed = []
+    for k, (R, trans) in enumerate(fits):  # a loop over the point sets
+        if len(sets[k].rest) >= 8 and keep < 1.0:
+            residual = residuals(sets[k], R, trans)
+            inliers = residual <= weighted_quantile(residual, keep, sets[k].weights)
+            if inliers.sum() >= 4:
+                sets[k] = sets[k].subset(inliers)
+                trimmed.append(k)
+    if trimmed:
+        for k, fit in zip(trimmed, fit_many([sets[k] for k in trimmed])):
+            fits[k] = fit
+    if not with_noise:
+        return fits
+    return [(R, trans, rotation_noise(s.rest, residuals(s, R, trans), s.weights))
+            for s, (R, trans) in zip(sets, fits)]
+
+
+class _Set:
+    """One point set in float64: ``rest`` (k, 3), its places ``Q`` (k, T, 3) in every frame, ``weights``
+    (k,) or None."""
+
+    __slots__ = ("rest", "Q", "weights")
+
+    def __init__(self, rest, Q, weights):
+        self.rest, self.Q, self.weights = rest, Q, weights
+
+    def subset(self, keep: np.ndarray) -> "_Set":
+        return _Set(self.rest[keep], self.Q[keep], None if self.weights is None else self.weights[keep])
 
 
 def robust_fits(rest: np.ndarray, by_point: np.ndarray, indexes: list, keep: float = 0.7,
@@ -27,54 +67,28 @@ def robust_fits(rest: np.ndarray, by_point: np.ndarray, indexes: list, keep: flo
     -------
     list of ``(R (T, 3, 3), t (T, 3))``, with ``with_noise`` also the rotation's standard error (radians)
     """
-    from .joints import rotation_noise, weighted_quantile
-
     if not indexes:
         return []
-    sizes = np.array([len(index) for index in indexes])
     everything = np.concatenate(indexes) if len(indexes) > 1 else np.asarray(indexes[0])
     # one gather of every set's points, cast once: each set is a contiguous run of it
     gathered = np.take(by_point, everything, axis=0).astype(np.float64)
-    starts = np.concatenate([[0], np.cumsum(sizes)])
-    sets = [(rest[index], gathered[a:b], None if weights is None else weights[index])
+    starts = np.concatenate([[0], np.cumsum([len(index) for index in indexes])])
+    sets = [_Set(rest[index], gathered[a:b], None if weights is None else weights[index])
             for index, a, b in zip(indexes, starts[:-1], starts[1:])]
-    fits = _fit_sets(sets)
-    trimmed = []
-    for k, ((P, Q, w), (R, trans)) in enumerate(zip(sets, fits)):  # a loop over the point sets
-        if len(P) >= 8 and keep < 1.0:
-            residual = _residuals(P, Q, R, trans)
-            inliers = residual <= weighted_quantile(residual, keep, w)
-            if inliers.sum() >= 4:
-                sets[k] = (P[inliers], Q[inliers], None if w is None else w[inliers])
-                trimmed.append(k)
-    if trimmed:
-        for k, fit in zip(trimmed, _fit_sets([sets[k] for k in trimmed])):
-            fits[k] = fit
-    if not with_noise:
-        return fits
-    return [(R, trans, rotation_noise(P, _residuals(P, Q, R, trans), w))
-            for (P, Q, w), (R, trans) in zip(sets, fits)]
+    return trimmed_fits(sets, _fit_sets, _residuals, keep, with_noise)
 
 
 def _fit_sets(sets: list) -> list:
-    """``[(R (T, 3, 3), t (T, 3)), ...]`` of the point sets ``sets`` (``(P (k, 3), Q (k, T, 3), w)``), their
-    rotations in batches of up to :data:`kinskel._fits.BATCH` matrices, set by set as
-    :func:`kinskel.joints._fit_many` forms them (the polar iteration's steps depend on its batch)."""
-    fits, batch, size = [], [], 0
-    for points in sets:  # a loop over the point sets
-        frames = points[1].shape[1]
-        if batch and size + frames > BATCH:
-            fits.extend(_fit_batch(batch))
-            batch, size = [], 0
-        batch.append(points)
-        size += frames
-    return fits + (_fit_batch(batch) if batch else [])
+    """``[(R (T, 3, 3), t (T, 3)), ...]`` of the ``_Set`` s ``sets``, their rotations in the batches of
+    :func:`kinskel._fits.batches`, as :func:`kinskel.joints._fit_many` forms them."""
+    return [fit for group in batches([s.Q.shape[1] for s in sets])
+            for fit in _fit_batch([sets[k] for k in group])]
 
 
 def _fit_batch(sets: list) -> list:
     """:func:`_fit_sets` of one batch: every set's sums (:func:`kinskel.geometry.kabsch_sums`' products),
     then all the rotations in one call."""
-    sums = [_sums(P, Q, w) for P, Q, w in sets]
+    sums = [_sums(s.rest, s.Q, s.weights) for s in sets]
     R = kabsch_rotations(np.concatenate([H for H, _, _ in sums]) if len(sums) > 1 else sums[0][0])
     fits, begin = [], 0
     for H, q0, p0 in sums:  # a loop over the point sets
@@ -97,11 +111,12 @@ def _sums(P: np.ndarray, Q: np.ndarray, weights: np.ndarray | None):
     return sums[:, :3], sums[:, 3], p0
 
 
-def _residuals(P: np.ndarray, Q: np.ndarray, R: np.ndarray, trans: np.ndarray) -> np.ndarray:
-    """(k,) mean squared distance over the frames of every point ``P`` (k, 3) carried by the motions
-    ``R`` (T, 3, 3), ``trans`` (T, 3) from its place ``Q`` (k, T, 3): the arithmetic of
-    :func:`kinskel.joints._point_residuals`."""
-    error = (P @ R.transpose(2, 0, 1).reshape(3, -1)).reshape(Q.shape)
+def _residuals(points: _Set, R: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """(k,) mean squared distance over the frames of every point of ``points`` carried by the motions
+    ``R`` (T, 3, 3), ``trans`` (T, 3) from its place: the arithmetic of
+    :func:`kinskel.joints._point_residuals` on one block of every frame."""
+    Q = points.Q
+    error = (points.rest @ R.transpose(2, 0, 1).reshape(3, -1)).reshape(Q.shape)
     error += trans
     error -= Q
     error *= error

@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from ._fits import BATCH, kabsch_rotations
+from ._fits import batches, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
@@ -86,15 +86,8 @@ def _fit_many(point_sets: list) -> list:
     rotations of all sets and frames found in batches (:func:`kinskel._fits.kabsch_rotations` is
     vectorised over its matrices, where an SVD costs the same for each) of up to
     :data:`kinskel._fits.BATCH` matrices (a long animation's sets are fitted one by one)."""
-    fits, batch, size = [], [], 0
-    for points in point_sets:  # a loop over the point sets
-        frames = len(points.vertices)
-        if batch and size + frames > BATCH:
-            fits.extend(_fit_batch(batch))
-            batch, size = [], 0
-        batch.append(points)
-        size += frames
-    return fits + (_fit_batch(batch) if batch else [])
+    return [fit for group in batches([len(points.vertices) for points in point_sets])
+            for fit in _fit_batch([point_sets[k] for k in group])]
 
 
 def _fit_batch(point_sets: list) -> list:
@@ -151,29 +144,13 @@ def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_
     what each vertex stands for (:func:`weighted_quantile`)."""
     if not indexes:
         return []
+    from ._pointfits import robust_fits, trimmed_fits
+
     if by_point is not None:  # the same fits with less bookkeeping per set
-        from ._pointfits import robust_fits
         return robust_fits(rest, by_point, indexes, keep, with_noise, weights)
-    points = [_Points(rest[index], vertices, index,
-                      None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64),
-                      None if weights is None else weights[index])
+    points = [_Points(rest[index], vertices, index, None, None if weights is None else weights[index])
               for index in indexes]
-    fits = _fit_many(points)
-    trimmed = []
-    for k, (R, trans) in enumerate(fits):  # a loop over the point sets
-        if len(points[k].index) >= 8 and keep < 1.0:
-            residual = _point_residuals(points[k], R, trans)
-            inliers = residual <= weighted_quantile(residual, keep, points[k].weights)
-            if inliers.sum() >= 4:
-                points[k] = points[k].subset(inliers)
-                trimmed.append(k)
-    if trimmed:
-        for k, fit in zip(trimmed, _fit_many([points[k] for k in trimmed])):
-            fits[k] = fit
-    if not with_noise:
-        return fits
-    return [(R, trans, rotation_noise(p.rest, _point_residuals(p, R, trans), p.weights))
-            for p, (R, trans) in zip(points, fits)]
+    return trimmed_fits(points, _fit_many, _point_residuals, keep, with_noise)
 
 
 class RigidFits:
