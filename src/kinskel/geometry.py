@@ -396,8 +396,10 @@ class ContourSet:
         matrix = getattr(self, "_indicator", None)
         if matrix is None or matrix.shape[1] != len(self.segment_contour):
             n_segments = len(self.segment_contour)
-            matrix = sp.csr_matrix((np.ones(n_segments), (self.segment_contour, np.arange(n_segments))),
-                                   shape=(self.n_contours, n_segments))
+            # the rows' columns in increasing order, as converting from coordinates lays them out
+            columns = np.argsort(self.segment_contour, kind="stable")
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(self.segment_contour, minlength=self.n_contours))])
+            matrix = sp.csr_matrix((np.ones(n_segments), columns, indptr), shape=(self.n_contours, n_segments))
             self._indicator = matrix
         return matrix
 
