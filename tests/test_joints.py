@@ -215,3 +215,26 @@ def test_a_hinges_axis_crosses_its_limb_at_the_chords_middle():
     assert chords.middle(np.array([3.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), longest=2.5) is None
     # a point outside the surface has no crossing behind it
     assert chords.middle(np.array([3.0, 0.0, -1.5]), across, longest=2.5) is None
+
+
+def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
+    from kinskel.joints import LimbAnchors, RigidFits, refine_joints
+    anim = synth.generate("snake", faces=3000, frames=8, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    args = (result.skeleton, result.segments, anim.vertices, result.f)
+    fits = RigidFits(anim.vertices)
+    first = refine_joints(*args, fits=fits)
+    calls = []
+    centre = LimbAnchors.centre
+    monkeypatch.setattr(LimbAnchors, "centre", lambda self, *a, **k: calls.append(1) or centre(self, *a, **k))
+    for node in first.motion_nodes:  # the answers are copies: changing them changes no later answer
+        if node.joint_positions is not None:
+            node.joint_positions[:] = np.nan
+    again = refine_joints(*args, fits=fits)
+    assert not calls  # every node's centre was remembered
+    fresh = refine_joints(*args)
+    assert calls
+    for a, b in zip(again.motion_nodes, fresh.motion_nodes):
+        assert (a.joint_positions is None) == (b.joint_positions is None) and a.bend == b.bend
+        if a.joint_positions is not None:
+            assert np.array_equal(a.joint_positions, b.joint_positions)

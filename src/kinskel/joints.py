@@ -178,6 +178,7 @@ class RigidFits:
             by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._by_point = by_point
         self._fits: dict = {}
+        self.centres: dict = {}  # :func:`_node_joint`'s, for the skeletons that reuse these fits
 
     @property
     def by_point(self):
@@ -676,18 +677,39 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                 use = rigid_part(use, deviation, min_points, weights)
             uses.append(use)
         if len(uses) == 2:
-            chosen.append((node, uses))
-    fits.prefetch([use for _, uses in chosen for use in uses], with_noise=True)
+            chosen.append((node, uses, sides))
+    fits.prefetch([use for _, uses, _ in chosen for use in uses], with_noise=True)
     fitted, bends = {}, {}
-    for node, uses in chosen:
-        (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
+    for node, uses, sides in chosen:
         rho, c0 = radius[node.id], node.positions[0]
-        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
-        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
-                          centre_disagreement(R1, t1, R2, t2, c))
+        c, positions, bends[node.id] = _node_joint(fits, anchors, node, sides, rho, regularization,
+                                                   [fits.motions(use, with_noise=True) for use in uses])
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
     return skeleton.with_joints(fitted, bends)
+
+
+def _node_joint(fits: RigidFits, anchors: LimbAnchors, node, sides: list, rho: float, regularization: float,
+                motions: list):
+    """``(c (3,), positions (T, 3), bend)`` of :func:`refine_joints` at ``node``: ``anchors.centre`` of its
+    two sides' ``motions`` ``[(R, t, noise), (R, t, noise)]`` (fits of ``fits``) and the bend.
+
+    The next skeletons of :func:`kinskel.articulations.articulations` keep most nodes and their sides:
+    the answer is remembered in ``fits.centres``, under everything it depends on (the motions by
+    identity, and the anchors' surface, f, weights and chords, all held by the entry so that no other
+    object takes their ids; the node's barycenter and level, the contour radius, its sides' vertices
+    ``sides`` (n,) bool), and returned as copies."""
+    (R1, t1, noise1), (R2, t2, noise2) = motions
+    held = (R1, t1, R2, t2, anchors.rest, anchors.f, anchors.weights, anchors.chords)
+    key = (*map(id, held), regularization, node.positions[0].tobytes(), float(node.f), float(rho),
+           *(np.packbits(side).tobytes() for side in sides))
+    if key not in fits.centres:
+        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
+        bend = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
+                centre_disagreement(R1, t1, R2, t2, c))
+        fits.centres[key] = (held, c, positions, bend)
+    _, c, positions, bend = fits.centres[key]
+    return c.copy(), positions.copy(), bend
 
 
 RIGID_FACTOR = 2.0
