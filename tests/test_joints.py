@@ -225,8 +225,8 @@ def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
     fits = RigidFits(anim.vertices)
     first = refine_joints(*args, fits=fits)
     calls = []
-    centre = LimbAnchors.centre
-    monkeypatch.setattr(LimbAnchors, "centre", lambda self, *a, **k: calls.append(1) or centre(self, *a, **k))
+    centre = LimbAnchors._centre
+    monkeypatch.setattr(LimbAnchors, "_centre", lambda self, *a, **k: calls.append(1) or centre(self, *a, **k))
     for node in first.motion_nodes:  # the answers are copies: changing them changes no later answer
         if node.joint_positions is not None:
             node.joint_positions[:] = np.nan

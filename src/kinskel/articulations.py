@@ -876,7 +876,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
-                              chords=shared.chords)  # radii reused below
+                              chords=shared.chords, memo=shared.fits.centres)  # radii reused below
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights)
         return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds

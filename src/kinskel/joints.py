@@ -178,7 +178,7 @@ class RigidFits:
             by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._by_point = by_point
         self._fits: dict = {}
-        self.centres: dict = {}  # :func:`_node_joint`'s, for the skeletons that reuse these fits
+        self.centres: dict = {}  # :meth:`LimbAnchors.centre`'s, for the skeletons that reuse these fits
 
     @property
     def by_point(self):
@@ -444,11 +444,13 @@ class LimbAnchors:
     piece : (N,) int, :func:`_rigid_pieces` (computed when not given); weights : (n,) float, optional,
     what each vertex stands for (:func:`weighted_quantile`); chords : Chords, optional, the surface's
     chords: where the hinge's axis crosses the limb within :data:`_CHORD` contour radii, the joint is
-    at the middle of that chord (without it, the anchor or barycenter stays)
+    at the middle of that chord (without it, the anchor or barycenter stays); memo : dict, optional,
+    where :meth:`centre` keeps its answers for the next skeletons (``RigidFits.centres``)
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
-                 min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None):
+                 min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None,
+                 memo: dict | None = None):
         self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
         self.edges = np.asarray(skeleton.edges)
         self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
@@ -457,6 +459,7 @@ class LimbAnchors:
         self.min_points = min_points
         self.weights = weights
         self.chords = chords
+        self.memo = memo
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -465,15 +468,37 @@ class LimbAnchors:
                                                    self.f, self.min_points, self.weights)
         return self.radius[node.id]
 
+    def _sides(self, node) -> list:
+        return [on_edges(self.segments, side, len(self.edges))
+                for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2):
-        """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2."""
+        """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2.
+
+        With a ``memo``, the answer is kept under everything it depends on and returned as copies: the
+        next skeletons of :func:`kinskel.articulations.articulations` keep most nodes, their sides and
+        the fits of their parts. The motions, surface, f, weights and chords count by identity (the
+        entry holds them, so no other object takes their ids); the node's barycenter, level, contour
+        radius and its sides' vertices by value."""
+        if self.memo is None:
+            return self._centre(node, R1, t1, R2, t2, regularization)
+        sides = self._sides(node)
+        held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
+        key = (*map(id, held), regularization, node.positions[0].tobytes(), float(node.f), self._rho(node),
+               *(np.packbits(side).tobytes() for side in sides))
+        if key not in self.memo:
+            self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, sides))
+        _, c, positions = self.memo[key]
+        return c.copy(), positions.copy()
+
+    def _centre(self, node, R1, t1, R2, t2, regularization: float, sides: list | None = None):
+        """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
         c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization)
         axis = free_direction(R1, R2, regularization)
         rho = None if axis is None else self._rho(node)
         if rho is None:
             return c, positions
-        sides = [on_edges(self.segments, side, len(self.edges))
-                 for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+        sides = self._sides(node) if sides is None else sides
         anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                              weights=self.weights)
         if anchor is not None:
@@ -658,7 +683,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
         anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights,
-                              chords=None if faces is None else Chords(rest, faces))
+                              chords=None if faces is None else Chords(rest, faces), memo=fits.centres)
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, the points of its two sides), all fitted in one batch below
@@ -677,39 +702,18 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                 use = rigid_part(use, deviation, min_points, weights)
             uses.append(use)
         if len(uses) == 2:
-            chosen.append((node, uses, sides))
-    fits.prefetch([use for _, uses, _ in chosen for use in uses], with_noise=True)
+            chosen.append((node, uses))
+    fits.prefetch([use for _, uses in chosen for use in uses], with_noise=True)
     fitted, bends = {}, {}
-    for node, uses, sides in chosen:
+    for node, uses in chosen:
+        (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         rho, c0 = radius[node.id], node.positions[0]
-        c, positions, bends[node.id] = _node_joint(fits, anchors, node, sides, rho, regularization,
-                                                   [fits.motions(use, with_noise=True) for use in uses])
+        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
+        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
+                          centre_disagreement(R1, t1, R2, t2, c))
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
     return skeleton.with_joints(fitted, bends)
-
-
-def _node_joint(fits: RigidFits, anchors: LimbAnchors, node, sides: list, rho: float, regularization: float,
-                motions: list):
-    """``(c (3,), positions (T, 3), bend)`` of :func:`refine_joints` at ``node``: ``anchors.centre`` of its
-    two sides' ``motions`` ``[(R, t, noise), (R, t, noise)]`` (fits of ``fits``) and the bend.
-
-    The next skeletons of :func:`kinskel.articulations.articulations` keep most nodes and their sides:
-    the answer is remembered in ``fits.centres``, under everything it depends on (the motions by
-    identity, and the anchors' surface, f, weights and chords, all held by the entry so that no other
-    object takes their ids; the node's barycenter and level, the contour radius, its sides' vertices
-    ``sides`` (n,) bool), and returned as copies."""
-    (R1, t1, noise1), (R2, t2, noise2) = motions
-    held = (R1, t1, R2, t2, anchors.rest, anchors.f, anchors.weights, anchors.chords)
-    key = (*map(id, held), regularization, node.positions[0].tobytes(), float(node.f), float(rho),
-           *(np.packbits(side).tobytes() for side in sides))
-    if key not in fits.centres:
-        c, positions = anchors.centre(node, R1, t1, R2, t2, regularization)
-        bend = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
-                centre_disagreement(R1, t1, R2, t2, c))
-        fits.centres[key] = (held, c, positions, bend)
-    _, c, positions, bend = fits.centres[key]
-    return c.copy(), positions.copy(), bend
 
 
 RIGID_FACTOR = 2.0
