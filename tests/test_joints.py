@@ -227,3 +227,24 @@ def test_a_point_is_inside_a_limb_when_its_line_leaves_the_surface_first():
         assert chords.inside(np.array([3.0, 1.4, 0.0]), toward_axis, reach=3.0) is False
         # nothing crossed within reach: unknown
         assert chords.inside(np.array([3.0, 5.0, 0.0]), toward_axis, reach=2.0) is None
+def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
+    from kinskel.joints import LimbAnchors, RigidFits, refine_joints
+    anim = synth.generate("snake", faces=3000, frames=8, seed=0)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    args = (result.skeleton, result.segments, anim.vertices, result.f)
+    fits = RigidFits(anim.vertices)
+    first = refine_joints(*args, fits=fits)
+    calls = []
+    centre = LimbAnchors._centre
+    monkeypatch.setattr(LimbAnchors, "_centre", lambda self, *a, **k: calls.append(1) or centre(self, *a, **k))
+    for node in first.motion_nodes:  # the answers are copies: changing them changes no later answer
+        if node.joint_positions is not None:
+            node.joint_positions[:] = np.nan
+    again = refine_joints(*args, fits=fits)
+    assert not calls  # every node's centre was remembered
+    fresh = refine_joints(*args)
+    assert calls
+    for a, b in zip(again.motion_nodes, fresh.motion_nodes):
+        assert (a.joint_positions is None) == (b.joint_positions is None) and a.bend == b.bend
+        if a.joint_positions is not None:
+            assert np.array_equal(a.joint_positions, b.joint_positions)

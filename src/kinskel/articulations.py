@@ -42,9 +42,9 @@ from __future__ import annotations
 import numpy as np
 
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import dijkstra
 
-from .geometry import kabsch_trace, row_norms
+from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
                      sampled_frames, weighted_quantile)
@@ -63,9 +63,7 @@ def _sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list
     n_nodes = len(motion)
     if piece is None or not motion[node]:
         keep = ~motion[edges[:, 0]] & ~motion[edges[:, 1]] & (edges != node).all(axis=1)
-        graph = sp.coo_matrix((np.ones(int(keep.sum())), (edges[keep, 0], edges[keep, 1])),
-                              shape=(n_nodes, n_nodes))
-        _, piece = connected_components(graph, directed=False)
+        _, piece = components(edges[keep], n_nodes)
     sides = []
     for edge in np.flatnonzero((edges == node).any(axis=1)):
         other = int(edges[edge, 0] if edges[edge, 1] == node else edges[edge, 1])
@@ -266,9 +264,7 @@ def _junction(ctx: _Context, node: int, sides: dict, points: dict) -> list:
     label = {e: i for i, e in enumerate(keys)}
     pairs = [(label[a], label[b]) for i, a in enumerate(keys) for b in keys[i + 1:]
              if rotation_range(collars[a][0], collars[b][0]) < ctx.min_angle]
-    graph = sp.coo_matrix((np.ones(len(pairs)), tuple(np.array(pairs, dtype=np.int64).reshape(-1, 2).T)),
-                          shape=(len(keys), len(keys)))
-    n_groups, group = connected_components(graph, directed=False)
+    n_groups, group = components(np.array(pairs, dtype=np.int64).reshape(-1, 2), len(keys))
     if n_groups < 2:
         return []
     side_size = {edge: int(_members(ctx, side).sum()) if ctx.weights is None else
@@ -333,9 +329,7 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     topo_edges = edges[~motion[edges[:, 0]] & ~motion[edges[:, 1]]]
     n_nodes = len(motion)
-    graph = sp.coo_matrix((np.ones(len(topo_edges)), (topo_edges[:, 0], topo_edges[:, 1])),
-                          shape=(n_nodes, n_nodes))
-    _, piece = connected_components(graph, directed=False)
+    _, piece = components(topo_edges, n_nodes)
     index = {node.id: k for k, node in enumerate(motion_nodes)}
     centre = np.array([(node.joint_positions if node.joint_positions is not None else node.positions)[0]
                        for node in motion_nodes])
@@ -557,7 +551,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(np.quantile(distance, np.linspace(0.02, 0.98, 49)))
+    levels = np.unique(sorted_quantiles(distance, np.linspace(0.02, 0.98, 49)))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -580,7 +574,9 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if rotation_range(RT, RH) < ctx.min_angle:
         return None  # nothing turns: no need to refine the parts
     window = members[:above[best]]
-    window_points = _Points(rest[window], ctx.positions, window)
+    # the window's points in every frame are the first of ``moved`` when it holds every frame
+    window_points = _Points(rest[window], ctx.positions, window,
+                            moved[:above[best]] if moved.shape[1] == ctx.positions.shape[0] else None)
     for _ in range(2):  # a cut by distance is oblique to the bone's border: each point of the window
         # joins the motion that carries it better, and both are fitted again
         closer = _point_residuals(window_points, RH, tH) < _point_residuals(window_points, RT, tT)
@@ -642,10 +638,12 @@ def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, r
     local = np.full(n, -1)
     local[members] = np.arange(len(members))
     length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
-    graph = sp.coo_matrix((length, (local[edges[:, 0]], local[edges[:, 1]])),
+    # both directions stored: scipy's directed search skips the transposed copy an undirected one makes
+    a, b = local[edges[:, 0]], local[edges[:, 1]]
+    graph = sp.coo_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))),
                           shape=(len(members), len(members))).tocsr()
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
-    return dijkstra(graph, directed=False, indices=sources, min_only=True)
+    return dijkstra(graph, directed=True, indices=sources, min_only=True)
 
 
 def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: set):
@@ -878,7 +876,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
-                              chords=shared.chords)  # radii reused below
+                              chords=shared.chords, memo=shared.fits.centres)  # radii reused below
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights)
         return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds

@@ -18,7 +18,7 @@ from ._fits import kabsch_rotations
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
            "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_sums", "kabsch_trace",
-           "row_norms",
+           "row_norms", "sorted_quantiles",
            "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
@@ -78,9 +78,35 @@ def components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
     """Connected components of the graph of ``edges`` (E, 2) on ``n_vertices`` vertices: their count and
     the (n,) int label of every vertex (labels in order of each component's lowest vertex)."""
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if n_vertices + len(edges) <= _SMALL_GRAPH:
+        return _small_components(edges, n_vertices)
     graph = sp.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
                           shape=(n_vertices, n_vertices))
     return connected_components(graph, directed=False)
+
+
+_SMALL_GRAPH = 256
+"""Vertices plus edges up to which :func:`components` joins the edges one by one (a skeleton's graph):
+scipy's sparse matrix and validation cost some 100 us a call, ten times the few joins."""
+
+
+def _small_components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """:func:`components` of a small graph, as scipy gives them (int32 labels in order of each
+    component's lowest vertex), by union-find with the lower root kept."""
+    root = list(range(n_vertices))
+
+    def find(x):
+        while root[x] != x:
+            root[x] = root[root[x]]
+            x = root[x]
+        return x
+    for a, b in edges.tolist():  # a loop over the few edges of a small graph
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            root[max(ra, rb)] = min(ra, rb)
+    lowest = np.array([find(v) for v in range(n_vertices)], dtype=np.int64)
+    ids, label = np.unique(lowest, return_inverse=True)
+    return len(ids), label.astype(np.int32)
 
 
 def boundary_loops(rim: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int]:
@@ -155,6 +181,23 @@ def row_norms(x: np.ndarray) -> np.ndarray:
     return np.sqrt(x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2])
 
 
+def sorted_quantiles(values: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(Q,) ``np.quantile(values, q)`` (linear interpolation) of values (k,) float64 already sorted and
+    free of NaN, for quantiles ``q`` (Q,) in [0, 1], to the last bit: numpy's virtual indices, bounds
+    and lerp, without the partition (on sorted values a no-op) that costs most of its call."""
+    n = len(values)
+    virtual = (n - 1) * np.asarray(q, dtype=np.float64)
+    previous = np.floor(virtual)
+    following = previous + 1
+    previous[virtual >= n - 1] = following[virtual >= n - 1] = -1
+    previous[virtual < 0] = following[virtual < 0] = 0
+    previous, following = previous.astype(np.intp), following.astype(np.intp)
+    a, b = values[previous], values[following]
+    gamma = virtual - previous
+    step = b - a
+    return np.where(gamma >= 0.5, b - step * (1 - gamma), a + step * gamma)
+
+
 def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int = 256):
     """(n, T, 3) ``vertices`` (T, n, 3) copied point-major in their own precision, or None when they
     are over ``max_bytes`` or ``max_frames`` (a long or large animation is not copied whole: the
@@ -163,7 +206,12 @@ def point_major(vertices: np.ndarray, max_bytes: int = 32 << 20, max_frames: int
     vertices = np.asarray(vertices)
     if vertices.ndim != 3 or len(vertices) > max_frames or vertices.nbytes > max_bytes:
         return None
-    return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
+    if vertices.shape[2] != 3 or vertices.dtype.hasobject:
+        return np.ascontiguousarray(np.swapaxes(vertices, 0, 1))
+    # each point's three coordinates moved as one item: a third of the element copies
+    T, n = vertices.shape[:2]
+    items = np.ascontiguousarray(vertices).view(np.dtype((np.void, 3 * vertices.itemsize)))[..., 0]
+    return np.ascontiguousarray(items.T).view(vertices.dtype).reshape(n, T, 3)
 
 
 def rigid_motions(rest: np.ndarray, moving: np.ndarray, weights: np.ndarray | None = None
@@ -348,8 +396,10 @@ class ContourSet:
         matrix = getattr(self, "_indicator", None)
         if matrix is None or matrix.shape[1] != len(self.segment_contour):
             n_segments = len(self.segment_contour)
-            matrix = sp.csr_matrix((np.ones(n_segments), (self.segment_contour, np.arange(n_segments))),
-                                   shape=(self.n_contours, n_segments))
+            # the rows' columns in increasing order, as converting from coordinates lays them out
+            columns = np.argsort(self.segment_contour, kind="stable")
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(self.segment_contour, minlength=self.n_contours))])
+            matrix = sp.csr_matrix((np.ones(n_segments), columns, indptr), shape=(self.n_contours, n_segments))
             self._indicator = matrix
         return matrix
 

@@ -24,7 +24,7 @@ import functools
 
 import numpy as np
 
-from ._fits import BATCH, kabsch_rotations
+from ._fits import batches, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
@@ -86,15 +86,8 @@ def _fit_many(point_sets: list) -> list:
     rotations of all sets and frames found in batches (:func:`kinskel._fits.kabsch_rotations` is
     vectorised over its matrices, where an SVD costs the same for each) of up to
     :data:`kinskel._fits.BATCH` matrices (a long animation's sets are fitted one by one)."""
-    fits, batch, size = [], [], 0
-    for points in point_sets:  # a loop over the point sets
-        frames = len(points.vertices)
-        if batch and size + frames > BATCH:
-            fits.extend(_fit_batch(batch))
-            batch, size = [], 0
-        batch.append(points)
-        size += frames
-    return fits + (_fit_batch(batch) if batch else [])
+    return [fit for group in batches([len(points.vertices) for points in point_sets])
+            for fit in _fit_batch([point_sets[k] for k in group])]
 
 
 def _fit_batch(point_sets: list) -> list:
@@ -151,26 +144,13 @@ def _robust_motions_many(rest, vertices, indexes: list, keep: float = 0.7, with_
     what each vertex stands for (:func:`weighted_quantile`)."""
     if not indexes:
         return []
-    points = [_Points(rest[index], vertices, index,
-                      None if by_point is None else np.take(by_point, index, axis=0).astype(np.float64),
-                      None if weights is None else weights[index])
+    from ._pointfits import robust_fits, trimmed_fits
+
+    if by_point is not None:  # the same fits with less bookkeeping per set
+        return robust_fits(rest, by_point, indexes, keep, with_noise, weights)
+    points = [_Points(rest[index], vertices, index, None, None if weights is None else weights[index])
               for index in indexes]
-    fits = _fit_many(points)
-    trimmed = []
-    for k, (R, trans) in enumerate(fits):  # a loop over the point sets
-        if len(points[k].index) >= 8 and keep < 1.0:
-            residual = _point_residuals(points[k], R, trans)
-            inliers = residual <= weighted_quantile(residual, keep, points[k].weights)
-            if inliers.sum() >= 4:
-                points[k] = points[k].subset(inliers)
-                trimmed.append(k)
-    if trimmed:
-        for k, fit in zip(trimmed, _fit_many([points[k] for k in trimmed])):
-            fits[k] = fit
-    if not with_noise:
-        return fits
-    return [(R, trans, rotation_noise(p.rest, _point_residuals(p, R, trans), p.weights))
-            for p, (R, trans) in zip(points, fits)]
+    return trimmed_fits(points, _fit_many, _point_residuals, keep, with_noise)
 
 
 class RigidFits:
@@ -198,6 +178,7 @@ class RigidFits:
             by_point = point_major(self.vertices, max_frames=_FRAMES_PER_BLOCK)
         self._by_point = by_point
         self._fits: dict = {}
+        self.centres: dict = {}  # :meth:`LimbAnchors.centre`'s, for the skeletons that reuse these fits
 
     @property
     def by_point(self):
@@ -481,11 +462,13 @@ class LimbAnchors:
     piece : (N,) int, :func:`_rigid_pieces` (computed when not given); weights : (n,) float, optional,
     what each vertex stands for (:func:`weighted_quantile`); chords : Chords, optional, the surface's
     chords: where the hinge's axis crosses the limb within :data:`_CHORD` contour radii, the joint is
-    at the middle of that chord (without it, the anchor or barycenter stays)
+    at the middle of that chord (without it, the anchor or barycenter stays); memo : dict, optional,
+    where :meth:`centre` keeps its answers for the next skeletons (``RigidFits.centres``)
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
-                 min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None):
+                 min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None,
+                 memo: dict | None = None):
         self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
         self.edges = np.asarray(skeleton.edges)
         self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
@@ -494,6 +477,7 @@ class LimbAnchors:
         self.min_points = min_points
         self.weights = weights
         self.chords = chords
+        self.memo = memo
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -502,17 +486,39 @@ class LimbAnchors:
                                                    self.f, self.min_points, self.weights)
         return self.radius[node.id]
 
+    def _sides(self, node) -> list:
+        return [on_edges(self.segments, side, len(self.edges))
+                for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2, noise: float = 0.0):
         """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2, whose
         rotation has the standard error ``noise`` (radians, see :func:`joint_centre`); positions NaN
-        when the centre lies outside the surface."""
+        when the centre lies outside the surface.
+
+        With a ``memo``, the answer is kept under everything it depends on and returned as copies: the
+        next skeletons of :func:`kinskel.articulations.articulations` keep most nodes, their sides and
+        the fits of their parts. The motions, surface, f, weights and chords count by identity (the
+        entry holds them, so no other object takes their ids); the node's barycenter, level, contour
+        radius and its sides' vertices by value."""
+        if self.memo is None:
+            return self._centre(node, R1, t1, R2, t2, regularization, noise)
+        sides = self._sides(node)
+        held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
+        key = (*map(id, held), regularization, float(noise), node.positions[0].tobytes(), float(node.f),
+               self._rho(node), *(np.packbits(side).tobytes() for side in sides))
+        if key not in self.memo:
+            self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, noise, sides))
+        _, c, positions = self.memo[key]
+        return c.copy(), positions.copy()
+
+    def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
+        """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
         c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise)
         axis = free_direction(R1, R2, regularization, noise)
         rho = None if axis is None else self._rho(node)
         if rho is None:
             return self._inside(node, c, positions)
-        sides = [on_edges(self.segments, side, len(self.edges))
-                 for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+        sides = self._sides(node) if sides is None else sides
         anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                              weights=self.weights)
         if anchor is not None:
@@ -738,7 +744,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
         anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights,
-                              chords=None if faces is None else Chords(rest, faces))
+                              chords=None if faces is None else Chords(rest, faces), memo=fits.centres)
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, the points of its two sides), all fitted in one batch below
