@@ -580,6 +580,7 @@ class Chords:
                                            (self.faces.ravel(), np.repeat(np.arange(m), 3))),
                                           shape=(len(self.rest), m))
         self._orientation = None
+        self._indptr, self._face_of = self.vertex_faces.indptr, self.vertex_faces.indices
         corners = self.rest[self.faces]
         self.longest_edge = float(max((row_norms(corners[:, k] - corners[:, (k + 1) % 3]).max()
                                        for k in range(3)), default=0.0)) if m else 0.0
@@ -589,7 +590,7 @@ class Chords:
         the surface at its nearest crossing ahead (the face there turns outward along it), by the
         faces' orientation (outward where the enclosed volume is positive); None when it crosses
         nothing within ``reach``."""
-        t, faces = self._crossings(point, direction, reach)
+        t, faces = self._crossings(point, direction, reach, behind=False)
         ahead = (t > 0) & (t <= reach)
         if not ahead.any():
             return None
@@ -605,11 +606,23 @@ class Chords:
             self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
         return self._orientation
 
-    def _crossings(self, point, direction, reach: float):
-        """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces within
-        ``reach`` of ``point`` (Moller-Trumbore on all of them at once), and those faces."""
-        near = np.asarray(self.tree.query_ball_point(point, reach + self.longest_edge), dtype=np.int64)
-        faces = self.faces[np.unique(self.vertex_faces[near].indices)]
+    def _crossings(self, point, direction, reach: float, behind: bool = True):
+        """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces for t
+        within ``reach`` (ahead only unless ``behind``; Moller-Trumbore on all of them at once), and
+        those faces."""
+        # the faces near the segment only: a face it crosses has its vertices within an edge of the
+        # crossing, so within 1.5 edges of the nearest of points spaced an edge apart along it
+        step = max(self.longest_edge, 1e-12 * max(reach, 1e-300))
+        count = int(min(np.ceil((2.0 if behind else 1.0) * reach / step), 4096)) + 1
+        along = np.linspace(-reach if behind else 0.0, reach, count)
+        lists = self.tree.query_ball_point(point + along[:, None] * direction,
+                                           max(1.5 * step, (along[1] - along[0]) if count > 1 else 0.0))
+        near = np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in lists]))
+        # the faces of those vertices: runs of the CSR's column indices, gathered at once
+        begin, end = self._indptr[near], self._indptr[near + 1]
+        size = end - begin
+        runs = np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
+        faces = self.faces[np.unique(self._face_of[runs])]
         a, b, c = (self.rest[faces[:, k]] for k in range(3))
         e1, e2 = b - a, c - a
         p = np.cross(direction, e2)
