@@ -540,6 +540,8 @@ class LimbAnchors:
         if not gap > 0:
             return c, positions
         rho = self._rho(node) or gap
+        if gap <= 0.5 * rho:
+            return c, positions  # within half the contour's radius of its barycenter: in the limb
         if self.chords.inside(c, toward / gap, gap + 3.0 * rho) is False:
             return c, np.full_like(positions, np.nan)
         return c, positions
@@ -567,12 +569,10 @@ class Chords:
     """
 
     def __init__(self, rest: np.ndarray, faces: np.ndarray):
-        from scipy.spatial import cKDTree  # imported when first needed
         import scipy.sparse as sp
 
         self.rest = np.asarray(rest, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
-        self.tree = cKDTree(self.rest)
         m = len(self.faces)
         # the faces of every vertex (CSR rows), and the longest edge: a face crossed within a distance
         # d of a point has a vertex within d plus that
@@ -584,6 +584,31 @@ class Chords:
         corners = self.rest[self.faces]
         self.longest_edge = float(max((row_norms(corners[:, k] - corners[:, (k + 1) % 3]).max()
                                        for k in range(3)), default=0.0)) if m else 0.0
+        # the vertices hashed in cubes two edges wide (a grid, not a KD-tree: scipy.spatial costs a new
+        # process 0.07-0.09 s to import), sorted by cube
+        self._cell = max(2.0 * self.longest_edge, 1e-12 * float(np.ptp(self.rest, axis=0).max(initial=0.0)), 1e-300)
+        self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
+        cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
+        self._shape = cube.max(axis=0, initial=0) + 1
+        keys = self._key(cube)
+        self._order = np.argsort(keys, kind="stable")
+        self._keys = keys[self._order]
+
+    def _key(self, cube: np.ndarray) -> np.ndarray:
+        return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
+
+    def _near_line(self, points: np.ndarray) -> np.ndarray:
+        """The vertices in the cubes of ``points`` (k, 3) and next to them (a superset of those within a
+        cube's width of them), as sorted unique indices."""
+        cube = np.floor((points - self._low) / self._cell).astype(np.int64)
+        offsets = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        around = (cube[:, None, :] + offsets[None]).reshape(-1, 3)
+        inside = ((around >= 0) & (around < self._shape)).all(axis=1)
+        keys = np.unique(self._key(around[inside]))
+        begin, end = np.searchsorted(self._keys, keys), np.searchsorted(self._keys, keys, side="right")
+        size = end - begin
+        runs = np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
+        return np.unique(self._order[runs])
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -611,13 +636,10 @@ class Chords:
         within ``reach`` (ahead only unless ``behind``; Moller-Trumbore on all of them at once), and
         those faces."""
         # the faces near the segment only: a face it crosses has its vertices within an edge of the
-        # crossing, so within 1.5 edges of the nearest of points spaced an edge apart along it
-        step = max(self.longest_edge, 1e-12 * max(reach, 1e-300))
-        count = int(min(np.ceil((2.0 if behind else 1.0) * reach / step), 4096)) + 1
+        # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
+        count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        lists = self.tree.query_ball_point(point + along[:, None] * direction,
-                                           max(1.5 * step, (along[1] - along[0]) if count > 1 else 0.0))
-        near = np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in lists]))
+        near = self._near_line(point + along[:, None] * direction)
         # the faces of those vertices: runs of the CSR's column indices, gathered at once
         begin, end = self._indptr[near], self._indptr[near + 1]
         size = end - begin
