@@ -212,11 +212,12 @@ def _simplex_least_squares(G: np.ndarray, h: np.ndarray, allowed: np.ndarray) ->
     """(r, k) minimisers of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` with ``w`` zero outside
     ``allowed`` (r, k) bool (at least one per row); ``G`` (r, k, k) positive definite, ``h`` (r, k).
 
-    Per row (compiled): an active-set descent on the allowed slots (solve on the plane ``sum w = 1`` of
-    the active slots; where a weight is negative, drop the most negative slot and solve again). The
-    problem is convex, so a non-negative solution whose gradient ``G w - h`` is no lower on the dropped
-    slots than on the kept ones (the KKT conditions) is the optimum; a row that fails the check gets
-    every subset of its allowed slots tried (the exact active set, at most 2^k - 1 subsets).
+    Per row (compiled): a feasible start (solve on the plane ``sum w = 1`` of the active slots; where a
+    weight is negative, drop the most negative slot and solve again), then a primal active-set descent
+    (:func:`_simplex_row`). The problem is convex, so a non-negative solution whose gradient ``G w - h``
+    is no lower on the dropped slots than on the kept ones (the KKT conditions) is the optimum. (The
+    search over every subset that used to follow a failed check cost 2^k - 1 solves: on the Horse's
+    8-influence fits it took three fifths of the weight solve.)
     """
     G = np.ascontiguousarray(G, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.float64)
@@ -259,7 +260,14 @@ def _qp_work(k):  # pragma: no cover - compiled
 def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
     """``w[:a]``, the minimiser of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` on the first ``a``
     slots of ``G`` (k, k) positive definite and ``h`` (k,); ``tolerance``: how much lower the gradient on
-    a dropped slot may be than on the kept ones before the exact search over subsets takes over."""
+    a slot at zero may be than on the used ones (the KKT conditions) for the point to count as optimal.
+
+    A feasible start (the plane's optimum, dropping the most negative slot until none is), then a primal
+    active-set descent (Nocedal & Wright, Algorithm 16.3): free the slot at zero whose gradient is lowest,
+    move toward the optimum on the plane of the free slots and stop where a weight reaches zero. Each
+    step lowers the objective, so it ends at the optimum in a few steps; the search over every subset
+    (``2^a - 1`` solves, exact too) is kept for a descent that does not end (round-off on a degenerate
+    problem)."""
     L, vectors, sel = work
     trial, g = vectors[3], vectors[4]
     active = (1 << a) - 1
@@ -272,6 +280,30 @@ def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
         if worst < 0:
             break
         active &= ~(1 << worst)
+    for c in range(a):
+        w[c] = max(w[c], 0.0)
+    optimal = False
+    for _ in range(4 * a):  # descents: each frees one slot, then drops those that reach zero
+        entering = _entering_slot(G, h, a, w, tolerance, g)
+        if entering < 0:
+            optimal = True
+            break
+        active |= 1 << entering
+        active = _descend(G, h, a, active, w, trial, L, vectors, sel)
+    if not optimal:
+        _best_subset(G, h, a, w, trial, L, vectors, sel)
+    total = 0.0
+    for c in range(a):
+        w[c] = max(w[c], 0.0)
+        total += w[c]
+    for c in range(a):
+        w[c] /= total
+
+
+@numba.njit(cache=True, nogil=True)
+def _entering_slot(G, h, a, w, tolerance, g):  # pragma: no cover - compiled
+    """The slot at zero of ``w`` whose gradient ``g = G w - h`` (written to ``g``) is lowest, if it is more
+    than ``tolerance`` below the highest on the used slots (a KKT condition fails); else -1."""
     level = -np.inf
     for c in range(a):
         g[c] = -h[c]
@@ -279,31 +311,51 @@ def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
             g[c] += G[c, d] * w[d]
         if w[c] > 0 and g[c] > level:
             level = g[c]
-    violated = False
+    entering = -1
     for c in range(a):
-        if not w[c] > 0 and g[c] < level - tolerance:
-            violated = True
-    if violated:
-        best = np.inf
-        for code in range(1, 1 << a):  # every subset
-            _on_plane(G, h, a, code, trial, L, vectors, sel)
-            feasible = True
-            f = 0.0
-            for c in range(a):
-                feasible &= trial[c] >= -1e-9
-                q = -2.0 * h[c]
-                for d in range(a):
-                    q += G[c, d] * trial[d]
-                f += q * trial[c]
-            if feasible and f < best:
-                best = f
-                w[:a] = trial[:a]
-    total = 0.0
-    for c in range(a):
-        w[c] = max(w[c], 0.0)
-        total += w[c]
-    for c in range(a):
-        w[c] /= total
+        if not w[c] > 0 and g[c] < level - tolerance and (entering < 0 or g[c] < g[entering]):
+            entering = c
+    return entering
+
+
+@numba.njit(cache=True, nogil=True)
+def _descend(G, h, a, active, w, trial, L, vectors, sel):  # pragma: no cover - compiled
+    """Move the feasible ``w`` toward the optimum on the plane of the ``active`` slots, stopping where a
+    weight reaches zero (that slot leaves the set) and going on from there; returns the final set."""
+    for _ in range(a):
+        _on_plane(G, h, a, active, trial, L, vectors, sel)
+        step, blocking = 1.0, -1
+        for c in range(a):
+            if (active >> c) & 1 and trial[c] < 0.0 and w[c] - trial[c] > 0.0:
+                ratio = w[c] / (w[c] - trial[c])
+                if ratio < step:
+                    step, blocking = ratio, c
+        for c in range(a):
+            w[c] += step * (trial[c] - w[c])
+        if blocking < 0:
+            break
+        w[blocking] = 0.0
+        active &= ~(1 << blocking)
+    return active
+
+
+@numba.njit(cache=True, nogil=True)
+def _best_subset(G, h, a, w, trial, L, vectors, sel):  # pragma: no cover - compiled
+    """``w[:a]``: the best non-negative optimum on the plane over every subset of the slots."""
+    best = np.inf
+    for code in range(1, 1 << a):
+        _on_plane(G, h, a, code, trial, L, vectors, sel)
+        feasible = True
+        f = 0.0
+        for c in range(a):
+            feasible &= trial[c] >= -1e-9
+            q = -2.0 * h[c]
+            for d in range(a):
+                q += G[c, d] * trial[d]
+            f += q * trial[c]
+        if feasible and f < best:
+            best = f
+            w[:a] = trial[:a]
 
 
 @numba.njit(cache=True, nogil=True)
