@@ -16,7 +16,7 @@ from .hierarchy import bone_hierarchy
 from .newton import newton_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
-from .weights import MAX_INFLUENCES, chosen_influences, diffused_weights, refine_weights, top_influences
+from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, rechosen_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
@@ -39,7 +39,7 @@ update."""
 
 INFLUENCE_REACH = 4
 """How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
-the bones that carry a vertex (:func:`kinskel.rig.weights.chosen_influences`)."""
+the bones that carry a vertex (:func:`kinskel.rig.weights.rechosen_weights`)."""
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -463,9 +463,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
-            indices, prior = chosen_influences(rest, tracks, transforms, candidates, kept, ridge=ridge)
-        weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
-                                          tracks=tracks, moments=True)
+            indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge)
+        else:
+            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                              tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
 
 

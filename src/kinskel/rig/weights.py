@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from .motion import add_moments, dot, moments_layout, track_rows
 
 __all__ = ["averaging_operator", "diffused_weights", "top_influences", "refine_weights", "fitted_influences",
-           "chosen_influences", "MAX_INFLUENCES"]
+           "chosen_influences", "rechosen_weights", "MAX_INFLUENCES"]
 
 MAX_INFLUENCES = 4
 
@@ -104,16 +104,26 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
     T, K = transforms.shape[:2]
     if tracks is None:
         tracks = track_rows(frames)
-    # the bones' rows laid out (K, 4, T * 3): column f of every bone's 3 x 4 matrices, over the frames
-    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2), dtype=np.float64).reshape(K, 4, 3 * T)
-    diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if n else 1.0
-    mu = ridge * T * diagonal ** 2 + 1e-300
+    bones = _bone_rows(transforms)
+    mu = _ridge_scale(rest, T, ridge)
     out = np.zeros((n, k))
     Q, A = np.zeros((K, K, 4, 4) if moments else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if moments else (0, 4, 3 * T))
     _refine_blocks(rest, np.ascontiguousarray(tracks, dtype=np.float64), bones, _bone_products(bones),
                    np.ascontiguousarray(indices, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
                    mu, out, Q, A, BLOCKS)
     return (out, (Q, moments_layout(A))) if moments else out
+
+
+def _bone_rows(transforms: np.ndarray) -> np.ndarray:
+    """(K, 4, T * 3) the bones' rows: column f of every bone's 3 x 4 matrices (T, K, 4, 4), over the frames."""
+    T, K = transforms.shape[:2]
+    return np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2), dtype=np.float64).reshape(K, 4, 3 * T)
+
+
+def _ridge_scale(rest: np.ndarray, T: int, ridge: float) -> float:
+    """The weight fit's ``mu = ridge * T * d^2``, ``d`` the diagonal of the ``rest`` points (n, 3)."""
+    diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if len(rest) else 1.0
+    return ridge * T * diagonal ** 2 + 1e-300
 
 
 BLOCKS = 8
@@ -153,50 +163,68 @@ def _bone_products(bones):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def _refine_rows(rest, tracks, bones, S, indices, prior, mu, out, Q, A):  # pragma: no cover - compiled
-    """:func:`refine_weights` of every vertex: its normal equations on the allowed slots (prior > 0),
-    regularised as ``G + (mu + 1e-12 tr G / k) I``, ``h + mu w0``, and their simplex least squares;
-    with non-empty ``Q``, ``A`` (K, 4, T * 3), the moments of the new weights are added to them."""
+    """:func:`refine_weights` of every vertex (:func:`_fit_row`, its ``sum_t y . M_j p`` by a pass over
+    the frames); with non-empty ``Q``, ``A`` (K, 4, T * 3), the moments of the new weights are added."""
     n, k = indices.shape
-    G = np.empty((k, k))
-    h = np.empty(k)
-    w = np.empty(k)
+    work = _row_work(k)
+    fit = np.empty(k)
     u = np.empty(bones.shape[2])
-    slots = np.empty(k, np.int64)
-    work = _qp_work(k)
     p = np.ones(4)
     for i in range(n):
-        a = 0
-        for c in range(k):
-            if prior[i, c] > 0:
-                slots[a] = c
-                a += 1
         p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
         track = tracks[i]
+        allowed = 0
         for c in range(k):
-            out[i, c] = 0.0
-        if a <= 1:  # one influence (or none): nothing to fit
-            if a == 1:
-                out[i, slots[0]] = 1.0
-        else:
-            trace = 0.0
-            for c in range(k):  # the trace over all k slots, as the regularisation's scale
-                trace += _quadratic(S[indices[i, c], indices[i, c]], p)
-            for c in range(a):
-                jc = indices[i, slots[c]]
-                for d in range(c, a):
-                    G[c, d] = G[d, c] = _quadratic(S[jc, indices[i, slots[d]]], p)
-                M = bones[jc]
+            allowed += prior[i, c] > 0
+        for c in range(k):
+            if allowed > 1 and prior[i, c] > 0:  # one influence (or none) has nothing to fit
+                M = bones[indices[i, c]]
                 for q in range(len(u)):  # M_j(t) p_i over the frames
                     u[q] = M[0, q] * p[0] + M[1, q] * p[1] + M[2, q] * p[2] + M[3, q]
-                h[c] = dot(u, track) + mu * prior[i, slots[c]]
-            reg = mu + 1e-12 * trace / k
-            for c in range(a):
-                G[c, c] += reg
-            _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, work)
-            for c in range(a):
-                out[i, slots[c]] = w[c]
+                fit[c] = dot(u, track)
+        _fit_row(p, S, indices[i], prior[i], fit, mu, out[i], work)
         if len(Q):
             add_moments(Q, A, p, track, indices[i], out[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_work(k):  # pragma: no cover - compiled
+    """Scratch arrays of :func:`_fit_row` for up to ``k`` slots."""
+    return np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k, np.int64), _qp_work(k)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fit_row(p, S, indices, prior, fit, mu, out, work):  # pragma: no cover - compiled
+    """``out`` (k,): one vertex's weights (homogeneous rest point ``p``) on the slots of positive ``prior``
+    (k,): its normal equations ``G[c, d] = p^T S[j_c, j_d] p``, ``h = fit + mu w0`` (``fit[c] = sum_t
+    y(t) . M_{j_c}(t) p``, read on those slots only), regularised as ``G + (mu + 1e-12 tr G / k) I``,
+    and their simplex least squares; ``work``: :func:`_row_work`."""
+    G, h, w, slots, qp = work
+    k = len(indices)
+    a = 0
+    for c in range(k):
+        out[c] = 0.0
+        if prior[c] > 0:
+            slots[a] = c
+            a += 1
+    if a <= 1:
+        if a == 1:
+            out[slots[0]] = 1.0
+        return
+    trace = 0.0
+    for c in range(k):  # the trace over all k slots, as the regularisation's scale
+        trace += _quadratic(S[indices[c], indices[c]], p)
+    for c in range(a):
+        jc = indices[slots[c]]
+        for d in range(c, a):
+            G[c, d] = G[d, c] = _quadratic(S[jc, indices[slots[d]]], p)
+        h[c] = fit[slots[c]] + mu * prior[slots[c]]
+    reg = mu + 1e-12 * trace / k
+    for c in range(a):
+        G[c, c] += reg
+    _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, qp)
+    for c in range(a):
+        out[slots[c]] = w[c]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -426,32 +454,15 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights (> 0 on
     every allowed slot, summing to 1; 0 on unused slots)
     """
-    n, K = candidates.shape
-    T = transforms.shape[0]
-    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2)).reshape(K, 4, 3 * T)
-    rest_h = np.append(np.asarray(rest, dtype=np.float64), np.ones((n, 1)), axis=1)
-    # sum_t |M_j p_i - y_i|^2 less the vertex's constant sum_t |y_i|^2: p^T S_jj p - 2 y_i . (M_j p_i),
-    # one product with the tracks instead of (n, K, 3 T) skinned positions
-    carried = (tracks @ bones.reshape(4 * K, 3 * T).T).reshape(n, K, 4)
-    S = np.einsum("jfq,jgq->jfg", bones, bones)
-    cost = np.einsum("nf,jfg,ng->nj", rest_h, S, rest_h) - 2.0 * np.einsum("njf,nf->nj", carried, rest_h)
-    cost = np.where(candidates > 0, cost, np.inf)
-    kept_indices, kept_prior = kept
-    rows = np.repeat(np.arange(n), kept_indices.shape[1])
-    cost[rows[kept_prior.ravel() > 0], kept_indices.ravel()[kept_prior.ravel() > 0]] = -np.inf
-    k_used = min(k, K)
-    indices = np.argsort(cost, axis=1, kind="stable")[:, :k_used]
-    allowed = np.take_along_axis(cost, indices, axis=1) < np.inf
-    prior = np.where(allowed, np.maximum(np.take_along_axis(candidates, indices, axis=1), 1e-6), 0.0)
-    prior /= prior.sum(axis=1, keepdims=True)
-    if k_used < k:
-        indices = np.concatenate([indices, np.zeros((n, k - k_used), np.int64)], axis=1)
-        prior = np.concatenate([prior, np.zeros((n, k - k_used))], axis=1)
-    return indices.astype(np.int64), prior
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 0, 0.0)[:2]
 
 
 OFFERED = 2
 """How many times the ``k`` influences a vertex keeps :func:`chosen_influences` offers to the weight fit."""
+
+CHUNK = 16384
+"""Vertices per product of the tracks with all bones' rows (:func:`rechosen_weights`): it bounds the
+memory of the (CHUNK, 4 K) products."""
 
 
 def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
@@ -476,10 +487,152 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights, the wide
     fit's weights (> 0 on every allowed slot, summing to 1; 0 on unused slots)
     """
-    offered, offered_prior = fitted_influences(rest, tracks, transforms, candidates, kept, OFFERED * k)
-    wide = refine_weights(rest, None, transforms, offered, offered_prior, ridge=ridge, tracks=tracks)
-    best = np.argsort(-wide, axis=1, kind="stable")[:, :k]
-    indices = np.take_along_axis(offered, best, axis=1)
-    allowed = np.take_along_axis(offered_prior, best, axis=1) > 0
-    prior = np.where(allowed, np.maximum(np.take_along_axis(wide, best, axis=1), 1e-6), 0.0)
-    return indices, prior / prior.sum(axis=1, keepdims=True)
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 1, ridge)[:2]
+
+
+def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
+                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8):
+    """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
+    the vertices: the products of every vertex's track with every bone's rows (one matrix product per
+    :data:`CHUNK` vertices) give the costs of the choice and the right-hand sides of both weight fits,
+    so the fits cost no pass over the frames, and the moments are added as the vertex is done.
+
+    Parameters
+    ----------
+    as for :func:`chosen_influences`
+
+    Returns
+    -------
+    indices, prior, weights : (n, k) the influences, their prior (the wide fit's weights) and the fitted
+    weights; (Q, A) their :func:`kinskel.rig.motion.skinning_moments`
+    """
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge)
+
+
+def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float):
+    """The influences offered (``stage`` 0, ``k`` of them), chosen by the wide fit (1), or chosen and
+    fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A))."""
+    rest = np.ascontiguousarray(rest, dtype=np.float64)
+    tracks = np.ascontiguousarray(tracks, dtype=np.float64)
+    n, K = candidates.shape
+    T = transforms.shape[0]
+    bones = _bone_rows(transforms)
+    S = _bone_products(bones)
+    rows = bones.reshape(4 * K, 3 * T).T.copy()
+    kept_indices = np.ascontiguousarray(kept[0], dtype=np.int64)
+    kept_prior = np.ascontiguousarray(kept[1], dtype=np.float64)
+    candidates = np.ascontiguousarray(candidates, dtype=np.float64)
+    indices, prior, weights = np.zeros((n, k), np.int64), np.zeros((n, k)), np.zeros((n, k))
+    Q, A = np.zeros((K, K, 4, 4) if stage == 2 else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if stage == 2 else (0, 4, 3 * T))
+    mu = _ridge_scale(rest, T, ridge)
+    for lo in range(0, n, CHUNK):  # the moments summed chunk by chunk, each in fixed blocks: the same on any machine
+        part = slice(lo, min(n, lo + CHUNK))
+        carried = (tracks[part] @ rows).reshape(-1, K, 4)
+        _rechosen_blocks(rest[part], tracks[part], carried, S, candidates[part], kept_indices[part], kept_prior[part],
+                         mu, stage, OFFERED * k if stage else k, indices[part], prior[part], weights[part], Q, A,
+                         BLOCKS)
+    if stage < 2:
+        return indices, prior
+    return indices, prior, weights, (Q, moments_layout(A))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _rechosen_blocks(rest, tracks, carried, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+                     weights, Q, A, blocks):  # pragma: no cover - compiled
+    """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
+    in its own buffer, then summed in block order."""
+    n = len(rest)
+    Qb = np.zeros((blocks,) + Q.shape)
+    Ab = np.zeros((blocks,) + A.shape)
+    for b in numba.prange(blocks):
+        lo, hi = b * n // blocks, (b + 1) * n // blocks
+        _rechosen_rows(rest[lo:hi], tracks[lo:hi], carried[lo:hi], S, candidates[lo:hi], kept_indices[lo:hi],
+                       kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b])
+    for b in range(blocks):
+        Q += Qb[b]
+        A += Ab[b]
+
+
+@numba.njit(cache=True, nogil=True)
+def _rechosen_rows(rest, tracks, carried, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+                   weights, Q, A):  # pragma: no cover - compiled
+    """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from ``carried`` (n, K, 4)
+    the products of the tracks with the bones' rows); for ``stage`` >= 1 their wide fit and its ``k``
+    largest kept (prior: its weights); for ``stage`` 2 the fit on those and their moments."""
+    n, k = indices.shape
+    K = S.shape[0]
+    offered, offered_prior = np.empty(m, np.int64), np.empty(m)
+    wide, fit, fit_kept = np.empty(m), np.empty(m), np.empty(k)
+    cost, taken, picked = np.empty(K), np.empty(K, np.bool_), np.empty(m, np.bool_)
+    work = _row_work(m)
+    p = np.ones(4)
+    for i in range(n):
+        p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
+        _offer_row(p, carried[i], S, candidates[i], kept_indices[i], kept_prior[i], cost, taken, offered, offered_prior)
+        if stage == 0:
+            indices[i, :] = offered
+            prior[i, :] = offered_prior
+            continue
+        for c in range(m):
+            j = offered[c]
+            fit[c] = carried[i, j, 0] * p[0] + carried[i, j, 1] * p[1] + carried[i, j, 2] * p[2] + carried[i, j, 3]
+        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work)
+        _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
+        if stage == 2:
+            _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
+            add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _offer_row(p, carried, S, candidates, kept_indices, kept_prior, cost, taken, indices, prior):  # pragma: no cover
+    """One vertex's :func:`fitted_influences` (``len(indices)`` of them): the kept bones first, then the
+    candidates of least ``p^T S_jj p - 2 carried_j . p``, each in bone order among equals (a stable sort);
+    ``cost``, ``taken`` (K,) scratch."""
+    K = len(candidates)
+    for j in range(K):
+        taken[j] = False
+        cost[j] = np.inf
+        if candidates[j] > 0:
+            cost[j] = _quadratic(S[j, j], p) - 2.0 * (carried[j, 0] * p[0] + carried[j, 1] * p[1] +
+                                                     carried[j, 2] * p[2] + carried[j, 3])
+    for c in range(len(kept_indices)):
+        if kept_prior[c] > 0:
+            cost[kept_indices[c]] = -np.inf
+    total = 0.0
+    for s in range(len(indices)):
+        indices[s], prior[s] = 0, 0.0  # fewer bones than slots: zero weights on bone 0
+        if s >= K:
+            continue
+        best = -1
+        for j in range(K):
+            if not taken[j] and (best < 0 or cost[j] < cost[best]):
+                best = j
+        taken[best] = True
+        indices[s] = best
+        if cost[best] < np.inf:
+            prior[s] = max(candidates[best], 1e-6)
+            total += prior[s]
+    for s in range(len(indices)):
+        prior[s] /= max(total, 1e-300)
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_largest(wide, offered, offered_prior, fit, taken, indices, prior, fit_kept):  # pragma: no cover
+    """The ``len(indices)`` offered slots of largest ``wide`` weight (slot order among equals, a stable
+    sort): their bones, their prior (the weight, at least 1e-6 on an allowed slot, normalised) and ``fit``;
+    ``taken`` (m,) scratch."""
+    m = len(wide)
+    for c in range(m):
+        taken[c] = False
+    total = 0.0
+    for s in range(len(indices)):
+        best = -1
+        for c in range(m):
+            if not taken[c] and (best < 0 or wide[c] > wide[best]):
+                best = c
+        taken[best] = True
+        indices[s], fit_kept[s] = offered[best], fit[best]
+        prior[s] = max(wide[best], 1e-6) if offered_prior[best] > 0 else 0.0
+        total += prior[s]
+    for s in range(len(indices)):
+        prior[s] /= total
