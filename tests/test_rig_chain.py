@@ -124,9 +124,10 @@ def test_gauss_newton_system_is_the_skinned_vertices_own_and_its_solve_exact():
     M = np.ascontiguousarray(transforms[1, :, :3, :])
     centres = np.empty((K, 3))
     newton._pivot_positions(M, parents, pivots, centres)
-    H, g = np.empty((P, P)), np.empty(P)
-    newton._normal_equations(M, Q, np.ascontiguousarray(A[:, 1]), centres, nptr, near, parents, order, H, g,
-                             np.empty((K, K, 16)), np.empty((K, 12)))
+    H, g = np.zeros((P, P)), np.empty(P)
+    rptr, reach = chain.ragged_rows(newton.reach_matrix(parents, coupled))
+    newton._normal_equations(M, Q, np.ascontiguousarray(A[:, 1]), centres, nptr, near, rptr, reach, parents, order,
+                             H, g, np.full((K, K, 16), np.nan), np.empty((K, 12)))
 
     def skinned(theta):
         moved = M.copy()

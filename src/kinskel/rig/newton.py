@@ -73,11 +73,12 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     order = np.asarray(order, dtype=np.int64)
     parents = np.asarray(parents, dtype=np.int64)
     perm, first = solve_order(parents, coupled)
+    rptr, reach = ragged_rows(reach_matrix(parents, coupled))
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
     _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
                    np.ascontiguousarray(yy, dtype=np.float64), order, parents,
-                   np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, mptr, members, perm, first,
+                   np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, rptr, reach, mptr, members, perm, first,
                    int(steps), float(tolerance), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
@@ -85,8 +86,8 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr, members, perm, first, steps,
-                   tolerance, objective):  # pragma: no cover - compiled
+def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr, reach, mptr, members, perm, first,
+                   steps, tolerance, objective):  # pragma: no cover - compiled
     """:func:`newton_chain` frame by frame in parallel (frame t reads and writes only ``M[t]``)."""
     K = M.shape[1]
     P = 3 * K + 3
@@ -95,17 +96,18 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr
         f = _objective(Mt, Qc, Ac[:, t], 0.0, nptr, near)
         lam = 1e-6
         accepted = 0
-        H, g, L = np.empty((P, P)), np.empty(P), np.zeros((P, P))
+        H, g, L = np.zeros((P, P)), np.empty(P), np.zeros((P, P))  # H's blocks of uncoupled joints stay 0
         Z, Y = np.empty((K, K, 16)), np.empty((K, 12))
         centres = np.empty((K, 3))
         moved = True
         scale = 0.0
+        residual, fresh = 0.0, False
         for _ in range(4 * steps):  # tries, rejected ones included
             if accepted >= steps:
                 break
             if moved:  # a rejected step leaves the frame, and its normal equations, as they were
                 _pivot_positions(Mt, parents, pivots, centres)
-                _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, parents, order, H, g, Z, Y)
+                _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, rptr, reach, parents, order, H, g, Z, Y)
                 scale = 0.0
                 for p in range(P):
                     scale = max(scale, H[p, p])
@@ -122,13 +124,15 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, mptr
                 moved = True
                 lam = max(lam / 3.0, 1e-9)
                 # converged when a step gains little of what is left to explain, the frame's residual
-                if gain <= tolerance * _objective(Mt, Q, A[:, t], yy[t], nptr, near):
+                residual, fresh = _objective(Mt, Q, A[:, t], yy[t], nptr, near), True
+                if gain <= tolerance * residual:
                     break
             else:
                 lam *= 10.0
                 if lam > 1e6:
                     break
-        objective[t] = _objective(Mt, Q, A[:, t], yy[t], nptr, near)
+        # the frame's residual as it is (a rejected step leaves the one of the last accepted step)
+        objective[t] = residual if fresh else _objective(Mt, Q, A[:, t], yy[t], nptr, near)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -163,9 +167,8 @@ def _bone_gradients(M, Q, A, nptr, near, Y):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True)
 def _pair_moments(M, Q, nptr, near, Z):  # pragma: no cover - compiled
     """``Z`` (K, K, 16): for every pair of bones sharing vertices, ``[M_k q M_l^T (row-major 9), M_k q e4,
-    M_l q^T e4, q_33]`` with ``q = Q_kl``; zero elsewhere. Computed for ``k <= l`` and mirrored (``Q_lk =
-    Q_kl^T``)."""
-    Z[:, :, :] = 0.0
+    M_l q^T e4, q_33]`` with ``q = Q_kl`` (the other entries are left as they are). Computed for ``k <= l``
+    and mirrored (``Q_lk = Q_kl^T``)."""
     qM = np.empty((4, 3))
     for k in range(M.shape[0]):
         for m in range(nptr[k], nptr[k + 1]):
@@ -192,42 +195,50 @@ def _pair_moments(M, Q, nptr, near, Z):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _subtree_sums(Z, Y, parents, order):  # pragma: no cover - compiled
+def _subtree_sums(Z, Y, parents, order, rptr, reach):  # pragma: no cover - compiled
     """Sum ``Z`` (K, K, 16) over the subtrees of both bones and ``Y`` (K, 12) over the subtree, in place,
-    leaves first: afterwards ``Z[a, b] = sum_{k in S(a), l in S(b)} Z_kl``."""
-    K = Z.shape[0]
-    for r in range(K - 1, -1, -1):
+    leaves first: afterwards ``Z[a, b] = sum_{k in S(a), l in S(b)} Z_kl``. Only the pairs of
+    :func:`reach_matrix` (rows ``reach[rptr[a]:rptr[a + 1]]``) can be non-zero, in the partial sums too
+    (a bone reaches what the bones below it reach), so only they are summed."""
+    for r in range(len(order) - 1, -1, -1):
         k = order[r]
         p = parents[k]
         if p < 0:
             continue
         for e in range(Y.shape[1]):
             Y[p, e] += Y[k, e]
-        for l in range(K):
+        for m in range(rptr[k], rptr[k + 1]):
+            l = reach[m]
             for e in range(16):
                 Z[p, l, e] += Z[k, l, e]
-    for r in range(K - 1, -1, -1):
+    for r in range(len(order) - 1, -1, -1):
         l = order[r]
         p = parents[l]
         if p < 0:
             continue
-        for k in range(K):
+        for m in range(rptr[l], rptr[l + 1]):  # the pattern is symmetric: row l's columns are column l's rows
+            k = reach[m]
             for e in range(16):
                 Z[k, p, e] += Z[k, l, e]
 
 
 @numba.njit(cache=True, nogil=True)
-def _normal_equations(M, Q, A, c, nptr, near, parents, order, H, g, Z, Y):  # pragma: no cover - compiled
+def _normal_equations(M, Q, A, c, nptr, near, rptr, reach, parents, order, H, g, Z, Y):  # pragma: no cover
     """The gradient ``g`` (3K+3,) and Gauss-Newton matrix ``H`` of the frame's objective in the turns of
     every joint about its pivot ``c`` (K, 3) and the root's shift (module docstring). The sums over the
     bones below each joint are taken once over the tree (:func:`_subtree_sums`), so the block of joints
     (a, b) is ``tr(X) I - X^T`` with ``X = P - u c_b^T - c_a w^T + s c_a c_b^T`` of the subtree sums
-    ``[P, u, w, s]`` of :func:`_pair_moments`; ``Z`` (K, K, 16) and ``Y`` (K, 12) are workspace."""
+    ``[P, u, w, s]`` of :func:`_pair_moments`. Only the blocks of the joints that :func:`reach_matrix`
+    couples (``rptr``, ``reach``) are written: ``H`` must be zero elsewhere. ``Z`` (K, K, 16) and ``Y``
+    (K, 12) are workspace."""
     K = M.shape[0]
     s0 = 3 * K
+    for a in range(K):
+        for m in range(rptr[a], rptr[a + 1]):
+            Z[a, reach[m], :] = 0.0
     _bone_gradients(M, Q, A, nptr, near, Y)
     _pair_moments(M, Q, nptr, near, Z)
-    _subtree_sums(Z, Y, parents, order)
+    _subtree_sums(Z, Y, parents, order, rptr, reach)
     root = order[0]
     X = np.empty((3, 3))
     for a in range(K):
@@ -240,7 +251,10 @@ def _normal_equations(M, Q, A, c, nptr, near, parents, order, H, g, Z, Y):  # pr
         H[3 * a, s0], H[3 * a, s0 + 1], H[3 * a, s0 + 2] = 0.0, -z2, z1
         H[3 * a + 1, s0], H[3 * a + 1, s0 + 1], H[3 * a + 1, s0 + 2] = z2, 0.0, -z0
         H[3 * a + 2, s0], H[3 * a + 2, s0 + 1], H[3 * a + 2, s0 + 2] = -z1, z0, 0.0
-        for b in range(a, K):  # the upper blocks, mirrored
+        for m in range(rptr[a], rptr[a + 1]):  # the upper blocks, mirrored
+            b = reach[m]
+            if b < a:
+                continue
             z = Z[a, b]
             for e in range(3):
                 for f in range(3):
@@ -258,6 +272,14 @@ def _normal_equations(M, Q, A, c, nptr, near, parents, order, H, g, Z, Y):  # pr
     for p in range(s0):  # the shift's blocks mirrored
         for e in range(3):
             H[s0 + e, p] = H[p, s0 + e]
+
+
+def reach_matrix(parents: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """(K, K) bool: joints a and b couple in the Gauss-Newton matrix, some bone below a sharing vertices
+    with some bone below b (``near`` (K, K) bool, with the diagonal); symmetric, and a joint reaches
+    what the joints below it reach."""
+    below = subtree_matrix(parents).astype(np.int64)  # integer products: no BLAS threads for a pattern
+    return (below @ np.asarray(near, dtype=np.int64) @ below.T) > 0
 
 
 def postorder(parents: np.ndarray) -> np.ndarray:
@@ -295,9 +317,8 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
         may be non-zero
     """
     K = len(parents)
-    below = subtree_matrix(parents).astype(np.int64)  # integer products: no BLAS threads for a pattern
     coupled = np.ones((K + 1, K + 1), dtype=bool)
-    coupled[:K, :K] = (below @ np.asarray(near, dtype=np.int64) @ below.T) > 0
+    coupled[:K, :K] = reach_matrix(parents, near)
     blocks = np.append(postorder(parents), K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
