@@ -22,6 +22,8 @@ is kept only when it lowers the objective (else the damping grows), so the fit n
 
 from __future__ import annotations
 
+import functools
+
 import numba
 import numpy as np
 
@@ -66,14 +68,10 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     Qc = np.array(Q, dtype=np.float64)
     Qc[np.arange(K), np.arange(K)] += own_Q
     Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
-    below = subtree_matrix(parents)
-    coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
-    nptr, near = ragged_rows(coupled)
-    mptr, members = ragged_rows(below)
     order = np.asarray(order, dtype=np.int64)
     parents = np.asarray(parents, dtype=np.int64)
-    perm, first = solve_order(parents, coupled)
-    rptr, reach = ragged_rows(reach_matrix(parents, coupled))
+    coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    (nptr, near), (mptr, members), (rptr, reach), (perm, first) = _structure(parents.tobytes(), coupled.tobytes(), K)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
     _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
@@ -83,6 +81,20 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
+
+
+@functools.lru_cache(maxsize=4)
+def _structure(parents: bytes, coupled: bytes, K: int) -> tuple:
+    """The ragged rows of the bones that share vertices, of every bone's subtree and of the joints that
+    couple (:func:`reach_matrix`), and :func:`solve_order`, of a tree and coupling given as the bytes of
+    ``parents`` (K,) int64 and ``coupled`` (K, K) bool. Kept for the next calls: the chain fit's rotations
+    and pivots alternate on the same moments (the same coupling) four times per round, and this costs a
+    tenth of a Gauss-Newton pass on the Horse. The arrays are shared: read them only."""
+    parents_ = np.frombuffer(parents, dtype=np.int64)
+    coupled_ = np.frombuffer(coupled, dtype=bool).reshape(K, K)
+    reach = reach_matrix(parents_, coupled_)
+    return (ragged_rows(coupled_), ragged_rows(subtree_matrix(parents_)), ragged_rows(reach),
+            solve_order(parents_, coupled_, reach))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -298,7 +310,8 @@ def postorder(parents: np.ndarray) -> np.ndarray:
     return np.asarray(visit[::-1], dtype=np.int64)
 
 
-def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """The order in which :func:`_damped_solve` factors :func:`_normal_equations`' matrix, and its envelope.
 
     Joints a and b couple only when some bone below a shares vertices with some bone below b. With every
@@ -309,6 +322,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
     Parameters
     ----------
     parents : (K,) the hierarchy; near : (K, K) bool, the bones that share vertices (and the diagonal)
+    reach : (K, K) bool, optional, :func:`reach_matrix` of them when already computed
 
     Returns
     -------
@@ -318,7 +332,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.n
     """
     K = len(parents)
     coupled = np.ones((K + 1, K + 1), dtype=bool)
-    coupled[:K, :K] = reach_matrix(parents, near)
+    coupled[:K, :K] = reach_matrix(parents, near) if reach is None else reach
     blocks = np.append(postorder(parents), K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
