@@ -97,54 +97,73 @@ def _structure(parents: bytes, coupled: bytes, K: int) -> tuple:
             solve_order(parents_, coupled_, reach))
 
 
+FRAME_GROUPS = 16
+"""The frames are fitted in this many groups in parallel, each group with one workspace (allocating and
+zeroing the (3K+3)^2 matrices for every frame cost a tenth of a pass on the Horse); the frames are
+independent, so the result does not depend on it."""
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr, reach, mptr, members, perm, first,
                    steps, tolerance, objective):  # pragma: no cover - compiled
-    """:func:`newton_chain` frame by frame in parallel (frame t reads and writes only ``M[t]``)."""
-    K = M.shape[1]
+    """:func:`newton_chain` frame by frame (:func:`_newton_frame`), groups of frames in parallel (frame t
+    reads and writes only ``M[t]``); ``objective[t]`` gets frame t's skinning residual."""
+    T, K = M.shape[:2]
     P = 3 * K + 3
-    for t in numba.prange(M.shape[0]):
-        Mt = M[t]
-        f = _objective(Mt, Qc, Ac[:, t], 0.0, nptr, near)
-        lam = 1e-6
-        accepted = 0
-        H, g, L = np.zeros((P, P)), np.empty(P), np.zeros((P, P))  # H's blocks of uncoupled joints stay 0
-        Z, Y = np.empty((K, K, 16)), np.empty((K, 12))
-        centres = np.empty((K, 3))
-        moved = True
-        scale = 0.0
-        residual, fresh = 0.0, False
-        for _ in range(4 * steps):  # tries, rejected ones included
-            if accepted >= steps:
+    groups = min(T, FRAME_GROUPS)
+    for b in numba.prange(groups):
+        # H's blocks of uncoupled joints are never written: they stay 0 from frame to frame
+        work = (np.zeros((P, P)), np.empty(P), np.zeros((P, P)), np.empty((K, K, 16)), np.empty((K, 12)),
+                np.empty((K, 3)))
+        for t in range(b * T // groups, (b + 1) * T // groups):
+            objective[t] = _newton_frame(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], order, parents, pivots, nptr, near,
+                                         rptr, reach, mptr, members, perm, first, steps, tolerance, work)
+
+
+@numba.njit(cache=True, nogil=True)
+def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr, reach, mptr, members, perm, first,
+                  steps, tolerance, work):  # pragma: no cover - compiled
+    """One frame's damped Gauss-Newton steps on its rows ``Mt`` (K, 3, 4), in place; returns its skinning
+    residual. ``work``: H, g, L, Z, Y, centres (see :func:`_newton_frames`)."""
+    H, g, L, Z, Y, centres = work
+    P = len(g)
+    f = _objective(Mt, Qc, Ac, 0.0, nptr, near)
+    lam = 1e-6
+    accepted = 0
+    moved = True
+    scale = 0.0
+    residual, fresh = 0.0, False
+    for _ in range(4 * steps):  # tries, rejected ones included
+        if accepted >= steps:
+            break
+        if moved:  # a rejected step leaves the frame, and its normal equations, as they were
+            _pivot_positions(Mt, parents, pivots, centres)
+            _normal_equations(Mt, Qc, Ac, centres, nptr, near, rptr, reach, parents, order, H, g, Z, Y)
+            scale = 0.0
+            for p in range(P):
+                scale = max(scale, H[p, p])
+        moved = False
+        trial = Mt.copy()
+        theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
+        _apply_step(trial, theta, order, parents, centres, mptr, members)
+        f_new = _objective(trial, Qc, Ac, 0.0, nptr, near)
+        if f_new < f:
+            gain = f - f_new
+            Mt[:, :, :] = trial
+            f = f_new
+            accepted += 1
+            moved = True
+            lam = max(lam / 3.0, 1e-9)
+            # converged when a step gains little of what is left to explain, the frame's residual
+            residual, fresh = _objective(Mt, Q, A, yy, nptr, near), True
+            if gain <= tolerance * residual:
                 break
-            if moved:  # a rejected step leaves the frame, and its normal equations, as they were
-                _pivot_positions(Mt, parents, pivots, centres)
-                _normal_equations(Mt, Qc, Ac[:, t], centres, nptr, near, rptr, reach, parents, order, H, g, Z, Y)
-                scale = 0.0
-                for p in range(P):
-                    scale = max(scale, H[p, p])
-            moved = False
-            trial = Mt.copy()
-            theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
-            _apply_step(trial, theta, order, parents, centres, mptr, members)
-            f_new = _objective(trial, Qc, Ac[:, t], 0.0, nptr, near)
-            if f_new < f:
-                gain = f - f_new
-                Mt[:, :, :] = trial
-                f = f_new
-                accepted += 1
-                moved = True
-                lam = max(lam / 3.0, 1e-9)
-                # converged when a step gains little of what is left to explain, the frame's residual
-                residual, fresh = _objective(Mt, Q, A[:, t], yy[t], nptr, near), True
-                if gain <= tolerance * residual:
-                    break
-            else:
-                lam *= 10.0
-                if lam > 1e6:
-                    break
-        # the frame's residual as it is (a rejected step leaves the one of the last accepted step)
-        objective[t] = residual if fresh else _objective(Mt, Q, A[:, t], yy[t], nptr, near)
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    # the frame's residual as it is (a rejected step leaves the one of the last accepted step)
+    return residual if fresh else _objective(Mt, Q, A, yy, nptr, near)
 
 
 @numba.njit(cache=True, nogil=True)
