@@ -137,13 +137,18 @@ def _refine_blocks(rest, tracks, bones, S, indices, prior, mu, out, Q, A, blocks
     """:func:`_refine_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order."""
     n = len(rest)
-    Qb = np.zeros((blocks,) + Q.shape)
-    Ab = np.zeros((blocks,) + A.shape)
+    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _refine_rows(rest[lo:hi], tracks[lo:hi], bones, S, indices[lo:hi], prior[lo:hi], mu, out[lo:hi],
                      Qb[b], Ab[b])
-    for b in range(blocks):
+    _add_blocks(Q, A, Qb, Ab)
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_blocks(Q, A, Qb, Ab):  # pragma: no cover - compiled
+    """Add the blocks' moments ``Qb``, ``Ab`` to ``Q``, ``A``, in block order."""
+    for b in range(len(Qb)):
         Q += Qb[b]
         A += Ab[b]
 
@@ -542,15 +547,12 @@ def _rechosen_blocks(rest, tracks, carried, S, candidates, kept_indices, kept_pr
     """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order."""
     n = len(rest)
-    Qb = np.zeros((blocks,) + Q.shape)
-    Ab = np.zeros((blocks,) + A.shape)
+    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], carried[lo:hi], S, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b])
-    for b in range(blocks):
-        Q += Qb[b]
-        A += Ab[b]
+    _add_blocks(Q, A, Qb, Ab)
 
 
 @numba.njit(cache=True, nogil=True)
