@@ -465,9 +465,9 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
 OFFERED = 2
 """How many times the ``k`` influences a vertex keeps :func:`chosen_influences` offers to the weight fit."""
 
-CHUNK = 16384
-"""Vertices per product of the tracks with all bones' rows (:func:`rechosen_weights`): it bounds the
-memory of the (CHUNK, 4 K) products."""
+GROUP = 64
+"""Vertices per product of their tracks with all bones' rows in :func:`rechosen_weights` (a (GROUP, 4 K)
+block, in cache while its vertices are fitted)."""
 
 
 def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
@@ -498,9 +498,11 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
 def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
                      kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8):
     """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
-    the vertices: the products of every vertex's track with every bone's rows (one matrix product per
-    :data:`CHUNK` vertices) give the costs of the choice and the right-hand sides of both weight fits,
-    so the fits cost no pass over the frames, and the moments are added as the vertex is done.
+    the vertices: the products of every vertex's track with every bone's rows (compiled, :data:`GROUP`
+    vertices at a time) give the costs of the choice and the right-hand sides of both weight fits, so
+    the fits cost no further pass over the frames, and the moments are added as the vertex is done. (A
+    BLAS product would be as fast alone, but its threads spin after it and slow the compiled passes
+    that follow on a loaded machine.)
 
     Parameters
     ----------
@@ -530,19 +532,15 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
     indices, prior, weights = np.zeros((n, k), np.int64), np.zeros((n, k)), np.zeros((n, k))
     Q, A = np.zeros((K, K, 4, 4) if stage == 2 else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if stage == 2 else (0, 4, 3 * T))
     mu = _ridge_scale(rest, T, ridge)
-    for lo in range(0, n, CHUNK):  # the moments summed chunk by chunk, each in fixed blocks: the same on any machine
-        part = slice(lo, min(n, lo + CHUNK))
-        carried = (tracks[part] @ rows).reshape(-1, K, 4)
-        _rechosen_blocks(rest[part], tracks[part], carried, S, candidates[part], kept_indices[part], kept_prior[part],
-                         mu, stage, OFFERED * k if stage else k, indices[part], prior[part], weights[part], Q, A,
-                         BLOCKS)
+    _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage,
+                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS)
     if stage < 2:
         return indices, prior
     return indices, prior, weights, (Q, moments_layout(A))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _rechosen_blocks(rest, tracks, carried, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+def _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
                      weights, Q, A, blocks):  # pragma: no cover - compiled
     """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order."""
@@ -550,39 +548,69 @@ def _rechosen_blocks(rest, tracks, carried, S, candidates, kept_indices, kept_pr
     Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
-        _rechosen_rows(rest[lo:hi], tracks[lo:hi], carried[lo:hi], S, candidates[lo:hi], kept_indices[lo:hi],
+        _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b])
     _add_blocks(Q, A, Qb, Ab)
 
 
 @numba.njit(cache=True, nogil=True)
-def _rechosen_rows(rest, tracks, carried, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
                    weights, Q, A):  # pragma: no cover - compiled
-    """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from ``carried`` (n, K, 4)
-    the products of the tracks with the bones' rows); for ``stage`` >= 1 their wide fit and its ``k``
-    largest kept (prior: its weights); for ``stage`` 2 the fit on those and their moments."""
+    """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from the products of the
+    tracks with the bones' rows ``rows`` (T * 3, 4 K), :data:`GROUP` vertices at a time); for ``stage``
+    >= 1 their wide fit and its ``k`` largest kept (prior: its weights); for ``stage`` 2 the fit on
+    those and their moments."""
     n, k = indices.shape
     K = S.shape[0]
+    block = np.empty((GROUP, K, 4))
     offered, offered_prior = np.empty(m, np.int64), np.empty(m)
     wide, fit, fit_kept = np.empty(m), np.empty(m), np.empty(k)
     cost, taken, picked = np.empty(K), np.empty(K, np.bool_), np.empty(m, np.bool_)
     work = _row_work(m)
     p = np.ones(4)
     for i in range(n):
+        if i % GROUP == 0:
+            _track_products(tracks[i:i + GROUP], rows, block.reshape(GROUP, 4 * K))
+        carried = block[i % GROUP]
         p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
-        _offer_row(p, carried[i], S, candidates[i], kept_indices[i], kept_prior[i], cost, taken, offered, offered_prior)
+        _offer_row(p, carried, S, candidates[i], kept_indices[i], kept_prior[i], cost, taken, offered, offered_prior)
         if stage == 0:
             indices[i, :] = offered
             prior[i, :] = offered_prior
             continue
         for c in range(m):
             j = offered[c]
-            fit[c] = carried[i, j, 0] * p[0] + carried[i, j, 1] * p[1] + carried[i, j, 2] * p[2] + carried[i, j, 3]
+            fit[c] = carried[j, 0] * p[0] + carried[j, 1] * p[1] + carried[j, 2] * p[2] + carried[j, 3]
         _fit_row(p, S, offered, offered_prior, fit, mu, wide, work)
         _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
         if stage == 2:
             _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"contract"})
+def _track_products(tracks, rows, out):  # pragma: no cover - compiled
+    """``out[:len(tracks)] = tracks @ rows`` ((g, L) by (L, R)), four rows at a time (each row of ``rows``
+    read once for four vertices, the inner loop over its R entries in SIMD lanes)."""
+    g, L = tracks.shape
+    R = rows.shape[1]
+    out[:g] = 0.0
+    for i in range(0, g - g % 4, 4):
+        o0, o1, o2, o3 = out[i], out[i + 1], out[i + 2], out[i + 3]
+        for q in range(L):
+            t0, t1, t2, t3 = tracks[i, q], tracks[i + 1, q], tracks[i + 2, q], tracks[i + 3, q]
+            row = rows[q]
+            for r in range(R):
+                b = row[r]
+                o0[r] += t0 * b
+                o1[r] += t1 * b
+                o2[r] += t2 * b
+                o3[r] += t3 * b
+    for i in range(g - g % 4, g):
+        for q in range(L):
+            t, row, o = tracks[i, q], rows[q], out[i]
+            for r in range(R):
+                o[r] += t * row[r]
 
 
 @numba.njit(cache=True, nogil=True)
