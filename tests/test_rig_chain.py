@@ -381,3 +381,27 @@ def test_chosen_influences_keep_the_bones_the_weight_fit_blends_not_the_one_that
     indices, prior = chosen_influences(rest, track_rows(frames), transforms, candidates, kept, k=2)
     assert np.all(np.sort(indices, axis=1) == [0, 1])                     # the pair whose blend fits
     np.testing.assert_allclose(prior, 0.5, atol=1e-3)
+
+
+def test_rechosen_weights_is_the_choice_then_the_weight_fit_and_its_moments():
+    from kinskel.rig.motion import skinning_moments, track_rows
+    from kinskel.rig.weights import chosen_influences, rechosen_weights, refine_weights
+
+    rng = np.random.default_rng(9)
+    n, K, T = 600, 6, 4  # fewer bones than the 8 offered; blocks of 75 vertices: a group of 64 and one of 11
+    rest = rng.normal(size=(n, 3))
+    transforms = np.tile(np.eye(4), (T, K, 1, 1))
+    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
+    transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
+    tracks = track_rows(rng.normal(size=(T, n, 3)) + rest[None])
+    candidates = rng.random((n, K)) * (rng.random((n, K)) < 0.7)
+    kept = (rng.integers(0, K, (n, 3)), rng.random((n, 3)) * (rng.random((n, 3)) < 0.6))
+    indices, prior, weights, (Q, A) = rechosen_weights(rest, tracks, transforms, candidates, kept)
+    chosen, chosen_prior = chosen_influences(rest, tracks, transforms, candidates, kept)
+    np.testing.assert_array_equal(indices, chosen)
+    np.testing.assert_allclose(prior, chosen_prior, atol=1e-12)
+    np.testing.assert_allclose(weights, refine_weights(rest, None, transforms, indices, prior, tracks=tracks),
+                               atol=1e-9)
+    Q0, A0 = skinning_moments(rest, tracks, indices, weights, K)
+    np.testing.assert_allclose(Q, Q0, atol=1e-10)
+    np.testing.assert_allclose(A, A0, atol=1e-10)
