@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from .motion import add_moments, dot, moments_layout, track_rows
 
 __all__ = ["averaging_operator", "diffused_weights", "top_influences", "refine_weights", "fitted_influences",
-           "chosen_influences", "MAX_INFLUENCES"]
+           "chosen_influences", "rechosen_weights", "MAX_INFLUENCES"]
 
 MAX_INFLUENCES = 4
 
@@ -104,16 +104,26 @@ def refine_weights(rest: np.ndarray, frames: np.ndarray, transforms: np.ndarray,
     T, K = transforms.shape[:2]
     if tracks is None:
         tracks = track_rows(frames)
-    # the bones' rows laid out (K, 4, T * 3): column f of every bone's 3 x 4 matrices, over the frames
-    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2), dtype=np.float64).reshape(K, 4, 3 * T)
-    diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if n else 1.0
-    mu = ridge * T * diagonal ** 2 + 1e-300
+    bones = _bone_rows(transforms)
+    mu = _ridge_scale(rest, T, ridge)
     out = np.zeros((n, k))
     Q, A = np.zeros((K, K, 4, 4) if moments else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if moments else (0, 4, 3 * T))
     _refine_blocks(rest, np.ascontiguousarray(tracks, dtype=np.float64), bones, _bone_products(bones),
                    np.ascontiguousarray(indices, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
                    mu, out, Q, A, BLOCKS)
     return (out, (Q, moments_layout(A))) if moments else out
+
+
+def _bone_rows(transforms: np.ndarray) -> np.ndarray:
+    """(K, 4, T * 3) the bones' rows: column f of every bone's 3 x 4 matrices (T, K, 4, 4), over the frames."""
+    T, K = transforms.shape[:2]
+    return np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2), dtype=np.float64).reshape(K, 4, 3 * T)
+
+
+def _ridge_scale(rest: np.ndarray, T: int, ridge: float) -> float:
+    """The weight fit's ``mu = ridge * T * d^2``, ``d`` the diagonal of the ``rest`` points (n, 3)."""
+    diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if len(rest) else 1.0
+    return ridge * T * diagonal ** 2 + 1e-300
 
 
 BLOCKS = 8
@@ -127,13 +137,18 @@ def _refine_blocks(rest, tracks, bones, S, indices, prior, mu, out, Q, A, blocks
     """:func:`_refine_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order."""
     n = len(rest)
-    Qb = np.zeros((blocks,) + Q.shape)
-    Ab = np.zeros((blocks,) + A.shape)
+    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _refine_rows(rest[lo:hi], tracks[lo:hi], bones, S, indices[lo:hi], prior[lo:hi], mu, out[lo:hi],
                      Qb[b], Ab[b])
-    for b in range(blocks):
+    _add_blocks(Q, A, Qb, Ab)
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_blocks(Q, A, Qb, Ab):  # pragma: no cover - compiled
+    """Add the blocks' moments ``Qb``, ``Ab`` to ``Q``, ``A``, in block order."""
+    for b in range(len(Qb)):
         Q += Qb[b]
         A += Ab[b]
 
@@ -153,50 +168,68 @@ def _bone_products(bones):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def _refine_rows(rest, tracks, bones, S, indices, prior, mu, out, Q, A):  # pragma: no cover - compiled
-    """:func:`refine_weights` of every vertex: its normal equations on the allowed slots (prior > 0),
-    regularised as ``G + (mu + 1e-12 tr G / k) I``, ``h + mu w0``, and their simplex least squares;
-    with non-empty ``Q``, ``A`` (K, 4, T * 3), the moments of the new weights are added to them."""
+    """:func:`refine_weights` of every vertex (:func:`_fit_row`, its ``sum_t y . M_j p`` by a pass over
+    the frames); with non-empty ``Q``, ``A`` (K, 4, T * 3), the moments of the new weights are added."""
     n, k = indices.shape
-    G = np.empty((k, k))
-    h = np.empty(k)
-    w = np.empty(k)
+    work = _row_work(k)
+    fit = np.empty(k)
     u = np.empty(bones.shape[2])
-    slots = np.empty(k, np.int64)
-    work = _qp_work(k)
     p = np.ones(4)
     for i in range(n):
-        a = 0
-        for c in range(k):
-            if prior[i, c] > 0:
-                slots[a] = c
-                a += 1
         p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
         track = tracks[i]
+        allowed = 0
         for c in range(k):
-            out[i, c] = 0.0
-        if a <= 1:  # one influence (or none): nothing to fit
-            if a == 1:
-                out[i, slots[0]] = 1.0
-        else:
-            trace = 0.0
-            for c in range(k):  # the trace over all k slots, as the regularisation's scale
-                trace += _quadratic(S[indices[i, c], indices[i, c]], p)
-            for c in range(a):
-                jc = indices[i, slots[c]]
-                for d in range(c, a):
-                    G[c, d] = G[d, c] = _quadratic(S[jc, indices[i, slots[d]]], p)
-                M = bones[jc]
+            allowed += prior[i, c] > 0
+        for c in range(k):
+            if allowed > 1 and prior[i, c] > 0:  # one influence (or none) has nothing to fit
+                M = bones[indices[i, c]]
                 for q in range(len(u)):  # M_j(t) p_i over the frames
                     u[q] = M[0, q] * p[0] + M[1, q] * p[1] + M[2, q] * p[2] + M[3, q]
-                h[c] = dot(u, track) + mu * prior[i, slots[c]]
-            reg = mu + 1e-12 * trace / k
-            for c in range(a):
-                G[c, c] += reg
-            _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, work)
-            for c in range(a):
-                out[i, slots[c]] = w[c]
+                fit[c] = dot(u, track)
+        _fit_row(p, S, indices[i], prior[i], fit, mu, out[i], work)
         if len(Q):
             add_moments(Q, A, p, track, indices[i], out[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_work(k):  # pragma: no cover - compiled
+    """Scratch arrays of :func:`_fit_row` for up to ``k`` slots."""
+    return np.empty((k, k)), np.empty(k), np.empty(k), np.empty(k, np.int64), _qp_work(k)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fit_row(p, S, indices, prior, fit, mu, out, work):  # pragma: no cover - compiled
+    """``out`` (k,): one vertex's weights (homogeneous rest point ``p``) on the slots of positive ``prior``
+    (k,): its normal equations ``G[c, d] = p^T S[j_c, j_d] p``, ``h = fit + mu w0`` (``fit[c] = sum_t
+    y(t) . M_{j_c}(t) p``, read on those slots only), regularised as ``G + (mu + 1e-12 tr G / k) I``,
+    and their simplex least squares; ``work``: :func:`_row_work`."""
+    G, h, w, slots, qp = work
+    k = len(indices)
+    a = 0
+    for c in range(k):
+        out[c] = 0.0
+        if prior[c] > 0:
+            slots[a] = c
+            a += 1
+    if a <= 1:
+        if a == 1:
+            out[slots[0]] = 1.0
+        return
+    trace = 0.0
+    for c in range(k):  # the trace over all k slots, as the regularisation's scale
+        trace += _quadratic(S[indices[c], indices[c]], p)
+    for c in range(a):
+        jc = indices[slots[c]]
+        for d in range(c, a):
+            G[c, d] = G[d, c] = _quadratic(S[jc, indices[slots[d]]], p)
+        h[c] = fit[slots[c]] + mu * prior[slots[c]]
+    reg = mu + 1e-12 * trace / k
+    for c in range(a):
+        G[c, c] += reg
+    _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, qp)
+    for c in range(a):
+        out[slots[c]] = w[c]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -212,11 +245,12 @@ def _simplex_least_squares(G: np.ndarray, h: np.ndarray, allowed: np.ndarray) ->
     """(r, k) minimisers of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` with ``w`` zero outside
     ``allowed`` (r, k) bool (at least one per row); ``G`` (r, k, k) positive definite, ``h`` (r, k).
 
-    Per row (compiled): an active-set descent on the allowed slots (solve on the plane ``sum w = 1`` of
-    the active slots; where a weight is negative, drop the most negative slot and solve again). The
-    problem is convex, so a non-negative solution whose gradient ``G w - h`` is no lower on the dropped
-    slots than on the kept ones (the KKT conditions) is the optimum; a row that fails the check gets
-    every subset of its allowed slots tried (the exact active set, at most 2^k - 1 subsets).
+    Per row (compiled): a feasible start (solve on the plane ``sum w = 1`` of the active slots; where a
+    weight is negative, drop the most negative slot and solve again), then a primal active-set descent
+    (:func:`_simplex_row`). The problem is convex, so a non-negative solution whose gradient ``G w - h``
+    is no lower on the dropped slots than on the kept ones (the KKT conditions) is the optimum. (The
+    search over every subset that used to follow a failed check cost 2^k - 1 solves: on the Horse's
+    8-influence fits it took three fifths of the weight solve.)
     """
     G = np.ascontiguousarray(G, dtype=np.float64)
     h = np.ascontiguousarray(h, dtype=np.float64)
@@ -259,7 +293,14 @@ def _qp_work(k):  # pragma: no cover - compiled
 def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
     """``w[:a]``, the minimiser of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` on the first ``a``
     slots of ``G`` (k, k) positive definite and ``h`` (k,); ``tolerance``: how much lower the gradient on
-    a dropped slot may be than on the kept ones before the exact search over subsets takes over."""
+    a slot at zero may be than on the used ones (the KKT conditions) for the point to count as optimal.
+
+    A feasible start (the plane's optimum, dropping the most negative slot until none is), then a primal
+    active-set descent (Nocedal & Wright, Algorithm 16.3): free the slot at zero whose gradient is lowest,
+    move toward the optimum on the plane of the free slots and stop where a weight reaches zero. Each
+    step lowers the objective, so it ends at the optimum in a few steps; the search over every subset
+    (``2^a - 1`` solves, exact too) is kept for a descent that does not end (round-off on a degenerate
+    problem)."""
     L, vectors, sel = work
     trial, g = vectors[3], vectors[4]
     active = (1 << a) - 1
@@ -272,6 +313,30 @@ def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
         if worst < 0:
             break
         active &= ~(1 << worst)
+    for c in range(a):
+        w[c] = max(w[c], 0.0)
+    optimal = False
+    for _ in range(4 * a):  # descents: each frees one slot, then drops those that reach zero
+        entering = _entering_slot(G, h, a, w, tolerance, g)
+        if entering < 0:
+            optimal = True
+            break
+        active |= 1 << entering
+        active = _descend(G, h, a, active, w, trial, L, vectors, sel)
+    if not optimal:
+        _best_subset(G, h, a, w, trial, L, vectors, sel)
+    total = 0.0
+    for c in range(a):
+        w[c] = max(w[c], 0.0)
+        total += w[c]
+    for c in range(a):
+        w[c] /= total
+
+
+@numba.njit(cache=True, nogil=True)
+def _entering_slot(G, h, a, w, tolerance, g):  # pragma: no cover - compiled
+    """The slot at zero of ``w`` whose gradient ``g = G w - h`` (written to ``g``) is lowest, if it is more
+    than ``tolerance`` below the highest on the used slots (a KKT condition fails); else -1."""
     level = -np.inf
     for c in range(a):
         g[c] = -h[c]
@@ -279,31 +344,51 @@ def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
             g[c] += G[c, d] * w[d]
         if w[c] > 0 and g[c] > level:
             level = g[c]
-    violated = False
+    entering = -1
     for c in range(a):
-        if not w[c] > 0 and g[c] < level - tolerance:
-            violated = True
-    if violated:
-        best = np.inf
-        for code in range(1, 1 << a):  # every subset
-            _on_plane(G, h, a, code, trial, L, vectors, sel)
-            feasible = True
-            f = 0.0
-            for c in range(a):
-                feasible &= trial[c] >= -1e-9
-                q = -2.0 * h[c]
-                for d in range(a):
-                    q += G[c, d] * trial[d]
-                f += q * trial[c]
-            if feasible and f < best:
-                best = f
-                w[:a] = trial[:a]
-    total = 0.0
-    for c in range(a):
-        w[c] = max(w[c], 0.0)
-        total += w[c]
-    for c in range(a):
-        w[c] /= total
+        if not w[c] > 0 and g[c] < level - tolerance and (entering < 0 or g[c] < g[entering]):
+            entering = c
+    return entering
+
+
+@numba.njit(cache=True, nogil=True)
+def _descend(G, h, a, active, w, trial, L, vectors, sel):  # pragma: no cover - compiled
+    """Move the feasible ``w`` toward the optimum on the plane of the ``active`` slots, stopping where a
+    weight reaches zero (that slot leaves the set) and going on from there; returns the final set."""
+    for _ in range(a):
+        _on_plane(G, h, a, active, trial, L, vectors, sel)
+        step, blocking = 1.0, -1
+        for c in range(a):
+            if (active >> c) & 1 and trial[c] < 0.0 and w[c] - trial[c] > 0.0:
+                ratio = w[c] / (w[c] - trial[c])
+                if ratio < step:
+                    step, blocking = ratio, c
+        for c in range(a):
+            w[c] += step * (trial[c] - w[c])
+        if blocking < 0:
+            break
+        w[blocking] = 0.0
+        active &= ~(1 << blocking)
+    return active
+
+
+@numba.njit(cache=True, nogil=True)
+def _best_subset(G, h, a, w, trial, L, vectors, sel):  # pragma: no cover - compiled
+    """``w[:a]``: the best non-negative optimum on the plane over every subset of the slots."""
+    best = np.inf
+    for code in range(1, 1 << a):
+        _on_plane(G, h, a, code, trial, L, vectors, sel)
+        feasible = True
+        f = 0.0
+        for c in range(a):
+            feasible &= trial[c] >= -1e-9
+            q = -2.0 * h[c]
+            for d in range(a):
+                q += G[c, d] * trial[d]
+            f += q * trial[c]
+        if feasible and f < best:
+            best = f
+            w[:a] = trial[:a]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -374,32 +459,15 @@ def fitted_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights (> 0 on
     every allowed slot, summing to 1; 0 on unused slots)
     """
-    n, K = candidates.shape
-    T = transforms.shape[0]
-    bones = np.ascontiguousarray(transforms[:, :, :3, :].transpose(1, 3, 0, 2)).reshape(K, 4, 3 * T)
-    rest_h = np.append(np.asarray(rest, dtype=np.float64), np.ones((n, 1)), axis=1)
-    # sum_t |M_j p_i - y_i|^2 less the vertex's constant sum_t |y_i|^2: p^T S_jj p - 2 y_i . (M_j p_i),
-    # one product with the tracks instead of (n, K, 3 T) skinned positions
-    carried = (tracks @ bones.reshape(4 * K, 3 * T).T).reshape(n, K, 4)
-    S = np.einsum("jfq,jgq->jfg", bones, bones)
-    cost = np.einsum("nf,jfg,ng->nj", rest_h, S, rest_h) - 2.0 * np.einsum("njf,nf->nj", carried, rest_h)
-    cost = np.where(candidates > 0, cost, np.inf)
-    kept_indices, kept_prior = kept
-    rows = np.repeat(np.arange(n), kept_indices.shape[1])
-    cost[rows[kept_prior.ravel() > 0], kept_indices.ravel()[kept_prior.ravel() > 0]] = -np.inf
-    k_used = min(k, K)
-    indices = np.argsort(cost, axis=1, kind="stable")[:, :k_used]
-    allowed = np.take_along_axis(cost, indices, axis=1) < np.inf
-    prior = np.where(allowed, np.maximum(np.take_along_axis(candidates, indices, axis=1), 1e-6), 0.0)
-    prior /= prior.sum(axis=1, keepdims=True)
-    if k_used < k:
-        indices = np.concatenate([indices, np.zeros((n, k - k_used), np.int64)], axis=1)
-        prior = np.concatenate([prior, np.zeros((n, k - k_used))], axis=1)
-    return indices.astype(np.int64), prior
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 0, 0.0)[:2]
 
 
 OFFERED = 2
 """How many times the ``k`` influences a vertex keeps :func:`chosen_influences` offers to the weight fit."""
+
+GROUP = 64
+"""Vertices per product of their tracks with all bones' rows in :func:`rechosen_weights` (a (GROUP, 4 K)
+block, in cache while its vertices are fitted)."""
 
 
 def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
@@ -424,10 +492,177 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
     indices, prior : (n, k) int64, float64: the influences (distinct) and their prior weights, the wide
     fit's weights (> 0 on every allowed slot, summing to 1; 0 on unused slots)
     """
-    offered, offered_prior = fitted_influences(rest, tracks, transforms, candidates, kept, OFFERED * k)
-    wide = refine_weights(rest, None, transforms, offered, offered_prior, ridge=ridge, tracks=tracks)
-    best = np.argsort(-wide, axis=1, kind="stable")[:, :k]
-    indices = np.take_along_axis(offered, best, axis=1)
-    allowed = np.take_along_axis(offered_prior, best, axis=1) > 0
-    prior = np.where(allowed, np.maximum(np.take_along_axis(wide, best, axis=1), 1e-6), 0.0)
-    return indices, prior / prior.sum(axis=1, keepdims=True)
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 1, ridge)[:2]
+
+
+def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
+                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8):
+    """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
+    the vertices: the products of every vertex's track with every bone's rows (compiled, :data:`GROUP`
+    vertices at a time) give the costs of the choice and the right-hand sides of both weight fits, so
+    the fits cost no further pass over the frames, and the moments are added as the vertex is done. (A
+    BLAS product would be as fast alone, but its threads spin after it and slow the compiled passes
+    that follow on a loaded machine.)
+
+    Parameters
+    ----------
+    as for :func:`chosen_influences`
+
+    Returns
+    -------
+    indices, prior, weights : (n, k) the influences, their prior (the wide fit's weights) and the fitted
+    weights; (Q, A) their :func:`kinskel.rig.motion.skinning_moments`
+    """
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge)
+
+
+def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float):
+    """The influences offered (``stage`` 0, ``k`` of them), chosen by the wide fit (1), or chosen and
+    fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A))."""
+    rest = np.ascontiguousarray(rest, dtype=np.float64)
+    tracks = np.ascontiguousarray(tracks, dtype=np.float64)
+    n, K = candidates.shape
+    T = transforms.shape[0]
+    bones = _bone_rows(transforms)
+    S = _bone_products(bones)
+    rows = bones.reshape(4 * K, 3 * T).T.copy()
+    kept_indices = np.ascontiguousarray(kept[0], dtype=np.int64)
+    kept_prior = np.ascontiguousarray(kept[1], dtype=np.float64)
+    candidates = np.ascontiguousarray(candidates, dtype=np.float64)
+    indices, prior, weights = np.zeros((n, k), np.int64), np.zeros((n, k)), np.zeros((n, k))
+    Q, A = np.zeros((K, K, 4, 4) if stage == 2 else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if stage == 2 else (0, 4, 3 * T))
+    mu = _ridge_scale(rest, T, ridge)
+    _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage,
+                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS)
+    if stage < 2:
+        return indices, prior
+    return indices, prior, weights, (Q, moments_layout(A))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+                     weights, Q, A, blocks):  # pragma: no cover - compiled
+    """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
+    in its own buffer, then summed in block order."""
+    n = len(rest)
+    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
+    for b in numba.prange(blocks):
+        lo, hi = b * n // blocks, (b + 1) * n // blocks
+        _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, candidates[lo:hi], kept_indices[lo:hi],
+                       kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b])
+    _add_blocks(Q, A, Qb, Ab)
+
+
+@numba.njit(cache=True, nogil=True)
+def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+                   weights, Q, A):  # pragma: no cover - compiled
+    """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from the products of the
+    tracks with the bones' rows ``rows`` (T * 3, 4 K), :data:`GROUP` vertices at a time); for ``stage``
+    >= 1 their wide fit and its ``k`` largest kept (prior: its weights); for ``stage`` 2 the fit on
+    those and their moments."""
+    n, k = indices.shape
+    K = S.shape[0]
+    block = np.empty((GROUP, K, 4))
+    offered, offered_prior = np.empty(m, np.int64), np.empty(m)
+    wide, fit, fit_kept = np.empty(m), np.empty(m), np.empty(k)
+    cost, taken, picked = np.empty(K), np.empty(K, np.bool_), np.empty(m, np.bool_)
+    work = _row_work(m)
+    p = np.ones(4)
+    for i in range(n):
+        if i % GROUP == 0:
+            _track_products(tracks[i:i + GROUP], rows, block.reshape(GROUP, 4 * K))
+        carried = block[i % GROUP]
+        p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
+        _offer_row(p, carried, S, candidates[i], kept_indices[i], kept_prior[i], cost, taken, offered, offered_prior)
+        if stage == 0:
+            indices[i, :] = offered
+            prior[i, :] = offered_prior
+            continue
+        for c in range(m):
+            j = offered[c]
+            fit[c] = carried[j, 0] * p[0] + carried[j, 1] * p[1] + carried[j, 2] * p[2] + carried[j, 3]
+        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work)
+        _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
+        if stage == 2:
+            _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
+            add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"contract"})
+def _track_products(tracks, rows, out):  # pragma: no cover - compiled
+    """``out[:len(tracks)] = tracks @ rows`` ((g, L) by (L, R)), four rows at a time (each row of ``rows``
+    read once for four vertices, the inner loop over its R entries in SIMD lanes)."""
+    g, L = tracks.shape
+    R = rows.shape[1]
+    out[:g] = 0.0
+    for i in range(0, g - g % 4, 4):
+        o0, o1, o2, o3 = out[i], out[i + 1], out[i + 2], out[i + 3]
+        for q in range(L):
+            t0, t1, t2, t3 = tracks[i, q], tracks[i + 1, q], tracks[i + 2, q], tracks[i + 3, q]
+            row = rows[q]
+            for r in range(R):
+                b = row[r]
+                o0[r] += t0 * b
+                o1[r] += t1 * b
+                o2[r] += t2 * b
+                o3[r] += t3 * b
+    for i in range(g - g % 4, g):
+        for q in range(L):
+            t, row, o = tracks[i, q], rows[q], out[i]
+            for r in range(R):
+                o[r] += t * row[r]
+
+
+@numba.njit(cache=True, nogil=True)
+def _offer_row(p, carried, S, candidates, kept_indices, kept_prior, cost, taken, indices, prior):  # pragma: no cover
+    """One vertex's :func:`fitted_influences` (``len(indices)`` of them): the kept bones first, then the
+    candidates of least ``p^T S_jj p - 2 carried_j . p``, each in bone order among equals (a stable sort);
+    ``cost``, ``taken`` (K,) scratch."""
+    K = len(candidates)
+    for j in range(K):
+        taken[j] = False
+        cost[j] = np.inf
+        if candidates[j] > 0:
+            cost[j] = _quadratic(S[j, j], p) - 2.0 * (carried[j, 0] * p[0] + carried[j, 1] * p[1] +
+                                                     carried[j, 2] * p[2] + carried[j, 3])
+    for c in range(len(kept_indices)):
+        if kept_prior[c] > 0:
+            cost[kept_indices[c]] = -np.inf
+    total = 0.0
+    for s in range(len(indices)):
+        indices[s], prior[s] = 0, 0.0  # fewer bones than slots: zero weights on bone 0
+        if s >= K:
+            continue
+        best = -1
+        for j in range(K):
+            if not taken[j] and (best < 0 or cost[j] < cost[best]):
+                best = j
+        taken[best] = True
+        indices[s] = best
+        if cost[best] < np.inf:
+            prior[s] = max(candidates[best], 1e-6)
+            total += prior[s]
+    for s in range(len(indices)):
+        prior[s] /= max(total, 1e-300)
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_largest(wide, offered, offered_prior, fit, taken, indices, prior, fit_kept):  # pragma: no cover
+    """The ``len(indices)`` offered slots of largest ``wide`` weight (slot order among equals, a stable
+    sort): their bones, their prior (the weight, at least 1e-6 on an allowed slot, normalised) and ``fit``;
+    ``taken`` (m,) scratch."""
+    m = len(wide)
+    for c in range(m):
+        taken[c] = False
+    total = 0.0
+    for s in range(len(indices)):
+        best = -1
+        for c in range(m):
+            if not taken[c] and (best < 0 or wide[c] > wide[best]):
+                best = c
+        taken[best] = True
+        indices[s], fit_kept[s] = offered[best], fit[best]
+        prior[s] = max(wide[best], 1e-6) if offered_prior[best] > 0 else 0.0
+        total += prior[s]
+    for s in range(len(indices)):
+        prior[s] /= total
