@@ -581,9 +581,9 @@ class Chords:
                                           shape=(len(self.rest), m))
         self._orientation = None
         self._indptr, self._face_of = self.vertex_faces.indptr, self.vertex_faces.indices
-        corners = self.rest[self.faces]
-        self.longest_edge = float(max((row_norms(corners[:, k] - corners[:, (k + 1) % 3]).max()
-                                       for k in range(3)), default=0.0)) if m else 0.0
+        self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
+                                                self.rest[self.faces[:, (k + 1) % 3]]).max()
+                                      for k in range(3))) if m else 0.0
         # the vertices hashed in cubes two edges wide (a grid, not a KD-tree: scipy.spatial costs a new
         # process 0.07-0.09 s to import), sorted by cube
         self._cell = max(2.0 * self.longest_edge, 1e-12 * float(np.ptp(self.rest, axis=0).max(initial=0.0)), 1e-300)
