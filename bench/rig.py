@@ -230,7 +230,7 @@ def main() -> None:
             continue
         speed = float(np.median(t_dem)) / (t_extract + t_rig)
         met.append((name, error["rms"] <= dem["rms"], speed >= 10.0))
-        print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{np.median(t_dem):>8.2f}{dem['used']:>4}/{dem['bones']:<3} | "
+        print(line + f"{dem['rms']:>9.3f}{dem['max']:>7.2f}{np.median(t_dem):>8.2f}{dem.get('used', '?'):>4}/{dem['bones']:<3} | "
               f"{speed:>7.1f}x", flush=True)
     print("\nbones: Dem Bones' bones with non-zero weight / returned, for the bone count kinskel found "
           "(it may return fewer); speed-up: Dem Bones' median time / kinskel's (extract + rig).")
