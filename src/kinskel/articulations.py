@@ -46,8 +46,8 @@ from scipy.sparse.csgraph import dijkstra
 
 from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
-                     centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR, rigid_part, rotation_range,
-                     sampled_frames, weighted_quantile)
+                     centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
+                     rigid_part, rotation_range, sampled_frames, weighted_quantile)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -367,7 +367,8 @@ error 0.544 -> 0.545% noise-free, 0.805 -> 0.791% with noise."""
 def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: float) -> bool:
     """Whether the part between two neighbouring motion nodes of one limb (no other part leaves it) is
     nowhere rigid where the parts beyond them are: its L_d floor (10th percentile) above
-    :data:`kinskel.joints.RIGID_FACTOR` times theirs (each within ``margin + band`` radii of its node). Then it is one joint's bending zone, read twice
+    :data:`kinskel.joints.RIGID_FACTOR` times theirs (each within ``margin + band`` radii of its node).
+    Then it is one joint's bending zone, read twice
     (a wide blend), not a bone: a bone between two real joints has rigid vertices, at the floor of its
     neighbours'. Under noise every floor is the noise's, and no pair passes."""
     piece = _rigid_pieces(ctx.edges, ctx.motion)
@@ -829,12 +830,14 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
 
 
 
-NOISE_Z = 8.0
+NOISE_Z = 7.0
 """A bend counts only when it exceeds this many standard errors of the rotation between the two parts
 (:func:`kinskel.joints.rotation_noise`). The standard error treats the points as independent, which
-neighbouring vertices are not, so noise alone makes larger excursions than a Gaussian count suggests;
-8 was chosen on the random family's tuning seeds 0-39 (5 kept spurious nodes under noise, precision
-0.87; 12 dropped real ones, recall 0.84; 8 gave 0.87 / 0.90), never on the held-out seeds."""
+neighbouring vertices are not, so noise alone makes larger excursions than a Gaussian count suggests.
+Chosen on the random family's tuning seeds 0-39, never on the held-out seeds: first 8 (5 kept spurious
+nodes under noise, precision 0.87; 12 dropped real ones, recall 0.84; 8 gave 0.87 / 0.90); with the
+joint centres on the chords and the inside test, recall / precision under noise were 0.93 / 0.92, 0.93
+/ 0.94, 0.92 / 0.94 and 0.91 / 0.94 at 6, 7, 8 and 10 (noise-free 0.94 / 0.94 at 6-8)."""
 
 
 def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,

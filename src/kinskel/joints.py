@@ -586,7 +586,8 @@ class Chords:
                                       for k in range(3))) if m else 0.0
         # the vertices hashed in cubes two edges wide (a grid, not a KD-tree: scipy.spatial costs a new
         # process 0.07-0.09 s to import), sorted by cube
-        self._cell = max(2.0 * self.longest_edge, 1e-12 * float(np.ptp(self.rest, axis=0).max(initial=0.0)), 1e-300)
+        extent = float(np.ptp(self.rest, axis=0).max(initial=0.0)) if len(self.rest) else 0.0
+        self._cell = max(2.0 * self.longest_edge, 1e-12 * extent, 1e-300)
         self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
         cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
         self._shape = cube.max(axis=0, initial=0) + 1
