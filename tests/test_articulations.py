@@ -77,6 +77,29 @@ def test_motion_nodes_turn_against_their_neighbours():
     assert bends and min(bends) >= result.params.min_bend
 
 
+def _closest_pair(result, height: float) -> float:
+    """The smallest distance between two motion nodes' joint centres (barycenter without one), in % of
+    ``height``."""
+    centres = np.array([(n.joint_positions if n.joint_positions is not None else n.positions)[0]
+                        for n in result.skeleton.motion_nodes])
+    distance = np.linalg.norm(centres[:, None] - centres[None], axis=2) + np.eye(len(centres)) * height
+    return 100.0 * float(distance.min()) / height
+
+
+def test_two_nodes_on_one_pivot_are_one_joint(monkeypatch):
+    # random creature 33 (tuning seed): one node on a limb's arc and one between two junctions both
+    # turn limb2 against the torso, their centres 0.47% of the height apart, and they bound no common
+    # rigid part; merged as one joint (articulations._SAME_PIVOT), every articulation is still found
+    from kinskel import articulations
+    animation = synth.generate_random(33)
+    height = float(np.ptp(animation.vertices[0][:, 1]))
+    result = _extract(animation)
+    assert _closest_pair(result, height) >= 1.0
+    assert evaluate(result.skeleton, animation).joint_positions.recall == 1.0
+    monkeypatch.setattr(articulations, "_SAME_PIVOT", 0.0)
+    assert _closest_pair(_extract(animation), height) < 1.0
+
+
 @pytest.mark.parametrize("shape", synth.SHAPES)
 def test_no_doubled_motion_nodes(shape):
     # no two motion nodes whose joint centres lie within 1% of the height of each other

@@ -248,3 +248,23 @@ def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
         assert (a.joint_positions is None) == (b.joint_positions is None) and a.bend == b.bend
         if a.joint_positions is not None:
             assert np.array_equal(a.joint_positions, b.joint_positions)
+
+
+def test_a_hinges_axis_stays_free_while_the_fits_noise_could_make_its_wobble():
+    from kinskel.joints import free_direction
+    from scipy.spatial.transform import Rotation
+    T = 20
+    angles = np.radians(30.0) * np.sin(np.linspace(0.0, 2 * np.pi, T))
+    wobble = np.radians(0.5) * np.cos(np.linspace(0.0, 6 * np.pi, T))  # about an axis across the hinge
+    R1 = np.repeat(np.eye(3)[None], T, axis=0)
+    R2 = (Rotation.from_rotvec(np.c_[np.zeros(T), np.zeros(T), angles]) *
+          Rotation.from_rotvec(np.c_[wobble, np.zeros(T), np.zeros(T)])).as_matrix()
+    # without noise the 0.5 degree wobble fixes every direction: a ball joint
+    assert free_direction(R1, R2, regularization=1e-4) is None
+    # with fits whose rotation error (0.3 degrees a frame) could make that wobble, the hinge's axis is
+    # free (z), and the centre keeps its anchor's coordinate there
+    axis = free_direction(R1, R2, regularization=1e-4, noise=np.radians(0.3))
+    assert axis is not None and abs(axis[2]) > 0.99
+    c, _, _ = joint_centre(R1, np.zeros((T, 3)), R2, np.zeros((T, 3)), np.array([0.0, 0.0, 0.7]),
+                           regularization=1e-4, noise=np.radians(0.3))
+    np.testing.assert_allclose(c, [0.0, 0.0, 0.7], atol=1e-9)
