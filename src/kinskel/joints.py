@@ -569,18 +569,15 @@ class Chords:
     """
 
     def __init__(self, rest: np.ndarray, faces: np.ndarray):
-        import scipy.sparse as sp
-
         self.rest = np.asarray(rest, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
         m = len(self.faces)
-        # the faces of every vertex (CSR rows), and the longest edge: a face crossed within a distance
-        # d of a point has a vertex within d plus that
-        self.vertex_faces = sp.csr_matrix((np.ones(3 * m, dtype=np.int8),
-                                           (self.faces.ravel(), np.repeat(np.arange(m), 3))),
-                                          shape=(len(self.rest), m))
+        # the faces of every vertex: runs of ``_face_of`` between consecutive ``_indptr`` entries
+        corner_order = np.argsort(self.faces.ravel(), kind="stable")
+        self._face_of = corner_order // 3
+        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(self.faces.ravel(),
+                                                                  minlength=len(self.rest)))])
         self._orientation = None
-        self._indptr, self._face_of = self.vertex_faces.indptr, self.vertex_faces.indices
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
@@ -606,9 +603,7 @@ class Chords:
         around = (cube[:, None, :] + offsets[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = np.unique(self._key(around[inside]))
-        begin, end = np.searchsorted(self._keys, keys), np.searchsorted(self._keys, keys, side="right")
-        size = end - begin
-        runs = np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
+        runs = _runs(np.searchsorted(self._keys, keys), np.searchsorted(self._keys, keys, side="right"))
         return np.unique(self._order[runs])
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
@@ -641,11 +636,7 @@ class Chords:
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
         near = self._near_line(point + along[:, None] * direction)
-        # the faces of those vertices: runs of the CSR's column indices, gathered at once
-        begin, end = self._indptr[near], self._indptr[near + 1]
-        size = end - begin
-        runs = np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
-        faces = self.faces[np.unique(self._face_of[runs])]
+        faces = self.faces[np.unique(self._face_of[_runs(self._indptr[near], self._indptr[near + 1])])]
         a, b, c = (self.rest[faces[:, k]] for k in range(3))
         e1, e2 = b - a, c - a
         p = np.cross(direction, e2)
@@ -672,6 +663,12 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
+
+
+def _runs(begin: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """The indices ``begin[k] .. end[k] - 1`` of every run k, concatenated (no loop over the runs)."""
+    size = end - begin
+    return np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
 
 
 def centre_disagreement(R1, t1, R2, t2, c) -> float:
