@@ -368,9 +368,8 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
     """Whether the part between two neighbouring motion nodes of one limb (no other part leaves it) is
     nowhere rigid where the parts beyond them are: its L_d floor (10th percentile) above
     :data:`kinskel.joints.RIGID_FACTOR` times theirs (each within ``margin + band`` radii of its node).
-    Then it is one joint's bending zone, read twice
-    (a wide blend), not a bone: a bone between two real joints has rigid vertices, at the floor of its
-    neighbours'. Under noise every floor is the noise's, and no pair passes."""
+    Then it is one joint's bending zone, read twice (a wide blend), not a bone: a bone between two real
+    joints has rigid vertices, at the floor of its neighbours'. Under noise every floor is the noise's, and no pair passes."""
     piece = _rigid_pieces(ctx.edges, ctx.motion)
     floors, middle = [], None
     for node, other, c, rho in ((node_i, node_j, centre_i, rho_i), (node_j, node_i, centre_j, rho_j)):
