@@ -100,6 +100,27 @@ def test_two_nodes_on_one_pivot_are_one_joint(monkeypatch):
     assert _closest_pair(_extract(animation), height) < 1.0
 
 
+def test_a_merged_joint_keeps_the_better_fit_of_its_pair(monkeypatch):
+    # random creature 0 (tuning seed): limb1_0 turns 79 degrees at a junction of the spine, read by two
+    # nodes; once the doubled one goes, the kept node's segments reach into its bending zone and its
+    # own next fit lies 12.7% away: it keeps the pair's better fit (articulations._best_fits)
+    from kinskel import articulations
+    animation = synth.generate_random(0)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    assert fitted.recall == 1.0 and fitted.precision == 1.0
+    monkeypatch.setattr(articulations, "_best_fits", lambda *args: {})
+    assert evaluate(_extract(animation).skeleton, animation).joint_positions.recall < 1.0
+
+
+def test_a_node_whose_parts_cannot_be_fitted_is_no_articulation():
+    # random creature 19 (tuning seed): a node next to a maximum of f, whose short side has too few
+    # vertices for a fit, has no measured bend; nothing says the surface bends there
+    animation = synth.generate_random(19)
+    result = _extract(animation)
+    assert all(node.bend is not None for node in result.skeleton.motion_nodes)
+    assert evaluate(result.skeleton, animation).joint_positions.precision == 1.0
+
+
 @pytest.mark.parametrize("shape", synth.SHAPES)
 def test_no_doubled_motion_nodes(shape):
     # no two motion nodes whose joint centres lie within 1% of the height of each other

@@ -852,9 +852,11 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
        separates, from which its joint centre is fitted; repeat ``rounds`` times (a new boundary makes
        new segments);
     2. drop every motion node whose two parts do not turn against each other by ``min_angle`` (the
-       angle that defines an articulation) and by :data:`NOISE_Z` standard errors of the fits;
+       angle that defines an articulation) and by :data:`NOISE_Z` standard errors of the fits, and
+       every node whose parts could not be fitted at all;
     3. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
-       higher contour deviation.
+       higher contour deviation; the kept node's joint may take the pair's better fit
+       (:func:`_best_fits`).
 
     ``weights`` (n,), optional: what each vertex stands for in every fit and sum (the input vertices
     a vertex of a simplified surface carries, :func:`kinskel.simplify.carried_weights`); None: every
@@ -876,13 +878,17 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         bounds = np.unique(np.asarray(bounds, dtype=np.int64))
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
+    motions: dict = {}  # of the last build: node id -> the sides' motions of its segments' joint fit
+
     def build(bounds):
         skeleton, segments = shared.embed(bounds)
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
                               chords=shared.chords, memo=shared.fits.centres)  # radii reused below
+        motions.clear()
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
-                                 fits=shared.fits, anchors=anchors, weights=weights)
-        return _part_fits(skeleton, bounds, parts, radius, hidden, anchors), segments, bounds
+                                 fits=shared.fits, anchors=anchors, weights=weights, motions=motions)
+        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions)
+        return skeleton, segments, bounds
 
     boundaries = order(boundaries)
     for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
@@ -909,7 +915,10 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         hidden.update(found)
         skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
     for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
-        turns = np.array([node.bend is None or node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
+        # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
+        # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
+        turns = np.array([node.bend is not None and
+                          node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
                           for node in skeleton.motion_nodes], dtype=bool)
         if turns.all():
             break
@@ -921,15 +930,18 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         if not pairs:
             break
         losers = _losers(skeleton, pairs, boundaries, contour_deviation)
+        parts.update(_best_fits(skeleton, pairs, losers, boundaries, motions))
         skeleton, segments, boundaries = build(order(np.delete(boundaries, losers)))
     return skeleton, segments, boundaries
 
 
-def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None):
+def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
     parts, where the contours of f do not follow the articulation): they do when those parts carry
-    their centre to the same place more closely than the segments do (:func:`centre_disagreement`)."""
+    their centre to the same place more closely than the segments do (:func:`centre_disagreement`).
+    ``motions`` (dict, optional): node id -> the motions of its segments' fit; the nodes given a
+    centre here are taken out."""
     fitted, bends = {}, {}
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
@@ -948,7 +960,30 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
             continue
         fitted[node.id] = positions
         bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0, residual)
+        if motions is not None:
+            motions.pop(node.id, None)
     return skeleton.with_joints(fitted, bends) if fitted else skeleton
+
+
+def _best_fits(skeleton, pairs, losers, boundaries, motions: dict) -> dict:
+    """Contour of each doubled pair's kept node -> the motions of the pair's better fit from their
+    segments (``motions``, node id -> the sides' motions; lower :func:`centre_disagreement`). Both
+    nodes saw the same two bodies turn about one pivot; once one goes, the kept node's segments reach
+    into the other's bending zone and its next fit may be worse than either of theirs
+    (:func:`_part_fits` keeps whichever agrees better). A test's parts (a hidden part, a junction's
+    collars) are not offered: they agree on a centre more closely than the segments, and place it
+    worse (tuning seed 32)."""
+    nodes, lost = skeleton.motion_nodes, set(losers)
+    best = {}
+    for i, j in pairs:
+        if (i in lost) == (j in lost):
+            continue
+        keep = j if i in lost else i
+        fitted = [k for k in (i, j) if nodes[k].id in motions and nodes[k].fit_residual is not None]
+        if fitted:
+            k = min(fitted, key=lambda k: nodes[k].fit_residual)
+            best[int(boundaries[keep])] = motions[nodes[k].id]
+    return best
 
 
 def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:

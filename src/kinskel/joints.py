@@ -717,7 +717,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
                   max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
                   fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None,
-                  weights: np.ndarray | None = None, faces: np.ndarray | None = None):
+                  weights: np.ndarray | None = None, faces: np.ndarray | None = None,
+                  motions: dict | None = None):
     """The skeleton with a joint centre fitted to every motion node that allows one (its
     ``joint_positions``; the others keep None).
 
@@ -758,6 +759,9 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     faces : (m, 3) int, optional
         The surface's faces: a hinge's free coordinate is then the middle of its axis's chord across
         the limb where it has one (:class:`Chords`; a given ``anchors`` has its own).
+    motions : dict, optional
+        Filled with node id -> ``(R1, t1, R2, t2)``, the two sides' rigid motions, for every node
+        given a centre.
 
     Returns
     -------
@@ -807,6 +811,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                           centre_disagreement(R1, t1, R2, t2, c))
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
+            if motions is not None:
+                motions[node.id] = (R1, t1, R2, t2)
     return skeleton.with_joints(fitted, bends)
 
 
