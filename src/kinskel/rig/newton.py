@@ -181,14 +181,22 @@ def _bone_gradients(M, Q, A, nptr, near, Y):  # pragma: no cover - compiled
     the objective's gradient in ``M_k``."""
     G = np.empty((3, 4))
     for k in range(M.shape[0]):
-        for e in range(3):
-            for h in range(4):
-                v = -A[k, e, h]
-                for m in range(nptr[k], nptr[k + 1]):
-                    l = near[m]
-                    for q in range(4):
-                        v += M[l, e, q] * Q[l, k, q, h]
-                G[e, h] = 2.0 * v
+        # the twelve sums run side by side in registers (each still over the bones, then q, in order): one
+        # alone waits on its own additions
+        g00, g01, g02, g03 = -A[k, 0, 0], -A[k, 0, 1], -A[k, 0, 2], -A[k, 0, 3]
+        g10, g11, g12, g13 = -A[k, 1, 0], -A[k, 1, 1], -A[k, 1, 2], -A[k, 1, 3]
+        g20, g21, g22, g23 = -A[k, 2, 0], -A[k, 2, 1], -A[k, 2, 2], -A[k, 2, 3]
+        for m in range(nptr[k], nptr[k + 1]):
+            l = near[m]
+            for q in range(4):
+                x0, x1, x2 = M[l, 0, q], M[l, 1, q], M[l, 2, q]
+                q0, q1, q2, q3 = Q[l, k, q, 0], Q[l, k, q, 1], Q[l, k, q, 2], Q[l, k, q, 3]
+                g00, g01, g02, g03 = g00 + x0 * q0, g01 + x0 * q1, g02 + x0 * q2, g03 + x0 * q3
+                g10, g11, g12, g13 = g10 + x1 * q0, g11 + x1 * q1, g12 + x1 * q2, g13 + x1 * q3
+                g20, g21, g22, g23 = g20 + x2 * q0, g21 + x2 * q1, g22 + x2 * q2, g23 + x2 * q3
+        G[0, 0], G[0, 1], G[0, 2], G[0, 3] = 2.0 * g00, 2.0 * g01, 2.0 * g02, 2.0 * g03
+        G[1, 0], G[1, 1], G[1, 2], G[1, 3] = 2.0 * g10, 2.0 * g11, 2.0 * g12, 2.0 * g13
+        G[2, 0], G[2, 1], G[2, 2], G[2, 3] = 2.0 * g20, 2.0 * g21, 2.0 * g22, 2.0 * g23
         for e in range(3):
             for f in range(3):
                 Y[k, 3 * e + f] = M[k, e, 0] * G[f, 0] + M[k, e, 1] * G[f, 1] + M[k, e, 2] * G[f, 2] + M[k, e, 3] * G[f, 3]
