@@ -127,12 +127,11 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
     residual. ``work``: H, g, L, Z, Y, centres (see :func:`_newton_frames`)."""
     H, g, L, Z, Y, centres = work
     P = len(g)
-    f = _objective(Mt, Qc, Ac, 0.0, nptr, near)
+    f, residual = _objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
     lam = 1e-6
     accepted = 0
     moved = True
     scale = 0.0
-    residual, fresh = 0.0, False
     for _ in range(4 * steps):  # tries, rejected ones included
         if accepted >= steps:
             break
@@ -146,7 +145,7 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
         trial = Mt.copy()
         theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
         _apply_step(trial, theta, order, parents, centres, mptr, members)
-        f_new = _objective(trial, Qc, Ac, 0.0, nptr, near)
+        f_new, residual_new = _objectives(trial, Qc, Ac, Q, A, yy, nptr, near)
         if f_new < f:
             gain = f - f_new
             Mt[:, :, :] = trial
@@ -155,15 +154,38 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
             moved = True
             lam = max(lam / 3.0, 1e-9)
             # converged when a step gains little of what is left to explain, the frame's residual
-            residual, fresh = _objective(Mt, Q, A, yy, nptr, near), True
+            residual = residual_new
             if gain <= tolerance * residual:
                 break
         else:
             lam *= 10.0
             if lam > 1e6:
                 break
-    # the frame's residual as it is (a rejected step leaves the one of the last accepted step)
-    return residual if fresh else _objective(Mt, Q, A, yy, nptr, near)
+    return residual  # the frame's as it is (a rejected step leaves the one of the last accepted step)
+
+
+@numba.njit(cache=True, nogil=True)
+def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
+    """:func:`kinskel.rig.chain._objective` of ``M`` (K, 3, 4) on the anchored moments ``Qc``, ``Ac`` (from
+    0) and on the plain ones ``Q``, ``A`` (from ``yy``), in one pass: the two sums, each in the same order
+    as alone (the same bits), run side by side instead of one waiting on its own additions."""
+    f, r = 0.0, yy
+    for k in range(M.shape[0]):
+        for e in range(3):
+            for g in range(4):
+                f -= 2.0 * M[k, e, g] * Ac[k, e, g]
+                r -= 2.0 * M[k, e, g] * A[k, e, g]
+        for m in range(nptr[k], nptr[k + 1]):
+            l = near[m]
+            for e in range(3):
+                for g in range(4):
+                    row, plain = 0.0, 0.0
+                    for h in range(4):
+                        row += Qc[k, l, g, h] * M[l, e, h]
+                        plain += Q[k, l, g, h] * M[l, e, h]
+                    f += M[k, e, g] * row
+                    r += M[k, e, g] * plain
+    return f, r
 
 
 @numba.njit(cache=True, nogil=True)
