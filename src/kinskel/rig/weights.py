@@ -590,15 +590,32 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
 
 @numba.njit(cache=True, nogil=True, fastmath={"contract"})
 def _track_products(tracks, rows, out):  # pragma: no cover - compiled
-    """``out[:len(tracks)] = tracks @ rows`` ((g, L) by (L, R)), four rows at a time (each row of ``rows``
-    read once for four vertices, the inner loop over its R entries in SIMD lanes)."""
+    """``out[:len(tracks)] = tracks @ rows`` ((g, L) by (L, R)), four vertices by four rows of ``rows`` at a
+    time: each entry of ``out`` is loaded and stored once per four of its terms, which it takes in the
+    order of one at a time (the same fused multiply-adds: the same bits), the inner loop over its R
+    entries in SIMD lanes (about twice as fast as one row per pass, which waited on ``out``'s loads and
+    stores)."""
     g, L = tracks.shape
     R = rows.shape[1]
     out[:g] = 0.0
+    L4 = L - L % 4
     for i in range(0, g - g % 4, 4):
         o0, o1, o2, o3 = out[i], out[i + 1], out[i + 2], out[i + 3]
-        for q in range(L):
-            t0, t1, t2, t3 = tracks[i, q], tracks[i + 1, q], tracks[i + 2, q], tracks[i + 3, q]
+        x0, x1, x2, x3 = tracks[i], tracks[i + 1], tracks[i + 2], tracks[i + 3]
+        for q in range(0, L4, 4):
+            a0, a1, a2, a3 = x0[q], x0[q + 1], x0[q + 2], x0[q + 3]
+            b0, b1, b2, b3 = x1[q], x1[q + 1], x1[q + 2], x1[q + 3]
+            c0, c1, c2, c3 = x2[q], x2[q + 1], x2[q + 2], x2[q + 3]
+            d0, d1, d2, d3 = x3[q], x3[q + 1], x3[q + 2], x3[q + 3]
+            w0, w1, w2, w3 = rows[q], rows[q + 1], rows[q + 2], rows[q + 3]
+            for r in range(R):
+                y0, y1, y2, y3 = w0[r], w1[r], w2[r], w3[r]
+                o0[r] = o0[r] + a0 * y0 + a1 * y1 + a2 * y2 + a3 * y3
+                o1[r] = o1[r] + b0 * y0 + b1 * y1 + b2 * y2 + b3 * y3
+                o2[r] = o2[r] + c0 * y0 + c1 * y1 + c2 * y2 + c3 * y3
+                o3[r] = o3[r] + d0 * y0 + d1 * y1 + d2 * y2 + d3 * y3
+        for q in range(L4, L):
+            t0, t1, t2, t3 = x0[q], x1[q], x2[q], x3[q]
             row = rows[q]
             for r in range(R):
                 b = row[r]
