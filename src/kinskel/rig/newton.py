@@ -27,7 +27,7 @@ import functools
 import numba
 import numpy as np
 
-from .chain import _objective, _turn, ragged_rows, subtree_matrix
+from .chain import _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
