@@ -109,12 +109,14 @@ def add_moments(Q, A, p, track, bones, weights):  # pragma: no cover - compiled
         w = weights[c]
         if w == 0.0:
             continue
-        Aj = A[bones[c]]
-        for f in range(4):
-            y = w * p[f]
-            row = Aj[f]
-            for q in range(len(track)):
-                row[q] += y * track[q]
+        A0, A1, A2, A3 = A[bones[c], 0], A[bones[c], 1], A[bones[c], 2], A[bones[c], 3]
+        y0, y1, y2, y3 = w * p[0], w * p[1], w * p[2], w * p[3]
+        for q in range(len(track)):  # the four rows in one pass: the track read once
+            t = track[q]
+            A0[q] += y0 * t
+            A1[q] += y1 * t
+            A2[q] += y2 * t
+            A3[q] += y3 * t
         for d in range(k):
             wd = w * weights[d]
             if wd == 0.0:
