@@ -168,7 +168,9 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
 def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
     """:func:`kinskel.rig.chain._objective` of ``M`` (K, 3, 4) on the anchored moments ``Qc``, ``Ac`` (from
     0) and on the plain ones ``Q``, ``A`` (from ``yy``), in one pass: the two sums, each in the same order
-    as alone (the same bits), run side by side instead of one waiting on its own additions."""
+    as alone (the same bits), run side by side instead of one waiting on its own additions. ``Qc`` is
+    ``Q`` with the anchors added to its diagonal blocks (:func:`newton_chain`): the other blocks' terms
+    are the same in both."""
     f, r = 0.0, yy
     for k in range(M.shape[0]):
         for e in range(3):
@@ -179,10 +181,14 @@ def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
             l = near[m]
             for e in range(3):
                 for g in range(4):
-                    row, plain = 0.0, 0.0
+                    row = 0.0
                     for h in range(4):
                         row += Qc[k, l, g, h] * M[l, e, h]
-                        plain += Q[k, l, g, h] * M[l, e, h]
+                    plain = row
+                    if l == k:
+                        plain = 0.0
+                        for h in range(4):
+                            plain += Q[k, l, g, h] * M[l, e, h]
                     f += M[k, e, g] * row
                     r += M[k, e, g] * plain
     return f, r
