@@ -27,7 +27,7 @@ import functools
 import numba
 import numpy as np
 
-from .chain import _objective, _turn, ragged_rows, subtree_matrix
+from .chain import _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
@@ -127,12 +127,11 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
     residual. ``work``: H, g, L, Z, Y, centres (see :func:`_newton_frames`)."""
     H, g, L, Z, Y, centres = work
     P = len(g)
-    f = _objective(Mt, Qc, Ac, 0.0, nptr, near)
+    f, residual = _objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
     lam = 1e-6
     accepted = 0
     moved = True
     scale = 0.0
-    residual, fresh = 0.0, False
     for _ in range(4 * steps):  # tries, rejected ones included
         if accepted >= steps:
             break
@@ -146,7 +145,7 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
         trial = Mt.copy()
         theta = _damped_solve(H, g, lam, 1e-12 * scale, perm, first, L)
         _apply_step(trial, theta, order, parents, centres, mptr, members)
-        f_new = _objective(trial, Qc, Ac, 0.0, nptr, near)
+        f_new, residual_new = _objectives(trial, Qc, Ac, Q, A, yy, nptr, near)
         if f_new < f:
             gain = f - f_new
             Mt[:, :, :] = trial
@@ -155,15 +154,44 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
             moved = True
             lam = max(lam / 3.0, 1e-9)
             # converged when a step gains little of what is left to explain, the frame's residual
-            residual, fresh = _objective(Mt, Q, A, yy, nptr, near), True
+            residual = residual_new
             if gain <= tolerance * residual:
                 break
         else:
             lam *= 10.0
             if lam > 1e6:
                 break
-    # the frame's residual as it is (a rejected step leaves the one of the last accepted step)
-    return residual if fresh else _objective(Mt, Q, A, yy, nptr, near)
+    return residual  # the frame's as it is (a rejected step leaves the one of the last accepted step)
+
+
+@numba.njit(cache=True, nogil=True)
+def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
+    """:func:`kinskel.rig.chain._objective` of ``M`` (K, 3, 4) on the anchored moments ``Qc``, ``Ac`` (from
+    0) and on the plain ones ``Q``, ``A`` (from ``yy``), in one pass: the two sums, each in the same order
+    as alone (the same bits), run side by side instead of one waiting on its own additions. ``Qc`` is
+    ``Q`` with the anchors added to its diagonal blocks (:func:`newton_chain`): the other blocks' terms
+    are the same in both."""
+    f, r = 0.0, yy
+    for k in range(M.shape[0]):
+        for e in range(3):
+            for g in range(4):
+                f -= 2.0 * M[k, e, g] * Ac[k, e, g]
+                r -= 2.0 * M[k, e, g] * A[k, e, g]
+        for m in range(nptr[k], nptr[k + 1]):
+            l = near[m]
+            for e in range(3):
+                for g in range(4):
+                    row = 0.0
+                    for h in range(4):
+                        row += Qc[k, l, g, h] * M[l, e, h]
+                    plain = row
+                    if l == k:
+                        plain = 0.0
+                        for h in range(4):
+                            plain += Q[k, l, g, h] * M[l, e, h]
+                    f += M[k, e, g] * row
+                    r += M[k, e, g] * plain
+    return f, r
 
 
 @numba.njit(cache=True, nogil=True)
@@ -181,14 +209,22 @@ def _bone_gradients(M, Q, A, nptr, near, Y):  # pragma: no cover - compiled
     the objective's gradient in ``M_k``."""
     G = np.empty((3, 4))
     for k in range(M.shape[0]):
-        for e in range(3):
-            for h in range(4):
-                v = -A[k, e, h]
-                for m in range(nptr[k], nptr[k + 1]):
-                    l = near[m]
-                    for q in range(4):
-                        v += M[l, e, q] * Q[l, k, q, h]
-                G[e, h] = 2.0 * v
+        # the twelve sums run side by side in registers (each still over the bones, then q, in order): one
+        # alone waits on its own additions
+        g00, g01, g02, g03 = -A[k, 0, 0], -A[k, 0, 1], -A[k, 0, 2], -A[k, 0, 3]
+        g10, g11, g12, g13 = -A[k, 1, 0], -A[k, 1, 1], -A[k, 1, 2], -A[k, 1, 3]
+        g20, g21, g22, g23 = -A[k, 2, 0], -A[k, 2, 1], -A[k, 2, 2], -A[k, 2, 3]
+        for m in range(nptr[k], nptr[k + 1]):
+            l = near[m]
+            for q in range(4):
+                x0, x1, x2 = M[l, 0, q], M[l, 1, q], M[l, 2, q]
+                q0, q1, q2, q3 = Q[l, k, q, 0], Q[l, k, q, 1], Q[l, k, q, 2], Q[l, k, q, 3]
+                g00, g01, g02, g03 = g00 + x0 * q0, g01 + x0 * q1, g02 + x0 * q2, g03 + x0 * q3
+                g10, g11, g12, g13 = g10 + x1 * q0, g11 + x1 * q1, g12 + x1 * q2, g13 + x1 * q3
+                g20, g21, g22, g23 = g20 + x2 * q0, g21 + x2 * q1, g22 + x2 * q2, g23 + x2 * q3
+        G[0, 0], G[0, 1], G[0, 2], G[0, 3] = 2.0 * g00, 2.0 * g01, 2.0 * g02, 2.0 * g03
+        G[1, 0], G[1, 1], G[1, 2], G[1, 3] = 2.0 * g10, 2.0 * g11, 2.0 * g12, 2.0 * g13
+        G[2, 0], G[2, 1], G[2, 2], G[2, 3] = 2.0 * g20, 2.0 * g21, 2.0 * g22, 2.0 * g23
         for e in range(3):
             for f in range(3):
                 Y[k, 3 * e + f] = M[k, e, 0] * G[f, 0] + M[k, e, 1] * G[f, 1] + M[k, e, 2] * G[f, 2] + M[k, e, 3] * G[f, 3]
