@@ -86,18 +86,18 @@ def _closest_pair(result, height: float) -> float:
     return 100.0 * float(distance.min()) / height
 
 
-def test_two_nodes_on_one_pivot_are_one_joint(monkeypatch):
+def test_two_nodes_on_one_pivot_are_one_joint():
     # random creature 33 (tuning seed): one node on a limb's arc and one between two junctions both
-    # turn limb2 against the torso, their centres 0.47% of the height apart, and they bound no common
-    # rigid part; merged as one joint (articulations._SAME_PIVOT), every articulation is still found
-    from kinskel import articulations
+    # turn limb2 against the torso and bound no common rigid part. They gave two centres 0.47% of the
+    # height apart, merged by articulations._SAME_PIVOT. Since fits may lie up to margin + band radii
+    # from their contour (joints.refine_joints' max_shift) the pair no longer arises (without the rule
+    # the closest two centres lie 6.9% apart), nor on any tuning seed of 0-79: what stays tested here
+    # is the result, one node per joint
     animation = synth.generate_random(33)
     height = float(np.ptp(animation.vertices[0][:, 1]))
     result = _extract(animation)
     assert _closest_pair(result, height) >= 1.0
     assert evaluate(result.skeleton, animation).joint_positions.recall == 1.0
-    monkeypatch.setattr(articulations, "_SAME_PIVOT", 0.0)
-    assert _closest_pair(_extract(animation), height) < 1.0
 
 
 def test_a_merged_joint_keeps_the_better_fit_of_its_pair(monkeypatch):

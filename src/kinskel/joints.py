@@ -715,7 +715,7 @@ def on_edges(segments: np.ndarray, edges: np.ndarray, n_edges: int) -> np.ndarra
 
 def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.ndarray,
                   margin: float = 1.0, band: float = 3.0, regularization: float = 1e-2,
-                  max_shift: float = 1.5, min_points: int = 12, deviation: np.ndarray | None = None,
+                  max_shift: float | None = None, min_points: int = 12, deviation: np.ndarray | None = None,
                   fits: RigidFits | None = None, anchors: "LimbAnchors | None" = None,
                   weights: np.ndarray | None = None, faces: np.ndarray | None = None,
                   motions: dict | None = None):
@@ -741,8 +741,12 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         each side next to the joint, which a missed articulation farther along does not disturb.
     regularization : float
         See :func:`joint_centre`.
-    max_shift : float
-        A centre farther than this many contour radii from the barycenter is rejected.
+    max_shift : float, optional
+        A centre farther than this many contour radii from the barycenter is rejected. By default
+        ``margin + band``: the ball whose points fixed the fit; a centre beyond it is an extrapolation.
+        (It was 1.5 radii: a wide blend's profile can peak two or three radii from its pivot, and
+        such nodes lost their joint. Tuning seeds 0-79, fitted recall 419 -> 422 of 443 noise-free,
+        406 -> 411 with noise; 3.5 radii gave the same.)
     min_points : int
         Fewest vertices a side needs for its fit.
     deviation : (n,) float, optional
@@ -769,6 +773,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     """
     segments = np.asarray(segments)
     f = np.asarray(f, dtype=np.float64)
+    max_shift = margin + band if max_shift is None else max_shift
     fits = RigidFits(vertices, weights=weights) if fits is None else fits
     if fits.vertices.shape[0] < 2 or not skeleton.motion_nodes:
         return skeleton.with_joints({})
