@@ -121,6 +121,15 @@ def test_a_node_whose_parts_cannot_be_fitted_is_no_articulation():
     assert evaluate(result.skeleton, animation).joint_positions.precision == 1.0
 
 
+def test_every_node_left_after_the_merges_turns():
+    # random creature 68 (tuning seed; wide blends): merging a doubled pair widens the parts of its
+    # neighbours, and one of them then turns by 0.6 degrees: the bend test runs again after the merges
+    animation = synth.generate_random(68)
+    result = _extract(animation)
+    assert all(node.bend is not None and node.bend >= 5.0 for node in result.skeleton.motion_nodes)
+    assert evaluate(result.skeleton, animation).joint_positions.precision == 1.0
+
+
 @pytest.mark.parametrize("shape", synth.SHAPES)
 def test_no_doubled_motion_nodes(shape):
     # no two motion nodes whose joint centres lie within 1% of the height of each other

@@ -914,15 +914,20 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         parts.update(found)
         hidden.update(found)
         skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
-    for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
-        # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
-        # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
-        turns = np.array([node.bend is not None and
-                          node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
-                          for node in skeleton.motion_nodes], dtype=bool)
-        if turns.all():
-            break
-        skeleton, segments, boundaries = build(order(boundaries[turns]))
+    def without_still(skeleton, segments, boundaries):
+        for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
+            # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
+            # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
+            turns = np.array([node.bend is not None and
+                              node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
+                              for node in skeleton.motion_nodes], dtype=bool)
+            if turns.all():
+                break
+            skeleton, segments, boundaries = build(order(boundaries[turns]))
+        return skeleton, segments, boundaries
+
+    skeleton, segments, boundaries = without_still(skeleton, segments, boundaries)
+    merged = False
     for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
         ctx, _ = _context(reeb, boundaries, surface, f, contour_deviation, deviation, (skeleton, segments),
                           1.0, 2.0, min_angle, 12, shared)
@@ -932,6 +937,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         losers = _losers(skeleton, pairs, boundaries, contour_deviation)
         parts.update(_best_fits(skeleton, pairs, losers, boundaries, motions))
         skeleton, segments, boundaries = build(order(np.delete(boundaries, losers)))
+        merged = True
+    if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
+        skeleton, segments, boundaries = without_still(skeleton, segments, boundaries)
     return skeleton, segments, boundaries
 
 
