@@ -572,11 +572,6 @@ class Chords:
         self.rest = np.asarray(rest, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
         m = len(self.faces)
-        # the faces of every vertex: runs of ``_face_of`` between consecutive ``_indptr`` entries
-        corner_order = np.argsort(self.faces.ravel(), kind="stable")
-        self._face_of = corner_order // 3
-        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(self.faces.ravel(),
-                                                                  minlength=len(self.rest)))])
         self._orientation = None
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
@@ -588,23 +583,30 @@ class Chords:
         self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
         cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
         self._shape = cube.max(axis=0, initial=0) + 1
-        keys = self._key(cube)
-        self._order = np.argsort(keys, kind="stable")
-        self._keys = keys[self._order]
+        # the faces' corners sorted by the cube of their vertex: the faces touching a cube are a run
+        corner_keys = self._key(cube)[self.faces.ravel()]
+        order = np.argsort(corner_keys, kind="stable")
+        self._corner_face = order // 3
+        self._corner_keys = corner_keys[order]
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
-    def _near_line(self, points: np.ndarray) -> np.ndarray:
-        """The vertices in the cubes of ``points`` (k, 3) and next to them (a superset of those within a
-        cube's width of them), as sorted unique indices."""
+    def _near_faces(self, points: np.ndarray) -> np.ndarray:
+        """The faces with a vertex in the cubes of ``points`` (k, 3) or next to them (a superset of the
+        faces with a vertex within a cube's width of them), as sorted unique indices."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
-        offsets = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
-        around = (cube[:, None, :] + offsets[None]).reshape(-1, 3)
+        around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = np.unique(self._key(around[inside]))
-        runs = _runs(np.searchsorted(self._keys, keys), np.searchsorted(self._keys, keys, side="right"))
-        return np.unique(self._order[runs])
+        faces = self._corner_face[_runs(np.searchsorted(self._corner_keys, keys),
+                                        np.searchsorted(self._corner_keys, keys, side="right"))]
+        if 16 * len(faces) < len(self.faces):
+            return np.unique(faces)
+        # a mask over the faces is cheaper than np.unique's sort once the run is not much smaller
+        near = np.zeros(len(self.faces), dtype=bool)
+        near[faces] = True
+        return np.flatnonzero(near)
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -635,8 +637,7 @@ class Chords:
         # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        near = self._near_line(point + along[:, None] * direction)
-        faces = self.faces[np.unique(self._face_of[_runs(self._indptr[near], self._indptr[near + 1])])]
+        faces = self.faces[self._near_faces(point + along[:, None] * direction)]
         a, b, c = (self.rest[faces[:, k]] for k in range(3))
         e1, e2 = b - a, c - a
         p = np.cross(direction, e2)
@@ -663,6 +664,10 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
+
+
+_NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+"""(27, 3) int: the offsets of a cube of a grid and its neighbours."""
 
 
 def _runs(begin: np.ndarray, end: np.ndarray) -> np.ndarray:
