@@ -478,6 +478,7 @@ class LimbAnchors:
         self.weights = weights
         self.chords = chords
         self.memo = memo
+        self._side_memo: dict = {}  # node id -> (its sides, their bytes): fixed by the skeleton
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -487,8 +488,16 @@ class LimbAnchors:
         return self.radius[node.id]
 
     def _sides(self, node) -> list:
-        return [on_edges(self.segments, side, len(self.edges))
-                for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+        return self._side_record(node)[0]
+
+    def _side_record(self, node) -> tuple:
+        """(:meth:`_sides` of ``node``, their packed bits as bytes for :meth:`centre`'s key), computed
+        once per node: a skeleton's every round of fits asks again."""
+        if node.id not in self._side_memo:
+            sides = [on_edges(self.segments, side, len(self.edges))
+                     for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+            self._side_memo[node.id] = (sides, tuple(np.packbits(side).tobytes() for side in sides))
+        return self._side_memo[node.id]
 
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2, noise: float = 0.0):
         """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2, whose
@@ -502,10 +511,10 @@ class LimbAnchors:
         radius and its sides' vertices by value."""
         if self.memo is None:
             return self._centre(node, R1, t1, R2, t2, regularization, noise)
-        sides = self._sides(node)
+        sides, packed = self._side_record(node)
         held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
         key = (*map(id, held), regularization, float(noise), node.positions[0].tobytes(), float(node.f),
-               self._rho(node), *(np.packbits(side).tobytes() for side in sides))
+               self._rho(node), *packed)
         if key not in self.memo:
             self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, noise, sides))
         _, c, positions = self.memo[key]
