@@ -582,6 +582,7 @@ class Chords:
         self.faces = np.asarray(faces, dtype=np.int64)
         m = len(self.faces)
         self._orientation = None
+        self._corners = None
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
@@ -646,9 +647,8 @@ class Chords:
         # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        faces = self.faces[self._near_faces(point + along[:, None] * direction)]
-        a, b, c = (self.rest[faces[:, k]] for k in range(3))
-        e1, e2 = b - a, c - a
+        near = self._near_faces(point + along[:, None] * direction)
+        a, e1, e2 = (x[near] for x in self._triangles)
         p = np.cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
@@ -659,7 +659,16 @@ class Chords:
         v = (q @ direction) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-        return t[crossed], faces[crossed]
+        return t[crossed], self.faces[near[crossed]]
+
+    @property
+    def _triangles(self):
+        """``(a, b - a, c - a)``, each (m, 3): every face's first corner and its two edges from it, in
+        frame 0 (one gather of each for the faces a line may cross)."""
+        if self._corners is None:
+            a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
+            self._corners = (a, b - a, c - a)
+        return self._corners
 
     def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
         """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
