@@ -583,6 +583,7 @@ class Chords:
         m = len(self.faces)
         self._orientation = None
         self._corners = None
+        self._bounds = None
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
@@ -648,6 +649,14 @@ class Chords:
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
         near = self._near_faces(point + along[:, None] * direction)
+        # a face the line crosses lies within its bounding ball of the crossing: the faces whose ball
+        # the line misses (with a margin far above rounding) are left out before the full test
+        centroid, ball = self._balls
+        w = [x[near] - float(y) for x, y in zip(centroid, point)]  # per coordinate: 1-D passes
+        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
+        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        off_line = square - along_line * along_line / float(direction @ direction)
+        near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
         a, e1, e2 = (x[near] for x in self._triangles)
         p = np.cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
@@ -660,6 +669,18 @@ class Chords:
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
         return t[crossed], self.faces[near[crossed]]
+
+    @property
+    def _balls(self):
+        """``(centroids (3, m), radii (m,))``: every face's centroid (a row per coordinate) and the
+        largest distance from it to the face's corners, in frame 0 (a ball that holds the face)."""
+        if self._bounds is None:
+            a, e1, e2 = self._triangles
+            centroid = a + (e1 + e2) / 3.0
+            radius = np.sqrt(np.max([((corner - centroid) ** 2).sum(axis=1)
+                                     for corner in (a, a + e1, a + e2)], axis=0))
+            self._bounds = (np.ascontiguousarray(centroid.T), radius)
+        return self._bounds
 
     @property
     def _triangles(self):
