@@ -39,20 +39,25 @@ def edge_lengths(vertices: np.ndarray, edges: np.ndarray) -> np.ndarray:
 #: bounded by one block, whatever the frame count, and a memory-mapped sequence is read a block at a time.
 BLOCK_LENGTHS = 1 << 22
 BLOCK_FRAMES = 64
+#: The variance's blocks (its sums do not depend on them, unlike Eq. 1's sums over each block): 128k
+#: lengths, 1 MB a temporary, stay in cache and in the allocator's reused memory, where a block of 10 MB
+#: temporaries is new memory each time (a fresh process paid 0.1-0.4 s of page faults on the Horse).
+CACHE_LENGTHS = 1 << 17
 #: Edge-frames (E T) above which the pass is compiled (numba): numpy's gathers of both ends of every
 #: edge cost about 10 times the compiled loop's, which keeps one frame in cache, and above this size
 #: that outweighs numba's 0.5 s to import and load. Both give the same sums to the last bit.
 COMPILED_ABOVE = 20_000_000
 
 
-def _length_blocks(vertices: np.ndarray, edges: np.ndarray):
+def _length_blocks(vertices: np.ndarray, edges: np.ndarray, lengths: int = BLOCK_LENGTHS):
     """Yield the (b, E) float64 lengths of the edges in consecutive blocks of b frames of ``vertices``
-    (T, n, 3), in float64 whatever the frames' precision (float32 frames are not copied whole).
+    (T, n, 3), in float64 whatever the frames' precision (float32 frames are not copied whole); a block
+    holds at most ``lengths`` lengths (at least one frame) and :data:`BLOCK_FRAMES` frames.
 
     Per coordinate, the frames' (b, n) values are gathered at both ends of every edge along rows: a
     row of one coordinate of one frame stays in cache while its edges read it, and the lengths come
     out frame-major, with no transposed copy. The sums are those of ``((0 + dx^2) + dy^2) + dz^2``."""
-    block = max(1, min(BLOCK_LENGTHS // max(len(edges), 1), BLOCK_FRAMES))
+    block = max(1, min(lengths // max(len(edges), 1), BLOCK_FRAMES))
     first, second = np.ascontiguousarray(edges[:, 0]), np.ascontiguousarray(edges[:, 1])
     for start in range(0, vertices.shape[0], block):  # a loop over blocks of frames
         frames = np.asarray(vertices[start:start + block])
@@ -115,18 +120,18 @@ def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, ch
         return total, (steps if changes else None)
     t, mean, total = 0, np.zeros(len(edges)), np.zeros(len(edges))
     previous, step_sums = None, []
-    for lengths in _length_blocks(vertices, edges):
+    for lengths in _length_blocks(vertices, edges, BLOCK_LENGTHS if measure == "paper" else CACHE_LENGTHS):
         if measure == "paper" or (changes and previous is not None):
             steps = np.diff(lengths, axis=0, prepend=lengths[:1] if previous is None else previous[None])
             previous = lengths[-1]
             if changes:
-                step_sums.append(np.einsum("te,te->t", steps, steps))
+                step_sums.append(_row_squares(steps))
             if measure == "paper":
                 total += np.einsum("te,te->e", steps, steps)
         elif changes:  # the first block: no step into its first frame, and no copy of it to prepend one
             steps = lengths[1:] - lengths[:-1]
             previous = lengths[-1]
-            step_sums += [np.zeros(1), np.einsum("te,te->t", steps, steps)]
+            step_sums += [np.zeros(1), _row_squares(steps)]
         if measure == "variance":
             for length in lengths:  # per frame, vectorised over the edges
                 t += 1
@@ -134,6 +139,12 @@ def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, ch
                 mean += delta / t
                 total += delta * (length - mean)
     return total, (np.concatenate(step_sums) if changes else None)
+
+
+def _row_squares(steps: np.ndarray) -> np.ndarray:
+    """(b,) the sum of squares of each row of ``steps`` (b, E), row by row: a row's sum is then the same
+    whatever block of frames holds it (numpy's buffered reductions over a 2-D block are not)."""
+    return np.array([np.einsum("e,e->", row, row) for row in steps])  # a loop over a block's frames
 
 
 def edge_length_deviation(vertices: np.ndarray, edges: np.ndarray,
