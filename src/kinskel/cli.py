@@ -63,8 +63,18 @@ def _command_of(argv: list[str]) -> str | None:
     return first if first in COMMANDS else None
 
 
+# The commands whose process runs one extraction: its matrix products are small (3 x 3 to k x 4 by k x 3T),
+# and a second OpenBLAS thread only spins beside them on a busy core (the Horse as a whole process: 1.01
+# -> 0.85 s of CPU at load ~3.5, the same skeleton). Set before numpy loads OpenBLAS; a user's own
+# setting wins.
+ONE_BLAS_THREAD = ("extract", "demo")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser(_command_of(sys.argv[1:] if argv is None else argv))
+    command = _command_of(sys.argv[1:] if argv is None else argv)
+    if argv is None and command in ONE_BLAS_THREAD and "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    parser = build_parser(command)
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
         parser.print_help()
