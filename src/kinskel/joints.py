@@ -931,9 +931,10 @@ def _side_points(members, ball, bending, f, node_f: float, zone: float, min_poin
     """The vertices of one side to fit its motion to: its members in the ball and out of every bending
     zone; on a short side, those outside half this node's zone, else all in the ball; None when fewer
     than ``min_points``."""
-    use = members & ball & ~bending
-    if use.sum() < min_points:  # a short side: take what is outside this node's zone
-        use = members & ball & (np.abs(f - node_f) >= 0.5 * zone)
-    if use.sum() < min_points:
-        use = members & ball
-    return np.flatnonzero(use) if use.sum() >= min_points else None
+    near = np.flatnonzero(members & ball)  # the tests on the ball's few vertices only
+    use = near[~bending[near]]
+    if len(use) < min_points:  # a short side: take what is outside this node's zone
+        use = near[np.abs(f[near] - node_f) >= 0.5 * zone]
+    if len(use) < min_points:
+        use = near
+    return use if len(use) >= min_points else None
