@@ -47,7 +47,7 @@ from scipy.sparse.csgraph import dijkstra
 from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
-                     rigid_part, rotation_range, sampled_frames, weighted_quantile)
+                     rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -204,12 +204,9 @@ class _Context:
 
 def _bending_zones(ctx: _Context, skeleton) -> np.ndarray:
     """(n,) bool: vertices within ``margin`` contour radii (in f) of a motion node, on its two segments."""
-    bending = np.zeros(len(ctx.f), dtype=bool)
-    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
-        rho = ctx.radius[ctx.boundaries[k]]
-        incident = np.flatnonzero((ctx.edges == node.id).any(axis=1))
-        bending |= _members(ctx, incident) & (np.abs(ctx.f - node.f) < ctx.margin * rho)
-    return bending
+    zones = {node.id: (node.f, ctx.margin * ctx.radius[ctx.boundaries[k]])
+             for k, node in enumerate(skeleton.motion_nodes)}
+    return zone_vertices(ctx.edges, ctx.segments, ctx.f, zones)
 
 
 def _edge_radius(ctx: _Context, edge: int) -> float:

@@ -28,7 +28,7 @@ from ._fits import batches, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
-           "limb_anchor", "LimbAnchors", "Chords"]
+           "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -911,11 +911,25 @@ def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f,
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
     """(n,) bool: vertices of a motion node's two segments within ``margin`` radii of it in f."""
-    bending = np.zeros(len(f), dtype=bool)
-    for node_id, rho in radius.items():  # a loop over the few motion nodes
-        bending |= on_edges(segments, incident[node_id], len(skeleton.edges)) & \
-            (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
-    return bending
+    zones = {node_id: (skeleton.nodes[node_id].f, margin * rho) for node_id, rho in radius.items()}
+    return zone_vertices(np.asarray(skeleton.edges), segments, f, zones)
+
+
+def zone_vertices(edges: np.ndarray, segments: np.ndarray, f: np.ndarray, zones: dict) -> np.ndarray:
+    """(n,) bool: the vertices whose segment (``segments`` (n,), the skeleton edge of each, -1 for none)
+    ends at a node of ``zones`` (node id -> (its f, a width)) and whose f is within that width of the
+    node's: the union of every node's test on its own segments, in one pass over the vertices and the
+    two ends of their segments (``edges`` (K, 2)) instead of one pass per node."""
+    n_nodes = max(int(edges.max(initial=-1)), max(zones, default=-1)) + 1
+    level, width = np.zeros(n_nodes), np.full(n_nodes, -np.inf)  # no zone: no vertex is within
+    for node_id, (node_f, half) in zones.items():  # a loop over the few motion nodes
+        level[node_id], width[node_id] = node_f, half
+    on = np.flatnonzero(segments >= 0)
+    ends = edges[segments[on]]
+    near = (np.abs(f[on, None] - level[ends]) < width[ends]).any(axis=1)
+    inside = np.zeros(len(f), dtype=bool)
+    inside[on[near]] = True
+    return inside
 
 
 def _ball(rest: np.ndarray, among: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
