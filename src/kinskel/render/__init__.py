@@ -3,11 +3,28 @@
 All of it runs headless: the figures and the movie are drawn by matplotlib's Agg canvas (shaded
 triangles painted back to front, see :mod:`kinskel.render.surface`); the viewer is one HTML file with
 its own small WebGL renderer and the data inlined, so it opens without a network.
+
+The names are imported when first used (PEP 562): a result folder's colours (:mod:`.colors`, which
+``kinskel extract`` writes) do not make a new process compile the figures' modules.
 """
 
-from .camera import View, widest_side_view
-from .figures import FIGURES, render_figures
-from .levels import level_segments
-from .surface import Scene
+from __future__ import annotations
+
+import importlib
+
+_HOME = {"View": "camera", "widest_side_view": "camera", "Scene": "surface", "level_segments": "levels",
+         "render_figures": "figures", "FIGURES": "figures"}
 
 __all__ = ["View", "widest_side_view", "Scene", "level_segments", "render_figures", "FIGURES"]
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
+        globals()[name] = value  # once: later look-ups do not come here
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
