@@ -43,6 +43,22 @@ def test_the_readers_table_covers_the_formats():
                             ".abc", ".fbx", ".blend", ".usd", ".usda", ".usdc", ".usdz"}
 
 
+def test_the_formats_imported_later_are_those_of_their_own_tables():
+    """kinskel.exchange.LATER names each deferred module's extensions; an entry imports the module and
+    calls the function of the module's own table."""
+    import importlib
+
+    import kinskel.exchange as exchange
+
+    for module, tables in exchange.LATER.items():
+        imported = importlib.import_module(f"kinskel.exchange.{module}")
+        for table in ("READERS", "WRITERS", "RIG_WRITERS"):
+            own = getattr(imported, table, {})
+            assert tuple(own) == tables.get(table, ()), (module, table)
+            for suffix in own:
+                assert getattr(exchange, table)[suffix].__name__ == f"{module}.{table}[{suffix!r}]"
+
+
 def test_unknown_and_missing_inputs(tmp_path):
     (tmp_path / "x.dae").write_text("<COLLADA/>")
     with pytest.raises(FormatError, match="unknown animation format '.dae'"):

@@ -112,3 +112,15 @@ def test_numba_caches_in_the_temporary_folder_when_nothing_else_is_writable(monk
     assert _numba.cache_dir().startswith(_numba.tempfile.gettempdir())
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     assert _numba.cache_dir() is None
+
+
+def test_the_extract_command_compiles_no_other_format_and_no_figure():
+    """`kinskel extract` of an .npz imports neither the glTF, USD, Blender and BVH modules
+    (kinskel.exchange.LATER) nor the figures: a new process does not compile them."""
+    later = ("kinskel.exchange.gltf", "kinskel.exchange.usd", "kinskel.exchange.blender",
+             "kinskel.exchange.bvh", "kinskel.render.figures", "kinskel.render.surface")
+    script = (f"import sys\nsys.path.insert(0, {SRC!r})\n"
+              "import kinskel.commands.extract, kinskel.pipeline, kinskel.result\n"
+              f"print('MODULES', *(m for m in {later!r} if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.stdout.split() == ["MODULES"], proc.stdout + proc.stderr

@@ -23,23 +23,52 @@ folder, ``frames/*.obj``      one mesh file per frame (:mod:`.frames`)
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from . import blender, bvh, frames, gltf, mdd, npy, npz, obj, off, pc2, ply, stl, usd
+from . import frames, mdd, npy, npz, obj, off, pc2, ply, stl
 
 __all__ = ["load", "READERS", "WRITERS", "RIG_WRITERS"]
 
+LATER = {"gltf": {"READERS": (".gltf", ".glb"), "RIG_WRITERS": (".glb",)},
+         "blender": {"READERS": (".abc", ".fbx", ".blend"), "RIG_WRITERS": (".fbx",)},
+         "usd": {"READERS": (".usd", ".usda", ".usdc", ".usdz"),
+                 "RIG_WRITERS": (".usd", ".usda", ".usdc", ".usdz")},
+         "bvh": {"RIG_WRITERS": (".bvh",)}}
+"""The formats imported when a file of theirs is read or written (glTF, Blender, USD and BVH: some 1,600
+lines that every new ``kinskel extract`` process would otherwise compile): module -> table -> the
+extensions of its own table (tests/test_exchange_load.py checks that they are the module's)."""
+
+
+def _later(module: str, table: str) -> dict:
+    """The entries of ``module``'s ``table`` (:data:`LATER`), each importing the module when called."""
+    def entry(suffix):
+        def call(*args, **kwargs):
+            return getattr(importlib.import_module(f".{module}", __name__), table)[suffix](*args, **kwargs)
+        call.__qualname__ = call.__name__ = f"{module}.{table}[{suffix!r}]"
+        return call
+    return {suffix: entry(suffix) for suffix in LATER[module].get(table, ())}
+
+
+def __getattr__(name: str):
+    if name in LATER:  # ``kinskel.exchange.gltf`` without importing it first
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 READERS = {**npz.READERS, **npy.READERS, **obj.READERS, **ply.READERS, **off.READERS, **stl.READERS,
-           **pc2.READERS, **mdd.READERS, **gltf.READERS, **blender.READERS, **usd.READERS}
+           **pc2.READERS, **mdd.READERS, **_later("gltf", "READERS"), **_later("blender", "READERS"),
+           **_later("usd", "READERS")}
 """The reader of each file extension: ``load(path, **options) -> Animation``."""
 
 WRITERS = {**npz.WRITERS, **pc2.WRITERS, **mdd.WRITERS}
 """The writer of each file extension that holds a whole animation: ``export(animation, path)``. (One-mesh
 formats write a folder of frames: :func:`kinskel.exchange.frames.export`.)"""
 
-RIG_WRITERS = {**gltf.RIG_WRITERS, **bvh.RIG_WRITERS, **blender.RIG_WRITERS, **usd.RIG_WRITERS}
+RIG_WRITERS = {**_later("gltf", "RIG_WRITERS"), **_later("bvh", "RIG_WRITERS"),
+               **_later("blender", "RIG_WRITERS"), **_later("usd", "RIG_WRITERS")}
 """The writer of each file extension that holds a rig: ``export_rig(rig, path, transforms=None,
 times=None)``, ``transforms`` (T, J, 4, 4) a re-posed motion and ``times`` (T,) seconds."""
 
