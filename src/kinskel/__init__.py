@@ -15,9 +15,9 @@ The names are imported when first used (PEP 562), so that ``import kinskel.cli``
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
+from ._lazy import lazy_names
 from ._version import __version__
 
 if TYPE_CHECKING:
@@ -42,13 +42,4 @@ __all__ = ["__version__", "Animation", "load", "extract", "ExtractParams", "Extr
            "ParameterError", "save", "load_result", "SavedResult", "Surface", "working_surface"]
 
 
-def __getattr__(name: str):
-    if name in _HOME:
-        value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
-        globals()[name] = value  # once: later look-ups do not come here
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _HOME, __all__)

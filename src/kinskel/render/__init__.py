@@ -10,21 +10,11 @@ The names are imported when first used (PEP 562): a result folder's colours (:mo
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_names
 
 _HOME = {"View": "camera", "widest_side_view": "camera", "Scene": "surface", "level_segments": "levels",
          "render_figures": "figures", "FIGURES": "figures"}
 
 __all__ = ["View", "widest_side_view", "Scene", "level_segments", "render_figures", "FIGURES"]
 
-
-def __getattr__(name: str):
-    if name in _HOME:
-        value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
-        globals()[name] = value  # once: later look-ups do not come here
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _HOME, __all__)
