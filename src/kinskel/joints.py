@@ -28,7 +28,7 @@ from ._fits import batches, kabsch_rotations
 from .geometry import components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
-           "limb_anchor", "LimbAnchors", "Chords"]
+           "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -478,6 +478,7 @@ class LimbAnchors:
         self.weights = weights
         self.chords = chords
         self.memo = memo
+        self._side_memo: dict = {}  # node id -> (its sides, their bytes): fixed by the skeleton
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -487,8 +488,16 @@ class LimbAnchors:
         return self.radius[node.id]
 
     def _sides(self, node) -> list:
-        return [on_edges(self.segments, side, len(self.edges))
-                for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+        return self._side_record(node)[0]
+
+    def _side_record(self, node) -> tuple:
+        """(:meth:`_sides` of ``node``, their packed bits as bytes for :meth:`centre`'s key), computed
+        once per node: a skeleton's every round of fits asks again."""
+        if node.id not in self._side_memo:
+            sides = [on_edges(self.segments, side, len(self.edges))
+                     for side in _rigid_sides(self.edges, self.motion, node.id, self.piece)]
+            self._side_memo[node.id] = (sides, tuple(np.packbits(side).tobytes() for side in sides))
+        return self._side_memo[node.id]
 
     def centre(self, node, R1, t1, R2, t2, regularization: float = 1e-2, noise: float = 0.0):
         """``(c (3,), positions (T, 3))``: the joint of ``node`` between motions 1 and 2, whose
@@ -502,10 +511,10 @@ class LimbAnchors:
         radius and its sides' vertices by value."""
         if self.memo is None:
             return self._centre(node, R1, t1, R2, t2, regularization, noise)
-        sides = self._sides(node)
+        sides, packed = self._side_record(node)
         held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
         key = (*map(id, held), regularization, float(noise), node.positions[0].tobytes(), float(node.f),
-               self._rho(node), *(np.packbits(side).tobytes() for side in sides))
+               self._rho(node), *packed)
         if key not in self.memo:
             self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, noise, sides))
         _, c, positions = self.memo[key]
@@ -572,12 +581,9 @@ class Chords:
         self.rest = np.asarray(rest, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
         m = len(self.faces)
-        # the faces of every vertex: runs of ``_face_of`` between consecutive ``_indptr`` entries
-        corner_order = np.argsort(self.faces.ravel(), kind="stable")
-        self._face_of = corner_order // 3
-        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(self.faces.ravel(),
-                                                                  minlength=len(self.rest)))])
         self._orientation = None
+        self._corners = None
+        self._bounds = None
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
@@ -588,23 +594,30 @@ class Chords:
         self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
         cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
         self._shape = cube.max(axis=0, initial=0) + 1
-        keys = self._key(cube)
-        self._order = np.argsort(keys, kind="stable")
-        self._keys = keys[self._order]
+        # the faces' corners sorted by the cube of their vertex: the faces touching a cube are a run
+        corner_keys = self._key(cube)[self.faces.ravel()]
+        order = np.argsort(corner_keys, kind="stable")
+        self._corner_face = order // 3
+        self._corner_keys = corner_keys[order]
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
-    def _near_line(self, points: np.ndarray) -> np.ndarray:
-        """The vertices in the cubes of ``points`` (k, 3) and next to them (a superset of those within a
-        cube's width of them), as sorted unique indices."""
+    def _near_faces(self, points: np.ndarray) -> np.ndarray:
+        """The faces with a vertex in the cubes of ``points`` (k, 3) or next to them (a superset of the
+        faces with a vertex within a cube's width of them), as sorted unique indices."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
-        offsets = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
-        around = (cube[:, None, :] + offsets[None]).reshape(-1, 3)
+        around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = np.unique(self._key(around[inside]))
-        runs = _runs(np.searchsorted(self._keys, keys), np.searchsorted(self._keys, keys, side="right"))
-        return np.unique(self._order[runs])
+        faces = self._corner_face[_runs(np.searchsorted(self._corner_keys, keys),
+                                        np.searchsorted(self._corner_keys, keys, side="right"))]
+        if 16 * len(faces) < len(self.faces):
+            return np.unique(faces)
+        # a mask over the faces is cheaper than np.unique's sort once the run is not much smaller
+        near = np.zeros(len(self.faces), dtype=bool)
+        near[faces] = True
+        return np.flatnonzero(near)
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -635,10 +648,16 @@ class Chords:
         # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        near = self._near_line(point + along[:, None] * direction)
-        faces = self.faces[np.unique(self._face_of[_runs(self._indptr[near], self._indptr[near + 1])])]
-        a, b, c = (self.rest[faces[:, k]] for k in range(3))
-        e1, e2 = b - a, c - a
+        near = self._near_faces(point + along[:, None] * direction)
+        # a face the line crosses lies within its bounding ball of the crossing: the faces whose ball
+        # the line misses (with a margin far above rounding) are left out before the full test
+        centroid, ball = self._balls
+        w = [x[near] - float(y) for x, y in zip(centroid, point)]  # per coordinate: 1-D passes
+        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
+        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        off_line = square - along_line * along_line / float(direction @ direction)
+        near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
+        a, e1, e2 = (x[near] for x in self._triangles)
         p = np.cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
@@ -649,7 +668,28 @@ class Chords:
         v = (q @ direction) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-        return t[crossed], faces[crossed]
+        return t[crossed], self.faces[near[crossed]]
+
+    @property
+    def _balls(self):
+        """``(centroids (3, m), radii (m,))``: every face's centroid (a row per coordinate) and the
+        largest distance from it to the face's corners, in frame 0 (a ball that holds the face)."""
+        if self._bounds is None:
+            a, e1, e2 = self._triangles
+            centroid = a + (e1 + e2) / 3.0
+            radius = np.sqrt(np.max([((corner - centroid) ** 2).sum(axis=1)
+                                     for corner in (a, a + e1, a + e2)], axis=0))
+            self._bounds = (np.ascontiguousarray(centroid.T), radius)
+        return self._bounds
+
+    @property
+    def _triangles(self):
+        """``(a, b - a, c - a)``, each (m, 3): every face's first corner and its two edges from it, in
+        frame 0 (one gather of each for the faces a line may cross)."""
+        if self._corners is None:
+            a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
+            self._corners = (a, b - a, c - a)
+        return self._corners
 
     def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
         """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
@@ -663,6 +703,10 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
+
+
+_NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+"""(27, 3) int: the offsets of a cube of a grid and its neighbours."""
 
 
 def _runs(begin: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -867,11 +911,25 @@ def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f,
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
     """(n,) bool: vertices of a motion node's two segments within ``margin`` radii of it in f."""
-    bending = np.zeros(len(f), dtype=bool)
-    for node_id, rho in radius.items():  # a loop over the few motion nodes
-        bending |= on_edges(segments, incident[node_id], len(skeleton.edges)) & \
-            (np.abs(f - skeleton.nodes[node_id].f) < margin * rho)
-    return bending
+    zones = {node_id: (skeleton.nodes[node_id].f, margin * rho) for node_id, rho in radius.items()}
+    return zone_vertices(np.asarray(skeleton.edges), segments, f, zones)
+
+
+def zone_vertices(edges: np.ndarray, segments: np.ndarray, f: np.ndarray, zones: dict) -> np.ndarray:
+    """(n,) bool: the vertices whose segment (``segments`` (n,), the skeleton edge of each, -1 for none)
+    ends at a node of ``zones`` (node id -> (its f, a width)) and whose f is within that width of the
+    node's: the union of every node's test on its own segments, in one pass over the vertices and the
+    two ends of their segments (``edges`` (K, 2)) instead of one pass per node."""
+    n_nodes = max(int(edges.max(initial=-1)), max(zones, default=-1)) + 1
+    level, width = np.zeros(n_nodes), np.full(n_nodes, -np.inf)  # no zone: no vertex is within
+    for node_id, (node_f, half) in zones.items():  # a loop over the few motion nodes
+        level[node_id], width[node_id] = node_f, half
+    on = np.flatnonzero(segments >= 0)
+    ends = edges[segments[on]]
+    near = (np.abs(f[on, None] - level[ends]) < width[ends]).any(axis=1)
+    inside = np.zeros(len(f), dtype=bool)
+    inside[on[near]] = True
+    return inside
 
 
 def _ball(rest: np.ndarray, among: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
@@ -887,9 +945,10 @@ def _side_points(members, ball, bending, f, node_f: float, zone: float, min_poin
     """The vertices of one side to fit its motion to: its members in the ball and out of every bending
     zone; on a short side, those outside half this node's zone, else all in the ball; None when fewer
     than ``min_points``."""
-    use = members & ball & ~bending
-    if use.sum() < min_points:  # a short side: take what is outside this node's zone
-        use = members & ball & (np.abs(f - node_f) >= 0.5 * zone)
-    if use.sum() < min_points:
-        use = members & ball
-    return np.flatnonzero(use) if use.sum() >= min_points else None
+    near = np.flatnonzero(members & ball)  # the tests on the ball's few vertices only
+    use = near[~bending[near]]
+    if len(use) < min_points:  # a short side: take what is outside this node's zone
+        use = near[np.abs(f[near] - node_f) >= 0.5 * zone]
+    if len(use) < min_points:
+        use = near
+    return use if len(use) >= min_points else None
