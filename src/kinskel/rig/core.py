@@ -463,7 +463,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
-            indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge)
+            indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
+                                                                previous=(indices, weights))
         else:
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)

@@ -496,7 +496,7 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
 
 
 def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
-                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8):
+                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8, previous: tuple | None = None):
     """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
     the vertices: the products of every vertex's track with every bone's rows (compiled, :data:`GROUP`
     vertices at a time) give the costs of the choice and the right-hand sides of both weight fits, so
@@ -504,19 +504,28 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
     BLAS product would be as fast alone, but its threads spin after it and slow the compiled passes
     that follow on a loaded machine.)
 
+    With ``previous`` (the last fit's influences and weights), a vertex keeps those influences, refitted,
+    where they fit it better than the chosen ones: keeping the ``k`` largest weights of the wide fit is a
+    good guess, not always the best ``k``, and a re-choice that never makes a vertex worse keeps the
+    alternation with the bone motion a descent (samba 0.530 -> 0.523% RMS, Horse 0.109 -> 0.108 with 8
+    bones offered; and the convergence test no longer stops the Horse at a round the re-choice made
+    worse, which had ruled out offering more bones).
+
     Parameters
     ----------
     as for :func:`chosen_influences`
+    previous : (indices, weights), (n, k) each, optional
 
     Returns
     -------
-    indices, prior, weights : (n, k) the influences, their prior (the wide fit's weights) and the fitted
-    weights; (Q, A) their :func:`kinskel.rig.motion.skinning_moments`
+    indices, prior, weights : (n, k) the influences, their prior (the wide fit's weights, or the previous
+    weights where those are kept) and the fitted weights; (Q, A) their
+    :func:`kinskel.rig.motion.skinning_moments`
     """
-    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge)
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge, previous)
 
 
-def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float):
+def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float, previous=None):
     """The influences offered (``stage`` 0, ``k`` of them), chosen by the wide fit (1), or chosen and
     fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A))."""
     rest = np.ascontiguousarray(rest, dtype=np.float64)
@@ -532,8 +541,11 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
     indices, prior, weights = np.zeros((n, k), np.int64), np.zeros((n, k)), np.zeros((n, k))
     Q, A = np.zeros((K, K, 4, 4) if stage == 2 else (0, 0, 4, 4)), np.zeros((K, 4, 3 * T) if stage == 2 else (0, 4, 3 * T))
     mu = _ridge_scale(rest, T, ridge)
+    if previous is None:
+        previous = (np.zeros((0, k), np.int64), np.zeros((0, k)))
+    old = (np.ascontiguousarray(previous[0], dtype=np.int64), np.ascontiguousarray(previous[1], dtype=np.float64))
     _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage,
-                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS)
+                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS, old)
     if stage < 2:
         return indices, prior
     return indices, prior, weights, (Q, moments_layout(A))
@@ -541,25 +553,28 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                     weights, Q, A, blocks):  # pragma: no cover - compiled
+                     weights, Q, A, blocks, old):  # pragma: no cover - compiled
     """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
-    in its own buffer, then summed in block order."""
+    in its own buffer, then summed in block order; ``old``: the previous (indices, weights), (n, k) or
+    (0, k) for none."""
     n = len(rest)
     Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, candidates[lo:hi], kept_indices[lo:hi],
-                       kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b])
+                       kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b],
+                       old[0][lo:hi], old[1][lo:hi])
     _add_blocks(Q, A, Qb, Ab)
 
 
 @numba.njit(cache=True, nogil=True)
 def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                   weights, Q, A):  # pragma: no cover - compiled
+                   weights, Q, A, old_indices, old_weights):  # pragma: no cover - compiled
     """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from the products of the
     tracks with the bones' rows ``rows`` (T * 3, 4 K), :data:`GROUP` vertices at a time); for ``stage``
     >= 1 their wide fit and its ``k`` largest kept (prior: its weights); for ``stage`` 2 the fit on
-    those and their moments."""
+    those and their moments (and the previous influences ``old_indices``, ``old_weights`` kept where they fit
+    better, :func:`_no_worse`, unless those are empty)."""
     n, k = indices.shape
     K = S.shape[0]
     block = np.empty((GROUP, K, 4))
@@ -567,6 +582,7 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
     wide, fit, fit_kept = np.empty(m), np.empty(m), np.empty(k)
     cost, taken, picked = np.empty(K), np.empty(K, np.bool_), np.empty(m, np.bool_)
     work = _row_work(m)
+    old_w = np.empty(k)
     p = np.ones(4)
     for i in range(n):
         if i % GROUP == 0:
@@ -585,7 +601,44 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
         _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
         if stage == 2:
             _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
+            if len(old_indices):
+                _no_worse(p, S, carried, old_indices[i], old_weights[i], indices[i], prior[i], weights[i], mu,
+                          fit_kept, old_w, work)
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _no_worse(p, S, carried, old, old_prior, indices, prior, weights, mu, fit, old_w, work):  # pragma: no cover
+    """One vertex's re-chosen ``indices``, ``prior``, ``weights`` (k,) replaced, in place, by its previous
+    influences ``old`` (k,) (those of positive ``old_prior``) refitted, when these fit it better: keeping
+    the ``k`` largest weights of the wide fit is a good guess, not always the best ``k``, and a re-choice
+    that never makes a vertex worse keeps the alternation a descent. ``fit``, ``old_w`` (k,) scratch."""
+    for c in range(len(old)):
+        fit[c] = _carried_dot(carried[old[c]], p)
+    _fit_row(p, S, old, old_prior, fit, mu, old_w, work)
+    if _row_cost(p, S, carried, old, old_w) < _row_cost(p, S, carried, indices, weights):
+        indices[:], prior[:], weights[:] = old, old_prior, old_w
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _carried_dot(carried, p):  # pragma: no cover - compiled
+    """``sum_t y(t) . M_j(t) p`` from the vertex's products with bone j's rows ``carried`` (4,)."""
+    return carried[0] * p[0] + carried[1] * p[1] + carried[2] * p[2] + carried[3]
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_cost(p, S, carried, indices, weights):  # pragma: no cover - compiled
+    """A vertex's skinning residual less ``sum_t |y(t)|^2``, ``w^T G w - 2 w . fit``, under ``weights`` on
+    ``indices`` (k,)."""
+    cost = 0.0
+    for c in range(len(indices)):
+        if weights[c] == 0.0:
+            continue
+        cost -= 2.0 * weights[c] * _carried_dot(carried[indices[c]], p)
+        for d in range(len(indices)):
+            if weights[d] != 0.0:
+                cost += weights[c] * weights[d] * _quadratic(S[indices[c], indices[d]], p)
+    return cost
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"contract"})
