@@ -404,7 +404,7 @@ def test_blender_imports_the_glb(rigged, tmp_path):
     assert np.abs(blender - expected).max() < 1e-4 * diagonal(expected)
 
 
-def test_chosen_influences_keep_the_ones_a_fit_uses_so_a_re_choice_never_undoes_it():
+def test_chosen_influences_keep_the_ones_a_fit_uses_so_a_re_choice_never_undoes_it(monkeypatch):
     # what the chain fit relies on when it re-chooses influences from the current ones: vertices
     # skinned exactly by 4 of 12 moving bones keep those 4 (and their exact weights); offered 4 other
     # bones instead (as the blend's were), the re-choice recovers them for only 15% of the vertices
@@ -432,5 +432,6 @@ def test_chosen_influences_keep_the_ones_a_fit_uses_so_a_re_choice_never_undoes_
     weights = refine_weights(rest, frames, transforms, indices, prior, ridge=0.0, tracks=tracks)
     np.testing.assert_allclose(kr.skin(rest, indices, weights, transforms), frames, atol=1e-6)
     others = np.stack([rng.permutation(np.setdiff1d(np.arange(K), u))[:4] for u in used])
+    monkeypatch.setattr("kinskel.rig.weights.OFFERED", 2)                 # 8 of the 12 bones offered, not all
     indices, _ = chosen_influences(rest, tracks, transforms, np.ones((n, K)), (others, np.full((n, 4), 0.25)))
     assert np.mean(np.all(np.sort(indices, axis=1) == np.sort(used, axis=1), axis=1)) < 0.5

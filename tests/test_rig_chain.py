@@ -388,15 +388,16 @@ def test_rechosen_weights_never_fit_a_vertex_worse_than_its_previous_influences(
     from kinskel.rig.weights import rechosen_weights, refine_weights
 
     rng = np.random.default_rng(10)
-    n, K, T = 400, 9, 5
+    n, K, T = 400, 24, 5
     rest = rng.normal(size=(n, 3))
     transforms = np.tile(np.eye(4), (T, K, 1, 1))
     transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
     transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
-    frames = rng.normal(size=(T, n, 3)) + rest[None]
+    previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
+    # the previous influences nearly explain the vertices; a wide fit over other bones may miss some
+    frames = kr.skin(rest, *previous, transforms) + 0.05 * rng.normal(size=(T, n, 3))
     tracks = track_rows(frames)
     candidates = rng.random((n, K))
-    previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
     kept = (rng.integers(0, K, (n, 2)), rng.random((n, 2)))
     refitted = refine_weights(rest, frames, transforms, *previous)
 
@@ -405,11 +406,12 @@ def test_rechosen_weights_never_fit_a_vertex_worse_than_its_previous_influences(
 
     plain = rechosen_weights(rest, tracks, transforms, candidates, kept)
     guarded = rechosen_weights(rest, tracks, transforms, candidates, kept, previous=previous)
-    before, free, after = residual(*previous[:1], refitted), residual(plain[0], plain[2]), residual(guarded[0], guarded[2])
+    before, free, after = residual(previous[0], refitted), residual(plain[0], plain[2]), residual(guarded[0], guarded[2])
     assert np.all(after <= np.minimum(before, free) + 1e-9)
-    kept_old = np.all(guarded[0] == previous[0], axis=1)
-    assert 0 < kept_old.sum() < n                                         # both cases occur here
-    np.testing.assert_allclose(guarded[2][kept_old], refitted[kept_old], atol=1e-9)
+    changed = np.any(guarded[0] != plain[0], axis=1)
+    assert 0 < changed.sum() < n                                          # both cases occur here
+    np.testing.assert_array_equal(guarded[0][changed], previous[0][changed])
+    np.testing.assert_allclose(guarded[2][changed], refitted[changed], atol=1e-9)
 
 
 def test_rechosen_weights_is_the_choice_then_the_weight_fit_and_its_moments():

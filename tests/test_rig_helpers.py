@@ -56,8 +56,9 @@ def test_helpers_lower_the_error_where_the_skeleton_cannot_explain_the_surface(f
     vertices, _, flap, base, rig = flap_case
     before = kr.reconstruction_error(base, vertices)["rms"]
     after = kr.reconstruction_error(rig, vertices)["rms"]
-    # the skeleton's rig already blends much of the flap (0.027% RMS, 0.043 before its influences
-    # stayed on offer); two helpers take off another tenth (0.024)
+    # the skeleton's rig already blends much of the flap (0.020% RMS; 0.027 with 8 bones offered to its
+    # re-choice, 0.043 before its influences stayed on offer); two helpers, fitted from it, take off a
+    # quarter (0.015; refitted from the blend they had given 0.024)
     assert after < 0.9 * before
     K = base.n_joints
     assert rig.helpers == 2 and rig.n_joints == K + 2

@@ -199,7 +199,7 @@ def _animation_arrays(animation_or_vertices, faces):
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
-              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0) -> Rig:
+              anchor: float = 3e-3, fps: float = 24.0, helper_bones: int = 0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -236,7 +236,9 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     anchor : float
         Weight of every bone's own segment (its rigid fit to the segment's core) in the bone-motion
         update, relative to the skinning objective: a bone whose vertices the weights hand to its
-        neighbours keeps its segment's motion instead of drifting.
+        neighbours keeps its segment's motion instead of drifting. (Chosen on samba and the Horse with
+        16 bones offered to the re-choice: 1e-2 gives 0.511 and 0.0993% RMS, 3e-3 0.502 and 0.0976,
+        1e-3 0.501 and 0.0977.)
     fps : float
         Frame rate when the animation has no times.
     helper_bones : int
@@ -278,15 +280,22 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     return rig
 
 
-def _fit(animation, rest, frames, notes, smoothing, fit, segments, hierarchy, pivots, timings, prefix=""):
+def _fit(animation, rest, frames, notes, smoothing, fit, segments, hierarchy, pivots, timings, prefix="",
+         warm=None):
     """The blend, the segments' rigid fits, then the bone motion and weights of :func:`_fit_motion` for the
     bones of ``hierarchy`` (rest ``pivots`` (K, 3)); the stages' seconds go to ``timings`` (``prefix``
-    before their names). Returns (transforms, indices, weights, pivots)."""
+    before their names). With ``warm``, the fit of the first bones (transforms (T, S, 4, 4), indices,
+    weights (n, 4)), a chain fit starts from it instead (:func:`_warm_chain`). Returns (transforms,
+    indices, weights, pivots)."""
     stages, start = {}, time.perf_counter()
     core, transforms, indices, weights, wide = _start(animation, rest, frames, segments, hierarchy, notes,
                                                       len(hierarchy.parents), smoothing, fit["chain"], stages, start)
-    out = _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
-                      candidates=wide, **fit)
+    if warm is not None and fit["chain"] and fit["refine"] and len(frames) > 1:
+        out = _warm_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, warm,
+                          wide, fit)
+    else:
+        out = _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
+                          candidates=wide, **fit)
     _lap(stages, start, "weights")
     timings.update({prefix + stage: seconds for stage, seconds in stages.items()})
     return out
@@ -316,8 +325,28 @@ def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count: int, 
     hierarchy = extend_hierarchy(hierarchy, helpers)
     _lap(timings, clock, "helpers")
     fitted = _fit(*parts, helpers.segments, hierarchy, np.concatenate([pivots, helpers.pivots]), timings,
-                  prefix="helpers ")
+                  prefix="helpers ", warm=(transforms, indices, weights) if parts[-1]["chain"] else None)
     return hierarchy, helpers.segments, fitted, helpers.tails
+
+
+def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, hierarchy, pivots, warm, wide,
+                fit):
+    """The chain fit of :func:`_fit_chain` for a hierarchy whose first S bones were fitted already
+    (``warm``: their transforms (T, S, 4, 4), indices and weights (n, 4)): those bones start from their
+    fit, the others (helpers) from their segments' rigid fits (``transforms``, made a chain), and the
+    weights from the fitted ones. Refitted from the blend instead, a rig with helpers was at times worse
+    than the rig without them (a humanoid with a swinging flap: 0.0237% RMS with 2 helpers against
+    0.0202 with none); from the fit, every re-choice fits a vertex no worse, so helpers can only help."""
+    S = warm[0].shape[1]
+    start = np.array(transforms)
+    start[:, :S] = warm[0]
+    start = chain_transforms(start, hierarchy.parents, hierarchy.order, pivots)
+    options = {key: fit[key] for key in ("sweeps", "ridge", "anchor", "tolerance")}
+    if options["sweeps"] is None:
+        options["sweeps"] = CHAIN_SWEEPS
+    return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
+                      iterations=CHAIN_ROUNDS if fit["iterations"] is None else fit["iterations"], refine=True,
+                      candidates=wide, start=warm[1:], **options)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -431,17 +460,21 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
-               candidates=None):
+               candidates=None, start=None):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
     (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
-    weights; without ``refine`` the weights stay ``prior``. Returns (transforms, weights, pivots)."""
+    weights; without ``refine`` the weights stay ``prior``; ``start``: the weights to start from (indices,
+    weights (n, 4)) instead of a fit on ``indices``. Returns (transforms, indices, weights, pivots)."""
     tracks = track_rows(frames)
     T, K = transforms.shape[:2]
     own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     blend = (indices, prior)
-    if refine:
+    if start is not None:
+        indices, weights = start
+        moments = skinning_moments(rest, tracks, indices, weights, K)
+    elif refine:
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
                                           moments=True)
     else:
