@@ -58,7 +58,7 @@ def test_helpers_lower_the_error_where_the_skeleton_cannot_explain_the_surface(f
     after = kr.reconstruction_error(rig, vertices)["rms"]
     # the skeleton's rig already blends much of the flap (0.020% RMS; 0.027 with 8 bones offered to its
     # re-choice, 0.043 before its influences stayed on offer); two helpers, fitted from it, take off a
-    # quarter (0.015; refitted from the blend they had given 0.024)
+    # fifth (0.016; refitted from the blend they had given 0.024)
     assert after < 0.9 * before
     K = base.n_joints
     assert rig.helpers == 2 and rig.n_joints == K + 2

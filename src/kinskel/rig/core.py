@@ -199,7 +199,7 @@ def _animation_arrays(animation_or_vertices, faces):
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
-              anchor: float = 3e-3, fps: float = 24.0, helper_bones: int = 0) -> Rig:
+              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -236,9 +236,10 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     anchor : float
         Weight of every bone's own segment (its rigid fit to the segment's core) in the bone-motion
         update, relative to the skinning objective: a bone whose vertices the weights hand to its
-        neighbours keeps its segment's motion instead of drifting. (Chosen on samba and the Horse with
-        16 bones offered to the re-choice: 1e-2 gives 0.511 and 0.0993% RMS, 3e-3 0.502 and 0.0976,
-        1e-3 0.501 and 0.0977.)
+        neighbours keeps its segment's motion instead of drifting. (With 16 bones offered to the
+        re-choice, 3e-3 gives samba and the Horse 0.502 and 0.0976% RMS against 0.511 and 0.0993, but
+        the generated quadruped's bones turn less like its true ones: 0.99° mean, 17.9° worst against
+        0.67° and 10.9°.)
     fps : float
         Frame rate when the animation has no times.
     helper_bones : int
@@ -336,7 +337,7 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     fit, the others (helpers) from their segments' rigid fits (``transforms``, made a chain), and the
     weights from the fitted ones. Refitted from the blend instead, a rig with helpers was at times worse
     than the rig without them (a humanoid with a swinging flap: 0.0237% RMS with 2 helpers against
-    0.0202 with none); from the fit, every re-choice fits a vertex no worse, so helpers can only help."""
+    0.0195 with none; from the fit 0.0156); every re-choice fits a vertex no worse than the fit did."""
     S = warm[0].shape[1]
     start = np.array(transforms)
     start[:, :S] = warm[0]

@@ -467,8 +467,8 @@ OFFERED = 4
 its kept bones (up to 8 in the chain fit: its weights' and its blend's) fill the first slots, so with 8
 offered a vertex whose slots were full was offered no new bone, and its influences settled over many
 rounds. Chosen on samba and the Horse (chain RMS after 30 rounds, with the re-choice that never fits a
-vertex worse): 8 offered 0.523 and 0.108%, 12 0.511 and 0.103, 16 0.511 and 0.099 (anchor 1e-2), at
-0.19, 0.27 and 0.35 s per re-choice of samba."""
+vertex worse): 8 offered 0.523 and 0.108%, 12 0.511 and 0.103, 16 0.511 and 0.099, at 0.19, 0.27 and
+0.35 s per re-choice of samba."""
 
 GROUP = 64
 """Vertices per product of their tracks with all bones' rows in :func:`rechosen_weights` (a (GROUP, 4 K)
