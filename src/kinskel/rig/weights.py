@@ -199,11 +199,12 @@ def _row_work(k):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _fit_row(p, S, indices, prior, fit, mu, out, work):  # pragma: no cover - compiled
+def _fit_row(p, S, indices, prior, fit, mu, out, work, start=-1):  # pragma: no cover - compiled
     """``out`` (k,): one vertex's weights (homogeneous rest point ``p``) on the slots of positive ``prior``
     (k,): its normal equations ``G[c, d] = p^T S[j_c, j_d] p``, ``h = fit + mu w0`` (``fit[c] = sum_t
     y(t) . M_{j_c}(t) p``, read on those slots only), regularised as ``G + (mu + 1e-12 tr G / k) I``,
-    and their simplex least squares; ``work``: :func:`_row_work`."""
+    and their simplex least squares; ``work``: :func:`_row_work`; ``start``: as for :func:`_simplex_row`,
+    in the slots' order among those of positive ``prior``."""
     G, h, w, slots, qp = work
     k = len(indices)
     a = 0
@@ -227,7 +228,7 @@ def _fit_row(p, S, indices, prior, fit, mu, out, work):  # pragma: no cover - co
     reg = mu + 1e-12 * trace / k
     for c in range(a):
         G[c, c] += reg
-    _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, qp)
+    _simplex_row(G, h, a, 1e-9 * (trace + k * reg) / k, w, qp, start)
     for c in range(a):
         out[slots[c]] = w[c]
 
@@ -290,7 +291,7 @@ def _qp_work(k):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
+def _simplex_row(G, h, a, tolerance, w, work, start=-1):  # pragma: no cover - compiled
     """``w[:a]``, the minimiser of ``w^T G w - 2 h^T w`` over ``w >= 0, sum w = 1`` on the first ``a``
     slots of ``G`` (k, k) positive definite and ``h`` (k,); ``tolerance``: how much lower the gradient on
     a slot at zero may be than on the used ones (the KKT conditions) for the point to count as optimal.
@@ -300,10 +301,12 @@ def _simplex_row(G, h, a, tolerance, w, work):  # pragma: no cover - compiled
     move toward the optimum on the plane of the free slots and stop where a weight reaches zero. Each
     step lowers the objective, so it ends at the optimum in a few steps; the search over every subset
     (``2^a - 1`` solves, exact too) is kept for a descent that does not end (round-off on a degenerate
-    problem)."""
+    problem). With ``start`` > 0 the feasible start is sought on the first ``start`` slots only (a guess
+    at the optimum's support, such as a vertex's last influences): the optimum is the same, in fewer
+    steps when the guess is close."""
     L, vectors, sel = work
     trial, g = vectors[3], vectors[4]
-    active = (1 << a) - 1
+    active = (1 << (a if start <= 0 else min(start, a))) - 1
     while True:  # at most a rounds: every round drops the most negative slot
         _on_plane(G, h, a, active, w, L, vectors, sel)
         worst = -1
@@ -602,7 +605,7 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
         for c in range(m):
             j = offered[c]
             fit[c] = carried[j, 0] * p[0] + carried[j, 1] * p[1] + carried[j, 2] * p[2] + carried[j, 3]
-        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work)
+        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work, _kept_count(kept_prior[i]))
         _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
         if stage == 2:
             _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
@@ -610,6 +613,16 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
                 _no_worse(p, S, carried, old_indices[i], old_weights[i], indices[i], prior[i], weights[i], mu,
                           fit_kept, old_w, work)
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _kept_count(kept_prior):  # pragma: no cover - compiled
+    """How many bones of positive ``kept_prior`` (c,) a vertex keeps on offer: they come first, the wide
+    fit's feasible start is sought on them."""
+    count = 0
+    for c in range(len(kept_prior)):
+        count += kept_prior[c] > 0
+    return count
 
 
 @numba.njit(cache=True, nogil=True)
