@@ -39,6 +39,8 @@ matrices are then the largest single cost.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 import scipy.sparse as sp
@@ -911,32 +913,52 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         parts.update(found)
         hidden.update(found)
         skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
-    def without_still(skeleton, segments, boundaries):
-        for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
-            # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
-            # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
-            turns = np.array([node.bend is not None and
-                              node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
-                              for node in skeleton.motion_nodes], dtype=bool)
-            if turns.all():
-                break
-            skeleton, segments, boundaries = build(order(boundaries[turns]))
-        return skeleton, segments, boundaries
+    state = _without_still((skeleton, segments, boundaries), build, order, min_angle)
+    record = partial(_state_context, reeb, surface, f, contour_deviation, deviation, min_angle, shared)
+    state, merged = _merge_doubled(state, build, order, record, radius, contour_deviation, parts, motions)
+    if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
+        state = _without_still(state, build, order, min_angle)
+    return state
 
-    skeleton, segments, boundaries = without_still(skeleton, segments, boundaries)
+
+def _state_context(reeb, surface, f, contour_deviation, deviation, min_angle, shared, state):
+    """The tests' record (:func:`_context`, the doubled-pair test's margin and band) of ``state``
+    (skeleton, segments, boundaries)."""
+    return _context(reeb, state[2], surface, f, contour_deviation, deviation, state[:2], 1.0, 2.0,
+                    min_angle, 12, shared)[0]
+
+
+def _merge_doubled(state, build, order, record, radius, contour_deviation, parts: dict, motions: dict):
+    """``(state, whether any pair was merged)``: ``state`` (skeleton, segments, boundaries) with every
+    doubled pair of motion nodes (:func:`doubled_pairs`, on the tests' record ``record(state)``) made one,
+    the kept node offered the pair's better fit in ``parts`` (:func:`_best_fits`), rebuilt by ``build``."""
     merged = False
     for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
-        ctx, _ = _context(reeb, boundaries, surface, f, contour_deviation, deviation, (skeleton, segments),
-                          1.0, 2.0, min_angle, 12, shared)
-        pairs = doubled_pairs(skeleton, radius, boundaries, ctx)
+        skeleton, segments, boundaries = state
+        pairs = doubled_pairs(skeleton, radius, boundaries, record(state))
         if not pairs:
             break
         losers = _losers(skeleton, pairs, boundaries, contour_deviation)
         parts.update(_best_fits(skeleton, pairs, losers, boundaries, motions))
-        skeleton, segments, boundaries = build(order(np.delete(boundaries, losers)))
+        state = build(order(np.delete(boundaries, losers)))
         merged = True
-    if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
-        skeleton, segments, boundaries = without_still(skeleton, segments, boundaries)
+    return state, merged
+
+
+def _without_still(state, build, order, min_angle: float):
+    """``state`` (skeleton, segments, boundaries) without the motion nodes whose two parts do not turn
+    against each other by ``min_angle`` and :data:`NOISE_Z` standard errors of the fits, rebuilt by
+    ``build`` from the boundaries ``order`` sorts."""
+    skeleton, segments, boundaries = state
+    for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
+        # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
+        # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
+        turns = np.array([node.bend is not None and
+                          node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
+                          for node in skeleton.motion_nodes], dtype=bool)
+        if turns.all():
+            break
+        skeleton, segments, boundaries = build(order(boundaries[turns]))
     return skeleton, segments, boundaries
 
 
