@@ -169,3 +169,20 @@ def test_a_limb_root_that_no_contour_separates_is_found(monkeypatch):
     without = evaluate(_extract(animation).skeleton, animation).joint_positions
     assert "limb2_0" not in {j.name for j in without.joints if j.node is not None and
                              j.distance_error < 0.5}
+
+
+def _root_error(animation, name: str) -> float:
+    scores = evaluate(_extract(animation).skeleton, animation).joint_positions
+    return next(score.distance_error for score in scores.joints if score.name == name)
+
+
+def test_a_hinge_at_a_limb_root_follows_the_bone(monkeypatch):
+    # random creature 16 (tuning seed): limb1_0 is a hinge whose joint lies inside the body, its node's
+    # contour a limb's radius or more out along the limb; the foot of the perpendicular from the
+    # contour's barycenter put the joint 4.1% of the height from it, the bones of the node's sides
+    # (joints.limb_anchor) put it where the axis meets the limb's bone
+    from kinskel import joints
+    animation = synth.generate_random(16)
+    assert _root_error(animation, "limb1_0") < 2.0
+    monkeypatch.setattr(joints, "limb_anchor", lambda *args, **kwargs: None)
+    assert _root_error(animation, "limb1_0") > 3.0

@@ -165,22 +165,28 @@ def _tube(length=6.0, radius=1.0, rings=60, around=24):
     return points, x
 
 
-def test_a_hinge_at_a_limb_root_sits_on_the_limbs_centreline():
+def test_a_hinge_at_a_limb_root_sits_where_its_axis_meets_the_bone():
     from kinskel.joints import limb_anchor
-    points, f = _tube()
-    side = np.ones(len(points), dtype=bool)
-    off_axis = np.array([0.0, 0.7, 0.0])  # a contour around the limb's root that takes in some body
-    hinge = np.array([0.0, 1.0, 0.0])      # the axis of a bend in the x-z plane, across the limb
-    # the contour is wider than the limb: the joint goes to where the axis meets the centreline
-    anchor = limb_anchor(off_axis, hinge, [side], points, f, 0.0, off_axis, rho=1.5)
+    limb, _ = _tube(length=6.0, radius=1.0)       # a limb along x whose bone starts at the origin
+    side = limb[:, 0] >= 1.5                      # the limb beyond the node's contour at x = 1.5
+    barycenter = np.array([1.5, 0.0, 0.0])
+    hinge = np.array([0.4, 1.0, 0.0]) / np.linalg.norm([0.4, 1.0, 0.0])  # 68 degrees from the bone
+    c = 2.0 * hinge                               # the motion leaves the pivot free along the axis
+    anchor = limb_anchor(c, hinge, [side], limb, barycenter, rho=1.0)
     np.testing.assert_allclose(anchor, [0.0, 0.0, 0.0], atol=1e-9)
-    # a contour as wide as the limb is its cross-section: its barycenter stays
-    assert limb_anchor(off_axis, hinge, [side], points, f, 0.0, off_axis, rho=1.0) is None
-    # an axis along the bone does not cross it
-    assert limb_anchor(off_axis, np.array([1.0, 0.0, 0.0]), [side], points, f, 0.0, off_axis, rho=1.5) is None
-    # rings that widen at once (a palm, a body) are no limb: no centreline to follow
-    flared = points * np.c_[np.ones(len(points)), 1.0 + f, 1.0 + f]
-    assert limb_anchor(off_axis, hinge, [side], flared, f, 0.0, off_axis, rho=1.5) is None
+    # the foot of the perpendicular from the contour's barycenter is off by 1.5 cos(68 degrees)
+    foot = (barycenter @ hinge) * hinge
+    assert np.linalg.norm(foot) > 0.5
+    # the body's surface around the limb's root (a sphere about the bone's extension) agrees
+    u, v = np.meshgrid(np.linspace(0.05, np.pi - 0.05, 30), np.linspace(0, 2 * np.pi, 40, endpoint=False))
+    body = np.stack([-1.0 + 2.5 * np.cos(u.ravel()), 2.5 * np.sin(u.ravel()) * np.cos(v.ravel()),
+                     2.5 * np.sin(u.ravel()) * np.sin(v.ravel())], 1)
+    points = np.concatenate([limb, body])
+    sides = [np.r_[side, np.zeros(len(body), bool)], np.r_[np.zeros(len(limb), bool), np.ones(len(body), bool)]]
+    np.testing.assert_allclose(limb_anchor(c, hinge, sides, points, barycenter, rho=1.0), 0.0, atol=1e-9)
+    # an axis along the bone does not cross it; a side with too few vertices in reach gives no bone
+    assert limb_anchor(c, np.array([1.0, 0.0, 0.0]), [side], limb, barycenter, rho=1.0) is None
+    assert limb_anchor(c, hinge, [side], limb, barycenter, rho=0.05) is None
 
 
 def _closed_tube(length=6.0, radius=1.0, rings=61, around=32):

@@ -879,10 +879,10 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
     motions: dict = {}  # of the last build: node id -> the sides' motions of its segments' joint fit
 
-    def build(bounds):
+    def build(bounds, bones=False):
         skeleton, segments = shared.embed(bounds)
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
-                              chords=shared.chords, memo=shared.fits.centres)  # radii reused below
+                              chords=shared.chords, memo=shared.fits.centres, bones=bones)  # radii reused below
         motions.clear()
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights, motions=motions)
@@ -918,7 +918,10 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     state, merged = _merge_doubled(state, build, order, record, radius, contour_deviation, parts, motions)
     if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
         state = _without_still(state, build, order, min_angle)
-    return state
+    # the joints of the final skeleton follow the bones (joints.limb_anchor); the tests and merges above
+    # place hinges by the rings of f: with the bones there, two nodes of distinct joints moved to one
+    # place and were merged (Cheburashka poses-3 lost 2 of its 4 joints found, CesiumMan 1 of 10)
+    return build(state[2], bones=True)
 
 
 def _state_context(reeb, surface, f, contour_deviation, deviation, min_angle, shared, state):

@@ -400,12 +400,14 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.n
     return point, axes[0], radius, first
 
 
-def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
+def _ring_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
                 node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0,
                 weights: np.ndarray | None = None):
-    """Where on a hinge's axis the joint lies: the point of the line ``c + s axis`` nearest (in least
-    squares) the centrelines of the node's sides that are narrower than its contour, or None where
-    none is (the contour is then the limb's cross-section, and its barycenter stays).
+    """Where on a hinge's axis the joint lies while the articulation tests run (:class:`LimbAnchors`
+    with ``bones=False``; the final skeleton's joints follow the bones, :func:`limb_anchor`): the point
+    of the line ``c + s axis`` nearest (in least squares) the centrelines of the node's sides that are
+    narrower than its contour, or None where none is (the contour is then the limb's cross-section,
+    and its barycenter stays).
 
     The motion fixes a hinge's pivot in the plane of its bend only. A bone runs along the middle of
     its limb and its joint is on it, so the pivot is where the axis meets the bone: the centreline of
@@ -450,10 +452,84 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     return c + s * axis
 
 
+_BONE_REACH = 3.0
+"""A side's bone is traced by the barycenter of its vertices within this many contour radii of the node's
+barycenter. Chosen on the random family's tuning seeds 0-39 among 2, 3 and 4 radii (mean 3D error of the
+hinges' fitted centres without the chords, at limb roots 0.72, 0.60, 0.63%; inside limbs 0.33, 0.33 and
+0.33%)."""
+
+
+_TUBES = 1.5
+"""The sides that trace their bones are those whose distances from their line spread (relative to their
+mean) by at most this times the least spread side's: the tubes of a limb (a body about a limb's root,
+a palm, a foot spread more). Chosen on the random family's tuning seeds 0-39 and CesiumMan among 1.5, 2
+and 3 and the mean of every side (mean 3D error of hinges at limb roots / inside limbs 0.69 / 0.31,
+0.61 / 0.32, 0.59 / 0.32, 0.60 / 0.33%; CesiumMan's joints 11 and 12 0.67 and 0.79% against 2.62 and 1.91% for
+the mean)."""
+
+
+def _foot(c: np.ndarray, axis: np.ndarray, point: np.ndarray, direction: np.ndarray):
+    """(3,): the point of the line ``c + s axis`` nearest the line ``point + s direction`` (both unit
+    directions), or None where the two run within 30 degrees of each other (they do not cross)."""
+    b = float(axis @ direction)
+    if 1.0 - b * b < 0.25:
+        return None
+    across = axis - b * direction  # d/ds of the offset from the second line
+    w = c - point
+    return c - float(across @ (w - (w @ direction) * direction)) / float(across @ across) * axis
+
+
+def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, barycenter: np.ndarray,
+                rho: float, weights: np.ndarray | None = None, min_points: int = 12,
+                reach: float = _BONE_REACH):
+    """Where on a hinge's axis the joint lies: the mean, over the node's sides, of the point of the line
+    ``c + s axis`` nearest the side's bone (the line from the node's contour barycenter to the barycenter
+    of the side's vertices within ``reach`` contour radii); None where no side gives one.
+
+    The motion fixes a hinge's pivot in the plane of its bend only; along the axis the joint is where the
+    axis meets the bones. Near the joint each side's surface lies around its bone: a limb's piece is a
+    tube, whose barycenter is on its axis; the body's surface around a limb's root spreads about the
+    limb's extension into the body. The foot of the perpendicular from the contour's barycenter alone
+    (what the regularised fit gives) is off by the barycenter's distance from the joint times the cosine
+    of the angle between the axis and the bone: at a limb's root, whose contour lies a limb's radius or
+    more out from a joint inside the body, that was 1.0% of the height on the tuning seeds, 0.6% now.
+
+    Parameters
+    ----------
+    c : (3,) the joint centre the motion determined; axis : (3,) unit, its free direction
+    sides : list of (n,) bool, the vertices of each side
+    rest : (n, 3); barycenter : (3,) and rho : the node's contour barycenter and radius
+    weights : (n,) float, optional, what each vertex stands for (:func:`weighted_quantile`)
+    min_points : a side with fewer vertices in reach gives no bone
+    """
+    feet, spread = [], []
+    for members in sides:
+        index = np.flatnonzero(members)
+        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
+        if len(index) < min_points:
+            continue
+        w = np.ones(len(index)) if weights is None else weights[index]
+        toward = (w @ rest[index]) / w.sum() - barycenter
+        length = float(np.linalg.norm(toward))
+        foot = _foot(c, axis, barycenter, toward / length) if length > 0 else None
+        if foot is None:
+            continue
+        # how far the side is from a tube about the line: the spread of its distances from it
+        offset = rest[index] - barycenter
+        distance = row_norms(offset - np.outer(offset @ toward, toward) / length ** 2)
+        mean = float(w @ distance) / w.sum()
+        feet.append(foot)
+        spread.append(np.sqrt(float(w @ (distance - mean) ** 2) / w.sum()) / max(mean, 1e-300))
+    if not feet:
+        return None
+    tubes = np.asarray(spread) <= _TUBES * min(spread)
+    return np.mean(np.asarray(feet)[tubes], axis=0)
+
+
 class LimbAnchors:
     """Joint centres at the motion nodes of one skeleton, a hinge's free coordinate taken from the
-    limb (:func:`limb_anchor`) where the node's contour is wider than the limb, else from the contour's
-    barycenter (:func:`joint_centre`).
+    middle of its axis's chord across the limb, else from the bones of the node's sides
+    (:func:`limb_anchor`), else from the contour's barycenter (:func:`joint_centre`).
 
     Parameters
     ----------
@@ -462,13 +538,16 @@ class LimbAnchors:
     piece : (N,) int, :func:`_rigid_pieces` (computed when not given); weights : (n,) float, optional,
     what each vertex stands for (:func:`weighted_quantile`); chords : Chords, optional, the surface's
     chords: where the hinge's axis crosses the limb within :data:`_CHORD` contour radii, the joint is
-    at the middle of that chord (without it, the anchor or barycenter stays); memo : dict, optional,
-    where :meth:`centre` keeps its answers for the next skeletons (``RigidFits.centres``)
+    at the middle of that chord (without it, the anchor stays); memo : dict, optional,
+    where :meth:`centre` keeps its answers for the next skeletons (``RigidFits.centres``); bones :
+    bool, a hinge's free coordinate from the bones of the node's sides (:func:`limb_anchor`, for a
+    final skeleton) rather than from the rings of f (:func:`_ring_anchor`, while the tests run)
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
                  min_points: int = 12, weights: np.ndarray | None = None, chords: "Chords | None" = None,
-                 memo: dict | None = None):
+                 memo: dict | None = None, bones: bool = False):
+        self.bones = bones
         self.skeleton, self.segments, self.rest, self.f = skeleton, np.asarray(segments), rest, f
         self.edges = np.asarray(skeleton.edges)
         self.motion = np.array([node.kind == "motion" for node in skeleton.nodes])
@@ -513,7 +592,7 @@ class LimbAnchors:
             return self._centre(node, R1, t1, R2, t2, regularization, noise)
         sides, packed = self._side_record(node)
         held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
-        key = (*map(id, held), regularization, float(noise), node.positions[0].tobytes(), float(node.f),
+        key = (*map(id, held), self.bones, regularization, float(noise), node.positions[0].tobytes(), float(node.f),
                self._rho(node), *packed)
         if key not in self.memo:
             self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, noise, sides))
@@ -528,11 +607,15 @@ class LimbAnchors:
         if rho is None:
             return self._inside(node, c, positions)
         sides = self._sides(node) if sides is None else sides
-        anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
-                             weights=self.weights)
+        if self.bones:
+            anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
+        else:
+            anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
+                                 weights=self.weights)
         if anchor is not None:
             c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise)
-        middle = None if self.chords is None else self.chords.middle(c, axis, _CHORD * rho)
+        longest = (_CHORD if self.bones else _RING_CHORD) * rho
+        middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
             c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise)
         return self._inside(node, c, positions)
@@ -556,12 +639,18 @@ class LimbAnchors:
         return c, positions
 
 
-_CHORD = 2.5
+_CHORD = 2.0
 """A hinge's axis crosses its limb when the surface's chord along it is at most this many contour
-radii long: a round limb's diameter is 2 radii through its middle, an oblique or flattened one's a
-little more; a chord across the body at a limb's root is longer. Chosen on the random family's tuning
-seeds 0-39 among 2, 2.5, 3 and 4 (mean 3D error of the fitted centres noise-free 0.568, 0.544, 0.573,
-0.606%; with noise 0.865, 0.805, 0.817, 0.846%; without chords 0.621 and 0.888%)."""
+radii long, a round limb's diameter through its middle; a chord across the body at a limb's root, or
+through the blend where the limb leaves it, is longer, and there the bones (:func:`limb_anchor`) place
+the joint. On the random family's tuning seeds 0-39, with the bones' anchor, 1.6, 1.8, 2.0, 2.2 and
+2.5 radii give a mean 3D error of the hinges' fitted centres, at limb roots / inside limbs, of
+0.60 / 0.32, 0.60 / 0.31, 0.66 / 0.29, 0.64 / 0.31 and 0.74 / 0.31%."""
+
+_RING_CHORD = 2.5
+""":data:`_CHORD` while the articulation tests run, with :func:`_ring_anchor`: chosen on tuning seeds
+0-39 among 2, 2.5, 3 and 4 (mean 3D error noise-free 0.568, 0.544, 0.573, 0.606%; with noise 0.865,
+0.805, 0.817, 0.846%; without chords 0.621 and 0.888%)."""
 
 
 class Chords:
@@ -829,7 +918,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
-        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights,
+        anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights, bones=True,
                               chords=None if faces is None else Chords(rest, faces), memo=fits.centres)
     else:
         anchors.radius.update(radius)
