@@ -47,7 +47,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
-from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
+from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
                      rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
 from .reeb import ReebGraph
@@ -172,6 +172,7 @@ class _Shared:
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
         self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
         self.mesh_edges = np.asarray(surface.edges)
+        self.edges_by_end = None  # :func:`edges_by_first_end` of them, when first needed
         rest = positions[0].astype(np.float64)
         self.edge_length = row_norms(rest[self.mesh_edges[:, 0]] - rest[self.mesh_edges[:, 1]])
         self._faces = surface.faces
@@ -539,7 +540,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
     # be off where the side is not rigid, and levels of f recur on other limbs)
     distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
-                              mesh_edges, _edge_lengths(ctx, mesh_edges))
+                              mesh_edges, _edge_lengths(ctx, mesh_edges), _edges_by_end(ctx, mesh_edges))
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
     if len(members) < 4 * ctx.min_points:
@@ -623,24 +624,56 @@ def _edge_lengths(ctx: _Context, mesh_edges: np.ndarray):
     return shared.edge_length if shared is not None and mesh_edges is shared.mesh_edges else None
 
 
+def _edges_by_end(ctx: _Context, mesh_edges: np.ndarray):
+    """``(order, starts)`` of :func:`edges_by_first_end` for ``mesh_edges`` when they are the surface's
+    edges (computed once for the shared record), else None."""
+    shared = ctx.shared
+    if shared is None or mesh_edges is not shared.mesh_edges:
+        return None
+    if shared.edges_by_end is None:
+        shared.edges_by_end = edges_by_first_end(mesh_edges, len(ctx.rest))
+    return shared.edges_by_end
+
+
+def edges_by_first_end(edges: np.ndarray, n: int):
+    """``(order (E,), starts (n + 1,))``: the edges ``edges`` (E, 2) sorted by their first vertex, those
+    of vertex v being ``order[starts[v]:starts[v + 1]]``."""
+    order = np.argsort(edges[:, 0], kind="stable")
+    starts = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(edges[:, 0], minlength=n), out=starts[1:])
+    return order, starts
+
+
 def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
-                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None) -> np.ndarray:
+                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None,
+                   by_end=None) -> np.ndarray:
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
     those nearest the node (``to_node`` within half a radius of the least); inf where not reached.
-    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known."""
-    n = len(rest)
+    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known; ``by_end``,
+    optional: :func:`edges_by_first_end` of them, to read the members' edges only."""
+    n, m = len(rest), len(members)
     inside = np.zeros(n, dtype=bool)
     inside[members] = True
-    # one pass of boolean lookups over the mesh's edges; the rest on the few between members
-    between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    if by_end is None:  # one pass of boolean lookups over the mesh's edges
+        between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    else:  # the edges from the members, those that end in a member kept
+        order, starts = by_end
+        between = order[_runs(starts[members], starts[members + 1])]
+        between = between[inside[mesh_edges[between, 1]]]
     edges = mesh_edges[between]
     local = np.full(n, -1)
-    local[members] = np.arange(len(members))
+    local[members] = np.arange(m)
     length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
-    # both directions stored: scipy's directed search skips the transposed copy an undirected one makes
+    # both directions stored, laid out by rows (no coordinate format's conversion); scipy's directed
+    # search skips the transposed copy an undirected one makes. The distances do not depend on the
+    # order of a row's entries (each is the least of its neighbours' distance plus the edge).
     a, b = local[edges[:, 0]], local[edges[:, 1]]
-    graph = sp.coo_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))),
-                          shape=(len(members), len(members))).tocsr()
+    rows = np.concatenate([a, b])
+    order = np.argsort(rows, kind="stable")
+    indptr = np.zeros(m + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows, minlength=m), out=indptr[1:])
+    graph = sp.csr_matrix((np.concatenate([length, length])[order],
+                           np.concatenate([b, a])[order].astype(np.int32), indptr), shape=(m, m))
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
     return dijkstra(graph, directed=True, indices=sources, min_only=True)
 

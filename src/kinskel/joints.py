@@ -630,7 +630,7 @@ class Chords:
             return None
         k = np.flatnonzero(ahead)[np.argmin(t[ahead])]
         a, b, c = (self.rest[faces[k, j]] for j in range(3))
-        return bool(np.cross(b - a, c - a) @ direction * self.orientation > 0)
+        return bool(_cross(b - a, c - a) @ direction * self.orientation > 0)
 
     @property
     def orientation(self) -> float:
@@ -658,13 +658,13 @@ class Chords:
         off_line = square - along_line * along_line / float(direction @ direction)
         near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
         a, e1, e2 = (x[near] for x in self._triangles)
-        p = np.cross(direction, e2)
+        p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
         inv = 1.0 / np.where(ok, det, 1.0)
         s = point - a
         u = np.einsum("ij,ij->i", s, p) * inv
-        q = np.cross(s, e1)
+        q = _cross(s, e1)
         v = (q @ direction) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
@@ -703,6 +703,19 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of (..., 3) arrays (broadcast), to the last bit: the same products and
+    differences, without np.cross's axis handling, which costs more than the arithmetic on the few
+    hundred faces of a line test."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for k in range(3):  # the three coordinates
+        i, j = (k + 1) % 3, (k + 2) % 3
+        np.multiply(a[..., i], b[..., j], out=out[..., k])
+        out[..., k] -= a[..., j] * b[..., i]
+    return out
 
 
 _NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
