@@ -289,13 +289,14 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(cos.min())))
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None):
     """The point carried to the same place by both rigid motions, in least squares.
 
     Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
     (eigenvalues of the normal matrix above the ``regularization`` fraction of the largest) and keeps
     the coordinates of ``c0`` in the others (a hinge's axis): the limit of a Tikhonov term
     ``lambda ||c - c0||^2`` confined to them, without its bias on the determined directions.
+    ``system``, optional: :func:`centre_system` of the motions, where several centres share it.
 
     Returns
     -------
@@ -303,27 +304,41 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     positions : (T, 3) its place in every frame (mean of the two segments' images)
     conditioning : float, smallest over largest eigenvalue of the unregularised normal matrix
     """
-    A = (R1 - R2).reshape(-1, 3)
-    b = (t2 - t1).reshape(-1)
+    normal, eig, basis, moment = centre_system(R1, t1, R2, t2) if system is None else system
     c0 = np.asarray(c0, dtype=np.float64)
-    normal = A.T @ A
-    eig, basis = np.linalg.eigh(normal)
     top = max(float(eig[-1]), 1e-300)
     # in the eigenbasis: determined directions are solved exactly, the others (eigenvalue below the
     # ``regularization`` fraction of the largest, or below what the fits' noise makes: a hinge's axis)
     # keep the barycenter's coordinate
     strong = _determined(eig, regularization, noise, len(R1))
-    rhs = basis.T @ (A.T @ b - normal @ c0)
+    rhs = basis.T @ (moment - normal @ c0)
     c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
     positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
     return c, positions, float(eig[0] / top)
 
 
-def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2, noise: float = 0.0):
-    """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
-    hinge's axis), or None when the motion determines every direction or leaves more than one free."""
+def centre_system(R1, t1, R2, t2):
+    """``(normal (3, 3), eigenvalues (3,), eigenvectors (3, 3), moment (3,))``: the normal matrix
+    ``A^T A`` of :func:`joint_centre`'s least squares (``A`` the stacked ``R1_t - R2_t``, ``b`` the
+    stacked ``t2_t - t1_t``), its eigen-decomposition and ``A^T b``: what every centre of the same two
+    motions solves, whatever its ``c0``."""
     A = (R1 - R2).reshape(-1, 3)
-    eig, basis = np.linalg.eigh(A.T @ A)
+    b = (t2 - t1).reshape(-1)
+    normal = A.T @ A
+    eig, basis = np.linalg.eigh(normal)
+    return normal, eig, basis, A.T @ b
+
+
+def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2, noise: float = 0.0,
+                   system=None):
+    """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
+    hinge's axis), or None when the motion determines every direction or leaves more than one free.
+    ``system``, optional: :func:`centre_system` of the motions."""
+    if system is None:
+        A = (R1 - R2).reshape(-1, 3)
+        eig, basis = np.linalg.eigh(A.T @ A)
+    else:
+        eig, basis = system[1:3]
     free = ~_determined(eig, regularization, noise, len(R1))
     return basis[:, 0] if free.sum() == 1 else None
 
@@ -522,8 +537,9 @@ class LimbAnchors:
 
     def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
         """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise)
-        axis = free_direction(R1, R2, regularization, noise)
+        system = centre_system(R1, t1, R2, t2)  # one decomposition for every centre below
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system)
+        axis = free_direction(R1, R2, regularization, noise, system)
         rho = None if axis is None else self._rho(node)
         if rho is None:
             return self._inside(node, c, positions)
@@ -531,10 +547,10 @@ class LimbAnchors:
         anchor = limb_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                              weights=self.weights)
         if anchor is not None:
-            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise, system)
         middle = None if self.chords is None else self.chords.middle(c, axis, _CHORD * rho)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise, system)
         return self._inside(node, c, positions)
 
     def _inside(self, node, c, positions):
@@ -851,7 +867,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
         rho = radius[node.id]
-        sides = [on_edges(segments, side, len(edges)) for side in _rigid_sides(edges, motion, node.id, piece)]
+        sides = anchors._sides(node)  # the anchors' sides of the same skeleton: found once for both
         ball = _ball(rest, np.logical_or.reduce(sides), node.positions[0], (margin + band) * rho)
         uses = []
         for members in sides:
