@@ -81,9 +81,21 @@ class ReebGraph:
         return int(len(self.arcs) - n_nodes + n_pieces)
 
     def arc_contours(self, arc: int) -> np.ndarray:
-        """Contours of ``arc`` in increasing order of f."""
-        ids = np.flatnonzero(self.contour_arc == arc)
-        return ids[np.argsort(self.contour_f[ids], kind="stable")]
+        """Contours of ``arc`` in increasing order of f (equal levels in index order)."""
+        order, arc_of = self._contours_by_arc()
+        begin, end = np.searchsorted(arc_of, (arc, arc + 1))
+        return order[begin:end].copy()
+
+    def _contours_by_arc(self):
+        """``(order (C,), arc (C,))``: the contours sorted by arc, then f, then index (each arc's a run;
+        lexsort is stable), and their arcs in that order; sorted once for the arrays the graph holds
+        (the articulation tests ask for some arc's contours a thousand times an extraction)."""
+        held = self.__dict__.get("_by_arc")
+        if held is None or held[0] is not self.contour_arc or held[1] is not self.contour_f:
+            order = np.lexsort((self.contour_f, self.contour_arc))
+            held = (self.contour_arc, self.contour_f, order, self.contour_arc[order])
+            self.__dict__["_by_arc"] = held
+        return held[2], held[3]
 
     def counts(self) -> dict:
         kinds = list(self.node_kind)

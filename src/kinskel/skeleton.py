@@ -171,19 +171,25 @@ class Embedder:
         self.vertex_piece = surface.pieces.vertex_piece if vertex_piece is None else vertex_piece
         self._topological = None
         self._centres: dict = {}
+        self._embedded: dict = {}  # the last boundaries' bytes -> (nodes, edges, segments)
 
     def __call__(self, boundaries: np.ndarray):
-        """``(skeleton, segments)`` of ``boundaries`` (B,) int, as :func:`embed` returns them."""
+        """``(skeleton, segments)`` of ``boundaries`` (B,) int, as :func:`embed` returns them (new
+        arrays and nodes every call: the rounds embed some sets of boundaries twice, and the last
+        embedding of each is kept to be copied)."""
         boundaries = np.asarray(boundaries, dtype=np.int64)
-        if self._topological is None:
-            self._topological = _topological_nodes(self.reeb, self.surface, self.positions,
-                                                   self.vertex_piece, self.by_point)
-        nodes = [replace(node, positions=node.positions.copy()) for node in self._topological]
-        nodes += _motion_nodes(self.reeb, boundaries, self._barycenters(boundaries), self.vertex_piece,
-                               len(nodes))
-        edges, edge_base = _edges_along_arcs(self.reeb, boundaries)
-        segments = _segments(self.reeb, boundaries, self.f, edge_base)
-        return Skeleton(nodes, edges), segments
+        key = boundaries.tobytes()
+        if key not in self._embedded:
+            if self._topological is None:
+                self._topological = _topological_nodes(self.reeb, self.surface, self.positions,
+                                                       self.vertex_piece, self.by_point)
+            nodes = self._topological + _motion_nodes(self.reeb, boundaries, self._barycenters(boundaries),
+                                                      self.vertex_piece, len(self._topological))
+            edges, edge_base = _edges_along_arcs(self.reeb, boundaries)
+            self._embedded = {key: (nodes, edges, _segments(self.reeb, boundaries, self.f, edge_base))}
+        nodes, edges, segments = self._embedded[key]
+        return Skeleton([replace(node, positions=node.positions.copy()) for node in nodes],
+                        edges.copy()), segments.copy()
 
     def _barycenters(self, boundaries: np.ndarray) -> np.ndarray:
         """(T, B, 3) barycenters of the contours ``boundaries`` in every frame."""
