@@ -603,37 +603,38 @@ class Chords:
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
-        # the vertices hashed in cubes two edges wide (a grid, not a KD-tree: scipy.spatial costs a new
-        # process 0.07-0.09 s to import), sorted by cube
+        # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
+        # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
+        # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
+        centroid, radius = self._balls
         extent = float(np.ptp(self.rest, axis=0).max(initial=0.0)) if len(self.rest) else 0.0
-        self._cell = max(2.0 * self.longest_edge, 1e-12 * extent, 1e-300)
-        self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
-        cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
+        cut = float(np.quantile(radius, 1.0 - _LARGE_FACES)) if m else 0.0
+        self._cell = max(2.0 * cut, 1e-12 * extent, 1e-300)
+        large = radius > 0.5 * self._cell
+        self._large = np.flatnonzero(large)
+        hashed = np.flatnonzero(~large)
+        self._low = centroid.min(axis=1) if m else np.zeros(3)
+        cube = np.floor((centroid[:, hashed].T - self._low) / self._cell).astype(np.int64)
         self._shape = cube.max(axis=0, initial=0) + 1
-        # the faces' corners sorted by the cube of their vertex: the faces touching a cube are a run
-        corner_keys = self._key(cube)[self.faces.ravel()]
-        order = np.argsort(corner_keys, kind="stable")
-        self._corner_face = order // 3
-        self._corner_keys = corner_keys[order]
+        keys = self._key(cube)
+        order = np.argsort(keys, kind="stable")
+        self._cube_face, self._cube_keys = hashed[order], keys[order]
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
     def _near_faces(self, points: np.ndarray) -> np.ndarray:
-        """The faces with a vertex in the cubes of ``points`` (k, 3) or next to them (a superset of the
-        faces with a vertex within a cube's width of them), as sorted unique indices."""
+        """The faces whose centroid is in the cubes of ``points`` (k, 3) or next to them, and the
+        largest faces, as sorted unique indices: with points a cube apart at most along a line, every
+        face the line crosses between them (a hashed face lies within half a cube of its centroid)."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
         around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = np.unique(self._key(around[inside]))
-        faces = self._corner_face[_runs(np.searchsorted(self._corner_keys, keys),
-                                        np.searchsorted(self._corner_keys, keys, side="right"))]
-        if 16 * len(faces) < len(self.faces):
-            return np.unique(faces)
-        # a mask over the faces is cheaper than np.unique's sort once the run is not much smaller
-        near = np.zeros(len(self.faces), dtype=bool)
-        near[faces] = True
-        return np.flatnonzero(near)
+        faces = self._cube_face[_runs(np.searchsorted(self._cube_keys, keys),
+                                      np.searchsorted(self._cube_keys, keys, side="right"))]
+        # each hashed face is in one cube: no face twice
+        return np.sort(np.concatenate([faces, self._large]))
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -734,6 +735,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+_LARGE_FACES = 0.01
+"""The fraction of faces, those of the largest bounding balls, that :class:`Chords` does not hash but
+offers to every line: the grid's cubes are then twice the radius of the rest (a few long faces would
+otherwise make every cube, and the faces near a line, several times larger)."""
 _NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
 """(27, 3) int: the offsets of a cube of a grid and its neighbours."""
 

@@ -9,7 +9,7 @@ its arc between the motion boundaries around its value of f.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -74,6 +74,21 @@ class SkeletonNode:
         """(3,) position at frame 0."""
         return self.positions[0]
 
+    def replaced(self, **changes) -> "SkeletonNode":
+        """``dataclasses.replace(self, **changes)`` for the fields ``changes`` names, without its
+        generic ``__init__`` call and field checks (the articulation tests copy a few hundred nodes
+        an extraction)."""
+        node = object.__new__(type(self))
+        node.__dict__.update(self.__dict__)
+        for name, value in changes.items():
+            if name not in _NODE_FIELDS:
+                raise TypeError(f"SkeletonNode has no field {name!r}")
+            node.__dict__[name] = value
+        return node
+
+
+_NODE_FIELDS = frozenset(f.name for f in fields(SkeletonNode))
+
 
 @dataclass
 class Skeleton:
@@ -116,18 +131,18 @@ class Skeleton:
         nodes = []
         for node in self.nodes:
             if node.id in joint_positions:
-                node = replace(node, joint_positions=joint_positions[node.id])
+                node = node.replaced(joint_positions=joint_positions[node.id])
             if node.id in bends:
                 bend = bends[node.id]
-                node = replace(node, bend=bend[0], bend_noise=bend[1],
-                               fit_residual=bend[2] if len(bend) > 2 else node.fit_residual)
+                node = node.replaced(bend=bend[0], bend_noise=bend[1],
+                                     fit_residual=bend[2] if len(bend) > 2 else node.fit_residual)
             nodes.append(node)
         return Skeleton(nodes, self.edges)
 
     def renumbered(self, vertex_map: np.ndarray, piece_map: np.ndarray | None = None) -> "Skeleton":
         """A copy whose nodes' vertices are ``vertex_map[vertex]`` (and pieces ``piece_map[piece]``)."""
-        nodes = [replace(node, vertex=None if node.vertex is None else int(vertex_map[node.vertex]),
-                         piece=int(node.piece if piece_map is None else piece_map[node.piece]))
+        nodes = [node.replaced(vertex=None if node.vertex is None else int(vertex_map[node.vertex]),
+                               piece=int(node.piece if piece_map is None else piece_map[node.piece]))
                  for node in self.nodes]
         return Skeleton(nodes, self.edges)
 
@@ -188,7 +203,7 @@ class Embedder:
             edges, edge_base = _edges_along_arcs(self.reeb, boundaries)
             self._embedded = {key: (nodes, edges, _segments(self.reeb, boundaries, self.f, edge_base))}
         nodes, edges, segments = self._embedded[key]
-        return Skeleton([replace(node, positions=node.positions.copy()) for node in nodes],
+        return Skeleton([node.replaced(positions=node.positions.copy()) for node in nodes],
                         edges.copy()), segments.copy()
 
     def _barycenters(self, boundaries: np.ndarray) -> np.ndarray:
