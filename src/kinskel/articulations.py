@@ -829,19 +829,34 @@ def _test_points(fits: RigidFits, positions: np.ndarray, members: np.ndarray) ->
 def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans, weights: np.ndarray | None = None) -> list[np.ndarray]:
     """:func:`_kabsch_error` of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3) (:func:`_test_points`)
     in several spans of them, in one batch: a span is an array of ends (the first points) or a pair
-    ``(ends, starts)`` (the points between); ``weights`` (m,), optional, as for :func:`_kabsch_prefix`."""
+    ``(ends, starts)`` (the points between); ``weights`` (m,), optional, as for :func:`_kabsch_prefix`.
+
+    Each distinct span is fitted once (a cut's window often ends where another cut's part does): a
+    span's error is a function of its own sums alone, whatever else the batch holds."""
     bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
     cuts = np.unique(np.concatenate([[0]] + bounds))
     stats = _kabsch_prefix(P, Q, cuts, weights)
-
-    def sums(span):
-        if isinstance(span, tuple):
-            end, begin = (np.searchsorted(cuts, b) for b in span)
-            return [x[end] - x[begin] for x in stats]
-        return [x[np.searchsorted(cuts, span)] for x in stats]
-    picked = [sums(span) for span in spans]
+    heads = [span for span in spans if not isinstance(span, tuple)]
+    pairs = [span for span in spans if isinstance(span, tuple)]
+    head_ends, head_of = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads] or [[0]]),
+                                   return_inverse=True)
+    width = int(cuts[-1]) + 1  # a pair (end, start) as one key
+    pair_keys, pair_of = np.unique(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
+                                                   for e, b in pairs] or [[0]]), return_inverse=True)
+    head_index = np.searchsorted(cuts, head_ends)
+    end, begin = (np.searchsorted(cuts, x) for x in np.divmod(pair_keys, width))
+    picked = [[x[head_index] for x in stats], [x[end] - x[begin] for x in stats]]
     errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
-    return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])
+    head_errors, pair_errors = errors[:len(head_ends)], errors[len(head_ends):]
+    found, k, j = [], 0, 0
+    for span in spans:  # a loop over the few spans
+        if isinstance(span, tuple):
+            found.append(pair_errors[pair_of[j:j + len(span[0])]])
+            j += len(span[0])
+        else:
+            found.append(head_errors[head_of[k:k + len(span)]])
+            k += len(span)
+    return found
 
 
 def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
