@@ -158,9 +158,10 @@ def _members(ctx, edges: np.ndarray) -> np.ndarray:
 class _Shared:
     """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
     the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
-    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
-    every side searched (``searched``), the radius of every skeleton edge measured, the barycenters of
-    contours in frame 0 and the lengths of the mesh's edges in frame 0."""
+    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0, the hidden-part search of
+    every side searched (``searched``) and the split test of every segment tested (``splits``), the
+    radius of every skeleton edge measured, the barycenters of contours in frame 0 and the lengths of
+    the mesh's edges in frame 0."""
 
     def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None, weights=None):
         positions = np.asarray(surface.positions)
@@ -169,6 +170,7 @@ class _Shared:
         self.fits = RigidFits(positions, self.embed.by_point, weights)  # one point-major copy for both
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
+        self.splits: dict = {}  # a segment's split test (:func:`split_boundaries`), by its points and ends
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
         self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
         self.mesh_edges = np.asarray(surface.edges)
@@ -435,7 +437,14 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     for edge in range(len(edges)):  # a loop over the skeleton's few edges
         members = order[starts[edge]:starts[edge + 1]]
         members = members[~bending[members]]
-        split = _split_segment(ctx, edge, members, noise_z)
+        # a segment whose points and ends a round left alone is cut as it was (the rest of the test's
+        # record is the same for every round of one articulations call)
+        lo, hi = sorted(float(ctx.node_f[k]) for k in edges[edge])
+        key = (members.tobytes(), int(ctx.edge_arc[edge]), lo, hi, noise_z, min_angle, min_points,
+               ctx.noise_variance)
+        if key not in ctx.shared.splits:
+            ctx.shared.splits[key] = _split_segment(ctx, edge, members, noise_z)
+        split = ctx.shared.splits[key]
         if split is not None and split[0] is not None:
             found.append(split)
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
