@@ -380,9 +380,10 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
         if len(sides) != 2 or sum(toward) != 1:
             return False
         middle = sides[toward.index(True)] if middle is None else middle
-        away = _members(ctx, sides[toward.index(False)]) & \
-            (row_norms(ctx.rest - c) <= (ctx.margin + ctx.band) * rho)
-        if away.sum() < ctx.min_points:
+        away = np.flatnonzero(_members(ctx, sides[toward.index(False)]))
+        # the distances of the side's own vertices only (row_norms: np.linalg.norm's values)
+        away = away[row_norms(ctx.rest[away] - c) <= (ctx.margin + ctx.band) * rho]
+        if len(away) < ctx.min_points:
             return False
         floors.append(weighted_quantile(ctx.deviation[away], 0.1,
                                         None if ctx.weights is None else ctx.weights[away]))
