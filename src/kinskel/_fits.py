@@ -108,9 +108,9 @@ def _cofactors(X: np.ndarray):
     a, b, c, d = X[_COFACTOR].reshape(4, 9, -1)
     cof = a * b
     cof -= c * d
-    det = X[0] * cof[0]
-    det += X[1] * cof[1]
-    det += X[2] * cof[2]
+    # the first row's three products summed in order ((x0 c0 + x1 c1) + x2 c2), by one reduction
+    # over the rows: the iteration's calls are many and small, so their count is its cost
+    det = (X[:3] * cof[:3]).sum(axis=0)
     return cof, det
 
 
