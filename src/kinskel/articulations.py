@@ -344,12 +344,15 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
             if motion[m]:
                 touching.setdefault(index[m], set()).add(("node", int(other)) if motion[other] else
                                                          ("piece", int(piece[other])))
+    # every pair's distance at once, each as np.linalg.norm gives it (a (1, 3) by (3, 1) product)
+    step = centre[:, None, :] - centre[None, :, :]
+    gaps = np.sqrt(np.matmul(step[..., None, :], step[..., :, None]))[..., 0, 0].tolist()
     for i in touching:
         for j in touching:
             if j <= i:
                 continue
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
-            gap = np.linalg.norm(centre[i] - centre[j])
+            gap = gaps[i][j]
             width = min(rho[i], rho[j])
             one_bend = share and ctx is not None and gap < 2.0 * width and \
                 _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i], centre[j], rho[i], rho[j])

@@ -25,7 +25,7 @@ import functools
 import numpy as np
 
 from ._fits import batches, kabsch_rotations
-from .geometry import components, kabsch_sums, point_major, row_norms
+from .geometry import _cross, components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
@@ -720,19 +720,6 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross(a, b)`` of (..., 3) arrays (broadcast), to the last bit: the same products and
-    differences, without np.cross's axis handling, which costs more than the arithmetic on the few
-    hundred faces of a line test."""
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    for k in range(3):  # the three coordinates
-        i, j = (k + 1) % 3, (k + 2) % 3
-        np.multiply(a[..., i], b[..., j], out=out[..., k])
-        out[..., k] -= a[..., j] * b[..., i]
-    return out
 
 
 _LARGE_FACES = 0.01
