@@ -946,8 +946,11 @@ def zone_vertices(edges: np.ndarray, segments: np.ndarray, f: np.ndarray, zones:
     for node_id, (node_f, half) in zones.items():  # a loop over the few motion nodes
         level[node_id], width[node_id] = node_f, half
     on = np.flatnonzero(segments >= 0)
-    ends = edges[segments[on]]
-    near = (np.abs(f[on, None] - level[ends]) < width[ends]).any(axis=1)
+    segment, value = segments[on], f[on]
+    near = np.zeros(len(on), dtype=bool)
+    for end in range(2):  # the two ends of every vertex's segment, each a lookup by segment
+        node = edges[:, end]
+        near |= np.abs(value - level[node][segment]) < width[node][segment]
     inside = np.zeros(len(f), dtype=bool)
     inside[on[near]] = True
     return inside
