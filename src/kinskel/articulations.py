@@ -947,7 +947,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         motions.clear()
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights, motions=motions)
-        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions)
+        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions, shared.fits)
         return skeleton, segments, bounds
 
     boundaries = order(boundaries)
@@ -1023,13 +1023,15 @@ def _without_still(state, build, order, min_angle: float):
     return skeleton, segments, boundaries
 
 
-def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None):
+def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None,
+               fits=None):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
     parts, where the contours of f do not follow the articulation): they do when those parts carry
     their centre to the same place more closely than the segments do (:func:`centre_disagreement`).
     ``motions`` (dict, optional): node id -> the motions of its segments' fit; the nodes given a
-    centre here are taken out."""
+    centre here are taken out. ``fits`` (RigidFits, optional): where the parts' bend and disagreement
+    are kept for the next rounds (:meth:`kinskel.joints.RigidFits.relative`)."""
     fitted, bends = {}, {}
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
@@ -1042,12 +1044,13 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
         if not (np.isfinite(positions).all() and (int(contour) in hidden or
                 np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour])):
             continue
-        residual = centre_disagreement(R1, t1, R2, t2, c)
+        turn, residual = (rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c)) if fits is None \
+            else fits.relative(R1, t1, R2, t2, c)
         if int(contour) not in hidden and node.joint_positions is not None and \
                 node.fit_residual is not None and node.fit_residual <= residual:
             continue
         fitted[node.id] = positions
-        bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0, residual)
+        bends[node.id] = (turn, node.bend_noise or 0.0, residual)
         if motions is not None:
             motions.pop(node.id, None)
     return skeleton.with_joints(fitted, bends) if fitted else skeleton

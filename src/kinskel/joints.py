@@ -179,6 +179,7 @@ class RigidFits:
         self._by_point = by_point
         self._fits: dict = {}
         self.centres: dict = {}  # :meth:`LimbAnchors.centre`'s, for the skeletons that reuse these fits
+        self._relative: dict = {}  # :meth:`relative`'s answers
 
     @property
     def by_point(self):
@@ -193,6 +194,16 @@ class RigidFits:
         self.prefetch([index], with_noise)
         fit = self._fits[index.tobytes()]
         return fit if with_noise else fit[:2]
+
+    def relative(self, R1, t1, R2, t2, c: np.ndarray) -> tuple[float, float]:
+        """``(rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c))`` of two motions, kept
+        under the motions (by identity: the entry holds them, so no other array takes their ids) and
+        ``c`` (by value): every round's skeleton measures its unchanged nodes again."""
+        key = (id(R1), id(t1), id(R2), id(t2), np.asarray(c, dtype=np.float64).tobytes())
+        if key not in self._relative:
+            self._relative[key] = ((R1, t1, R2, t2), rotation_range(R1, R2),
+                                   centre_disagreement(R1, t1, R2, t2, c))
+        return self._relative[key][1:]
 
     def prefetch(self, indexes, with_noise: bool = False) -> None:
         """Fit, all at once, the point sets of ``indexes`` (an iterable of (k,) int) not fitted yet
@@ -877,8 +888,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         rho, c0 = radius[node.id], node.positions[0]
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
-        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
-                          centre_disagreement(R1, t1, R2, t2, c))
+        turn, residual = fits.relative(R1, t1, R2, t2, c)
+        bends[node.id] = (turn, float(np.degrees(np.hypot(noise1, noise2))), residual)
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
             if motions is not None:
