@@ -564,7 +564,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(sorted_quantiles(distance, np.linspace(0.02, 0.98, 49)))  # distance is sorted
+    levels = np.unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -623,6 +623,9 @@ def _border(part: np.ndarray, other: np.ndarray, mesh_edges: np.ndarray, n: int)
     return np.unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
 
 
+_HIDDEN_LEVELS = np.linspace(0.02, 0.98, 49)
+"""The quantiles of a side's geodesic distances at which :func:`_hidden_part` cuts it."""
+_HIDDEN_LEVELS.flags.writeable = False
 _HIDDEN_EXPLAINED = 0.7
 """A hidden part is cut when the two motions leave less than this fraction of one motion's residual on
 its window (the split test's :data:`_EXPLAINED` judges a whole segment; a window next to a junction

@@ -180,6 +180,7 @@ class RigidFits:
         self._fits: dict = {}
         self.centres: dict = {}  # :meth:`LimbAnchors.centre`'s, for the skeletons that reuse these fits
         self._relative: dict = {}  # :meth:`relative`'s answers
+        self.radii: dict = {}  # the contour radii of refine_joints' nodes (:func:`_contour_radius`)
 
     @property
     def by_point(self):
@@ -858,7 +859,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     piece = _rigid_pieces(edges, motion)
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
-    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights)
+    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights, fits.radii)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
         anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights,
@@ -914,31 +915,41 @@ def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int,
     return rigid if len(rigid) >= min_points else index
 
 
-def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, weights=None) -> dict:
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, weights=None,
+                   memo: dict | None = None) -> dict:
     """Radius of every motion node's boundary contour (:func:`_contour_radius`; nodes with too few
     vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         value = _contour_radius(node, incident[node.id], len(skeleton.edges), segments, rest, f, min_points,
-                                weights)
+                                weights, memo)
         if value is not None:
             radius[node.id] = value
     return radius
 
 
 def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int,
-                    weights=None):
+                    weights=None, memo: dict | None = None):
     """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
     nearest its level (their mean weighted by ``weights`` (n,) if given), or None when fewer than
-    ``2 min_points`` vertices are around."""
+    ``2 min_points`` vertices are around. ``memo`` (dict, optional): where the answers are kept for
+    the next skeletons of the same ``rest`` (``RigidFits.radii``), under the vertices, the node's level
+    and barycenter (by value) and ``f`` and ``weights`` (by identity: the entry holds them)."""
     near = np.flatnonzero(on_edges(segments, incident, n_edges))
     if len(near) < 2 * min_points:
         return None
+    key = None if memo is None else (near.tobytes(), float(node.f), node.positions[0].tobytes(), id(f),
+                                     id(weights), min_points)
+    if key is not None and key in memo:
+        return memo[key][2]
     df = np.abs(f[near] - node.f)
     close = near[df <= quantile(df, min(1.0, 2.0 * min_points / len(near)))]
     distance = row_norms(rest[close] - node.positions[0])
     value = float(distance.mean() if weights is None else np.average(distance, weights=weights[close]))
-    return value if value > 0 else None
+    value = value if value > 0 else None
+    if key is not None:
+        memo[key] = (f, weights, value)
+    return value
 
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
