@@ -43,11 +43,13 @@ def _neighbour_max(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return out
 
 
-def local_maxima(values: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix, radius: float) -> np.ndarray:
+def local_maxima(values: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix, radius: float,
+                 symmetric: bool = False) -> np.ndarray:
     """Vertices whose value is the largest within geodesic distance ``radius``.
 
     Candidates are the vertices above all their neighbours; each is then checked against its geodesic
     ball (a bounded Dijkstra from all candidates at once). Ties go to the lower vertex index.
+    ``symmetric``: ``graph`` holds both directions of every edge (:func:`kinskel.geodesic.edge_graph`'s).
 
     Returns (k,) int64 vertex indices.
     """
@@ -61,7 +63,7 @@ def local_maxima(values: np.ndarray, edges: np.ndarray, graph: sp.csr_matrix, ra
     block = max(1, int(2e7 // max(len(values), 1)))
     for start in range(0, len(candidates), block):
         chunk = candidates[start:start + block]
-        ball = np.isfinite(dijkstra_distances(graph, chunk, limit=radius))
+        ball = np.isfinite(dijkstra_distances(graph, chunk, limit=radius, symmetric=symmetric))
         inside = np.where(ball, vals[None, :], -np.inf)
         higher = inside > vals[chunk, None]
         ties = (inside == vals[chunk, None]) & (np.arange(len(values))[None, :] < chunk[:, None])
@@ -100,20 +102,21 @@ def feature_points(mesh, edges: np.ndarray | None = None, radius: float = 0.03,
     else:
         edges = np.asarray(edges, dtype=np.int64)
         graph = edge_graph(np.asarray(mesh, dtype=np.float64), edges)
-        a, b, dist_a, dist_b = farthest_point_sweeps(graph, 0)
+        a, b, dist_a, dist_b = farthest_point_sweeps(graph, 0, symmetric=True)
     diameter = float(dist_a[b])
     if not np.isfinite(diameter) or diameter <= 0:
         return FeaturePoints(np.array([a], dtype=np.int64), np.array([a, a]), 0.0)
     r = radius * diameter
     tol = tolerance * diameter
-    max_a = local_maxima(dist_a, edges, graph, r)
-    max_b = local_maxima(dist_b, edges, graph, r)
+    # the graph is edge_graph's (both directions of every edge): searched as a directed one
+    max_a = local_maxima(dist_a, edges, graph, r, symmetric=True)
+    max_b = local_maxima(dist_b, edges, graph, r, symmetric=True)
     # Each map's extrema: its maxima and its source (the minimum).
     ext_a = np.union1d(max_a, [a])
     ext_b = np.union1d(max_b, [b])
     # A tip is an extremum of d_a with an extremum of d_b close by. The maxima of d_a are already
     # distinct tips (each is the farthest point of its ball), so no further merging is needed.
-    near_b = dijkstra_distances(graph, ext_b, limit=tol, min_only=True)
+    near_b = dijkstra_distances(graph, ext_b, limit=tol, min_only=True, symmetric=True)
     tips = ext_a[np.isfinite(near_b[ext_a])]
     # Order: diameter ends first, then by decreasing prominence (distance from the nearer end).
     rest = tips[(tips != a) & (tips != b)]

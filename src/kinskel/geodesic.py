@@ -38,25 +38,29 @@ def edge_graph(vertices: np.ndarray, edges: np.ndarray, n_vertices: int | None =
 
 
 def dijkstra_distances(graph: sp.csr_matrix, sources, limit: float = np.inf,
-                       min_only: bool = False) -> np.ndarray:
+                       min_only: bool = False, symmetric: bool = False) -> np.ndarray:
     """Shortest edge-path distances from ``sources``.
 
     Returns (k, n) distances from each of the k sources, or (n,) distances to the nearest source when
-    ``min_only``. Vertices farther than ``limit`` (or unreachable) get ``inf``.
+    ``min_only``. Vertices farther than ``limit`` (or unreachable) get ``inf``. ``symmetric``: the
+    graph holds both directions of every edge (as :func:`edge_graph` makes it), so it is searched as
+    a directed one, the same distances without the transposed copy an undirected search makes.
     """
     sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-    return dijkstra(graph, directed=False, indices=sources, limit=limit, min_only=min_only)
+    return dijkstra(graph, directed=symmetric, indices=sources, limit=limit, min_only=min_only)
 
 
-def farthest_point_sweeps(graph: sp.csr_matrix, start: int = 0, max_sweeps: int = 8):
+def farthest_point_sweeps(graph: sp.csr_matrix, start: int = 0, max_sweeps: int = 8,
+                          symmetric: bool = False):
     """Approximate the geodesic diameter by repeated farthest-point sweeps.
 
     From ``start``, jump to the farthest vertex, then to the farthest from it, until the distance stops
     growing. Returns ``(a, b, dist_a, dist_b)``: the two ends and their (n,) distance maps, restricted to
-    the connected piece of ``start`` (other vertices are ``inf``).
+    the connected piece of ``start`` (other vertices are ``inf``). ``symmetric``: as for
+    :func:`dijkstra_distances`.
     """
     current = int(start)
-    dist_current = dijkstra_distances(graph, current)[0]
+    dist_current = dijkstra_distances(graph, current, symmetric=symmetric)[0]
     best = -1.0
     previous, dist_previous = current, dist_current
     for _ in range(max_sweeps):
@@ -67,7 +71,7 @@ def farthest_point_sweeps(graph: sp.csr_matrix, start: int = 0, max_sweeps: int 
         best = finite[far]
         previous, dist_previous = current, dist_current
         current = far
-        dist_current = dijkstra_distances(graph, current)[0]
+        dist_current = dijkstra_distances(graph, current, symmetric=symmetric)[0]
     return previous, current, dist_previous, dist_current
 
 
@@ -127,10 +131,10 @@ def distance_field(surface, sources, method: str = "heat") -> np.ndarray:
             local = np.cumsum(used) - 1
             f[used] = HeatGeodesics(surface.rest[used], local[surface.faces]).distances(local[sources])
     else:
-        f = dijkstra_distances(surface.edge_graph, sources, min_only=True)
+        f = dijkstra_distances(surface.edge_graph, sources, min_only=True, symmetric=True)
     bad = used & ~np.isfinite(f)
     if bad.any():  # the heat method failed somewhere: edge-path distances there
-        f[bad] = dijkstra_distances(surface.edge_graph, sources, min_only=True)[bad]
+        f[bad] = dijkstra_distances(surface.edge_graph, sources, min_only=True, symmetric=True)[bad]
     f = np.where(used & np.isfinite(f), f, 0.0)
     pieces = surface.pieces
     if pieces.n_pieces > 1 and method == "heat":

@@ -294,7 +294,7 @@ class Surface:
         """Farthest-point sweeps (:func:`kinskel.geodesic.farthest_point_sweeps`) from the first face's
         first vertex: ``(a, b, dist_a, dist_b)``, the ends of the geodesic diameter of that vertex's
         piece and their (n,) edge-path distance maps."""
-        return farthest_point_sweeps(self.edge_graph, int(self.faces[0, 0]))
+        return farthest_point_sweeps(self.edge_graph, int(self.faces[0, 0]), symmetric=True)
 
     @property
     def diameter(self) -> float:
