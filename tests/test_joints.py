@@ -227,6 +227,33 @@ def test_a_point_is_inside_a_limb_when_its_line_leaves_the_surface_first():
         assert chords.inside(np.array([3.0, 1.4, 0.0]), toward_axis, reach=3.0) is False
         # nothing crossed within reach: unknown
         assert chords.inside(np.array([3.0, 5.0, 0.0]), toward_axis, reach=2.0) is None
+def test_a_line_test_finds_every_face_the_line_crosses_within_reach():
+    from kinskel.joints import Chords
+    # the caps' fans (under 1% of the faces) are ten times longer than the rings' faces: offered to
+    # every line (kinskel.joints._LARGE_FACES), the rings' faces hashed in cubes of their size
+    points, faces = _closed_tube(rings=121)
+    chords = Chords(points, faces)
+    a, b, c = (points[faces[:, k]] for k in range(3))
+    e1, e2 = b - a, c - a
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        point = rng.uniform([-0.5, -1.5, -1.5], [6.5, 1.5, 1.5])
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        reach = float(rng.uniform(0.3, 4.0))
+        # Moller-Trumbore on every face
+        p = np.cross(direction, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        s = point - a
+        q = np.cross(s, e1)
+        u, v, t = (np.einsum("ij,ij->i", s, p) / det, (q @ direction) / det,
+                   np.einsum("ij,ij->i", e2, q) / det)
+        crossed = (u >= 0) & (v >= 0) & (u + v <= 1) & (np.abs(t) <= reach)
+        found, found_faces = chords._crossings(point, direction, reach)
+        assert {tuple(f) for f in faces[crossed].tolist()} <= {tuple(f) for f in found_faces.tolist()}
+        assert np.all(np.isin(np.round(t[crossed], 9), np.round(found, 9)))
+
+
 def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
     from kinskel.joints import LimbAnchors, RigidFits, refine_joints
     anim = synth.generate("snake", faces=3000, frames=8, seed=0)
