@@ -47,7 +47,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
-from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces,
+from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
                      rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
 from .reeb import ReebGraph
@@ -158,9 +158,10 @@ def _members(ctx, edges: np.ndarray) -> np.ndarray:
 class _Shared:
     """What the rounds of :func:`articulations` compute once, for one surface, f and set of parameters:
     the skeleton's embedding (:class:`kinskel.skeleton.Embedder`), the rigid fits of point sets
-    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0 and the hidden-part search of
-    every side searched (``searched``), the radius of every skeleton edge measured, the barycenters of
-    contours in frame 0 and the lengths of the mesh's edges in frame 0."""
+    (:class:`kinskel.joints.RigidFits`), the contours' radii in frame 0, the hidden-part search of
+    every side searched (``searched``) and the split test of every segment tested (``splits``), the
+    radius of every skeleton edge measured, the barycenters of contours in frame 0 and the lengths of
+    the mesh's edges in frame 0."""
 
     def __init__(self, reeb: ReebGraph, surface: Surface, f: np.ndarray, vertex_piece=None, weights=None):
         positions = np.asarray(surface.positions)
@@ -169,9 +170,11 @@ class _Shared:
         self.fits = RigidFits(positions, self.embed.by_point, weights)  # one point-major copy for both
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
+        self.splits: dict = {}  # a segment's split test (:func:`split_boundaries`), by its points and ends
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
         self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
         self.mesh_edges = np.asarray(surface.edges)
+        self.edges_by_end = None  # :func:`edges_by_first_end` of them, when first needed
         rest = positions[0].astype(np.float64)
         self.edge_length = row_norms(rest[self.mesh_edges[:, 0]] - rest[self.mesh_edges[:, 1]])
         self._faces = surface.faces
@@ -341,12 +344,15 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
             if motion[m]:
                 touching.setdefault(index[m], set()).add(("node", int(other)) if motion[other] else
                                                          ("piece", int(piece[other])))
+    # every pair's distance at once, each as np.linalg.norm gives it (a (1, 3) by (3, 1) product)
+    step = centre[:, None, :] - centre[None, :, :]
+    gaps = np.sqrt(np.matmul(step[..., None, :], step[..., :, None]))[..., 0, 0].tolist()
     for i in touching:
         for j in touching:
             if j <= i:
                 continue
             share = bool(touching[i] & touching[j]) or ("node", motion_nodes[j].id) in touching[i]
-            gap = np.linalg.norm(centre[i] - centre[j])
+            gap = gaps[i][j]
             width = min(rho[i], rho[j])
             one_bend = share and ctx is not None and gap < 2.0 * width and \
                 _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i], centre[j], rho[i], rho[j])
@@ -377,9 +383,10 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
         if len(sides) != 2 or sum(toward) != 1:
             return False
         middle = sides[toward.index(True)] if middle is None else middle
-        away = _members(ctx, sides[toward.index(False)]) & \
-            (row_norms(ctx.rest - c) <= (ctx.margin + ctx.band) * rho)
-        if away.sum() < ctx.min_points:
+        away = np.flatnonzero(_members(ctx, sides[toward.index(False)]))
+        # the distances of the side's own vertices only (row_norms: np.linalg.norm's values)
+        away = away[row_norms(ctx.rest[away] - c) <= (ctx.margin + ctx.band) * rho]
+        if len(away) < ctx.min_points:
             return False
         floors.append(weighted_quantile(ctx.deviation[away], 0.1,
                                         None if ctx.weights is None else ctx.weights[away]))
@@ -434,7 +441,14 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     for edge in range(len(edges)):  # a loop over the skeleton's few edges
         members = order[starts[edge]:starts[edge + 1]]
         members = members[~bending[members]]
-        split = _split_segment(ctx, edge, members, noise_z)
+        # a segment whose points and ends a round left alone is cut as it was (the rest of the test's
+        # record is the same for every round of one articulations call)
+        lo, hi = sorted(float(ctx.node_f[k]) for k in edges[edge])
+        key = (members.tobytes(), int(ctx.edge_arc[edge]), lo, hi, noise_z, min_angle, min_points,
+               ctx.noise_variance)
+        if key not in ctx.shared.splits:
+            ctx.shared.splits[key] = _split_segment(ctx, edge, members, noise_z)
+        split = ctx.shared.splits[key]
         if split is not None and split[0] is not None:
             found.append(split)
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
@@ -539,7 +553,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
     # be off where the side is not rigid, and levels of f recur on other limbs)
     distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
-                              mesh_edges, _edge_lengths(ctx, mesh_edges))
+                              mesh_edges, _edge_lengths(ctx, mesh_edges), _edges_by_end(ctx, mesh_edges))
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
     if len(members) < 4 * ctx.min_points:
@@ -550,7 +564,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(sorted_quantiles(distance, np.linspace(0.02, 0.98, 49)))  # distance is sorted
+    levels = np.unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -609,6 +623,9 @@ def _border(part: np.ndarray, other: np.ndarray, mesh_edges: np.ndarray, n: int)
     return np.unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
 
 
+_HIDDEN_LEVELS = np.linspace(0.02, 0.98, 49)
+"""The quantiles of a side's geodesic distances at which :func:`_hidden_part` cuts it."""
+_HIDDEN_LEVELS.flags.writeable = False
 _HIDDEN_EXPLAINED = 0.7
 """A hidden part is cut when the two motions leave less than this fraction of one motion's residual on
 its window (the split test's :data:`_EXPLAINED` judges a whole segment; a window next to a junction
@@ -623,24 +640,56 @@ def _edge_lengths(ctx: _Context, mesh_edges: np.ndarray):
     return shared.edge_length if shared is not None and mesh_edges is shared.mesh_edges else None
 
 
+def _edges_by_end(ctx: _Context, mesh_edges: np.ndarray):
+    """``(order, starts)`` of :func:`edges_by_first_end` for ``mesh_edges`` when they are the surface's
+    edges (computed once for the shared record), else None."""
+    shared = ctx.shared
+    if shared is None or mesh_edges is not shared.mesh_edges:
+        return None
+    if shared.edges_by_end is None:
+        shared.edges_by_end = edges_by_first_end(mesh_edges, len(ctx.rest))
+    return shared.edges_by_end
+
+
+def edges_by_first_end(edges: np.ndarray, n: int):
+    """``(order (E,), starts (n + 1,))``: the edges ``edges`` (E, 2) sorted by their first vertex, those
+    of vertex v being ``order[starts[v]:starts[v + 1]]``."""
+    order = np.argsort(edges[:, 0], kind="stable")
+    starts = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(edges[:, 0], minlength=n), out=starts[1:])
+    return order, starts
+
+
 def _geodesic_from(rest: np.ndarray, members: np.ndarray, to_node: np.ndarray, rho: float,
-                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None) -> np.ndarray:
+                   mesh_edges: np.ndarray, edge_length: np.ndarray | None = None,
+                   by_end=None) -> np.ndarray:
     """(len(members),) distance along the surface of ``members`` (edges between members, frame 0) from
     those nearest the node (``to_node`` within half a radius of the least); inf where not reached.
-    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known."""
-    n = len(rest)
+    ``edge_length`` (E,), optional: the lengths of ``mesh_edges`` in ``rest``, if known; ``by_end``,
+    optional: :func:`edges_by_first_end` of them, to read the members' edges only."""
+    n, m = len(rest), len(members)
     inside = np.zeros(n, dtype=bool)
     inside[members] = True
-    # one pass of boolean lookups over the mesh's edges; the rest on the few between members
-    between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    if by_end is None:  # one pass of boolean lookups over the mesh's edges
+        between = np.flatnonzero(inside[mesh_edges[:, 0]] & inside[mesh_edges[:, 1]])
+    else:  # the edges from the members, those that end in a member kept
+        order, starts = by_end
+        between = order[_runs(starts[members], starts[members + 1])]
+        between = between[inside[mesh_edges[between, 1]]]
     edges = mesh_edges[between]
     local = np.full(n, -1)
-    local[members] = np.arange(len(members))
+    local[members] = np.arange(m)
     length = row_norms(rest[edges[:, 0]] - rest[edges[:, 1]]) if edge_length is None else edge_length[between]
-    # both directions stored: scipy's directed search skips the transposed copy an undirected one makes
+    # both directions stored, laid out by rows (no coordinate format's conversion); scipy's directed
+    # search skips the transposed copy an undirected one makes. The distances do not depend on the
+    # order of a row's entries (each is the least of its neighbours' distance plus the edge).
     a, b = local[edges[:, 0]], local[edges[:, 1]]
-    graph = sp.coo_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))),
-                          shape=(len(members), len(members))).tocsr()
+    rows = np.concatenate([a, b])
+    order = np.argsort(rows, kind="stable")
+    indptr = np.zeros(m + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows, minlength=m), out=indptr[1:])
+    graph = sp.csr_matrix((np.concatenate([length, length])[order],
+                           np.concatenate([b, a])[order].astype(np.int32), indptr), shape=(m, m))
     sources = np.flatnonzero(to_node <= to_node.min() + 0.5 * rho)
     return dijkstra(graph, directed=True, indices=sources, min_only=True)
 
@@ -796,19 +845,34 @@ def _test_points(fits: RigidFits, positions: np.ndarray, members: np.ndarray) ->
 def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans, weights: np.ndarray | None = None) -> list[np.ndarray]:
     """:func:`_kabsch_error` of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3) (:func:`_test_points`)
     in several spans of them, in one batch: a span is an array of ends (the first points) or a pair
-    ``(ends, starts)`` (the points between); ``weights`` (m,), optional, as for :func:`_kabsch_prefix`."""
+    ``(ends, starts)`` (the points between); ``weights`` (m,), optional, as for :func:`_kabsch_prefix`.
+
+    Each distinct span is fitted once (a cut's window often ends where another cut's part does): a
+    span's error is a function of its own sums alone, whatever else the batch holds."""
     bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
     cuts = np.unique(np.concatenate([[0]] + bounds))
     stats = _kabsch_prefix(P, Q, cuts, weights)
-
-    def sums(span):
-        if isinstance(span, tuple):
-            end, begin = (np.searchsorted(cuts, b) for b in span)
-            return [x[end] - x[begin] for x in stats]
-        return [x[np.searchsorted(cuts, span)] for x in stats]
-    picked = [sums(span) for span in spans]
+    heads = [span for span in spans if not isinstance(span, tuple)]
+    pairs = [span for span in spans if isinstance(span, tuple)]
+    head_ends, head_of = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads] or [[0]]),
+                                   return_inverse=True)
+    width = int(cuts[-1]) + 1  # a pair (end, start) as one key
+    pair_keys, pair_of = np.unique(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
+                                                   for e, b in pairs] or [[0]]), return_inverse=True)
+    head_index = np.searchsorted(cuts, head_ends)
+    end, begin = (np.searchsorted(cuts, x) for x in np.divmod(pair_keys, width))
+    picked = [[x[head_index] for x in stats], [x[end] - x[begin] for x in stats]]
     errors = _kabsch_error(*(np.concatenate(x) for x in zip(*picked)))
-    return np.split(errors, np.cumsum([len(p[0]) for p in picked])[:-1])
+    head_errors, pair_errors = errors[:len(head_ends)], errors[len(head_ends):]
+    found, k, j = [], 0, 0
+    for span in spans:  # a loop over the few spans
+        if isinstance(span, tuple):
+            found.append(pair_errors[pair_of[j:j + len(span[0])]])
+            j += len(span[0])
+        else:
+            found.append(head_errors[head_of[k:k + len(span)]])
+            k += len(span)
+    return found
 
 
 def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
@@ -886,7 +950,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         motions.clear()
         skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights, motions=motions)
-        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions)
+        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions, shared.fits)
         return skeleton, segments, bounds
 
     boundaries = order(boundaries)
@@ -965,13 +1029,15 @@ def _without_still(state, build, order, min_angle: float):
     return skeleton, segments, boundaries
 
 
-def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None):
+def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None,
+               fits=None):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
     parts, where the contours of f do not follow the articulation): they do when those parts carry
     their centre to the same place more closely than the segments do (:func:`centre_disagreement`).
     ``motions`` (dict, optional): node id -> the motions of its segments' fit; the nodes given a
-    centre here are taken out."""
+    centre here are taken out. ``fits`` (RigidFits, optional): where the parts' bend and disagreement
+    are kept for the next rounds (:meth:`kinskel.joints.RigidFits.relative`)."""
     fitted, bends = {}, {}
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
@@ -984,12 +1050,13 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
         if not (np.isfinite(positions).all() and (int(contour) in hidden or
                 np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour])):
             continue
-        residual = centre_disagreement(R1, t1, R2, t2, c)
+        turn, residual = (rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c)) if fits is None \
+            else fits.relative(R1, t1, R2, t2, c)
         if int(contour) not in hidden and node.joint_positions is not None and \
                 node.fit_residual is not None and node.fit_residual <= residual:
             continue
         fitted[node.id] = positions
-        bends[node.id] = (rotation_range(R1, R2), node.bend_noise or 0.0, residual)
+        bends[node.id] = (turn, node.bend_noise or 0.0, residual)
         if motions is not None:
             motions.pop(node.id, None)
     return skeleton.with_joints(fitted, bends) if fitted else skeleton

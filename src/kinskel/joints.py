@@ -25,7 +25,7 @@ import functools
 import numpy as np
 
 from ._fits import batches, kabsch_rotations
-from .geometry import components, kabsch_sums, point_major, row_norms
+from .geometry import _cross, components, kabsch_sums, point_major, row_norms
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
@@ -179,6 +179,8 @@ class RigidFits:
         self._by_point = by_point
         self._fits: dict = {}
         self.centres: dict = {}  # :meth:`LimbAnchors.centre`'s, for the skeletons that reuse these fits
+        self._relative: dict = {}  # :meth:`relative`'s answers
+        self.radii: dict = {}  # the contour radii of refine_joints' nodes (:func:`_contour_radius`)
 
     @property
     def by_point(self):
@@ -193,6 +195,16 @@ class RigidFits:
         self.prefetch([index], with_noise)
         fit = self._fits[index.tobytes()]
         return fit if with_noise else fit[:2]
+
+    def relative(self, R1, t1, R2, t2, c: np.ndarray) -> tuple[float, float]:
+        """``(rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c))`` of two motions, kept
+        under the motions (by identity: the entry holds them, so no other array takes their ids) and
+        ``c`` (by value): every round's skeleton measures its unchanged nodes again."""
+        key = (id(R1), id(t1), id(R2), id(t2), np.asarray(c, dtype=np.float64).tobytes())
+        if key not in self._relative:
+            self._relative[key] = ((R1, t1, R2, t2), rotation_range(R1, R2),
+                                   centre_disagreement(R1, t1, R2, t2, c))
+        return self._relative[key][1:]
 
     def prefetch(self, indexes, with_noise: bool = False) -> None:
         """Fit, all at once, the point sets of ``indexes`` (an iterable of (k,) int) not fitted yet
@@ -289,13 +301,14 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(cos.min())))
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None):
     """The point carried to the same place by both rigid motions, in least squares.
 
     Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
     (eigenvalues of the normal matrix above the ``regularization`` fraction of the largest) and keeps
     the coordinates of ``c0`` in the others (a hinge's axis): the limit of a Tikhonov term
     ``lambda ||c - c0||^2`` confined to them, without its bias on the determined directions.
+    ``system``, optional: :func:`centre_system` of the motions, where several centres share it.
 
     Returns
     -------
@@ -303,27 +316,41 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     positions : (T, 3) its place in every frame (mean of the two segments' images)
     conditioning : float, smallest over largest eigenvalue of the unregularised normal matrix
     """
-    A = (R1 - R2).reshape(-1, 3)
-    b = (t2 - t1).reshape(-1)
+    normal, eig, basis, moment = centre_system(R1, t1, R2, t2) if system is None else system
     c0 = np.asarray(c0, dtype=np.float64)
-    normal = A.T @ A
-    eig, basis = np.linalg.eigh(normal)
     top = max(float(eig[-1]), 1e-300)
     # in the eigenbasis: determined directions are solved exactly, the others (eigenvalue below the
     # ``regularization`` fraction of the largest, or below what the fits' noise makes: a hinge's axis)
     # keep the barycenter's coordinate
     strong = _determined(eig, regularization, noise, len(R1))
-    rhs = basis.T @ (A.T @ b - normal @ c0)
+    rhs = basis.T @ (moment - normal @ c0)
     c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
     positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
     return c, positions, float(eig[0] / top)
 
 
-def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2, noise: float = 0.0):
-    """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
-    hinge's axis), or None when the motion determines every direction or leaves more than one free."""
+def centre_system(R1, t1, R2, t2):
+    """``(normal (3, 3), eigenvalues (3,), eigenvectors (3, 3), moment (3,))``: the normal matrix
+    ``A^T A`` of :func:`joint_centre`'s least squares (``A`` the stacked ``R1_t - R2_t``, ``b`` the
+    stacked ``t2_t - t1_t``), its eigen-decomposition and ``A^T b``: what every centre of the same two
+    motions solves, whatever its ``c0``."""
     A = (R1 - R2).reshape(-1, 3)
-    eig, basis = np.linalg.eigh(A.T @ A)
+    b = (t2 - t1).reshape(-1)
+    normal = A.T @ A
+    eig, basis = np.linalg.eigh(normal)
+    return normal, eig, basis, A.T @ b
+
+
+def free_direction(R1: np.ndarray, R2: np.ndarray, regularization: float = 1e-2, noise: float = 0.0,
+                   system=None):
+    """(3,) unit: the one direction along which :func:`joint_centre` keeps ``c0``'s coordinate (a
+    hinge's axis), or None when the motion determines every direction or leaves more than one free.
+    ``system``, optional: :func:`centre_system` of the motions."""
+    if system is None:
+        A = (R1 - R2).reshape(-1, 3)
+        eig, basis = np.linalg.eigh(A.T @ A)
+    else:
+        eig, basis = system[1:3]
     free = ~_determined(eig, regularization, noise, len(R1))
     return basis[:, 0] if free.sum() == 1 else None
 
@@ -601,8 +628,9 @@ class LimbAnchors:
 
     def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
         """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise)
-        axis = free_direction(R1, R2, regularization, noise)
+        system = centre_system(R1, t1, R2, t2)  # one decomposition for every centre below
+        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system)
+        axis = free_direction(R1, R2, regularization, noise, system)
         rho = None if axis is None else self._rho(node)
         if rho is None:
             return self._inside(node, c, positions)
@@ -613,11 +641,11 @@ class LimbAnchors:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                                  weights=self.weights)
         if anchor is not None:
-            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise, system)
         longest = (_CHORD if self.bones else _RING_CHORD) * rho
         middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise)
+            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise, system)
         return self._inside(node, c, positions)
 
     def _inside(self, node, c, positions):
@@ -676,37 +704,38 @@ class Chords:
         self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
                                                 self.rest[self.faces[:, (k + 1) % 3]]).max()
                                       for k in range(3))) if m else 0.0
-        # the vertices hashed in cubes two edges wide (a grid, not a KD-tree: scipy.spatial costs a new
-        # process 0.07-0.09 s to import), sorted by cube
+        # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
+        # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
+        # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
+        centroid, radius = self._balls
         extent = float(np.ptp(self.rest, axis=0).max(initial=0.0)) if len(self.rest) else 0.0
-        self._cell = max(2.0 * self.longest_edge, 1e-12 * extent, 1e-300)
-        self._low = self.rest.min(axis=0) if len(self.rest) else np.zeros(3)
-        cube = np.floor((self.rest - self._low) / self._cell).astype(np.int64)
+        cut = float(np.quantile(radius, 1.0 - _LARGE_FACES)) if m else 0.0
+        self._cell = max(2.0 * cut, 1e-12 * extent, 1e-300)
+        large = radius > 0.5 * self._cell
+        self._large = np.flatnonzero(large)
+        hashed = np.flatnonzero(~large)
+        self._low = centroid.min(axis=1) if m else np.zeros(3)
+        cube = np.floor((centroid[:, hashed].T - self._low) / self._cell).astype(np.int64)
         self._shape = cube.max(axis=0, initial=0) + 1
-        # the faces' corners sorted by the cube of their vertex: the faces touching a cube are a run
-        corner_keys = self._key(cube)[self.faces.ravel()]
-        order = np.argsort(corner_keys, kind="stable")
-        self._corner_face = order // 3
-        self._corner_keys = corner_keys[order]
+        keys = self._key(cube)
+        order = np.argsort(keys, kind="stable")
+        self._cube_face, self._cube_keys = hashed[order], keys[order]
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
     def _near_faces(self, points: np.ndarray) -> np.ndarray:
-        """The faces with a vertex in the cubes of ``points`` (k, 3) or next to them (a superset of the
-        faces with a vertex within a cube's width of them), as sorted unique indices."""
+        """The faces whose centroid is in the cubes of ``points`` (k, 3) or next to them, and the
+        largest faces, as sorted unique indices: with points a cube apart at most along a line, every
+        face the line crosses between them (a hashed face lies within half a cube of its centroid)."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
         around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = np.unique(self._key(around[inside]))
-        faces = self._corner_face[_runs(np.searchsorted(self._corner_keys, keys),
-                                        np.searchsorted(self._corner_keys, keys, side="right"))]
-        if 16 * len(faces) < len(self.faces):
-            return np.unique(faces)
-        # a mask over the faces is cheaper than np.unique's sort once the run is not much smaller
-        near = np.zeros(len(self.faces), dtype=bool)
-        near[faces] = True
-        return np.flatnonzero(near)
+        faces = self._cube_face[_runs(np.searchsorted(self._cube_keys, keys),
+                                      np.searchsorted(self._cube_keys, keys, side="right"))]
+        # each hashed face is in one cube: no face twice
+        return np.sort(np.concatenate([faces, self._large]))
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -719,7 +748,7 @@ class Chords:
             return None
         k = np.flatnonzero(ahead)[np.argmin(t[ahead])]
         a, b, c = (self.rest[faces[k, j]] for j in range(3))
-        return bool(np.cross(b - a, c - a) @ direction * self.orientation > 0)
+        return bool(_cross(b - a, c - a) @ direction * self.orientation > 0)
 
     @property
     def orientation(self) -> float:
@@ -747,13 +776,13 @@ class Chords:
         off_line = square - along_line * along_line / float(direction @ direction)
         near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
         a, e1, e2 = (x[near] for x in self._triangles)
-        p = np.cross(direction, e2)
+        p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
         inv = 1.0 / np.where(ok, det, 1.0)
         s = point - a
         u = np.einsum("ij,ij->i", s, p) * inv
-        q = np.cross(s, e1)
+        q = _cross(s, e1)
         v = (q @ direction) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
         crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
@@ -794,6 +823,10 @@ class Chords:
         return point + 0.5 * (front + back) * direction
 
 
+_LARGE_FACES = 0.01
+"""The fraction of faces, those of the largest bounding balls, that :class:`Chords` does not hash but
+offers to every line: the grid's cubes are then twice the radius of the rest (a few long faces would
+otherwise make every cube, and the faces near a line, several times larger)."""
 _NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
 """(27, 3) int: the offsets of a cube of a grid and its neighbours."""
 
@@ -915,7 +948,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     motion = np.array([node.kind == "motion" for node in skeleton.nodes])
     piece = _rigid_pieces(edges, motion)
     incident = {node.id: np.flatnonzero((edges == node.id).any(axis=1)) for node in skeleton.motion_nodes}
-    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights)
+    radius = _contour_radii(skeleton, incident, segments, rest, f, min_points, weights, fits.radii)
     bending = _bending_zones(skeleton, incident, radius, segments, f, margin)
     if anchors is None:
         anchors = LimbAnchors(skeleton, segments, rest, f, radius, piece, weights=weights, bones=True,
@@ -927,7 +960,7 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
         rho = radius[node.id]
-        sides = [on_edges(segments, side, len(edges)) for side in _rigid_sides(edges, motion, node.id, piece)]
+        sides = anchors._sides(node)  # the anchors' sides of the same skeleton: found once for both
         ball = _ball(rest, np.logical_or.reduce(sides), node.positions[0], (margin + band) * rho)
         uses = []
         for members in sides:
@@ -945,8 +978,8 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
         (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         rho, c0 = radius[node.id], node.positions[0]
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
-        bends[node.id] = (rotation_range(R1, R2), float(np.degrees(np.hypot(noise1, noise2))),
-                          centre_disagreement(R1, t1, R2, t2, c))
+        turn, residual = fits.relative(R1, t1, R2, t2, c)
+        bends[node.id] = (turn, float(np.degrees(np.hypot(noise1, noise2))), residual)
         if np.isfinite(positions).all() and np.linalg.norm(c - c0) <= max_shift * rho:
             fitted[node.id] = positions
             if motions is not None:
@@ -971,31 +1004,41 @@ def rigid_part(index: np.ndarray, deviation: np.ndarray, min_points: int,
     return rigid if len(rigid) >= min_points else index
 
 
-def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, weights=None) -> dict:
+def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int, weights=None,
+                   memo: dict | None = None) -> dict:
     """Radius of every motion node's boundary contour (:func:`_contour_radius`; nodes with too few
     vertices around are left out)."""
     radius = {}
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         value = _contour_radius(node, incident[node.id], len(skeleton.edges), segments, rest, f, min_points,
-                                weights)
+                                weights, memo)
         if value is not None:
             radius[node.id] = value
     return radius
 
 
 def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int,
-                    weights=None):
+                    weights=None, memo: dict | None = None):
     """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
     nearest its level (their mean weighted by ``weights`` (n,) if given), or None when fewer than
-    ``2 min_points`` vertices are around."""
+    ``2 min_points`` vertices are around. ``memo`` (dict, optional): where the answers are kept for
+    the next skeletons of the same ``rest`` (``RigidFits.radii``), under the vertices, the node's level
+    and barycenter (by value) and ``f`` and ``weights`` (by identity: the entry holds them)."""
     near = np.flatnonzero(on_edges(segments, incident, n_edges))
     if len(near) < 2 * min_points:
         return None
+    key = None if memo is None else (near.tobytes(), float(node.f), node.positions[0].tobytes(), id(f),
+                                     id(weights), min_points)
+    if key is not None and key in memo:
+        return memo[key][2]
     df = np.abs(f[near] - node.f)
     close = near[df <= quantile(df, min(1.0, 2.0 * min_points / len(near)))]
     distance = row_norms(rest[close] - node.positions[0])
     value = float(distance.mean() if weights is None else np.average(distance, weights=weights[close]))
-    return value if value > 0 else None
+    value = value if value > 0 else None
+    if key is not None:
+        memo[key] = (f, weights, value)
+    return value
 
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
@@ -1014,8 +1057,11 @@ def zone_vertices(edges: np.ndarray, segments: np.ndarray, f: np.ndarray, zones:
     for node_id, (node_f, half) in zones.items():  # a loop over the few motion nodes
         level[node_id], width[node_id] = node_f, half
     on = np.flatnonzero(segments >= 0)
-    ends = edges[segments[on]]
-    near = (np.abs(f[on, None] - level[ends]) < width[ends]).any(axis=1)
+    segment, value = segments[on], f[on]
+    near = np.zeros(len(on), dtype=bool)
+    for end in range(2):  # the two ends of every vertex's segment, each a lookup by segment
+        node = edges[:, end]
+        near |= np.abs(value - level[node][segment]) < width[node][segment]
     inside = np.zeros(len(f), dtype=bool)
     inside[on[near]] = True
     return inside
