@@ -33,6 +33,20 @@ CHAIN_ROUNDS = 30
 chain motion still gains 0.4-0.5% per round after 30 on CesiumMan and the Cat, each round a pass over
 the vertices (the weights) plus motion steps on the moments."""
 
+MIN_ROUNDS = 22
+"""Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
+a round's gain wanders (on samba between 0.46% and 0.63% of the objective over rounds 20-29), so a test
+alone stops a slow, steady descent (crane gains 0.25% a round) long before it has settled. Chosen with
+the tolerance on the Horse and samba (see :data:`OVER_RELAXATION`)."""
+
+OVER_RELAXATION = 0.7
+"""How far the chain fit steps every vertex's weights past their fit (``w + 0.7 (w - w_old)``, where the
+vertex keeps its bones; :func:`kinskel.rig.weights.rechosen_weights`). Rounds to the RMS that 30 plain
+rounds reach: Horse 23, samba 25, crane 23, CesiumMan 25 (the Cat's 10 poses gain nothing: 0.2636 after 30
+rounds against 0.2634); 1.0 converges no faster and 1.5 diverges (samba 0.67% RMS after 30). With
+:data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse stops after 23 rounds, samba and crane after 22,
+while the Cat and CesiumMan, which still gain 0.7-1% a round, go on (30 and 29)."""
+
 CHAIN_INNER = 4
 """Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
 update."""
@@ -198,7 +212,7 @@ def _animation_arrays(animation_or_vertices, faces):
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
-              sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
+              sweeps: int | None = None, tolerance: float = 6e-3, smoothing: int = 16, ridge: float = 1e-8,
               anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
@@ -218,8 +232,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, 30 for the chain, which stops earlier when a round lowers the skinning error by
-        less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
+        for free bones, 30 for the chain, which stops earlier, after at least :data:`MIN_ROUNDS`, when a
+        round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
         the skinning objective under the fitted weights; the chain: its rotations and pivots
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
@@ -481,14 +495,16 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     previous = np.inf
-    for _ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
+    for round_ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
         for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
             transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents,
                                                  hierarchy.order, pivots, sums, steps=sweeps)
             pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
                                               len(rest))
         objective = float(objective.sum())
-        if not refine or objective > (1.0 - tolerance) * previous:  # converged: a round gains < tolerance
+        if not refine or (round_ >= MIN_ROUNDS and objective > (1.0 - tolerance) * previous):  # converged
+            if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
+                weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
         previous = objective
         if candidates is not None:
@@ -498,7 +514,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
             indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
-                                                                previous=(indices, weights))
+                                                                previous=(indices, weights),
+                                                                over=OVER_RELAXATION if round_ < iterations - 1 else 0.0)
         else:
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)

@@ -504,7 +504,8 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
 
 
 def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
-                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8, previous: tuple | None = None):
+                     kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8, previous: tuple | None = None,
+                     over: float = 0.0):
     """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
     the vertices: the products of every vertex's track with every bone's rows (compiled, :data:`GROUP`
     vertices at a time) give the costs of the choice and the right-hand sides of both weight fits, so
@@ -523,6 +524,8 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
     ----------
     as for :func:`chosen_influences`
     previous : (indices, weights), (n, k) each, optional
+    over : with ``previous``, over-relax the weights of every vertex that uses the same bones as before
+        (:func:`_over_relax`); 0: the fitted weights
 
     Returns
     -------
@@ -530,10 +533,11 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
     weights where those are kept) and the fitted weights; (Q, A) their
     :func:`kinskel.rig.motion.skinning_moments`
     """
-    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge, previous)
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge, previous, over)
 
 
-def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float, previous=None):
+def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float, previous=None,
+              over: float = 0.0):
     """The influences offered (``stage`` 0, ``k`` of them), chosen by the wide fit (1), or chosen and
     fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A))."""
     rest = np.ascontiguousarray(rest, dtype=np.float64)
@@ -553,7 +557,7 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
         previous = (np.zeros((0, k), np.int64), np.zeros((0, k)))
     old = (np.ascontiguousarray(previous[0], dtype=np.int64), np.ascontiguousarray(previous[1], dtype=np.float64))
     _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage,
-                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS, old)
+                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS, old, float(over))
     if stage < 2:
         return indices, prior
     return indices, prior, weights, (Q, moments_layout(A))
@@ -561,23 +565,23 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                     weights, Q, A, blocks, old):  # pragma: no cover - compiled
+                     weights, Q, A, blocks, old, over):  # pragma: no cover - compiled
     """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order; ``old``: the previous (indices, weights), (n, k) or
-    (0, k) for none."""
+    (0, k) for none; ``over``: as for :func:`rechosen_weights`."""
     n = len(rest)
     Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b],
-                       old[0][lo:hi], old[1][lo:hi])
+                       old[0][lo:hi], old[1][lo:hi], over)
     _add_blocks(Q, A, Qb, Ab)
 
 
 @numba.njit(cache=True, nogil=True)
 def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                   weights, Q, A, old_indices, old_weights):  # pragma: no cover - compiled
+                   weights, Q, A, old_indices, old_weights, over):  # pragma: no cover - compiled
     """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from the products of the
     tracks with the bones' rows ``rows`` (T * 3, 4 K), :data:`GROUP` vertices at a time); for ``stage``
     >= 1 their wide fit and its ``k`` largest kept (prior: its weights); for ``stage`` 2 the fit on
@@ -612,7 +616,43 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
             if len(old_indices):
                 _no_worse(p, S, carried, old_indices[i], old_weights[i], indices[i], prior[i], weights[i], mu,
                           fit_kept, old_w, work)
+                if over > 0:
+                    _over_relax(indices[i], weights[i], old_indices[i], old_weights[i], over)
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _over_relax(indices, weights, old_indices, old_weights, over):  # pragma: no cover - compiled
+    """One vertex's ``weights`` (k,) on ``indices`` over-relaxed in place, ``w + over (w - w_old)``
+    clipped at 0 and normalised, where it uses (weight > 0) the bones it used before (``old_indices``
+    (k,) of weight ``old_weights`` > 0, in any order); elsewhere left as they are.
+
+    The alternation of weights and bone motion is a block descent that creeps along a valley: every
+    weight fit moves the same way as the last one, and the motion follows a little. Stepping the
+    weights past their fit (a successive over-relaxation of the weight block; the motion fit that
+    follows sees the extrapolated weights) lets the pair move further per round."""
+    k = len(indices)
+    for c in range(k):
+        if (weights[c] > 0) != (_weight_of(indices[c], old_indices, old_weights) > 0):
+            return
+        if old_weights[c] > 0 and _weight_of(old_indices[c], indices, weights) == 0:
+            return
+    total = 0.0
+    for c in range(k):
+        if weights[c] > 0:
+            weights[c] = max(weights[c] + over * (weights[c] - _weight_of(indices[c], old_indices, old_weights)), 0.0)
+        total += weights[c]
+    for c in range(k):
+        weights[c] /= total
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _weight_of(j, indices, weights):  # pragma: no cover - compiled
+    """The weight of bone ``j`` among ``indices``, ``weights`` (k,), 0 where it has none."""
+    for c in range(len(indices)):
+        if indices[c] == j and weights[c] > 0:
+            return weights[c]
+    return 0.0
 
 
 @numba.njit(cache=True, nogil=True)
