@@ -35,17 +35,23 @@ the vertices (the weights) plus motion steps on the moments."""
 
 MIN_ROUNDS = 22
 """Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
-a round's gain wanders (on samba between 0.46% and 0.63% of the objective over rounds 20-29), so a test
-alone stops a slow, steady descent (crane gains 0.25% a round) long before it has settled. Chosen with
-the tolerance on the Horse and samba (see :data:`OVER_RELAXATION`)."""
+a round's gain wanders (on samba between 0.46% and 0.63% of the objective over rounds 20-29), and a
+test alone stops a slow, steady descent (crane gains 0.25% a round) long before it has settled. Chosen
+with the tolerance on the Horse and samba (see :data:`OVER_RELAXATION`)."""
 
 OVER_RELAXATION = 0.7
-"""How far the chain fit steps every vertex's weights past their fit (``w + 0.7 (w - w_old)``, where the
-vertex keeps its bones; :func:`kinskel.rig.weights.rechosen_weights`). Rounds to the RMS that 30 plain
-rounds reach: Horse 23, samba 25, crane 23, CesiumMan 25 (the Cat's 10 poses gain nothing: 0.2636 after 30
-rounds against 0.2634); 1.0 converges no faster and 1.5 diverges (samba 0.67% RMS after 30). With
-:data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse stops after 23 rounds, samba and crane after 22,
-while the Cat and CesiumMan, which still gain 0.7-1% a round, go on (30 and 29)."""
+"""How far the chain fit's weight updates step past the fit, from round :data:`OVER_START` on (``w +
+0.7 (w - w_old)`` where a vertex keeps its bones; :func:`kinskel.rig.weights.rechosen_weights`). From
+the first round, the rounds to the RMS that 30 plain rounds reach: Horse 23, samba 25, crane 23,
+CesiumMan 25 (the Cat's 10 poses gained nothing); 1.0 converged no faster, 1.5 diverged (samba 0.67%
+RMS after 30). With :data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse, samba and crane stop
+after 23 rounds (RMS +0.4%, -0.2%, +0.2% against 30 plain rounds) while the Cat and CesiumMan, which
+still gain 0.7-1% a round, go on to 30 (RMS -1.4% and -2.9%)."""
+
+OVER_START = 4
+"""The first round of over-relaxed weights: from the first, the generated ring's weights settled
+elsewhere (0.0070% RMS after 30 rounds against 0.0068, its bones' rotations 0.19 deg off the truth on
+average against 0.15); from the fifth it matches the plain fit (0.0068%, 0.15 deg)."""
 
 CHAIN_INNER = 4
 """Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
@@ -233,8 +239,9 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
         for free bones, 30 for the chain, which stops earlier, after at least :data:`MIN_ROUNDS`, when a
-        round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
-        the skinning objective under the fitted weights; the chain: its rotations and pivots
+        round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid
+        Gauss-Seidel pass over the bones against the skinning objective under the fitted weights; the
+        chain: its rotations and pivots
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
@@ -513,9 +520,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
+            # the last round's weights are the fit: no motion update follows them
+            over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
             indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
-                                                                previous=(indices, weights),
-                                                                over=OVER_RELAXATION if round_ < iterations - 1 else 0.0)
+                                                                previous=(indices, weights), over=over)
         else:
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)

@@ -624,8 +624,9 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
 @numba.njit(cache=True, nogil=True)
 def _over_relax(indices, weights, old_indices, old_weights, over):  # pragma: no cover - compiled
     """One vertex's ``weights`` (k,) on ``indices`` over-relaxed in place, ``w + over (w - w_old)``
-    clipped at 0 and normalised, where it uses (weight > 0) the bones it used before (``old_indices``
-    (k,) of weight ``old_weights`` > 0, in any order); elsewhere left as they are.
+    normalised, where it uses (weight > 0) the bones it used before (``old_indices`` (k,) of weight
+    ``old_weights`` > 0, in any order) and the step keeps every weight positive; elsewhere left as they
+    are.
 
     The alternation of weights and bone motion is a block descent that creeps along a valley: every
     weight fit moves the same way as the last one, and the motion follows a little. Stepping the
@@ -637,10 +638,13 @@ def _over_relax(indices, weights, old_indices, old_weights, over):  # pragma: no
             return
         if old_weights[c] > 0 and _weight_of(old_indices[c], indices, weights) == 0:
             return
+    for c in range(k):  # a step that would take a weight to 0 would change the bones: none
+        if weights[c] > 0 and weights[c] + over * (weights[c] - _weight_of(indices[c], old_indices, old_weights)) <= 0:
+            return
     total = 0.0
     for c in range(k):
         if weights[c] > 0:
-            weights[c] = max(weights[c] + over * (weights[c] - _weight_of(indices[c], old_indices, old_weights)), 0.0)
+            weights[c] += over * (weights[c] - _weight_of(indices[c], old_indices, old_weights))
         total += weights[c]
     for c in range(k):
         weights[c] /= total
