@@ -8,7 +8,8 @@ Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
 kinskel's rig is the default kinematic chain (joints only rotate, constant offsets); its free-bone
 variant (``build_rig(..., chain=False)``, every bone its own rigid motion) is reported beside it.
-kinskel's time is split into the extraction (skeleton, segmentation) and the rig (motion + weights);
+kinskel's time is split into the extraction (skeleton, segmentation) and the rig (motion + weights),
+the rig's also as process CPU time (all threads: on a shared machine the least noisy of the two);
 the generated creatures also report the angle error of the recovered bone rotations against the truth
 (global: world rotation per true bone; local: relative to the parent bone).
 
@@ -191,27 +192,28 @@ def main() -> None:
           f"{time.perf_counter() - start:.2f} s\n")
     header = (f"{'case':<16}{'n':>6}{'T':>4}{'bones':>6} | {'chain rms%':>10}{'max%':>7}{'free rms%':>10}"
               f"{'extract s':>10}"
-              f"{'rig s':>7} | {'rot° glob':>9}{'loc':>6}{'max':>6} | {'dem rms%':>9}{'max%':>7}{'time s':>8}"
+              f"{'rig s':>7}{'cpu s':>7} | {'rot° glob':>9}{'loc':>6}{'max':>6} | {'dem rms%':>9}{'max%':>7}{'time s':>8}"
               f"{'bones':>8} | {'speed-up':>8}")
     print(header)
     print("-" * len(header))
     met = []
     only = set(args.only.split(",")) if args.only else None
     for name, vertices, faces, creature in cases(args.quick, only):
-        t_extract, t_rig, t_dem, dem = [], [], [], None
+        t_extract, t_rig, c_rig, t_dem, dem = [], [], [], [], None
         for _ in range(max(1, args.repeat)):  # interleaved, so both see the same load
             start = time.perf_counter()
             result = kinskel.extract(vertices, faces)
             t_extract.append(time.perf_counter() - start)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             rig = kr.build_rig(vertices, faces, result)
             t_rig.append(time.perf_counter() - start)
+            c_rig.append(time.process_time() - cpu)
             if not args.no_dem or args.dem_cache:  # a cached result counts with the time it was run in
                 dem = cached_dem_bones(args, name, vertices, faces, rig.n_joints)
                 t_dem.append(dem.get("time", np.nan))
                 if "error" in dem:
                     break
-        t_extract, t_rig = float(np.median(t_extract)), float(np.median(t_rig))
+        t_extract, t_rig, c_rig = float(np.median(t_extract)), float(np.median(t_rig)), float(np.median(c_rig))
         error = kr.reconstruction_error(rig, vertices)
         free = kr.reconstruction_error(kr.build_rig(vertices, faces, result, chain=False), vertices)
         rot = f"{'':>9}{'':>6}{'':>6}"
@@ -220,7 +222,7 @@ def main() -> None:
                                 creature.skin_weights)
             rot = f"{e['global_mean']:>9.2f}{e['local_mean']:>6.2f}{e['global_max']:>6.1f}"
         line = (f"{name:<16}{vertices.shape[1]:>6}{vertices.shape[0]:>4}{rig.n_joints:>6} | "
-                f"{error['rms']:>10.3f}{error['max']:>7.2f}{free['rms']:>10.3f}{t_extract:>10.2f}{t_rig:>7.2f} | "
+                f"{error['rms']:>10.3f}{error['max']:>7.2f}{free['rms']:>10.3f}{t_extract:>10.2f}{t_rig:>7.2f}{c_rig:>7.2f} | "
                 f"{rot} | ")
         if dem is None:
             print(line + "(skipped)", flush=True)

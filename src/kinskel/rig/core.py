@@ -400,7 +400,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     if iterations is None:
         iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
     moving = len(frames) > 1
-    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor)
+    prepared = _prepared(rest, frames, segments, core, transforms.shape[1]) if moving and (refine or chain) else None
+    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor, prepared=prepared)
     if refine and moving:
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
@@ -414,7 +415,15 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         return transforms, indices, weights, pivots
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
-                      refine=refine, tolerance=tolerance, candidates=candidates)
+                      refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared)
+
+
+def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:
+    """What both fits of :func:`_fit_motion` start from: the tracks (n, T * 3) of the ``frames`` and the
+    moments of every segment's own rigid fit (:func:`~kinskel.rig.motion.segment_moments`, vertex weights
+    ``core``), made once (on samba the tracks alone are a transpose of 42 MB)."""
+    tracks = track_rows(frames)
+    return tracks, segment_moments(rest, tracks, segments, core, K)
 
 
 def _lap(timings: dict, clock: float, stage: str) -> None:
@@ -463,11 +472,11 @@ def _segment_motions(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray,
 
 
 def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, core, order, *,
-                            iterations: int, sweeps: int, ridge: float, anchor: float):
+                            iterations: int, sweeps: int, ridge: float, anchor: float, prepared=None):
     """Alternate least-squares skin weights (on ``indices`` (n, k), pulled toward ``prior``) and bone
-    motion (each bone anchored to its own segment's rigid fit); returns (transforms, weights)."""
-    tracks = track_rows(frames)
-    own_Q, own_A = segment_moments(rest, tracks, segments, core, transforms.shape[1])
+    motion (each bone anchored to its own segment's rigid fit); returns (transforms, weights).
+    ``prepared``: :func:`_prepared`, made here if not given."""
+    tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, transforms.shape[1])
     anchored = (anchor * own_Q, anchor * own_A)
     weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
                                       moments=True)
@@ -482,14 +491,14 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
-               candidates=None, start=None):
+               candidates=None, start=None, prepared=None):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
     (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
     weights; without ``refine`` the weights stay ``prior``; ``start``: the weights to start from (indices,
-    weights (n, 4)) instead of a fit on ``indices``. Returns (transforms, indices, weights, pivots)."""
-    tracks = track_rows(frames)
+    weights (n, 4)) instead of a fit on ``indices``; ``prepared``: :func:`_prepared`, made here if not given.
+    Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
-    own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
+    tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     blend = (indices, prior)
