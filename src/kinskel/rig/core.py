@@ -45,8 +45,10 @@ OVER_RELAXATION = 0.7
 the first round, the rounds to the RMS that 30 plain rounds reach: Horse 23, samba 25, crane 23,
 CesiumMan 25 (the Cat's 10 poses gained nothing); 1.0 converged no faster, 1.5 diverged (samba 0.67%
 RMS after 30). With :data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse, samba and crane stop
-after 23 rounds (RMS +0.4%, -0.2%, +0.2% against 30 plain rounds) while the Cat and CesiumMan, which
-still gain 0.7-1% a round, go on to 30 (RMS -1.4% and -2.9%)."""
+after 23 rounds (RMS +0.5%, -0.2%, +0.2% against 30 plain rounds, in 19-25% less CPU time) while the
+Cat and CesiumMan, which still gain 0.7-1% a round, go on to 30 (RMS -1.3% and -2.9%); the generated
+quadruped stops after 24 (its bones' rotations 0.67 deg off the truth on average, 10.9 at worst,
+against 0.66 and 10.8)."""
 
 OVER_START = 4
 """The first round of over-relaxed weights: from the first, the generated ring's weights settled
