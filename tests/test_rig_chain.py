@@ -436,3 +436,37 @@ def test_rechosen_weights_is_the_choice_then_the_weight_fit_and_its_moments():
     Q0, A0 = skinning_moments(rest, tracks, indices, weights, K)
     np.testing.assert_allclose(Q, Q0, atol=1e-10)
     np.testing.assert_allclose(A, A0, atol=1e-10)
+
+
+def test_over_relaxed_weights_step_past_the_fit_where_a_vertex_keeps_its_bones():
+    from kinskel.rig.motion import skinning_moments, track_rows
+    from kinskel.rig.weights import rechosen_weights
+
+    rng = np.random.default_rng(11)
+    n, K, T = 300, 10, 5
+    rest = rng.normal(size=(n, 3))
+    transforms = np.tile(np.eye(4), (T, K, 1, 1))
+    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
+    transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
+    previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], rng.dirichlet(np.ones(4), n))
+    frames = kr.skin(rest, *previous, transforms) + 0.05 * rng.normal(size=(T, n, 3))
+    tracks = track_rows(frames)
+    candidates, kept = rng.random((n, K)), (previous[0], previous[1])
+    plain = rechosen_weights(rest, tracks, transforms, candidates, kept, previous=previous)
+    over = rechosen_weights(rest, tracks, transforms, candidates, kept, previous=previous, over=0.7)
+    np.testing.assert_array_equal(over[0], plain[0])                       # the same choice
+    old = np.zeros((n, K))
+    np.put_along_axis(old, previous[0], previous[1], axis=1)
+    fit = np.zeros((n, K))
+    np.put_along_axis(fit, plain[0], plain[2], axis=1)
+    stepped = fit + 0.7 * (fit - old)
+    moved = np.all((fit > 0) == (old > 0), axis=1) & np.all(np.where(fit > 0, stepped, 1.0) > 0, axis=1)
+    assert 0 < moved.sum() < n                                             # both cases occur here
+    got = np.zeros((n, K))
+    np.put_along_axis(got, over[0], over[2], axis=1)
+    np.testing.assert_allclose(got[moved], stepped[moved], atol=1e-12)
+    np.testing.assert_allclose(over[2][~moved], plain[2][~moved], atol=0)
+    assert np.all(over[2] >= 0) and np.allclose(over[2].sum(axis=1), 1.0)
+    Q0, A0 = skinning_moments(rest, tracks, over[0], over[2], K)             # the moments of what it returns
+    np.testing.assert_allclose(over[3][0], Q0, atol=1e-10)
+    np.testing.assert_allclose(over[3][1], A0, atol=1e-10)
