@@ -383,16 +383,22 @@ def test_chosen_influences_keep_the_bones_the_weight_fit_blends_not_the_one_that
     np.testing.assert_allclose(prior, 0.5, atol=1e-3)
 
 
+def _random_bones(rng, n: int, K: int, T: int):
+    """(n, 3) random rest points and (T, K, 4, 4) random rigid bone transforms."""
+    rest = rng.normal(size=(n, 3))
+    transforms = np.tile(np.eye(4), (T, K, 1, 1))
+    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
+    transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
+    return rest, transforms
+
+
 def test_rechosen_weights_never_fit_a_vertex_worse_than_its_previous_influences():
     from kinskel.rig.motion import track_rows
     from kinskel.rig.weights import rechosen_weights, refine_weights
 
     rng = np.random.default_rng(10)
     n, K, T = 400, 24, 5
-    rest = rng.normal(size=(n, 3))
-    transforms = np.tile(np.eye(4), (T, K, 1, 1))
-    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
-    transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
+    rest, transforms = _random_bones(rng, n, K, T)
     previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
     # the previous influences nearly explain the vertices; a wide fit over other bones may miss some
     frames = kr.skin(rest, *previous, transforms) + 0.05 * rng.normal(size=(T, n, 3))
@@ -444,10 +450,7 @@ def test_over_relaxed_weights_step_past_the_fit_where_a_vertex_keeps_its_bones()
 
     rng = np.random.default_rng(11)
     n, K, T = 300, 10, 5
-    rest = rng.normal(size=(n, 3))
-    transforms = np.tile(np.eye(4), (T, K, 1, 1))
-    transforms[..., :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T * K, 3))).as_matrix().reshape(T, K, 3, 3)
-    transforms[..., :3, 3] = rng.normal(size=(T, K, 3))
+    rest, transforms = _random_bones(rng, n, K, T)
     previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], rng.dirichlet(np.ones(4), n))
     frames = kr.skin(rest, *previous, transforms) + 0.05 * rng.normal(size=(T, n, 3))
     tracks = track_rows(frames)
