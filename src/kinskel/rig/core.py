@@ -33,6 +33,28 @@ CHAIN_ROUNDS = 30
 chain motion still gains 0.4-0.5% per round after 30 on CesiumMan and the Cat, each round a pass over
 the vertices (the weights) plus motion steps on the moments."""
 
+MIN_ROUNDS = 22
+"""Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
+a round's gain wanders (on samba between 0.46% and 0.63% of the objective over rounds 20-29), and a
+test alone stops a slow, steady descent (crane gains 0.25% a round) long before it has settled. Chosen
+with the tolerance on the Horse and samba (see :data:`OVER_RELAXATION`)."""
+
+OVER_RELAXATION = 0.7
+"""How far the chain fit's weight updates step past the fit, from round :data:`OVER_START` on (``w +
+0.7 (w - w_old)`` where a vertex keeps its bones; :func:`kinskel.rig.weights.rechosen_weights`). From
+the first round, the rounds to the RMS that 30 plain rounds reach: Horse 23, samba 25, crane 23,
+CesiumMan 25 (the Cat's 10 poses gained nothing); 1.0 converged no faster, 1.5 diverged (samba 0.67%
+RMS after 30). With :data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse, samba and crane stop
+after 23 rounds (RMS +0.5%, -0.2%, +0.2% against 30 plain rounds, in 19-25% less CPU time) while the
+Cat and CesiumMan, which still gain 0.7-1% a round, go on to 30 (RMS -1.3% and -2.9%); the generated
+quadruped stops after 24 (its bones' rotations 0.67 deg off the truth on average, 10.9 at worst,
+against 0.66 and 10.8)."""
+
+OVER_START = 4
+"""The first round of over-relaxed weights: from the first, the generated ring's weights settled
+elsewhere (0.0070% RMS after 30 rounds against 0.0068, its bones' rotations 0.19 deg off the truth on
+average against 0.15); from the fifth it matches the plain fit (0.0068%, 0.15 deg)."""
+
 CHAIN_INNER = 4
 """Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
 update."""
@@ -198,7 +220,7 @@ def _animation_arrays(animation_or_vertices, faces):
 
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
-              sweeps: int | None = None, tolerance: float = 1e-3, smoothing: int = 16, ridge: float = 1e-8,
+              sweeps: int | None = None, tolerance: float = 6e-3, smoothing: int = 16, ridge: float = 1e-8,
               anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0) -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
@@ -218,9 +240,10 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, 30 for the chain, which stops earlier when a round lowers the skinning error by
-        less than ``tolerance``, relative). Free bones: a rigid Gauss-Seidel pass over the bones against
-        the skinning objective under the fitted weights; the chain: its rotations and pivots
+        for free bones, 30 for the chain, which stops earlier, after at least :data:`MIN_ROUNDS`, when a
+        round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid
+        Gauss-Seidel pass over the bones against the skinning objective under the fitted weights; the
+        chain: its rotations and pivots
         (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
@@ -379,7 +402,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     if iterations is None:
         iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
     moving = len(frames) > 1
-    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor)
+    prepared = _prepared(rest, frames, segments, core, transforms.shape[1]) if moving and (refine or chain) else None
+    free = dict(sweeps=1 if chain else sweeps, ridge=ridge, anchor=anchor, prepared=prepared)
     if refine and moving:
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
@@ -393,7 +417,15 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         return transforms, indices, weights, pivots
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
-                      refine=refine, tolerance=tolerance, candidates=candidates)
+                      refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared)
+
+
+def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:
+    """What both fits of :func:`_fit_motion` start from: the tracks (n, T * 3) of the ``frames`` and the
+    moments of every segment's own rigid fit (:func:`~kinskel.rig.motion.segment_moments`, vertex weights
+    ``core``), made once (on samba the tracks alone are a transpose of 42 MB)."""
+    tracks = track_rows(frames)
+    return tracks, segment_moments(rest, tracks, segments, core, K)
 
 
 def _lap(timings: dict, clock: float, stage: str) -> None:
@@ -442,11 +474,11 @@ def _segment_motions(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray,
 
 
 def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, core, order, *,
-                            iterations: int, sweeps: int, ridge: float, anchor: float):
+                            iterations: int, sweeps: int, ridge: float, anchor: float, prepared=None):
     """Alternate least-squares skin weights (on ``indices`` (n, k), pulled toward ``prior``) and bone
-    motion (each bone anchored to its own segment's rigid fit); returns (transforms, weights)."""
-    tracks = track_rows(frames)
-    own_Q, own_A = segment_moments(rest, tracks, segments, core, transforms.shape[1])
+    motion (each bone anchored to its own segment's rigid fit); returns (transforms, weights).
+    ``prepared``: :func:`_prepared`, made here if not given."""
+    tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, transforms.shape[1])
     anchored = (anchor * own_Q, anchor * own_A)
     weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
                                       moments=True)
@@ -461,14 +493,14 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
-               candidates=None, start=None):
+               candidates=None, start=None, prepared=None):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
     (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
     weights; without ``refine`` the weights stay ``prior``; ``start``: the weights to start from (indices,
-    weights (n, 4)) instead of a fit on ``indices``. Returns (transforms, indices, weights, pivots)."""
-    tracks = track_rows(frames)
+    weights (n, 4)) instead of a fit on ``indices``; ``prepared``: :func:`_prepared`, made here if not given.
+    Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
-    own_Q, own_A = segment_moments(rest, tracks, segments, core, K)
+    tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     blend = (indices, prior)
@@ -481,14 +513,16 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     previous = np.inf
-    for _ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
+    for round_ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
         for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
             transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents,
                                                  hierarchy.order, pivots, sums, steps=sweeps)
             pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
                                               len(rest))
         objective = float(objective.sum())
-        if not refine or objective > (1.0 - tolerance) * previous:  # converged: a round gains < tolerance
+        if not refine or (round_ >= MIN_ROUNDS and objective > (1.0 - tolerance) * previous):  # converged
+            if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
+                weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
         previous = objective
         if candidates is not None:
@@ -497,8 +531,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
+            # the last round's weights are the fit: no motion update follows them
+            over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
             indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
-                                                                previous=(indices, weights))
+                                                                previous=(indices, weights), over=over)
         else:
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
