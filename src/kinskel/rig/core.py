@@ -63,6 +63,15 @@ INFLUENCE_REACH = 4
 """How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
 the bones that carry a vertex (:func:`kinskel.rig.weights.rechosen_weights`)."""
 
+HELPER_ROUNDS = 60
+"""Rounds of the chain fit with helper bones (started from the skeleton rig's fit), all of them: no
+convergence test, as a round's gain wanders and the fit with helpers still descends when the test stops
+it. On samba (28 bones + 4 / 8 / 16 helpers, % of the diagonal; Dem Bones 0.423 / 0.389 / 0.341): the
+test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.340, 60 rounds 0.415 /
+0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
+rounds) stopped early: 0.427 with 4 helpers."""
+
+
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
 
@@ -368,9 +377,10 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     options = {key: fit[key] for key in ("sweeps", "ridge", "anchor", "tolerance")}
     if options["sweeps"] is None:
         options["sweeps"] = CHAIN_SWEEPS
+    rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
-                      iterations=CHAIN_ROUNDS if fit["iterations"] is None else fit["iterations"], refine=True,
-                      candidates=wide, start=warm[1:], **options)
+                      iterations=rounds, refine=True, candidates=wide, start=warm[1:],
+                      min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, **options)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -493,11 +503,12 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
-               candidates=None, start=None, prepared=None):
+               candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
     (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
     weights; without ``refine`` the weights stay ``prior``; ``start``: the weights to start from (indices,
-    weights (n, 4)) instead of a fit on ``indices``; ``prepared``: :func:`_prepared`, made here if not given.
+    weights (n, 4)) instead of a fit on ``indices``; ``prepared``: :func:`_prepared`, made here if not given;
+    ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none).
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
@@ -520,7 +531,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
                                               len(rest))
         objective = float(objective.sum())
-        if not refine or (round_ >= MIN_ROUNDS and objective > (1.0 - tolerance) * previous):  # converged
+        if not refine or (round_ >= min_rounds and objective > (1.0 - tolerance) * previous):  # converged
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
