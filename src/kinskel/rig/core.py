@@ -253,7 +253,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid
         Gauss-Seidel pass over the bones against the skinning objective under the fitted weights; the
         chain: its rotations and pivots
-        (:mod:`kinskel.rig.chain`). 0: the segments' own rigid fits and one weight fit.
+        (:mod:`kinskel.rig.chain`); with helper bones the chain's second fit runs :data:`HELPER_ROUNDS`
+        rounds, all of them. 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
         Gauss-Newton steps per frame and update (default 3; a frame stops earlier when a step gains
