@@ -532,7 +532,9 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     feet, spread = [], []
     for members in sides:
         index = np.flatnonzero(members)
-        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
+        offset = rest[index] - barycenter
+        near = row_norms(offset) <= reach * rho
+        index, offset = index[near], offset[near]
         if len(index) < min_points:
             continue
         w = np.ones(len(index)) if weights is None else weights[index]
@@ -542,7 +544,6 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
         if foot is None:
             continue
         # how far the side is from a tube about the line: the spread of its distances from it
-        offset = rest[index] - barycenter
         distance = row_norms(offset - np.outer(offset @ toward, toward) / length ** 2)
         mean = float(w @ distance) / w.sum()
         feet.append(foot)
