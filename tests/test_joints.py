@@ -301,3 +301,33 @@ def test_a_hinges_axis_stays_free_while_the_fits_noise_could_make_its_wobble():
     c, _, _ = joint_centre(R1, np.zeros((T, 3)), R2, np.zeros((T, 3)), np.array([0.0, 0.0, 0.7]),
                            regularization=1e-4, noise=np.radians(0.3))
     np.testing.assert_allclose(c, [0.0, 0.0, 0.7], atol=1e-9)
+
+
+def _elliptic_tube(ring: int, rows: int):
+    """Vertices (ring * rows, 3) of a tube of semi-axes 1 and 0.5 along z in [-1, 1], and f: z
+    tilted a little across the tube (a level of f runs slightly askew of the rings)."""
+    angle = np.linspace(0.0, 2 * np.pi, ring, endpoint=False)
+    z = np.linspace(-1.0, 1.0, rows)
+    x, y = np.cos(angle)[None, :].repeat(rows, 0), 0.5 * np.sin(angle)[None, :].repeat(rows, 0)
+    V = np.stack([x, y, z[:, None].repeat(ring, 1)], axis=-1).reshape(-1, 3)
+    return V, V[:, 2] + 0.02 * V[:, 0]
+
+
+def test_a_contour_radius_does_not_shrink_to_the_nearest_vertices_on_a_finer_mesh():
+    """The 24 vertices nearest a level are a strip round the tube on a coarse mesh, but a part of one
+    ring's way round on a fine one (the far side of an elliptic section is left out): measured on a band
+    of f a quarter of a radius wide, the radius is the same at 16x the vertices."""
+    from types import SimpleNamespace
+
+    from kinskel.joints import _contour_radius
+
+    radii = []
+    for ring, rows in ((24, 41), (96, 161)):
+        V, f = _elliptic_tube(ring, rows)
+        node = SimpleNamespace(f=0.0, positions=np.zeros((1, 3)))
+        segments = np.zeros(len(V), dtype=np.int64)
+        radii.append(_contour_radius(node, np.array([0]), 1, segments, V, f, 12))
+    mean_round = float(np.mean(np.hypot(np.cos(np.linspace(0, 2 * np.pi, 1000)),
+                                        0.5 * np.sin(np.linspace(0, 2 * np.pi, 1000)))))
+    assert radii[0] == pytest.approx(mean_round, rel=0.03)
+    assert radii[1] == pytest.approx(radii[0], rel=0.02)

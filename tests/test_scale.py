@@ -77,7 +77,7 @@ def _topology(result):
 
 @pytest.mark.parametrize("name, geodesic, motion, joint", [
     ("horse-gallop", None, 1, 0.01), ("horse-gallop", 1000, 2, 0.015), ("cat-poses", None, 2, 0.01),
-    ("cylinder-poses-1", None, 0, 0.05)])
+    ("cylinder-poses-1", None, 0, 0.06)])
 def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, motion, joint, forced_budget):
     """Shared sets far below the budget, forced down to 60% of their vertices (f and the joint fits on
     the full surface, or with ``geodesic`` forced low too, everything on the simplified one): the same
@@ -85,7 +85,8 @@ def test_the_simplified_route_gives_the_full_routes_skeleton(name, geodesic, mot
     the height; a saddle's contour can shift further), ``motion`` nodes at most fewer or more (measured:
     the Horse 33 of 33, 32 with every stage on 60% of its vertices; the Cat 20 of 22; the cylinder 2 of
     2), and the joint centres (the rig's joints, one to one) within ``joint`` of the height in the
-    median (measured 0.48%, 1.22%, 0.30%, 4.2%: the cylinder's 420 vertices leave 252)."""
+    median (measured 0.48%, 1.22%, 0.30%, 4.2%: the cylinder's 420 vertices leave 252; the cylinder 5.2%
+    since the contour radii are measured on a band of f, one of its two joints 9.4% away)."""
     with np.load(shared_file(f"{name}.npz")) as data:
         V, F = data["vertices"], data["faces"]
     height = float(np.ptp(V[0][:, 1]))

@@ -1018,11 +1018,19 @@ def _contour_radii(skeleton, incident: dict, segments, rest, f, min_points: int,
     return radius
 
 
+_RADIUS_BAND = 0.25
+"""The contour radius is measured on the vertices within this many radii (in f) of the node's level."""
+
+
 def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f, min_points: int,
                     weights=None, memo: dict | None = None):
-    """The distance from a motion node's barycenter to the vertices of its ``incident`` edges' segments
-    nearest its level (their mean weighted by ``weights`` (n,) if given), or None when fewer than
-    ``2 min_points`` vertices are around. ``memo`` (dict, optional): where the answers are kept for
+    """The mean distance from a motion node's barycenter to the vertices of its ``incident`` edges'
+    segments within :data:`_RADIUS_BAND` of this radius of its level (weighted by ``weights`` (n,) if
+    given), and at least the ``2 min_points`` nearest it; None when fewer are around.
+
+    A first estimate from the ``2 min_points`` vertices nearest the level sets the band: that count
+    alone covers a narrower strip of the limb, and a smaller part of the contour's way round, at every
+    4x of faces. ``memo`` (dict, optional): where the answers are kept for
     the next skeletons of the same ``rest`` (``RigidFits.radii``), under the vertices, the node's level
     and barycenter (by value) and ``f`` and ``weights`` (by identity: the entry holds them)."""
     near = np.flatnonzero(on_edges(segments, incident, n_edges))
@@ -1033,13 +1041,20 @@ def _contour_radius(node, incident: np.ndarray, n_edges: int, segments, rest, f,
     if key is not None and key in memo:
         return memo[key][2]
     df = np.abs(f[near] - node.f)
-    close = near[df <= quantile(df, min(1.0, 2.0 * min_points / len(near)))]
-    distance = row_norms(rest[close] - node.positions[0])
-    value = float(distance.mean() if weights is None else np.average(distance, weights=weights[close]))
+    strip = quantile(df, min(1.0, 2.0 * min_points / len(near)))
+    value = _mean_distance(rest, near[df <= strip], node.positions[0], weights)
+    value = _mean_distance(rest, near[df <= max(strip, _RADIUS_BAND * value)], node.positions[0], weights)
     value = value if value > 0 else None
     if key is not None:
         memo[key] = (f, weights, value)
     return value
+
+
+def _mean_distance(rest, index, centre, weights=None) -> float:
+    """Mean distance from ``centre`` (3,) of the vertices ``index`` of ``rest`` (n, 3), weighted by
+    ``weights`` (n,) if given."""
+    distance = row_norms(rest[index] - centre)
+    return float(distance.mean() if weights is None else np.average(distance, weights=weights[index]))
 
 
 def _bending_zones(skeleton, incident: dict, radius: dict, segments, f, margin: float) -> np.ndarray:
