@@ -60,27 +60,34 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     transforms : (T, K, 4, 4) the refitted chain motion (a new array)
     objective : (T,) every frame's ``sum_i |skinned - y|^2``
     """
-    Q, A = moments
-    own_Q, own_A = anchor
-    _, _, yy = frame_sums
+    Qc, Ac, Q, A, yy = anchored_moments(moments, anchor, frame_sums)
     K = len(parents)
-    # the anchors are extra diagonal moments: one objective for the step, the plain one reported
-    Qc = np.array(Q, dtype=np.float64)
-    Qc[np.arange(K), np.arange(K)] += own_Q
-    Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
     order = np.asarray(order, dtype=np.int64)
     parents = np.asarray(parents, dtype=np.int64)
     coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
     (nptr, near), (mptr, members), (rptr, reach), (perm, first) = _structure(parents.tobytes(), coupled.tobytes(), K)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
-    _newton_frames(M, Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
-                   np.ascontiguousarray(yy, dtype=np.float64), order, parents,
+    _newton_frames(M, Qc, Ac, Q, A, yy, order, parents,
                    np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, rptr, reach, mptr, members, perm, first,
                    int(steps), float(tolerance), objective)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
+
+
+def anchored_moments(moments: tuple, anchor: tuple, frame_sums: tuple) -> tuple:
+    """The moments of the skinning objective with every bone's anchor added (the anchors are extra
+    diagonal moments: one objective for the steps, the plain one reported): ``Qc`` (K, K, 4, 4), ``Ac``
+    (K, T, 3, 4), and the plain ``Q``, ``A`` and ``yy`` (T,) of ``frame_sums``, contiguous float64."""
+    Q, A = moments
+    own_Q, own_A = anchor
+    K = len(Q)
+    Qc = np.array(Q, dtype=np.float64)
+    Qc[np.arange(K), np.arange(K)] += own_Q
+    Ac = np.ascontiguousarray(np.asarray(A, dtype=np.float64) + own_A)
+    return (Qc, Ac, np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(A, dtype=np.float64),
+            np.ascontiguousarray(frame_sums[2], dtype=np.float64))
 
 
 @functools.lru_cache(maxsize=4)

@@ -1,0 +1,263 @@
+"""The chain's rotations and pivots in one Gauss-Newton step: every frame's joint turns and root shift
+(:mod:`kinskel.rig.newton`) together with the rest pivots that all frames share, the pivots' normal
+equations reduced by a Schur complement of the frames' blocks.
+
+Alternating the rotations (a Gauss-Newton step per frame, pivots fixed) with the pivots (one linear
+solve, rotations fixed, :func:`kinskel.rig.chain.refit_pivots`) zigzags: a pivot that moves is answered
+by turns that undo part of its move, and four such alternations per weight update still leave the
+motion short of its optimum (one alternation: Cat 0.260 -> 0.282% RMS, CesiumMan 0.070 -> 0.075). Here
+both move at once. With the world rotations fixed, moving the rest pivot ``p_a`` of joint a by ``dp``
+shifts its whole subtree by ``D_a(t) dp``, ``D_a = G_parent(a) - G_a`` (exactly: the translations are
+linear in the pivots), so a pivot is a subtree's shift in every frame, whose Gauss-Newton blocks are the
+root shift's restricted to the subtree: the same subtree sums of the skinning moments that the rotation
+step forms (:func:`kinskel.rig.newton._normal_equations`), ``H(v_a, v_b) = s_ab I`` and ``H(w_a, v_b) =
+-[u_ab - s_ab c_a]x``. The system is an arrow: a (3K+3)-block per frame ``B_t`` and the (3J)-block of
+the pivots coupled to every frame by ``C_t``. Eliminating the frames leaves ``(sum_t H_pp(t) - C_t^T
+B_t^-1 C_t + ridge) dp = ...``, one (3J, 3J) solve, then every frame's turns by back-substitution; the
+frames run in parallel and nothing costs per vertex. The step is applied exactly (pivots moved, the
+chain rebuilt, then the turns as :func:`kinskel.rig.newton._apply_step`), and kept only when it lowers
+the sum of the frames' objectives (else the damping grows).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .chain import PIVOT_RIDGE, _cholesky_solve, chain_transforms
+from .newton import (_apply_step, _block_factor, _normal_equations, _objectives, _pivot_positions, _structure,
+                     anchored_moments)
+
+__all__ = ["joint_chain"]
+
+JOINT_GROUPS = 16
+"""Frame groups run in parallel, each with its own workspace and partial sums (summed in group order:
+the result does not depend on the thread count)."""
+
+
+def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
+                pivots: np.ndarray, frame_sums: tuple, ridge: float | None = None, tries: int = 6
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One damped Gauss-Newton step of a chain motion on its rotations and rest pivots together (see the
+    module docstring), under fixed skin weights.
+
+    Parameters
+    ----------
+    transforms : (T, K, 4, 4) a chain motion (as :func:`kinskel.rig.chain.chain_transforms` makes)
+    moments, anchor, parents, order, frame_sums : as for :func:`kinskel.rig.newton.newton_chain`
+    pivots : (K, 3) rest pivots
+    ridge : the pivots' pull toward where they are, as for :func:`kinskel.rig.chain.refit_pivots`
+    tries : most damping increases before the step is given up (the motion is then returned as it was)
+
+    Returns
+    -------
+    transforms : (T, K, 4, 4) the moved chain motion (a new array); pivots : (K, 3);
+    objective : (T,) every frame's ``sum_i |skinned - y|^2``
+    """
+    Qc, Ac, Q, A, yy = anchored_moments(moments, anchor, frame_sums)
+    order = np.asarray(order, dtype=np.int64)
+    parents = np.asarray(parents, dtype=np.int64)
+    T, K = transforms.shape[:2]
+    coupled = np.any(Qc != 0, axis=(2, 3)) | np.eye(K, dtype=bool)
+    (nptr, near), (mptr, members), (rptr, reach), (perm, first) = _structure(parents.tobytes(), coupled.tobytes(), K)
+    slot = np.cumsum(parents >= 0) - 1                                      # (K,) a joint's pivot block
+    slot[parents < 0] = -1
+    M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
+    P, J3 = 3 * K + 3, 3 * int(np.sum(parents >= 0))
+    f0, r0 = _frame_objectives(M, Qc, Ac, Q, A, yy, nptr, near)
+    H, g, C = np.zeros((T, P, P)), np.zeros((T, P)), np.zeros((T, P, J3))
+    Hpp, gp = np.zeros((JOINT_GROUPS, J3, J3)), np.zeros((JOINT_GROUPS, J3))
+    centres = np.zeros((T, K, 3))
+    _joint_normal(M, Qc, Ac, order, parents, np.ascontiguousarray(pivots, dtype=np.float64), slot, nptr, near,
+                  rptr, reach, H, g, C, Hpp, gp, centres)
+    Hpp, gp = Hpp.sum(axis=0), gp.sum(axis=0)
+    lam_p = (PIVOT_RIDGE if ridge is None else ridge) * float(frame_sums[0]) * T
+    joints = parents >= 0
+    lam = 1e-6
+    L = np.zeros((T, P, P))
+    theta = np.empty((T, P))
+    for _ in range(tries):
+        S, r = np.zeros((JOINT_GROUPS, J3, J3)), np.zeros((JOINT_GROUPS, J3))
+        _reduce_frames(H, g, C, lam, perm, first, L, S, r)
+        reduced = Hpp + S.sum(axis=0)
+        reduced[np.diag_indices(J3)] += lam * np.diag(Hpp) + lam_p
+        dp = _cholesky_solve(reduced, -0.5 * (gp + r.sum(axis=0)))
+        _frame_turns(L, g, C, dp, perm, first, theta)
+        new_pivots = np.array(pivots, dtype=np.float64)
+        new_pivots[joints] += dp.reshape(-1, 3)
+        trial = chain_transforms(transforms, parents, order, new_pivots)
+        Mt = np.ascontiguousarray(trial[:, :, :3, :])
+        _turn_frames(Mt, theta, order, parents, new_pivots, mptr, members)
+        f1, r1 = _frame_objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
+        if f1.sum() + lam_p * float(dp @ dp) < f0.sum():
+            trial[:, :, :3, :] = Mt
+            return trial, new_pivots, r1
+        lam *= 10.0
+    return np.array(transforms, dtype=np.float64), np.array(pivots, dtype=np.float64), r0
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _frame_objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
+    """(T,) each, every frame's anchored objective (from 0) and skinning residual, of ``M`` (T, K, 3, 4)."""
+    T = M.shape[0]
+    f, r = np.zeros(T), np.zeros(T)
+    for t in numba.prange(T):
+        f[t], r[t] = _objectives(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], nptr, near)
+    return f, r
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _turn_frames(M, theta, order, parents, pivots, mptr, members):  # pragma: no cover - compiled
+    """Every frame's turns ``theta`` (T, 3K+3) applied to ``M`` (T, K, 3, 4) in place, about the pivots
+    ``pivots`` (K, 3) as the frame carries them."""
+    T, K = M.shape[:2]
+    for t in numba.prange(T):
+        centres = np.empty((K, 3))
+        _pivot_positions(M[t], parents, pivots, centres)
+        _apply_step(M[t], theta[t], order, parents, centres, mptr, members)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _joint_normal(M, Qc, Ac, order, parents, pivots, slot, nptr, near, rptr, reach, H, g, C, Hpp, gp,
+                  centres):  # pragma: no cover - compiled
+    """Every frame's rotation blocks ``H[t]``, ``g[t]`` (:func:`kinskel.rig.newton._normal_equations`), its
+    coupling to the pivots ``C[t]`` (3K+3, 3J), and the pivots' own blocks summed per frame group into
+    ``Hpp`` (groups, 3J, 3J), ``gp`` (groups, 3J) (:func:`_pivot_blocks`); ``H``, ``C``, ``Hpp``, ``gp``
+    zero on entry."""
+    T, K = M.shape[:2]
+    groups = Hpp.shape[0]
+    for b in numba.prange(groups):
+        Z, Y, D = np.empty((K, K, 16)), np.empty((K, 12)), np.empty((K, 3, 3))
+        for t in range(b * T // groups, (b + 1) * T // groups):
+            _pivot_positions(M[t], parents, pivots, centres[t])
+            _normal_equations(M[t], Qc, Ac[:, t], centres[t], nptr, near, rptr, reach, parents, order, H[t], g[t],
+                              Z, Y)
+            for k in range(K):
+                p = parents[k] if parents[k] >= 0 else k
+                for e in range(3):
+                    for f in range(3):
+                        D[k, e, f] = M[t, p, e, f] - M[t, k, e, f]
+            _pivot_blocks(Z, Y, D, centres[t], slot, order[0], rptr, reach, C[t], Hpp[b], gp[b])
+
+
+@numba.njit(cache=True, nogil=True)
+def _pivot_blocks(Z, Y, D, c, slot, root, rptr, reach, C, Hpp, gp):  # pragma: no cover - compiled
+    """One frame's pivot terms from the subtree sums ``Z`` (K, K, 16), ``Y`` (K, 12) of
+    :func:`kinskel.rig.newton._normal_equations` and ``D`` (K, 3, 3): the coupling ``C`` (3K+3, 3J) of
+    every turn and the root shift to every pivot, and the pivots' ``Hpp`` and ``gp``, added to."""
+    K = Z.shape[0]
+    s0 = 3 * K
+    W = np.empty((3, 3))
+    for a in range(K):
+        for m in range(rptr[a], rptr[a + 1]):
+            b = reach[m]
+            if slot[b] < 0:
+                continue
+            z = Z[a, b]
+            x0, x1, x2 = z[9] - z[15] * c[a, 0], z[10] - z[15] * c[a, 1], z[11] - z[15] * c[a, 2]
+            W[0, 0], W[0, 1], W[0, 2] = 0.0, -x2, x1  # (x cross e_j)_i, as the root shift's cross block
+            W[1, 0], W[1, 1], W[1, 2] = x2, 0.0, -x0
+            W[2, 0], W[2, 1], W[2, 2] = -x1, x0, 0.0
+            jb = 3 * slot[b]
+            for i in range(3):
+                for j in range(3):
+                    C[3 * a + i, jb + j] = W[i, 0] * D[b, 0, j] + W[i, 1] * D[b, 1, j] + W[i, 2] * D[b, 2, j]
+            if a == root:  # the root shift against the subtree's shift: the subtree's weight
+                for i in range(3):
+                    for j in range(3):
+                        C[s0 + i, jb + j] = z[15] * D[b, i, j]
+            if slot[a] < 0:
+                continue
+            ja = 3 * slot[a]
+            for i in range(3):
+                for j in range(3):
+                    v = 0.0
+                    for e in range(3):
+                        v += D[a, e, i] * D[b, e, j]
+                    Hpp[ja + i, jb + j] += z[15] * v
+        if slot[a] >= 0:
+            ja = 3 * slot[a]
+            for i in range(3):
+                gp[ja + i] += D[a, 0, i] * Y[a, 9] + D[a, 1, i] * Y[a, 10] + D[a, 2, i] * Y[a, 11]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _reduce_frames(H, g, C, lam, perm, first, L, S, r):  # pragma: no cover - compiled
+    """Every frame's envelope factor ``L[t]`` of ``B_t = H[t] + lam diag + floor``
+    (:func:`kinskel.rig.newton._block_factor`) and the Schur terms ``S -= (L^-1 C)^T (L^-1 C)``, ``r -=
+    (L^-1 C)^T L^-1 g`` summed per frame group (``S`` (groups, 3J, 3J), ``r`` (groups, 3J), zero on
+    entry): ``C^T B^-1 C`` by one forward substitution of all 3J columns at once, row by row."""
+    T, P = g.shape
+    J3 = C.shape[2]
+    groups = S.shape[0]
+    for b in numba.prange(groups):
+        Y, y = np.empty((P, J3)), np.empty(P)
+        for t in range(b * T // groups, (b + 1) * T // groups):
+            scale = 0.0
+            for p in range(P):
+                scale = max(scale, H[t, p, p])
+            Lt = L[t]
+            _block_factor(H[t], lam, 1e-12 * scale, perm, first, Lt)
+            for i in range(P):  # Y = L^-1 C[perm], y = L^-1 g[perm]
+                Yi, Li = Y[i], Lt[i]
+                Yi[:] = C[t, perm[i]]
+                v = g[t, perm[i]]
+                for q in range(3 * first[i // 3], i):
+                    w = Li[q]
+                    if w != 0.0:
+                        Yq = Y[q]
+                        for j in range(J3):
+                            Yi[j] -= w * Yq[j]
+                        v -= w * y[q]
+                inv = 1.0 / Li[i]
+                for j in range(J3):
+                    Yi[j] *= inv
+                y[i] = v * inv
+            Sb, rb = S[b], r[b]
+            for p in range(P):
+                Yp = Y[p]
+                for i in range(J3):
+                    u = Yp[i]
+                    if u == 0.0:
+                        continue
+                    rb[i] -= u * y[p]
+                    for j in range(i, J3):
+                        Sb[i, j] -= u * Yp[j]
+    for b in range(groups):  # the lower half mirrored
+        for i in range(J3):
+            for j in range(i):
+                S[b, i, j] = S[b, j, i]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _frame_turns(L, g, C, dp, perm, first, theta):  # pragma: no cover - compiled
+    """Every frame's turns ``theta[t] = B_t^-1 (-g[t] / 2 - C[t] dp)`` from the factors ``L`` of
+    :func:`_reduce_frames`."""
+    T, P = g.shape
+    for t in numba.prange(T):
+        rhs, work = np.empty(P), np.empty(P)
+        for p in range(P):
+            v = -0.5 * g[t, p]
+            for j in range(len(dp)):
+                v -= C[t, p, j] * dp[j]
+            rhs[p] = v
+        _envelope_solve(L[t], rhs, perm, first, work, theta[t])
+
+
+@numba.njit(cache=True, nogil=True)
+def _envelope_solve(L, rhs, perm, first, work, out):  # pragma: no cover - compiled
+    """``out = (L L^T)^-1 rhs`` in the original order, ``L`` (P, P) the permuted envelope factor of
+    :func:`kinskel.rig.newton._block_factor`; ``work`` (P,) scratch."""
+    P = len(rhs)
+    for i in range(P):
+        Li, v = L[i], rhs[perm[i]]
+        for q in range(3 * first[i // 3], i):
+            v -= Li[q] * work[q]
+        work[i] = v / Li[i]
+    for i in range(P - 1, -1, -1):
+        Li = L[i]
+        work[i] /= Li[i]
+        for q in range(3 * first[i // 3], i):
+            work[q] -= Li[q] * work[i]
+    for i in range(P):
+        out[perm[i]] = work[i]
