@@ -11,9 +11,10 @@ from ..animation import as_animation
 from ..geometry import face_areas, translation_matrices
 from ..geometry import linear_blend_skinning as skin
 from .bones import bone_names, rest_orientations
-from .chain import chain_transforms, joint_centres, refit_pivots
+from .chain import chain_transforms, joint_centres
 from .hierarchy import bone_hierarchy
 from .newton import newton_chain
+from .joint import joint_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
 from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, rechosen_weights, top_influences
@@ -28,16 +29,17 @@ the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in ha
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 30
-"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`): the alternation of weights and
-chain motion still gains 0.4-0.5% per round after 30 on CesiumMan and the Cat, each round a pass over
-the vertices (the weights) plus motion steps on the moments."""
+CHAIN_ROUNDS = 18
+"""Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`), each round a pass over the
+vertices (the weights) plus a joint step of the chain's rotations and pivots and rotation steps, on the
+moments. The alternation of weights and motion still gains 0.5-1% per round after 18 on the Horse, the
+Cat, samba and CesiumMan, but with the joint steps (:mod:`kinskel.rig.joint`) 18 rounds reach a lower
+RMS than 23-30 rounds of the alternating rotation and pivot fits did."""
 
-MIN_ROUNDS = 22
+MIN_ROUNDS = 12
 """Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
-a round's gain wanders (on samba between 0.46% and 0.63% of the objective over rounds 20-29), and a
-test alone stops a slow, steady descent (crane gains 0.25% a round) long before it has settled. Chosen
-with the tolerance on the Horse and samba (see :data:`OVER_RELAXATION`)."""
+a round's gain wanders, and a test alone stops a slow, steady descent long before it has settled (it
+stops crane after 13 rounds, the other real captures go on to :data:`CHAIN_ROUNDS`)."""
 
 OVER_RELAXATION = 0.7
 """How far the chain fit's weight updates step past the fit, from round :data:`OVER_START` on (``w +
@@ -55,9 +57,18 @@ OVER_START = 4
 elsewhere (0.0070% RMS after 30 rounds against 0.0068, its bones' rotations 0.19 deg off the truth on
 average against 0.15); from the fifth it matches the plain fit (0.0068%, 0.15 deg)."""
 
-CHAIN_INNER = 4
-"""Alternations of the chain's rotations (Gauss-Newton, :mod:`kinskel.rig.newton`) and pivots per weight
-update."""
+JOINT_RIDGE = 1e-5
+"""The pivots' pull toward where they are in the chain fit's joint steps (``ridge`` of
+:func:`kinskel.rig.joint.joint_chain`, in units of ``n T``): a step-length limit only, as it pulls toward
+the pivots of the last step. The alternation of rotations and pivots needed :data:`~kinskel.rig.chain.PIVOT_RIDGE`
+(1e-3) to keep a pivot from running off between two rotation fits; with both fitted at once, a tenth of
+it more than halves the pivots' lag (30 rounds: Horse 0.0995 -> 0.0922% RMS at 1e-5, Cat 0.235 -> 0.212,
+samba 0.514 -> 0.496, crane 0.448 -> 0.436, CesiumMan 0.0713 -> 0.0665)."""
+
+SCHUR_REFRESH = 4
+"""The pivots' reduced matrix (:func:`kinskel.rig.joint.joint_chain`, its dearest part) is formed anew
+every this many rounds of the chain fit, and in between kept from the last one (the weights change little
+from a round to the next); a step it misleads forms it anew."""
 
 INFLUENCE_REACH = 4
 """How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
@@ -505,10 +516,10 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS):
-    """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations
-    (:func:`kinskel.rig.newton.newton_chain`: all joints of a frame at once), its pivots (:func:`~kinskel.rig.chain.refit_pivots`) and the
-    weights; without ``refine`` the weights stay ``prior``; ``start``: the weights to start from (indices,
-    weights (n, 4)) instead of a fit on ``indices``; ``prepared``: :func:`_prepared`, made here if not given;
+    """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
+    together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
+    ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
+    ``prepared``: :func:`_prepared`, made here if not given;
     ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none).
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
@@ -524,13 +535,12 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                                           moments=True)
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
-    previous = np.inf
-    for round_ in range(max(iterations, 1)):  # alternate: chain motion and pivots under the weights, then weights
-        for _ in range(CHAIN_INNER):  # rotations and pivots alternate on the moments (no pass over vertices)
-            transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents,
-                                                 hierarchy.order, pivots, sums, steps=sweeps)
-            pivots, transforms = refit_pivots(transforms, moments, hierarchy.parents, hierarchy.order, pivots,
-                                              len(rest))
+    previous, schur = np.inf, None
+    for round_ in range(max(iterations, 1)):  # alternate: chain motion (rotations, pivots) under the weights, then weights
+        if round_ % SCHUR_REFRESH == 0:
+            schur = None
+        transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
+                                                             sweeps, schur)
         objective = float(objective.sum())
         if not refine or (round_ >= min_rounds and objective > (1.0 - tolerance) * previous):  # converged
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
@@ -551,6 +561,18 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums, sweeps: int, schur):
+    """The chain motion's update under fixed weights: a joint step of its rotations and pivots
+    (:func:`kinskel.rig.joint.joint_chain`, with the pivots' reduced matrix ``schur`` of an earlier round,
+    or None), then up to ``sweeps`` rotation steps per frame (:func:`kinskel.rig.newton.newton_chain`)
+    about the moved pivots. Returns (transforms, pivots, objective (T,), the reduced matrix)."""
+    transforms, pivots, _, schur = joint_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
+                                               pivots, sums, ridge=JOINT_RIDGE, schur=schur)
+    transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order, pivots,
+                                         sums, steps=sweeps)
+    return transforms, pivots, objective, schur
 
 
 def _tail_positions(hierarchy, node_rest: np.ndarray, pivots: np.ndarray) -> np.ndarray:

@@ -30,14 +30,18 @@ from .newton import (_apply_step, _block_factor, _normal_equations, _objectives,
 
 __all__ = ["joint_chain"]
 
+RIDGE_FLOOR = 8e-4
+STEP_SCALES = (1.0, 0.5, 0.25)
+"""The fractions of a step tried, in turn, before the damping grows."""
+
 JOINT_GROUPS = 16
 """Frame groups run in parallel, each with its own workspace and partial sums (summed in group order:
 the result does not depend on the thread count)."""
 
 
 def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
-                pivots: np.ndarray, frame_sums: tuple, ridge: float | None = None, tries: int = 6
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                pivots: np.ndarray, frame_sums: tuple, ridge: float | None = None, tries: int = 6,
+                schur: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One damped Gauss-Newton step of a chain motion on its rotations and rest pivots together (see the
     module docstring), under fixed skin weights.
 
@@ -48,11 +52,15 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     pivots : (K, 3) rest pivots
     ridge : the pivots' pull toward where they are, as for :func:`kinskel.rig.chain.refit_pivots`
     tries : most damping increases before the step is given up (the motion is then returned as it was)
+    schur : (3J, 3J), optional, the pivots' reduced matrix of an earlier call (a previous weight update's,
+        which changes little from one to the next) used instead of forming it (the step's dearest part,
+        ``O(T K^3)``); formed anew when its step does not lower the objective
 
     Returns
     -------
     transforms : (T, K, 4, 4) the moved chain motion (a new array); pivots : (K, 3);
-    objective : (T,) every frame's ``sum_i |skinned - y|^2``
+    objective : (T,) every frame's ``sum_i |skinned - y|^2``; schur : (3J, 3J) the reduced matrix used
+    (None when no step was kept)
     """
     Qc, Ac, Q, A, yy = anchored_moments(moments, anchor, frame_sums)
     order = np.asarray(order, dtype=np.int64)
@@ -71,29 +79,36 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     _joint_normal(M, Qc, Ac, order, parents, np.ascontiguousarray(pivots, dtype=np.float64), slot, nptr, near,
                   rptr, reach, H, g, C, Hpp, gp, centres)
     Hpp, gp = Hpp.sum(axis=0), gp.sum(axis=0)
-    lam_p = (PIVOT_RIDGE if ridge is None else ridge) * float(frame_sums[0]) * T
+    fresh = schur is None
+    lam_p = float(frame_sums[0]) * max((PIVOT_RIDGE if ridge is None else ridge) * T, RIDGE_FLOOR)
     joints = parents >= 0
     lam = 1e-6
     L = np.zeros((T, P, P))
     theta = np.empty((T, P))
     for _ in range(tries):
         S, r = np.zeros((JOINT_GROUPS, J3, J3)), np.zeros((JOINT_GROUPS, J3))
-        _reduce_frames(H, g, C, lam, perm, first, L, S, r)
-        reduced = Hpp + S.sum(axis=0)
+        _reduce_frames(H, g, C, lam, perm, first, L, S, r, fresh)
+        if fresh:
+            schur = Hpp + S.sum(axis=0)
+        reduced = schur.copy()
         reduced[np.diag_indices(J3)] += lam * np.diag(Hpp) + lam_p
         dp = _cholesky_solve(reduced, -0.5 * (gp + r.sum(axis=0)))
         _frame_turns(L, g, C, dp, perm, first, theta)
-        new_pivots = np.array(pivots, dtype=np.float64)
-        new_pivots[joints] += dp.reshape(-1, 3)
-        trial = chain_transforms(transforms, parents, order, new_pivots)
-        Mt = np.ascontiguousarray(trial[:, :, :3, :])
-        _turn_frames(Mt, theta, order, parents, new_pivots, mptr, members)
-        f1, r1 = _frame_objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
-        if f1.sum() + lam_p * float(dp @ dp) < f0.sum():
-            trial[:, :, :3, :] = Mt
-            return trial, new_pivots, r1
+        for alpha in STEP_SCALES:  # a short step first, before the dearer factors of a larger damping
+            new_pivots = np.array(pivots, dtype=np.float64)
+            new_pivots[joints] += alpha * dp.reshape(-1, 3)
+            trial = chain_transforms(transforms, parents, order, new_pivots)
+            Mt = np.ascontiguousarray(trial[:, :, :3, :])
+            _turn_frames(Mt, alpha * theta, order, parents, new_pivots, mptr, members)
+            f1, r1 = _frame_objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
+            if f1.sum() + lam_p * alpha ** 2 * float(dp @ dp) < f0.sum():
+                trial[:, :, :3, :] = Mt
+                return trial, new_pivots, r1, schur
+        if not fresh:  # the earlier reduced matrix misled: form it anew
+            fresh = True
+            continue
         lam *= 10.0
-    return np.array(transforms, dtype=np.float64), np.array(pivots, dtype=np.float64), r0
+    return np.array(transforms, dtype=np.float64), np.array(pivots, dtype=np.float64), r0, None
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -181,48 +196,64 @@ def _pivot_blocks(Z, Y, D, c, slot, root, rptr, reach, C, Hpp, gp):  # pragma: n
                 gp[ja + i] += D[a, 0, i] * Y[a, 9] + D[a, 1, i] * Y[a, 10] + D[a, 2, i] * Y[a, 11]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _reduce_frames(H, g, C, lam, perm, first, L, S, r):  # pragma: no cover - compiled
+@numba.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def _reduce_frames(H, g, C, lam, perm, first, L, S, r, full):  # pragma: no cover - compiled
     """Every frame's envelope factor ``L[t]`` of ``B_t = H[t] + lam diag + floor``
     (:func:`kinskel.rig.newton._block_factor`) and the Schur terms ``S -= (L^-1 C)^T (L^-1 C)``, ``r -=
     (L^-1 C)^T L^-1 g`` summed per frame group (``S`` (groups, 3J, 3J), ``r`` (groups, 3J), zero on
-    entry): ``C^T B^-1 C`` by one forward substitution of all 3J columns at once, row by row."""
+    entry): ``C^T B^-1 C`` by one forward substitution of all 3J columns at once, row by row; without
+    ``full``, only the factors and ``r``."""
     T, P = g.shape
     J3 = C.shape[2]
     groups = S.shape[0]
     for b in numba.prange(groups):
-        Y, y = np.empty((P, J3)), np.empty(P)
+        Y, y, w1, w2, Yt = np.empty((P, J3)), np.empty(P), np.empty(P), np.empty(P), np.empty((J3, P))
         for t in range(b * T // groups, (b + 1) * T // groups):
             scale = 0.0
             for p in range(P):
                 scale = max(scale, H[t, p, p])
             Lt = L[t]
             _block_factor(H[t], lam, 1e-12 * scale, perm, first, Lt)
+            Sb, rb = S[b], r[b]
+            if not full:  # r = -C^T B^-1 g alone
+                _envelope_solve(Lt, g[t], perm, first, w1, w2)
+                for i in range(J3):
+                    v = 0.0
+                    for p in range(P):
+                        v += C[t, p, i] * w2[p]
+                    rb[i] -= v
+                continue
             for i in range(P):  # Y = L^-1 C[perm], y = L^-1 g[perm]
                 Yi, Li = Y[i], Lt[i]
-                Yi[:] = C[t, perm[i]]
                 v = g[t, perm[i]]
+                for q in range(3 * first[i // 3], i):
+                    v -= Li[q] * y[q]
+                y[i] = v / Li[i]
+                Yi[:] = C[t, perm[i]]
                 for q in range(3 * first[i // 3], i):
                     w = Li[q]
                     if w != 0.0:
                         Yq = Y[q]
                         for j in range(J3):
                             Yi[j] -= w * Yq[j]
-                        v -= w * y[q]
                 inv = 1.0 / Li[i]
                 for j in range(J3):
                     Yi[j] *= inv
-                y[i] = v * inv
-            Sb, rb = S[b], r[b]
-            for p in range(P):
-                Yp = Y[p]
-                for i in range(J3):
-                    u = Yp[i]
-                    if u == 0.0:
-                        continue
-                    rb[i] -= u * y[p]
-                    for j in range(i, J3):
-                        Sb[i, j] -= u * Yp[j]
+            for i in range(J3):  # Y^T Y by rows of Y^T: dot products in SIMD lanes
+                for p in range(P):
+                    Yt[i, p] = Y[p, i]
+            for i in range(J3):
+                Yi = Yt[i]
+                v = 0.0
+                for p in range(P):
+                    v += Yi[p] * y[p]
+                rb[i] -= v
+                for j in range(i, J3):
+                    Yj = Yt[j]
+                    v = 0.0
+                    for p in range(P):
+                        v += Yi[p] * Yj[p]
+                    Sb[i, j] -= v
     for b in range(groups):  # the lower half mirrored
         for i in range(J3):
             for j in range(i):
