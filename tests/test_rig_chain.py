@@ -90,6 +90,50 @@ def test_chain_refit_lowers_the_objective_and_keeps_a_true_chain(solver):
     assert after < 1e-6 * before and np.isclose(objective.sum(), after, rtol=1e-6, atol=1e-9)
 
 
+def test_joint_step_moves_rotations_and_pivots_together_and_keeps_a_true_chain():
+    """On a snake made by a true chain, from turned bones and pivots moved off their joints: every joint
+    step (:func:`kinskel.rig.joint.joint_chain`) lowers the objective and returns a true chain about its
+    new pivots, a reduced matrix kept from an earlier step still descends, a few steps recover the
+    animation, and a step then rotation steps (as the chain fit does) gain more than rotation steps then a
+    pivot fit."""
+    from kinskel.rig import chain, joint, newton
+    from kinskel.rig.motion import skinning_moments, track_rows
+
+    snake = generate("snake", faces=1500, frames=5, seed=3)
+    rest, idx, w, true = snake.rest_vertices, snake.skin_indices, snake.skin_weights, snake.transforms
+    parents = np.asarray(snake.joint_parents)
+    order = np.argsort([_depth(parents, j) for j in range(len(parents))], kind="stable")
+    pivots = np.zeros((len(parents), 3))
+    for j in np.flatnonzero(parents >= 0):  # a point of every joint's axis: M_j p = M_parent p
+        turn = (true[:, j, :3, :3] - true[:, parents[j], :3, :3]).reshape(-1, 3)
+        gap = (true[:, parents[j], :3, 3] - true[:, j, :3, 3]).ravel()
+        pivots[j] = np.linalg.lstsq(turn, gap, rcond=None)[0]
+    K, T = len(parents), snake.n_frames
+    moments = skinning_moments(rest, track_rows(snake.vertices), idx, w, K)
+    none = (np.zeros((K, 4, 4)), np.zeros((K, T, 3, 4)))
+    sums = (len(rest), snake.vertices.sum(axis=1), np.einsum("tni,tni->t", snake.vertices, snake.vertices))
+    moved = pivots + np.where((parents >= 0)[:, None], 0.02 * diagonal(snake.vertices), 0.0)
+    shaken = true.copy()
+    shaken[1:, :, :3, :3] = Rotation.from_rotvec(np.full((K, 3), 0.05)).as_matrix() @ true[1:, :, :3, :3]
+    shaken = chain.chain_transforms(shaken, parents, order, moved)
+    before = np.sum((kr.skin(rest, idx, w, shaken) - snake.vertices) ** 2)
+    rotated, _ = newton.newton_chain(shaken, moments, none, parents, order, moved, sums, steps=3)
+    _, alternated = chain.refit_pivots(rotated, moments, parents, order, moved, len(rest))
+    alternation = np.sum((kr.skin(rest, idx, w, alternated) - snake.vertices) ** 2)
+    fitted, fitted_pivots, schur = shaken, moved, None
+    history = [before]
+    for step in range(6):
+        fitted, fitted_pivots, objective, schur = joint.joint_chain(fitted, moments, none, parents, order, fitted_pivots,
+                                                                    sums, ridge=1e-8, schur=schur if step else None)
+        history.append(np.sum((kr.skin(rest, idx, w, fitted) - snake.vertices) ** 2))
+        np.testing.assert_allclose(chain.chain_transforms(fitted, parents, order, fitted_pivots), fitted, atol=1e-9)
+        assert np.isclose(objective.sum(), history[-1], rtol=1e-6, atol=1e-9)
+    assert np.all(np.diff(history) <= 0) and history[-1] < 1e-5 * before
+    first = joint.joint_chain(shaken, moments, none, parents, order, moved, sums)
+    then, _ = newton.newton_chain(first[0], moments, none, parents, order, first[1], sums, steps=3)
+    assert np.sum((kr.skin(rest, idx, w, then) - snake.vertices) ** 2) < 0.5 * alternation
+
+
 def test_gauss_newton_system_is_the_skinned_vertices_own_and_its_solve_exact():
     """On a branching tree with bones that share vertices across branches, the gradient and Gauss-Newton
     matrix that :mod:`kinskel.rig.newton` sums over subtrees equal those of the skinned vertices

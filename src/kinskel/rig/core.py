@@ -260,16 +260,16 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, 30 for the chain, which stops earlier, after at least :data:`MIN_ROUNDS`, when a
-        round lowers the skinning error by less than ``tolerance``, relative). Free bones: a rigid
-        Gauss-Seidel pass over the bones against the skinning objective under the fitted weights; the
-        chain: its rotations and pivots
-        (:mod:`kinskel.rig.chain`); with helper bones the chain's second fit runs :data:`HELPER_ROUNDS`
+        for free bones, :data:`CHAIN_ROUNDS` for the chain, which stops earlier, after at least
+        :data:`MIN_ROUNDS`, when a round lowers the skinning error by less than ``tolerance``, relative).
+        Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
+        fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
+        then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs :data:`HELPER_ROUNDS`
         rounds, all of them. 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
-        Gauss-Newton steps per frame and update (default 3; a frame stops earlier when a step gains
-        nothing), at a cost independent of the number of vertices.
+        rotation steps per frame and update after the joint step (default 3; a frame stops earlier when
+        a step gains nothing), at a cost independent of the number of vertices.
     tolerance : float
         The chain fit's convergence test (see ``iterations``).
     smoothing : int

@@ -31,8 +31,15 @@ from .newton import (_apply_step, _block_factor, _normal_equations, _objectives,
 __all__ = ["joint_chain"]
 
 RIDGE_FLOOR = 8e-4
+"""The least pull of the pivots toward where they are, in units of ``n`` (the ridge is ``n max(ridge T,
+RIDGE_FLOOR)``): a few poses determine a pivot poorly, and a pivot free to move with them traded its
+bones' turns for a lower residual (the generated quadruped of 8 frames at ``ridge`` 1e-5 alone: its
+bones' local rotations 2.51 deg off the truth on average, 25 deg at worst, against 1.97 and 19 with the
+alternating fits; with the floor 1.96 and 19.5). Animations of 80 frames or more do not reach it."""
+
 STEP_SCALES = (1.0, 0.5, 0.25)
-"""The fractions of a step tried, in turn, before the damping grows."""
+"""The fractions of a step tried, in turn, before the damping grows (a shorter step costs one objective,
+a larger damping new factors of every frame)."""
 
 JOINT_GROUPS = 16
 """Frame groups run in parallel, each with its own workspace and partial sums (summed in group order:
@@ -51,6 +58,7 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     moments, anchor, parents, order, frame_sums : as for :func:`kinskel.rig.newton.newton_chain`
     pivots : (K, 3) rest pivots
     ridge : the pivots' pull toward where they are, as for :func:`kinskel.rig.chain.refit_pivots`
+        (default :data:`~kinskel.rig.chain.PIVOT_RIDGE`), at least :data:`RIDGE_FLOOR`
     tries : most damping increases before the step is given up (the motion is then returned as it was)
     schur : (3J, 3J), optional, the pivots' reduced matrix of an earlier call (a previous weight update's,
         which changes little from one to the next) used instead of forming it (the step's dearest part,
