@@ -123,8 +123,8 @@ def test_joint_step_moves_rotations_and_pivots_together_and_keeps_a_true_chain()
     fitted, fitted_pivots, schur = shaken, moved, None
     history = [before]
     for step in range(6):
-        fitted, fitted_pivots, objective, schur = joint.joint_chain(fitted, moments, none, parents, order, fitted_pivots,
-                                                                    sums, ridge=1e-8, schur=schur if step else None)
+        fitted, fitted_pivots, objective, schur = joint.joint_chain(
+            fitted, moments, none, parents, order, fitted_pivots, sums, ridge=1e-8, schur=schur if step else None)
         history.append(np.sum((kr.skin(rest, idx, w, fitted) - snake.vertices) ** 2))
         np.testing.assert_allclose(chain.chain_transforms(fitted, parents, order, fitted_pivots), fitted, atol=1e-9)
         assert np.isclose(objective.sum(), history[-1], rtol=1e-6, atol=1e-9)

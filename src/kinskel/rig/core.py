@@ -264,8 +264,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         :data:`MIN_ROUNDS`, when a round lowers the skinning error by less than ``tolerance``, relative).
         Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
         fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
-        then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs :data:`HELPER_ROUNDS`
-        rounds, all of them. 0: the segments' own rigid fits and one weight fit.
+        then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs
+        :data:`HELPER_ROUNDS` rounds, all of them. 0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
         rotation steps per frame and update after the joint step (default 3; a frame stops earlier when
@@ -536,7 +536,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     previous, schur = np.inf, None
-    for round_ in range(max(iterations, 1)):  # alternate: chain motion (rotations, pivots) under the weights, then weights
+    for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
         if round_ % SCHUR_REFRESH == 0:
             schur = None
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,

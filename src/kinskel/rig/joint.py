@@ -25,8 +25,8 @@ import numba
 import numpy as np
 
 from .chain import PIVOT_RIDGE, _cholesky_solve, chain_transforms
-from .newton import (_apply_step, _block_factor, _normal_equations, _objectives, _pivot_positions, _structure,
-                     anchored_moments)
+from .newton import (_apply_step, _block_factor, _envelope_solve, _normal_equations, _objectives, _pivot_positions,
+                     _structure, anchored_moments)
 
 __all__ = ["joint_chain"]
 
@@ -282,21 +282,3 @@ def _frame_turns(L, g, C, dp, perm, first, theta):  # pragma: no cover - compile
             rhs[p] = v
         _envelope_solve(L[t], rhs, perm, first, work, theta[t])
 
-
-@numba.njit(cache=True, nogil=True)
-def _envelope_solve(L, rhs, perm, first, work, out):  # pragma: no cover - compiled
-    """``out = (L L^T)^-1 rhs`` in the original order, ``L`` (P, P) the permuted envelope factor of
-    :func:`kinskel.rig.newton._block_factor`; ``work`` (P,) scratch."""
-    P = len(rhs)
-    for i in range(P):
-        Li, v = L[i], rhs[perm[i]]
-        for q in range(3 * first[i // 3], i):
-            v -= Li[q] * work[q]
-        work[i] = v / Li[i]
-    for i in range(P - 1, -1, -1):
-        Li = L[i]
-        work[i] /= Li[i]
-        for q in range(3 * first[i // 3], i):
-            work[q] -= Li[q] * work[i]
-    for i in range(P):
-        out[perm[i]] = work[i]

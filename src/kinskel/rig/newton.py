@@ -408,21 +408,30 @@ def _damped_solve(H, g, lam, floor, perm, first, L):  # pragma: no cover - compi
     workspace) and two substitutions in its envelope."""
     P = len(g)
     _block_factor(H, lam, floor, perm, first, L)
-    x = np.empty(P)
+    theta = np.empty(P)
+    _envelope_solve(L, g, perm, first, np.empty(P), theta)
     for i in range(P):
-        Li, v = L[i], g[perm[i]]
+        theta[i] *= -0.5
+    return theta
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _envelope_solve(L, rhs, perm, first, work, out):  # pragma: no cover - compiled
+    """``out = (L L^T)^-1 rhs`` (P,) in the original order, ``L`` (P, P) the envelope factor of
+    :func:`_block_factor` in the order ``perm``: two substitutions in its envelope; ``work`` (P,) scratch."""
+    P = len(rhs)
+    for i in range(P):
+        Li, v = L[i], rhs[perm[i]]
         for q in range(3 * first[i // 3], i):
-            v -= Li[q] * x[q]
-        x[i] = v / Li[i]
+            v -= Li[q] * work[q]
+        work[i] = v / Li[i]
     for i in range(P - 1, -1, -1):
         Li = L[i]
-        x[i] /= Li[i]
+        work[i] /= Li[i]
         for q in range(3 * first[i // 3], i):
-            x[q] -= Li[q] * x[i]
-    theta = np.empty(P)
+            work[q] -= Li[q] * work[i]
     for i in range(P):
-        theta[perm[i]] = -0.5 * x[i]
-    return theta
+        out[perm[i]] = work[i]
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
