@@ -46,7 +46,9 @@ OVER_RELAXATION = 0.7
 0.7 (w - w_old)`` where a vertex keeps its bones; :func:`kinskel.rig.weights.rechosen_weights`). From
 the first round, the rounds to the RMS that 30 plain rounds reach: Horse 23, samba 25, crane 23,
 CesiumMan 25 (the Cat's 10 poses gained nothing); 1.0 converged no faster, 1.5 diverged (samba 0.67%
-RMS after 30). With :data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse, samba and crane stop
+RMS after 30). Measured with the alternating rotation and pivot fits (before :mod:`kinskel.rig.joint`;
+with the joint steps, 1.0 and 16 rounds were no faster than 0.7 and 18 under load, and the Cat 1.5% worse):
+with :data:`MIN_ROUNDS` 22 and a tolerance of 0.6%, the Horse, samba and crane stop
 after 23 rounds (RMS +0.5%, -0.2%, +0.2% against 30 plain rounds, in 19-25% less CPU time) while the
 Cat and CesiumMan, which still gain 0.7-1% a round, go on to 30 (RMS -1.3% and -2.9%); the generated
 quadruped stops after 24 (its bones' rotations 0.67 deg off the truth on average, 10.9 at worst,
