@@ -164,3 +164,13 @@ def test_level_segments_on_one_triangle():
 def test_face_labels_take_the_majority_of_corners():
     labels = np.array([0, 1, 1, 2])
     assert face_labels(labels, np.array([[0, 1, 2], [0, 1, 3], [3, 3, 0]])).tolist() == [1, 0, 3 - 1]
+
+
+def test_sorted_unique_is_numpys_unique():
+    from kinskel.geometry import sorted_unique
+
+    rng = np.random.default_rng(3)
+    for values in (rng.integers(-5, 40, 300), rng.integers(0, 3, (7, 4)), np.zeros(0, dtype=np.int64),
+                   rng.normal(size=50).round(1), np.array([0.0, -0.0, 1.5, 1.5, -2.0])):
+        got, want = sorted_unique(values), np.unique(values)
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()

@@ -46,7 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
+from .geometry import _unique_inverse, components, kabsch_trace, row_norms, sorted_quantiles, sorted_unique
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
                      rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
@@ -390,7 +390,7 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
             return False
         floors.append(weighted_quantile(ctx.deviation[away], 0.1,
                                         None if ctx.weights is None else ctx.weights[away]))
-    ends = np.unique(ctx.edges[middle])
+    ends = sorted_unique(ctx.edges[middle])
     degree = np.bincount(ctx.edges.ravel(), minlength=len(ctx.motion))[ends]
     others = set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id}
     if others or (degree[~ctx.motion[ends]] != 2).any():
@@ -564,7 +564,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
+    levels = sorted_unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -620,7 +620,7 @@ def _border(part: np.ndarray, other: np.ndarray, mesh_edges: np.ndarray, n: int)
     label[part], label[other] = 1, 2
     a, b = label[mesh_edges[:, 0]], label[mesh_edges[:, 1]]
     cross = (a * b) == 2
-    return np.unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
+    return sorted_unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
 
 
 _HIDDEN_LEVELS = np.linspace(0.02, 0.98, 49)
@@ -698,7 +698,7 @@ def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: 
     """The contour on the arcs of the side's edges ``side`` (between each edge's nodes, none already
     a boundary) whose barycenter (frame 0) is nearest ``joint``; None when there is none."""
     ids = np.concatenate([_edge_contours(ctx, int(e)) for e in side])
-    ids = np.array([c for c in np.unique(ids) if int(c) not in taken], dtype=np.int64)
+    ids = np.array([c for c in sorted_unique(ids) if int(c) not in taken], dtype=np.int64)
     if len(ids) == 0:
         return None
     known = ctx.shared.rest_centres  # each contour's barycenter in frame 0, computed once
@@ -850,15 +850,15 @@ def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans, weights: np.ndarray | N
     Each distinct span is fitted once (a cut's window often ends where another cut's part does): a
     span's error is a function of its own sums alone, whatever else the batch holds."""
     bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
-    cuts = np.unique(np.concatenate([[0]] + bounds))
+    cuts = sorted_unique(np.concatenate([[0]] + bounds))
     stats = _kabsch_prefix(P, Q, cuts, weights)
     heads = [span for span in spans if not isinstance(span, tuple)]
     pairs = [span for span in spans if isinstance(span, tuple)]
-    head_ends, head_of = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads] or [[0]]),
-                                   return_inverse=True)
+    head_ends, head_of = _unique_inverse(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads]
+                                                        or [[0]]))
     width = int(cuts[-1]) + 1  # a pair (end, start) as one key
-    pair_keys, pair_of = np.unique(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
-                                                   for e, b in pairs] or [[0]]), return_inverse=True)
+    pair_keys, pair_of = _unique_inverse(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
+                                                         for e, b in pairs] or [[0]]))
     head_index = np.searchsorted(cuts, head_ends)
     end, begin = (np.searchsorted(cuts, x) for x in np.divmod(pair_keys, width))
     picked = [[x[head_index] for x in stats], [x[end] - x[begin] for x in stats]]
@@ -938,7 +938,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
 
     def order(bounds):
-        bounds = np.unique(np.asarray(bounds, dtype=np.int64))
+        bounds = sorted_unique(np.asarray(bounds, dtype=np.int64))
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
     motions: dict = {}  # of the last build: node id -> the sides' motions of its segments' joint fit

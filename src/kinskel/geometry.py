@@ -21,7 +21,7 @@ __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops",
            "row_norms", "sorted_quantiles",
            "point_major",
            "translation_matrices",
-           "linear_blend_skinning", "ContourSet", "level_segments", "face_labels"]
+           "linear_blend_skinning", "ContourSet", "level_segments", "face_labels", "sorted_unique"]
 
 FRAME_BLOCK = 256  # frames per block when contours are measured in every frame
 
@@ -48,6 +48,17 @@ def mesh_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = max(int(faces.max(initial=-1)) + 1, 1)
     keys, inverse = _unique_inverse(np.minimum(start, end) * n + np.maximum(start, end))
     return np.stack(np.divmod(keys, n), axis=1), inverse.reshape(-1, 3)
+
+
+def sorted_unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique(values)`` of integers, or of floats without NaN, by one sort: numpy 2's own (a hash
+    table of the values, then a sort of those found) costs 1.5-4x more on the tens to hundreds of
+    values of the joint stage's many calls."""
+    ordered = np.sort(np.ravel(values))
+    keep = np.empty(len(ordered), dtype=bool)
+    keep[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+    return ordered[keep]
 
 
 def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +116,7 @@ def _small_components(edges: np.ndarray, n_vertices: int) -> tuple[int, np.ndarr
         if ra != rb:
             root[max(ra, rb)] = min(ra, rb)
     lowest = np.array([find(v) for v in range(n_vertices)], dtype=np.int64)
-    ids, label = np.unique(lowest, return_inverse=True)
+    ids, label = _unique_inverse(lowest)
     return len(ids), label.astype(np.int32)
 
 

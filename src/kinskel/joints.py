@@ -25,7 +25,7 @@ import functools
 import numpy as np
 
 from ._fits import batches, kabsch_rotations
-from .geometry import _cross, components, kabsch_sums, point_major, row_norms
+from .geometry import _cross, components, kabsch_sums, point_major, row_norms, sorted_unique
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
            "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
@@ -732,7 +732,7 @@ class Chords:
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
         around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
-        keys = np.unique(self._key(around[inside]))
+        keys = sorted_unique(self._key(around[inside]))
         faces = self._cube_face[_runs(np.searchsorted(self._cube_keys, keys),
                                       np.searchsorted(self._cube_keys, keys, side="right"))]
         # each hashed face is in one cube: no face twice
