@@ -490,32 +490,32 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
     ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
-    mesh_edges = surface.edges
     searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
-    piece = _rigid_pieces(ctx.edges, ctx.motion)
-    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
-        contour = int(boundaries[k])
+    searches = _hidden_searches(ctx, skeleton, boundaries, noise_z)
+    # the nodes' first sides searched at once, their fits in common batches (a side's answer is its
+    # own whatever the others), then the second sides of those whose first found nothing; the loop
+    # below searches any other side it reaches (a first side's part whose cut it cannot place)
+    for first in (True, False):
+        pending = {}
+        for _, _, _, per_side in searches:  # a loop over the few motion nodes
+            key, args = per_side[0 if first else 1]
+            if key not in searched and (first or searched[per_side[0][0]] is None):
+                pending[key] = _hidden_part(ctx, *args, surface.edges, noise_z)
+        searched.update(_fitted_together(ctx.fits, pending))
+    for node, contour, sides, per_side in searches:  # a loop over the few motion nodes
         centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
-        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
-        if len(sides) != 2:
-            continue
-        for s, (edge, side) in enumerate(sides):
-            # the part's own width (its edge's contours), not that of the node's contour, which
-            # near a junction encircles the body too
-            width = _edge_radius(ctx, edge) or ctx.radius[contour]
-            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
-            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+        for s, (key, args) in enumerate(per_side):
             if key not in searched:
-                searched[key] = _hidden_part(ctx, members, centre, node.positions[0], width, mesh_edges,
-                                             noise_z)
+                searched.update(_fitted_together(ctx.fits, {key: _hidden_part(ctx, *args, surface.edges,
+                                                                              noise_z)}))
             found = searched[key]
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
             other = _side_fit(ctx, sides[1 - s][1], centre, ctx.radius[contour])
-            cut = _nearest_contour(ctx, side, joint, taken)
+            cut = _nearest_contour(ctx, sides[s][1], joint, taken)
             if cut is None or other is None:
                 continue
             new[cut] = (RT, tT, RH, tH)
@@ -523,6 +523,52 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             taken.add(cut)
             break  # one hidden part per node and round
     return new, changed
+
+
+def _hidden_searches(ctx: _Context, skeleton, boundaries: np.ndarray, noise_z: float) -> list:
+    """For every motion node with two sides: ``(node, its contour, its sides, [(key, args), ...])``,
+    per side the key of its search in ``ctx.shared.searched`` and the first arguments of
+    :func:`_hidden_part` (members, centre, barycenter, width)."""
+    piece = _rigid_pieces(ctx.edges, ctx.motion)
+    searches = []
+    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
+        contour = int(boundaries[k])
+        centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
+        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
+        if len(sides) != 2:
+            continue
+        per_side = []
+        for edge, side in sides:
+            # the part's own width (its edge's contours), not that of the node's contour, which
+            # near a junction encircles the body too
+            width = _edge_radius(ctx, edge) or ctx.radius[contour]
+            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+            per_side.append((key, (members, centre, node.positions[0], width)))
+        searches.append((node, contour, sides, per_side))
+    return searches
+
+
+def _fitted_together(fits: RigidFits, searches: dict) -> dict:
+    """The answers of the generators ``searches`` (key -> generator) that yield the point sets they
+    need fitted (with their noise) before they go on, and return their answer: run in step, each
+    round's point sets of all of them fitted in one call (:meth:`RigidFits.prefetch`), so a few
+    batches of rotations for all the searches rather than a few for each."""
+    done, waiting = {}, {}
+
+    def advance(key):
+        try:
+            waiting[key] = next(searches[key])
+        except StopIteration as stop:
+            done[key] = stop.value
+    for key in searches:  # a loop over the searches
+        advance(key)
+    while waiting:  # a loop over the rounds of fits (three at most)
+        fits.prefetch([index for need in waiting.values() for index in need], with_noise=True)
+        current, waiting = list(waiting), {}
+        for key in current:
+            advance(key)
+    return done
 
 
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
@@ -581,7 +627,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
-    ctx.fits.prefetch([part, rest_of_side], with_noise=True)  # both in one batch
+    yield [part, rest_of_side]  # both fitted, with the other searches' (:func:`_fitted_together`)
     RH, tH, nH = ctx.fits.motions(part, with_noise=True)
     RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
@@ -596,7 +642,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
-        ctx.fits.prefetch([part, rest_of_side], with_noise=True)
+        yield [part, rest_of_side]
         RH, tH, nH = ctx.fits.motions(part, with_noise=True)
         RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
