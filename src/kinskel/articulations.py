@@ -46,7 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from .geometry import components, kabsch_trace, row_norms, sorted_quantiles
+from .geometry import _unique_inverse, components, kabsch_trace, row_norms, sorted_quantiles, sorted_unique
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
                      rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
@@ -390,7 +390,7 @@ def _one_bend(ctx, node_i, node_j, centre_i, centre_j, rho_i: float, rho_j: floa
             return False
         floors.append(weighted_quantile(ctx.deviation[away], 0.1,
                                         None if ctx.weights is None else ctx.weights[away]))
-    ends = np.unique(ctx.edges[middle])
+    ends = sorted_unique(ctx.edges[middle])
     degree = np.bincount(ctx.edges.ravel(), minlength=len(ctx.motion))[ends]
     others = set(ends[ctx.motion[ends]].tolist()) != {node_i.id, node_j.id}
     if others or (degree[~ctx.motion[ends]] != 2).any():
@@ -490,32 +490,32 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
     ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
-    mesh_edges = surface.edges
     searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
-    piece = _rigid_pieces(ctx.edges, ctx.motion)
-    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
-        contour = int(boundaries[k])
+    searches = _hidden_searches(ctx, skeleton, boundaries, noise_z)
+    # the nodes' first sides searched at once, their fits in common batches (a side's answer is its
+    # own whatever the others), then the second sides of those whose first found nothing; the loop
+    # below searches any other side it reaches (a first side's part whose cut it cannot place)
+    for first in (True, False):
+        pending = {}
+        for _, _, _, per_side in searches:  # a loop over the few motion nodes
+            key, args = per_side[0 if first else 1]
+            if key not in searched and (first or searched[per_side[0][0]] is None):
+                pending[key] = _hidden_part(ctx, *args, surface.edges, noise_z)
+        searched.update(_fitted_together(ctx.fits, pending))
+    for node, contour, sides, per_side in searches:  # a loop over the few motion nodes
         centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
-        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
-        if len(sides) != 2:
-            continue
-        for s, (edge, side) in enumerate(sides):
-            # the part's own width (its edge's contours), not that of the node's contour, which
-            # near a junction encircles the body too
-            width = _edge_radius(ctx, edge) or ctx.radius[contour]
-            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
-            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+        for s, (key, args) in enumerate(per_side):
             if key not in searched:
-                searched[key] = _hidden_part(ctx, members, centre, node.positions[0], width, mesh_edges,
-                                             noise_z)
+                searched.update(_fitted_together(ctx.fits, {key: _hidden_part(ctx, *args, surface.edges,
+                                                                              noise_z)}))
             found = searched[key]
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
             other = _side_fit(ctx, sides[1 - s][1], centre, ctx.radius[contour])
-            cut = _nearest_contour(ctx, side, joint, taken)
+            cut = _nearest_contour(ctx, sides[s][1], joint, taken)
             if cut is None or other is None:
                 continue
             new[cut] = (RT, tT, RH, tH)
@@ -523,6 +523,52 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             taken.add(cut)
             break  # one hidden part per node and round
     return new, changed
+
+
+def _hidden_searches(ctx: _Context, skeleton, boundaries: np.ndarray, noise_z: float) -> list:
+    """For every motion node with two sides: ``(node, its contour, its sides, [(key, args), ...])``,
+    per side the key of its search in ``ctx.shared.searched`` and the first arguments of
+    :func:`_hidden_part` (members, centre, barycenter, width)."""
+    piece = _rigid_pieces(ctx.edges, ctx.motion)
+    searches = []
+    for k, node in enumerate(skeleton.motion_nodes):  # a loop over the few motion nodes
+        contour = int(boundaries[k])
+        centre = (node.joint_positions if node.joint_positions is not None else node.positions)[0]
+        sides = _sides(ctx.edges, ctx.motion, node.id, piece)
+        if len(sides) != 2:
+            continue
+        per_side = []
+        for edge, side in sides:
+            # the part's own width (its edge's contours), not that of the node's contour, which
+            # near a junction encircles the body too
+            width = _edge_radius(ctx, edge) or ctx.radius[contour]
+            members = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+            key = (members.tobytes(), centre.tobytes(), node.positions[0].tobytes(), width, noise_z)
+            per_side.append((key, (members, centre, node.positions[0], width)))
+        searches.append((node, contour, sides, per_side))
+    return searches
+
+
+def _fitted_together(fits: RigidFits, searches: dict) -> dict:
+    """The answers of the generators ``searches`` (key -> generator) that yield the point sets they
+    need fitted (with their noise) before they go on, and return their answer: run in step, each
+    round's point sets of all of them fitted in one call (:meth:`RigidFits.prefetch`), so a few
+    batches of rotations for all the searches rather than a few for each."""
+    done, waiting = {}, {}
+
+    def advance(key):
+        try:
+            waiting[key] = next(searches[key])
+        except StopIteration as stop:
+            done[key] = stop.value
+    for key in searches:  # a loop over the searches
+        advance(key)
+    while waiting:  # a loop over the rounds of fits (three at most)
+        fits.prefetch([index for need in waiting.values() for index in need], with_noise=True)
+        current, waiting = list(waiting), {}
+        for key in current:
+            advance(key)
+    return done
 
 
 def _side_fit(ctx: _Context, side: np.ndarray, centre: np.ndarray, rho: float):
@@ -564,7 +610,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     members, distance = members[order], distance[order]
     # each cut at distance d is judged on a window of the side as deep again beyond it (d to 2d): a
     # part near the node against its own surroundings, not against the far end of a torso
-    levels = np.unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
+    levels = sorted_unique(sorted_quantiles(distance, _HIDDEN_LEVELS))  # distance is sorted
     below, above = np.searchsorted(distance, levels), np.searchsorted(distance, 2.0 * levels)
     ok = (below >= ctx.min_points) & (above - below >= ctx.min_points) & (levels >= _MIN_PART * rho)
     if not ok.any():
@@ -581,7 +627,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
         return None
     part, rest_of_side = members[:below[best]], members[below[best]:above[best]]
-    ctx.fits.prefetch([part, rest_of_side], with_noise=True)  # both in one batch
+    yield [part, rest_of_side]  # both fitted, with the other searches' (:func:`_fitted_together`)
     RH, tH, nH = ctx.fits.motions(part, with_noise=True)
     RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < ctx.min_angle:
@@ -596,7 +642,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, centre: np.ndarray, barycen
         if closer.sum() < ctx.min_points or (~closer).sum() < ctx.min_points:
             return None
         part, rest_of_side = window[closer], window[~closer]
-        ctx.fits.prefetch([part, rest_of_side], with_noise=True)
+        yield [part, rest_of_side]
         RH, tH, nH = ctx.fits.motions(part, with_noise=True)
         RT, tT, nT = ctx.fits.motions(rest_of_side, with_noise=True)
     if rotation_range(RT, RH) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(nH, nT))):
@@ -620,7 +666,7 @@ def _border(part: np.ndarray, other: np.ndarray, mesh_edges: np.ndarray, n: int)
     label[part], label[other] = 1, 2
     a, b = label[mesh_edges[:, 0]], label[mesh_edges[:, 1]]
     cross = (a * b) == 2
-    return np.unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
+    return sorted_unique(np.where(a[cross] == 1, mesh_edges[cross, 0], mesh_edges[cross, 1]))
 
 
 _HIDDEN_LEVELS = np.linspace(0.02, 0.98, 49)
@@ -698,7 +744,7 @@ def _nearest_contour(ctx: _Context, side: np.ndarray, joint: np.ndarray, taken: 
     """The contour on the arcs of the side's edges ``side`` (between each edge's nodes, none already
     a boundary) whose barycenter (frame 0) is nearest ``joint``; None when there is none."""
     ids = np.concatenate([_edge_contours(ctx, int(e)) for e in side])
-    ids = np.array([c for c in np.unique(ids) if int(c) not in taken], dtype=np.int64)
+    ids = np.array([c for c in sorted_unique(ids) if int(c) not in taken], dtype=np.int64)
     if len(ids) == 0:
         return None
     known = ctx.shared.rest_centres  # each contour's barycenter in frame 0, computed once
@@ -850,15 +896,15 @@ def _kabsch_errors(P: np.ndarray, Q: np.ndarray, *spans, weights: np.ndarray | N
     Each distinct span is fitted once (a cut's window often ends where another cut's part does): a
     span's error is a function of its own sums alone, whatever else the batch holds."""
     bounds = [np.asarray(b, dtype=np.int64) for span in spans for b in (span if isinstance(span, tuple) else (span,))]
-    cuts = np.unique(np.concatenate([[0]] + bounds))
+    cuts = sorted_unique(np.concatenate([[0]] + bounds))
     stats = _kabsch_prefix(P, Q, cuts, weights)
     heads = [span for span in spans if not isinstance(span, tuple)]
     pairs = [span for span in spans if isinstance(span, tuple)]
-    head_ends, head_of = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads] or [[0]]),
-                                   return_inverse=True)
+    head_ends, head_of = _unique_inverse(np.concatenate([np.asarray(h, dtype=np.int64) for h in heads]
+                                                        or [[0]]))
     width = int(cuts[-1]) + 1  # a pair (end, start) as one key
-    pair_keys, pair_of = np.unique(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
-                                                   for e, b in pairs] or [[0]]), return_inverse=True)
+    pair_keys, pair_of = _unique_inverse(np.concatenate([np.asarray(e, dtype=np.int64) * width + b
+                                                         for e, b in pairs] or [[0]]))
     head_index = np.searchsorted(cuts, head_ends)
     end, begin = (np.searchsorted(cuts, x) for x in np.divmod(pair_keys, width))
     picked = [[x[head_index] for x in stats], [x[end] - x[begin] for x in stats]]
@@ -938,7 +984,7 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
 
     def order(bounds):
-        bounds = np.unique(np.asarray(bounds, dtype=np.int64))
+        bounds = sorted_unique(np.asarray(bounds, dtype=np.int64))
         return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
 
     motions: dict = {}  # of the last build: node id -> the sides' motions of its segments' joint fit
