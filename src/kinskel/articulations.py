@@ -21,7 +21,9 @@ articulation *is*: **two parts that each move rigidly, but not together**.
    from prefix sums over the points in order of f, O(n + C T) per segment.
 3. **Verification** (:func:`articulations`). Every motion node must separate two parts whose rotation
    varies by at least ``min_angle`` (the angle by which ``kinskel evaluate`` defines an articulation)
-   and by :data:`NOISE_Z` standard errors of the fits; others are dropped.
+   and by :data:`NOISE_Z` standard errors of the fits, measured near the node or, failing that, on its
+   whole sides (:func:`_sides_turn`: a thin part has few rigid vertices near a joint); others are
+   dropped.
 4. **One node per joint** (:func:`doubled_pairs`). Two motion nodes that bound the same rigid part with
    joint centres closer than a contour radius are merged; so are two nodes of one limb closer than a
    contour's diameter when the part between them has no rigid vertex (a wide blend read twice).
@@ -977,11 +979,11 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
         parts.update(found)
         hidden.update(found)
         skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
-    state = _without_still((skeleton, segments, boundaries), build, order, min_angle)
     record = partial(_state_context, reeb, surface, f, contour_deviation, deviation, min_angle, shared)
+    state = _without_still((skeleton, segments, boundaries), build, order, min_angle, record)
     state, merged = _merge_doubled(state, build, order, record, radius, contour_deviation, parts, motions)
     if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
-        state = _without_still(state, build, order, min_angle)
+        state = _without_still(state, build, order, min_angle, record)
     # the joints of the final skeleton follow the bones (joints.limb_anchor); the tests and merges above
     # place hinges by the rings of f: with the bones there, two nodes of distinct joints moved to one
     # place and were merged (Cheburashka poses-3 lost 2 of its 4 joints found, CesiumMan 1 of 10)
@@ -1012,21 +1014,70 @@ def _merge_doubled(state, build, order, record, radius, contour_deviation, parts
     return state, merged
 
 
-def _without_still(state, build, order, min_angle: float):
+def _without_still(state, build, order, min_angle: float, record=None):
     """``state`` (skeleton, segments, boundaries) without the motion nodes whose two parts do not turn
     against each other by ``min_angle`` and :data:`NOISE_Z` standard errors of the fits, rebuilt by
-    ``build`` from the boundaries ``order`` sorts."""
+    ``build`` from the boundaries ``order`` sorts. With ``record`` (the tests' record of a state,
+    :func:`_state_context`), a node that turns by ``min_angle`` but not by the standard errors of its
+    joint fit's parts is measured again on its whole sides (:func:`_sides_turn`)."""
     skeleton, segments, boundaries = state
     for _ in range(3):  # dropping a node widens its neighbours' parts: their bends are measured again
         # a node whose two parts could not be fitted (too few rigid vertices either side) shows no
         # turn: nothing says the surface bends there (the junction tests' nodes say so by their parts)
+        nodes = skeleton.motion_nodes
         turns = np.array([node.bend is not None and
                           node.bend >= max(min_angle, NOISE_Z * (node.bend_noise or 0))
-                          for node in skeleton.motion_nodes], dtype=bool)
+                          for node in nodes], dtype=bool)
+        noisy = [k for k in np.flatnonzero(~turns)
+                 if nodes[k].bend is not None and nodes[k].bend >= min_angle]
+        if noisy and record is not None:
+            ctx = record((skeleton, segments, boundaries))
+            turns[noisy] = [_sides_turn(ctx, nodes[k], min_angle) for k in noisy]
         if turns.all():
             break
         skeleton, segments, boundaries = build(order(boundaries[turns]))
     return skeleton, segments, boundaries
+
+
+def _sides_turn(ctx: _Context, node, min_angle: float) -> bool:
+    """Whether the two sides of motion node ``node`` (:func:`_sides`), each fitted on all its rigid
+    vertices outside every bending zone up to the next motion nodes, turn against each other by
+    ``min_angle`` and :data:`NOISE_Z` standard errors.
+
+    The joint fit measures a node's bend on the rigid vertices within a few contour radii of it, which
+    a thin part (a finger, a tail) has few of: under noise their rotation's standard error can exceed
+    a real joint's bend over :data:`NOISE_Z`. The error falls as the square root of the points (and
+    with their spread): a bone's rotation is carried by all of its rigid vertices. A side with an
+    articulation still unfound leaves larger residuals, hence a larger error, not a larger bend. Each
+    side's error is taken about its worst-determined axis (:func:`_thinness`): a long thin side's turn
+    about its own axis is what noise moves most, and a test that only adds nodes must not be the
+    looser one there (tuning seeds 0-79 and 100-199 with noise: 3 joints more, no extra node; without
+    it 3 more and 1 extra, at a static finger joint)."""
+    sides = _sides(ctx.edges, ctx.motion, node.id)
+    if len(sides) != 2:
+        return False
+    uses = []
+    for _, side in sides:
+        use = np.flatnonzero(_members(ctx, side) & ~ctx.bending)
+        if len(use) < ctx.min_points:
+            return False
+        uses.append(rigid_part(use, ctx.deviation, ctx.min_points, ctx.weights))
+    ctx.fits.prefetch(uses, with_noise=True)
+    (R1, _, n1), (R2, _, n2) = (ctx.fits.motions(use, with_noise=True) for use in uses)
+    n1, n2 = (noise * _thinness(ctx.rest[use], None if ctx.weights is None else ctx.weights[use])
+              for noise, use in ((n1, uses[0]), (n2, uses[1])))
+    return rotation_range(R1, R2) >= max(min_angle, NOISE_Z * np.degrees(np.hypot(n1, n2)))
+
+
+def _thinness(points: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """How much worse than :func:`kinskel.joints.rotation_noise` says, a rigid fit of ``points`` (k, 3)
+    (weighted by ``weights`` (k,) if given) determines its rotation about its worst axis (at least 1).
+    That standard error takes the points' whole spread as the lever arm; a turn about an axis moves
+    them by their spread across it, sqrt(lambda_2 + lambda_3) about the long one for the covariance's
+    eigenvalues lambda_1 >= lambda_2 >= lambda_3, and each coordinate carries a third of the residual:
+    the ratio is sqrt(trace / (3 (lambda_2 + lambda_3)))."""
+    values = np.linalg.eigvalsh(np.cov(points.T, aweights=weights))
+    return float(max(1.0, np.sqrt(values.sum() / max(3.0 * (values[0] + values[1]), 1e-300))))
 
 
 def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), anchors=None, motions=None,
