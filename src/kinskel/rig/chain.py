@@ -20,6 +20,13 @@ its segment.
 
 The pivots are fitted with the rotations kept (:func:`refit_pivots`, one linear solve), after each pass;
 the fit starts from the free bones' joint centres (:func:`joint_centres`).
+
+:func:`kinskel.rig.build_rig` no longer alternates these two updates: its chain fit moves every frame's
+rotations and the pivots in one Gauss-Newton step (:func:`kinskel.rig.joint.joint_chain`), then takes
+rotation steps of all the joints of a frame at once (:func:`kinskel.rig.newton.newton_chain`), since the
+bone-by-bone passes and the alternation with the pivots zigzag. :func:`refit_chain` and
+:func:`refit_pivots` stay as the exact single-bone and pivot minimisers that the tests compare those
+steps with; :func:`chain_transforms` and :func:`joint_centres` are what the fit is built from.
 """
 
 from __future__ import annotations
