@@ -186,3 +186,15 @@ def test_a_hinge_at_a_limb_root_follows_the_bone(monkeypatch):
     assert _root_error(animation, "limb1_0") < 2.0
     monkeypatch.setattr(joints, "limb_anchor", lambda *args, **kwargs: None)
     assert _root_error(animation, "limb1_0") > 3.0
+
+
+def test_a_drop_lets_the_tests_see_the_widened_sides():
+    # random creature 111 (tuning seed): limb2_0 turns 103 degrees against the torso at a limb's root;
+    # while the hidden-part test ran, the side of limb2_1's node toward the torso ended at a node next
+    # to the saddle (2 vertices), which the bend test dropped afterwards: the tests run again on the
+    # sides a drop widened
+    animation = synth.generate_random(111)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
+    assert error.get("limb2_0", np.inf) < 1.0, error
+    assert fitted.recall == 1.0 and fitted.precision == 1.0

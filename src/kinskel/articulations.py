@@ -962,10 +962,13 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
        two rigid parts (:func:`split_boundaries`), each with the rigid motions of the two parts it
        separates, from which its joint centre is fitted; repeat ``rounds`` times (a new boundary makes
        new segments);
-    2. drop every motion node whose two parts do not turn against each other by ``min_angle`` (the
+    2. add the rigid parts that no contour separates from a node's side (:func:`hidden_boundaries`);
+    3. drop every motion node whose two parts do not turn against each other by ``min_angle`` (the
        angle that defines an articulation) and by :data:`NOISE_Z` standard errors of the fits, and
-       every node whose parts could not be fitted at all;
-    3. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
+       every node whose parts could not be fitted at all; a drop widens its neighbours' sides and a
+       junction's collars, so 1 and 2 run again on what is left (``rounds`` times at most), and the
+       nodes they add are tested in turn;
+    4. merge doubled nodes (:func:`doubled_pairs`), keeping the one with a joint fit, then the one of
        higher contour deviation; the kept node's joint may take the pair's better fit
        (:func:`_best_fits`).
 
@@ -979,61 +982,103 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     segments : (n,) int64
     boundaries : (B,) int64, the contours of its motion nodes
     """
-    # every round embeds, tests and fits again what the last round left mostly alone
-    shared = _Shared(reeb, surface, f, vertex_piece, weights)
-    radius = shared.radius
-    parts: dict = {}
-    hidden: set = set()  # contours of the nodes of hidden parts: their barycenter is not near their joint
-
-    def order(bounds):
-        bounds = sorted_unique(np.asarray(bounds, dtype=np.int64))
-        return bounds[np.lexsort((reeb.contour_f[bounds], reeb.contour_arc[bounds]))]
-
-    motions: dict = {}  # of the last build: node id -> the sides' motions of its segments' joint fit
-
-    def build(bounds, bones=False):
-        skeleton, segments = shared.embed(bounds)
-        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
-                              chords=shared.chords, memo=shared.fits.centres, bones=bones)  # radii reused below
-        motions.clear()
-        skeleton = refine_joints(skeleton, segments, surface.positions, f, deviation=deviation,
-                                 fits=shared.fits, anchors=anchors, weights=weights, motions=motions)
-        skeleton = _part_fits(skeleton, bounds, parts, radius, hidden, anchors, motions, shared.fits)
-        return skeleton, segments, bounds
-
-    boundaries = order(boundaries)
-    for _ in range(rounds):  # the tests need the segments only: joints are fitted once, after
-        found = junction_boundaries(reeb, boundaries, surface, f, contour_deviation, deviation,
-                                    embedded=shared.embed(boundaries), min_angle=min_angle,
-                                    shared=shared)
-        with_junctions = order(np.union1d(boundaries, list(found)))  # the split test sees them
-        found.update(split_boundaries(reeb, with_junctions, surface, f, deviation, contour_deviation,
-                                      embedded=shared.embed(with_junctions), min_angle=min_angle,
-                                      noise_z=NOISE_Z, shared=shared))
-        found = {c: m for c, m in found.items() if c not in parts and c not in set(boundaries.tolist())}
-        if not found:
+    search = _Search(reeb, surface, f, deviation, contour_deviation, vertex_piece, min_angle, rounds, weights)
+    build, order, record = search.build, search.order, search.record
+    state = search.with_hidden(build(search.with_contours(order(boundaries))))
+    kept = _without_still(state, build, order, min_angle, record)
+    for _ in range(rounds):
+        if len(kept[2]) == len(state[2]):
             break
-        parts.update(found)
-        boundaries = order(np.concatenate([boundaries, list(found)]))
-    skeleton, segments, boundaries = build(boundaries)
-    for _ in range(rounds):  # rigid parts that no contour separates from their side
-        found, changed = hidden_boundaries(reeb, boundaries, surface, f, deviation, contour_deviation,
-                                           (skeleton, segments), min_angle=min_angle, shared=shared)
-        if not found:
+        # a dropped node widens its neighbours' sides: a side or a junction's collar that ended at it
+        # (a spurious node next to a junction) may show a rigid part it was too short to show (tuning
+        # seeds 111 and 70: a limb's root and a wrist, 103 and 53 degrees, missed without this)
+        again = search.with_contours(kept[2])
+        state = search.with_hidden(kept if len(again) == len(kept[2]) else build(again))
+        if len(state[2]) == len(kept[2]):
             break
-        parts.update(changed)
-        parts.update(found)
-        hidden.update(found)
-        skeleton, segments, boundaries = build(order(np.concatenate([boundaries, list(found)])))
-    record = partial(_state_context, reeb, surface, f, contour_deviation, deviation, min_angle, shared)
-    state = _without_still((skeleton, segments, boundaries), build, order, min_angle, record)
-    state, merged = _merge_doubled(state, build, order, record, radius, contour_deviation, parts, motions)
+        kept = _without_still(state, build, order, min_angle, record)
+    state, merged = _merge_doubled(kept, build, order, record, search.shared.radius, contour_deviation,
+                                   search.parts, search.motions)
     if merged:  # a merge widens the kept nodes' neighbours' parts as a drop does
         state = _without_still(state, build, order, min_angle, record)
     # the joints of the final skeleton follow the bones (joints.limb_anchor); the tests and merges above
     # place hinges by the rings of f: with the bones there, two nodes of distinct joints moved to one
     # place and were merged (Cheburashka poses-3 lost 2 of its 4 joints found, CesiumMan 1 of 10)
     return build(state[2], bones=True)
+
+
+class _Search:
+    """The rounds of :func:`articulations` on one surface: what they share (:class:`_Shared`), the
+    parts each added node's test separated (``parts``, contour -> motions), the contours of hidden
+    parts' nodes (``hidden``: their barycenter is not near their joint) and the motions of the last
+    build's joint fits (``motions``, node id -> the sides' motions of its segments' fit). Every round
+    embeds, tests and fits again what the last round left mostly alone."""
+
+    def __init__(self, reeb, surface, f, deviation, contour_deviation, vertex_piece, min_angle: float,
+                 rounds: int, weights=None):
+        self.reeb, self.surface, self.f, self.deviation = reeb, surface, f, deviation
+        self.contour_deviation, self.min_angle, self.rounds = contour_deviation, min_angle, rounds
+        self.weights = weights
+        self.shared = _Shared(reeb, surface, f, vertex_piece, weights)
+        self.parts: dict = {}
+        self.hidden: set = set()
+        self.motions: dict = {}
+        self.record = partial(_state_context, reeb, surface, f, contour_deviation, deviation, min_angle,
+                              self.shared)
+
+    def order(self, bounds) -> np.ndarray:
+        """The contours ``bounds`` without repeats, by arc and then by f."""
+        bounds = sorted_unique(np.asarray(bounds, dtype=np.int64))
+        return bounds[np.lexsort((self.reeb.contour_f[bounds], self.reeb.contour_arc[bounds]))]
+
+    def build(self, bounds, bones: bool = False):
+        """``(skeleton, segments, bounds)``: ``bounds`` embedded, their joints fitted (hinges placed by
+        the bones with ``bones``, else by the rings of f), the tests' parts offered to their nodes."""
+        shared, f, weights = self.shared, self.f, self.weights
+        skeleton, segments = shared.embed(bounds)
+        anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
+                              chords=shared.chords, memo=shared.fits.centres, bones=bones)  # radii reused below
+        self.motions.clear()
+        skeleton = refine_joints(skeleton, segments, self.surface.positions, f, deviation=self.deviation,
+                                 fits=shared.fits, anchors=anchors, weights=weights, motions=self.motions)
+        skeleton = _part_fits(skeleton, bounds, self.parts, shared.radius, self.hidden, anchors, self.motions,
+                              shared.fits)
+        return skeleton, segments, bounds
+
+    def with_contours(self, boundaries) -> np.ndarray:
+        """``boundaries`` with the junction and split tests' new contours (``rounds`` times at most: a
+        new boundary makes new segments); the tests need the segments only, joints are fitted after."""
+        reeb, surface, f, shared, min_angle = self.reeb, self.surface, self.f, self.shared, self.min_angle
+        for _ in range(self.rounds):
+            found = junction_boundaries(reeb, boundaries, surface, f, self.contour_deviation, self.deviation,
+                                        embedded=shared.embed(boundaries), min_angle=min_angle, shared=shared)
+            with_junctions = self.order(np.union1d(boundaries, list(found)))  # the split test sees them
+            found.update(split_boundaries(reeb, with_junctions, surface, f, self.deviation,
+                                          self.contour_deviation, embedded=shared.embed(with_junctions),
+                                          min_angle=min_angle, noise_z=NOISE_Z, shared=shared))
+            taken = set(boundaries.tolist())
+            found = {c: m for c, m in found.items() if c not in self.parts and c not in taken}
+            if not found:
+                break
+            self.parts.update(found)
+            boundaries = self.order(np.concatenate([boundaries, list(found)]))
+        return boundaries
+
+    def with_hidden(self, state):
+        """``state`` (skeleton, segments, boundaries) with the rigid parts that no contour separates
+        from their side (:func:`hidden_boundaries`, ``rounds`` times at most), rebuilt."""
+        skeleton, segments, boundaries = state
+        for _ in range(self.rounds):
+            found, changed = hidden_boundaries(self.reeb, boundaries, self.surface, self.f, self.deviation,
+                                               self.contour_deviation, (skeleton, segments),
+                                               min_angle=self.min_angle, shared=self.shared)
+            if not found:
+                break
+            self.parts.update(changed)
+            self.parts.update(found)
+            self.hidden.update(found)
+            skeleton, segments, boundaries = self.build(self.order(np.concatenate([boundaries, list(found)])))
+        return skeleton, segments, boundaries
 
 
 def _state_context(reeb, surface, f, contour_deviation, deviation, min_angle, shared, state):
