@@ -198,3 +198,13 @@ def test_a_drop_lets_the_tests_see_the_widened_sides():
     error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
     assert error.get("limb2_0", np.inf) < 1.0, error
     assert fitted.recall == 1.0 and fitted.precision == 1.0
+
+
+def test_a_pivot_the_bones_put_outside_is_placed_by_the_rings():
+    # random creature 177 (tuning seed): limb1_0, a hidden part's joint, is a hinge whose bones' anchor
+    # lies outside the surface; the node then fell back to its segments' fit, which does not turn
+    # (1e-6 degrees) and lies 7% of the height away. The rings of f place it on the same axis
+    animation = synth.generate_random(177)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
+    assert error.get("limb1_0", np.inf) < 1.0, error

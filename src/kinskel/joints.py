@@ -569,7 +569,8 @@ class LimbAnchors:
     at the middle of that chord (without it, the anchor stays); memo : dict, optional,
     where :meth:`centre` keeps its answers for the next skeletons (``RigidFits.centres``); bones :
     bool, a hinge's free coordinate from the bones of the node's sides (:func:`limb_anchor`, for a
-    final skeleton) rather than from the rings of f (:func:`_ring_anchor`, while the tests run)
+    final skeleton) rather than from the rings of f (:func:`_ring_anchor`, while the tests run); a
+    centre the bones put outside the surface is placed by the rings instead
     """
 
     def __init__(self, skeleton, segments, rest, f, radius: dict | None = None, piece=None,
@@ -636,17 +637,30 @@ class LimbAnchors:
         if rho is None:
             return self._inside(node, c, positions)
         sides = self._sides(node) if sides is None else sides
-        if self.bones:
+        fit = functools.partial(joint_centre, R1, t1, R2, t2, regularization=regularization, noise=noise,
+                                system=system)
+        placed = self._along_axis(node, c, positions, axis, sides, rho, fit, self.bones)
+        if self.bones and not np.isfinite(placed[1]).all():
+            # the bones put the pivot outside the surface, which is no joint; the rings of f, the
+            # tests' anchor, place it along the same axis (tuning seed 177: 0.5% against no fit)
+            placed = self._along_axis(node, c, positions, axis, sides, rho, fit, False)
+        return placed
+
+    def _along_axis(self, node, c, positions, axis, sides, rho, fit, bones: bool):
+        """``(c, positions)`` of :meth:`centre` with a hinge's free coordinate along ``axis`` taken
+        from the bones (``bones``) or the rings of f, then the chord's middle; ``fit`` (anchor ->
+        :func:`joint_centre`'s answer) fits the centre nearest an anchor."""
+        if bones:
             anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
         else:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                                  weights=self.weights)
         if anchor is not None:
-            c, positions, _ = joint_centre(R1, t1, R2, t2, anchor, regularization, noise, system)
-        longest = (_CHORD if self.bones else _RING_CHORD) * rho
+            c, positions, _ = fit(anchor)
+        longest = (_CHORD if bones else _RING_CHORD) * rho
         middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = joint_centre(R1, t1, R2, t2, middle, regularization, noise, system)
+            c, positions, _ = fit(middle)
         return self._inside(node, c, positions)
 
     def _inside(self, node, c, positions):
