@@ -17,7 +17,7 @@ from .newton import newton_chain
 from .joint import joint_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
-from .weights import MAX_INFLUENCES, diffused_weights, refine_weights, rechosen_weights, top_influences
+from .weights import MAX_INFLUENCES, OFFERED, diffused_weights, refine_weights, rechosen_weights, top_influences
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
@@ -538,6 +538,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     previous, schur = np.inf, None
+    support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
         if round_ % SCHUR_REFRESH == 0:
             schur = None
@@ -558,7 +559,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             # the last round's weights are the fit: no motion update follows them
             over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
             indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
-                                                                previous=(indices, weights), over=over)
+                                                                previous=(indices, weights), over=over,
+                                                                support=support)
         else:
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)

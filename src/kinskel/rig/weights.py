@@ -301,12 +301,14 @@ def _simplex_row(G, h, a, tolerance, w, work, start=-1):  # pragma: no cover - c
     move toward the optimum on the plane of the free slots and stop where a weight reaches zero. Each
     step lowers the objective, so it ends at the optimum in a few steps; the search over every subset
     (``2^a - 1`` solves, exact too) is kept for a descent that does not end (round-off on a degenerate
-    problem). With ``start`` > 0 the feasible start is sought on the first ``start`` slots only (a guess
-    at the optimum's support, such as a vertex's last influences): the optimum is the same, in fewer
-    steps when the guess is close."""
+    problem). ``start``: a bit mask of the slots the feasible start is sought on (a guess at the
+    optimum's support, such as a vertex's last influences; -1, or none of the ``a`` slots: all of them):
+    the optimum is the same, in fewer steps when the guess is close."""
     L, vectors, sel = work
     trial, g = vectors[3], vectors[4]
-    active = (1 << (a if start <= 0 else min(start, a))) - 1
+    active = start & ((1 << a) - 1)
+    if active == 0:
+        active = (1 << a) - 1
     while True:  # at most a rounds: every round drops the most negative slot
         _on_plane(G, h, a, active, w, L, vectors, sel)
         worst = -1
@@ -505,7 +507,7 @@ def chosen_influences(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarr
 
 def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, candidates: np.ndarray,
                      kept: tuple, k: int = MAX_INFLUENCES, ridge: float = 1e-8, previous: tuple | None = None,
-                     over: float = 0.0):
+                     over: float = 0.0, support: np.ndarray | None = None):
     """:func:`chosen_influences`, then :func:`refine_weights` on them with their moments, in one pass over
     the vertices: the products of every vertex's track with every bone's rows (compiled, :data:`GROUP`
     vertices at a time) give the costs of the choice and the right-hand sides of both weight fits, so
@@ -526,6 +528,12 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
     previous : (indices, weights), (n, k) each, optional
     over : with ``previous``, over-relax the weights of every vertex that uses the same bones as before
         (:func:`_over_relax`); 0: the fitted weights
+    support : (n, OFFERED * k) int64, optional, read and overwritten: the bones of positive weight in the
+        last re-choice's wide fit (-1 in the other slots), where this one's wide fit seeks its feasible
+        start (:func:`_start_mask`), then this one's. From one round to the next most vertices' wide
+        supports stay the same, and the search from the kept bones took five solves on the plane per
+        vertex (three fifths of the re-choice on the Horse); from the last support it takes one or two,
+        to the same optimum up to the active-set test's tolerance.
 
     Returns
     -------
@@ -533,13 +541,14 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
     weights where those are kept) and the fitted weights; (Q, A) their
     :func:`kinskel.rig.motion.skinning_moments`
     """
-    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge, previous, over)
+    return _rechosen(rest, tracks, transforms, candidates, kept, k, 2, ridge, previous, over, support)
 
 
 def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ridge: float, previous=None,
-              over: float = 0.0):
+              over: float = 0.0, support=None):
     """The influences offered (``stage`` 0, ``k`` of them), chosen by the wide fit (1), or chosen and
-    fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A))."""
+    fitted with their moments (2): (indices, prior) and for stage 2 also (weights, (Q, A)); ``support``:
+    as for :func:`rechosen_weights`."""
     rest = np.ascontiguousarray(rest, dtype=np.float64)
     tracks = np.ascontiguousarray(tracks, dtype=np.float64)
     n, K = candidates.shape
@@ -556,8 +565,13 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
     if previous is None:
         previous = (np.zeros((0, k), np.int64), np.zeros((0, k)))
     old = (np.ascontiguousarray(previous[0], dtype=np.int64), np.ascontiguousarray(previous[1], dtype=np.float64))
-    _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage,
-                     OFFERED * k if stage else k, indices, prior, weights, Q, A, BLOCKS, old, float(over))
+    m = OFFERED * k if stage else k
+    if support is None:
+        support = np.zeros((0, m), np.int64)
+    elif support.shape != (n, m) or support.dtype != np.int64 or not support.flags.c_contiguous:
+        raise ValueError(f"support must be a contiguous ({n}, {m}) int64 array, got {support.shape} {support.dtype}")
+    _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
+                     weights, Q, A, BLOCKS, old, float(over), support)
     if stage < 2:
         return indices, prior
     return indices, prior, weights, (Q, moments_layout(A))
@@ -565,28 +579,29 @@ def _rechosen(rest, tracks, transforms, candidates, kept, k: int, stage: int, ri
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _rechosen_blocks(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                     weights, Q, A, blocks, old, over):  # pragma: no cover - compiled
+                     weights, Q, A, blocks, old, over, support):  # pragma: no cover - compiled
     """:func:`_rechosen_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order; ``old``: the previous (indices, weights), (n, k) or
-    (0, k) for none; ``over``: as for :func:`rechosen_weights`."""
+    (0, k) for none; ``over``, ``support`` (or (0, m) for none): as for :func:`rechosen_weights`."""
     n = len(rest)
     Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
     for b in numba.prange(blocks):
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b],
-                       old[0][lo:hi], old[1][lo:hi], over)
+                       old[0][lo:hi], old[1][lo:hi], over, support[lo:hi])
     _add_blocks(Q, A, Qb, Ab)
 
 
 @numba.njit(cache=True, nogil=True)
 def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, mu, stage, m, indices, prior,
-                   weights, Q, A, old_indices, old_weights, over):  # pragma: no cover - compiled
+                   weights, Q, A, old_indices, old_weights, over, support):  # pragma: no cover - compiled
     """:func:`_rechosen` of every vertex: ``m`` bones offered (:func:`_offer_row`, from the products of the
     tracks with the bones' rows ``rows`` (T * 3, 4 K), :data:`GROUP` vertices at a time); for ``stage``
     >= 1 their wide fit and its ``k`` largest kept (prior: its weights); for ``stage`` 2 the fit on
     those and their moments (and the previous influences ``old_indices``, ``old_weights`` kept where they fit
-    better, :func:`_no_worse`, unless those are empty)."""
+    better, :func:`_no_worse`, unless those are empty); the wide fit starts from ``support`` and writes its
+    own there, unless that is empty (:func:`rechosen_weights`)."""
     n, k = indices.shape
     K = S.shape[0]
     block = np.empty((GROUP, K, 4))
@@ -609,7 +624,13 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
         for c in range(m):
             j = offered[c]
             fit[c] = carried[j, 0] * p[0] + carried[j, 1] * p[1] + carried[j, 2] * p[2] + carried[j, 3]
-        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work, _kept_count(kept_prior[i]))
+        start = (1 << _kept_count(kept_prior[i])) - 1
+        if len(support):
+            start = _start_mask(offered, offered_prior, support[i], start)
+        _fit_row(p, S, offered, offered_prior, fit, mu, wide, work, start)
+        if len(support):
+            for c in range(m):
+                support[i, c] = offered[c] if wide[c] > 0 else -1
         _keep_largest(wide, offered, offered_prior, fit, picked, indices[i], prior[i], fit_kept)
         if stage == 2:
             _fit_row(p, S, indices[i], prior[i], fit_kept, mu, weights[i], work)
@@ -657,6 +678,22 @@ def _weight_of(j, indices, weights):  # pragma: no cover - compiled
         if indices[c] == j and weights[c] > 0:
             return weights[c]
     return 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _start_mask(offered, offered_prior, support, kept):  # pragma: no cover - compiled
+    """The bit mask, over the slots of positive ``offered_prior`` (m,) in order, of the ``offered`` bones
+    (m,) among ``support`` (m,) (-1: none), where the wide fit seeks its feasible start; ``kept`` (a mask
+    of the kept bones' slots) where none is."""
+    mask, a = 0, 0
+    for c in range(len(offered)):
+        if offered_prior[c] > 0:
+            for s in range(len(support)):
+                if support[s] == offered[c]:
+                    mask |= 1 << a
+                    break
+            a += 1
+    return mask if mask else kept
 
 
 @numba.njit(cache=True, nogil=True)
