@@ -572,10 +572,10 @@ def _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums, sweeps
     (:func:`kinskel.rig.joint.joint_chain`, with the pivots' reduced matrix ``schur`` of an earlier round,
     or None), then up to ``sweeps`` rotation steps per frame (:func:`kinskel.rig.newton.newton_chain`)
     about the moved pivots. Returns (transforms, pivots, objective (T,), the reduced matrix)."""
-    transforms, pivots, _, schur = joint_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
-                                               pivots, sums, ridge=JOINT_RIDGE, schur=schur)
+    transforms, pivots, start, schur = joint_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
+                                                   pivots, sums, ridge=JOINT_RIDGE, schur=schur, anchored=True)
     transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order, pivots,
-                                         sums, steps=sweeps)
+                                         sums, steps=sweeps, start=start)
     return transforms, pivots, objective, schur
 
 

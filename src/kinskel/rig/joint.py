@@ -48,7 +48,7 @@ the result does not depend on the thread count)."""
 
 def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
                 pivots: np.ndarray, frame_sums: tuple, ridge: float | None = None, tries: int = 6,
-                schur: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                schur: np.ndarray | None = None, anchored: bool = False) -> tuple:
     """One damped Gauss-Newton step of a chain motion on its rotations and rest pivots together (see the
     module docstring), under fixed skin weights.
 
@@ -63,12 +63,15 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     schur : (3J, 3J), optional, the pivots' reduced matrix of an earlier call (a previous weight update's,
         which changes little from one to the next) used instead of forming it (the step's dearest part,
         ``O(T K^3)``); formed anew when its step does not lower the objective
+    anchored : also return every frame's objective with the anchors (what
+        :func:`kinskel.rig.newton.newton_chain` descends): ``objective`` is then (residuals, anchored),
+        (T,) each, for ``newton_chain``'s ``start``
 
     Returns
     -------
     transforms : (T, K, 4, 4) the moved chain motion (a new array); pivots : (K, 3);
-    objective : (T,) every frame's ``sum_i |skinned - y|^2``; schur : (3J, 3J) the reduced matrix used
-    (None when no step was kept)
+    objective : (T,) every frame's ``sum_i |skinned - y|^2`` (see ``anchored``); schur : (3J, 3J) the
+    reduced matrix used (None when no step was kept)
     """
     Qc, Ac, Q, A, yy = anchored_moments(moments, anchor, frame_sums)
     order = np.asarray(order, dtype=np.int64)
@@ -111,12 +114,13 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
             f1, r1 = _frame_objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
             if f1.sum() + lam_p * alpha ** 2 * float(dp @ dp) < f0.sum():
                 trial[:, :, :3, :] = Mt
-                return trial, new_pivots, r1, schur
+                return trial, new_pivots, (r1, f1) if anchored else r1, schur
         if not fresh:  # the earlier reduced matrix misled: form it anew
             fresh = True
             continue
         lam *= 10.0
-    return np.array(transforms, dtype=np.float64), np.array(pivots, dtype=np.float64), r0, None
+    return (np.array(transforms, dtype=np.float64), np.array(pivots, dtype=np.float64), (r0, f0) if anchored else r0,
+            None)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

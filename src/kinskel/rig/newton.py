@@ -41,7 +41,7 @@ fewer steps."""
 
 def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: np.ndarray, order: np.ndarray,
                  pivots: np.ndarray, frame_sums: tuple, steps: int = 10,
-                 tolerance: float = STEP_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+                 tolerance: float = STEP_TOLERANCE, start: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Chain bone motion refitted to the animation under fixed skin weights by damped Gauss-Newton steps
     (see the module docstring); the same contract as :func:`kinskel.rig.chain.refit_chain`.
 
@@ -54,6 +54,9 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     frame_sums : (n, ysum, yy) as for :func:`~kinskel.rig.chain.refit_chain`
     steps : most accepted steps per frame
     tolerance : a frame stops when a step gains less than this fraction of its skinning residual
+    start : (residuals, anchored), (T,) each, optional: every frame's skinning residual and objective with
+        the anchors at ``transforms`` when known (:func:`kinskel.rig.joint.joint_chain` has them, from the
+        same sums in the same order: the same bits), not computed again (a third of the objectives)
 
     Returns
     -------
@@ -68,9 +71,10 @@ def newton_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents:
     (nptr, near), (mptr, members), (rptr, reach), (perm, first) = _structure(parents.tobytes(), coupled.tobytes(), K)
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     objective = np.zeros(len(M))
+    known = np.zeros((0, 2)) if start is None else np.ascontiguousarray(np.stack(start[::-1], axis=1), dtype=np.float64)
     _newton_frames(M, Qc, Ac, Q, A, yy, order, parents,
                    np.ascontiguousarray(pivots, dtype=np.float64), nptr, near, rptr, reach, mptr, members, perm, first,
-                   int(steps), float(tolerance), objective)
+                   int(steps), float(tolerance), objective, known)
     out = np.array(transforms, dtype=np.float64)
     out[:, :, :3, :] = M
     return out, objective
@@ -112,9 +116,10 @@ independent, so the result does not depend on it."""
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr, reach, mptr, members, perm, first,
-                   steps, tolerance, objective):  # pragma: no cover - compiled
+                   steps, tolerance, objective, known):  # pragma: no cover - compiled
     """:func:`newton_chain` frame by frame (:func:`_newton_frame`), groups of frames in parallel (frame t
-    reads and writes only ``M[t]``); ``objective[t]`` gets frame t's skinning residual."""
+    reads and writes only ``M[t]``); ``objective[t]`` gets frame t's skinning residual; ``known`` (T, 2):
+    every frame's objective and residual at the start, or (0, 2) to compute them."""
     T, K = M.shape[:2]
     P = 3 * K + 3
     groups = min(T, FRAME_GROUPS)
@@ -124,17 +129,22 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
                 np.empty((K, 3)))
         for t in range(b * T // groups, (b + 1) * T // groups):
             objective[t] = _newton_frame(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], order, parents, pivots, nptr, near,
-                                         rptr, reach, mptr, members, perm, first, steps, tolerance, work)
+                                         rptr, reach, mptr, members, perm, first, steps, tolerance, work,
+                                         known[t] if len(known) else known[:0, 0])
 
 
 @numba.njit(cache=True, nogil=True)
 def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr, reach, mptr, members, perm, first,
-                  steps, tolerance, work):  # pragma: no cover - compiled
+                  steps, tolerance, work, known):  # pragma: no cover - compiled
     """One frame's damped Gauss-Newton steps on its rows ``Mt`` (K, 3, 4), in place; returns its skinning
-    residual. ``work``: H, g, L, Z, Y, centres (see :func:`_newton_frames`)."""
+    residual. ``work``: H, g, L, Z, Y, centres (see :func:`_newton_frames`); ``known``: the frame's
+    (objective, residual) at the start, or empty to compute them."""
     H, g, L, Z, Y, centres = work
     P = len(g)
-    f, residual = _objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
+    if len(known):
+        f, residual = known[0], known[1]
+    else:
+        f, residual = _objectives(Mt, Qc, Ac, Q, A, yy, nptr, near)
     lam = 1e-6
     accepted = 0
     moved = True
