@@ -517,3 +517,43 @@ def test_over_relaxed_weights_step_past_the_fit_where_a_vertex_keeps_its_bones()
     Q0, A0 = skinning_moments(rest, tracks, over[0], over[2], K)             # the moments of what it returns
     np.testing.assert_allclose(over[3][0], Q0, atol=1e-10)
     np.testing.assert_allclose(over[3][1], A0, atol=1e-10)
+
+
+def test_the_offer_is_a_stable_sort_of_the_bones_costs_with_the_kept_ones_first():
+    from kinskel.rig.weights import _offer_row
+
+    rng = np.random.default_rng(11)
+    p = np.array([0.3, -0.2, 0.5, 1.0])
+    for K, m in ((12, 16), (30, 16), (9, 4)):                              # fewer bones than slots, and more
+        carried = np.zeros((K, 4))
+        carried[:, 3] = rng.integers(0, 4, K)                               # cost -2 carried . p: many ties
+        candidates = rng.random(K) * (rng.random(K) < 0.7)
+        kept = (rng.integers(0, K, 3), np.array([1.0, 0.0, 0.5]))
+        indices, prior = np.zeros(m, np.int64), np.zeros(m)
+        _offer_row(p, carried, np.zeros((K, K, 4, 4)), candidates, *kept, np.empty(K), indices, prior)
+        cost = np.where(candidates > 0, -2.0 * carried[:, 3], np.inf)
+        cost[kept[0][kept[1] > 0]] = -np.inf
+        expected = np.argsort(cost, kind="stable")[:m]
+        np.testing.assert_array_equal(indices[:len(expected)], expected)
+        assert np.all(indices[len(expected):] == 0) and np.all(prior[len(expected):] == 0)
+        np.testing.assert_allclose(prior.sum(), 1.0)
+
+
+def test_the_wide_fit_started_from_the_last_support_reaches_the_same_weights():
+    from kinskel.rig.motion import track_rows
+    from kinskel.rig.weights import OFFERED, rechosen_weights
+
+    rng = np.random.default_rng(12)
+    n, K, T = 300, 20, 5
+    rest, transforms = _random_bones(rng, n, K, T)
+    blend = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
+    frames = kr.skin(rest, *blend, transforms) + 0.05 * rng.normal(size=(T, n, 3))
+    tracks, candidates = track_rows(frames), rng.random((n, K))
+    support = np.full((n, OFFERED * 4), -1, dtype=np.int64)
+    cold = rechosen_weights(rest, tracks, transforms, candidates, blend, support=support)
+    assert np.all((support >= 0).sum(axis=1) >= 1)                        # the wide fit's bones, recorded
+    recorded = support.copy()
+    warm = rechosen_weights(rest, tracks, transforms, candidates, blend, support=support)
+    np.testing.assert_array_equal(support, recorded)
+    np.testing.assert_array_equal(warm[0], cold[0])
+    np.testing.assert_allclose(warm[2], cold[2], atol=1e-9)

@@ -607,7 +607,7 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
     block = np.empty((GROUP, K, 4))
     offered, offered_prior = np.empty(m, np.int64), np.empty(m)
     wide, fit, fit_kept = np.empty(m), np.empty(m), np.empty(k)
-    cost, taken, picked = np.empty(K), np.empty(K, np.bool_), np.empty(m, np.bool_)
+    cost, picked = np.empty(K), np.empty(m, np.bool_)
     work = _row_work(m)
     old_w = np.empty(k)
     p = np.ones(4)
@@ -616,7 +616,7 @@ def _rechosen_rows(rest, tracks, rows, S, candidates, kept_indices, kept_prior, 
             _track_products(tracks[i:i + GROUP], rows, block.reshape(GROUP, 4 * K))
         carried = block[i % GROUP]
         p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
-        _offer_row(p, carried, S, candidates[i], kept_indices[i], kept_prior[i], cost, taken, offered, offered_prior)
+        _offer_row(p, carried, S, candidates[i], kept_indices[i], kept_prior[i], cost, offered, offered_prior)
         if stage == 0:
             indices[i, :] = offered
             prior[i, :] = offered_prior
@@ -783,13 +783,14 @@ def _track_products(tracks, rows, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _offer_row(p, carried, S, candidates, kept_indices, kept_prior, cost, taken, indices, prior):  # pragma: no cover
+def _offer_row(p, carried, S, candidates, kept_indices, kept_prior, cost, indices, prior):  # pragma: no cover
     """One vertex's :func:`fitted_influences` (``len(indices)`` of them): the kept bones first, then the
     candidates of least ``p^T S_jj p - 2 carried_j . p``, each in bone order among equals (a stable sort);
-    ``cost``, ``taken`` (K,) scratch."""
+    ``cost`` (K,) scratch. The bones go into the sorted slots by insertion, in bone order, each
+    after its equals (one pass over the bones, not one per slot: a third of the offer on the Horse's 51)."""
     K = len(candidates)
+    m = len(indices)
     for j in range(K):
-        taken[j] = False
         cost[j] = np.inf
         if candidates[j] > 0:
             cost[j] = _quadratic(S[j, j], p) - 2.0 * (carried[j, 0] * p[0] + carried[j, 1] * p[1] +
@@ -797,21 +798,25 @@ def _offer_row(p, carried, S, candidates, kept_indices, kept_prior, cost, taken,
     for c in range(len(kept_indices)):
         if kept_prior[c] > 0:
             cost[kept_indices[c]] = -np.inf
-    total = 0.0
-    for s in range(len(indices)):
-        indices[s], prior[s] = 0, 0.0  # fewer bones than slots: zero weights on bone 0
-        if s >= K:
+    count = 0
+    for j in range(K):
+        if count == m and not cost[j] < cost[indices[m - 1]]:
             continue
-        best = -1
-        for j in range(K):
-            if not taken[j] and (best < 0 or cost[j] < cost[best]):
-                best = j
-        taken[best] = True
-        indices[s] = best
-        if cost[best] < np.inf:
-            prior[s] = max(candidates[best], 1e-6)
+        s = min(count, m - 1)
+        while s > 0 and cost[j] < cost[indices[s - 1]]:
+            indices[s] = indices[s - 1]
+            s -= 1
+        indices[s] = j
+        count = min(count + 1, m)
+    total = 0.0
+    for s in range(m):
+        prior[s] = 0.0
+        if s >= count:  # fewer bones than slots: zero weights on bone 0
+            indices[s] = 0
+        elif cost[indices[s]] < np.inf:
+            prior[s] = max(candidates[indices[s]], 1e-6)
             total += prior[s]
-    for s in range(len(indices)):
+    for s in range(m):
         prior[s] /= max(total, 1e-300)
 
 
