@@ -175,10 +175,28 @@ def _newton_frame(Mt, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
             if gain <= tolerance * residual:
                 break
         else:
+            # a frame at its optimum (up to round-off) rejects every step, damped ever more, until lam
+            # passes 1e6: a dozen factors for nothing (two of CesiumMan's 49 frames took a third of its
+            # factors); a damped step would gain less than the model promised this one, so where that is
+            # already below the tolerance the frame stops as an accepted step that gained it would
+            if _model_gain(H, g, theta) <= tolerance * residual:
+                break
             lam *= 10.0
             if lam > 1e6:
                 break
     return residual  # the frame's as it is (a rejected step leaves the one of the last accepted step)
+
+
+@numba.njit(cache=True, nogil=True)
+def _model_gain(H, g, theta):  # pragma: no cover - compiled
+    """``-(g . theta + theta^T H theta)``: what the Gauss-Newton model promises the step ``theta`` gains."""
+    gain = 0.0
+    for p in range(len(g)):
+        row = 0.0
+        for q in range(len(g)):
+            row += H[p, q] * theta[q]
+        gain -= theta[p] * (g[p] + row)
+    return gain
 
 
 @numba.njit(cache=True, nogil=True)
