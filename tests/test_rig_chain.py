@@ -436,18 +436,24 @@ def _random_bones(rng, n: int, K: int, T: int):
     return rest, transforms
 
 
-def test_rechosen_weights_never_fit_a_vertex_worse_than_its_previous_influences():
+def _noisy_skin(rng, n: int, K: int, T: int):
+    """Random bones (:func:`_random_bones`), 4 random influences per vertex of weight 1/4, the skin they
+    make with noise (T, n, 3), its tracks and random candidates (n, K)."""
     from kinskel.rig.motion import track_rows
+
+    rest, transforms = _random_bones(rng, n, K, T)
+    influences = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
+    frames = kr.skin(rest, *influences, transforms) + 0.05 * rng.normal(size=(T, n, 3))
+    return rest, transforms, influences, frames, track_rows(frames), rng.random((n, K))
+
+
+def test_rechosen_weights_never_fit_a_vertex_worse_than_its_previous_influences():
     from kinskel.rig.weights import rechosen_weights, refine_weights
 
     rng = np.random.default_rng(10)
     n, K, T = 400, 24, 5
-    rest, transforms = _random_bones(rng, n, K, T)
-    previous = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
     # the previous influences nearly explain the vertices; a wide fit over other bones may miss some
-    frames = kr.skin(rest, *previous, transforms) + 0.05 * rng.normal(size=(T, n, 3))
-    tracks = track_rows(frames)
-    candidates = rng.random((n, K))
+    rest, transforms, previous, frames, tracks, candidates = _noisy_skin(rng, n, K, T)
     kept = (rng.integers(0, K, (n, 2)), rng.random((n, 2)))
     refitted = refine_weights(rest, frames, transforms, *previous)
 
@@ -540,15 +546,10 @@ def test_the_offer_is_a_stable_sort_of_the_bones_costs_with_the_kept_ones_first(
 
 
 def test_the_wide_fit_started_from_the_last_support_reaches_the_same_weights():
-    from kinskel.rig.motion import track_rows
     from kinskel.rig.weights import OFFERED, rechosen_weights
 
-    rng = np.random.default_rng(12)
-    n, K, T = 300, 20, 5
-    rest, transforms = _random_bones(rng, n, K, T)
-    blend = (np.argsort(rng.random((n, K)), axis=1)[:, :4], np.full((n, 4), 0.25))
-    frames = kr.skin(rest, *blend, transforms) + 0.05 * rng.normal(size=(T, n, 3))
-    tracks, candidates = track_rows(frames), rng.random((n, K))
+    n = 300
+    rest, transforms, blend, _, tracks, candidates = _noisy_skin(np.random.default_rng(12), n, 20, 5)
     support = np.full((n, OFFERED * 4), -1, dtype=np.int64)
     cold = rechosen_weights(rest, tracks, transforms, candidates, blend, support=support)
     assert np.all((support >= 0).sum(axis=1) >= 1)                        # the wide fit's bones, recorded
