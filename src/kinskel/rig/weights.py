@@ -530,10 +530,11 @@ def rechosen_weights(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarra
         (:func:`_over_relax`); 0: the fitted weights
     support : (n, OFFERED * k) int64, optional, read and overwritten: the bones of positive weight in the
         last re-choice's wide fit (-1 in the other slots), where this one's wide fit seeks its feasible
-        start (:func:`_start_mask`), then this one's. From one round to the next most vertices' wide
-        supports stay the same, and the search from the kept bones took five solves on the plane per
-        vertex (three fifths of the re-choice on the Horse); from the last support it takes one or two,
-        to the same optimum up to the active-set test's tolerance.
+        start (:func:`_start_mask`), then this one's. From one round to the next two thirds to three
+        quarters of the vertices keep their wide support (Horse, samba), and the search from the kept
+        bones took about eight solves on the plane per vertex (three quarters of the re-choice on the
+        Horse); from the last support the wide fit costs 2.5 times less (Horse 0.042 -> 0.016 s, samba
+        0.037 -> 0.017 s per re-choice), to the same optimum up to the active-set test's tolerance.
 
     Returns
     -------
