@@ -87,6 +87,9 @@ def _no_flip(u, w, P, F, dead, head, nxt, min_cos):  # pragma: no cover - compil
 def _cost(u, w, P, Q, weight):  # pragma: no cover - compiled
     # squared length, plus ``weight`` times the mean squared distance of w to the planes of both stars
     x, y, z = P[w, 0], P[w, 1], P[w, 2]
+    dx, dy, dz = P[u, 0] - x, P[u, 1] - y, P[u, 2] - z
+    if weight == 0:  # the quadrics are not read: two rows of (n, 10) float64 per cost, far apart
+        return dx * dx + dy * dy + dz * dz
     error = 0.0
     area = 0.0
     for v in (u, w):
@@ -94,7 +97,6 @@ def _cost(u, w, P, Q, weight):  # pragma: no cover - compiled
         error += (q[0] * x * x + 2 * q[1] * x * y + 2 * q[2] * x * z + 2 * q[3] * x + q[4] * y * y
                   + 2 * q[5] * y * z + 2 * q[6] * y + q[7] * z * z + 2 * q[8] * z + q[9])
         area += q[0] + q[4] + q[7]
-    dx, dy, dz = P[u, 0] - x, P[u, 1] - y, P[u, 2] - z
     return dx * dx + dy * dy + dz * dz + weight * max(error, 0.0) / max(area, 1e-300)
 
 
@@ -222,7 +224,9 @@ def _corner_lists(F, n):  # pragma: no cover - compiled
     # every vertex's corners as a linked list in corner order (head, tail, next), the vertices in a face,
     # and a flag per face (none dead yet)
     m = len(F)
-    head, tail, nxt = np.full(n, -1), np.full(n, -1), np.full(3 * m, -1)
+    # in F's integer type: int32 halves the lists that every ring walk reads at random
+    head, tail, nxt = np.empty(n, F.dtype), np.empty(n, F.dtype), np.empty(3 * m, F.dtype)
+    head[:], tail[:], nxt[:] = -1, -1, -1
     for c in range(3 * m - 1, -1, -1):
         v = F[c // 3, c % 3]
         nxt[c] = head[v]
@@ -239,7 +243,7 @@ def _corner_lists(F, n):  # pragma: no cover - compiled
 def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - compiled
     """Half-edge collapses, cheapest first, until ``budget`` vertices are left or none is allowed.
 
-    P (n, 3) float64, F (m, 3) int64 (renamed in place), movable (n,) bool, Q (n, 10) float64 quadrics
+    P (n, 3) float64, F (m, 3) int32 or int64 (renamed in place), movable (n,) bool, Q (n, 10) float64 quadrics
     (summed in place). Returns (alive (n,) bool, dead (m,) bool, parent (n,) int64: the vertex each
     collapsed into, itself when it stayed)."""
     n = len(P)
@@ -286,8 +290,9 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                 size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])
             continue
         _merge(u, w, F, dead, head, tail, nxt)
-        for i in range(10):
-            Q[w, i] += Q[u, i]
+        if weight > 0:
+            for i in range(10):
+                Q[w, i] += Q[u, i]
         alive[u], parent[u], left = False, w, left - 1
         stamp[u] += 1
         changed[0] = w

@@ -105,7 +105,8 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     from ._collapse import collapse
 
     rest = np.ascontiguousarray(rest, dtype=np.float64)
-    faces = np.array(faces, dtype=np.int64)  # a copy: the collapse renames it in place
+    # a copy (the collapse renames it in place), in 32 bits when the corners fit: half the memory traffic
+    faces = np.array(faces, dtype=np.int32 if 3 * len(faces) < 2 ** 31 else np.int64)
     n = len(rest)
     edges, face_edges = mesh_edges(faces) if topology is None else topology
     movable = ~_fixed_vertices(faces, edges, face_edges, n)
