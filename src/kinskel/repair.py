@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .geometry import face_areas, mesh_edges
+from .geometry import _cross, mesh_edges
 
 __all__ = ["Repairs", "RepairedMesh", "repair_mesh", "duplicate_vertices", "face_fans", "MIN_PIECE_FACES"]
 
@@ -170,13 +170,8 @@ def duplicate_vertices(vertices: np.ndarray, candidates: np.ndarray, tolerance: 
     return lowest[label]
 
 
-def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> tuple[np.ndarray, int]:
-    """The side (3 f + k) joined to every face side across its edge (-1: none), and the number of
-    non-manifold edges.
-
-    An edge with two faces joins them; on an edge with more, the faces that run along it one way are
-    paired with those that run the other way, lowest face indices first (see the module docstring).
-    """
+def _edge_sides(face_edges: np.ndarray, n_edges: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(E,) int64 each: the number of face sides on every edge, and its first and last side (3 f + k)."""
     side_edge = face_edges.ravel()
     n_sides = len(side_edge)
     count = np.bincount(side_edge, minlength=n_edges)
@@ -184,6 +179,19 @@ def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> tup
     first[side_edge[::-1]] = np.arange(n_sides - 1, -1, -1)
     last = np.empty(n_edges, dtype=np.int64)
     last[side_edge] = np.arange(n_sides)
+    return count, first, last
+
+
+def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int, sides=None) -> tuple[np.ndarray, int]:
+    """The side (3 f + k) joined to every face side across its edge (-1: none), and the number of
+    non-manifold edges; ``sides`` is :func:`_edge_sides` when known.
+
+    An edge with two faces joins them; on an edge with more, the faces that run along it one way are
+    paired with those that run the other way, lowest face indices first (see the module docstring).
+    """
+    side_edge = face_edges.ravel()
+    n_sides = len(side_edge)
+    count, first, last = _edge_sides(face_edges, n_edges) if sides is None else sides
     two = count == 2
     partner = np.full(n_sides, -1, dtype=np.int64)
     partner[first[two]] = last[two]
@@ -214,15 +222,28 @@ def _face_blocks(m: int):
 
 def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """(3 m,) fan label of every corner (3 f + k): the corners of one vertex whose faces are joined,
-    side by side, around it share a label.
+    side by side, around it share a label; fans are numbered in order of their lowest corner (as
+    scipy's connected components number them).
 
     ``partner`` (3 m,) is the side joined to each side (-1: none), as from :func:`_glued_sides`.
     """
     n_corners = 3 * len(faces)
+    neighbours = _corner_neighbours(faces, partner)
+    lowest = _lowest_in_component(neighbours)
+    if lowest is None:  # a fan too long for the label passes (a vertex of very high valence)
+        index = np.int32 if 2 * n_corners < np.iinfo(np.int32).max else np.int64  # what scipy keeps
+        graph = sp.csr_matrix((np.ones(2 * n_corners), neighbours.T.astype(index).ravel(),
+                               np.arange(0, 2 * n_corners + 1, 2, dtype=index)), shape=(n_corners, n_corners))
+        return connected_components(graph, directed=False)[1]
+    first = lowest == np.arange(n_corners)
+    return (np.cumsum(first, dtype=np.int32 if n_corners < 2 ** 31 else np.int64) - 1)[lowest]
+
+
+def _corner_neighbours(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    """(2, 3 m) int64: the corner of the same vertex across each of a corner's two sides (itself: none)."""
     corner_vertex = faces.ravel()
     partner = np.asarray(partner).reshape(-1, 3)
-    index = np.int32 if 2 * n_corners < np.iinfo(np.int32).max else np.int64  # what scipy keeps
-    neighbours = np.empty((len(faces), 3, 2), dtype=index)
+    neighbours = np.empty((2, len(faces), 3), dtype=np.int64)  # numpy gathers fastest with int64
     for block in _face_blocks(len(faces)):
         corners = np.arange(3 * block.start, 3 * block.stop).reshape(-1, 3)
         # A corner's two sides: the one that starts at it (side k) and the one that ends at it (side k - 1).
@@ -230,10 +251,30 @@ def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
             other = np.maximum(side, 0)
             following = other - other % 3 + (other % 3 + 1) % 3  # the corner where side `other` ends
             across = np.where(corner_vertex[other] == corner_vertex[corners], other, following)
-            neighbours[block, :, j] = np.where(side >= 0, across, corners)
-    graph = sp.csr_matrix((np.ones(2 * n_corners), neighbours.ravel(),
-                           np.arange(0, 2 * n_corners + 1, 2, dtype=index)), shape=(n_corners, n_corners))
-    return connected_components(graph, directed=False)[1]
+            neighbours[j, block] = np.where(side >= 0, across, corners)
+    return neighbours.reshape(2, -1)
+
+
+def _lowest_in_component(neighbours: np.ndarray, max_passes: int = 64) -> np.ndarray | None:
+    """(N,) int64 the lowest node of every node's component in the symmetric graph of ``neighbours``
+    (2, N), or None when ``max_passes`` are not enough.
+
+    Each pass takes the lowest label among a node and its neighbours, then follows every label to the
+    label of the node it names (pointer jumping): a fan of L corners settles in about log L passes.
+    For a 1M-vertex mesh this costs a third of scipy's components, which build and transpose a sparse
+    matrix of its 6M corners. The passes write into three arrays made once: a fresh array of that size
+    costs as much as the pass (its pages are faulted in)."""
+    a, b = neighbours
+    label = np.arange(len(a))
+    lower, jumped = np.empty_like(label), np.empty_like(label)
+    for _ in range(max_passes):  # mode="clip": np.take buffers ``out`` in its default mode
+        np.minimum(label, np.take(label, a, out=lower, mode="clip"), out=lower)
+        np.minimum(lower, np.take(label, b, out=jumped, mode="clip"), out=lower)
+        np.take(lower, lower, out=jumped, mode="clip")
+        if np.array_equal(jumped, label):
+            return label
+        label, jumped = jumped, label
+    return None
 
 
 def _zero_area(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -245,30 +286,27 @@ def _zero_area(rest: np.ndarray, faces: np.ndarray) -> np.ndarray:
         u, v = p[1] - p[0], p[2] - p[0]
         longest = np.maximum(np.maximum(np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)),
                              np.einsum("ij,ij->i", v - u, v - u))
-        zero[block] = 2.0 * face_areas(rest, faces[block]) <= ZERO_AREA * longest
+        c = _cross(u, v)  # twice face_areas' area to the last bit, without gathering the corners again
+        zero[block] = np.sqrt(np.einsum("...k,...k->...", c, c)) <= ZERO_AREA * longest
     return zero
 
 
-def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) -> np.ndarray:
-    """(m,) bool: faces with the same three vertices as a face of lower index (either orientation).
+def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, sides) -> np.ndarray:
+    """(m,) bool: faces with the same three vertices as a face of lower index (either orientation);
+    ``sides`` is :func:`_edge_sides` of ``face_edges``.
 
     Two such faces share all three edges: on an edge of two faces they are its two faces with the same
     opposite vertex; edges of more faces (few) are sorted.
     """
     side_edge = face_edges.ravel()
-    n_sides = len(side_edge)
-    count = np.bincount(side_edge, minlength=n_edges)
+    count, first, last = sides
     opposite = faces[:, [2, 0, 1]].ravel()  # the vertex opposite side k is corner k + 2
-    first = np.empty(n_edges, dtype=np.int64)
-    first[side_edge[::-1]] = np.arange(n_sides - 1, -1, -1)
-    last = np.empty(n_edges, dtype=np.int64)
-    last[side_edge] = np.arange(n_sides)
     two = np.flatnonzero(count == 2)
     same = opposite[first[two]] == opposite[last[two]]
     duplicate = np.zeros(len(faces), dtype=bool)
     duplicate[last[two[same]] // 3] = True
-    many = np.flatnonzero(count[side_edge] > 2)
-    if len(many):
+    if (count > 2).any():
+        many = np.flatnonzero(count[side_edge] > 2)
         key = side_edge[many] * (int(faces.max()) + 1) + opposite[many]
         order = np.lexsort((many, key))
         repeat = key[order][1:] == key[order][:-1]
@@ -276,13 +314,15 @@ def _duplicate_faces(faces: np.ndarray, face_edges: np.ndarray, n_edges: int) ->
     return duplicate
 
 
-def _split_fans(faces: np.ndarray, n_vertices: int, edges=None, face_edges=None):
-    """Split non-manifold edges and vertices; returns (faces, origin of new vertices, counts)."""
+
+def _split_fans(faces: np.ndarray, n_vertices: int, edges=None, face_edges=None, sides=None):
+    """Split non-manifold edges and vertices; returns (faces, origin of new vertices, counts).
+    ``sides`` is :func:`_edge_sides` of ``face_edges`` when known."""
     if len(faces) == 0:
         return faces, np.zeros(0, dtype=np.int64), 0, 0
     if edges is None:
         edges, face_edges = mesh_edges(faces)
-    partner, n_bad_edges = _glued_sides(faces, face_edges, len(edges))
+    partner, n_bad_edges = _glued_sides(faces, face_edges, len(edges), sides)
     fan = face_fans(faces, partner)
     corner_vertex = faces.ravel()
     n_fans = int(fan.max()) + 1
@@ -345,14 +385,16 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, edges=None, face_edges=
 
     if edges is None or face_edges is None or repairs.changed:
         edges, face_edges = mesh_edges(faces)
-    duplicate = _duplicate_faces(faces, face_edges, len(edges))
+    sides = _edge_sides(face_edges, len(edges))
+    duplicate = _duplicate_faces(faces, face_edges, sides)
     if duplicate.any():
         repairs.duplicate_faces = int(duplicate.sum())
         faces, face_origin = faces[~duplicate], face_origin[~duplicate]
         edges, face_edges = mesh_edges(faces)
+        sides = None
 
     faces, copies, repairs.non_manifold_edges, repairs.non_manifold_vertices = \
-        _split_fans(faces, n, edges, face_edges)
+        _split_fans(faces, n, edges, face_edges, sides)
     if repairs.non_manifold_edges:
         # A cut face still on an edge with two others (its sheet closes around both ends of the edge):
         # drop the highest faces of such edges, then split the vertices that this leaves pinched.
