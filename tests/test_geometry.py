@@ -174,3 +174,13 @@ def test_sorted_unique_is_numpys_unique():
                    rng.normal(size=50).round(1), np.array([0.0, -0.0, 1.5, 1.5, -2.0])):
         got, want = sorted_unique(values), np.unique(values)
         assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+
+
+def test_unique_inverse_with_a_bound_packs_keys_and_positions_as_np_unique_gives_them():
+    from kinskel.geometry import _PACKED_SORT, _unique_inverse
+
+    keys = np.random.default_rng(1).integers(0, 1000, 3 * _PACKED_SORT)
+    expected = np.unique(keys, return_inverse=True)
+    for bound in (1000, 1 << 62):  # packed, and too wide to pack
+        found = _unique_inverse(keys, bound=bound)
+        assert np.array_equal(found[0], expected[0]) and np.array_equal(found[1], expected[1])
