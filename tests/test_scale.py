@@ -157,6 +157,21 @@ def test_a_mesh_with_nothing_to_collapse_is_left_as_it_is():
     assert np.array_equal(keep, np.arange(len(frames[0]))) and np.array_equal(faces, F)
 
 
+@pytest.mark.parametrize("weight", [0.0, 0.5])
+def test_the_memory_order_of_the_collapse_changes_no_collapse(weight, monkeypatch):
+    # the collapse runs on the vertices along a Morton curve; its rings keep the input's order and its
+    # ties the input's numbers, so that it collapses what it would in the input's order
+    import trimesh
+
+    box = trimesh.creation.box(extents=(8, 8, 8)).subdivide().subdivide().subdivide()
+    rest, F = np.asarray(box.vertices), np.asarray(box.faces)  # edges of a few lengths: ties in cost
+    moved = simplify.decimate(rest, F, len(rest) // 4, quadric_weight=weight)
+    monkeypatch.setattr(simplify, "_memory_order", lambda rest, faces: (np.arange(len(rest)),
+                                                                        np.arange(len(faces))))
+    as_given = simplify.decimate(rest, F, len(rest) // 4, quadric_weight=weight)
+    assert len(moved[0]) < len(rest) and all(np.array_equal(a, b) for a, b in zip(moved, as_given))
+
+
 def test_the_tips_of_the_diameter_maps_survive_the_simplification():
     frames, F = bending_tube()
     surface = working_surface(frames, F)

@@ -130,11 +130,11 @@ def _sift_down(hc, hu, hw, hs, size, i):  # pragma: no cover - compiled
 
 
 @_jit
-def _compact(hc, hu, hw, hs, size, stamp, alive):  # pragma: no cover - compiled
+def _compact(hc, hu, hw, hs, size, stamp, alive, local):  # pragma: no cover - compiled
     # drop the stale entries (at most one per vertex is left) and restore the heap
     k = 0
     for i in range(size):
-        if alive[hu[i]] and hs[i] == stamp[hu[i]]:
+        if alive[local[hu[i]]] and hs[i] == stamp[local[hu[i]]]:
             hc[k], hu[k], hw[k], hs[k] = hc[i], hu[i], hw[i], hs[i]
             k += 1
     for i in range(k // 2 - 1, -1, -1):
@@ -202,7 +202,8 @@ def _merge(u, w, F, dead, head, tail, nxt):  # pragma: no cover - compiled
 
 
 @_jit
-def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive):  # pragma: no cover
+def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive, key,
+             local):  # pragma: no cover - compiled
     # x's cheapest collapse is now (c, t): queued when it is cheaper than x's entry in the queue, else
     # x's entry is queued again at its cost when it leaves (a lazy increase: most costs only rise)
     if t == queued[x] and c == queued_cost[x]:
@@ -215,19 +216,20 @@ def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, a
     if t < 0:
         return size
     if size + 1 >= len(hc):
-        size = _compact(hc, hu, hw, hs, size, stamp, alive)
-    return _push(hc, hu, hw, hs, size, c, x, t, stamp[x])
+        size = _compact(hc, hu, hw, hs, size, stamp, alive, local)
+    return _push(hc, hu, hw, hs, size, c, key[x], t, stamp[x])
 
 
 @_jit
-def _corner_lists(F, n):  # pragma: no cover - compiled
-    # every vertex's corners as a linked list in corner order (head, tail, next), the vertices in a face,
-    # and a flag per face (none dead yet)
+def _corner_lists(F, n, corners):  # pragma: no cover - compiled
+    # every vertex's corners as a linked list in the order of the input's corners (head, tail, next), the
+    # vertices in a face, and a flag per face (none dead yet)
     m = len(F)
     # in F's integer type: int32 halves the lists that every ring walk reads at random
     head, tail, nxt = np.empty(n, F.dtype), np.empty(n, F.dtype), np.empty(3 * m, F.dtype)
     head[:], tail[:], nxt[:] = -1, -1, -1
-    for c in range(3 * m - 1, -1, -1):
+    for i in range(3 * m - 1, -1, -1):
+        c = corners[i]
         v = F[c // 3, c % 3]
         nxt[c] = head[v]
         head[v] = c
@@ -240,14 +242,17 @@ def _corner_lists(F, n):  # pragma: no cover - compiled
 
 
 @_jit
-def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - compiled
+def collapse(P, F, movable, Q, budget, weight, min_cos, corners, key, local):  # pragma: no cover - compiled
     """Half-edge collapses, cheapest first, until ``budget`` vertices are left or none is allowed.
 
-    P (n, 3) float64, F (m, 3) int32 or int64 (renamed in place), movable (n,) bool, Q (n, 10) float64 quadrics
-    (summed in place). Returns (alive (n,) bool, dead (m,) bool, parent (n,) int64: the vertex each
-    collapsed into, itself when it stayed)."""
+    P (n, 3) float64, F (m, 3) int32 or int64 (renamed in place), movable (n,) bool, Q (n, 10) float64
+    quadrics (summed in place), in an order of the input's vertices and faces that keeps neighbours
+    close in memory: corners (3 m,) the corner of every input corner, in the input's order (each
+    vertex's ring is walked in that order), key (n,) the input vertex of each vertex (ties in cost go
+    to the lowest) and local (n,) its inverse. Returns (alive (n,) bool, dead (m,) bool, parent (n,)
+    int64: the vertex each collapsed into, itself when it stayed), in this numbering."""
     n = len(P)
-    head, tail, nxt, alive, dead = _corner_lists(F, n)
+    head, tail, nxt, alive, dead = _corner_lists(F, n, corners)
     parent, stamp, mark = np.arange(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     tok = np.zeros(1, dtype=np.int64)
     # each vertex's cheapest collapse, and the cost its entry in the queue was queued at (at most that)
@@ -264,9 +269,9 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                          min_cos, False)
             queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
-                size = _push(hc, hu, hw, hs, size, c, u, w, 0)
+                size = _push(hc, hu, hw, hs, size, c, key[u], w, 0)
     while left > budget and size > 0:
-        c, u, w, s = hc[0], hu[0], hw[0], hs[0]
+        c, u, w, s = hc[0], local[hu[0]], hw[0], hs[0]
         size -= 1
         hc[0], hu[0], hw[0], hs[0] = hc[size], hu[size], hw[size], hs[size]
         _sift_down(hc, hu, hw, hs, size, 0)
@@ -276,7 +281,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
             stamp[u] += 1
             keyed[u] = queued_cost[u]
             if queued[u] >= 0:
-                size = _push(hc, hu, hw, hs, size, queued_cost[u], u, queued[u], stamp[u])
+                size = _push(hc, hu, hw, hs, size, queued_cost[u], key[u], queued[u], stamp[u])
             continue
         tok[0] += 1
         k = _ring(u, F, dead, head, tail, nxt, mark, tok[0], around_u)
@@ -287,7 +292,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                          min_cos, True)
             queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
-                size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])
+                size = _push(hc, hu, hw, hs, size, c, key[u], w, stamp[u])
             continue
         _merge(u, w, F, dead, head, tail, nxt)
         if weight > 0:
@@ -319,5 +324,6 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                             c, t = cost, y
                     if x != w:
                         break
-            size = _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive)
+            size = _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive, key,
+                            local)
     return alive, dead, parent

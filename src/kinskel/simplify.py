@@ -105,8 +105,7 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     from ._collapse import collapse
 
     rest = np.ascontiguousarray(rest, dtype=np.float64)
-    # a copy (the collapse renames it in place), in 32 bits when the corners fit: half the memory traffic
-    faces = np.array(faces, dtype=np.int32 if 3 * len(faces) < 2 ** 31 else np.int64)
+    faces = np.asarray(faces, dtype=np.int64)
     n = len(rest)
     edges, face_edges = mesh_edges(faces) if topology is None else topology
     movable = ~_fixed_vertices(faces, edges, face_edges, n)
@@ -114,7 +113,18 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
         movable[np.asarray(fixed, dtype=np.int64)] = False
     weight = QUADRIC_WEIGHT if quadric_weight is None else float(quadric_weight)
     quadrics = _quadrics(rest, faces) if weight > 0 else np.zeros((n, 10))
-    alive, dead, parent = collapse(rest, faces, movable, quadrics, int(budget), weight, _MIN_COS)
+    # the collapse walks rings at random across the mesh: in an order where neighbours are close in
+    # memory (vertices along a Morton curve, faces by their lowest vertex) it takes a third less time;
+    # its rings keep the input's order and its ties the input's vertex numbers, so the collapses are
+    # the same
+    order, face_order = _memory_order(rest, faces)
+    place, face_place = _inverse(order), _inverse(face_order)
+    # in 32 bits when the corners fit: half the memory traffic; a copy, which the collapse renames
+    moved = place[faces[face_order]].astype(np.int32 if 3 * len(faces) < 2 ** 31 else np.int64)
+    corners = (3 * face_place[:, None] + np.arange(3)).ravel()
+    alive, dead, parent = collapse(rest[order], moved, movable[order], quadrics[order] if weight > 0 else
+                                   quadrics, int(budget), weight, _MIN_COS, corners, order, place)
+    alive, dead, parent = alive[place], dead[face_place], order[parent[place]]
     while True:  # follow the collapses to the vertex left (pointer jumping: log of the chains' depth)
         grand = parent[parent]
         if np.array_equal(grand, parent):
@@ -123,7 +133,29 @@ def decimate(rest: np.ndarray, faces: np.ndarray, budget: int, quadric_weight: f
     keep = np.flatnonzero(alive)
     local = np.full(n, -1, dtype=np.int64)
     local[keep] = np.arange(len(keep))
-    return keep, local[faces[~dead]], local[parent]
+    return keep, local[order[moved[face_place[~dead]]]], local[parent]
+
+
+def _inverse(order: np.ndarray) -> np.ndarray:
+    """(k,) int64 the position of every index in the permutation ``order`` (k,)."""
+    place = np.empty(len(order), dtype=np.int64)
+    place[order] = np.arange(len(order))
+    return place
+
+
+def _memory_order(rest: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) vertices along a Morton (Z-order) curve through ``rest`` (n, 3) at 2^10 cells an axis, and
+    (m,) ``faces`` (m, 3) by the place of their lowest vertex in it (ties in input order)."""
+    low = rest.min(axis=0) if len(rest) else np.zeros(3)
+    cell = np.ptp(rest, axis=0).max() / 1023 if len(rest) else 1.0
+    grid = np.clip((rest - low) / max(cell, 1e-300), 0, 1023).astype(np.int64)
+    code = np.zeros(len(rest), dtype=np.int64)
+    for bit in range(10):  # a loop over the 10 bits of each axis
+        for axis in range(3):
+            code |= ((grid[:, axis] >> bit) & 1) << (3 * bit + axis)
+    order = np.argsort(code, kind="stable")
+    first = _inverse(order)[faces].min(axis=1) if len(faces) else np.zeros(0, dtype=np.int64)
+    return order, np.argsort(first, kind="stable")
 
 
 def sweep_extrema(surface: Surface) -> np.ndarray:
