@@ -61,6 +61,7 @@ def extract_into(out: Path, animation, params, figures: bool = False, progress=N
 def run(args) -> int:
     from ..pipeline import STAGES  # numba: see extract_into
 
+    _small_pages()
     params = params_from_args(args)
     source = Path(args.input.rstrip("/"))
     out = check_output_dir(args.output or f"{source.with_suffix('')}-skeleton", args.overwrite)
@@ -75,6 +76,22 @@ def run(args) -> int:
     for line in mesh_lines(result):
         progress.say(line)
     return 0
+
+
+def _small_pages() -> None:
+    """Ask numpy not to madvise its large arrays into transparent huge pages, unless
+    ``NUMPY_MADVISE_HUGEPAGE`` says otherwise. Where the kernel compacts memory on such a fault
+    (``/sys/kernel/mm/transparent_hugepage/defrag`` "madvise", a common default) and memory is
+    fragmented, each fresh array of tens of MB stalls on it: on the 2-core test machine a 1M-vertex
+    extraction spent 6-8 s of system time against 2.5-3 s without, and 40 fresh 48 MB arrays took
+    3-5 s of CPU against 1 s."""
+    import os
+
+    import numpy as np
+
+    setter = getattr(getattr(np, "_core", None), "multiarray", None)
+    if "NUMPY_MADVISE_HUGEPAGE" not in os.environ and hasattr(setter, "_set_madvise_hugepage"):
+        setter._set_madvise_hugepage(False)
 
 
 def mesh_lines(result) -> list[str]:
