@@ -119,19 +119,24 @@ def _number_format(vertices: np.ndarray) -> str:
     return "%.9g" if vertices.dtype == np.float32 else "%.17g"
 
 
-def _vertex_text(vertices: np.ndarray) -> str:
+# bytes formatted as bytes: a mesh of 1M vertices is some 100 MB of text, which as str would be joined
+# and encoded again before it is written
+def _vertex_bytes(vertices: np.ndarray) -> bytes:
     fmt = _number_format(vertices)
-    line = f"v {fmt} {fmt} {fmt}\n"
+    line = f"v {fmt} {fmt} {fmt}\n".encode()
     return (line * len(vertices)) % tuple(vertices.ravel().tolist())
 
 
-def _face_text(faces: np.ndarray) -> str:
-    return ("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())
+def _face_bytes(faces: np.ndarray) -> bytes:
+    return (b"f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())
 
 
-def _write(path, text: str) -> None:
+def _write(path, *parts: str | bytes) -> None:
+    """Write ``parts`` one after the other into the file ``path`` (str parts as UTF-8)."""
     try:
-        Path(path).write_text(text)
+        with open(path, "wb") as out:
+            for part in parts:
+                out.write(part.encode() if isinstance(part, str) else part)
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
 
@@ -157,7 +162,7 @@ def export_mesh(path, vertices, faces) -> None:
     faces : (m, 3) int, 0-based
     """
     vertices, faces = _mesh_arrays(vertices, faces)
-    _write(path, _vertex_text(vertices) + _face_text(faces))
+    _write(path, _vertex_bytes(vertices), _face_bytes(faces))
 
 
 def export(animation: Animation, path, frame: int = 0) -> None:
@@ -188,12 +193,12 @@ def export_segmented_obj(path, vertices, faces, labels) -> None:
     order = np.argsort(per_face, kind="stable")
     groups, starts = np.unique(per_face[order], return_index=True)
     stops = np.append(starts[1:], len(order))
-    parts = [_vertex_text(vertices)]
+    parts = [_vertex_bytes(vertices)]
     for group, begin, stop in zip(groups, starts, stops):  # one loop step per segment
         name = f"segment_{int(group)}" if group >= 0 else "unassigned"
         parts.append(f"g {name}\n")
-        parts.append(_face_text(faces[order[begin:stop]]))
-    _write(path, "".join(parts))
+        parts.append(_face_bytes(faces[order[begin:stop]]))
+    _write(path, *parts)
 
 
 READERS = {".obj": load}
