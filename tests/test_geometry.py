@@ -176,11 +176,13 @@ def test_sorted_unique_is_numpys_unique():
         assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
 
 
-def test_unique_inverse_with_a_bound_packs_keys_and_positions_as_np_unique_gives_them():
-    from kinskel.geometry import _PACKED_SORT, _unique_inverse
+def test_sorts_with_a_bound_pack_keys_and_positions_and_give_numpys_results():
+    from kinskel.geometry import _PACKED_SORT, _unique_inverse, sort_order
 
     keys = np.random.default_rng(1).integers(0, 1000, 3 * _PACKED_SORT)
     expected = np.unique(keys, return_inverse=True)
     for bound in (1000, 1 << 62):  # packed, and too wide to pack
         found = _unique_inverse(keys, bound=bound)
         assert np.array_equal(found[0], expected[0]) and np.array_equal(found[1], expected[1])
+        order, ordered = sort_order(keys, bound=bound, stable=True)
+        assert np.array_equal(order, np.argsort(keys, kind="stable")) and np.array_equal(ordered, np.sort(keys))

@@ -18,7 +18,7 @@ from ._fits import kabsch_rotations
 
 __all__ = ["mesh_edges", "edge_face_counts", "boundary_edges", "boundary_loops", "components",
            "face_areas", "face_normals", "vertex_normals", "rigid_motions", "kabsch_sums", "kabsch_trace",
-           "row_norms", "sorted_quantiles",
+           "row_norms", "sorted_quantiles", "sort_order",
            "point_major",
            "translation_matrices",
            "linear_blend_skinning", "ContourSet", "level_segments", "face_labels", "sorted_unique"]
@@ -64,26 +64,32 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
 def _unique_inverse(keys: np.ndarray, bound: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(U,) sorted unique values of int64 ``keys`` (k,) and (k,) int64 index of each key among them:
     np.unique(keys, return_inverse=True) with one unstable sort (the inverse does not depend on the
-    order among equal keys). With ``bound`` (the keys are in [0, bound)), a key and its position
-    packed into one int64 when they fit are sorted as values: numpy sorts int64 values with SIMD,
-    several times faster than it argsorts them (0.07 s against 0.47 s for the 6M sides of a 1M-vertex
-    mesh)."""
-    bits = max(len(keys) - 1, 1).bit_length()
-    if bound is not None and len(keys) > _PACKED_SORT and bound <= 1 << (63 - bits):
-        packed = np.left_shift(keys, bits)
-        packed |= np.arange(len(keys))
-        packed.sort()
-        order = packed & ((1 << bits) - 1)
-        ordered = np.right_shift(packed, bits, out=packed)
-    else:
-        order = np.argsort(keys)
-        ordered = keys[order]
+    order among equal keys); ``bound`` as for :func:`sort_order`."""
+    order, ordered = sort_order(keys, bound)
     new = np.empty(len(keys), dtype=bool)
     new[:1] = True
     np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
     inverse = np.empty(len(keys), dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     return ordered[new], inverse
+
+
+def sort_order(keys: np.ndarray, bound: int | None = None, stable: bool = False):
+    """(k,) int64 order that sorts int64 ``keys`` (k,), and the sorted keys.
+
+    With ``bound`` (the keys are in [0, bound)), each key is packed with its position into one int64
+    when both fit, and these are sorted as values: numpy sorts int64 values with SIMD, several times
+    faster than it argsorts them (0.07 s against 0.47 s for the 6M sides of a 1M-vertex mesh); equal
+    keys then keep their order. Else np.argsort, stable when ``stable``."""
+    bits = max(len(keys) - 1, 1).bit_length()
+    if bound is not None and len(keys) > _PACKED_SORT and bound <= 1 << (63 - bits):
+        packed = np.left_shift(keys, bits)
+        packed |= np.arange(len(keys))
+        packed.sort()
+        order = packed & ((1 << bits) - 1)
+        return order, np.right_shift(packed, bits, out=packed)
+    order = np.argsort(keys, kind="stable" if stable else None)
+    return order, keys[order]
 
 
 _PACKED_SORT = 1 << 12

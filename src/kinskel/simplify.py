@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .geodesic import distance_field
-from .geometry import components, mesh_edges
+from .geometry import components, mesh_edges, sort_order
 from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
@@ -153,9 +153,9 @@ def _memory_order(rest: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     for bit in range(10):  # a loop over the 10 bits of each axis
         for axis in range(3):
             code |= ((grid[:, axis] >> bit) & 1) << (3 * bit + axis)
-    order = np.argsort(code, kind="stable")
+    order = sort_order(code, 1 << 30, stable=True)[0]
     first = _inverse(order)[faces].min(axis=1) if len(faces) else np.zeros(0, dtype=np.int64)
-    return order, np.argsort(first, kind="stable")
+    return order, sort_order(first, max(len(rest), 1), stable=True)[0]
 
 
 def sweep_extrema(surface: Surface) -> np.ndarray:
