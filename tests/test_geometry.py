@@ -185,4 +185,5 @@ def test_sorts_with_a_bound_pack_keys_and_positions_and_give_numpys_results():
         found = _unique_inverse(keys, bound=bound)
         assert np.array_equal(found[0], expected[0]) and np.array_equal(found[1], expected[1])
         order, ordered = sort_order(keys, bound=bound, stable=True)
-        assert np.array_equal(order, np.argsort(keys, kind="stable")) and np.array_equal(ordered, np.sort(keys))
+        assert np.array_equal(order, np.argsort(keys, kind="stable"))
+        assert np.array_equal(ordered, np.sort(keys))

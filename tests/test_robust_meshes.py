@@ -271,26 +271,30 @@ def test_a_non_manifold_vertex_is_split_and_each_side_has_a_skeleton():
     assert all(0 <= node.vertex < 2 * n for node in r.skeleton.topological_nodes)
 
 
-@pytest.mark.parametrize("max_passes", [64, 1])
-def test_face_fans_are_the_components_of_the_corner_graph(max_passes, monkeypatch):
-    # label passes (or, past max_passes, scipy's components) number the fans as scipy's components
-    # do, on a mesh with pinched vertices, a flap on an edge and a face turned over
+@pytest.mark.parametrize("case", ["flaps", "flaps-past-max-passes", "closed"])
+def test_face_fans_are_the_components_of_the_corner_graph(case, monkeypatch):
+    # label passes (or, past max_passes, scipy's components; or on a closed oriented mesh, the cycles
+    # around the vertices) number the fans as scipy's components do, on two stars that share a vertex,
+    # with a hole, a flap on an edge and a face turned over, or closed
     from kinskel import repair
     from kinskel.geometry import mesh_edges
 
     V, F, _ = star(3, seed=2, subdivisions=2)
     n = len(V)
-    faces = np.vstack([F, F[:, ::-1] + n, [[F[0, 0], F[0, 1], 2 * n]], F[5, ::-1][None]])
+    more = [] if case == "closed" else [[F[0, 0], F[0, 1], 2 * n], F[5, ::-1]]
+    faces = np.vstack([F if case == "closed" else F[1:], F[:, ::-1] + n] + ([np.array(more)] if more else []))
     faces[faces == n + int(F[7, 2])] = int(F[7, 2])  # the two copies share a vertex
     edges, face_edges = mesh_edges(faces)
     partner, n_bad = repair._glued_sides(faces, face_edges, len(edges))
-    assert n_bad > 0
+    assert (n_bad == 0) == (case == "closed")
+    cycles = repair._lowest_on_cycles(repair._corner_neighbours(faces, partner), 64)
+    assert (cycles is not None) == (case == "closed")  # a hole's fans are paths, not cycles
     neighbours = repair._corner_neighbours(faces, partner)
     corners = neighbours.shape[1]
     graph = sp.coo_matrix((np.ones(2 * corners), (np.tile(np.arange(corners), 2), neighbours.ravel())),
                           shape=(corners, corners))
     expected = connected_components(graph, directed=False)[1]
-    if max_passes == 1:
+    if case == "flaps-past-max-passes":
         real = repair._lowest_in_component
         monkeypatch.setattr(repair, "_lowest_in_component", lambda nb: real(nb, max_passes=1))
     assert np.array_equal(repair.face_fans(faces, partner), expected)

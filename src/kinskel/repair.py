@@ -182,7 +182,8 @@ def _edge_sides(face_edges: np.ndarray, n_edges: int) -> tuple[np.ndarray, np.nd
     return count, first, last
 
 
-def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int, sides=None) -> tuple[np.ndarray, int]:
+def _glued_sides(faces: np.ndarray, face_edges: np.ndarray, n_edges: int,
+                 sides=None) -> tuple[np.ndarray, int]:
     """The side (3 f + k) joined to every face side across its edge (-1: none), and the number of
     non-manifold edges; ``sides`` is :func:`_edge_sides` when known.
 
@@ -229,7 +230,9 @@ def face_fans(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """
     n_corners = 3 * len(faces)
     neighbours = _corner_neighbours(faces, partner)
-    lowest = _lowest_in_component(neighbours)
+    lowest = _lowest_on_cycles(neighbours, int(np.bincount(faces.ravel()).max(initial=0)))
+    if lowest is None:
+        lowest = _lowest_in_component(neighbours)
     if lowest is None:  # a fan too long for the label passes (a vertex of very high valence)
         index = np.int32 if 2 * n_corners < np.iinfo(np.int32).max else np.int64  # what scipy keeps
         graph = sp.csr_matrix((np.ones(2 * n_corners), neighbours.T.astype(index).ravel(),
@@ -253,6 +256,28 @@ def _corner_neighbours(faces: np.ndarray, partner: np.ndarray) -> np.ndarray:
             across = np.where(corner_vertex[other] == corner_vertex[corners], other, following)
             neighbours[j, block] = np.where(side >= 0, across, corners)
     return neighbours.reshape(2, -1)
+
+
+def _lowest_on_cycles(neighbours: np.ndarray, longest: int) -> np.ndarray | None:
+    """(N,) int64 the lowest node on every node's cycle when the first neighbours (2, N) of the nodes
+    are a permutation whose inverse is the second, else None. On a closed, consistently oriented
+    mesh they are: a corner's two neighbours are the next and the previous corner around its
+    vertex. ``longest`` bounds a cycle's length (the most corners at one vertex).
+
+    The graph's edges are then the permutation's steps, and its components the cycles: doubling
+    (the lowest over 1, 2, 4, ... steps ahead, then steps twice as long) finds their lowest nodes in
+    log2(longest) rounds of two gathers, about a third of :func:`_lowest_in_component`'s passes."""
+    step, back = neighbours
+    label = np.arange(len(step))
+    buffer = np.empty_like(label)
+    if not np.array_equal(np.take(back, step, out=buffer, mode="clip"), label):
+        return None
+    step = step.copy()
+    for _ in range(max(longest - 1, 0).bit_length()):  # after k rounds: the lowest over 2^k steps
+        np.minimum(label, np.take(label, step, out=buffer, mode="clip"), out=label)
+        np.take(step, step, out=buffer, mode="clip")
+        step, buffer = buffer, step
+    return label
 
 
 def _lowest_in_component(neighbours: np.ndarray, max_passes: int = 64) -> np.ndarray | None:
