@@ -134,7 +134,7 @@ def _compact(hc, hu, hw, hs, size, stamp, alive, local):  # pragma: no cover - c
     # drop the stale entries (at most one per vertex is left) and restore the heap
     k = 0
     for i in range(size):
-        if alive[local[hu[i]]] and hs[i] == stamp[local[hu[i]]]:
+        if alive[local[int(hu[i])]] and hs[i] == stamp[local[int(hu[i])]]:
             hc[k], hu[k], hw[k], hs[k] = hc[i], hu[i], hw[i], hs[i]
             k += 1
     for i in range(k // 2 - 1, -1, -1):
@@ -260,8 +260,10 @@ def collapse(P, F, movable, Q, budget, weight, min_cos, corners, key, local):  #
     around_u, around_w, costs = np.empty(512, dtype=np.int64), np.empty(512, dtype=np.int64), np.empty(512)
     changed = np.empty(513, dtype=np.int64)
     cap = 2 * n + 1024
-    hc, hu, hw, hs = np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64), \
-        np.empty(cap, dtype=np.int64)
+    # the queue's (cost, vertex, target, stamp) side by side, one cache line for two entries: a pop
+    # sifts down through some 20 levels, most of them out of cache
+    heap = np.empty((cap, 4))
+    hc, hu, hw, hs = heap[:, 0], heap[:, 1], heap[:, 2], heap[:, 3]
     size, left = 0, alive.sum()
     for u in range(n):
         if movable[u] and alive[u]:
@@ -271,7 +273,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos, corners, key, local):  #
             if w >= 0:
                 size = _push(hc, hu, hw, hs, size, c, key[u], w, 0)
     while left > budget and size > 0:
-        c, u, w, s = hc[0], local[hu[0]], hw[0], hs[0]
+        c, u, w, s = hc[0], local[int(hu[0])], int(hw[0]), hs[0]
         size -= 1
         hc[0], hu[0], hw[0], hs[0] = hc[size], hu[size], hw[size], hs[size]
         _sift_down(hc, hu, hw, hs, size, 0)
