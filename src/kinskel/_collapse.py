@@ -87,6 +87,9 @@ def _no_flip(u, w, P, F, dead, head, nxt, min_cos):  # pragma: no cover - compil
 def _cost(u, w, P, Q, weight):  # pragma: no cover - compiled
     # squared length, plus ``weight`` times the mean squared distance of w to the planes of both stars
     x, y, z = P[w, 0], P[w, 1], P[w, 2]
+    dx, dy, dz = P[u, 0] - x, P[u, 1] - y, P[u, 2] - z
+    if weight == 0:  # the quadrics are not read: two rows of (n, 10) float64 per cost, far apart
+        return dx * dx + dy * dy + dz * dz
     error = 0.0
     area = 0.0
     for v in (u, w):
@@ -94,7 +97,6 @@ def _cost(u, w, P, Q, weight):  # pragma: no cover - compiled
         error += (q[0] * x * x + 2 * q[1] * x * y + 2 * q[2] * x * z + 2 * q[3] * x + q[4] * y * y
                   + 2 * q[5] * y * z + 2 * q[6] * y + q[7] * z * z + 2 * q[8] * z + q[9])
         area += q[0] + q[4] + q[7]
-    dx, dy, dz = P[u, 0] - x, P[u, 1] - y, P[u, 2] - z
     return dx * dx + dy * dy + dz * dz + weight * max(error, 0.0) / max(area, 1e-300)
 
 
@@ -128,11 +130,11 @@ def _sift_down(hc, hu, hw, hs, size, i):  # pragma: no cover - compiled
 
 
 @_jit
-def _compact(hc, hu, hw, hs, size, stamp, alive):  # pragma: no cover - compiled
+def _compact(hc, hu, hw, hs, size, stamp, alive, local):  # pragma: no cover - compiled
     # drop the stale entries (at most one per vertex is left) and restore the heap
     k = 0
     for i in range(size):
-        if alive[hu[i]] and hs[i] == stamp[hu[i]]:
+        if alive[local[int(hu[i])]] and hs[i] == stamp[local[int(hu[i])]]:
             hc[k], hu[k], hw[k], hs[k] = hc[i], hu[i], hw[i], hs[i]
             k += 1
     for i in range(k // 2 - 1, -1, -1):
@@ -200,7 +202,8 @@ def _merge(u, w, F, dead, head, tail, nxt):  # pragma: no cover - compiled
 
 
 @_jit
-def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive):  # pragma: no cover
+def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive, key,
+             local):  # pragma: no cover - compiled
     # x's cheapest collapse is now (c, t): queued when it is cheaper than x's entry in the queue, else
     # x's entry is queued again at its cost when it leaves (a lazy increase: most costs only rise)
     if t == queued[x] and c == queued_cost[x]:
@@ -213,17 +216,20 @@ def _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, a
     if t < 0:
         return size
     if size + 1 >= len(hc):
-        size = _compact(hc, hu, hw, hs, size, stamp, alive)
-    return _push(hc, hu, hw, hs, size, c, x, t, stamp[x])
+        size = _compact(hc, hu, hw, hs, size, stamp, alive, local)
+    return _push(hc, hu, hw, hs, size, c, key[x], t, stamp[x])
 
 
 @_jit
-def _corner_lists(F, n):  # pragma: no cover - compiled
-    # every vertex's corners as a linked list in corner order (head, tail, next), the vertices in a face,
-    # and a flag per face (none dead yet)
+def _corner_lists(F, n, corners):  # pragma: no cover - compiled
+    # every vertex's corners as a linked list in the order of the input's corners (head, tail, next), the
+    # vertices in a face, and a flag per face (none dead yet)
     m = len(F)
-    head, tail, nxt = np.full(n, -1), np.full(n, -1), np.full(3 * m, -1)
-    for c in range(3 * m - 1, -1, -1):
+    # in F's integer type: int32 halves the lists that every ring walk reads at random
+    head, tail, nxt = np.empty(n, F.dtype), np.empty(n, F.dtype), np.empty(3 * m, F.dtype)
+    head[:], tail[:], nxt[:] = -1, -1, -1
+    for i in range(3 * m - 1, -1, -1):
+        c = corners[i]
         v = F[c // 3, c % 3]
         nxt[c] = head[v]
         head[v] = c
@@ -236,14 +242,17 @@ def _corner_lists(F, n):  # pragma: no cover - compiled
 
 
 @_jit
-def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - compiled
+def collapse(P, F, movable, Q, budget, weight, min_cos, corners, key, local):  # pragma: no cover - compiled
     """Half-edge collapses, cheapest first, until ``budget`` vertices are left or none is allowed.
 
-    P (n, 3) float64, F (m, 3) int64 (renamed in place), movable (n,) bool, Q (n, 10) float64 quadrics
-    (summed in place). Returns (alive (n,) bool, dead (m,) bool, parent (n,) int64: the vertex each
-    collapsed into, itself when it stayed)."""
+    P (n, 3) float64, F (m, 3) int32 or int64 (renamed in place), movable (n,) bool, Q (n, 10) float64
+    quadrics (summed in place), in an order of the input's vertices and faces that keeps neighbours
+    close in memory: corners (3 m,) the corner of every input corner, in the input's order (each
+    vertex's ring is walked in that order), key (n,) the input vertex of each vertex (ties in cost go
+    to the lowest) and local (n,) its inverse. Returns (alive (n,) bool, dead (m,) bool, parent (n,)
+    int64: the vertex each collapsed into, itself when it stayed), in this numbering."""
     n = len(P)
-    head, tail, nxt, alive, dead = _corner_lists(F, n)
+    head, tail, nxt, alive, dead = _corner_lists(F, n, corners)
     parent, stamp, mark = np.arange(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     tok = np.zeros(1, dtype=np.int64)
     # each vertex's cheapest collapse, and the cost its entry in the queue was queued at (at most that)
@@ -251,8 +260,10 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
     around_u, around_w, costs = np.empty(512, dtype=np.int64), np.empty(512, dtype=np.int64), np.empty(512)
     changed = np.empty(513, dtype=np.int64)
     cap = 2 * n + 1024
-    hc, hu, hw, hs = np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64), \
-        np.empty(cap, dtype=np.int64)
+    # the queue's (cost, vertex, target, stamp) side by side, one cache line for two entries: a pop
+    # sifts down through some 20 levels, most of them out of cache
+    heap = np.empty((cap, 4))
+    hc, hu, hw, hs = heap[:, 0], heap[:, 1], heap[:, 2], heap[:, 3]
     size, left = 0, alive.sum()
     for u in range(n):
         if movable[u] and alive[u]:
@@ -260,9 +271,9 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                          min_cos, False)
             queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
-                size = _push(hc, hu, hw, hs, size, c, u, w, 0)
+                size = _push(hc, hu, hw, hs, size, c, key[u], w, 0)
     while left > budget and size > 0:
-        c, u, w, s = hc[0], hu[0], hw[0], hs[0]
+        c, u, w, s = hc[0], local[int(hu[0])], int(hw[0]), hs[0]
         size -= 1
         hc[0], hu[0], hw[0], hs[0] = hc[size], hu[size], hw[size], hs[size]
         _sift_down(hc, hu, hw, hs, size, 0)
@@ -272,7 +283,7 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
             stamp[u] += 1
             keyed[u] = queued_cost[u]
             if queued[u] >= 0:
-                size = _push(hc, hu, hw, hs, size, queued_cost[u], u, queued[u], stamp[u])
+                size = _push(hc, hu, hw, hs, size, queued_cost[u], key[u], queued[u], stamp[u])
             continue
         tok[0] += 1
         k = _ring(u, F, dead, head, tail, nxt, mark, tok[0], around_u)
@@ -283,11 +294,12 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                          min_cos, True)
             queued[u], queued_cost[u], keyed[u] = w, c, c
             if w >= 0:
-                size = _push(hc, hu, hw, hs, size, c, u, w, stamp[u])
+                size = _push(hc, hu, hw, hs, size, c, key[u], w, stamp[u])
             continue
         _merge(u, w, F, dead, head, tail, nxt)
-        for i in range(10):
-            Q[w, i] += Q[u, i]
+        if weight > 0:
+            for i in range(10):
+                Q[w, i] += Q[u, i]
         alive[u], parent[u], left = False, w, left - 1
         stamp[u] += 1
         changed[0] = w
@@ -314,5 +326,6 @@ def collapse(P, F, movable, Q, budget, weight, min_cos):  # pragma: no cover - c
                             c, t = cost, y
                     if x != w:
                         break
-            size = _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive)
+            size = _requeue(x, c, t, queued, queued_cost, keyed, stamp, hc, hu, hw, hs, size, alive, key,
+                            local)
     return alive, dead, parent
