@@ -558,3 +558,61 @@ def test_the_wide_fit_started_from_the_last_support_reaches_the_same_weights():
     np.testing.assert_array_equal(support, recorded)
     np.testing.assert_array_equal(warm[0], cold[0])
     np.testing.assert_allclose(warm[2], cold[2], atol=1e-9)
+
+
+# ------------------------------------------------------------------- the early rounds on sampled frames
+def test_the_frame_sample_keeps_at_least_its_count_and_leaves_out_every_other_frame_or_none():
+    from kinskel.rig import core
+
+    F = core.SAMPLE_FRAMES
+    assert core._frame_sample(2 * F - 1) is None and core._frame_sample(10) is None
+    for T in (2 * F, 3 * F + 5, 175):
+        sample = core._frame_sample(T)
+        stride = sample[1] - sample[0]
+        assert sample[0] == 0 and stride >= 2 and len(sample) >= F and np.all(np.diff(sample) == stride)
+        assert sample[-1] + stride >= T
+
+
+def test_frames_left_out_of_the_sample_move_as_the_fit_moved_the_nearest_sampled_frame():
+    from kinskel.rig import core
+
+    rng = np.random.default_rng(4)
+    T, K = 9, 3
+    first = np.tile(np.eye(4), (T, K, 1, 1))
+    first[..., :3, :3] = Rotation.random(T * K, random_state=rng).as_matrix().reshape(T, K, 3, 3)
+    first[..., :3, 3] = rng.normal(size=(T, K, 3))
+    sample = np.array([0, 4, 8])
+    turn = np.tile(np.eye(4), (3, K, 1, 1))
+    turn[..., :3, :3] = Rotation.random(3 * K, random_state=rng).as_matrix().reshape(3, K, 3, 3)
+    turn[..., :3, 3] = rng.normal(size=(3, K, 3))
+    fitted = turn @ first[sample]
+    out = core._carried(first, fitted, sample)
+    assert np.allclose(out[sample], fitted)
+    nearest = [0, 0, 1, 1, 1, 1, 2, 2, 2]                                   # a tie goes to the later one
+    assert np.allclose(out, turn[nearest] @ first)
+
+
+def test_a_chain_fit_whose_early_rounds_sample_the_frames_fits_as_well_as_one_on_all(monkeypatch):
+    """A generated creature of 48 frames (the sample: every other one for the first rounds): the same
+    true chain, and within a few percent of the RMS of the fit on all frames in every round."""
+    from kinskel.rig import core
+
+    animal = generate("snake", faces=1200, frames=2 * core.SAMPLE_FRAMES, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(animal.vertices, animal.faces)
+    calls = []
+    sampled_motion = core._chain_motion
+    monkeypatch.setattr(core, "_chain_motion", lambda transforms, *rest: calls.append(len(transforms))
+                        or sampled_motion(transforms, *rest))
+    sampled = kr.build_rig(animal.vertices, animal.faces, result)
+    T = len(animal.vertices)
+    assert calls[:core.SAMPLED_ROUNDS] == [core.SAMPLE_FRAMES] * core.SAMPLED_ROUNDS and set(calls[core.SAMPLED_ROUNDS:]) == {T}
+    monkeypatch.setattr(core, "SAMPLED_ROUNDS", 0)
+    plain = kr.build_rig(animal.vertices, animal.faces, result)
+    d = diagonal(animal.vertices)
+    local = sampled.local_matrices[..., :3, 3]
+    joints = sampled.parents >= 0
+    assert sampled.n_frames == T and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
+    errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (sampled, plain)]
+    assert errors[0] < 1.05 * errors[1]

@@ -67,6 +67,22 @@ the pivots of the last step. The alternation of rotations and pivots needed :dat
 it more than halves the pivots' lag (30 rounds: Horse 0.0995 -> 0.0922% RMS at 1e-5, Cat 0.235 -> 0.212,
 samba 0.514 -> 0.496, crane 0.448 -> 0.436, CesiumMan 0.0713 -> 0.0665)."""
 
+SAMPLED_ROUNDS = 10
+"""The chain fit's first rounds fit every ``T // SAMPLE_FRAMES``-th frame only, the later ones all frames
+(each frame left out starts from its nearest sampled frame's fit, :func:`_carried`): the weights those
+rounds settle need a few dozen of a capture's frames, and the sample costs a fraction in the joint and
+rotation steps and in the re-choice's products and moments. Against all frames in every round (RMS in %
+of the diagonal; CPU of the rig, single thread, medians of interleaved runs at a load of 1-2): samba
+(every 7th of 175 frames) 0.5032 -> 0.5002 (4.21 -> 3.10 s), crane 0.4412 -> 0.4420 (2.70 -> 1.87 s),
+CesiumMan (every other of 49) 0.06758 -> 0.06766, Horse 0.09970 -> 0.09951; 8 rounds: samba 0.4980,
+crane 0.4427, CesiumMan 0.06754, Horse 0.09942; 11 rounds: samba 0.5050, CesiumMan 0.06774. Fitting the
+free bones that start the chain on the sample too made samba 2.8% worse and the Horse 2.9%."""
+
+SAMPLE_FRAMES = 24
+"""Least frames in the chain fit's sample (:data:`SAMPLED_ROUNDS`); a shorter animation is not sampled
+(the generated creatures' 24 frames, the Cat's 10). With 8 sampled rounds, 16 (samba's every tenth
+frame) made samba's RMS 2% worse (0.513), 12 (every 14th) 1.4% worse (0.510)."""
+
 SCHUR_REFRESH = 4
 """The pivots' reduced matrix (:func:`kinskel.rig.joint.joint_chain`, its dearest part) is formed anew
 every this many rounds of the chain fit, and in between kept from the last one (the weights change little
@@ -441,7 +457,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         return transforms, indices, weights, pivots
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
-                      refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared)
+                      refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
+                      sampled_rounds=SAMPLED_ROUNDS)
 
 
 def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:
@@ -517,18 +534,28 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
-               candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS):
+               candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
     ``prepared``: :func:`_prepared`, made here if not given;
-    ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none).
+    ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none);
+    ``sampled_rounds``: the first rounds that fit only a sample of the frames (:func:`_frame_sample`; only
+    when the weights are re-chosen among ``candidates`` and the fit has more rounds, and its test comes
+    later, than these; 0: none).
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
     sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
     blend = (indices, prior)
+    full = (frames, tracks, anchored, sums)
+    sample = None
+    if refine and candidates is not None and 0 < sampled_rounds < min(iterations, min_rounds):
+        sample = _frame_sample(T)
+    if sample is not None:
+        first, transforms = transforms, transforms[sample]
+        frames, tracks, anchored, sums = _sampled(full, sample)
     if start is not None:
         indices, weights = start
         moments = skinning_moments(rest, tracks, indices, weights, K)
@@ -540,6 +567,12 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     previous, schur = np.inf, None
     support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
+        if sample is not None and round_ == sampled_rounds:  # on to all frames
+            frames, tracks, anchored, sums = full
+            transforms = chain_transforms(_carried(first, transforms, sample), hierarchy.parents, hierarchy.order,
+                                          pivots)
+            moments = skinning_moments(rest, tracks, indices, weights, K)
+            schur = None
         if round_ % SCHUR_REFRESH == 0:
             schur = None
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
@@ -565,6 +598,35 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _frame_sample(T: int) -> np.ndarray | None:
+    """(S,) every ``T // SAMPLE_FRAMES``-th of ``T`` frames, from the first (at least :data:`SAMPLE_FRAMES`
+    of them), or None when that would not leave out every other frame."""
+    stride = T // SAMPLE_FRAMES
+    return np.arange(0, T, stride) if stride >= 2 else None
+
+
+def _sampled(full: tuple, sample: np.ndarray) -> tuple:
+    """The data of the chain fit's rounds (frames (T, n, 3), tracks (n, T * 3), anchor moments (Q (K, 4,
+    4), A (K, T, 3, 4)), frame sums (n, (T, 3), (T,))) on the frames ``sample`` (S,) only."""
+    frames, tracks, (own_Q, own_A), (n, frame_sums, squares) = full
+    sampled_tracks = np.ascontiguousarray(tracks.reshape(len(tracks), -1, 3)[:, sample]).reshape(len(tracks), -1)
+    return (frames[sample], sampled_tracks, (own_Q, np.ascontiguousarray(own_A[:, sample])),
+            (n, frame_sums[sample], squares[sample]))
+
+
+def _carried(first: np.ndarray, fitted: np.ndarray, sample: np.ndarray) -> np.ndarray:
+    """(T, K, 4, 4) the motion ``first`` (T, K, 4, 4) with the frames ``sample`` (S,) replaced by their
+    fit ``fitted`` (S, K, 4, 4), and every other frame moved as the fit moved the nearest sampled one
+    (``fitted_s first_s^-1 first_t`` per bone)."""
+    frame = np.arange(len(first))
+    after = np.minimum(np.searchsorted(sample, frame), len(sample) - 1)
+    before = np.maximum(after - 1, 0)
+    nearest = np.where(frame - sample[before] < sample[after] - frame, before, after)
+    out = (fitted @ np.linalg.inv(first[sample]))[nearest] @ first
+    out[sample] = fitted
+    return out
 
 
 def _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums, sweeps: int, schur):
