@@ -76,7 +76,11 @@ of the diagonal; CPU of the rig, single thread, medians of interleaved runs at a
 (every 7th of 175 frames) 0.5032 -> 0.5002 (4.21 -> 3.10 s), crane 0.4412 -> 0.4420 (2.70 -> 1.87 s),
 CesiumMan (every other of 49) 0.06758 -> 0.06766, Horse 0.09970 -> 0.09951; 8 rounds: samba 0.4980,
 crane 0.4427, CesiumMan 0.06754, Horse 0.09942; 11 rounds: samba 0.5050, CesiumMan 0.06774. Fitting the
-free bones that start the chain on the sample too made samba 2.8% worse and the Horse 2.9%."""
+free bones that start the chain on the sample too made samba 2.8% worse and the Horse 2.9%. On the
+sample the re-choice of the influences (its cost independent of the frames) comes every other round, the
+rounds between refit the weights on the influences they have: CesiumMan's rig 13% less CPU again (in one
+process, alternated), RMS samba 0.5002 -> 0.5022, crane 0.4420 -> 0.4423, CesiumMan 0.06766 -> 0.06782,
+Horse 0.09951 -> 0.09944."""
 
 SAMPLE_FRAMES = 24
 """Least frames in the chain fit's sample (:data:`SAMPLED_ROUNDS`); a shorter animation is not sampled
@@ -583,7 +587,11 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
         previous = objective
-        if candidates is not None:
+        if candidates is not None and sample is not None and round_ < sampled_rounds and round_ % 2:
+            # on the sample a round's re-choice is dear next to its motion: every other one refits the weights
+            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
+                                              tracks=tracks, moments=True)
+        elif candidates is not None:
             # on offer stay the influences the weights use (a re-choice that dropped one would undo part of
             # the last weight fit) and the blend's (each bone its own segment's vertices, which the Cat's
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
