@@ -93,7 +93,7 @@ def sort_order(keys: np.ndarray, bound: int | None = None, stable: bool = False)
 
 
 _PACKED_SORT = 1 << 12
-"""Keys above which :func:`_unique_inverse` packs them with their positions (below, argsort is as fast)."""
+"""Keys above which :func:`sort_order` packs them with their positions (below, argsort is as fast)."""
 
 
 def edge_face_counts(face_edges: np.ndarray, n_edges: int) -> np.ndarray:
