@@ -1,5 +1,12 @@
 """Does the capture bend the joints kinskel misses? A measured study of samba and crane (issue 11).
 
+Where the joints are, without a rig (:func:`along_table`, printed after the study): the bend along each
+limb by surface distance from its tip, past its Reeb arc's end, peaks at its joints; each peak is
+compared with the nearest fitted centre. That shows crane's node on each upper arm to be its elbow
+(3.2 and 3.4% of the height), and its shoulders to be the joints missed. The study below predates it:
+its "elbow" rows cut below those nodes (they measure the elbows' bend all the same) and its "shoulder"
+rows measure the shoulders.
+
 For every expected joint that kinskel misses on the two performance captures (samba: both hips; crane:
 both elbows, the wrist and the ankle it does not find), and for a joint it finds (a knee, a wrist) as a
 check of the measure, the two body parts either side of the joint are taken on the rest mesh (frame 0)
@@ -47,10 +54,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.signal import peak_prominences
+from scipy.sparse.csgraph import dijkstra
 
 import kinskel
 from kinskel.boundaries import prominent_peaks, smooth_profile
@@ -447,7 +458,8 @@ def measure(result, V: np.ndarray, joint: Joint, limbs: dict, found: dict, diago
 
 
 def study(name: str) -> tuple:
-    """Extract the capture ``name`` and measure its joints; returns (result, V, limbs, rows)."""
+    """Extract the capture ``name`` and measure its joints; returns (result, V, limbs, rows, diagonal,
+    faces)."""
     data = np.load(DATA / f"{name}.npz")
     V = data["vertices"].astype(np.float64)
     result = kinskel.extract(V, data["faces"])
@@ -455,7 +467,7 @@ def study(name: str) -> tuple:
     limbs = find_limbs(result, V, diagonal)
     found: dict = {}
     rows = [measure(result, V, joint, limbs, found, diagonal) for joint in STUDIES[name]]
-    return result, V, limbs, rows, diagonal
+    return result, V, limbs, rows, diagonal, data["faces"]
 
 
 def _height(V: np.ndarray, part: Part) -> float:
@@ -499,6 +511,119 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
         print(line)
 
 
+ALONG_REACH = 0.04
+"""Fraction of the bbox diagonal: the length of each part either side of a cut in :func:`along_limb`."""
+ALONG_PAST = 0.1
+"""Fraction of the bbox diagonal: how far past its Reeb arc's end (in the body) a limb is scanned: far
+enough for a shoulder or a hip, not into the torso, whose shells around a limb's root are no parts."""
+PEAK_MIN = 8.0
+"""Degrees: the least angle range a bend peak of :func:`along_limb` is listed with (the controls read
+8-13 where nothing bends)."""
+CUTOFF = 5.0  # % of the height: kinskel.evaluate's matching cutoff
+
+
+def _surface_distance(V: np.ndarray, faces: np.ndarray, source: int) -> np.ndarray:
+    """(n,) geodesic (edge-path) distance on the rest mesh from vertex ``source``."""
+    rest = V[0]
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    graph = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(len(rest),) * 2).tocsr()
+    return dijkstra(graph.maximum(graph.T), indices=int(source))
+
+
+def cut_bends(V: np.ndarray, vertices: np.ndarray, field: np.ndarray, cuts: np.ndarray, gap: float,
+              reach: float, diagonal: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each of ``cuts`` (K,) in ``field`` (n,), over ``vertices``: the parts ``reach`` long either
+    side, ``gap`` away, fitted; (range of the angle between their axes (K,), :func:`rotation_range` of
+    their rotations (K,)), NaN where a part has fewer than 12 vertices."""
+    angle, turn = np.full(len(cuts), np.nan), np.full(len(cuts), np.nan)
+    values = field[vertices]
+    for k, cut in enumerate(cuts):  # a loop over a few hundred cuts, each two small fits
+        first = vertices[(values > cut - gap - reach) & (values < cut - gap)]
+        second = vertices[(values > cut + gap) & (values < cut + gap + reach)]
+        if min(len(first), len(second)) >= 12:
+            parts = fit_part(V, first, diagonal, field), fit_part(V, second, diagonal, field)
+            angle[k], turn[k] = np.ptp(bone_angle(*parts)), rotation_range(parts[0].R, parts[1].R)
+    return angle, turn
+
+
+def along_limb(V: np.ndarray, faces: np.ndarray, tip: int, end: float, diagonal: float) -> tuple:
+    """A truth-free locator of a limb's joints: the distance g along the surface from the limb's ``tip``
+    vertex (past the Reeb arc's end ``end`` in f, into the body, where f stops following the limb), and
+    for cuts every :data:`STEP` of g the range over the frames of the angle between the axes of the
+    parts :data:`ALONG_REACH` long either side (:data:`GAP` away). Returns (g (n,), cuts (K,), angle
+    ranges (K,), rotation ranges (K,), peaks: indices of the local maxima over +-ALONG_REACH, their
+    prominences (degrees above the higher of the lowest bends reached either side before a higher
+    peak: how far the bend stands above the parts' own non-rigidity around it))."""
+    g = _surface_distance(V, faces, tip)
+    gap, reach = GAP * diagonal, ALONG_REACH * diagonal
+    cuts = np.arange(gap + MIN_PART * diagonal, end + ALONG_PAST * diagonal, STEP * diagonal)
+    angle, turn = cut_bends(V, np.arange(V.shape[1]), g, cuts, gap, reach, diagonal)
+    valid = np.isfinite(angle)
+    near = np.abs(cuts[:, None] - cuts[None, :]) <= reach
+    best = np.where(near & valid[None, :], angle[None, :], -np.inf).max(axis=1)
+    peaks = np.flatnonzero(valid & (angle >= best) & (angle >= PEAK_MIN))
+    filled = np.interp(cuts, cuts[valid], angle[valid])
+    with warnings.catch_warnings():  # a peak at the scan's first cut has no prominence (0): said so
+        warnings.filterwarnings("ignore", message="some peaks have a prominence of 0")
+        return g, cuts, angle, turn, peaks, peak_prominences(filled, peaks)[0]
+
+
+def along_table(name: str, result, V: np.ndarray, faces: np.ndarray, limbs: dict, diagonal: float) -> dict:
+    """Print, per limb (and the head, from its tip), each bend peak of :func:`along_limb`: its g, bend
+    (angle range and rotation range), its ring's centre (the vertices within 0.005 x the diagonal of
+    that g) and the motion node whose joint centre (fitted, else the barycenter) is nearest it, in % of
+    the height (found: within kinskel.evaluate's 5% cutoff). Returns {limb: (cuts, angles, peaks, node g)}."""
+    rest = V[0]
+    height = float(np.ptp(rest[:, 1]))
+    nodes = result.skeleton.motion_nodes
+    centres = np.array([(n.joint_positions if n.joint_positions is not None else n.positions)[0]
+                        for n in nodes])
+    tips = {lname: int(limb.vertices[np.argmin(limb.f)]) for lname, limb in limbs.items()}
+    ends = {lname: float(limb.f.max()) for lname, limb in limbs.items()}
+    head = max((n for n in result.skeleton.topological_nodes if n.critical == "minimum"),
+               key=lambda n: n.position[1])
+    tips["head"], ends["head"] = int(head.vertex), 0.25 * diagonal  # about the neck's base (no arc chain)
+    print(f"\n{name}: bend peaks along each limb by surface distance g from its tip (parts "
+          f"{ALONG_REACH:g} x diagonal long), and the nearest motion node's joint centre")
+    out = {}
+    for lname in tips:
+        g, cuts, angle, turn, peaks, prominence = along_limb(V, faces, tips[lname], ends[lname], diagonal)
+        node_g = [float(g[np.argmin(np.linalg.norm(rest - c, axis=1))]) for c in centres]
+        print(f"  {lname} (its Reeb arc ends at f {ends[lname]:.3f}; scanned to g {cuts[-1]:.3f}):")
+        for k, rise in zip(peaks, prominence):
+            ring = np.flatnonzero(np.abs(g - cuts[k]) < 0.005 * diagonal)
+            distance = np.linalg.norm(centres - rest[ring].mean(axis=0), axis=1) / height * 100
+            i = int(np.argmin(distance))
+            print(f"    g {cuts[k]:.3f}: angle range {angle[k]:5.1f} (prominence {rise:4.1f}), rotation range "
+                  f"{turn[k]:5.1f}; nearest "
+                  f"node {nodes[i].id} (its centre at g {node_g[i]:.3f}) {distance[i]:4.1f}% of the height "
+                  f"{'within' if distance[i] <= CUTOFF else 'beyond'} the cutoff")
+        on_limb = [(nodes[i].id, node_g[i]) for i in range(len(nodes)) if node_g[i] <= cuts[-1]]
+        out[lname] = (cuts, angle, peaks, on_limb)
+    return out
+
+
+def along_figure(name: str, along: dict, out: Path) -> None:
+    """The bend along each limb (:func:`along_table`), with its peaks and kinskel's joint centres."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(along), figsize=(4 * len(along), 3.6), sharey=True)
+    for ax, (lname, (cuts, angle, peaks, on_limb)) in zip(axes, along.items()):
+        ax.plot(cuts, angle, "k-", lw=1.2)
+        ax.plot(cuts[peaks], angle[peaks], "kv", ms=5)
+        for node_id, node_g in on_limb:
+            ax.axvline(node_g, color="r", lw=0.8)
+            ax.text(node_g, 1, str(node_id), color="r", fontsize=7)
+        ax.set(title=f"{name} {lname}", xlabel="g, distance from the tip along the surface")
+    axes[0].set_ylabel("bend: angle range between the parts (deg)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    print(f"  wrote {out}")
+
+
 SCAN = 0.04
 """Fraction of the bbox diagonal: the length of each part in the bend profile along a limb."""
 
@@ -509,13 +634,7 @@ def bend_profile(limb: Limb, V: np.ndarray, diagonal: float) -> tuple[np.ndarray
     gap, reach = GAP * diagonal, SCAN * diagonal
     cuts = np.arange(limb.f.min() + gap + MIN_PART * diagonal, limb.f.max() - gap - MIN_PART * diagonal,
                      STEP * diagonal)
-    ranges = np.full(len(cuts), np.nan)
-    for k, cut in enumerate(cuts):  # a loop over a hundred cuts, each two small fits
-        first, second = _band(limb, cut - gap - reach, cut - gap), _band(limb, cut + gap, cut + gap + reach)
-        if min(len(first), len(second)) >= 12:
-            ranges[k] = np.ptp(bone_angle(fit_part(V, first, diagonal, limb.field),
-                                          fit_part(V, second, diagonal, limb.field)))
-    return cuts, ranges
+    return cuts, cut_bends(V, limb.vertices, limb.field, cuts, gap, reach, diagonal)[0]
 
 
 def _angle_panel(ax, name: str, rows: list, colours) -> None:
@@ -601,10 +720,12 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
         start = time.perf_counter()
-        result, V, limbs, rows, diagonal = study(name)
+        result, V, limbs, rows, diagonal, faces = study(name)
         print_table(name, V, limbs, rows, diagonal)
+        along = along_table(name, result, V, faces, limbs, diagonal)
         if not args.no_figures:
             figure(name, rows, V, diagonal, args.images / f"{name}-joints-bend.png")
+            along_figure(name, along, args.images / f"{name}-joints-along.png")
         print(f"  ({time.perf_counter() - start:.1f} s)")
     return 0
 
