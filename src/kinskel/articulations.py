@@ -968,7 +968,8 @@ held out against 8's 0.91 / 0.92, so the tuning seeds' gain was noise and 8 stay
 
 def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: np.ndarray,
                   deviation: np.ndarray, contour_deviation: np.ndarray, vertex_piece: np.ndarray,
-                  min_angle: float = 5.0, rounds: int = 2, weights: np.ndarray | None = None):
+                  min_angle: float = 5.0, rounds: int = 2, weights: np.ndarray | None = None,
+                  fit_deviation: np.ndarray | None = None):
     """The skeleton whose motion nodes are the articulations the motion shows, one node each.
 
     Starting from the boundaries of the L_d profiles (:func:`kinskel.boundaries.motion_boundaries`):
@@ -990,7 +991,9 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
 
     ``weights`` (n,), optional: what each vertex stands for in every fit and sum (the input vertices
     a vertex of a simplified surface carries, :func:`kinskel.simplify.carried_weights`); None: every
-    vertex alike.
+    vertex alike. ``fit_deviation`` (n,), optional: the L_d by which the joint fits pick each side's
+    rigid vertices (:func:`kinskel.joints.rigid_part`; on a simplified surface the input's,
+    :func:`kinskel.simplify.cluster_deviation`); by default ``deviation``, which the tests read.
 
     Returns
     -------
@@ -998,7 +1001,8 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     segments : (n,) int64
     boundaries : (B,) int64, the contours of its motion nodes
     """
-    search = _Search(reeb, surface, f, deviation, contour_deviation, vertex_piece, min_angle, rounds, weights)
+    search = _Search(reeb, surface, f, deviation, contour_deviation, vertex_piece, min_angle, rounds, weights,
+                     fit_deviation)
     build, order, record = search.build, search.order, search.record
     state = search.with_hidden(build(search.with_contours(order(boundaries))))
     kept = _without_still(state, build, order, min_angle, record)
@@ -1042,8 +1046,9 @@ class _Search:
     embeds, tests and fits again what the last round left mostly alone."""
 
     def __init__(self, reeb, surface, f, deviation, contour_deviation, vertex_piece, min_angle: float,
-                 rounds: int, weights=None):
+                 rounds: int, weights=None, fit_deviation=None):
         self.reeb, self.surface, self.f, self.deviation = reeb, surface, f, deviation
+        self.fit_deviation = deviation if fit_deviation is None else fit_deviation
         self.contour_deviation, self.min_angle, self.rounds = contour_deviation, min_angle, rounds
         self.weights = weights
         self.shared = _Shared(reeb, surface, f, vertex_piece, weights)
@@ -1067,7 +1072,7 @@ class _Search:
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
                               chords=shared.chords, memo=shared.fits.centres, bones=bones)  # radii reused below
         self.motions.clear()
-        skeleton = refine_joints(skeleton, segments, self.surface.positions, f, deviation=self.deviation,
+        skeleton = refine_joints(skeleton, segments, self.surface.positions, f, deviation=self.fit_deviation,
                                  fits=shared.fits, anchors=anchors, weights=weights, motions=self.motions)
         skeleton = _part_fits(skeleton, bounds, self.parts, shared.radius, self.hidden, anchors, self.motions,
                               shared.fits, self.reach, self.min_angle)

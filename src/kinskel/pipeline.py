@@ -34,8 +34,8 @@ from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
-from .simplify import (budget_deviation, budget_distance_field, carried_weights, coarse_sweep, on_full_surface,
-                       profile_deviation, within_budget)
+from .simplify import (budget_deviation, budget_distance_field, carried_weights, cluster_deviation, coarse_sweep,
+                       on_full_surface, profile_deviation, within_budget)
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 
@@ -164,12 +164,14 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     profile = profile_deviation(full, kept, deviation, kept_deviation)
     profile_means = contour_deviation if profile is kept_deviation else reeb.contours.mean(kept.rest, profile)
     boundaries = _boundaries(reeb, profile_means, kept, profile, diameter, still, params)
+    # the joint fits pick rigid vertices by the input's L_d (kinskel.simplify.cluster_deviation)
+    fit_deviation = kept_deviation if kept is full else cluster_deviation(full, kept, cluster, deviation)
     clock.lap("boundaries")
 
     if f_full is not None and kept is not full:  # the embedding and joint fits on every vertex
         reeb, f = on_full_surface(full, kept, cluster, reeb, f_full)
         kept, weights = full, None
-        kept_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
+        kept_deviation = fit_deviation = deviation[kept.parent_vertex(np.arange(kept.n_vertices))]
     vertex_piece = kept.piece_id(kept.pieces.vertex_piece)
     tests = params.refine_joints and params.articulations and kept.n_frames > 1
     if not tests:  # the articulation tests embed every skeleton they try, this one first
@@ -179,7 +181,8 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     if tests:
         skeleton, segments, boundaries = articulations(reeb, boundaries, kept, f, kept_deviation,
                                                        contour_deviation, vertex_piece,
-                                                       min_angle=params.min_bend, weights=weights)
+                                                       min_angle=params.min_bend, weights=weights,
+                                                       fit_deviation=fit_deviation)
     elif params.refine_joints:
         skeleton = refine_joints(skeleton, segments, kept.positions, f, weights=weights, faces=kept.faces)
     clock.lap("joints")

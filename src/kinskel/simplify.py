@@ -36,7 +36,7 @@ from .surface import Surface
 
 __all__ = ["VERTEX_BUDGET", "GEODESIC_BUDGET", "MIN_PIECE_VERTICES", "decimate", "within_budget",
            "budget_distance_field", "budget_deviation", "on_full_surface", "coarse_sweep", "sweep_extrema",
-           "carried_weights", "profile_deviation"]
+           "carried_weights", "profile_deviation", "cluster_deviation"]
 
 #: Vertices above which the stages after L_d run on a simplified surface: above every recorded input
 #: (the elephant has 42,321), and enough for contours a few mean edge lengths apart on any limb.
@@ -248,15 +248,34 @@ def budget_deviation(full: Surface, working: Surface, cluster: np.ndarray | None
     if working is full or DEVIATION_TRANSFER == "vertex":
         return own
     if DEVIATION_TRANSFER == "cluster":
-        on_full = deviation[full.parent_vertex(np.arange(full.n_vertices))]
-        carried = cluster >= 0
-        count = np.bincount(cluster[carried], minlength=working.n_vertices)
-        total = np.bincount(cluster[carried], weights=on_full[carried], minlength=working.n_vertices)
-        return np.where(count > 0, total / np.maximum(count, 1), own)
+        return cluster_deviation(full, working, cluster, deviation)
     from .deviation import edge_length_deviation, ring_pairs
 
     pairs = ring_pairs(working.edges, working.n_vertices, rings) if rings > 1 else working.edges
     return edge_length_deviation(working.positions, pairs, working.n_vertices, measure=measure)[0]
+
+
+def cluster_deviation(full: Surface, working: Surface, cluster: np.ndarray | None, deviation: np.ndarray):
+    """(n_working,) float64: the mean of ``deviation`` (on the vertices of the surface ``full`` was cut
+    from) over the vertices of ``full`` that each vertex of ``working`` carries (``cluster`` from
+    :func:`within_budget`; a vertex that carries none keeps its own value); ``deviation`` at
+    ``working``'s vertices when it is ``full``.
+
+    The joint fits pick each side's most rigid vertices by L_d (:func:`kinskel.joints.rigid_part`: at
+    most twice the side's 10th percentile, a ratio, so the scale of L_d does not matter, its order from
+    vertex to vertex does). L_d on a simplified surface's own edges grows as their squared lengths, which
+    the simplification leaves uneven: there the most rigid vertices of a side are those where the mesh
+    stayed finest. The mean of the input's L_d over what each vertex carries orders them as the input
+    does. (On the elephant at 4x, the joint centres' median offset from the 1x ones falls from 3.8% to
+    2.4% of the height, at 16x from 3.6% to 2.0%; the shoulders' from 14% to 2.5%.)"""
+    own = _at_vertices(working, deviation)
+    if working is full or cluster is None:
+        return own
+    on_full = deviation[full.parent_vertex(np.arange(full.n_vertices))]
+    carried = cluster >= 0
+    count = np.bincount(cluster[carried], minlength=working.n_vertices)
+    total = np.bincount(cluster[carried], weights=on_full[carried], minlength=working.n_vertices)
+    return np.where(count > 0, total / np.maximum(count, 1), own)
 
 
 def _at_vertices(working: Surface, deviation: np.ndarray) -> np.ndarray:
