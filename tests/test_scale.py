@@ -196,6 +196,21 @@ def test_a_simplified_surface_measures_its_own_deviation():
     np.testing.assert_array_equal(simplify.budget_deviation(surface, surface, None, full), full)
 
 
+def test_the_fits_read_the_inputs_deviation_averaged_over_each_cluster():
+    """The joint fits rank a side's vertices by L_d: on a simplified surface by the mean of the input's
+    L_d over the input vertices each vertex carries, not by L_d on its own uneven edges."""
+    from kinskel.deviation import edge_length_deviation
+
+    frames, F = bending_tube()
+    surface = working_surface(frames, F)
+    working, cluster = simplify.within_budget(surface, surface.n_vertices // 2)
+    full = edge_length_deviation(surface.positions, surface.edges, surface.n_vertices)[0]
+    mean = simplify.cluster_deviation(surface, working, cluster, full)
+    for k in (0, working.n_vertices // 2, working.n_vertices - 1):  # a few clusters, one by one
+        np.testing.assert_allclose(mean[k], full[cluster == k].mean())
+    np.testing.assert_array_equal(simplify.cluster_deviation(surface, surface, None, full), full)
+
+
 def test_a_weighted_fit_is_the_fit_of_its_points_repeated():
     """Integer weights stand for copies of the points: the weighted quantile, rigid fit and Kabsch
     prefix sums (kinskel.joints, kinskel.articulations) are those of the repeated points."""
