@@ -1072,8 +1072,9 @@ class _Search:
         anchors = LimbAnchors(skeleton, segments, shared.fits.rest, f, weights=weights,
                               chords=shared.chords, memo=shared.fits.centres, bones=bones)  # radii reused below
         self.motions.clear()
-        skeleton = refine_joints(skeleton, segments, self.surface.positions, f, deviation=self.fit_deviation,
-                                 fits=shared.fits, anchors=anchors, weights=weights, motions=self.motions)
+        skeleton = refine_joints(skeleton, segments, self.surface.positions, f,
+                                 deviation=self.fit_deviation, fits=shared.fits, anchors=anchors,
+                                 weights=weights, motions=self.motions)
         skeleton = _part_fits(skeleton, bounds, self.parts, shared.radius, self.hidden, anchors, self.motions,
                               shared.fits, self.reach, self.min_angle)
         return skeleton, segments, bounds

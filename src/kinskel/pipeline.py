@@ -34,8 +34,8 @@ from .joints import refine_joints
 from .params import ExtractParams
 from .reeb import ReebGraph, reeb_graph
 from .repair import Repairs
-from .simplify import (budget_deviation, budget_distance_field, carried_weights, cluster_deviation, coarse_sweep,
-                       on_full_surface, profile_deviation, within_budget)
+from .simplify import (budget_deviation, budget_distance_field, carried_weights, cluster_deviation,
+                       coarse_sweep, on_full_surface, profile_deviation, within_budget)
 from .skeleton import Skeleton, embed
 from .surface import Pieces, Surface, working_surface
 

@@ -9,7 +9,8 @@ input at those vertices (no resampling of the motion), its L_d is measured on it
 (:func:`sweep_extrema`), and every input vertex is carried by the simplified vertex it was collapsed into
 (:attr:`~kinskel.surface.Surface.representative`: f, segments and arcs reach every input vertex through
 :meth:`~kinskel.surface.Surface.to_input`, as for a welded duplicate). The joint fits weigh each of its
-vertices by the input vertices it carries (:func:`carried_weights`).
+vertices by the input vertices it carries (:func:`carried_weights`) and pick the most rigid by the input's L_d
+(:func:`cluster_deviation`).
 
 The simplification is half-edge collapse (a vertex moves onto a neighbour, which stays where it is),
 cheapest first from a priority queue, in one pass (:mod:`kinskel._collapse`, compiled by numba and
@@ -267,7 +268,9 @@ def cluster_deviation(full: Surface, working: Surface, cluster: np.ndarray | Non
     the simplification leaves uneven: there the most rigid vertices of a side are those where the mesh
     stayed finest. The mean of the input's L_d over what each vertex carries orders them as the input
     does. (On the elephant at 4x, the joint centres' median offset from the 1x ones falls from 3.8% to
-    2.4% of the height, at 16x from 3.6% to 2.0%; the shoulders' from 14% to 2.5%.)"""
+    2.4% of the height, at 16x from 3.6% to 2.0%; the shoulders' from 14% to 2.5% at 4x. At 4x it
+    also drops a front leg's node that 1x does not have: 17 motion nodes against 1x's 18, where the
+    working edges' L_d gave 18 of partly other nodes.)"""
     own = _at_vertices(working, deviation)
     if working is full or cluster is None:
         return own
