@@ -458,6 +458,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
         split = ctx.shared.splits[key]
         if split is not None and split[0] is not None:
             found.append(split)
+    found.extend(_chain_splits(ctx, order, starts, noise_z))
     return {c: m for c, m in found if c not in set(boundaries.tolist())}
 
 
@@ -781,14 +782,22 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     ids = _edge_contours(ctx, edge)
     if len(ids) < 2:
         return None
-    members = _subsample(members, ctx.f, _MAX_CUT_POINTS)
-    order = np.argsort(ctx.f[members], kind="stable")
+    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
+    return _best_cut(ctx, members, ctx.f, ids, ctx.reeb.contour_f[ids], lo, hi, noise_z)
+
+
+def _best_cut(ctx: _Context, members: np.ndarray, position: np.ndarray, ids: np.ndarray,
+              level: np.ndarray, lo: float, hi: float, noise_z: float):
+    """:func:`_split_segment` on the points ``members`` (k,) of a part that runs from ``lo`` to ``hi``
+    along ``position`` ((n,) float, every vertex's place along it: f on one segment), cut at the
+    contours ``ids`` (C,) whose places along it are ``level`` (C,)."""
+    members = _subsample(members, position, _MAX_CUT_POINTS)
+    order = np.argsort(position[members], kind="stable")
     members = members[order]
-    below = np.searchsorted(ctx.f[members], ctx.reeb.contour_f[ids])   # points below each level
+    below = np.searchsorted(position[members], level)   # points below each level
     ok = (below >= ctx.min_points) & (len(members) - below >= ctx.min_points)
     # each part at least as long (in f) as it is wide: a shorter one is a bending zone, not a part
-    lo, hi = sorted(float(ctx.node_f[k]) for k in ctx.edges[edge])
-    level, width = ctx.reeb.contour_f[ids], _MIN_PART * ctx.radius[ids]
+    width = _MIN_PART * ctx.radius[ids]
     ok &= (level - lo >= width) & (hi - level >= width)
     # a cut only where the surface bends: at a local maximum of the contours' L_d within a part's width
     # on either side (a segment that bends evenly all along has none but noise)
@@ -817,6 +826,71 @@ def _split_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float
     if bend < max(ctx.min_angle, noise_z * np.degrees(np.hypot(n1, n2))):
         return None
     return int(ids[best]), (R1, t1, R2, t2)
+
+
+def _chains(edges: np.ndarray, motion: np.ndarray) -> list[tuple[list, list]]:
+    """Runs of two or more skeleton edges ``edges`` (E, 2) joined end to end at topological nodes of
+    degree 2 (``motion`` (N,) bool marks the motion nodes): each run's edges in order and its nodes in
+    order (one more). A closed run (a loop of such nodes) has no end and is left out."""
+    degree = np.bincount(edges.ravel(), minlength=len(motion))
+    inner = ~motion & (degree == 2)
+    at = {}
+    for edge, (a, b) in enumerate(edges.tolist()):  # a loop over the skeleton's few edges
+        if a != b:
+            at.setdefault(a, []).append(edge)
+            at.setdefault(b, []).append(edge)
+    runs, seen = [], set()
+    for start in np.flatnonzero(~inner).tolist():
+        for first in at.get(start, []):
+            if first in seen:
+                continue
+            run, nodes, edge, node = [], [start], first, start
+            while True:
+                seen.add(edge)
+                node = int(edges[edge, 1] if edges[edge, 0] == node else edges[edge, 0])
+                run.append(edge)
+                nodes.append(node)
+                if not inner[node]:
+                    break
+                edge = next(e for e in at[node] if e != edge)
+            if len(run) > 1:
+                runs.append((run, nodes))
+    return runs
+
+
+def _chain_splits(ctx: _Context, order: np.ndarray, starts: np.ndarray, noise_z: float) -> list:
+    """The split test (:func:`_best_cut`) on every run of segments joined at topological nodes of
+    degree 2 (:func:`_chains`), read as one part: such a node (where two fronts of f meet, or a saddle
+    whose other arcs were simplified away) is no end of a bone, the limb goes on through it, so a joint
+    next to it or at it has a rigid part on each side that no single segment holds whole. The place
+    along the run is f's distance from each segment's first node, plus the lengths (in f) of the
+    segments before it. ``order``, ``starts``: the vertices by segment and where each one's begin."""
+    found = []
+    for run, nodes in _chains(ctx.edges, ctx.motion):  # a loop over the skeleton's few runs
+        parts, levels, ids, offset = [], [], [], 0.0
+        place = np.zeros(len(ctx.f))
+        for edge, node, after in zip(run, nodes[:-1], nodes[1:]):
+            members = order[starts[edge]:starts[edge + 1]]
+            members = members[~ctx.bending[members]]
+            f0 = float(ctx.node_f[node])
+            place[members] = offset + np.abs(ctx.f[members] - f0)
+            contours = _edge_contours(ctx, edge)
+            parts.append(members)
+            ids.append(contours)
+            levels.append(offset + np.abs(ctx.reeb.contour_f[contours] - f0))
+            offset += abs(float(ctx.node_f[after]) - f0)
+        members, ids = np.concatenate(parts), np.concatenate(ids)
+        if len(members) < 2 * ctx.min_points or len(ids) < 2:
+            continue
+        key = ("run", members.tobytes(), tuple(int(ctx.edge_arc[e]) for e in run),
+               tuple(float(ctx.node_f[k]) for k in nodes), noise_z, ctx.min_angle, ctx.min_points,
+               ctx.noise_variance)
+        if key not in ctx.shared.splits:
+            ctx.shared.splits[key] = _best_cut(ctx, members, place, ids, np.concatenate(levels), 0.0,
+                                               offset, noise_z)
+        if ctx.shared.splits[key] is not None:
+            found.append(ctx.shared.splits[key])
+    return found
 
 
 _MAX_CUT_POINTS = 2000
