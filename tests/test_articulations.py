@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import kinskel
-from kinskel import synth
+from kinskel import articulations, synth
 from kinskel.evaluate import evaluate
 from kinskel.joints import rotation_range
 
@@ -232,3 +232,23 @@ def test_a_limb_root_inside_the_body_takes_its_collars_centre():
     # fit and the bend test dropped it (articulations._part_fits)
     error, _ = _errors(75)
     assert error.get("limb0_0", np.inf) < 1.0, error
+
+
+def test_the_split_test_reads_through_a_node_where_fronts_meet():
+    # random creature 15 (tuning seed; wide blends, noise 0.1% of the diagonal): limb0_0 (98 degrees)
+    # and limb0_1 (65) share a limb whose skeleton runs through a topological node of degree 2; each
+    # segment alone was too short for two parts, and limb0_0 was missed: the split test reads the run
+    # of segments joined there as one part (articulations._chain_splits)
+    animation = synth.generate_random(15, noise=0.001)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    error = {j.name: j.distance_error for j in fitted.joints if j.node is not None}
+    assert error.get("limb0_0", np.inf) < 3.0 and error.get("limb0_1", np.inf) < 3.0, error
+
+
+def test_runs_of_segments_through_nodes_of_degree_two():
+    # a limb 0-1-2-3-4 whose node 1 is a motion node, 2 a topological node of degree 2 and 3 a junction
+    # (a branch to 5 leaves it): one run, 1-2-3; a motion node of degree 2 ends a run
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [3, 5]])
+    motion = np.array([False, True, False, False, False, False])
+    assert articulations._chains(edges, motion) == [([1, 2], [1, 2, 3])]
+    assert articulations._chains(edges, np.ones(6, dtype=bool)) == []

@@ -18,7 +18,9 @@ articulation *is*: **two parts that each move rigidly, but not together**.
 2. **Splits** (:func:`split_boundaries`). A segment that holds two rigid parts (a hip whose contours
    encircle the pelvis, a joint whose bend the profile's prominence missed) is cut at the contour, at a
    local maximum of L_d, whose two rigid fits explain it best: the Kabsch fits of every cut at once
-   from prefix sums over the points in order of f, O(n + C T) per segment.
+   from prefix sums over the points in order of f, O(n + C T) per segment. A run of segments joined at
+   topological nodes of degree 2 (where two fronts of f meet) is also tested as one part: the limb goes
+   on through such a node, and a joint next to it has no segment that holds both its parts.
 3. **Verification** (:func:`articulations`). Every motion node must separate two parts whose rotation
    varies by at least ``min_angle`` (the angle by which ``kinskel evaluate`` defines an articulation)
    and by :data:`NOISE_Z` standard errors of the fits, measured near the node or, failing that, on its
@@ -423,8 +425,9 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     the segment's departure from one rigid motion beyond the noise (:data:`_EXPLAINED`) and its parts
     turn against each other by more than ``min_angle`` and ``noise_z`` (default :data:`NOISE_Z`) times
     the fits' rotation noise: the segment holds an articulation the L_d profile missed (a hip whose
-    contours encircle the pelvis, a joint that bends little). ``shared``: as for
-    :func:`junction_boundaries`.
+    contours encircle the pelvis, a joint that bends little). Every run of segments joined at
+    topological nodes of degree 2 is cut the same way as one part (:func:`_chain_splits`). ``shared``:
+    as for :func:`junction_boundaries`.
 
     Returns
     -------
