@@ -348,3 +348,15 @@ def test_wide_blends_joints_are_fitted_on_the_vertices_nearer_them(seed):
         scores = evaluate(skeleton, anim).joint_positions
         errors.append((scores.matched, scores.mean_distance_error))
     assert errors[1][0] >= errors[0][0] and errors[1][1] < 0.7 * errors[0][1]
+
+
+def test_a_limb_roots_chord_is_bounded_by_the_limb_not_its_wider_contour():
+    # tuning seed 25: limb1_0's contour takes in some of the body (its radius is 2.4 times the limb's),
+    # and the hinge axis's chord within 2 contour radii ran through the blend into the body: its
+    # middle lay 3.0% of the height from the joint along the axis; bounded by the limb's own radius
+    # the chord is refused and the bones place the joint (0.4%)
+    anim = synth.generate_random(25, frames=20)
+    result = kinskel.extract(anim.vertices, anim.faces)
+    scores = evaluate(result.skeleton, anim).joint_positions
+    root = next(joint for joint in scores.joints if joint.name == "limb1_0")
+    assert root.node is not None and root.distance_error < 1.0

@@ -588,7 +588,8 @@ class LimbAnchors:
         self.weights = weights
         self.chords = chords
         self.memo = memo
-        self._side_memo: dict = {}  # node id -> (its sides, their bytes): fixed by the skeleton
+        # node id -> (its sides, their bytes), ("limb", node id) -> its limb radius: fixed by the skeleton
+        self._side_memo: dict = {}
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -659,11 +660,35 @@ class LimbAnchors:
                                  weights=self.weights)
         if anchor is not None:
             c, positions, _ = fit(anchor)
-        longest = (_CHORD if bones else _RING_CHORD) * rho
+        longest = min(_CHORD * rho, _LIMB_CHORD * self._limb_radius(node, sides, rho)) if bones else \
+            _RING_CHORD * rho
         middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
             c, positions, _ = fit(middle)
         return self._inside(node, c, positions)
+
+    def _limb_radius(self, node, sides: list, rho: float) -> float:
+        """The radius of the narrowest limb at ``node``: the least first-ring radius of its sides'
+        centrelines (:func:`_centreline`), at most the contour radius ``rho``; ``rho`` where no side
+        traces a tube.
+
+        A contour around a limb's root takes in some of the body and is wider than the limb; a chord
+        up to :data:`_CHORD` of its radius then reaches through the blend into the body, whose surface
+        lies on one side of the joint only, and its middle is off the bone (tuning seeds 25 and 19, the
+        limb roots' fitted centres 3.0 and 2.9% of the height from their joints, 0.4 and 1.1% without
+        those chords). The limb's own cross-section bounds the chord of an axis that crosses it."""
+        key = ("limb", node.id)
+        if key not in self._side_memo:
+            radii = [rho]
+            for members in sides:
+                index = np.flatnonzero(members)
+                index = index[row_norms(self.rest[index] - node.positions[0]) <= 4.0 * rho]
+                line = _centreline(self.rest[index], np.abs(self.f[index] - node.f), rho,
+                                   None if self.weights is None else self.weights[index])
+                if line is not None:
+                    radii.append(line[3])
+            self._side_memo[key] = min(radii)
+        return self._side_memo[key]
 
     def _inside(self, node, c, positions):
         """``(c, positions)``, the positions NaN (no fit) where ``c`` lies outside the surface: the
@@ -691,6 +716,12 @@ through the blend where the limb leaves it, is longer, and there the bones (:fun
 the joint. On the random family's tuning seeds 0-39, with the bones' anchor, 1.6, 1.8, 2.0, 2.2 and
 2.5 radii give a mean 3D error of the hinges' fitted centres, at limb roots / inside limbs, of
 0.60 / 0.32, 0.60 / 0.31, 0.66 / 0.29, 0.64 / 0.31 and 0.74 / 0.31%."""
+
+_LIMB_CHORD = 2.5
+"""A hinge's axis crosses its limb when the chord is also at most this many radii of the narrowest limb at
+the node (:meth:`LimbAnchors._limb_radius`): the chord of a round limb through its bone at 53 degrees or
+more from it (2 / sin 53 = 2.5); a contour around a limb's root is wider than the limb, and a chord
+within :data:`_CHORD` of its radius can run through the blend into the body."""
 
 _RING_CHORD = 2.5
 """:data:`_CHORD` while the articulation tests run, with :func:`_ring_anchor`: chosen on tuning seeds
