@@ -721,7 +721,10 @@ _LIMB_CHORD = 2.5
 """A hinge's axis crosses its limb when the chord is also at most this many radii of the narrowest limb at
 the node (:meth:`LimbAnchors._limb_radius`): the chord of a round limb through its bone at 53 degrees or
 more from it (2 / sin 53 = 2.5); a contour around a limb's root is wider than the limb, and a chord
-within :data:`_CHORD` of its radius can run through the blend into the body."""
+within :data:`_CHORD` of its radius can run through the blend into the body. On the random family's
+tuning seeds 0-79 / 100-199, noise-free, the mean 3D error of the fitted centres went 0.456 / 0.420 ->
+0.444 / 0.419% (matched joints unchanged); 2.0 limb radii gave 0.444 / 0.416% but refused true
+cross-sections (seeds 60, 14, 43, 10: a chord through a round limb at an angle is over 2 radii)."""
 
 _RING_CHORD = 2.5
 """:data:`_CHORD` while the articulation tests run, with :func:`_ring_anchor`: chosen on tuning seeds
