@@ -170,27 +170,39 @@ def _chain_frames(M, Q, A, own_Q, own_A, n, ysum, yy, order, parents, pivots, be
                 else:
                     _joint_step(M[t], Q, A[:, t], own_Q, own_A[:, t], parents[j], pivots[j], below[j],
                                 members[mptr[j]:mptr[j + 1]], nptr, near)
-        objective[t] = _objective(M[t], Q, A[:, t], yy[t], nptr, near)
+        objective[t] = _objectives(M[t], Q, A[:, t], Q, A[:, t], yy[t], nptr, near)[1]
 
 
 @numba.njit(cache=True, nogil=True)
-def _objective(M, Q, A, yy, nptr, near):  # pragma: no cover - compiled
-    """``sum_i |sum_k w_ik M_k p_i - y_i|^2`` from the moments: ``sum_kl tr(M_k Q_kl M_l^T) - 2 sum_k
-    tr(M_k A_k^T) + sum_i |y_i|^2``."""
-    f = yy
+def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
+    """The skinning objective ``sum_i |sum_k w_ik M_k p_i - y_i|^2`` of ``M`` (K, 3, 4) from the moments,
+    ``sum_kl tr(M_k Q_kl M_l^T) - 2 sum_k tr(M_k A_k^T) + sum_i |y_i|^2``: on the anchored moments ``Qc``,
+    ``Ac`` (from 0) and on the plain ones ``Q``, ``A`` (from ``yy``), in one pass, returned in that order.
+    The two sums, each in the same order as alone (the same bits), run side by side instead of one
+    waiting on its own additions. ``Qc`` is ``Q`` with the anchors added to its diagonal blocks
+    (:func:`kinskel.rig.newton.newton_chain`; the other blocks' terms are the same in both), or ``Q``
+    itself where only the plain objective is wanted."""
+    f, r = 0.0, yy
     for k in range(M.shape[0]):
         for e in range(3):
             for g in range(4):
-                f -= 2.0 * M[k, e, g] * A[k, e, g]
+                f -= 2.0 * M[k, e, g] * Ac[k, e, g]
+                r -= 2.0 * M[k, e, g] * A[k, e, g]
         for m in range(nptr[k], nptr[k + 1]):
             l = near[m]
             for e in range(3):
                 for g in range(4):
                     row = 0.0
                     for h in range(4):
-                        row += Q[k, l, g, h] * M[l, e, h]
+                        row += Qc[k, l, g, h] * M[l, e, h]
+                    plain = row
+                    if l == k:
+                        plain = 0.0
+                        for h in range(4):
+                            plain += Q[k, l, g, h] * M[l, e, h]
                     f += M[k, e, g] * row
-    return f
+                    r += M[k, e, g] * plain
+    return f, r
 
 
 @numba.njit(cache=True, nogil=True)

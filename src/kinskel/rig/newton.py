@@ -27,7 +27,7 @@ import functools
 import numba
 import numpy as np
 
-from .chain import _turn, ragged_rows, subtree_matrix
+from .chain import _objectives, _turn, ragged_rows, subtree_matrix
 
 __all__ = ["newton_chain"]
 
@@ -197,36 +197,6 @@ def _model_gain(H, g, theta):  # pragma: no cover - compiled
             row += H[p, q] * theta[q]
         gain -= theta[p] * (g[p] + row)
     return gain
-
-
-@numba.njit(cache=True, nogil=True)
-def _objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - compiled
-    """:func:`kinskel.rig.chain._objective` of ``M`` (K, 3, 4) on the anchored moments ``Qc``, ``Ac`` (from
-    0) and on the plain ones ``Q``, ``A`` (from ``yy``), in one pass: the two sums, each in the same order
-    as alone (the same bits), run side by side instead of one waiting on its own additions. ``Qc`` is
-    ``Q`` with the anchors added to its diagonal blocks (:func:`newton_chain`): the other blocks' terms
-    are the same in both."""
-    f, r = 0.0, yy
-    for k in range(M.shape[0]):
-        for e in range(3):
-            for g in range(4):
-                f -= 2.0 * M[k, e, g] * Ac[k, e, g]
-                r -= 2.0 * M[k, e, g] * A[k, e, g]
-        for m in range(nptr[k], nptr[k + 1]):
-            l = near[m]
-            for e in range(3):
-                for g in range(4):
-                    row = 0.0
-                    for h in range(4):
-                        row += Qc[k, l, g, h] * M[l, e, h]
-                    plain = row
-                    if l == k:
-                        plain = 0.0
-                        for h in range(4):
-                            plain += Q[k, l, g, h] * M[l, e, h]
-                    f += M[k, e, g] * row
-                    r += M[k, e, g] * plain
-    return f, r
 
 
 @numba.njit(cache=True, nogil=True)
