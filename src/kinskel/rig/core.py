@@ -18,8 +18,8 @@ from .newton import newton_chain
 from .joint import joint_chain
 from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
                      track_rows)
-from .weights import (MAX_INFLUENCES, OFFERED, diffused_weights_at, refine_weights, rechosen_weights,
-                      top_influences)
+from .weights import (MAX_INFLUENCES, OFFERED, diffused_weights_at, over_relaxed_rows, refine_weights,
+                      rechosen_weights, top_influences)
 
 __all__ = ["Rig", "build_rig", "reconstruction_error", "skin", "translation_matrices", "vertex_areas"]
 
@@ -31,12 +31,28 @@ the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in ha
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 18
+CHAIN_ROUNDS = 20
 """Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`), each round a pass over the
 vertices (the weights) plus a joint step of the chain's rotations and pivots and rotation steps, on the
 moments. The alternation of weights and motion still gains 0.5-1% per round after 18 on the Horse, the
 Cat, samba and CesiumMan, but with the joint steps (:mod:`kinskel.rig.joint`) 18 rounds reach a lower
-RMS than 23-30 rounds of the alternating rotation and pivot fits did."""
+RMS than 23-30 rounds of the alternating rotation and pivot fits did. 20 since every other round refits
+the weights without a re-choice (:data:`ALTERNATE_RECHOICE`), at less cost than the 18 rounds that all
+re-chose them."""
+
+ALTERNATE_RECHOICE = True
+"""Every other round of the skeleton rig's chain fit refits the weights on the influences they
+have, over-relaxed as a re-choice's are, instead of re-choosing them (``alternate`` of :func:`_fit_chain`;
+the sampled rounds did so before). The re-choice is the round's dearest part on every case (the wide
+fit of 16 offered bones per vertex, its cost independent of the frames: a third of the rig's CPU on the
+real captures, three fifths on the generated creatures), and its influences change little from a round
+to the next. Against 18 rounds that all re-chose (RMS % of the diagonal; rig CPU, one thread, medians of
+two interleaved runs, load 6-7): Horse 0.09991 -> 0.09865 (CPU x0.87), Cat 0.2314 -> 0.2241 (x0.73),
+samba 0.5029 -> 0.4966 (x0.92), crane 0.4423 -> 0.4425 (x0.96), CesiumMan 0.06788 -> 0.06714 (x1.06),
+hand 0.00867 -> 0.00860 (x0.86), humanoid 0.00717 -> 0.00707 (x0.76), quadruped 0.01240 -> 0.01247
+(x0.85), snake 0.01618 -> 0.01619 (x0.80), ring 0.00680 -> 0.00685 (x0.88). Without the over-relaxation
+in the refit rounds, 18 rounds: RMS 0.7-3.6% worse on all but the Cat; with it but 18 rounds: quadruped
++1.1%, ring +1.8%, humanoid +0.8%."""
 
 MIN_ROUNDS = 12
 """Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
@@ -285,7 +301,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
         for free bones, :data:`CHAIN_ROUNDS` for the chain, which stops earlier, after at least
-        :data:`MIN_ROUNDS`, when a round lowers the skinning error by less than ``tolerance``, relative).
+        :data:`MIN_ROUNDS`, when two rounds lower the skinning error by less than ``tolerance`` each,
+        relative, as every other round refits the weights without a re-choice, :data:`ALTERNATE_RECHOICE`).
         Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
         fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
         then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs
@@ -483,7 +500,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), pivot_pull))
+                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), pivot_pull),
+                      alternate=ALTERNATE_RECHOICE)
 
 
 def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:
@@ -585,7 +603,7 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0,
-               home=None):
+               home=None, alternate: bool = False):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
@@ -593,7 +611,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none);
     ``sampled_rounds``: the first rounds that fit only a sample of the frames (:func:`_frame_sample`; only
     when the weights are re-chosen among ``candidates`` and the fit has more rounds, and its test comes
-    later, than these; 0: none).
+    later, than these; 0: none);
+    ``alternate``: every other round refits the weights on their influences instead of re-choosing them
+    (:data:`ALTERNATE_RECHOICE`; the sampled rounds do so in any case), and the convergence test compares a
+    round with the one two rounds back.
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
@@ -615,7 +636,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                                           moments=True)
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
-    previous, schur = np.inf, None
+    history, schur = [], None  # every round's objective
     support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
         if sample is not None and round_ == sampled_rounds:  # on to all frames
@@ -629,23 +650,25 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
         objective = float(objective.sum())
-        if not refine or (round_ >= min_rounds and objective > (1.0 - tolerance) * previous):  # converged
+        span = 2 if alternate else 1  # rounds with and without a re-choice gain unevenly: test a pair of them
+        if not refine or (round_ >= min_rounds and len(history) >= span and
+                          objective > (1.0 - tolerance) ** span * history[-span]):  # converged
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
-        previous = objective
-        if candidates is not None and sample is not None and round_ < sampled_rounds and round_ % 2:
-            # on the sample a round's re-choice is dear next to its motion: every other one refits the weights
-            weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
-                                              tracks=tracks, moments=True)
+        history.append(objective)
+        # the last round's weights are the fit: no motion update follows them
+        over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
+        refit = alternate or (sample is not None and round_ < sampled_rounds)
+        if candidates is not None and refit and round_ % 2:
+            # a round's re-choice is dear next to its motion: every other one refits the weights
+            weights, moments = _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge, over)
         elif candidates is not None:
             # on offer stay the influences the weights use (a re-choice that dropped one would undo part of
             # the last weight fit) and the blend's (each bone its own segment's vertices, which the Cat's
             # 10 poses need): samba 0.535 -> 0.523% RMS, Cat (37 bones) 0.262 -> 0.260 (the blend's alone:
             # the main's rule; the weights' alone: samba 0.528, Cat 0.278)
             kept = (np.concatenate([indices, blend[0]], axis=1), np.concatenate([weights, blend[1]], axis=1))
-            # the last round's weights are the fit: no motion update follows them
-            over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
             indices, prior, weights, moments = rechosen_weights(rest, tracks, transforms, candidates, kept, ridge=ridge,
                                                                 previous=(indices, weights), over=over,
                                                                 support=support)
@@ -653,6 +676,18 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge: float, over: float):
+    """A round's weights without a re-choice (:func:`_fit_chain`): refitted on the ``indices`` they have
+    (pulled toward ``prior``), over-relaxed past the last ``weights`` by ``over`` as a re-choice's are
+    (:func:`kinskel.rig.weights.over_relaxed_rows`; 0: none). Returns (weights, their moments)."""
+    new, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks, moments=True)
+    if over > 0:
+        over_relaxed_rows(np.ascontiguousarray(indices, dtype=np.int64), new,
+                          np.ascontiguousarray(weights, dtype=np.float64), over)
+        moments = skinning_moments(rest, tracks, indices, new, transforms.shape[1])
+    return new, moments
 
 
 def _frame_sample(T: int) -> np.ndarray | None:

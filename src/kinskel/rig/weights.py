@@ -697,6 +697,14 @@ def _rechosen_rows(rest, tracks, rows, S, C, candidates, kept_indices, kept_prio
 
 
 @numba.njit(cache=True, nogil=True)
+def over_relaxed_rows(indices, weights, old_weights, over):  # pragma: no cover - compiled
+    """:func:`_over_relax` of every row of ``weights`` (n, k), in place, against ``old_weights`` on the same
+    ``indices``."""
+    for i in range(len(indices)):
+        _over_relax(indices[i], weights[i], indices[i], old_weights[i], over)
+
+
+@numba.njit(cache=True, nogil=True)
 def _over_relax(indices, weights, old_indices, old_weights, over):  # pragma: no cover - compiled
     """One vertex's ``weights`` (k,) on ``indices`` over-relaxed in place, ``w + over (w - w_old)``
     normalised, where it uses (weight > 0) the bones it used before (``old_indices`` (k,) of weight
