@@ -31,14 +31,22 @@ the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in ha
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 20
+CHAIN_ROUNDS = 18
 """Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`), each round a pass over the
 vertices (the weights) plus a joint step of the chain's rotations and pivots and rotation steps, on the
 moments. The alternation of weights and motion still gains 0.5-1% per round after 18 on the Horse, the
 Cat, samba and CesiumMan, but with the joint steps (:mod:`kinskel.rig.joint`) 18 rounds reach a lower
-RMS than 23-30 rounds of the alternating rotation and pivot fits did. 20 since every other round refits
-the weights without a re-choice (:data:`ALTERNATE_RECHOICE`), at less cost than the 18 rounds that all
-re-chose them."""
+RMS than 23-30 rounds of the alternating rotation and pivot fits did. An animation too short for the
+frame sample runs :data:`UNSAMPLED_ROUNDS`."""
+
+UNSAMPLED_ROUNDS = 20
+"""Most rounds of the chain fit of an animation too short for the frame sample (:data:`SAMPLE_FRAMES`):
+with every other round's re-choice left out (:data:`ALTERNATE_RECHOICE`), the re-choice being such a
+fit's dearest part, 20 of its rounds cost less than the 18 that all re-chose (Cat and the creatures,
+rig CPU x0.73-0.88) and fit better (Cat 0.2275 -> 0.2241% RMS, quadruped 0.01254 -> 0.01247, ring
+0.00692 -> 0.00685 at 18 -> 20). On a sampled capture the two more rounds would fit all frames, whose
+motion steps cost more than the halved re-choices save (samba's rig 6-13% more CPU with 20, for 0.504
+-> 0.497)."""
 
 ALTERNATE_RECHOICE = True
 """Every other round of the skeleton rig's chain fit refits the weights on the influences they
@@ -46,13 +54,11 @@ have, over-relaxed as a re-choice's are, instead of re-choosing them (``alternat
 the sampled rounds did so before). The re-choice is the round's dearest part on every case (the wide
 fit of 16 offered bones per vertex, its cost independent of the frames: a third of the rig's CPU on the
 real captures, three fifths on the generated creatures), and its influences change little from a round
-to the next. Against 18 rounds that all re-chose (RMS % of the diagonal; rig CPU, one thread, medians of
-two interleaved runs, load 6-7): Horse 0.09991 -> 0.09865 (CPU x0.87), Cat 0.2314 -> 0.2241 (x0.73),
-samba 0.5029 -> 0.4966 (x0.92), crane 0.4423 -> 0.4425 (x0.96), CesiumMan 0.06788 -> 0.06714 (x1.06),
-hand 0.00867 -> 0.00860 (x0.86), humanoid 0.00717 -> 0.00707 (x0.76), quadruped 0.01240 -> 0.01247
-(x0.85), snake 0.01618 -> 0.01619 (x0.80), ring 0.00680 -> 0.00685 (x0.88). Without the over-relaxation
-in the refit rounds, 18 rounds: RMS 0.7-3.6% worse on all but the Cat; with it but 18 rounds: quadruped
-+1.1%, ring +1.8%, humanoid +0.8%."""
+to the next. Against 18 rounds that all re-chose (RMS % of the diagonal, 18 rounds on the sampled
+captures, :data:`UNSAMPLED_ROUNDS` on the others): Horse 0.09991 -> 0.09978, Cat 0.2314 -> 0.2241, samba
+0.5029 -> 0.5043, crane 0.4423 -> 0.4425, CesiumMan 0.06788 -> 0.06768, hand 0.00867 -> 0.00860,
+humanoid 0.00717 -> 0.00707, quadruped 0.01240 -> 0.01247, snake 0.01618 -> 0.01619, ring 0.00680 ->
+0.00685. Without the over-relaxation in the refit rounds, 18 rounds: 0.7-3.6% worse on all but the Cat."""
 
 MIN_ROUNDS = 12
 """Rounds of the chain fit before its convergence test (``tolerance`` of :func:`build_rig`) may stop it:
@@ -300,9 +306,10 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, :data:`CHAIN_ROUNDS` for the chain, which stops earlier, after at least
-        :data:`MIN_ROUNDS`, when two rounds lower the skinning error by less than ``tolerance`` each,
-        relative, as every other round refits the weights without a re-choice, :data:`ALTERNATE_RECHOICE`).
+        for free bones, :data:`CHAIN_ROUNDS` or :data:`UNSAMPLED_ROUNDS` for the chain, which stops
+        earlier, after at least :data:`MIN_ROUNDS`, when two rounds lower the skinning error by less than
+        ``tolerance`` each, relative, as every other round refits the weights without a re-choice,
+        :data:`ALTERNATE_RECHOICE`).
         Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
         fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
         then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs
@@ -480,7 +487,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     if sweeps is None:
         sweeps = CHAIN_SWEEPS if chain else 1
     if iterations is None:
-        iterations = CHAIN_ROUNDS if chain else FREE_ROUNDS
+        sampled = _frame_sample(len(frames)) is not None
+        iterations = (CHAIN_ROUNDS if sampled else UNSAMPLED_ROUNDS) if chain else FREE_ROUNDS
     moving = len(frames) > 1
     home = pivots  # the skeleton's joints, before the free fit's joint centres move them
     if prepared is None and moving and (refine or chain):
