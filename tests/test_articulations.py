@@ -234,6 +234,15 @@ def test_a_limb_root_inside_the_body_takes_its_collars_centre():
     assert error.get("limb0_0", np.inf) < 1.0, error
 
 
+def test_a_hinge_placed_far_along_its_axis_keeps_its_parts_centre():
+    # random creature 121 (tuning seed): limb0_0 (75 degrees) is a hinge whose split test's parts put
+    # its axis within 3 contour radii of the node, where the tests kept their centre; the bones of the
+    # final skeleton slid it along the axis to 3.08 radii (0.37% of the height from the joint), past the
+    # nearness rule, and the node fell back to its barycenter, 6.4% away (articulations._part_fits)
+    error, _ = _errors(121)
+    assert error.get("limb0_0", np.inf) < 1.0, error
+
+
 def test_the_split_test_reads_through_a_node_where_fronts_meet():
     # random creature 15 (tuning seed; wide blends, noise 0.1% of the diagonal): limb0_0 (98 degrees)
     # and limb0_1 (65) share a limb whose skeleton runs through a topological node of degree 2; each

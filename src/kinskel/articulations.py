@@ -1294,10 +1294,10 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
     centre here are taken out. ``fits`` (RigidFits, optional): where the parts' bend and disagreement
     are kept for the next rounds (:meth:`kinskel.joints.RigidFits.relative`).
 
-    A centre more than 3 contour radii from its node's contour is taken for a hidden part's node, and
-    for a junction test's node whose segments were fitted and do not turn (bend below ``min_angle``)
-    when it lies within the hub's reach of the junction (``reach``: contour -> (junction (3,),
-    distance)): a limb whose root lies inside the body's blend has its first contours far from the
+    A centre whose pivot (a hinge's whole axis) passes more than 3 contour radii from its node's contour
+    is taken for a hidden part's node, and for a junction test's node whose segments were fitted and do
+    not turn (bend below ``min_angle``) when it lies within the hub's reach of the junction (``reach``:
+    contour -> (junction (3,), distance)): a limb whose root lies inside the body's blend has its first contours far from the
     joint, and the segments either side of such a contour are one bone, so the collars are the only
     parts that show the turn (tuning seed 75: limb0_0, 13.5 degrees, dropped at 0.6). A node whose
     segments turn, or could not be fitted, keeps the test above: there the far centre was as often a
@@ -1307,11 +1307,16 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
         if int(contour) not in parts:
             continue
         R1, t1, R2, t2 = parts[int(contour)]
-        if anchors is None:
-            c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0])
-        else:
-            c, positions = anchors.centre(node, R1, t1, R2, t2, noise=np.radians(node.bend_noise or 0.0))
-        near = int(contour) in hidden or np.linalg.norm(c - node.positions[0]) <= 3.0 * radius[contour]
+        noise = np.radians(node.bend_noise or 0.0)
+        # the pivot's point nearest the contour: a hinge's placement along its axis (by the rings of f
+        # in the tests, by the bones at the end) says nothing of whether the parts turn about this
+        # contour, and a rule on it dropped at the end what the tests had kept (tuning seed 121:
+        # limb0_0, placed 3.08 radii away by the bones, 0.37% from its joint)
+        pivot, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], noise=noise)
+        c = pivot
+        if anchors is not None:
+            c, positions = anchors.centre(node, R1, t1, R2, t2, noise=noise)
+        near = int(contour) in hidden or np.linalg.norm(pivot - node.positions[0]) <= 3.0 * radius[contour]
         if not near and reach and int(contour) in reach and node.bend is not None and node.bend < min_angle:
             junction, within = reach[int(contour)]
             near = np.linalg.norm(c - junction) <= within
