@@ -1034,8 +1034,12 @@ def _kabsch_error(count, sum_p, sum_pp, sum_q, sum_qq, sum_pq) -> np.ndarray:
 
 NOISE_Z = 8.0
 """A bend counts only when it exceeds this many standard errors of the rotation between the two parts
-(:func:`kinskel.joints.rotation_noise`). The standard error treats the points as independent, which
-neighbouring vertices are not, so noise alone makes larger excursions than a Gaussian count suggests;
+(:func:`kinskel.joints.rotation_noise`). Under noise independent on every vertex and frame (the
+benchmark's) that error is the fitted rotation's real scatter (tuning seed 43, noise 0.1%: a 16-vertex
+side's 1.86 degrees against 1.45-2.11 per axis over 40 redraws of the noise), and two parts that do not
+turn show a range over 20 frames (:func:`kinskel.joints.rotation_range`) of 3.4 standard errors in the
+median, above 5.7 in 1e-4 of Gaussian draws only: 8 is no bound on what the noise makes but a margin
+against turns it does not make (non-rigid skin, a blend's pull), which no standard error measures;
 8 was chosen on the random family's tuning seeds 0-39 (5 kept spurious nodes under noise, precision
 0.87; 12 dropped real ones, recall 0.84; 8 gave 0.87 / 0.90), never on the held-out seeds. With the
 joint centres on the chords, 6, 7, 8 and 10 gave recall / precision under noise 0.93 / 0.92, 0.93 / 0.94,
