@@ -1301,8 +1301,8 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
     A centre whose pivot (a hinge's whole axis) passes more than 3 contour radii from its node's contour
     is taken for a hidden part's node, and for a junction test's node whose segments were fitted and do
     not turn (bend below ``min_angle``) when it lies within the hub's reach of the junction (``reach``:
-    contour -> (junction (3,), distance)): a limb whose root lies inside the body's blend has its first contours far from the
-    joint, and the segments either side of such a contour are one bone, so the collars are the only
+    contour -> (junction (3,), distance)): a limb whose root lies inside the body's blend has its first
+    contours far from the joint, and the segments either side of such a contour are one bone, so the collars are the only
     parts that show the turn (tuning seed 75: limb0_0, 13.5 degrees, dropped at 0.6). A node whose
     segments turn, or could not be fitted, keeps the test above: there the far centre was as often a
     collar's blend (tuning seeds: 10 extra nodes; the hand-built quadruped: 2, at 5.8 degrees)."""
