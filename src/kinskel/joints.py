@@ -1048,15 +1048,24 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     return skeleton.with_joints(fitted, bends)
 
 
-def _node_uses(sides, ball, bending, f, node_f: float, zone: float, min_points: int, deviation, weights):
+def _node_uses(sides, ball, bending, f, node_f: float, zone: float, min_points: int, deviation, weights,
+               own=None):
     """The points to fit each of a node's two ``sides`` ((n,) bool each) to: their vertices in ``ball``
     ((n,) bool) out of ``bending`` ((n,) bool, :func:`_side_points`), the most rigid of them by L_d
-    ``deviation`` (:func:`rigid_part`, when given); None where a side has too few."""
+    ``deviation`` (:func:`rigid_part`, when given), out of the node's ``own`` bending zone ((n,) bool,
+    optional) where a side keeps enough points without it; None where a side has too few."""
     uses = []
     for members in sides:
         use = _side_points(members, ball, bending, f, node_f, zone, min_points)
         if use is None:
             return None
+        # a blend's ring at its own joint moves with both sides (a wide blend's weights stop changing
+        # there, so its L_d is low and rigid_part would take it): fit each side away from it if it can
+        if deviation is not None and own is not None:
+            away = use[~own[use]]
+            if len(away) >= min_points:
+                uses.append(rigid_part(away, deviation, min_points, weights))
+                continue
         uses.append(use if deviation is None else rigid_part(use, deviation, min_points, weights))
     return uses
 
@@ -1095,15 +1104,20 @@ def _near_uses(chosen, centres: dict, anchors, incident, n_edges, segments, f, b
     """(node, [side 1's points, side 2's points]) of the nodes of ``chosen`` ((node, ball, sides'
     points)): the vertices of its sides nearer its joint than any other motion node's (``centres``,
     node id -> (3,), the accepted centres of :func:`_fit_centres`; a node without one counts at its
-    barycenter), its own bending zone included; the nodes where a side has too few are left out.
+    barycenter), its own bending zone only where a side has too few points without it; the nodes where
+    a side has too few even so are left out.
 
     A limb's surface follows its bone only where the skin weights leave it to that bone alone; under
     wide blends (inverse-distance weights) no vertex of a short segment does, and the vertices nearer
     the next joint move partly with the bones beyond it, which turn about that joint: a fit that takes
     them in has its pivot pulled toward it. A vertex nearer this joint than any other is blended with
     this joint's own two bones mostly, a blend that turns about this joint's pivot and keeps it (to
-    first order in the bend), so this node's bending zone is kept, and the others' and what lies
-    beyond them are not."""
+    first order in the bend), so the others' bending zones and what lies beyond them are left out. This
+    node's own zone is left out too where a side keeps enough points without it: a blend's weights stop
+    changing at its joint, so the ring there moves almost rigidly, halfway between the two bones, with
+    a low L_d that the rigid-part choice would take for rigid (tuning seeds 0-79 and 100-199, matched /
+    extra / 3D %: noise-free 909 / 34 / 0.432 -> 911 / 32 / 0.437, noisy 893 / 49 / 0.712 -> 894 / 48 /
+    0.662)."""
     rest = anchors.rest
     sites = np.array([centres.get(node.id, node.positions[0]) for node, _, _ in chosen])
     near = []
@@ -1112,7 +1126,7 @@ def _near_uses(chosen, centres: dict, anchors, incident, n_edges, segments, f, b
         own = on_edges(segments, incident[node.id], n_edges) & (np.abs(f - node.f) < zone)
         ball = _nearer(rest, ball, sites[k], np.delete(sites, k, axis=0))
         uses = _node_uses(anchors._sides(node), ball, bending & ~own, f, node.f, zone, min_points, deviation,
-                          weights)
+                          weights, own)
         if uses is not None and not all(map(np.array_equal, uses, whole)):  # the same points: the same fit
             near.append((node, uses))
     return near
