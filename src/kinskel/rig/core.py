@@ -690,12 +690,12 @@ def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridg
     """A round's weights without a re-choice (:func:`_fit_chain`): refitted on the ``indices`` they have
     (pulled toward ``prior``), over-relaxed past the last ``weights`` by ``over`` as a re-choice's are
     (:func:`kinskel.rig.weights.over_relaxed_rows`; 0: none). Returns (weights, their moments)."""
-    new, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks, moments=True)
-    if over > 0:
-        over_relaxed_rows(np.ascontiguousarray(indices, dtype=np.int64), new,
-                          np.ascontiguousarray(weights, dtype=np.float64), over)
-        moments = skinning_moments(rest, tracks, indices, new, transforms.shape[1])
-    return new, moments
+    if over <= 0:
+        return refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks, moments=True)
+    new = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
+    over_relaxed_rows(np.ascontiguousarray(indices, dtype=np.int64), new,
+                      np.ascontiguousarray(weights, dtype=np.float64), over)
+    return new, skinning_moments(rest, tracks, indices, new, transforms.shape[1])  # of the relaxed weights
 
 
 def _frame_sample(T: int) -> np.ndarray | None:
