@@ -116,6 +116,28 @@ SCHUR_REFRESH = 4
 every this many rounds of the chain fit, and in between kept from the last one (the weights change little
 from a round to the next); a step it misleads forms it anew."""
 
+ANCHOR_REDRAW = 2
+"""Every this many rounds of the chain fit (from round ``ANCHOR_REDRAW`` on, and where it moves on to all
+frames), the anchor of every bone whose segment is not rigid (:data:`NOT_RIGID`) is re-drawn from the
+fitted weights: the bone is pulled toward its rigid fit to the vertices it carries most (the largest
+weight of each vertex, weighted by its square) instead of to the segment it started from. A segment
+that one rigid motion does not explain (samba's dress from the hips to the knees, 2813 vertices) pulled
+its bone toward that motion, while the weights hand its vertices to the bones nearby (the root, the
+thighs, the toes) and the bone moves what it keeps; the segment's anchor held the bone back. RMS % of
+the diagonal, main -> re-drawn anchors (all segments' / only the not-rigid ones'): samba 0.5044 ->
+0.4947 / 0.4953, crane 0.4425 -> 0.4419 / 0.4419, Horse 0.0998 -> 0.0961 / 0.0964, Cat 0.2242 ->
+0.2211 / 0.2215, CesiumMan 0.06768 -> 0.06741 / 0.06757; on the generated creatures, whose segments
+are rigid, re-drawing them all moved the humanoid 0.00707 -> 0.00712 (the hand 0.00860 -> 0.00833);
+with the test none of theirs is re-drawn but one 4-vertex segment of the humanoid (0.00704). Every 4
+rounds instead of 2: samba 0.4927 (all segments), the humanoid 0.00715. 0: never."""
+
+NOT_RIGID = 0.1
+"""A segment is not rigid (:data:`ANCHOR_REDRAW`) when its own rigid fit (the anchor's, vertex weights
+the blend's core) leaves an RMS residual over a tenth of the segment's RMS radius at rest: the generated
+creatures' segments (rigid by construction, blended at the joints) leave 0.03-0.08 (0.12 on a 4-vertex
+segment of the humanoid), the real captures' 0.1-0.5 on most (samba's dress 0.27; crane 20 of 23
+segments, the Horse 23 of 51, CesiumMan 10 of 25 are over 0.1)."""
+
 INFLUENCE_REACH = 4
 """How much wider than the skin's blend (in averaging steps, times ``smoothing``) the chain fit looks for
 the bones that carry a vertex (:func:`kinskel.rig.weights.rechosen_weights`)."""
@@ -645,6 +667,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     history, schur = [], None  # every round's objective
+    loose = _not_rigid(rest, full[1], segments, core, own_Q, own_A) if refine and ANCHOR_REDRAW else None
     support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
         if sample is not None and round_ == sampled_rounds:  # on to all frames
@@ -655,6 +678,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             schur = None
         if round_ % SCHUR_REFRESH == 0:
             schur = None
+        if (loose is not None and loose.any() and round_ >= ANCHOR_REDRAW and
+                (round_ % ANCHOR_REDRAW == 0 or round_ == sampled_rounds)):  # borders that follow the weights
+            anchored = _drawn_anchors(rest, tracks, indices, weights, loose, (own_Q, own_A), anchor,
+                                      None if tracks is full[1] else sample)
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
         objective = float(objective.sum())
@@ -684,6 +711,35 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _not_rigid(rest, tracks, segments, core, Q, A) -> np.ndarray:
+    """(K,) bool, the segments whose own rigid fit (their moments ``Q`` (K, 4, 4), ``A`` (K, T, 3, 4), vertex
+    weights ``core``; :func:`_moment_fits`) leaves an RMS residual over :data:`NOT_RIGID` of their RMS radius
+    at rest (``tracks`` (n, T * 3) give the residual's constant part)."""
+    K = len(Q)
+    M = _moment_fits(Q, A)[..., :3, :]                                           # (T, K, 3, 4)
+    squares = np.bincount(segments, weights=core * np.einsum("ij,ij->i", tracks, tracks), minlength=K)
+    residual = (np.einsum("tkab,kbc,tkac->k", M, Q, M) - 2.0 * np.einsum("tkab,ktab->k", M, A) + squares)
+    total = np.maximum(Q[:, 3, 3], 1e-300)
+    radius = (np.trace(Q[:, :3, :3], axis1=1, axis2=2) - np.einsum("ka,ka->k", Q[:, :3, 3], Q[:, :3, 3]) / total)
+    ratio = np.maximum(residual, 0.0) / (len(M) * total) / np.maximum(radius / total, 1e-300)
+    return (Q[:, 3, 3] > 0) & (ratio > NOT_RIGID ** 2)
+
+
+def _drawn_anchors(rest, tracks, indices, weights, loose, own: tuple, anchor: float, sample=None) -> tuple:
+    """The chain fit's anchor moments (``anchor`` times (Q (K, 4, 4), A (K, T, 3, 4))) with the bones ``loose``
+    (K,) pulled toward their rigid fit to the vertices whose largest weight is theirs (vertex weight its
+    square; :data:`ANCHOR_REDRAW`), the others toward their segment's (``own``, on all frames; ``sample``:
+    the frames ``tracks`` hold, None for all)."""
+    n, K = len(rest), len(loose)
+    top = np.argmax(weights, axis=1)
+    bone = indices[np.arange(n), top]
+    Q, A = segment_moments(rest, tracks, bone, weights[np.arange(n), top] ** 2, K)
+    own_Q, own_A = own[0], own[1] if sample is None else own[1][:, sample]
+    Q = np.where(loose[:, None, None], Q, own_Q)
+    A = np.where(loose[:, None, None, None], A, own_A)
+    return anchor * Q, anchor * np.ascontiguousarray(A)
 
 
 def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge: float, over: float):
