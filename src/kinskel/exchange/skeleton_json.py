@@ -35,6 +35,9 @@ from .._version import __version__
 from ..errors import FormatError, InputError
 from ..skeleton import Skeleton, SkeletonNode
 
+_string = json.encoder.encode_basestring_ascii  # the C function json.dumps uses (ensure_ascii)
+_compact = json.JSONEncoder(separators=(",", ":")).encode  # C, without an indent
+
 __all__ = ["FORMAT", "SCHEMA_VERSION", "skeleton_to_dict", "result_to_dict", "dumps", "read_json",
            "load_skeleton", "skeleton_from_dict", "point_array", "fields_arrays"]
 
@@ -78,7 +81,106 @@ def result_to_dict(result, timings: bool = True) -> dict:
 
 
 def dumps(doc: dict) -> str:
-    return json.dumps(doc, indent=1) + "\n"
+    """``json.dumps(doc, indent=1) + "\\n"``, the same text to the byte (tests/test_result.py), written
+    without the standard library's pure-Python encoder (with an indent, json encodes every number by a
+    generator step: 35 ms of a whole ``kinskel extract`` of the Horse, whose nodes hold some 25,000)."""
+    parts: list[str] = []
+    _encode(doc, "\n", parts)
+    parts.append("\n")
+    return "".join(parts)
+
+
+_CONSTANTS = {True: "true", False: "false", None: "null"}  # looked up by identity of the key's type below
+
+
+def _number(value) -> str:
+    """A number as json writes it (floats by their repr, NaN and infinities as JavaScript's names)."""
+    if isinstance(value, float):
+        if value != value:
+            return "NaN"
+        if value in (_INF, -_INF):
+            return "Infinity" if value > 0 else "-Infinity"
+        return float.__repr__(value)
+    return int.__repr__(value)
+
+
+_INF = float("inf")
+
+
+def _encode(value, newline: str, parts: list) -> None:
+    """Append the text of ``value`` at the indent ``newline`` ("\\n" and one space per level) to
+    ``parts``, as json's encoder with ``indent=1`` writes it; a list of floats alone (a point) is joined
+    in one step."""
+    if isinstance(value, str):
+        parts.append(_string(value))
+    elif value is None or value is True or value is False:
+        parts.append(_CONSTANTS[value])
+    elif isinstance(value, (int, float)):
+        parts.append(_number(value))
+    elif isinstance(value, (list, tuple)):
+        if not value:
+            parts.append("[]")
+            return
+        inner = newline + " "
+        text = _points(value, inner)
+        if text is not None:
+            parts.extend(("[", inner, text, newline, "]"))
+            return
+        parts.append("[")
+        for k, item in enumerate(value):
+            parts.append(inner if k == 0 else "," + inner)
+            _encode(item, inner, parts)
+        parts.extend((newline, "]"))
+    elif isinstance(value, dict):
+        if not value:
+            parts.append("{}")
+            return
+        inner = newline + " "
+        parts.append("{")
+        for k, (key, item) in enumerate(value.items()):
+            parts.extend((inner if k == 0 else "," + inner, _key(key), ": "))
+            _encode(item, inner, parts)
+        parts.extend((newline, "}"))
+    else:
+        raise TypeError(f"Object of type {type(value).__name__} is not JSON serializable")
+
+
+def _points(value, inner: str) -> str | None:
+    """The items of the list ``value`` at the indent ``inner``, as json's ``indent=1`` lays them out,
+    when they are numbers (a point) or non-empty lists of numbers (a point per frame); None for any
+    other list. The numbers are json's C encoder's (the same text as its pure-Python one's), laid out
+    by replacing the separators: a number's text holds no comma or bracket."""
+    first = value[0]
+    if type(first) in (list, tuple):
+        if not first or type(first[0]) not in (float, int):
+            return None
+    elif type(first) not in (float, int):
+        return None
+    try:
+        text = _compact(value)[1:-1]
+    except TypeError:  # not JSON at all: the general path raises json's error
+        return None
+    if '"' in text or "{" in text:
+        return None
+    if not text.startswith("["):  # numbers (constants too: each on its line, as any scalar)
+        return None if "[" in text else text.replace(",", "," + inner)
+    rows = text.count("],[")  # a list of lists: each "[" but the first must open a row after "],"
+    if text.count("[") != rows + 1 or text.count("]") != rows + 1 or "[]" in text or text[-1] != "]":
+        return None
+    deeper = inner + " "
+    text = text[1:-1].replace("],[", "\0").replace(",", "," + deeper)
+    return "[" + deeper + text.replace("\0", inner + "]," + inner + "[" + deeper) + inner + "]"
+
+
+def _key(key) -> str:
+    """A dictionary key as json writes it (numbers and constants as strings of their JSON text)."""
+    if isinstance(key, str):
+        return _string(key)
+    if key is None or key is True or key is False:
+        return f'"{_CONSTANTS[key]}"'
+    if isinstance(key, (int, float)):
+        return f'"{_number(key)}"'
+    raise TypeError(f"keys must be str, int, float, bool or None, not {type(key).__name__}")
 
 
 def read_json(path, error=FormatError):
