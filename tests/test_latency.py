@@ -114,13 +114,36 @@ def test_numba_caches_in_the_temporary_folder_when_nothing_else_is_writable(monk
     assert _numba.cache_dir() is None
 
 
+OTHER_FORMATS = ("kinskel.exchange.gltf", "kinskel.exchange.usd", "kinskel.exchange.blender",
+                 "kinskel.exchange.bvh", "kinskel.exchange.frames", "kinskel.exchange.npy",
+                 "kinskel.exchange.off", "kinskel.exchange.stl", "kinskel.exchange.pc2",
+                 "kinskel.exchange.mdd", "kinskel.exchange._pointcache")
+"""The format modules that `kinskel extract` of an .npz does not need (kinskel.exchange.LATER, less the
+OBJ and PLY writers of the result folder, and the folders of frames)."""
+
+
 def test_the_extract_command_compiles_no_other_format_and_no_figure():
-    """`kinskel extract` of an .npz imports neither the glTF, USD, Blender and BVH modules
-    (kinskel.exchange.LATER) nor the figures: a new process does not compile them."""
-    later = ("kinskel.exchange.gltf", "kinskel.exchange.usd", "kinskel.exchange.blender",
-             "kinskel.exchange.bvh", "kinskel.render.figures", "kinskel.render.surface")
+    """`kinskel extract` of an .npz imports no other format's module (kinskel.exchange.LATER) and no
+    figure: a new process does not compile them."""
+    later = OTHER_FORMATS + ("kinskel.render.figures", "kinskel.render.surface")
     script = (f"import sys\nsys.path.insert(0, {SRC!r})\n"
               "import kinskel.commands.extract, kinskel.pipeline, kinskel.result\n"
               f"print('MODULES', *(m for m in {later!r} if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.stdout.split() == ["MODULES"], proc.stdout + proc.stderr
+
+
+def test_extracting_an_npz_from_the_command_line_reads_it_with_the_npz_module_alone(tmp_path):
+    """The whole `kinskel extract IN.npz -o OUT`: the reader is looked up by extension, and no other
+    format's module (nor numba, scipy.signal, ...) is imported on the way."""
+    from kinskel import synth
+    from kinskel.exchange import npz
+
+    npz.export(synth.generate("snake", faces=1500, frames=6, seed=1).animation(), tmp_path / "in.npz")
+    script = (f"import sys\nsys.path.insert(0, {SRC!r})\nimport kinskel.cli\n"
+              f"code = kinskel.cli.main(['extract', {str(tmp_path / 'in.npz')!r}, '-o', "
+              f"{str(tmp_path / 'out')!r}, '--quiet'])\nsys.modules.pop('kinskel.pipeline')\n"
+              f"print('MODULES', code, *(m for m in {OTHER_FORMATS + HEAVY!r} if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.stdout.splitlines()[-1:] == ["MODULES 0"], proc.stdout + proc.stderr
+    assert (tmp_path / "out" / "segments.obj").is_file()

@@ -28,18 +28,27 @@ from pathlib import Path
 
 from ..animation import Animation
 from ..errors import FormatError, InputError, KinskelError
-from . import frames, mdd, npy, npz, obj, off, pc2, ply, stl
+from . import npz
 
-__all__ = ["load", "READERS", "WRITERS", "RIG_WRITERS"]
+__all__ = ["load", "is_pattern", "READERS", "WRITERS", "RIG_WRITERS"]
 
-LATER = {"gltf": {"READERS": (".gltf", ".glb"), "RIG_WRITERS": (".glb",)},
+LATER = {"npy": {"READERS": (".npy",)},
+         "obj": {"READERS": (".obj",)},
+         "ply": {"READERS": (".ply",)},
+         "off": {"READERS": (".off",)},
+         "stl": {"READERS": (".stl",)},
+         "pc2": {"READERS": (".pc2",), "WRITERS": (".pc2",)},
+         "mdd": {"READERS": (".mdd",), "WRITERS": (".mdd",)},
+         "gltf": {"READERS": (".gltf", ".glb"), "RIG_WRITERS": (".glb",)},
          "blender": {"READERS": (".abc", ".fbx", ".blend"), "RIG_WRITERS": (".fbx",)},
          "usd": {"READERS": (".usd", ".usda", ".usdc", ".usdz"),
                  "RIG_WRITERS": (".usd", ".usda", ".usdc", ".usdz")},
          "bvh": {"RIG_WRITERS": (".bvh",)}}
-"""The formats imported when a file of theirs is read or written (glTF, Blender, USD and BVH: some 1,600
-lines that every new ``kinskel extract`` process would otherwise compile): module -> table -> the
-extensions of its own table (tests/test_exchange_load.py checks that they are the module's)."""
+"""The formats imported when a file of theirs is read or written (every one but ``.npz``; the folders
+and patterns of frames, :mod:`.frames`, when one is read): module -> table -> the extensions of its own
+table (tests/test_exchange_load.py checks that they are the module's). Each is source that a new
+``kinskel extract`` process would otherwise compile (some 2,900 lines with glTF, Blender, USD and BVH)
+or load; the result folder's writers import the OBJ and PLY modules themselves."""
 
 
 def _later(module: str, table: str) -> dict:
@@ -52,23 +61,29 @@ def _later(module: str, table: str) -> dict:
     return {suffix: entry(suffix) for suffix in LATER[module].get(table, ())}
 
 
+def _all_later(table: str) -> dict:
+    return {suffix: call for module in LATER for suffix, call in _later(module, table).items()}
+
+
 def __getattr__(name: str):
-    if name in LATER:  # ``kinskel.exchange.gltf`` without importing it first
+    if name in LATER or name == "frames":  # ``kinskel.exchange.gltf`` without importing it first
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-READERS = {**npz.READERS, **npy.READERS, **obj.READERS, **ply.READERS, **off.READERS, **stl.READERS,
-           **pc2.READERS, **mdd.READERS, **_later("gltf", "READERS"), **_later("blender", "READERS"),
-           **_later("usd", "READERS")}
+def is_pattern(path) -> bool:
+    """Whether ``path`` is a glob pattern (has ``*``, ``?`` or ``[``) rather than a file name."""
+    return any(ch in str(path) for ch in "*?[")
+
+
+READERS = {**npz.READERS, **_all_later("READERS")}
 """The reader of each file extension: ``load(path, **options) -> Animation``."""
 
-WRITERS = {**npz.WRITERS, **pc2.WRITERS, **mdd.WRITERS}
+WRITERS = {**npz.WRITERS, **_all_later("WRITERS")}
 """The writer of each file extension that holds a whole animation: ``export(animation, path)``. (One-mesh
 formats write a folder of frames: :func:`kinskel.exchange.frames.export`.)"""
 
-RIG_WRITERS = {**_later("gltf", "RIG_WRITERS"), **_later("bvh", "RIG_WRITERS"),
-               **_later("blender", "RIG_WRITERS"), **_later("usd", "RIG_WRITERS")}
+RIG_WRITERS = _all_later("RIG_WRITERS")
 """The writer of each file extension that holds a rig: ``export_rig(rig, path, transforms=None,
 times=None)``, ``transforms`` (T, J, 4, 4) a re-posed motion and ``times`` (T,) seconds."""
 
@@ -94,7 +109,9 @@ def load(path, **options) -> Animation:
     text = str(path)
     path = Path(path)
     try:
-        if path.is_dir() or (frames.is_pattern(text) and not path.exists()):
+        if path.is_dir() or (is_pattern(text) and not path.exists()):
+            from . import frames
+
             return frames.load(text, **options)
         return _load_file(path, options)
     except KinskelError:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..animation import Animation, check_coordinates
 from ..errors import FormatError, InputError, OutputError
-from . import npz, obj, off, ply, stl
+from . import is_pattern, npz, obj, off, ply, stl
 
 __all__ = ["load", "export", "read_mesh", "frame_files", "natural_key", "MESH_FORMATS", "is_pattern"]
 
@@ -27,11 +27,6 @@ MESH_FORMATS = {".obj": obj, ".ply": ply, ".off": off, ".stl": stl}
 def natural_key(name: str) -> list:
     """Sort key that orders the numbers inside names by value: ``frame_2`` < ``frame_10``."""
     return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
-
-
-def is_pattern(path) -> bool:
-    """Whether ``path`` is a glob pattern (has ``*``, ``?`` or ``[``) rather than a file name."""
-    return any(ch in str(path) for ch in "*?[")
 
 
 def frame_files(path) -> list[Path]:
