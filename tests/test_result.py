@@ -87,3 +87,21 @@ def test_a_damaged_folder_names_the_file(extracted, tmp_path):
     (tmp_path / "out" / "fields.npz").unlink()
     with pytest.raises(FormatError, match="fields.npz: no such file"):
         kinskel.load_result(tmp_path / "out")
+
+
+def test_skeleton_json_text_is_json_dumps_with_indent_1_to_the_byte():
+    import json
+
+    from kinskel.exchange.skeleton_json import dumps
+
+    nan, inf = float("nan"), float("inf")
+    doc = {"a": [1.0, 2, True, None, nan, inf, -inf, np.float64(0.1)], 1: {}, 2.5: [], None: [[]],
+           True: "é\u2028\"\\", False: [[1.0, 2.0], [3.5, nan], (1, 2)], "t": (0.1, 0.2),
+           "deep": [[[1e300, -0.0, 5e-324]]], "bools": [True, False], "ints": [1, 2, 3], "e": "",
+           "rows": [[1.0, 2.0], [3.0]], "empty row": [[1.0], []], "text row": [[1.0], "a,b]"],
+           "dict row": [[1.0], {2.0: 1}], "inf row": [[1.0, inf]], "rows of tuples": [(0.5,), [0.25, 0.125]],
+           "strings": ["a", "[1,2]"], "scalar after row": [[1.0], 2.0], nan: 1, -inf: [[-inf]], 3: [[[]]],
+           "nodes": [{"positions": np.random.default_rng(0).random((4, 3)).tolist(), "f": 0.5}]}
+    assert dumps(doc) == json.dumps(doc, indent=1) + "\n"
+    with pytest.raises(TypeError):
+        dumps({"count": np.int64(1)})
