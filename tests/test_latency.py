@@ -134,8 +134,9 @@ def test_the_extract_command_compiles_no_other_format_and_no_figure():
 
 
 def test_extracting_an_npz_from_the_command_line_reads_it_with_the_npz_module_alone(tmp_path):
-    """The whole `kinskel extract IN.npz -o OUT`: the reader is looked up by extension, and no other
-    format's module (nor numba, scipy.signal, ...) is imported on the way."""
+    """The whole `kinskel extract IN.npz -o OUT` of a mesh in one piece: the reader is looked up by
+    extension, and no other format's module, no kinskel.bodies (pieces to group) and none of HEAVY
+    (numba, scipy.signal, ...) is imported on the way."""
     from kinskel import synth
     from kinskel.exchange import npz
 
@@ -143,7 +144,7 @@ def test_extracting_an_npz_from_the_command_line_reads_it_with_the_npz_module_al
     script = (f"import sys\nsys.path.insert(0, {SRC!r})\nimport kinskel.cli\n"
               f"code = kinskel.cli.main(['extract', {str(tmp_path / 'in.npz')!r}, '-o', "
               f"{str(tmp_path / 'out')!r}, '--quiet'])\nsys.modules.pop('kinskel.pipeline')\n"
-              f"print('MODULES', code, *(m for m in {OTHER_FORMATS + HEAVY!r} if m in sys.modules))")
+              f"print('MODULES', code, *(m for m in {OTHER_FORMATS + HEAVY + ('kinskel.bodies',)!r} if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.stdout.splitlines()[-1:] == ["MODULES 0"], proc.stdout + proc.stderr
     assert (tmp_path / "out" / "segments.obj").is_file()

@@ -56,13 +56,14 @@ other's box); nothing is done for a mesh in one piece.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
+from ._pieceplan import PiecePlan, one_piece_plan
 from .geometry import rigid_motions
 from .joints import centre_disagreement, joint_centre, rotation_noise, rotation_range
 from .repair import MIN_PIECE_FACES
@@ -122,66 +123,6 @@ near the contact when it has that many there)."""
 
 _NUMERIC = 1e-6
 """Fraction of a piece's size that round-off alone can put into a residual (float32 input)."""
-
-
-@dataclass
-class PiecePlan:
-    """What :func:`plan_pieces` decided for every piece of a working surface.
-
-    Attributes
-    ----------
-    surface : Surface
-    role : (P,) str: "analysed" (the single-surface method), "body" (in a rigid body), "follows" (takes
-        the segment of the piece it follows), "left out"
-    body : (P,) int64, the rigid body of every piece in one (-1 otherwise)
-    follows : (P,) int64, the piece that a follower follows (-1 otherwise)
-    analysed : (A,) int64, the pieces the single-surface method runs on
-    discard : bool, True when no piece needed that method and the largest ran for the pipeline's sake
-        (its skeleton is replaced by its body's)
-    size : (P,) float64, frame-0 bounding-box diagonal of every piece
-    spacing : (P,) float64, mean edge length of every piece in frame 0 (how far apart two touching
-        pieces' nearest vertices can be)
-    noise : float, the noise level (:func:`noise_level`)
-    take : (S,) int64, the test frames (:data:`TEST_FRAMES`); frames : (S, n, 3) float64, their positions
-    notes : list of str
-    """
-
-    surface: Surface
-    role: np.ndarray
-    body: np.ndarray
-    follows: np.ndarray
-    analysed: np.ndarray
-    discard: bool = False
-    size: np.ndarray = None
-    spacing: np.ndarray = None
-    noise: float = 0.0
-    notes: list = field(default_factory=list)
-    take: np.ndarray = None
-    frames: np.ndarray = field(default=None, repr=False)
-    samples: list = field(default_factory=list, repr=False)     # per piece: the vertices fitted
-    members: list = field(default_factory=list, repr=False)     # per piece: all its vertices
-    motions: dict = field(default_factory=dict, repr=False)     # piece: (R (S, 3, 3), t (S, 3)), test frames
-    residual: np.ndarray = None
-    near: dict = field(default_factory=dict, repr=False)
-    touching: dict = field(default_factory=dict, repr=False)  # near pairs of analysed bending pieces
-    trees: dict = field(default_factory=dict, repr=False)
-
-    @property
-    def trivial(self) -> bool:
-        """True for a surface in one piece: nothing to group."""
-        return len(self.role) <= 1
-
-    @property
-    def analysed_surface(self) -> Surface:
-        """The surface the single-surface method runs on (the kept surface of old when the same)."""
-        pieces = self.surface.pieces
-        if np.array_equal(np.sort(self.analysed), np.flatnonzero(pieces.kept)):
-            return self.surface.kept()
-        return self.surface.restrict(self.analysed)
-
-    @property
-    def n_bodies(self) -> int:
-        return int(self.body.max(initial=-1)) + 1
 
 
 # ------------------------------------------------------------------------------------------- pieces
@@ -269,11 +210,11 @@ def plan_pieces(surface: Surface) -> PiecePlan:
     every other piece is in a rigid body, follows a neighbour, or is left out (too small or flat to fit
     and near nothing).
     """
+    trivial = one_piece_plan(surface)
+    if trivial is not None:
+        return trivial
     pieces = surface.pieces
     P = pieces.n_pieces
-    if P <= 1 or surface.positions is None:
-        return PiecePlan(surface, np.array(["analysed"] * P), np.full(P, -1), np.full(P, -1),
-                         np.arange(P, dtype=np.int64))
     rest, take = surface.rest, _test_frames(surface.n_frames)
     frames = np.asarray(surface.positions[take], dtype=np.float64)  # the frames every test reads
     members = _piece_members(pieces.vertex_piece, P)

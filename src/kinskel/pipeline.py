@@ -25,7 +25,7 @@ import numpy as np
 
 from .animation import Animation, as_animation
 from .articulations import articulations
-from .bodies import join_pieces, plan_pieces
+from ._pieceplan import one_piece_plan
 from .boundaries import motion_boundaries
 from .deviation import edge_length_deviation, frame_changes, ring_pairs
 from .errors import InputError
@@ -133,7 +133,7 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
     clock = _Clock(progress)
     notes: list[str] = []
     surface = _surface(animation, params.min_piece_area)
-    plan = plan_pieces(surface)  # pieces grouped by how they move (kinskel.bodies)
+    plan = _plan_pieces(surface)  # pieces grouped by how they move (kinskel.bodies)
     notes.extend(plan.notes)
     # above the vertex budget, the stages after L_d run on a simplified surface (kinskel.simplify)
     full = plan.analysed_surface
@@ -187,12 +187,26 @@ def extract(vertices, faces=None, params: ExtractParams | None = None, progress=
         skeleton = refine_joints(skeleton, segments, kept.positions, f, weights=weights, faces=kept.faces)
     clock.lap("joints")
 
-    result = join_pieces(plan, _on_input(surface, kept, pieces, features, ExtractionResult(
+    result = _on_input(surface, kept, pieces, features, ExtractionResult(
         skeleton, deviation, f, segments, None, reeb, boundaries, contour_deviation, params, clock.timings,
-        notes, animation.summary(), surface.repairs)), params.min_bend)
+        notes, animation.summary(), surface.repairs))
+    if not plan.trivial:
+        from .bodies import join_pieces
+
+        result = join_pieces(plan, result, params.min_bend)
     for note in result.warnings:
         warnings.warn(f"{animation.source}: {note}", stacklevel=2)
     return result
+
+
+def _plan_pieces(surface: Surface):
+    """:func:`kinskel.bodies.plan_pieces`, that module imported only when there are pieces to group."""
+    plan = one_piece_plan(surface)
+    if plan is None:
+        from .bodies import plan_pieces
+
+        plan = plan_pieces(surface)
+    return plan
 
 
 def _features(full: Surface, kept: Surface, params: ExtractParams):
