@@ -117,9 +117,11 @@ def test_numba_caches_in_the_temporary_folder_when_nothing_else_is_writable(monk
 OTHER_FORMATS = ("kinskel.exchange.gltf", "kinskel.exchange.usd", "kinskel.exchange.blender",
                  "kinskel.exchange.bvh", "kinskel.exchange.frames", "kinskel.exchange.npy",
                  "kinskel.exchange.off", "kinskel.exchange.stl", "kinskel.exchange.pc2",
-                 "kinskel.exchange.mdd", "kinskel.exchange._pointcache")
-"""The format modules that `kinskel extract` of an .npz does not need (kinskel.exchange.LATER, less the
-OBJ and PLY writers of the result folder, and the folders of frames)."""
+                 "kinskel.exchange.mdd", "kinskel.exchange._pointcache", "kinskel.exchange.obj",
+                 "kinskel.exchange.ply", "kinskel.exchange._text")
+"""The format modules that `kinskel extract` of an .npz does not need (kinskel.exchange.LATER, the
+folders of frames, the readers' text parsers: the result folder's meshes are written by
+kinskel.exchange._meshout)."""
 
 
 def test_the_extract_command_compiles_no_other_format_and_no_figure():

@@ -26,8 +26,7 @@ from . import exchange
 from ._output import atomic_output_dir, check_output_dir
 from .errors import FormatError, InputError, KinskelError
 from .render.colors import scalar_colors, segment_colors
-from .exchange.obj import export_segmented_obj
-from .exchange.ply import export_mesh
+from .exchange._meshout import export_ply, export_segmented_obj
 from .exchange.skeleton_json import dumps, fields_arrays, load_skeleton, result_to_dict
 from .params import ExtractParams
 from .skeleton import Skeleton
@@ -133,8 +132,8 @@ def write_files(folder, result, animation=None) -> list[str]:
     if animation is None:
         return ["skeleton.json", "fields.npz"]
     rest = animation.vertices[0]
-    export_mesh(folder / "segments.ply", rest, animation.faces, segment_colors(result.segments))
-    export_mesh(folder / "deviation.ply", rest, animation.faces,
+    export_ply(folder / "segments.ply", rest, animation.faces, segment_colors(result.segments))
+    export_ply(folder / "deviation.ply", rest, animation.faces,
                 scalar_colors(np.sqrt(result.deviation), cmap="Reds"))
     export_segmented_obj(folder / "segments.obj", rest, animation.faces, result.segments)
     files = ["skeleton.json", "fields.npz", "segments.ply", "deviation.ply", "segments.obj"]

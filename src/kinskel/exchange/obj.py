@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ..animation import Animation
-from ..errors import FormatError, InputError, OutputError
-from ..geometry import face_labels
+from ..errors import FormatError, InputError
+from ._meshout import export_obj as export_mesh, export_segmented_obj
 from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
 
 __all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_segmented_obj", "READERS"]
@@ -114,91 +114,9 @@ def load(path, **_options) -> Animation:
     return Animation(vertices, faces, source=str(path))
 
 
-def _number_format(vertices: np.ndarray) -> str:
-    # enough digits that reading the text back gives the same floats
-    return "%.9g" if vertices.dtype == np.float32 else "%.17g"
-
-
-# bytes formatted as bytes: a mesh of 1M vertices is some 100 MB of text, which as str would be joined
-# and encoded again before it is written
-def _vertex_bytes(vertices: np.ndarray) -> bytes:
-    fmt = _number_format(vertices)
-    line = f"v {fmt} {fmt} {fmt}\n".encode()
-    return (line * len(vertices)) % tuple(vertices.ravel().tolist())
-
-
-def _face_bytes(faces: np.ndarray) -> bytes:
-    return (b"f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())
-
-
-def _write(path, *parts: str | bytes) -> None:
-    """Write ``parts`` one after the other into the file ``path`` (str parts as UTF-8)."""
-    try:
-        with open(path, "wb") as out:
-            for part in parts:
-                out.write(part.encode() if isinstance(part, str) else part)
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
-
-
-def _mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    vertices = np.asarray(vertices)
-    if not np.issubdtype(vertices.dtype, np.floating):
-        vertices = vertices.astype(np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    if vertices.ndim != 2 or vertices.shape[1] != 3:
-        raise InputError(f"vertices must have shape (n, 3), got {vertices.shape}")
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise InputError(f"faces must have shape (m, 3), got {faces.shape}")
-    return vertices, faces
-
-
-def export_mesh(path, vertices, faces) -> None:
-    """Write one triangle mesh as OBJ (``v`` and ``f`` records, floats written to round-trip exactly).
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int, 0-based
-    """
-    vertices, faces = _mesh_arrays(vertices, faces)
-    _write(path, _vertex_bytes(vertices), _face_bytes(faces))
-
-
 def export(animation: Animation, path, frame: int = 0) -> None:
     """Write one frame of ``animation`` as OBJ (all frames: :func:`kinskel.exchange.frames.export`)."""
     export_mesh(path, animation.vertices[frame], animation.faces)
-
-
-def export_segmented_obj(path, vertices, faces, labels) -> None:
-    """Write a mesh as OBJ with one group ``g segment_k`` per segment.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    labels : (n,) int
-        Segment of every vertex; a face goes to the segment of the majority of its corners.
-        Negative labels (no segment) go to the group ``unassigned``.
-
-    Examples
-    --------
-    >>> export_segmented_obj("segments.obj", V, F, labels)  # doctest: +SKIP
-    """
-    vertices, faces = _mesh_arrays(vertices, faces)
-    labels = np.asarray(labels)
-    if labels.shape != (len(vertices),):
-        raise InputError(f"labels must have shape ({len(vertices)},) (one per vertex), got {labels.shape}")
-    per_face = face_labels(labels, faces)
-    order = np.argsort(per_face, kind="stable")
-    groups, starts = np.unique(per_face[order], return_index=True)
-    stops = np.append(starts[1:], len(order))
-    parts = [_vertex_bytes(vertices)]
-    for group, begin, stop in zip(groups, starts, stops):  # one loop step per segment
-        name = f"segment_{int(group)}" if group >= 0 else "unassigned"
-        parts.append(f"g {name}\n")
-        parts.append(_face_bytes(faces[order[begin:stop]]))
-    _write(path, *parts)
 
 
 READERS = {".obj": load}

@@ -11,7 +11,8 @@ import numpy as np
 from ..animation import Animation
 from ..errors import FormatError
 from ._text import fan_triangulate, parse_numbers, ragged_rows, split_lines
-from .obj import _mesh_arrays, _number_format, _write, read_bytes
+from ._meshout import _mesh_arrays, _number_format, _write
+from .obj import read_bytes
 
 __all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "READERS"]
 

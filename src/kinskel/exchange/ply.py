@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from ..animation import Animation
-from ..errors import FormatError, InputError, OutputError
+from ..errors import FormatError
 from ._text import Lines, fan_triangulate, parse_numbers, ragged_rows
 from ..render.colors import scalar_colors, segment_colors
-from .obj import _mesh_arrays, read_bytes
+from ._meshout import export_colored_ply, export_ply as export_mesh
+from .obj import read_bytes
 
 __all__ = ["load", "read_mesh", "parse", "export", "export_mesh", "export_colored_ply",
            "segment_colors", "scalar_colors", "READERS"]
@@ -313,83 +314,9 @@ def load(path, **_options) -> Animation:
     return Animation(vertices, faces, source=str(path))
 
 
-def export_mesh(path, vertices, faces, colors=None, ascii: bool = False) -> None:
-    """Write a triangle mesh as PLY (binary little-endian unless ``ascii``), with optional colours.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-        Written as ``float`` when float32, else as ``double``.
-    faces : (m, 3) int
-    colors : (n, 3) or (n, 4) uint8, optional
-        Per-vertex ``red green blue (alpha)``.
-    """
-    vertices, faces = _mesh_arrays(vertices, faces)
-    kind = "float" if vertices.dtype == np.float32 else "double"
-    fields = [("x", vertices.dtype), ("y", vertices.dtype), ("z", vertices.dtype)]
-    header = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
-              "comment written by kinskel", f"element vertex {len(vertices)}",
-              f"property {kind} x", f"property {kind} y", f"property {kind} z"]
-    if colors is not None:
-        colors = np.asarray(colors)
-        if colors.shape not in ((len(vertices), 3), (len(vertices), 4)):
-            raise InputError(f"colors must have shape ({len(vertices)}, 3 or 4), got {colors.shape}")
-        if colors.dtype != np.uint8:
-            raise InputError(f"colors must be uint8 (0-255), got dtype {colors.dtype}")
-        channels = ["red", "green", "blue", "alpha"][:colors.shape[1]]
-        header += [f"property uchar {c}" for c in channels]
-        fields += [(c, np.uint8) for c in channels]
-    header += [f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header"]
-    table = np.empty(len(vertices), dtype=np.dtype(fields).newbyteorder("<"))
-    for k, axis in enumerate("xyz"):
-        table[axis] = vertices[:, k]
-    if colors is not None:
-        for k, channel in enumerate(channels):
-            table[channel] = colors[:, k]
-    records = np.empty(len(faces), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    records["n"] = 3
-    records["i"] = faces
-    try:
-        with open(path, "wb") as out:
-            out.write(("\n".join(header) + "\n").encode("ascii"))
-            if ascii:
-                fmt = "%.9g" if vertices.dtype == np.float32 else "%.17g"
-                row = " ".join([fmt] * 3 + ["%d"] * (len(fields) - 3)) + "\n"
-                columns = [table[name].astype(object if k < 3 else np.int64) for k, (name, _) in
-                           enumerate(fields)]
-                values = np.stack(columns, axis=1).ravel().tolist()
-                out.write(((row * len(vertices)) % tuple(values)).encode("ascii"))
-                out.write((("3 %d %d %d\n" * len(faces)) % tuple(faces.ravel().tolist())).encode("ascii"))
-            else:
-                out.write(table.tobytes())
-                out.write(records.tobytes())
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
-
-
 def export(animation: Animation, path, frame: int = 0, ascii: bool = False) -> None:
     """Write one frame of ``animation`` as PLY."""
     export_mesh(path, animation.vertices[frame], animation.faces, ascii=ascii)
-
-
-def export_colored_ply(path, vertices, faces, colors) -> None:
-    """Write a mesh with per-vertex colours as binary PLY, which common viewers show in colour.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    colors : (n, 3) or (n, 4) uint8
-        For example :func:`segment_colors` of a segmentation or :func:`scalar_colors` of a field.
-
-    Examples
-    --------
-    >>> export_colored_ply("segments.ply", V, F, segment_colors(labels))  # doctest: +SKIP
-    >>> export_colored_ply("deviation.ply", V, F, scalar_colors(L_d))  # doctest: +SKIP
-    """
-    if colors is None:
-        raise InputError("export_colored_ply needs colors (n, 3|4) uint8")
-    export_mesh(path, vertices, faces, colors=colors)
 
 
 def read_colors(path) -> np.ndarray | None:

@@ -15,7 +15,8 @@ from ..animation import Animation
 from ..errors import FormatError, OutputError
 from ..geometry import face_normals
 from ._text import parse_numbers, split_lines
-from .obj import _mesh_arrays, read_bytes
+from ._meshout import _mesh_arrays
+from .obj import read_bytes
 
 __all__ = ["load", "read_mesh", "read_corners", "parse_corners", "Weld", "export", "export_mesh", "READERS"]
 
