@@ -93,7 +93,7 @@ def mirror_planes(vertices: np.ndarray) -> list:
     found = []
     for normal in axes:  # three candidate planes
         reflected = vertices - 2.0 * ((vertices - centre) @ normal)[:, None] * normal
-        score = float(np.median(tree.query(reflected)[0]))
+        score = float(np.median(tree.query(reflected, workers=-1)[0]))  # nearest points: the same on any threads
         if score <= MIRROR_TOLERANCE * diagonal:
             found.append((score, centre, normal * np.sign(normal[np.argmax(np.abs(normal))])))
     return [(centre, normal) for _, centre, normal in sorted(found, key=lambda f: f[0])]

@@ -51,9 +51,30 @@ def rotation_angles(R: np.ndarray) -> np.ndarray:
 
 def track_rows(frames: np.ndarray) -> np.ndarray:
     """(n, T * 3) float64: the vertex tracks of ``frames`` (T, n, 3), one row per vertex (the layout of
-    the least-squares fits)."""
-    frames = np.asarray(frames, dtype=np.float64)
-    return np.ascontiguousarray(frames.transpose(1, 0, 2)).reshape(frames.shape[1], -1)
+    the least-squares fits); a copy made by blocks of vertices in parallel (on samba a transpose of 42
+    MB, which numpy makes in one thread)."""
+    frames = np.ascontiguousarray(frames, dtype=np.float64)
+    T, n = frames.shape[:2]
+    out = np.empty((n, 3 * T))
+    _track_copy(frames, out)
+    return out
+
+
+TRACK_BLOCK = 256
+"""Vertices per block of :func:`_track_copy` (their rows of every frame, a few kB each, stay in cache)."""
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _track_copy(frames, out):  # pragma: no cover - compiled
+    """``out[i, 3 t + e] = frames[t, i, e]``, blocks of :data:`TRACK_BLOCK` vertices in parallel."""
+    T, n = frames.shape[:2]
+    for b in numba.prange((n + TRACK_BLOCK - 1) // TRACK_BLOCK):
+        lo, hi = b * TRACK_BLOCK, min(n, (b + 1) * TRACK_BLOCK)
+        for t in range(T):
+            f = frames[t]
+            for i in range(lo, hi):
+                o = out[i]
+                o[3 * t], o[3 * t + 1], o[3 * t + 2] = f[i, 0], f[i, 1], f[i, 2]
 
 
 def skinning_moments(rest: np.ndarray, tracks: np.ndarray, indices: np.ndarray, weights: np.ndarray,

@@ -54,16 +54,32 @@ def diffused_weights_at(segments: np.ndarray, n_bones: int, edges: np.ndarray, s
     median = np.median(sizes[sizes > 0]) if np.any(sizes > 0) else 1.0
     rate = np.where(labelled, np.clip(np.sqrt(sizes[np.maximum(segments, 0)] / median), 0.2, 1.0), 1.0)
     P = averaging_operator(edges, n, rate)
-    W = np.zeros((n, n_bones))
+    W, spare = np.zeros((n, n_bones)), np.empty((n, n_bones))
     W[np.flatnonzero(labelled), segments[labelled]] = 1.0
     out, done = [], 0
     for count in steps:  # a loop over the blends asked for
         for _ in range(count - done):
-            W = P @ W
+            _averaged(P.indptr, P.indices, P.data, W, spare)
+            W, spare = spare, W
         done = count
         total = W.sum(axis=1, keepdims=True)
         out.append(np.where(total > 0, W / np.maximum(total, 1e-300), 1.0 / n_bones))
     return out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _averaged(indptr, indices, data, W, out):  # pragma: no cover - compiled
+    """``out = P @ W`` of a CSR matrix ``P`` (its ``indptr``, ``indices``, ``data``) and a dense ``W`` (n,
+    K), rows split among the threads; each row summed over its entries in order from zero, as scipy's
+    product (one thread) does: the same bits."""
+    K = W.shape[1]
+    for i in numba.prange(len(indptr) - 1):
+        row = out[i]
+        row[:] = 0.0
+        for e in range(indptr[i], indptr[i + 1]):
+            a, x = data[e], W[indices[e]]
+            for k in range(K):
+                row[k] += a * x[k]
 
 
 def top_influences(dense: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
