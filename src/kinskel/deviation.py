@@ -5,6 +5,7 @@ frame-to-frame changes (Tierny et al. 2008, Eq. 1)."""
 from __future__ import annotations
 
 import functools
+import sys
 
 import numpy as np
 import scipy.sparse as sp
@@ -74,37 +75,59 @@ def _length_blocks(vertices: np.ndarray, edges: np.ndarray, lengths: int = BLOCK
         yield np.sqrt(squared, out=squared)
 
 
+#: Edges per block of the compiled pass, whose blocks run in parallel (each edge's sums are its own, so
+#: they do not depend on the blocks; the changes' sums over the edges add the blocks' in order).
+EDGE_BLOCK = 4096
+
+
 @functools.lru_cache(maxsize=None)
 def _compiled_statistics():
-    """:func:`_length_statistics` as one compiled loop, frame-major (numba, imported when first used)."""
+    """:func:`_length_statistics` as one compiled loop, frame-major within blocks of edges run in parallel
+    (numba, imported when first used)."""
     numba = load_numba()
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, parallel=True)
     def statistics(vertices, edges, paper, changes):  # pragma: no cover - compiled
         n_frames, n_edges = vertices.shape[0], edges.shape[0]
         mean, total, previous = np.zeros(n_edges), np.zeros(n_edges), np.zeros(n_edges)
+        blocks = (n_edges + EDGE_BLOCK - 1) // EDGE_BLOCK
+        partial = np.zeros((blocks, n_frames))
+        for b in numba.prange(blocks):
+            block_steps = partial[b]
+            for t in range(n_frames):  # frame-major: one frame's vertices of the block stay in cache
+                frame = vertices[t]
+                for e in range(b * EDGE_BLOCK, min(n_edges, (b + 1) * EDGE_BLOCK)):
+                    a, c = edges[e, 0], edges[e, 1]
+                    dx = np.float64(frame[a, 0]) - frame[c, 0]
+                    dy = np.float64(frame[a, 1]) - frame[c, 1]
+                    dz = np.float64(frame[a, 2]) - frame[c, 2]
+                    length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                    if paper:
+                        if t > 0:
+                            total[e] += (length - previous[e]) ** 2
+                    else:
+                        delta = length - mean[e]
+                        mean[e] += delta / (t + 1)
+                        total[e] += delta * (length - mean[e])
+                    if changes and t > 0:
+                        block_steps[t] += (length - previous[e]) ** 2
+                    previous[e] = length
         steps = np.zeros(n_frames)
-        for t in range(n_frames):  # frame-major: one frame's vertices stay in cache
-            frame = vertices[t]
-            for e in range(n_edges):
-                a, b = edges[e, 0], edges[e, 1]
-                dx = np.float64(frame[a, 0]) - frame[b, 0]
-                dy = np.float64(frame[a, 1]) - frame[b, 1]
-                dz = np.float64(frame[a, 2]) - frame[b, 2]
-                length = np.sqrt(dx * dx + dy * dy + dz * dz)
-                if paper:
-                    if t > 0:
-                        total[e] += (length - previous[e]) ** 2
-                else:
-                    delta = length - mean[e]
-                    mean[e] += delta / (t + 1)
-                    total[e] += delta * (length - mean[e])
-                if changes and t > 0:
-                    steps[t] += (length - previous[e]) ** 2
-                previous[e] = length
+        for b in range(blocks):
+            steps += partial[b]
         return total, steps
 
     return statistics
+
+
+def _compiled(size: int, measure: str) -> bool:
+    """Whether :func:`_length_statistics` takes the compiled pass for ``size`` edge-frames: above
+    :data:`COMPILED_ABOVE`, or, but for the paper's measure, whenever numba is imported already (the rig
+    imports it; then the pass costs no import, and samba's 5 M edge-frames take about half of numpy's
+    time on one thread). The variance's sums are the same to the last bit either way (the paper's are
+    not: numpy adds a block's squared steps in SIMD lanes, so its threshold stays as it was), the
+    changes' sums over the edges to about 1e-15."""
+    return size > COMPILED_ABOVE or (measure != "paper" and "numba" in sys.modules)
 
 
 def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, changes: bool = False):
@@ -114,7 +137,7 @@ def _length_statistics(vertices: np.ndarray, edges: np.ndarray, measure: str, ch
     The variance is Welford's running mean and sum of squares (stable for long sequences), frame by frame
     within each block: each step is one vector operation over the edges, and the sums are those of a
     compiled loop to the last bit (:func:`_compiled_statistics`, which large inputs use)."""
-    if vertices.shape[0] * len(edges) > COMPILED_ABOVE:
+    if _compiled(vertices.shape[0] * len(edges), measure):
         total, steps = _compiled_statistics()(np.ascontiguousarray(vertices), edges, measure == "paper",
                                               changes)
         return total, (steps if changes else None)
