@@ -621,9 +621,11 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
     anchored = (anchor * own_Q, anchor * own_A)
     weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks,
                                       moments=True)
-    for _ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
+    for round_ in range(iterations):  # alternate: bone motion under the weights, weights under the motion
         transforms = refit_transforms(rest, frames, transforms, indices, weights, order, sweeps=sweeps,
                                       tracks=tracks, anchor=anchored, moments=moments)
+        if round_ == iterations - 1:  # the last weights: no motion update reads their moments
+            return transforms, refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
         # the skinning moments of the new weights come from the same pass over the vertices
         weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                           tracks=tracks, moments=True)
@@ -696,8 +698,10 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
         over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
         refit = alternate or (sample is not None and round_ < sampled_rounds)
         if candidates is not None and refit and round_ % 2:
-            # a round's re-choice is dear next to its motion: every other one refits the weights
-            weights, moments = _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge, over)
+            # a round's re-choice is dear next to its motion: every other one refits the weights (the last
+            # round's without their moments, which no motion update reads)
+            weights, moments = _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge, over,
+                                            round_ < iterations - 1)
         elif candidates is not None:
             # on offer stay the influences the weights use (a re-choice that dropped one would undo part of
             # the last weight fit) and the blend's (each bone its own segment's vertices, which the Cat's
@@ -742,15 +746,21 @@ def _drawn_anchors(rest, tracks, indices, weights, loose, own: tuple, anchor: fl
     return anchor * Q, anchor * np.ascontiguousarray(A)
 
 
-def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge: float, over: float):
+def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge: float, over: float,
+                 moments: bool = True):
     """A round's weights without a re-choice (:func:`_fit_chain`): refitted on the ``indices`` they have
     (pulled toward ``prior``), over-relaxed past the last ``weights`` by ``over`` as a re-choice's are
-    (:func:`kinskel.rig.weights.over_relaxed_rows`; 0: none). Returns (weights, their moments)."""
+    (:func:`kinskel.rig.weights.over_relaxed_rows`; 0: none). Returns (weights, their moments, or None
+    without ``moments``)."""
+    if not moments and over <= 0:
+        return refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks), None
     if over <= 0:
         return refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks, moments=True)
     new = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
     over_relaxed_rows(np.ascontiguousarray(indices, dtype=np.int64), new,
                       np.ascontiguousarray(weights, dtype=np.float64), over)
+    if not moments:
+        return new, None
     return new, skinning_moments(rest, tracks, indices, new, transforms.shape[1])  # of the relaxed weights
 
 
