@@ -16,8 +16,8 @@ from .chain import chain_transforms, joint_centres
 from .hierarchy import bone_hierarchy
 from .newton import newton_chain
 from .joint import joint_chain
-from .motion import (local_rotations, refit_transforms, rigid_fit, segment_moments, skinning_moments,
-                     track_rows)
+from .motion import (frame_sums, local_rotations, refit_transforms, rigid_fit, segment_moments,
+                     skinning_moments, track_rows)
 from .weights import (MAX_INFLUENCES, OFFERED, diffused_weights_at, over_relaxed_rows, refine_weights,
                       rechosen_weights, top_influences)
 
@@ -651,7 +651,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
     anchored = (anchor * own_Q, anchor * own_A)
-    sums = (len(rest), frames.sum(axis=1), np.einsum("tni,tni->t", frames, frames))
+    sums = (len(rest), frame_sums(frames), np.einsum("tni,tni->t", frames, frames))
     blend = (indices, prior)
     full = (frames, tracks, anchored, sums)
     sample = None

@@ -87,7 +87,7 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     M = np.ascontiguousarray(transforms[:, :, :3, :], dtype=np.float64)
     P, J3 = 3 * K + 3, 3 * int(np.sum(parents >= 0))
     f0, r0 = _frame_objectives(M, Qc, Ac, Q, A, yy, nptr, near)
-    H, g, C = np.empty((T, P, P)), np.empty((T, P)), np.empty((T, P, J3))  # zeroed by the frames' threads
+    H, g, C = np.zeros((T, P, P)), np.zeros((T, P)), np.zeros((T, P, J3))
     Hpp, gp = np.zeros((JOINT_GROUPS, J3, J3)), np.zeros((JOINT_GROUPS, J3))
     centres = np.zeros((T, K, 3))
     _joint_normal(M, Qc, Ac, order, parents, np.ascontiguousarray(pivots, dtype=np.float64), slot, nptr, near,
@@ -170,16 +170,13 @@ def _joint_normal(M, Qc, Ac, order, parents, pivots, slot, nptr, near, rptr, rea
                   centres):  # pragma: no cover - compiled
     """Every frame's rotation blocks ``H[t]``, ``g[t]`` (:func:`kinskel.rig.newton._normal_equations`), its
     coupling to the pivots ``C[t]`` (3K+3, 3J), and the pivots' own blocks summed per frame group into
-    ``Hpp`` (groups, 3J, 3J), ``gp`` (groups, 3J) (:func:`_pivot_blocks`); ``Hpp``, ``gp`` zero on entry,
-    ``H`` and ``C`` zeroed here, every frame's by its group's thread (20 MB on samba: zeroed serially
-    before the call, about a twentieth of the step's CPU)."""
+    ``Hpp`` (groups, 3J, 3J), ``gp`` (groups, 3J) (:func:`_pivot_blocks`); ``H``, ``C``, ``Hpp``, ``gp``
+    zero on entry."""
     T, K = M.shape[:2]
     groups = Hpp.shape[0]
     for b in numba.prange(groups):
         Z, Y, D = np.empty((K, K, 16)), np.empty((K, 12)), np.empty((K, 3, 3))
         for t in range(b * T // groups, (b + 1) * T // groups):
-            H[t] = 0.0
-            C[t] = 0.0
             _pivot_positions(M[t], parents, pivots, centres[t])
             _normal_equations(M[t], Qc, Ac[:, t], centres[t], nptr, near, rptr, reach, parents, order, H[t], g[t],
                               Z, Y)

@@ -77,6 +77,31 @@ def _track_copy(frames, out):  # pragma: no cover - compiled
                 o[3 * t], o[3 * t + 1], o[3 * t + 2] = f[i, 0], f[i, 1], f[i, 2]
 
 
+def frame_sums(frames: np.ndarray) -> np.ndarray:
+    """(T, 3) every frame's sum of the vertices of ``frames`` (T, n, 3), ``frames.sum(axis=1)``: numpy adds
+    a C-contiguous float64 array's vertices one after the other (samba: 34 ms in one thread), as the
+    compiled loop does, frames in parallel (the same bits); any other array goes to numpy."""
+    frames = np.asarray(frames)
+    if frames.dtype != np.float64 or not frames.flags.c_contiguous or frames.ndim != 3 or frames.shape[2] != 3:
+        return frames.sum(axis=1)
+    return _frame_sums(frames)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _frame_sums(frames):  # pragma: no cover - compiled
+    T, n = frames.shape[:2]
+    out = np.zeros((T, 3))
+    for t in numba.prange(T):
+        f = frames[t]
+        a0 = a1 = a2 = 0.0
+        for i in range(n):
+            a0 += f[i, 0]
+            a1 += f[i, 1]
+            a2 += f[i, 2]
+        out[t, 0], out[t, 1], out[t, 2] = a0, a1, a2
+    return out
+
+
 def skinning_moments(rest: np.ndarray, tracks: np.ndarray, indices: np.ndarray, weights: np.ndarray,
                      n_bones: int) -> tuple[np.ndarray, np.ndarray]:
     """The sums over vertices that the linear-blend-skinning objective needs, for fixed weights.
@@ -98,8 +123,7 @@ def skinning_moments(rest: np.ndarray, tracks: np.ndarray, indices: np.ndarray, 
     Q, A = _skinning_moments(np.ascontiguousarray(rest, dtype=np.float64),
                              np.ascontiguousarray(tracks, dtype=np.float64),
                              np.ascontiguousarray(indices, dtype=np.int64),
-                             np.ascontiguousarray(weights, dtype=np.float64), n_bones,
-                             moment_parts(np.shape(tracks)[1]))
+                             np.ascontiguousarray(weights, dtype=np.float64), n_bones)
     return Q, moments_layout(A)
 
 
@@ -109,36 +133,16 @@ def moments_layout(A: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(A.reshape(K, 4, T, 3).transpose(0, 2, 3, 1))
 
 
-def moment_parts(columns: int) -> int:
-    """How many parts of the ``columns`` of ``A`` :func:`_skinning_moments` sums in parallel: one per
-    thread, of at least 64 columns."""
-    return max(1, min(numba.get_num_threads(), columns // 64))
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _skinning_moments(rest, tracks, indices, weights, K, parts):  # pragma: no cover - compiled
-    """The moments of :func:`skinning_moments`, ``A`` laid out (K, 4, T * 3), its columns in ``parts``
-    parts in parallel (``Q`` with the first): each part a pass over the vertices in order, so every sum
-    takes its terms in the order of a single pass (the same bits for any number of parts; samba's
-    moments were a twentieth of its rig, in one thread)."""
-    L = tracks.shape[1]
-    Q = np.zeros((K, K, 4, 4))
-    A = np.zeros((K, 4, L))
-    for b in numba.prange(parts):
-        lo, hi = 4 * (b * L // (4 * parts)), (L if b == parts - 1 else 4 * ((b + 1) * L // (4 * parts)))
-        _moment_columns(rest, tracks, indices, weights, Q, A, lo, hi, b == 0)
-    return Q, A
-
-
 @numba.njit(cache=True, nogil=True)
-def _moment_columns(rest, tracks, indices, weights, Q, A, lo, hi, pairs):  # pragma: no cover - compiled
-    """:func:`add_moments` of every vertex in order on the columns ``lo:hi`` of ``A``, and on ``Q`` where
-    ``pairs``."""
-    n, k = indices.shape
+def _skinning_moments(rest, tracks, indices, weights, K):  # pragma: no cover - compiled
+    n = indices.shape[0]
+    Q = np.zeros((K, K, 4, 4))
+    A = np.zeros((K, 4, tracks.shape[1]))
     p = np.ones(4)
     for i in range(n):
         p[0], p[1], p[2] = rest[i, 0], rest[i, 1], rest[i, 2]
-        _add_columns(Q, A, p, tracks[i, lo:hi], indices[i], weights[i], lo, hi, pairs)
+        add_moments(Q, A, p, tracks[i], indices[i], weights[i])
+    return Q, A
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -146,20 +150,12 @@ def add_moments(Q, A, p, track, bones, weights):  # pragma: no cover - compiled
     """Add one vertex (homogeneous rest point ``p`` (4,), ``track`` (T * 3,), influences ``bones``,
     ``weights`` (k,)) to the moments ``Q`` (K, K, 4, 4) and ``A`` of :func:`skinning_moments`, the
     latter laid out (K, 4, T * 3) (see :func:`moments_layout`); zero weights are skipped."""
-    _add_columns(Q, A, p, track, bones, weights, 0, len(track), True)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _add_columns(Q, A, p, track, bones, weights, lo, hi, pairs):  # pragma: no cover - compiled
-    """:func:`add_moments` on the columns ``lo:hi`` of ``A`` (``track`` holds those of the vertex), and
-    on ``Q`` where ``pairs``."""
     k = len(bones)
     for c in range(k):
         w = weights[c]
         if w == 0.0:
             continue
-        Aj = A[bones[c]]
-        A0, A1, A2, A3 = Aj[0, lo:hi], Aj[1, lo:hi], Aj[2, lo:hi], Aj[3, lo:hi]
+        A0, A1, A2, A3 = A[bones[c], 0], A[bones[c], 1], A[bones[c], 2], A[bones[c], 3]
         y0, y1, y2, y3 = w * p[0], w * p[1], w * p[2], w * p[3]
         for q in range(len(track)):  # the four rows in one pass: the track read once
             t = track[q]
@@ -167,8 +163,6 @@ def _add_columns(Q, A, p, track, bones, weights, lo, hi, pairs):  # pragma: no c
             A1[q] += y1 * t
             A2[q] += y2 * t
             A3[q] += y3 * t
-        if not pairs:
-            continue
         for d in range(k):
             wd = w * weights[d]
             if wd == 0.0:

@@ -149,8 +149,23 @@ def _bone_rows(transforms: np.ndarray) -> np.ndarray:
 
 def _ridge_scale(rest: np.ndarray, T: int, ridge: float) -> float:
     """The weight fit's ``mu = ridge * T * d^2``, ``d`` the diagonal of the ``rest`` points (n, 3)."""
-    diagonal = float(np.linalg.norm(rest.max(0) - rest.min(0))) if len(rest) else 1.0
+    diagonal = float(np.linalg.norm(_extent(np.ascontiguousarray(rest, dtype=np.float64)))) if len(rest) else 1.0
     return ridge * T * diagonal ** 2 + 1e-300
+
+
+@numba.njit(cache=True, nogil=True)
+def _extent(points):  # pragma: no cover - compiled
+    """(3,) ``points.max(0) - points.min(0)`` of ``points`` (n, 3), n >= 1, in one pass (numpy's two
+    reductions along the short axis cost a weight fit of samba a millisecond each)."""
+    low, high = points[0].copy(), points[0].copy()
+    for i in range(1, len(points)):
+        for e in range(3):
+            v = points[i, e]
+            if v < low[e]:
+                low[e] = v
+            if v > high[e]:
+                high[e] = v
+    return high - low
 
 
 BLOCKS = 8
@@ -712,11 +727,11 @@ def _rechosen_rows(rest, tracks, rows, S, C, candidates, kept_indices, kept_prio
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def over_relaxed_rows(indices, weights, old_weights, over):  # pragma: no cover - compiled
     """:func:`_over_relax` of every row of ``weights`` (n, k), in place, against ``old_weights`` on the same
-    ``indices`` (rows in parallel)."""
-    for i in numba.prange(len(indices)):
+    ``indices``."""
+    for i in range(len(indices)):
         _over_relax(indices[i], weights[i], indices[i], old_weights[i], over)
 
 
