@@ -669,7 +669,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     else:
         weights, moments = prior, skinning_moments(rest, tracks, indices, prior, K)
     history, schur = [], None  # every round's objective
-    loose = _not_rigid(rest, full[1], segments, core, own_Q, own_A) if refine and ANCHOR_REDRAW else None
+    loose = _not_rigid(full[1], segments, core, own_Q, own_A) if refine and ANCHOR_REDRAW else None
     support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
         if sample is not None and round_ == sampled_rounds:  # on to all frames
@@ -717,7 +717,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     return transforms, indices, weights, pivots
 
 
-def _not_rigid(rest, tracks, segments, core, Q, A) -> np.ndarray:
+def _not_rigid(tracks, segments, core, Q, A) -> np.ndarray:
     """(K,) bool, the segments whose own rigid fit (their moments ``Q`` (K, 4, 4), ``A`` (K, T, 3, 4), vertex
     weights ``core``; :func:`_moment_fits`) leaves an RMS residual over :data:`NOT_RIGID` of their RMS radius
     at rest (``tracks`` (n, T * 3) give the residual's constant part)."""
