@@ -845,6 +845,9 @@ def _turn_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float)
     return _turn_cut(ctx, members, ctx.f, ids, ctx.reeb.contour_f[ids], noise_z)
 
 
+TURN_SCAN = True
+"""Whether the split test, where it cuts nothing, also cuts where the two sides turn most
+(:func:`_turn_cut`)."""
 _TURN_GAP = 0.5
 _TURN_REACH = 2.0
 """The turn scan's parts (:func:`_turn_cut`): each from ``_TURN_GAP`` to ``_TURN_REACH`` of the cut's
@@ -865,10 +868,12 @@ def _turn_cut(ctx: _Context, members: np.ndarray, position: np.ndarray, ids: np.
     points between :data:`_TURN_GAP` and :data:`_TURN_REACH` of its radii either side are fitted
     rigidly (all cuts from one set of prefix sums, :func:`_kabsch_prefix`) and the range over the frames
     of their relative rotation is taken (:func:`kinskel.joints.rotation_range`). The cut is the largest
-    such turn where it is a local maximum (within a radius either side) that stands above the turns at
-    the part's two ends (its first and last cuts with both sides fitted) by ``noise_z`` times its own
-    rotation noise; its parts must turn by ``min_angle`` and ``noise_z`` standard errors. What it
-    proposes then faces the same tests as every other node (the bend test, the merges).
+    such turn that is a local maximum (within a radius either side) inside the part (not its first or
+    last cut with both sides fitted), turns by ``min_angle`` and ``noise_z`` times its own rotation
+    noise, and stands that much above the deeper of the valleys that part it from higher turns either
+    side (:func:`_prominences`: a neighbour's blend makes the turn rise towards a part's ends); its two
+    sides, fitted again robustly, must turn by as much. What it proposes then faces the same tests as
+    every other node (the bend test, the merges, the joint fits).
 
     Returns ``(contour, (R1, t1, R2, t2))`` or None."""
     members = _subsample(members, position, _MAX_CUT_POINTS)
@@ -1021,9 +1026,6 @@ def _chain_splits(ctx: _Context, order: np.ndarray, starts: np.ndarray, noise_z:
 
 
 _MAX_CUT_POINTS = 2000
-TURN_SCAN = True
-"""Whether the split test, where it cuts nothing, also cuts where the two sides turn most
-(:func:`_turn_cut`)."""
 _MIN_PART = 2.0
 """Each part of a cut reaches at least this many of its contour radii (in f) from the cut: a part shorter
 than it is wide is a bending zone, not a part (the rule :func:`doubled_pairs` applies to joints)."""
