@@ -181,6 +181,8 @@ def main() -> None:
                         "time is the one it was run in)")
     parser.add_argument("--pivot-pull", type=float, default=0.0, help="the chain rig's pull of its pivots toward "
                         "the skeleton's joints (build_rig's pivot_pull; 0: none)")
+    parser.add_argument("--pivots", choices=("fitted", "centres"), default="fitted",
+                        help="the chain rig's pivots (build_rig's pivots: fitted, or held at the fitted joint centres)")
     parser.add_argument("--plot", help="with --curve: write the plot here (e.g. docs/images/rig-curve.png)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -207,7 +209,7 @@ def main() -> None:
             result = kinskel.extract(vertices, faces)
             t_extract.append(time.perf_counter() - start)
             start, cpu = time.perf_counter(), time.process_time()
-            rig = kr.build_rig(vertices, faces, result, pivot_pull=args.pivot_pull)
+            rig = kr.build_rig(vertices, faces, result, pivot_pull=args.pivot_pull, pivots=args.pivots)
             t_rig.append(time.perf_counter() - start)
             c_rig.append(time.process_time() - cpu)
             if not args.no_dem or args.dem_cache:  # a cached result counts with the time it was run in

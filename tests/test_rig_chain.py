@@ -183,6 +183,43 @@ def test_pivot_pull_keeps_the_rigs_joints_nearer_the_skeletons_and_offsets_const
     with pytest.raises(ValueError, match="pivot_pull"):
         kr.build_rig(animal.vertices, animal.faces, result, pivot_pull=-1.0)
 
+def _pivot_errors(rig, result, animal) -> np.ndarray:
+    """Every matched articulation's error (mean over frames, % of the height): the pivot of the first rig
+    bone that starts at its skeleton node, against the true joint."""
+    from kinskel.evaluate import evaluate
+
+    scores = evaluate(result.skeleton, animal)
+    scores, height = scores.joint_positions or scores.positions, scores.bbox_height
+    errors = []
+    for joint in scores.joints:
+        bones = np.flatnonzero((rig.heads == joint.node) & (rig.parents >= 0)) if joint.node is not None else []
+        if len(bones):
+            track = rig.joint_positions[:, bones[0]] - animal.joints[:, joint.joint]
+            errors.append(100.0 * np.linalg.norm(track, axis=1).mean() / height)
+    return np.array(errors)
+
+
+def test_pivots_held_at_the_fitted_centres_lie_near_the_true_joints(rig, creature):
+    """``build_rig(..., pivots="centres")``: every pivot is its skeleton node's fitted joint centre, offsets
+    constant, and the rig's joints lie near the generated quadruped's true joints (mean 0.69%, worst 1.36%
+    of the height) where the default fit's have left them (mean 1.53%, worst 6.2%)."""
+    animal, result = creature
+    d = diagonal(animal.vertices)
+    held = kr.build_rig(animal.vertices, animal.faces, result, pivots="centres")
+    joints_at = np.stack([kr.core._pivot(result.skeleton.nodes[h]) for h in held.heads])
+    joints = held.parents >= 0
+    assert np.abs(held.rest_positions[joints] - joints_at[joints]).max() < 1e-12 * d
+    local = held.local_matrices[..., :3, 3]
+    assert np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
+    errors, fitted = _pivot_errors(held, result, animal), _pivot_errors(rig, result, animal)
+    assert len(errors) >= 10
+    assert errors.mean() < 1.0 and errors.max() < 2.5
+    assert fitted.mean() > errors.mean()
+    assert kr.reconstruction_error(held, animal.vertices)["rms"] < 0.05
+    with pytest.raises(ValueError, match="pivots"):
+        kr.build_rig(animal.vertices, animal.faces, result, pivots="joints")
+
+
 def test_gauss_newton_system_is_the_skinned_vertices_own_and_its_solve_exact():
     """On a branching tree with bones that share vertices across branches, the gradient and Gauss-Newton
     matrix that :mod:`kinskel.rig.newton` sums over subtrees equal those of the skinned vertices

@@ -150,6 +150,14 @@ test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.34
 0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
 rounds) stopped early: 0.427 with 4 helpers."""
 
+PIVOT_MODES = ("fitted", "centres")
+"""``pivots`` of :func:`build_rig`: ``"fitted"`` (default), every rest pivot fitted with the chain's turns
+and weights (the lowest RMS, but the pivots leave the joints: on the random family's tuning seeds they
+lie 2.99% of the height from the true joints on average, the extraction's fitted centres 0.43%);
+``"centres"``, every pivot held at the extraction's fitted joint centre (its node's rest position), only
+the turns, the root's motion and the weights fitted: the joints where the motion puts them, at a cost
+in RMS (README, "Rig")."""
+
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -309,7 +317,8 @@ def _animation_arrays(animation_or_vertices, faces):
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 6e-3, smoothing: int = 16, ridge: float = 1e-8,
-              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0, pivot_pull: float = 0.0) -> Rig:
+              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0, pivot_pull: float = 0.0,
+              pivots: str = "fitted") -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -366,6 +375,13 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         samba 7.5 / 22.7 -> 4.3 / 15.5 (RMS 0.502 -> 0.505), CesiumMan 4.5 / 33.2 -> 1.3 / 7.0 (0.0678
         -> 0.0728), Horse 2.7 / 11.8 -> 1.1 / 7.7 (0.0994 -> 0.107), Cat 5.0 / 17.6 -> 3.1 / 10.5
         (0.231 -> 0.235), crane 8.1 / 28.9 -> 5.2 / 17.9 (0.442 -> 0.445).
+    pivots : {"fitted", "centres"}
+        Chain: ``"fitted"`` (default) fits every rest pivot with the turns (the lowest RMS; a pivot may
+        leave its joint by several % of the height where that lowers the error); ``"centres"`` holds every
+        pivot at the skeleton node's fitted joint centre (where the two parts' rigid motions turn about)
+        and fits only the turns, the root's motion and the weights (:data:`PIVOT_MODES`): the joints an
+        animator expects, at 1.1-1.7 times the RMS (``pivot_pull`` is then unused; with helper bones
+        their pivots stay where they were placed).
     helper_bones : int
         Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
         largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none).
@@ -384,6 +400,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _check_count(helper_bones)
     if not np.isfinite(pivot_pull) or pivot_pull < 0:
         raise ValueError(f"pivot_pull must be a finite number >= 0, got {pivot_pull!r}")
+    if pivots not in PIVOT_MODES:
+        raise ValueError(f"pivots must be one of {', '.join(map(repr, PIVOT_MODES))}, got {pivots!r}")
     clock, timings = time.perf_counter(), {}
     animation, frames = _animation_arrays(animation_or_vertices, faces)
     if result is not None:
@@ -394,7 +412,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
     parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
-             iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull))
+             iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
+             held=pivots == "centres"))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
     hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
                                                               timings, clock)
@@ -473,8 +492,9 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     if options["sweeps"] is None:
         options["sweeps"] = CHAIN_SWEEPS
     rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
+    home = (np.array(pivots), np.inf) if fit.get("held") else None  # held pivots stay where they are
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
-                      iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared,
+                      iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
                       min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, **options)
 
 
@@ -501,7 +521,8 @@ def _start(animation, rest, frames, segments, hierarchy, notes, K: int, smoothin
     return core, transforms, indices, weights, wide[0] if chain else None, prepared
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
-                sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None):
+                sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None,
+                held=False):
     """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
     and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres;
     its influences re-chosen among ``candidates`` (n, K)); ``prepared``: :func:`_prepared`, made here if not
@@ -520,7 +541,7 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
                                                       hierarchy.order, iterations=rounds, **free)
-        if chain:
+        if chain and not held:
             pivots = joint_centres(transforms, hierarchy.parents, pivots)
     if not chain:
         return transforms, indices, weights, pivots
@@ -530,7 +551,7 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), pivot_pull),
+                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if held else pivot_pull),
                       alternate=ALTERNATE_RECHOICE)
 
 
@@ -798,6 +819,10 @@ def _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums, sweeps
     (:func:`kinskel.rig.joint.joint_chain`, with the pivots' reduced matrix ``schur`` of an earlier round,
     or None), then up to ``sweeps`` rotation steps per frame (:func:`kinskel.rig.newton.newton_chain`)
     about the moved pivots. Returns (transforms, pivots, objective (T,), the reduced matrix)."""
+    if home is not None and np.isinf(home[1]):  # pivots held at home (``pivots="centres"``): rotations alone
+        transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
+                                             pivots, sums, steps=sweeps + 1)
+        return transforms, pivots, objective, schur
     transforms, pivots, start, schur = joint_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
                                                    pivots, sums, ridge=JOINT_RIDGE, schur=schur, anchored=True,
                                                    home=home)
