@@ -181,8 +181,8 @@ def main() -> None:
                         "time is the one it was run in)")
     parser.add_argument("--pivot-pull", type=float, default=0.0, help="the chain rig's pull of its pivots toward "
                         "the skeleton's joints (build_rig's pivot_pull; 0: none)")
-    parser.add_argument("--pivots", choices=("fitted", "centres"), default="fitted",
-                        help="the chain rig's pivots (build_rig's pivots: fitted, or held at the fitted joint centres)")
+    parser.add_argument("--pivots", choices=("determined", "fitted", "centres"), default="determined",
+                        help="the chain rig's pivots (build_rig's pivots)")
     parser.add_argument("--plot", help="with --curve: write the plot here (e.g. docs/images/rig-curve.png)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")

@@ -202,7 +202,9 @@ def _pivot_errors(rig, result, animal) -> np.ndarray:
 def test_pivots_held_at_the_fitted_centres_lie_near_the_true_joints(rig, creature):
     """``build_rig(..., pivots="centres")``: every pivot is its skeleton node's fitted joint centre, offsets
     constant, and the rig's joints lie near the generated quadruped's true joints (mean 0.69%, worst 1.36%
-    of the height) where the default fit's have left them (mean 1.53%, worst 6.2%)."""
+    of the height) where the fit's have left them (the default, pivots moved only along the directions
+    their motion determines: mean 1.31%, worst 6.1%; moved in every direction, ``pivots="fitted"``, as
+    before: 1.53%, 6.2%)."""
     animal, result = creature
     d = diagonal(animal.vertices)
     held = kr.build_rig(animal.vertices, animal.faces, result, pivots="centres")
@@ -214,7 +216,8 @@ def test_pivots_held_at_the_fitted_centres_lie_near_the_true_joints(rig, creatur
     errors, fitted = _pivot_errors(held, result, animal), _pivot_errors(rig, result, animal)
     assert len(errors) >= 10
     assert errors.mean() < 1.0 and errors.max() < 2.5
-    assert fitted.mean() > errors.mean()
+    everywhere = _pivot_errors(kr.build_rig(animal.vertices, animal.faces, result, pivots="fitted"), result, animal)
+    assert everywhere.mean() > fitted.mean() > errors.mean()
     assert kr.reconstruction_error(held, animal.vertices)["rms"] < 0.05
     with pytest.raises(ValueError, match="pivots"):
         kr.build_rig(animal.vertices, animal.faces, result, pivots="joints")

@@ -39,10 +39,12 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
                         help="add up to K helper bones where the skeleton's parts cannot explain the surface "
                              "(a skirt, a belly), named helper_1.., each a joint under the bone it moves "
                              "with (default 0)")
-    parser.add_argument("--pivots", choices=("fitted", "centres"), default="fitted",
-                        help="the chain's joints: fitted with the turns (default, the lowest error; a pivot may "
-                             "leave its joint) or held at the extraction's fitted joint centres (joints at the "
-                             "limbs' pivots, at a higher error)")
+    parser.add_argument("--pivots", choices=("determined", "fitted", "centres"), default="determined",
+                        help="the chain's joints: fitted with the turns along the directions their motion "
+                             "determines (default; a hinge's pivot keeps the skeleton's place along its axis), "
+                             "in every direction (the lowest error; a pivot may leave its joint), or held at "
+                             "the extraction's fitted joint centres (joints at the limbs' pivots, at a higher "
+                             "error)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output")
 
 
@@ -78,7 +80,7 @@ def load_rig(args):
     animation = saved.load_animation(args.input, getattr(args, "mesh", None))
     rig = build_rig(animation, skeleton=saved.skeleton, segments=saved.segments, refine=args.refine,
                     smoothing=args.smoothing, chain=getattr(args, "chain", True),
-                    helper_bones=getattr(args, "helper_bones", 0), pivots=getattr(args, "pivots", "fitted"))
+                    helper_bones=getattr(args, "helper_bones", 0), pivots=getattr(args, "pivots", "determined"))
     return animation, rig
 
 

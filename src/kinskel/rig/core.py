@@ -150,13 +150,18 @@ test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.34
 0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
 rounds) stopped early: 0.427 with 4 helpers."""
 
-PIVOT_MODES = ("fitted", "centres")
-"""``pivots`` of :func:`build_rig`: ``"fitted"`` (default), every rest pivot fitted with the chain's turns
-and weights (the lowest RMS, but the pivots leave the joints: on the random family's tuning seeds they
-lie 2.99% of the height from the true joints on average, the extraction's fitted centres 0.43%);
-``"centres"``, every pivot held at the extraction's fitted joint centre (its node's rest position), only
-the turns, the root's motion and the weights fitted: the joints where the motion puts them, at a cost
-in RMS (README, "Rig")."""
+PIVOT_MODES = ("determined", "fitted", "centres")
+"""``pivots`` of :func:`build_rig`, the chain's rest pivots:
+
+``"determined"`` (default): every pivot starts at the free fit's joint centre and is fitted with the
+chain's turns, but moves from its skeleton node's fitted joint centre only along the directions that its
+motion relative to its parent determines (:func:`determined_basis`, the test of
+:func:`kinskel.joints.joint_centre`): along a hinge's axis, where no turn tells one point from another,
+it keeps the extraction's coordinate instead of drifting to lower the error.
+``"fitted"``: every direction fitted (the rule before; the pivots lay 2.99% of the height from the true
+joints on the random family's tuning seeds, the extraction's fitted centres 0.43%).
+``"centres"``: every pivot held at the fitted joint centre, only the turns, the root's motion and the
+weights fitted: the joints nearest the true ones, at 1.1-1.7 times the RMS (README, "Rig")."""
 
 
 MIN_SEGMENT_VERTICES = 4
@@ -318,7 +323,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 6e-3, smoothing: int = 16, ridge: float = 1e-8,
               anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0, pivot_pull: float = 0.0,
-              pivots: str = "fitted") -> Rig:
+              pivots: str = "determined") -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -375,13 +380,14 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         samba 7.5 / 22.7 -> 4.3 / 15.5 (RMS 0.502 -> 0.505), CesiumMan 4.5 / 33.2 -> 1.3 / 7.0 (0.0678
         -> 0.0728), Horse 2.7 / 11.8 -> 1.1 / 7.7 (0.0994 -> 0.107), Cat 5.0 / 17.6 -> 3.1 / 10.5
         (0.231 -> 0.235), crane 8.1 / 28.9 -> 5.2 / 17.9 (0.442 -> 0.445).
-    pivots : {"fitted", "centres"}
-        Chain: ``"fitted"`` (default) fits every rest pivot with the turns (the lowest RMS; a pivot may
-        leave its joint by several % of the height where that lowers the error); ``"centres"`` holds every
-        pivot at the skeleton node's fitted joint centre (where the two parts' rigid motions turn about)
-        and fits only the turns, the root's motion and the weights (:data:`PIVOT_MODES`): the joints an
-        animator expects, at 1.1-1.7 times the RMS (``pivot_pull`` is then unused; with helper bones
-        their pivots stay where they were placed).
+    pivots : {"determined", "fitted", "centres"}
+        Chain: how the rest pivots are fitted (:data:`PIVOT_MODES`). ``"determined"`` (default): with the
+        turns, but each only along the directions its motion determines (not along a hinge's axis);
+        ``"fitted"``: in every direction (a pivot may leave its joint by several % of the height where
+        that lowers the error); ``"centres"``: held at the skeleton nodes' fitted joint centres, only the
+        turns, the root's motion and the weights fitted (the joints an animator expects, at 1.1-1.7 times
+        the RMS; ``pivot_pull`` is then unused, and with helper bones their pivots stay where they were
+        placed).
     helper_bones : int
         Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
         largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none).
@@ -413,7 +419,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "hierarchy")
     parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
              iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
-             held=pivots == "centres"))
+             held={"fitted": False, "centres": True, "determined": "determined"}[pivots]))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
     hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
                                                               timings, clock)
@@ -492,7 +498,11 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     if options["sweeps"] is None:
         options["sweeps"] = CHAIN_SWEEPS
     rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
-    home = (np.array(pivots), np.inf) if fit.get("held") else None  # held pivots stay where they are
+    home = None
+    if fit.get("held") is True:  # held pivots stay where they are
+        home = (np.array(pivots), np.inf)
+    elif fit.get("held") == "determined":  # each moves only along what its motion determines
+        home = (np.array(pivots), 0.0, determined_basis(start, hierarchy.parents))
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
                       iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
                       min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, **options)
@@ -541,8 +551,14 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
                                                       hierarchy.order, iterations=rounds, **free)
-        if chain and not held:
+        if chain and held is not True:
             pivots = joint_centres(transforms, hierarchy.parents, pivots)
+    basis = None
+    if chain and held == "determined" and moving:
+        basis = determined_basis(transforms, hierarchy.parents)
+        joints = hierarchy.parents >= 0
+        pivots = np.array(pivots)
+        pivots[joints] = home[joints] + (basis @ (basis.T @ (pivots[joints] - home[joints]).ravel())).reshape(-1, 3)
     if not chain:
         return transforms, indices, weights, pivots
     transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
@@ -551,8 +567,27 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if held else pivot_pull),
+                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if held is True else pivot_pull, basis),
                       alternate=ALTERNATE_RECHOICE)
+
+
+def determined_basis(transforms: np.ndarray, parents: np.ndarray, regularization: float = 1e-2) -> np.ndarray:
+    """(3J, m) orthonormal columns: for every joint (the non-root bones, in order) the directions that its
+    motion relative to its parent determines its pivot along, as :func:`kinskel.joints.joint_centre`
+    reads them (eigenvectors of ``sum_t D^T D``, ``D = G_parent - G``, of eigenvalue above
+    ``regularization`` times the largest): a hinge's axis is not one of them."""
+    joints = np.flatnonzero(parents >= 0)
+    G = transforms[..., :3, :3]
+    D = G[:, parents[joints]] - G[:, joints]                                    # (T, J, 3, 3)
+    eig, vec = np.linalg.eigh(np.einsum("tjab,tjac->jbc", D, D))
+    columns = []
+    for a in range(len(joints)):  # a loop over joints
+        keep = eig[a] > regularization * max(float(eig[a, -1]), 1e-300)
+        for v in vec[a][:, keep].T:
+            column = np.zeros(3 * len(joints))
+            column[3 * a:3 * a + 3] = v
+            columns.append(column)
+    return np.array(columns).T.reshape(3 * len(joints), -1)
 
 
 def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:

@@ -97,6 +97,7 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
     lam_p = float(frame_sums[0]) * max((PIVOT_RIDGE if ridge is None else ridge) * T, RIDGE_FLOOR)
     joints = parents >= 0
     lam_h, pull = _home_pull(home, pivots, joints, float(frame_sums[0]) * T)
+    basis = home[2] if home is not None and len(home) > 2 else None
     lam = 1e-6
     L = np.empty((T, P, P))  # the factors write, and the solves read, their envelopes' lower parts only
     theta = np.empty((T, P))
@@ -107,7 +108,11 @@ def joint_chain(transforms: np.ndarray, moments: tuple, anchor: tuple, parents: 
             schur = Hpp + S.sum(axis=0)
         reduced = schur.copy()
         reduced[np.diag_indices(J3)] += lam * np.diag(Hpp) + lam_p + lam_h
-        dp = _cholesky_solve(reduced, -0.5 * (gp + r.sum(axis=0)) + pull)
+        rhs = -0.5 * (gp + r.sum(axis=0)) + pull
+        if basis is None:
+            dp = _cholesky_solve(reduced, rhs)
+        else:  # the pivots move only in the directions their motion determines (``home``'s basis)
+            dp = basis @ _cholesky_solve(basis.T @ reduced @ basis, basis.T @ rhs)
         _frame_turns(L, g, C, dp, perm, first, theta)
         for alpha in STEP_SCALES:  # a short step first, before the dearer factors of a larger damping
             new_pivots = np.array(pivots, dtype=np.float64)
