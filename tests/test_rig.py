@@ -343,6 +343,8 @@ def test_cli_export_and_pose(tmp_path):
     assert _cli("export", out, "--format", "bvh", "-o", tmp_path / "snake.bvh", "-q") == 0
     assert parse_bvh((tmp_path / "snake.bvh").read_text())["frames"] == 6
     assert _cli("export", out, "--free-bones", "-o", tmp_path / "free.glb", "-q") == 0
+    assert _cli("export", out, "--pivots", "centres", "--format", "bvh", "-o", tmp_path / "held.bvh", "-q") == 0
+    assert parse_bvh((tmp_path / "held.bvh").read_text())["frames"] == 6
     poses = tmp_path / "poses.json"
     poses.write_text(json.dumps({"frames": 5, "keyframes": [
         {"frame": 0, "rotations": {"root": {"euler": [0, 0, 0]}, "1": [0, 0, 0]}, "root_translation": [0, 0, 0]},

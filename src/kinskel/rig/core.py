@@ -161,7 +161,7 @@ it keeps the extraction's coordinate instead of drifting to lower the error.
 ``"fitted"``: every direction fitted (the rule before; the pivots lay 2.99% of the height from the true
 joints on the random family's tuning seeds, the extraction's fitted centres 0.43%).
 ``"centres"``: every pivot held at the fitted joint centre, only the turns, the root's motion and the
-weights fitted: the joints nearest the true ones, at 1.1-1.7 times the RMS (README, "Rig")."""
+weights fitted: the joints nearest the true ones, at 1.2-1.7 times the RMS on the real captures (README, "Rig")."""
 
 
 MIN_SEGMENT_VERTICES = 4
@@ -385,7 +385,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         turns, but each only along the directions its motion determines (not along a hinge's axis);
         ``"fitted"``: in every direction (a pivot may leave its joint by several % of the height where
         that lowers the error); ``"centres"``: held at the skeleton nodes' fitted joint centres, only the
-        turns, the root's motion and the weights fitted (the joints an animator expects, at 1.1-1.7 times
+        turns, the root's motion and the weights fitted (the joints an animator expects, at 1.2-1.7 times
         the RMS; ``pivot_pull`` is then unused, and with helper bones their pivots stay where they were
         placed).
     helper_bones : int
