@@ -150,6 +150,19 @@ test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.34
 0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
 rounds) stopped early: 0.427 with 4 helpers."""
 
+PIVOT_MODES = ("determined", "fitted", "centres")
+"""``pivots`` of :func:`build_rig`, the chain's rest pivots:
+
+``"determined"`` (default): every pivot starts at the free fit's joint centre and is fitted with the
+chain's turns, but moves from its skeleton node's fitted joint centre only along the directions that its
+motion relative to its parent determines (:func:`determined_basis`, the test of
+:func:`kinskel.joints.joint_centre`): along a hinge's axis, where no turn tells one point from another,
+it keeps the extraction's coordinate instead of drifting to lower the error.
+``"fitted"``: every direction fitted (the rule before; the pivots lay 2.99% of the height from the true
+joints on the random family's tuning seeds, the extraction's fitted centres 0.43%).
+``"centres"``: every pivot held at the fitted joint centre, only the turns, the root's motion and the
+weights fitted: the joints nearest the true ones, at 1.2-1.7 times the RMS on the real captures (README, "Rig")."""
+
 
 MIN_SEGMENT_VERTICES = 4
 """A segment with fewer vertices (or flat to a line) takes its parent bone's motion."""
@@ -309,7 +322,8 @@ def _animation_arrays(animation_or_vertices, faces):
 def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, segments=None,
               chain: bool = True, refine: bool = True, iterations: int | None = None,
               sweeps: int | None = None, tolerance: float = 6e-3, smoothing: int = 16, ridge: float = 1e-8,
-              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0, pivot_pull: float = 0.0) -> Rig:
+              anchor: float = 1e-2, fps: float = 24.0, helper_bones: int = 0, pivot_pull: float = 0.0,
+              pivots: str = "determined") -> Rig:
     """The rig of an animation from its kinematic skeleton.
 
     Parameters
@@ -366,6 +380,14 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         samba 7.5 / 22.7 -> 4.3 / 15.5 (RMS 0.502 -> 0.505), CesiumMan 4.5 / 33.2 -> 1.3 / 7.0 (0.0678
         -> 0.0728), Horse 2.7 / 11.8 -> 1.1 / 7.7 (0.0994 -> 0.107), Cat 5.0 / 17.6 -> 3.1 / 10.5
         (0.231 -> 0.235), crane 8.1 / 28.9 -> 5.2 / 17.9 (0.442 -> 0.445).
+    pivots : {"determined", "fitted", "centres"}
+        Chain: how the rest pivots are fitted (:data:`PIVOT_MODES`). ``"determined"`` (default): with the
+        turns, but each only along the directions its motion determines (not along a hinge's axis);
+        ``"fitted"``: in every direction (a pivot may leave its joint by several % of the height where
+        that lowers the error); ``"centres"``: held at the skeleton nodes' fitted joint centres, only the
+        turns, the root's motion and the weights fitted (the joints an animator expects, at 1.2-1.7 times
+        the RMS; ``pivot_pull`` is then unused, and with helper bones their pivots stay where they were
+        placed).
     helper_bones : int
         Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
         largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none).
@@ -384,6 +406,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _check_count(helper_bones)
     if not np.isfinite(pivot_pull) or pivot_pull < 0:
         raise ValueError(f"pivot_pull must be a finite number >= 0, got {pivot_pull!r}")
+    if pivots not in PIVOT_MODES:
+        raise ValueError(f"pivots must be one of {', '.join(map(repr, PIVOT_MODES))}, got {pivots!r}")
     clock, timings = time.perf_counter(), {}
     animation, frames = _animation_arrays(animation_or_vertices, faces)
     if result is not None:
@@ -394,7 +418,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     hierarchy, segments, node_rest, notes = _hierarchy(skeleton, segments, rest, animation.faces)
     _lap(timings, clock, "hierarchy")
     parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
-             iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull))
+             iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
+             held={"fitted": False, "centres": True, "determined": "determined"}[pivots]))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
     hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
                                                               timings, clock)
@@ -473,8 +498,13 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     if options["sweeps"] is None:
         options["sweeps"] = CHAIN_SWEEPS
     rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
+    home = None
+    if fit.get("held") is True:  # held pivots stay where they are
+        home = (np.array(pivots), np.inf)
+    elif fit.get("held") == "determined":  # each moves only along what its motion determines
+        home = (np.array(pivots), 0.0, determined_basis(start, hierarchy.parents))
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
-                      iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared,
+                      iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
                       min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, **options)
 
 
@@ -501,7 +531,8 @@ def _start(animation, rest, frames, segments, hierarchy, notes, K: int, smoothin
     return core, transforms, indices, weights, wide[0] if chain else None, prepared
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
-                sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None):
+                sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None,
+                held=False):
     """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
     and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres;
     its influences re-chosen among ``candidates`` (n, K)); ``prepared``: :func:`_prepared`, made here if not
@@ -520,8 +551,14 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
                                                       hierarchy.order, iterations=rounds, **free)
-        if chain:
+        if chain and held is not True:
             pivots = joint_centres(transforms, hierarchy.parents, pivots)
+    basis = None
+    if chain and held == "determined" and moving:
+        basis = determined_basis(transforms, hierarchy.parents)
+        joints = hierarchy.parents >= 0
+        pivots = np.array(pivots)
+        pivots[joints] = home[joints] + (basis @ (basis.T @ (pivots[joints] - home[joints]).ravel())).reshape(-1, 3)
     if not chain:
         return transforms, indices, weights, pivots
     transforms = chain_transforms(transforms, hierarchy.parents, hierarchy.order, pivots)
@@ -530,8 +567,27 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), pivot_pull),
+                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if held is True else pivot_pull, basis),
                       alternate=ALTERNATE_RECHOICE)
+
+
+def determined_basis(transforms: np.ndarray, parents: np.ndarray, regularization: float = 1e-2) -> np.ndarray:
+    """(3J, m) orthonormal columns: for every joint (the non-root bones, in order) the directions that its
+    motion relative to its parent determines its pivot along, as :func:`kinskel.joints.joint_centre`
+    reads them (eigenvectors of ``sum_t D^T D``, ``D = G_parent - G``, of eigenvalue above
+    ``regularization`` times the largest): a hinge's axis is not one of them."""
+    joints = np.flatnonzero(parents >= 0)
+    G = transforms[..., :3, :3]
+    D = G[:, parents[joints]] - G[:, joints]                                    # (T, J, 3, 3)
+    eig, vec = np.linalg.eigh(np.einsum("tjab,tjac->jbc", D, D))
+    columns = []
+    for a in range(len(joints)):  # a loop over joints
+        keep = eig[a] > regularization * max(float(eig[a, -1]), 1e-300)
+        for v in vec[a][:, keep].T:
+            column = np.zeros(3 * len(joints))
+            column[3 * a:3 * a + 3] = v
+            columns.append(column)
+    return np.array(columns).T.reshape(3 * len(joints), -1)
 
 
 def _prepared(rest: np.ndarray, frames: np.ndarray, segments: np.ndarray, core: np.ndarray, K: int) -> tuple:
@@ -798,6 +854,10 @@ def _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums, sweeps
     (:func:`kinskel.rig.joint.joint_chain`, with the pivots' reduced matrix ``schur`` of an earlier round,
     or None), then up to ``sweeps`` rotation steps per frame (:func:`kinskel.rig.newton.newton_chain`)
     about the moved pivots. Returns (transforms, pivots, objective (T,), the reduced matrix)."""
+    if home is not None and np.isinf(home[1]):  # pivots held at home (``pivots="centres"``): rotations alone
+        transforms, objective = newton_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
+                                             pivots, sums, steps=sweeps + 1)
+        return transforms, pivots, objective, schur
     transforms, pivots, start, schur = joint_chain(transforms, moments, anchored, hierarchy.parents, hierarchy.order,
                                                    pivots, sums, ridge=JOINT_RIDGE, schur=schur, anchored=True,
                                                    home=home)
