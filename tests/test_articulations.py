@@ -261,35 +261,3 @@ def test_runs_of_segments_through_nodes_of_degree_two():
     motion = np.array([False, True, False, False, False, False])
     assert articulations._chains(edges, motion) == [([1, 2], [1, 2, 3])]
     assert articulations._chains(edges, np.ones(6, dtype=bool)) == []
-
-
-def test_the_turn_scan_fits_each_window_as_rigid_motions_does():
-    # articulations._window_rotations: every run of points fitted from one set of prefix sums, the same
-    # rotations as geometry.rigid_motions of each run alone, and the rotation noise of joints.rotation_noise
-    from kinskel.geometry import rigid_motions
-    from kinskel.joints import rotation_noise
-    rng = np.random.default_rng(3)
-    rest = rng.normal(size=(60, 3))
-    angles = np.linspace(0.0, 0.6, 5)
-    turns = np.stack([np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-                      for a in angles])
-    moved = np.einsum("sij,nj->nsi", turns, rest) + rng.normal(scale=0.01, size=(60, 5, 3))
-    lo, hi = np.array([0, 10, 25]), np.array([20, 40, 60])
-    R, noise = articulations._window_rotations(rest, moved, lo, hi)
-    for k in range(3):
-        expected, trans = rigid_motions(rest[lo[k]:hi[k]], moved[lo[k]:hi[k]].transpose(1, 0, 2))
-        assert np.allclose(R[k], expected, atol=1e-9)
-        fitted = np.einsum("sij,nj->nsi", expected, rest[lo[k]:hi[k]]) + trans[None]
-        residual = ((fitted - moved[lo[k]:hi[k]]) ** 2).sum(axis=2).mean(axis=1)
-        assert np.isclose(noise[k], rotation_noise(rest[lo[k]:hi[k]], residual), rtol=1e-6)
-    assert np.allclose(articulations._turn_ranges(R[:1], R[1:2]),
-                       rotation_range(R[0], R[1]), atol=1e-6)
-
-
-def test_prominences_are_scipys():
-    from scipy.signal import peak_prominences
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        values = rng.random(30)
-        peaks = np.flatnonzero((values[1:-1] > values[:-2]) & (values[1:-1] > values[2:])) + 1
-        assert np.allclose(articulations._prominences(values, peaks), peak_prominences(values, peaks)[0])

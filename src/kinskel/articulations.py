@@ -50,7 +50,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from ._fits import kabsch_rotations
 from .geometry import _unique_inverse, components, kabsch_trace, row_norms, sorted_quantiles, sorted_unique
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
@@ -176,7 +175,6 @@ class _Shared:
         self.radius = reeb.contours.lengths(positions[:1])[0] / (2 * np.pi)
         self.searched: dict = {}
         self.splits: dict = {}  # a segment's split test (:func:`split_boundaries`), by its points and ends
-        self.turn_scan = TURN_SCAN  # the split test also cuts where the sides turn most (:func:`_turn_cut`)
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
         self.reach: dict = {}  # a junction test's contour -> (the junction (3,), the hub's reach)
         self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
@@ -460,8 +458,6 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
                ctx.noise_variance)
         if key not in ctx.shared.splits:
             ctx.shared.splits[key] = _split_segment(ctx, edge, members, noise_z)
-            if ctx.shared.splits[key] is None and ctx.shared.turn_scan:
-                ctx.shared.splits[key] = _turn_segment(ctx, edge, members, noise_z)
         split = ctx.shared.splits[key]
         if split is not None and split[0] is not None:
             found.append(split)
@@ -835,129 +831,6 @@ def _best_cut(ctx: _Context, members: np.ndarray, position: np.ndarray, ids: np.
     return int(ids[best]), (R1, t1, R2, t2)
 
 
-def _turn_segment(ctx: _Context, edge: int, members: np.ndarray, noise_z: float):
-    """:func:`_turn_cut` on the segment of ``edge`` (its points ``members`` outside the bending zones)."""
-    if len(members) < 2 * ctx.min_points:
-        return None
-    ids = _edge_contours(ctx, edge)
-    if len(ids) < 3:
-        return None
-    return _turn_cut(ctx, members, ctx.f, ids, ctx.reeb.contour_f[ids], noise_z)
-
-
-TURN_SCAN = True
-"""Whether the split test, where it cuts nothing, also cuts where the two sides turn most
-(:func:`_turn_cut`)."""
-_TURN_GAP = 0.5
-_TURN_REACH = 2.0
-"""The turn scan's parts (:func:`_turn_cut`): each from ``_TURN_GAP`` to ``_TURN_REACH`` of the cut's
-contour radii (in f) from the cut: as far as a split's part must reach (:data:`_MIN_PART`), without the
-half radius next to the cut, where the cut's own blend bends the surface."""
-
-
-def _turn_cut(ctx: _Context, members: np.ndarray, position: np.ndarray, ids: np.ndarray,
-              level: np.ndarray, noise_z: float):
-    """A cut of a part that the split test (:func:`_best_cut`) did not cut, where the two pieces of
-    surface either side of it turn against each other the most: a wide blend's weights stop changing at
-    its joint, so the ring there moves with the mean of its two bones and L_d has a minimum at the joint
-    (no L_d maximum to cut at), and a bone shorter than two parts of the split test has no cut at all;
-    neither hides the joint from the rotation between the two sides.
-
-    ``members`` (k,): the part's points outside every bending zone, ``position`` (n,) their places along
-    it, ``ids`` (C,) the contours it may be cut at, at places ``level`` (C,). For every contour, the
-    points between :data:`_TURN_GAP` and :data:`_TURN_REACH` of its radii either side are fitted
-    rigidly (all cuts from one set of prefix sums, :func:`_kabsch_prefix`) and the range over the frames
-    of their relative rotation is taken (:func:`kinskel.joints.rotation_range`). The cut is the largest
-    such turn that is a local maximum (within a radius either side) inside the part (not its first or
-    last cut with both sides fitted), turns by ``min_angle`` and ``noise_z`` times its own rotation
-    noise, and stands that much above the deeper of the valleys that part it from higher turns either
-    side (:func:`_prominences`: a neighbour's blend makes the turn rise towards a part's ends); its two
-    sides, fitted again robustly, must turn by as much. What it proposes then faces the same tests as
-    every other node (the bend test, the merges, the joint fits).
-
-    Returns ``(contour, (R1, t1, R2, t2))`` or None."""
-    members = _subsample(members, position, _MAX_CUT_POINTS)
-    members = members[np.argsort(position[members], kind="stable")]
-    place = position[members]
-    rho = ctx.radius[ids]
-    bounds = [np.searchsorted(place, x) for x in (level - _TURN_REACH * rho, level - _TURN_GAP * rho,
-                                                  level + _TURN_GAP * rho, level + _TURN_REACH * rho)]
-    ok = (bounds[1] - bounds[0] >= ctx.min_points) & (bounds[3] - bounds[2] >= ctx.min_points)
-    if ok.sum() < 3:
-        return None
-    ids, level, rho = ids[ok], level[ok], rho[ok]
-    bounds = [b[ok] for b in bounds]
-    moved = _test_points(ctx.fits, ctx.positions, members)
-    w = None if ctx.weights is None else ctx.weights[members]
-    (R1, n1), (R2, n2) = (_window_rotations(ctx.rest[members], moved, lo, hi, w)
-                          for lo, hi in ((bounds[0], bounds[1]), (bounds[2], bounds[3])))
-    turn = _turn_ranges(R1, R2)
-    noise = np.degrees(np.hypot(n1, n2))
-    inner = np.arange(1, len(turn) - 1)
-    inner = inner[_local_maxima(turn, level, rho)[inner]]
-    inner = inner[turn[inner] >= np.maximum(ctx.min_angle, noise_z * noise[inner])]
-    if not len(inner):
-        return None
-    # a peak's own height above the deeper of the valleys that part it from higher turns either side
-    # (the turn of a neighbour's blend rises towards the part's ends)
-    inner = inner[_prominences(turn, inner) >= noise_z * noise[inner]]
-    if not len(inner):
-        return None
-    best = int(inner[np.argmax(turn[inner])])
-    lower = members[bounds[0][best]:bounds[1][best]]
-    upper = members[bounds[2][best]:bounds[3][best]]
-    ctx.fits.prefetch([lower, upper], with_noise=True)
-    R1, t1, m1 = ctx.fits.motions(lower, with_noise=True)
-    R2, t2, m2 = ctx.fits.motions(upper, with_noise=True)
-    if rotation_range(R1, R2) < max(ctx.min_angle, noise_z * np.degrees(np.hypot(m1, m2))):
-        return None
-    return int(ids[best]), (R1, t1, R2, t2)
-
-
-def _prominences(values: np.ndarray, peaks: np.ndarray) -> np.ndarray:
-    """(P,) the prominence of each of the ``peaks`` (P,) indices of ``values`` (C,): its height above
-    the higher of the two lowest values between it and the nearest higher value on each side (or the
-    sequence's end), as :func:`scipy.signal.peak_prominences` defines it; O(P C)."""
-    index = np.arange(len(values))
-    height = values[peaks][:, None]
-    higher = values[None, :] > height                                       # (P, C)
-    left = np.where(higher & (index[None, :] < peaks[:, None]), index[None, :], -1).max(axis=1)
-    right = np.where(higher & (index[None, :] > peaks[:, None]), index[None, :], len(values)).min(axis=1)
-    low_left = np.where((index[None, :] > left[:, None]) & (index[None, :] <= peaks[:, None]),
-                        values[None, :], np.inf).min(axis=1)
-    low_right = np.where((index[None, :] >= peaks[:, None]) & (index[None, :] < right[:, None]),
-                         values[None, :], np.inf).min(axis=1)
-    return values[peaks] - np.maximum(low_left, low_right)
-
-
-def _window_rotations(P: np.ndarray, Q: np.ndarray, lo: np.ndarray, hi: np.ndarray, weights=None):
-    """The rigid fits of the runs ``[lo, hi)`` (W,) of the points ``P`` (m, 3) moving to ``Q`` (m, S, 3)
-    (:func:`_test_points`): rotations (W, S, 3, 3) and their standard errors (W,) in radians
-    (:func:`kinskel.joints.rotation_noise` from the least-squares residual), from one set of prefix sums."""
-    cuts = sorted_unique(np.concatenate([[0], lo, hi]))
-    stats = _kabsch_prefix(P, Q, cuts, weights)
-    begin, end = np.searchsorted(cuts, lo), np.searchsorted(cuts, hi)
-    count, sum_p, sum_pp, sum_q, sum_qq, sum_pq = (x[end] - x[begin] for x in stats)
-    n_frames = Q.shape[1]
-    count = np.maximum(count, 1.0)
-    mean_p, mean_q = sum_p / count[:, None], sum_q / count[:, None, None]
-    H = sum_pq - (count[:, None] * mean_p)[:, :, None] * mean_q.reshape(len(count), 1, -1)
-    H = np.swapaxes(H.reshape(len(count), 3, n_frames, 3), 1, 2)                  # (W, S, 3, 3)
-    R = kabsch_rotations(H.reshape(-1, 3, 3)).reshape(len(count), n_frames, 3, 3)
-    spread_p = np.maximum(sum_pp - count * (mean_p ** 2).sum(axis=1), 1e-300)
-    spread = spread_p[:, None] + sum_qq - count[:, None] * (mean_q ** 2).sum(axis=2)
-    residual = np.maximum(spread - 2.0 * kabsch_trace(H), 0.0).sum(axis=1) / (count * n_frames)
-    points = (hi - lo).astype(np.float64)
-    return R, np.sqrt(residual) / (np.sqrt(spread_p / count) * np.sqrt(np.maximum(points, 1.0)))
-
-
-def _turn_ranges(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
-    """(W,) degrees: :func:`kinskel.joints.rotation_range` of every pair of rotations (W, S, 3, 3)."""
-    Q = np.matmul(np.swapaxes(R1, -1, -2), R2).reshape(len(R1), R1.shape[1], 9)
-    cos = np.clip((np.matmul(Q, np.swapaxes(Q, 1, 2)) - 1.0) * 0.5, -1.0, 1.0)
-    return np.degrees(np.arccos(cos.min(axis=(1, 2))))
-
-
 def _chains(edges: np.ndarray, motion: np.ndarray) -> list[tuple[list, list]]:
     """Runs of two or more skeleton edges ``edges`` (E, 2) joined end to end at topological nodes of
     degree 2 (``motion`` (N,) bool marks the motion nodes): each run's edges in order and its nodes in
@@ -1016,10 +889,8 @@ def _chain_splits(ctx: _Context, order: np.ndarray, starts: np.ndarray, noise_z:
                tuple(float(ctx.node_f[k]) for k in nodes), noise_z, ctx.min_angle, ctx.min_points,
                ctx.noise_variance)
         if key not in ctx.shared.splits:
-            levels = np.concatenate(levels)
-            ctx.shared.splits[key] = _best_cut(ctx, members, place, ids, levels, 0.0, offset, noise_z)
-            if ctx.shared.splits[key] is None and ctx.shared.turn_scan:
-                ctx.shared.splits[key] = _turn_cut(ctx, members, place, ids, levels, noise_z)
+            ctx.shared.splits[key] = _best_cut(ctx, members, place, ids, np.concatenate(levels), 0.0,
+                                               offset, noise_z)
         if ctx.shared.splits[key] is not None:
             found.append(ctx.shared.splits[key])
     return found
