@@ -90,10 +90,15 @@ def mirror_planes(vertices: np.ndarray) -> list:
     diagonal = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
     _, _, axes = np.linalg.svd(vertices - centre, full_matrices=False)
     tree = cKDTree(vertices)
+    # a median within the tolerance has both its middle distances under twice the tolerance: the search
+    # need not look further (a reflected point with no vertex that near counts as infinitely far), and
+    # the scores it keeps are the same; a plane that does not map the shape onto itself costs less
+    bound = 2.0 * MIRROR_TOLERANCE * diagonal * (1.0 + 1e-9) + 1e-300
     found = []
     for normal in axes:  # three candidate planes
         reflected = vertices - 2.0 * ((vertices - centre) @ normal)[:, None] * normal
-        score = float(np.median(tree.query(reflected, workers=-1)[0]))  # nearest points: the same on any threads
+        # nearest points: the same on any threads
+        score = float(np.median(tree.query(reflected, workers=-1, distance_upper_bound=bound)[0]))
         if score <= MIRROR_TOLERANCE * diagonal:
             found.append((score, centre, normal * np.sign(normal[np.argmax(np.abs(normal))])))
     return [(centre, normal) for _, centre, normal in sorted(found, key=lambda f: f[0])]

@@ -179,20 +179,39 @@ def _refine_blocks(rest, tracks, bones, C, indices, prior, mu, out, Q, A, blocks
     """:func:`_refine_rows` on ``blocks`` contiguous blocks of vertices in parallel, each block's moments
     in its own buffer, then summed in block order; ``C``: :func:`_pair_coefficients`."""
     n = len(rest)
-    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
+    Qb, Ab = np.empty((blocks,) + Q.shape), np.empty((blocks,) + A.shape)
     for b in numba.prange(blocks):
+        Qb[b][...] = 0.0  # each block zeroes its own buffers, on its thread
+        Ab[b][...] = 0.0
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _refine_rows(rest[lo:hi], tracks[lo:hi], bones, C, indices[lo:hi], prior[lo:hi], mu, out[lo:hi],
                      Qb[b], Ab[b])
     _add_blocks(Q, A, Qb, Ab)
 
 
+ADD_CHUNKS = 16
+"""Runs of entries of :func:`_add_blocks`, split among the threads."""
+
+
 @numba.njit(cache=True, nogil=True)
 def _add_blocks(Q, A, Qb, Ab):  # pragma: no cover - compiled
-    """Add the blocks' moments ``Qb``, ``Ab`` to ``Q``, ``A``, in block order."""
-    for b in range(len(Qb)):
-        Q += Qb[b]
-        A += Ab[b]
+    """Add the blocks' moments ``Qb``, ``Ab`` to ``Q``, ``A`` (all contiguous), in block order: every entry
+    takes its blocks' terms one after the other, as ``Q += Qb[b]`` for b in turn did (the same bits), runs
+    of entries split among the threads (serially it was 2 ms of every weight fit of the Horse)."""
+    _add_runs(Q.reshape(-1), Qb.reshape(len(Qb), -1))
+    _add_runs(A.reshape(-1), Ab.reshape(len(Ab), -1))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _add_runs(x, parts):  # pragma: no cover - compiled
+    """``x[e] += parts[0, e]``, then ``parts[1, e]``, ..., runs of entries in parallel."""
+    size = len(x)
+    for c in numba.prange(ADD_CHUNKS):
+        for e in range(c * size // ADD_CHUNKS, (c + 1) * size // ADD_CHUNKS):
+            v = x[e]
+            for b in range(parts.shape[0]):
+                v += parts[b, e]
+            x[e] = v
 
 
 @numba.njit(cache=True, nogil=True)
@@ -667,8 +686,10 @@ def _rechosen_blocks(rest, tracks, rows, S, C, candidates, kept_indices, kept_pr
     in its own buffer, then summed in block order; ``old``: the previous (indices, weights), (n, k) or
     (0, k) for none; ``over``, ``support`` (or (0, m) for none): as for :func:`rechosen_weights`."""
     n = len(rest)
-    Qb, Ab = np.zeros((blocks,) + Q.shape), np.zeros((blocks,) + A.shape)
+    Qb, Ab = np.empty((blocks,) + Q.shape), np.empty((blocks,) + A.shape)
     for b in numba.prange(blocks):
+        Qb[b][...] = 0.0  # each block zeroes its own buffers, on its thread
+        Ab[b][...] = 0.0
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, C, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b],
