@@ -103,9 +103,33 @@ def _structure(parents: bytes, coupled: bytes, K: int) -> tuple:
     tenth of a Gauss-Newton pass on the Horse. The arrays are shared: read them only."""
     parents_ = np.frombuffer(parents, dtype=np.int64)
     coupled_ = np.frombuffer(coupled, dtype=bool).reshape(K, K)
-    reach = reach_matrix(parents_, coupled_)
-    return (ragged_rows(coupled_), ragged_rows(subtree_matrix(parents_)), ragged_rows(reach),
-            solve_order(parents_, coupled_, reach))
+    members, visit = _tree(parents)
+    reach = _reached(parents_, coupled_, visit)
+    return (ragged_rows(coupled_), members, ragged_rows(reach), solve_order(parents_, coupled_, reach, visit))
+
+
+@functools.lru_cache(maxsize=4)
+def _tree(parents: bytes) -> tuple:
+    """What :func:`_structure` needs of the tree alone (``parents`` (K,) int64 as bytes), kept while the
+    coupling changes from round to round (a miss of :func:`_structure` is a new coupling, the tree the
+    same): the ragged rows of every bone's subtree, and :func:`postorder`. Shared arrays: read only."""
+    parents_ = np.frombuffer(parents, dtype=np.int64)
+    return ragged_rows(subtree_matrix(parents_)), postorder(parents_)
+
+
+def _reached(parents: np.ndarray, near: np.ndarray, visit: np.ndarray) -> np.ndarray:
+    """:func:`reach_matrix` of ``parents`` (K,), ``near`` (K, K) bool, by or-ing every bone's row into its
+    parent's, then every column into its parent's, in the :func:`postorder` ``visit`` (a bone after the
+    bones below it): the same pattern as the products, without their K^3 integer work (1.3 ms of every
+    new coupling on the Horse)."""
+    reach = np.array(near, dtype=bool)
+    for k in visit:  # a loop over bones, every one after the bones below it
+        if parents[k] >= 0:
+            reach[parents[k]] |= reach[k]
+    for k in visit:
+        if parents[k] >= 0:
+            reach[:, parents[k]] |= reach[:, k]
+    return reach
 
 
 FRAME_GROUPS = 16
@@ -370,8 +394,8 @@ def postorder(parents: np.ndarray) -> np.ndarray:
     return np.asarray(visit[::-1], dtype=np.int64)
 
 
-def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
+def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None = None,
+                visit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The order in which :func:`_damped_solve` factors :func:`_normal_equations`' matrix, and its envelope.
 
     Joints a and b couple only when some bone below a shares vertices with some bone below b. With every
@@ -383,6 +407,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None 
     ----------
     parents : (K,) the hierarchy; near : (K, K) bool, the bones that share vertices (and the diagonal)
     reach : (K, K) bool, optional, :func:`reach_matrix` of them when already computed
+    visit : (K,) int64, optional, :func:`postorder` of ``parents`` when already computed
 
     Returns
     -------
@@ -393,7 +418,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None 
     K = len(parents)
     coupled = np.ones((K + 1, K + 1), dtype=bool)
     coupled[:K, :K] = reach_matrix(parents, near) if reach is None else reach
-    blocks = np.append(postorder(parents), K)
+    blocks = np.append(postorder(parents) if visit is None else visit, K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
     return perm.astype(np.int64), first.astype(np.int64)
