@@ -103,9 +103,33 @@ def _structure(parents: bytes, coupled: bytes, K: int) -> tuple:
     tenth of a Gauss-Newton pass on the Horse. The arrays are shared: read them only."""
     parents_ = np.frombuffer(parents, dtype=np.int64)
     coupled_ = np.frombuffer(coupled, dtype=bool).reshape(K, K)
-    reach = reach_matrix(parents_, coupled_)
-    return (ragged_rows(coupled_), ragged_rows(subtree_matrix(parents_)), ragged_rows(reach),
-            solve_order(parents_, coupled_, reach))
+    members, visit = _tree(parents)
+    reach = _reached(parents_, coupled_, visit)
+    return (ragged_rows(coupled_), members, ragged_rows(reach), solve_order(parents_, coupled_, reach, visit))
+
+
+@functools.lru_cache(maxsize=4)
+def _tree(parents: bytes) -> tuple:
+    """What :func:`_structure` needs of the tree alone (``parents`` (K,) int64 as bytes), kept while the
+    coupling changes from round to round (a miss of :func:`_structure` is a new coupling, the tree the
+    same): the ragged rows of every bone's subtree, and :func:`postorder`. Shared arrays: read only."""
+    parents_ = np.frombuffer(parents, dtype=np.int64)
+    return ragged_rows(subtree_matrix(parents_)), postorder(parents_)
+
+
+def _reached(parents: np.ndarray, near: np.ndarray, visit: np.ndarray) -> np.ndarray:
+    """:func:`reach_matrix` of ``parents`` (K,), ``near`` (K, K) bool, by or-ing every bone's row into its
+    parent's, then every column into its parent's, in the :func:`postorder` ``visit`` (a bone after the
+    bones below it): the same pattern as the products, without their K^3 integer work (1.3 ms of every
+    new coupling on the Horse)."""
+    reach = np.array(near, dtype=bool)
+    for k in visit:  # a loop over bones, every one after the bones below it
+        if parents[k] >= 0:
+            reach[parents[k]] |= reach[k]
+    for k in visit:
+        if parents[k] >= 0:
+            reach[:, parents[k]] |= reach[:, k]
+    return reach
 
 
 FRAME_GROUPS = 16
@@ -123,6 +147,7 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
     T, K = M.shape[:2]
     P = 3 * K + 3
     groups = min(T, FRAME_GROUPS)
+    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(groups):
         # H's blocks of uncoupled joints are never written: they stay 0 from frame to frame
         work = (np.zeros((P, P)), np.empty(P), np.zeros((P, P)), np.empty((K, K, 16)), np.empty((K, 12)),
@@ -131,6 +156,7 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
             objective[t] = _newton_frame(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], order, parents, pivots, nptr, near,
                                          rptr, reach, mptr, members, perm, first, steps, tolerance, work,
                                          known[t] if len(known) else known[:0, 0])
+    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -370,8 +396,8 @@ def postorder(parents: np.ndarray) -> np.ndarray:
     return np.asarray(visit[::-1], dtype=np.int64)
 
 
-def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
+def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None = None,
+                visit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The order in which :func:`_damped_solve` factors :func:`_normal_equations`' matrix, and its envelope.
 
     Joints a and b couple only when some bone below a shares vertices with some bone below b. With every
@@ -383,6 +409,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None 
     ----------
     parents : (K,) the hierarchy; near : (K, K) bool, the bones that share vertices (and the diagonal)
     reach : (K, K) bool, optional, :func:`reach_matrix` of them when already computed
+    visit : (K,) int64, optional, :func:`postorder` of ``parents`` when already computed
 
     Returns
     -------
@@ -393,7 +420,7 @@ def solve_order(parents: np.ndarray, near: np.ndarray, reach: np.ndarray | None 
     K = len(parents)
     coupled = np.ones((K + 1, K + 1), dtype=bool)
     coupled[:K, :K] = reach_matrix(parents, near) if reach is None else reach
-    blocks = np.append(postorder(parents), K)
+    blocks = np.append(postorder(parents) if visit is None else visit, K)
     first = np.argmax(coupled[np.ix_(blocks, blocks)], axis=1)
     perm = (3 * blocks[:, None] + np.arange(3)).ravel()
     return perm.astype(np.int64), first.astype(np.int64)
