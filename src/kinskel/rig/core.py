@@ -419,7 +419,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "hierarchy")
     parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
              iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
-             held={"fitted": False, "centres": True, "determined": "determined"}[pivots]))
+             pivots_mode=pivots))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
     hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
                                                               timings, clock)
@@ -499,9 +499,9 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
         options["sweeps"] = CHAIN_SWEEPS
     rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
     home = None
-    if fit.get("held") is True:  # held pivots stay where they are
+    if fit.get("pivots_mode") == "centres":  # held pivots stay where they are
         home = (np.array(pivots), np.inf)
-    elif fit.get("held") == "determined":  # each moves only along what its motion determines
+    elif fit.get("pivots_mode") == "determined":  # each moves only along what its motion determines
         home = (np.array(pivots), 0.0, determined_basis(start, hierarchy.parents))
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
                       iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
@@ -532,7 +532,7 @@ def _start(animation, rest, frames, segments, hierarchy, notes, K: int, smoothin
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
                 sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None,
-                held=False):
+                pivots_mode="fitted"):
     """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
     and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres;
     its influences re-chosen among ``candidates`` (n, K)); ``prepared``: :func:`_prepared`, made here if not
@@ -551,10 +551,10 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
         rounds = FREE_ROUNDS if chain else iterations
         transforms, weights = _fit_weights_and_motion(rest, frames, transforms, indices, weights, segments, core,
                                                       hierarchy.order, iterations=rounds, **free)
-        if chain and held is not True:
+        if chain and pivots_mode != "centres":
             pivots = joint_centres(transforms, hierarchy.parents, pivots)
     basis = None
-    if chain and held == "determined" and moving:
+    if chain and pivots_mode == "determined" and moving:
         basis = determined_basis(transforms, hierarchy.parents)
         joints = hierarchy.parents >= 0
         pivots = np.array(pivots)
@@ -567,7 +567,7 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if held is True else pivot_pull, basis),
+                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if pivots_mode == "centres" else pivot_pull, basis),
                       alternate=ALTERNATE_RECHOICE)
 
 
