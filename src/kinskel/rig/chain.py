@@ -161,7 +161,6 @@ def _chain_frames(M, Q, A, own_Q, own_A, n, ysum, yy, order, parents, pivots, be
                   sweeps, objective):  # pragma: no cover - compiled
     """:func:`refit_chain`'s passes, frame by frame in parallel (a frame's updates read only its own rows
     of ``M`` (T, K, 3, 4), updated in place); ``objective[t]`` gets frame t's squared skinning residual."""
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for t in numba.prange(M.shape[0]):
         for _ in range(sweeps):
             for r in range(len(order)):  # a loop over bones, parents first
@@ -172,7 +171,6 @@ def _chain_frames(M, Q, A, own_Q, own_A, n, ysum, yy, order, parents, pivots, be
                     _joint_step(M[t], Q, A[:, t], own_Q, own_A[:, t], parents[j], pivots[j], below[j],
                                 members[mptr[j]:mptr[j + 1]], nptr, near)
         objective[t] = _objectives(M[t], Q, A[:, t], Q, A[:, t], yy[t], nptr, near)[1]
-    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -154,10 +154,8 @@ def _frame_objectives(M, Qc, Ac, Q, A, yy, nptr, near):  # pragma: no cover - co
     """(T,) each, every frame's anchored objective (from 0) and skinning residual, of ``M`` (T, K, 3, 4)."""
     T = M.shape[0]
     f, r = np.zeros(T), np.zeros(T)
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for t in numba.prange(T):
         f[t], r[t] = _objectives(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], nptr, near)
-    numba.set_parallel_chunksize(previous)
     return f, r
 
 
@@ -166,12 +164,10 @@ def _turn_frames(M, theta, order, parents, pivots, mptr, members):  # pragma: no
     """Every frame's turns ``theta`` (T, 3K+3) applied to ``M`` (T, K, 3, 4) in place, about the pivots
     ``pivots`` (K, 3) as the frame carries them."""
     T, K = M.shape[:2]
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for t in numba.prange(T):
         centres = np.empty((K, 3))
         _pivot_positions(M[t], parents, pivots, centres)
         _apply_step(M[t], theta[t], order, parents, centres, mptr, members)
-    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -183,7 +179,6 @@ def _joint_normal(M, Qc, Ac, order, parents, pivots, slot, nptr, near, rptr, rea
     zero on entry."""
     T, K = M.shape[:2]
     groups = Hpp.shape[0]
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(groups):
         Z, Y, D = np.empty((K, K, 16)), np.empty((K, 12)), np.empty((K, 3, 3))
         for t in range(b * T // groups, (b + 1) * T // groups):
@@ -196,7 +191,6 @@ def _joint_normal(M, Qc, Ac, order, parents, pivots, slot, nptr, near, rptr, rea
                     for f in range(3):
                         D[k, e, f] = M[t, p, e, f] - M[t, k, e, f]
             _pivot_blocks(Z, Y, D, centres[t], slot, order[0], rptr, reach, C[t], Hpp[b], gp[b])
-    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -250,7 +244,6 @@ def _reduce_frames(H, g, C, lam, perm, first, L, S, r, full):  # pragma: no cove
     T, P = g.shape
     J3 = C.shape[2]
     groups = S.shape[0]
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(groups):
         Y, y, w1, w2, Yt = np.empty((P, J3)), np.empty(P), np.empty(P), np.empty(P), np.empty((J3, P))
         for t in range(b * T // groups, (b + 1) * T // groups):
@@ -299,7 +292,6 @@ def _reduce_frames(H, g, C, lam, perm, first, L, S, r, full):  # pragma: no cove
                     for p in range(P):
                         v += Yi[p] * Yj[p]
                     Sb[i, j] -= v
-    numba.set_parallel_chunksize(previous)
     for b in range(groups):  # the lower half mirrored
         for i in range(J3):
             for j in range(i):
@@ -311,7 +303,6 @@ def _frame_turns(L, g, C, dp, perm, first, theta):  # pragma: no cover - compile
     """Every frame's turns ``theta[t] = B_t^-1 (-g[t] / 2 - C[t] dp)`` from the factors ``L`` of
     :func:`_reduce_frames`."""
     T, P = g.shape
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for t in numba.prange(T):
         rhs, work = np.empty(P), np.empty(P)
         for p in range(P):
@@ -320,5 +311,4 @@ def _frame_turns(L, g, C, dp, perm, first, theta):  # pragma: no cover - compile
                 v -= C[t, p, j] * dp[j]
             rhs[p] = v
         _envelope_solve(L[t], rhs, perm, first, work, theta[t])
-    numba.set_parallel_chunksize(previous)
 

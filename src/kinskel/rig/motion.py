@@ -288,7 +288,6 @@ def _refit_sweeps(M, Q, A, own_Q, own_A, support, order, min_vertices, sweeps): 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _refit_frames(M, Q, A, own_A, order, moving, mass, centroids, near, count, sweeps):  # pragma: no cover
     """The bone updates of :func:`_refit_sweeps`, frame by frame (in parallel)."""
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for t in numba.prange(M.shape[0]):
         N = np.empty((3, 4))
         H = np.empty((3, 3))
@@ -314,7 +313,6 @@ def _refit_frames(M, Q, A, own_A, order, moving, mass, centroids, near, count, s
                     for f in range(3):
                         M[t, j, e, f] = R[e, f]
                     M[t, j, e, 3] = N[e, 3] / S - (R[e, 0] * cx[0] + R[e, 1] * cx[1] + R[e, 2] * cx[2])
-    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True)

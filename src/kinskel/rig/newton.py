@@ -147,7 +147,6 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
     T, K = M.shape[:2]
     P = 3 * K + 3
     groups = min(T, FRAME_GROUPS)
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(groups):
         # H's blocks of uncoupled joints are never written: they stay 0 from frame to frame
         work = (np.zeros((P, P)), np.empty(P), np.zeros((P, P)), np.empty((K, K, 16)), np.empty((K, 12)),
@@ -156,7 +155,6 @@ def _newton_frames(M, Qc, Ac, Q, A, yy, order, parents, pivots, nptr, near, rptr
             objective[t] = _newton_frame(M[t], Qc, Ac[:, t], Q, A[:, t], yy[t], order, parents, pivots, nptr, near,
                                          rptr, reach, mptr, members, perm, first, steps, tolerance, work,
                                          known[t] if len(known) else known[:0, 0])
-    numba.set_parallel_chunksize(previous)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -171,11 +171,7 @@ def _extent(points):  # pragma: no cover - compiled
 BLOCKS = 8
 """Vertex blocks of the weight solve, run in parallel threads; a fixed count (not the number of
 threads), so that the moments are summed in the same order, and the result is the same, on any
-machine. The blocks (and the frame groups of the chain's steps) go to the threads one at a time, as
-each comes free (numba's chunk size 1, set around the loop), not half to each: on a shared machine
-the system holds a thread back now and then, and its fixed half kept the other waiting (interleaved
-runs at a load of 3-5 on 2 cores, rig wall time: Horse, Cat, samba, crane 0.55-0.63 of the fixed
-halves', the generated creatures 0.77-0.87; the same bits)."""
+machine."""
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -184,14 +180,12 @@ def _refine_blocks(rest, tracks, bones, C, indices, prior, mu, out, Q, A, blocks
     in its own buffer, then summed in block order; ``C``: :func:`_pair_coefficients`."""
     n = len(rest)
     Qb, Ab = np.empty((blocks,) + Q.shape), np.empty((blocks,) + A.shape)
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(blocks):
         Qb[b][...] = 0.0  # each block zeroes its own buffers, on its thread
         Ab[b][...] = 0.0
         lo, hi = b * n // blocks, (b + 1) * n // blocks
         _refine_rows(rest[lo:hi], tracks[lo:hi], bones, C, indices[lo:hi], prior[lo:hi], mu, out[lo:hi],
                      Qb[b], Ab[b])
-    numba.set_parallel_chunksize(previous)
     _add_blocks(Q, A, Qb, Ab)
 
 
@@ -693,7 +687,6 @@ def _rechosen_blocks(rest, tracks, rows, S, C, candidates, kept_indices, kept_pr
     (0, k) for none; ``over``, ``support`` (or (0, m) for none): as for :func:`rechosen_weights`."""
     n = len(rest)
     Qb, Ab = np.empty((blocks,) + Q.shape), np.empty((blocks,) + A.shape)
-    previous = numba.set_parallel_chunksize(1)  # a block to the thread that is free
     for b in numba.prange(blocks):
         Qb[b][...] = 0.0  # each block zeroes its own buffers, on its thread
         Ab[b][...] = 0.0
@@ -701,7 +694,6 @@ def _rechosen_blocks(rest, tracks, rows, S, C, candidates, kept_indices, kept_pr
         _rechosen_rows(rest[lo:hi], tracks[lo:hi], rows, S, C, candidates[lo:hi], kept_indices[lo:hi],
                        kept_prior[lo:hi], mu, stage, m, indices[lo:hi], prior[lo:hi], weights[lo:hi], Qb[b], Ab[b],
                        old[0][lo:hi], old[1][lo:hi], over, support[lo:hi])
-    numba.set_parallel_chunksize(previous)
     _add_blocks(Q, A, Qb, Ab)
 
 
