@@ -217,6 +217,21 @@ def test_recovered_rotations_match_the_true_ones(rigged):
     assert errors["local_mean"] < 2.5, errors  # the chain's (free bones: < 2.0); its pivots bind the turns
 
 
+def test_rig_kernels_can_be_cached_on_disk(rigged):
+    """Every compiled kernel the rig ran can be written to numba's disk cache: a kernel numba refuses to
+    cache (it "uses dynamic globals", e.g. one that calls ``numba.set_parallel_chunksize``) is compiled
+    again by every new process (the ten rig kernels so made cost a new process about 45 s)."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    kernels = [(name, key, value) for name, module in list(sys.modules.items()) if name.startswith("kinskel")
+               for key, value in vars(module).items() if isinstance(value, CPUDispatcher) and value.overloads]
+    assert any(name.startswith("kinskel.rig") for name, _, _ in kernels)
+    uncachable = [f"{name}.{key}" for name, key, value in kernels
+                  if any(o.library.has_dynamic_globals for o in value.overloads.values())]
+    assert not uncachable
+
 def test_rig_shapes_and_rest(rigged):
     creature, _, rig = rigged
     T, J = creature.n_frames, rig.n_joints
