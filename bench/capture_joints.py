@@ -14,7 +14,8 @@ along the limb, by f (kinskel's geodesic distance to the nearest feature point, 
 the distance from the hand or foot tip), and each part's rigid motion is fitted over the frames
 (:func:`kinskel.geometry.rigid_motions`). A hip of samba has no thigh surface to fit (the dress
 reaches the knees): its bend is that of the thigh's direction, from a hip point of the pelvis to the
-knee (the leg's top ring, under the hem), in the pelvis's frame. The table gives, per joint:
+knee (the leg's top ring, under the hem), in the pelvis's frame; whether that path places the hip at all
+(how far up the thigh) is :func:`hip_scan`'s answer, printed under the row. The table gives, per joint:
 
 - ``range``: max - min over the frames of the angle between the two parts' axes (degrees): the bend as
   :func:`kinskel.evaluate.articulations_from_joints` measures a joint, blind to a twist about a bone;
@@ -411,7 +412,33 @@ def _hip_row(result, V: np.ndarray, limb: Limb, limbs: dict, hi: float, diagonal
     length = np.linalg.norm(thigh, axis=1)
     angle = np.degrees(np.arccos(np.clip(-thigh[:, 1] / length, -1.0, 1.0)))     # 0: hanging straight
     return {"cut": None, "parts": (knee, body), "skirt": skirt(V, limbs, diagonal, body), "angle": angle,
-            "thigh": (float(length.mean()), float(length.std()))}
+            "thigh": (float(length.mean()), float(length.std())),
+            "hip_scan": hip_scan(thigh + hip, diagonal)}
+
+
+HIP_REACH = np.linspace(0.05, 1.0, 20)
+"""Fractions of the bbox diagonal: the distances from the knee's mean place at which :func:`hip_scan`
+puts a candidate hip."""
+HIP_CONE = 50.0
+"""Degrees: how far from straight up (the pelvis's frame) :func:`hip_scan` turns a candidate hip."""
+
+
+def hip_scan(knee: np.ndarray, diagonal: float) -> dict:
+    """Does the knee's path ``knee`` (T, 3, in the pelvis's frame) place the hip? A hip at h keeps the
+    knee at one distance from it: for every distance s (:data:`HIP_REACH`) the centre h at s from the
+    path's mean, within :data:`HIP_CONE` of straight up, that leaves the least spread (standard
+    deviation over the frames) of |knee - h|. Where that least spread is flat in s, the motion does not
+    say how far up the thigh the hip is (a path that sweeps a small patch of its sphere is as round about
+    a near centre as about a far one). Returns the distances (fractions of the diagonal), their least
+    spreads, and the path's extents (the singular values of the centred path, RMS, fractions of the
+    diagonal)."""
+    mean = knee.mean(axis=0)
+    tilt, turn = np.meshgrid(np.radians(np.arange(0.0, HIP_CONE + 1e-9, 5.0)), np.radians(np.arange(0, 360, 15)))
+    ways = np.stack([np.sin(tilt) * np.cos(turn), np.cos(tilt), np.sin(tilt) * np.sin(turn)], -1).reshape(-1, 3)
+    centres = mean + (HIP_REACH * diagonal)[:, None, None] * ways                  # (S, W, 3)
+    spread = np.linalg.norm(knee[:, None, None] - centres[None], axis=-1).std(axis=0)  # (S, W)
+    extents = np.linalg.svd(knee - mean, compute_uv=False) / np.sqrt(len(knee))
+    return {"reach": HIP_REACH, "spread": spread.min(axis=1) / diagonal, "extents": extents / diagonal}
 
 
 def _cut_row(result, V: np.ndarray, joint: Joint, limb: Limb, lo: float, hi: float, found: dict,
@@ -506,6 +533,14 @@ def print_table(name: str, V: np.ndarray, limbs: dict, rows: list, diagonal: flo
         elif "thigh" in row:
             line += (f"  thigh (hip to knee) {row['thigh'][0]:.3f} +- {row['thigh'][1]:.3f}; dress (hem to "
                      f"pelvis): {len(row['skirt'].vertices)} v, residual {100 * row['skirt'].residual:.2f}%")
+            scan = row["hip_scan"]
+            best = int(np.argmin(scan["spread"]))
+            flat = scan["reach"][scan["spread"] <= 1.1 * scan["spread"][best]]
+            line += ("\n      where the knee's path puts the hip: path extents "
+                     + " x ".join(f"{100 * e:.1f}" for e in scan["extents"]) + " % diag; least spread of the "
+                     f"knee's distance {100 * scan['spread'][best]:.2f}% diag at {scan['reach'][best]:.2f} diag "
+                     f"from it, within 10% of that from {flat.min():.2f} to {flat.max():.2f} diag "
+                     f"(at {scan['reach'][0]:.2f}: {100 * scan['spread'][0]:.2f}%)")
         else:
             line += "  the arm above the elbow's cut (with kinskel's top node) against the chest band"
         print(line)
