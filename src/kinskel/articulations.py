@@ -53,7 +53,7 @@ from scipy.sparse.csgraph import dijkstra
 from .geometry import _unique_inverse, components, kabsch_trace, row_norms, sorted_quantiles, sorted_unique
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
                      centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
-                     rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
+                     median, rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -178,6 +178,7 @@ class _Shared:
         self.edge_radius: dict = {}   # (arc, f of its two nodes) -> :func:`_edge_radius`
         self.reach: dict = {}  # a junction test's contour -> (the junction (3,), the hub's reach)
         self.rest_centres: dict = {}  # contour -> its barycenter in frame 0 (3,)
+        self.noise_floors: dict = {}  # :func:`_noise_floor` of the L_d the tests read
         self.mesh_edges = np.asarray(surface.edges)
         self.edges_by_end = None  # :func:`edges_by_first_end` of them, when first needed
         rest = positions[0].astype(np.float64)
@@ -229,7 +230,7 @@ def _edge_radius(ctx: _Context, edge: int) -> float:
     if key not in ctx.shared.edge_radius:
         ids = ctx.reeb.arc_contours(arc)
         ids = ids[(ctx.reeb.contour_f[ids] >= lo) & (ctx.reeb.contour_f[ids] <= hi)]
-        ctx.shared.edge_radius[key] = float(np.median(ctx.radius[ids])) if len(ids) else 0.0
+        ctx.shared.edge_radius[key] = median(ctx.radius[ids]) if len(ids) else 0.0
     return ctx.shared.edge_radius[key]
 
 
@@ -248,7 +249,7 @@ def _collar_points(ctx: _Context, node: int):
         # close together) is continued by its side, near the junction
         use = (ctx.segments == edge) & ~ctx.bending
         if use.sum() < ctx.min_points:
-            distance = np.linalg.norm(ctx.rest - centre, axis=1) if distance is None else distance
+            distance = row_norms(ctx.rest - centre) if distance is None else distance  # norm's values
             use = _members(ctx, side) & ~ctx.bending & \
                 (distance <= (ctx.margin + ctx.band) * rho)
         if use.sum() < ctx.min_points:
@@ -443,7 +444,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     edges, segments = ctx.edges, ctx.segments
     # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
     # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
-    ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_floor(deviation, ctx.weights, ctx.shared) / (2.0 * max(positions.shape[0], 1))
     bending = ctx.bending
     order = np.argsort(segments, kind="stable")
     starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
@@ -500,7 +501,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
-    ctx.noise_variance = _noise_floor(deviation, ctx.weights) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_floor(deviation, ctx.weights, ctx.shared) / (2.0 * max(positions.shape[0], 1))
     searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
@@ -621,7 +622,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, barycenter: np.ndarray, rho
     rest = ctx.rest
     # from the side's vertices next to the node's contour (nearest its barycenter: a fitted centre may
     # be off where the side is not rigid, and levels of f recur on other limbs)
-    distance = _geodesic_from(rest, members, np.linalg.norm(rest[members] - barycenter, axis=1), rho,
+    distance = _geodesic_from(rest, members, row_norms(rest[members] - barycenter), rho,
                               mesh_edges, _edge_lengths(ctx, mesh_edges), _edges_by_end(ctx, mesh_edges))
     reached = np.isfinite(distance)
     members, distance = members[reached], distance[reached]
@@ -1316,10 +1317,12 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
         # in the tests, by the bones at the end) says nothing of whether the parts turn about this
         # contour, and a rule on it dropped at the end what the tests had kept (tuning seed 121:
         # limb0_0, placed 3.08 radii away by the bones, 0.37% from its joint)
-        pivot, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], noise=noise)
-        c = pivot
         if anchors is not None:
+            pivot = anchors.pivot(node, R1, t1, R2, t2, noise=noise)
             c, positions = anchors.centre(node, R1, t1, R2, t2, noise=noise)
+        else:
+            pivot, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], noise=noise)
+            c = pivot
         near = int(contour) in hidden or np.linalg.norm(pivot - node.positions[0]) <= 3.0 * radius[contour]
         if not near and reach and int(contour) in reach and node.bend is not None and node.bend < min_angle:
             junction, within = reach[int(contour)]
@@ -1372,8 +1375,15 @@ def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
     return sorted(drop)
 
 
-def _noise_floor(deviation: np.ndarray, weights=None) -> float:
+def _noise_floor(deviation: np.ndarray, weights=None, shared=None) -> float:
     """The 10th percentile of L_d (weighted by ``weights`` if given): the rigid parts' L_d, that of
-    the noise."""
-    return float(np.quantile(deviation, 0.1)) if weights is None else weighted_quantile(deviation, 0.1,
-                                                                                        weights)
+    the noise; kept in ``shared`` (:class:`_Shared`, optional) under ``deviation`` and ``weights`` by
+    identity (the entry holds them), which every round's tests read."""
+    key = (id(deviation), id(weights))
+    if shared is not None and key in shared.noise_floors:
+        return shared.noise_floors[key][2]
+    floor = float(np.quantile(deviation, 0.1)) if weights is None else weighted_quantile(deviation, 0.1,
+                                                                                         weights)
+    if shared is not None:
+        shared.noise_floors[key] = (deviation, weights, floor)
+    return floor

@@ -239,6 +239,20 @@ def quantile(values: np.ndarray, q: float) -> float:
     return float(b - (b - a) * (1 - gamma) if gamma >= 0.5 else a + (b - a) * gamma)
 
 
+def median(values: np.ndarray) -> float:
+    """``np.median(values)`` of a 1-D array, to the last bit (the middle value, or the mean of the middle
+    two as ``np.mean`` takes it: their sum over 2), from a partial sort without numpy's own call."""
+    n = len(values)
+    if n == 0 or values.dtype != np.float64:
+        return float(np.median(values))
+    half = n // 2
+    part = np.partition(values, sorted({max(half - 1, 0), half, n - 1}))
+    if np.isnan(part[-1]):
+        return float(np.median(values))
+    # np.mean sums from 0.0 (a lone -0.0 becomes 0.0)
+    return float(0.0 + part[half] if n % 2 else (0.0 + part[half - 1] + part[half]) / 2)
+
+
 def weighted_quantile(values: np.ndarray, q: float, weights: np.ndarray | None = None) -> float:
     """:func:`quantile` of ``values`` (k,) with each value repeated as often as its ``weights`` (k,)
     (the input vertices a vertex of a simplified surface carries: a fit over it stands for a fit over
@@ -409,7 +423,7 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.n
     sums = np.stack([np.bincount(ring, weights=points[:, k] if w is None else points[:, k] * w,
                                  minlength=len(count)) for k in range(3)], 1)
     centres = sums / np.maximum(count, 1)[:, None]
-    spread = np.linalg.norm(points - centres[ring], axis=1)
+    spread = row_norms(points - centres[ring])  # np.linalg.norm's values
     radii = np.bincount(ring, weights=spread if w is None else spread * w, minlength=len(count)) / \
         np.maximum(count, 1)
     if not radii[0] > 0:
@@ -631,9 +645,32 @@ class LimbAnchors:
         _, c, positions = self.memo[key]
         return c.copy(), positions.copy()
 
+    def system(self, R1, t1, R2, t2):
+        """:func:`centre_system` of the motions, kept in the ``memo`` (if any) under the motions by
+        identity (the entry holds them): every round's skeleton fits the centres of the same parts."""
+        if self.memo is None:
+            return centre_system(R1, t1, R2, t2)
+        key = ("system", id(R1), id(t1), id(R2), id(t2))
+        if key not in self.memo:
+            self.memo[key] = ((R1, t1, R2, t2), centre_system(R1, t1, R2, t2))
+        return self.memo[key][1]
+
+    def pivot(self, node, R1, t1, R2, t2, noise: float = 0.0) -> np.ndarray:
+        """(3,): :func:`joint_centre`'s centre of the motions from ``node``'s barycenter, with its
+        defaults and ``noise``, kept in the ``memo`` (if any) as :meth:`system` keeps its answers."""
+        c0 = node.positions[0]
+        if self.memo is None:
+            return joint_centre(R1, t1, R2, t2, c0, noise=noise)[0]
+        key = ("pivot", id(R1), id(t1), id(R2), id(t2), np.asarray(c0, dtype=np.float64).tobytes(),
+               float(noise))
+        if key not in self.memo:
+            c = joint_centre(R1, t1, R2, t2, c0, noise=noise, system=self.system(R1, t1, R2, t2))[0]
+            self.memo[key] = ((R1, t1, R2, t2), c)
+        return self.memo[key][1].copy()
+
     def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
         """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
-        system = centre_system(R1, t1, R2, t2)  # one decomposition for every centre below
+        system = self.system(R1, t1, R2, t2)  # one decomposition for every centre below
         c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system)
         axis = free_direction(R1, R2, regularization, noise, system)
         rho = None if axis is None else self._rho(node)
@@ -752,9 +789,7 @@ class Chords:
         self._orientation = None
         self._corners = None
         self._bounds = None
-        self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
-                                                self.rest[self.faces[:, (k + 1) % 3]]).max()
-                                      for k in range(3))) if m else 0.0
+        self._longest_edge = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -771,22 +806,42 @@ class Chords:
         keys = self._key(cube)
         order = np.argsort(keys, kind="stable")
         self._cube_face, self._cube_keys = hashed[order], keys[order]
+        # where every cube's faces begin in that order (a lookup instead of two searches a line), when
+        # the grid has no more cubes than a few per face
+        cubes = int(np.prod(self._shape))
+        self._cube_start = np.searchsorted(self._cube_keys, np.arange(cubes + 1)) \
+            if cubes <= 4 * max(m, 1) else None
+        self._reach2 = (1.01 * radius) ** 2  # the bounding balls' test below, as it squares them
+
+    @property
+    def longest_edge(self) -> float:
+        """The longest edge of the faces, in frame 0 (measured when first asked for)."""
+        if self._longest_edge is None:
+            self._longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
+                                                     self.rest[self.faces[:, (k + 1) % 3]]).max()
+                                           for k in range(3))) if len(self.faces) else 0.0
+        return self._longest_edge
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
-    def _near_faces(self, points: np.ndarray) -> np.ndarray:
+    def _near_faces(self, points: np.ndarray, ordered: bool = True) -> np.ndarray:
         """The faces whose centroid is in the cubes of ``points`` (k, 3) or next to them, and the
-        largest faces, as sorted unique indices: with points a cube apart at most along a line, every
-        face the line crosses between them (a hashed face lies within half a cube of its centroid)."""
+        largest faces, as unique indices (sorted unless ``ordered`` is False): with points a cube apart
+        at most along a line, every face the line crosses between them (a hashed face lies within half
+        a cube of its centroid)."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
         around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = sorted_unique(self._key(around[inside]))
-        faces = self._cube_face[_runs(np.searchsorted(self._cube_keys, keys),
-                                      np.searchsorted(self._cube_keys, keys, side="right"))]
+        if self._cube_start is not None:
+            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
+        else:
+            begin = np.searchsorted(self._cube_keys, keys)
+            end = np.searchsorted(self._cube_keys, keys, side="right")
         # each hashed face is in one cube: no face twice
-        return np.sort(np.concatenate([faces, self._large]))
+        faces = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
+        return np.sort(faces) if ordered else faces
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -805,9 +860,12 @@ class Chords:
     def orientation(self) -> float:
         """+1 when the faces turn outward (the volume they enclose is positive), else -1."""
         if self._orientation is None:
-            a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
-            self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
+            self._orient(*(self.rest[self.faces[:, k]] for k in range(3)))
         return self._orientation
+
+    def _orient(self, a, b, c) -> None:
+        """:attr:`orientation` from the faces' corners ``a``, ``b``, ``c`` (m, 3) in frame 0."""
+        self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
 
     def _crossings(self, point, direction, reach: float, behind: bool = True):
         """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces for t
@@ -817,15 +875,16 @@ class Chords:
         # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        near = self._near_faces(point + along[:, None] * direction)
+        near = self._near_faces(point + along[:, None] * direction, ordered=False)
         # a face the line crosses lies within its bounding ball of the crossing: the faces whose ball
-        # the line misses (with a margin far above rounding) are left out before the full test
-        centroid, ball = self._balls
+        # the line misses (with a margin far above rounding) are left out before the full test, and
+        # the few left put in order (each face's test is its own: the same faces as sorting first)
+        centroid = self._balls[0]
         w = [x[near] - float(y) for x, y in zip(centroid, point)]  # per coordinate: 1-D passes
         along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
         square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
         off_line = square - along_line * along_line / float(direction @ direction)
-        near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
+        near = np.sort(near[off_line <= self._reach2[near] + 1e-9 * square])
         a, e1, e2 = (x[near] for x in self._triangles)
         p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
@@ -858,6 +917,8 @@ class Chords:
         if self._corners is None:
             a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
             self._corners = (a, b - a, c - a)
+            if self._orientation is None:  # the line tests ask for it: from the corners at hand
+                self._orient(a, b, c)
         return self._corners
 
     def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
