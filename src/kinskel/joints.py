@@ -443,9 +443,23 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.n
     return point, axes[0], radius, first
 
 
+def _side_lines(sides: list, rest: np.ndarray, f: np.ndarray, node_f: float, barycenter: np.ndarray,
+                rho: float, reach: float = 4.0, weights: np.ndarray | None = None) -> list:
+    """:func:`_centreline` of each of a node's ``sides`` ((n,) bool each; None where it traces no
+    tube), on the side's vertices within ``reach`` contour radii ``rho`` of the node's barycenter."""
+    lines = []
+    for members in sides:
+        # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
+        index = np.flatnonzero(members)
+        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
+        lines.append(_centreline(rest[index], np.abs(f[index] - node_f), rho,
+                                 None if weights is None else weights[index]))
+    return lines
+
+
 def _ring_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
                 node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0,
-                weights: np.ndarray | None = None):
+                weights: np.ndarray | None = None, lines: list | None = None):
     """Where on a hinge's axis the joint lies while the articulation tests run (:class:`LimbAnchors`
     with ``bones=False``; the final skeleton's joints follow the bones, :func:`limb_anchor`): the point
     of the line ``c + s axis`` nearest (in least squares) the centrelines of the node's sides that are
@@ -465,17 +479,11 @@ def _ring_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray,
     rest : (n, 3); f : (n,); node_f, barycenter (3,), rho: the node's level, contour barycenter and
         contour radius; reach: only vertices within ``reach`` radii of the barycenter are used;
     weights : (n,) float, optional, what each vertex stands for (:func:`weighted_quantile`)
+    lines : list, optional, :func:`_side_lines` of ``sides`` with these arguments, if at hand
     """
-    lines = []
-    for members in sides:
-        # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
-        index = np.flatnonzero(members)
-        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
-        line = _centreline(rest[index], np.abs(f[index] - node_f), rho,
-                           None if weights is None else weights[index])
-        if line is not None:
-            lines.append(line)
-    lines = [line for line in lines if line[3] < _NARROWER * rho]
+    lines = [line for line in (_side_lines(sides, rest, f, node_f, barycenter, rho, reach, weights)
+                               if lines is None else lines)
+             if line is not None and line[3] < _NARROWER * rho]
     if not lines:
         return None  # a contour across a limb is its cross-section: its barycenter is on the bone
     # the point of the axis nearest the lines, in least squares: both sides of a joint inside a limb
@@ -694,7 +702,7 @@ class LimbAnchors:
             anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
         else:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
-                                 weights=self.weights)
+                                 weights=self.weights, lines=self._lines(node, rho))
         if anchor is not None:
             c, positions, _ = fit(anchor)
         longest = min(_CHORD * rho, _LIMB_CHORD * self._limb_radius(node, sides, rho)) if bones else \
@@ -716,16 +724,23 @@ class LimbAnchors:
         those chords). The limb's own cross-section bounds the chord of an axis that crosses it."""
         key = ("limb", node.id)
         if key not in self._side_memo:
-            radii = [rho]
-            for members in sides:
-                index = np.flatnonzero(members)
-                index = index[row_norms(self.rest[index] - node.positions[0]) <= 4.0 * rho]
-                line = _centreline(self.rest[index], np.abs(self.f[index] - node.f), rho,
-                                   None if self.weights is None else self.weights[index])
-                if line is not None:
-                    radii.append(line[3])
-            self._side_memo[key] = min(radii)
+            self._side_memo[key] = min([rho] + [line[3] for line in self._lines(node, rho) if line is not None])
         return self._side_memo[key]
+
+    def _lines(self, node, rho: float) -> list:
+        """:func:`_side_lines` of ``node``'s sides (4 contour radii ``rho`` around it), kept in the
+        ``memo`` (if any) under the surface, f and weights (by identity) and the node's barycenter,
+        level, radius and sides' vertices (by value): the skeletons of every round ask again."""
+        sides, packed = self._side_record(node)
+        compute = functools.partial(_side_lines, sides, self.rest, self.f, node.f, node.positions[0], rho, 4.0,
+                                    self.weights)
+        if self.memo is None:
+            return compute()
+        held = (self.rest, self.f, self.weights)
+        key = ("lines", *map(id, held), node.positions[0].tobytes(), float(node.f), float(rho), *packed)
+        if key not in self.memo:
+            self.memo[key] = (held, compute())
+        return self.memo[key][1]
 
     def _inside(self, node, c, positions):
         """``(c, positions)``, the positions NaN (no fit) where ``c`` lies outside the surface: the
