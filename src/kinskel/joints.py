@@ -1093,13 +1093,26 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, its ball, the points of its two sides), all fitted in one batch below
+    # a node's ball is a function of its sides, barycenter and radius, and its points of those and the
+    # bending zones within the ball: both kept in the anchors' memo (the next rounds' skeletons keep
+    # most nodes and their sides as they are, and the zones near them)
+    memo = {} if anchors.memo is None else anchors.memo
+    held = (rest, f, deviation, weights)
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
-        sides = anchors._sides(node)  # the anchors' sides of the same skeleton: found once for both
-        ball = _ball(rest, np.logical_or.reduce(sides), node.positions[0], (margin + band) * radius[node.id])
-        uses = _node_uses(sides, ball, bending, f, node.f, margin * radius[node.id], min_points, deviation,
-                          weights)
+        sides, packed = anchors._side_record(node)  # the anchors' sides of the same skeleton: found once
+        near = (margin + band) * radius[node.id]
+        key = ("ball", *map(id, held), *packed, node.positions[0].tobytes(), float(near))
+        if key not in memo:
+            memo[key] = (held, _ball(rest, np.logical_or.reduce(sides), node.positions[0], near))
+        ball = memo[key][1]
+        key = ("uses", *map(id, held), *packed, np.packbits(ball).tobytes(), np.packbits(bending & ball).tobytes(),
+               float(node.f), float(margin * radius[node.id]), int(min_points))
+        if key not in memo:
+            memo[key] = (held, _node_uses(sides, ball, bending, f, node.f, margin * radius[node.id], min_points,
+                                          deviation, weights))
+        uses = memo[key][1]
         if uses is not None:
             chosen.append((node, ball, uses))
     fit = functools.partial(_fit_centres, fits=fits, anchors=anchors, radius=radius,
