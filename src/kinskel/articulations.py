@@ -678,7 +678,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, barycenter: np.ndarray, rho
         ring = members[:below[best]][distance[:below[best]] >= levels[ok][best] - rho]
     c0 = rest[ring].mean(axis=0) if ctx.weights is None else np.average(rest[ring], axis=0,
                                                                          weights=ctx.weights[ring])
-    joint, _, _ = joint_centre(RT, tT, RH, tH, c0)
+    joint, _, _ = joint_centre(RT, tT, RH, tH, c0, with_positions=False)
     return joint, (RT, tT, RH, tH)
 
 

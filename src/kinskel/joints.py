@@ -317,7 +317,8 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(cos.min())))
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None,
+                 with_positions: bool = True):
     """The point carried to the same place by both rigid motions, in least squares.
 
     Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
@@ -325,6 +326,7 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     the coordinates of ``c0`` in the others (a hinge's axis): the limit of a Tikhonov term
     ``lambda ||c - c0||^2`` confined to them, without its bias on the determined directions.
     ``system``, optional: :func:`centre_system` of the motions, where several centres share it.
+    Without ``with_positions``, positions is None (:func:`centre_positions` gives them).
 
     Returns
     -------
@@ -341,8 +343,13 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     strong = _determined(eig, regularization, noise, len(R1))
     rhs = basis.T @ (moment - normal @ c0)
     c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
-    positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
-    return c, positions, float(eig[0] / top)
+    return c, centre_positions(R1, t1, R2, t2, c) if with_positions else None, float(eig[0] / top)
+
+
+def centre_positions(R1, t1, R2, t2, c) -> np.ndarray:
+    """(T, 3): the place of the centre ``c`` (3,) in every frame, the mean of its images under the two
+    motions (:func:`joint_centre`'s positions)."""
+    return 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
 
 
 def centre_system(R1, t1, R2, t2):
@@ -668,49 +675,53 @@ class LimbAnchors:
         defaults and ``noise``, kept in the ``memo`` (if any) as :meth:`system` keeps its answers."""
         c0 = node.positions[0]
         if self.memo is None:
-            return joint_centre(R1, t1, R2, t2, c0, noise=noise)[0]
+            return joint_centre(R1, t1, R2, t2, c0, noise=noise, with_positions=False)[0]
         key = ("pivot", id(R1), id(t1), id(R2), id(t2), np.asarray(c0, dtype=np.float64).tobytes(),
                float(noise))
         if key not in self.memo:
-            c = joint_centre(R1, t1, R2, t2, c0, noise=noise, system=self.system(R1, t1, R2, t2))[0]
+            c = joint_centre(R1, t1, R2, t2, c0, noise=noise, system=self.system(R1, t1, R2, t2),
+                             with_positions=False)[0]
             self.memo[key] = ((R1, t1, R2, t2), c)
         return self.memo[key][1].copy()
 
     def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
         """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
         system = self.system(R1, t1, R2, t2)  # one decomposition for every centre below
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system)
+        # the centres only; the positions of the one kept (centre_positions, a function of it alone)
+        c = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system, False)[0]
         axis = free_direction(R1, R2, regularization, noise, system)
         rho = None if axis is None else self._rho(node)
         if rho is None:
-            return self._inside(node, c, positions)
+            return self._inside(node, c, centre_positions(R1, t1, R2, t2, c))
         sides = self._sides(node) if sides is None else sides
         fit = functools.partial(joint_centre, R1, t1, R2, t2, regularization=regularization, noise=noise,
-                                system=system)
-        placed = self._along_axis(node, c, positions, axis, sides, rho, fit, self.bones)
+                                system=system, with_positions=False)
+        motions = (R1, t1, R2, t2)
+        placed = self._along_axis(node, c, motions, axis, sides, rho, fit, self.bones)
         if self.bones and not np.isfinite(placed[1]).all():
             # the bones put the pivot outside the surface, which is no joint; the rings of f, the
             # tests' anchor, place it along the same axis (tuning seed 177: 0.5% against no fit)
-            placed = self._along_axis(node, c, positions, axis, sides, rho, fit, False)
+            placed = self._along_axis(node, c, motions, axis, sides, rho, fit, False)
         return placed
 
-    def _along_axis(self, node, c, positions, axis, sides, rho, fit, bones: bool):
+    def _along_axis(self, node, c, motions, axis, sides, rho, fit, bones: bool):
         """``(c, positions)`` of :meth:`centre` with a hinge's free coordinate along ``axis`` taken
         from the bones (``bones``) or the rings of f, then the chord's middle; ``fit`` (anchor ->
-        :func:`joint_centre`'s answer) fits the centre nearest an anchor."""
+        :func:`joint_centre`'s answer) fits the centre nearest an anchor; ``motions`` (R1, t1, R2, t2)
+        place the centre kept in every frame."""
         if bones:
             anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
         else:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                                  weights=self.weights, lines=self._lines(node, rho))
         if anchor is not None:
-            c, positions, _ = fit(anchor)
+            c = fit(anchor)[0]
         longest = min(_CHORD * rho, _LIMB_CHORD * self._limb_radius(node, sides, rho)) if bones else \
             _RING_CHORD * rho
         middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = fit(middle)
-        return self._inside(node, c, positions)
+            c = fit(middle)[0]
+        return self._inside(node, c, centre_positions(*motions, c))
 
     def _limb_radius(self, node, sides: list, rho: float) -> float:
         """The radius of the narrowest limb at ``node``: the least first-ring radius of its sides'
