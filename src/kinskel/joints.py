@@ -239,6 +239,20 @@ def quantile(values: np.ndarray, q: float) -> float:
     return float(b - (b - a) * (1 - gamma) if gamma >= 0.5 else a + (b - a) * gamma)
 
 
+def median(values: np.ndarray) -> float:
+    """``np.median(values)`` of a 1-D array, to the last bit (the middle value, or the mean of the middle
+    two as ``np.mean`` takes it: their sum over 2), from a partial sort without numpy's own call."""
+    n = len(values)
+    if n == 0 or values.dtype != np.float64:
+        return float(np.median(values))
+    half = n // 2
+    part = np.partition(values, sorted({max(half - 1, 0), half, n - 1}))
+    if np.isnan(part[-1]):
+        return float(np.median(values))
+    # np.mean sums from 0.0 (a lone -0.0 becomes 0.0)
+    return float(0.0 + part[half] if n % 2 else (0.0 + part[half - 1] + part[half]) / 2)
+
+
 def weighted_quantile(values: np.ndarray, q: float, weights: np.ndarray | None = None) -> float:
     """:func:`quantile` of ``values`` (k,) with each value repeated as often as its ``weights`` (k,)
     (the input vertices a vertex of a simplified surface carries: a fit over it stands for a fit over
@@ -303,7 +317,8 @@ def rotation_range(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(cos.min())))
 
 
-def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None):
+def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float = 0.0, system=None,
+                 with_positions: bool = True):
     """The point carried to the same place by both rigid motions, in least squares.
 
     Minimises ``sum_t ||(R1_t - R2_t) c - (t2_t - t1_t)||^2`` in the directions the motion determines
@@ -311,6 +326,7 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     the coordinates of ``c0`` in the others (a hinge's axis): the limit of a Tikhonov term
     ``lambda ||c - c0||^2`` confined to them, without its bias on the determined directions.
     ``system``, optional: :func:`centre_system` of the motions, where several centres share it.
+    Without ``with_positions``, positions is None (:func:`centre_positions` gives them).
 
     Returns
     -------
@@ -327,8 +343,13 @@ def joint_centre(R1, t1, R2, t2, c0, regularization: float = 1e-2, noise: float 
     strong = _determined(eig, regularization, noise, len(R1))
     rhs = basis.T @ (moment - normal @ c0)
     c = c0 + basis[:, strong] @ (rhs[strong] / eig[strong])
-    positions = 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
-    return c, positions, float(eig[0] / top)
+    return c, centre_positions(R1, t1, R2, t2, c) if with_positions else None, float(eig[0] / top)
+
+
+def centre_positions(R1, t1, R2, t2, c) -> np.ndarray:
+    """(T, 3): the place of the centre ``c`` (3,) in every frame, the mean of its images under the two
+    motions (:func:`joint_centre`'s positions)."""
+    return 0.5 * (np.einsum("tij,j->ti", R1, c) + t1 + np.einsum("tij,j->ti", R2, c) + t2)
 
 
 def centre_system(R1, t1, R2, t2):
@@ -409,7 +430,7 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.n
     sums = np.stack([np.bincount(ring, weights=points[:, k] if w is None else points[:, k] * w,
                                  minlength=len(count)) for k in range(3)], 1)
     centres = sums / np.maximum(count, 1)[:, None]
-    spread = np.linalg.norm(points - centres[ring], axis=1)
+    spread = row_norms(points - centres[ring])  # np.linalg.norm's values
     radii = np.bincount(ring, weights=spread if w is None else spread * w, minlength=len(count)) / \
         np.maximum(count, 1)
     if not radii[0] > 0:
@@ -429,9 +450,23 @@ def _centreline(points: np.ndarray, level: np.ndarray, rho: float, weights: np.n
     return point, axes[0], radius, first
 
 
+def _side_lines(sides: list, rest: np.ndarray, f: np.ndarray, node_f: float, barycenter: np.ndarray,
+                rho: float, reach: float = 4.0, weights: np.ndarray | None = None) -> list:
+    """:func:`_centreline` of each of a node's ``sides`` ((n,) bool each; None where it traces no
+    tube), on the side's vertices within ``reach`` contour radii ``rho`` of the node's barycenter."""
+    lines = []
+    for members in sides:
+        # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
+        index = np.flatnonzero(members)
+        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
+        lines.append(_centreline(rest[index], np.abs(f[index] - node_f), rho,
+                                 None if weights is None else weights[index]))
+    return lines
+
+
 def _ring_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, f: np.ndarray,
                 node_f: float, barycenter: np.ndarray, rho: float, reach: float = 4.0,
-                weights: np.ndarray | None = None):
+                weights: np.ndarray | None = None, lines: list | None = None):
     """Where on a hinge's axis the joint lies while the articulation tests run (:class:`LimbAnchors`
     with ``bones=False``; the final skeleton's joints follow the bones, :func:`limb_anchor`): the point
     of the line ``c + s axis`` nearest (in least squares) the centrelines of the node's sides that are
@@ -451,17 +486,11 @@ def _ring_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray,
     rest : (n, 3); f : (n,); node_f, barycenter (3,), rho: the node's level, contour barycenter and
         contour radius; reach: only vertices within ``reach`` radii of the barycenter are used;
     weights : (n,) float, optional, what each vertex stands for (:func:`weighted_quantile`)
+    lines : list, optional, :func:`_side_lines` of ``sides`` with these arguments, if at hand
     """
-    lines = []
-    for members in sides:
-        # the ball's test on the side's own vertices only (row_norms: np.linalg.norm's values)
-        index = np.flatnonzero(members)
-        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
-        line = _centreline(rest[index], np.abs(f[index] - node_f), rho,
-                           None if weights is None else weights[index])
-        if line is not None:
-            lines.append(line)
-    lines = [line for line in lines if line[3] < _NARROWER * rho]
+    lines = [line for line in (_side_lines(sides, rest, f, node_f, barycenter, rho, reach, weights)
+                               if lines is None else lines)
+             if line is not None and line[3] < _NARROWER * rho]
     if not lines:
         return None  # a contour across a limb is its cross-section: its barycenter is on the bone
     # the point of the axis nearest the lines, in least squares: both sides of a joint inside a limb
@@ -631,41 +660,68 @@ class LimbAnchors:
         _, c, positions = self.memo[key]
         return c.copy(), positions.copy()
 
+    def system(self, R1, t1, R2, t2):
+        """:func:`centre_system` of the motions, kept in the ``memo`` (if any) under the motions by
+        identity (the entry holds them): every round's skeleton fits the centres of the same parts."""
+        if self.memo is None:
+            return centre_system(R1, t1, R2, t2)
+        key = ("system", id(R1), id(t1), id(R2), id(t2))
+        if key not in self.memo:
+            self.memo[key] = ((R1, t1, R2, t2), centre_system(R1, t1, R2, t2))
+        return self.memo[key][1]
+
+    def pivot(self, node, R1, t1, R2, t2, noise: float = 0.0) -> np.ndarray:
+        """(3,): :func:`joint_centre`'s centre of the motions from ``node``'s barycenter, with its
+        defaults and ``noise``, kept in the ``memo`` (if any) as :meth:`system` keeps its answers."""
+        c0 = node.positions[0]
+        if self.memo is None:
+            return joint_centre(R1, t1, R2, t2, c0, noise=noise, with_positions=False)[0]
+        key = ("pivot", id(R1), id(t1), id(R2), id(t2), np.asarray(c0, dtype=np.float64).tobytes(),
+               float(noise))
+        if key not in self.memo:
+            c = joint_centre(R1, t1, R2, t2, c0, noise=noise, system=self.system(R1, t1, R2, t2),
+                             with_positions=False)[0]
+            self.memo[key] = ((R1, t1, R2, t2), c)
+        return self.memo[key][1].copy()
+
     def _centre(self, node, R1, t1, R2, t2, regularization: float, noise: float, sides: list | None = None):
         """:meth:`centre` computed (``sides``: :meth:`_sides` of the node, if at hand)."""
-        system = centre_system(R1, t1, R2, t2)  # one decomposition for every centre below
-        c, positions, _ = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system)
+        system = self.system(R1, t1, R2, t2)  # one decomposition for every centre below
+        # the centres only; the positions of the one kept (centre_positions, a function of it alone)
+        c = joint_centre(R1, t1, R2, t2, node.positions[0], regularization, noise, system, False)[0]
         axis = free_direction(R1, R2, regularization, noise, system)
         rho = None if axis is None else self._rho(node)
         if rho is None:
-            return self._inside(node, c, positions)
+            return self._inside(node, c, centre_positions(R1, t1, R2, t2, c))
         sides = self._sides(node) if sides is None else sides
         fit = functools.partial(joint_centre, R1, t1, R2, t2, regularization=regularization, noise=noise,
-                                system=system)
-        placed = self._along_axis(node, c, positions, axis, sides, rho, fit, self.bones)
+                                system=system, with_positions=False)
+        motions = (R1, t1, R2, t2)
+        placed = self._along_axis(node, c, motions, axis, sides, rho, fit, self.bones)
         if self.bones and not np.isfinite(placed[1]).all():
             # the bones put the pivot outside the surface, which is no joint; the rings of f, the
             # tests' anchor, place it along the same axis (tuning seed 177: 0.5% against no fit)
-            placed = self._along_axis(node, c, positions, axis, sides, rho, fit, False)
+            placed = self._along_axis(node, c, motions, axis, sides, rho, fit, False)
         return placed
 
-    def _along_axis(self, node, c, positions, axis, sides, rho, fit, bones: bool):
+    def _along_axis(self, node, c, motions, axis, sides, rho, fit, bones: bool):
         """``(c, positions)`` of :meth:`centre` with a hinge's free coordinate along ``axis`` taken
         from the bones (``bones``) or the rings of f, then the chord's middle; ``fit`` (anchor ->
-        :func:`joint_centre`'s answer) fits the centre nearest an anchor."""
+        :func:`joint_centre`'s answer) fits the centre nearest an anchor; ``motions`` (R1, t1, R2, t2)
+        place the centre kept in every frame."""
         if bones:
             anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
         else:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
-                                 weights=self.weights)
+                                 weights=self.weights, lines=self._lines(node, rho))
         if anchor is not None:
-            c, positions, _ = fit(anchor)
+            c = fit(anchor)[0]
         longest = min(_CHORD * rho, _LIMB_CHORD * self._limb_radius(node, sides, rho)) if bones else \
             _RING_CHORD * rho
         middle = None if self.chords is None else self.chords.middle(c, axis, longest)
         if middle is not None:  # the axis crosses the limb: the joint is halfway across
-            c, positions, _ = fit(middle)
-        return self._inside(node, c, positions)
+            c = fit(middle)[0]
+        return self._inside(node, c, centre_positions(*motions, c))
 
     def _limb_radius(self, node, sides: list, rho: float) -> float:
         """The radius of the narrowest limb at ``node``: the least first-ring radius of its sides'
@@ -679,16 +735,23 @@ class LimbAnchors:
         those chords). The limb's own cross-section bounds the chord of an axis that crosses it."""
         key = ("limb", node.id)
         if key not in self._side_memo:
-            radii = [rho]
-            for members in sides:
-                index = np.flatnonzero(members)
-                index = index[row_norms(self.rest[index] - node.positions[0]) <= 4.0 * rho]
-                line = _centreline(self.rest[index], np.abs(self.f[index] - node.f), rho,
-                                   None if self.weights is None else self.weights[index])
-                if line is not None:
-                    radii.append(line[3])
-            self._side_memo[key] = min(radii)
+            self._side_memo[key] = min([rho] + [line[3] for line in self._lines(node, rho) if line is not None])
         return self._side_memo[key]
+
+    def _lines(self, node, rho: float) -> list:
+        """:func:`_side_lines` of ``node``'s sides (4 contour radii ``rho`` around it), kept in the
+        ``memo`` (if any) under the surface, f and weights (by identity) and the node's barycenter,
+        level, radius and sides' vertices (by value): the skeletons of every round ask again."""
+        sides, packed = self._side_record(node)
+        compute = functools.partial(_side_lines, sides, self.rest, self.f, node.f, node.positions[0], rho, 4.0,
+                                    self.weights)
+        if self.memo is None:
+            return compute()
+        held = (self.rest, self.f, self.weights)
+        key = ("lines", *map(id, held), node.positions[0].tobytes(), float(node.f), float(rho), *packed)
+        if key not in self.memo:
+            self.memo[key] = (held, compute())
+        return self.memo[key][1]
 
     def _inside(self, node, c, positions):
         """``(c, positions)``, the positions NaN (no fit) where ``c`` lies outside the surface: the
@@ -752,9 +815,7 @@ class Chords:
         self._orientation = None
         self._corners = None
         self._bounds = None
-        self.longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
-                                                self.rest[self.faces[:, (k + 1) % 3]]).max()
-                                      for k in range(3))) if m else 0.0
+        self._longest_edge = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -771,22 +832,42 @@ class Chords:
         keys = self._key(cube)
         order = np.argsort(keys, kind="stable")
         self._cube_face, self._cube_keys = hashed[order], keys[order]
+        # where every cube's faces begin in that order (a lookup instead of two searches a line), when
+        # the grid has no more cubes than a few per face
+        cubes = int(np.prod(self._shape))
+        self._cube_start = np.searchsorted(self._cube_keys, np.arange(cubes + 1)) \
+            if cubes <= 4 * max(m, 1) else None
+        self._reach2 = (1.01 * radius) ** 2  # the bounding balls' test below, as it squares them
+
+    @property
+    def longest_edge(self) -> float:
+        """The longest edge of the faces, in frame 0 (measured when first asked for)."""
+        if self._longest_edge is None:
+            self._longest_edge = float(max(row_norms(self.rest[self.faces[:, k]] -
+                                                     self.rest[self.faces[:, (k + 1) % 3]]).max()
+                                           for k in range(3))) if len(self.faces) else 0.0
+        return self._longest_edge
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
         return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
 
-    def _near_faces(self, points: np.ndarray) -> np.ndarray:
+    def _near_faces(self, points: np.ndarray, ordered: bool = True) -> np.ndarray:
         """The faces whose centroid is in the cubes of ``points`` (k, 3) or next to them, and the
-        largest faces, as sorted unique indices: with points a cube apart at most along a line, every
-        face the line crosses between them (a hashed face lies within half a cube of its centroid)."""
+        largest faces, as unique indices (sorted unless ``ordered`` is False): with points a cube apart
+        at most along a line, every face the line crosses between them (a hashed face lies within half
+        a cube of its centroid)."""
         cube = np.floor((points - self._low) / self._cell).astype(np.int64)
         around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
         inside = ((around >= 0) & (around < self._shape)).all(axis=1)
         keys = sorted_unique(self._key(around[inside]))
-        faces = self._cube_face[_runs(np.searchsorted(self._cube_keys, keys),
-                                      np.searchsorted(self._cube_keys, keys, side="right"))]
+        if self._cube_start is not None:
+            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
+        else:
+            begin = np.searchsorted(self._cube_keys, keys)
+            end = np.searchsorted(self._cube_keys, keys, side="right")
         # each hashed face is in one cube: no face twice
-        return np.sort(np.concatenate([faces, self._large]))
+        faces = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
+        return np.sort(faces) if ordered else faces
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
@@ -805,9 +886,12 @@ class Chords:
     def orientation(self) -> float:
         """+1 when the faces turn outward (the volume they enclose is positive), else -1."""
         if self._orientation is None:
-            a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
-            self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
+            self._orient(*(self.rest[self.faces[:, k]] for k in range(3)))
         return self._orientation
+
+    def _orient(self, a, b, c) -> None:
+        """:attr:`orientation` from the faces' corners ``a``, ``b``, ``c`` (m, 3) in frame 0."""
+        self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
 
     def _crossings(self, point, direction, reach: float, behind: bool = True):
         """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces for t
@@ -817,15 +901,16 @@ class Chords:
         # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
         count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach if behind else 0.0, reach, count)
-        near = self._near_faces(point + along[:, None] * direction)
+        near = self._near_faces(point + along[:, None] * direction, ordered=False)
         # a face the line crosses lies within its bounding ball of the crossing: the faces whose ball
-        # the line misses (with a margin far above rounding) are left out before the full test
-        centroid, ball = self._balls
+        # the line misses (with a margin far above rounding) are left out before the full test, and
+        # the few left put in order (each face's test is its own: the same faces as sorting first)
+        centroid = self._balls[0]
         w = [x[near] - float(y) for x, y in zip(centroid, point)]  # per coordinate: 1-D passes
         along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
         square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
         off_line = square - along_line * along_line / float(direction @ direction)
-        near = near[off_line <= (1.01 * ball[near]) ** 2 + 1e-9 * square]
+        near = np.sort(near[off_line <= self._reach2[near] + 1e-9 * square])
         a, e1, e2 = (x[near] for x in self._triangles)
         p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
@@ -858,6 +943,8 @@ class Chords:
         if self._corners is None:
             a, b, c = (self.rest[self.faces[:, k]] for k in range(3))
             self._corners = (a, b - a, c - a)
+            if self._orientation is None:  # the line tests ask for it: from the corners at hand
+                self._orient(a, b, c)
         return self._corners
 
     def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
@@ -1017,13 +1104,26 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
     else:
         anchors.radius.update(radius)
     chosen = []  # (node, its ball, the points of its two sides), all fitted in one batch below
+    # a node's ball is a function of its sides, barycenter and radius, and its points of those and the
+    # bending zones within the ball: both kept in the anchors' memo (the next rounds' skeletons keep
+    # most nodes and their sides as they are, and the zones near them)
+    memo = {} if anchors.memo is None else anchors.memo
+    held = (rest, f, deviation, weights)
     for node in skeleton.motion_nodes:  # a loop over the few motion nodes
         if node.id not in radius or len(incident[node.id]) != 2:
             continue
-        sides = anchors._sides(node)  # the anchors' sides of the same skeleton: found once for both
-        ball = _ball(rest, np.logical_or.reduce(sides), node.positions[0], (margin + band) * radius[node.id])
-        uses = _node_uses(sides, ball, bending, f, node.f, margin * radius[node.id], min_points, deviation,
-                          weights)
+        sides, packed = anchors._side_record(node)  # the anchors' sides of the same skeleton: found once
+        near = (margin + band) * radius[node.id]
+        key = ("ball", *map(id, held), *packed, node.positions[0].tobytes(), float(near))
+        if key not in memo:
+            memo[key] = (held, _ball(rest, np.logical_or.reduce(sides), node.positions[0], near))
+        ball = memo[key][1]
+        key = ("uses", *map(id, held), *packed, np.packbits(ball).tobytes(), np.packbits(bending & ball).tobytes(),
+               float(node.f), float(margin * radius[node.id]), int(min_points))
+        if key not in memo:
+            memo[key] = (held, _node_uses(sides, ball, bending, f, node.f, margin * radius[node.id], min_points,
+                                          deviation, weights))
+        uses = memo[key][1]
         if uses is not None:
             chosen.append((node, ball, uses))
     fit = functools.partial(_fit_centres, fits=fits, anchors=anchors, radius=radius,
