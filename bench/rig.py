@@ -2,7 +2,7 @@
 Dem Bones (PyPI ``py-dem-bones``, ``solve_skinning``) given the same bone count that kinskel found.
 
     /work/venv/bin/python bench/rig.py [--quick] [--repeat 3] [--dem-iterations 30] [--no-dem] [--only samba,crane]
-                                       [--dem-cache FILE] [--pivot-pull 1e-5]
+                                       [--dem-cache FILE] [--pivot-pull 1e-5] [--helper-bones auto]
     /work/venv/bin/python bench/rig.py --curve [--dem-cache FILE] [--plot docs/images/rig-curve.png]
 
 Errors are in % of the frame-0 bounding-box diagonal: RMS over all vertices and frames, and the maximum.
@@ -183,6 +183,8 @@ def main() -> None:
                         "the skeleton's joints (build_rig's pivot_pull; 0: none)")
     parser.add_argument("--pivots", choices=("determined", "fitted", "centres"), default="determined",
                         help="the chain rig's pivots (build_rig's pivots)")
+    parser.add_argument("--helper-bones", default="0", help="the chain rig's helper bones (build_rig's "
+                        "helper_bones: a count or 'auto'; Dem Bones gets the resulting bone count)")
     parser.add_argument("--plot", help="with --curve: write the plot here (e.g. docs/images/rig-curve.png)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -201,6 +203,7 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     met = []
+    helpers = args.helper_bones if args.helper_bones == "auto" else int(args.helper_bones)
     only = set(args.only.split(",")) if args.only else None
     for name, vertices, faces, creature in cases(args.quick, only):
         t_extract, t_rig, c_rig, t_dem, dem = [], [], [], [], None
@@ -209,7 +212,8 @@ def main() -> None:
             result = kinskel.extract(vertices, faces)
             t_extract.append(time.perf_counter() - start)
             start, cpu = time.perf_counter(), time.process_time()
-            rig = kr.build_rig(vertices, faces, result, pivot_pull=args.pivot_pull, pivots=args.pivots)
+            rig = kr.build_rig(vertices, faces, result, pivot_pull=args.pivot_pull, pivots=args.pivots,
+                               helper_bones=helpers)
             t_rig.append(time.perf_counter() - start)
             c_rig.append(time.process_time() - cpu)
             if not args.no_dem or args.dem_cache:  # a cached result counts with the time it was run in
@@ -219,7 +223,8 @@ def main() -> None:
                     break
         t_extract, t_rig, c_rig = float(np.median(t_extract)), float(np.median(t_rig)), float(np.median(c_rig))
         error = kr.reconstruction_error(rig, vertices)
-        free = kr.reconstruction_error(kr.build_rig(vertices, faces, result, chain=False), vertices)
+        free = kr.reconstruction_error(kr.build_rig(vertices, faces, result, chain=False, helper_bones=helpers),
+                                       vertices)
         rot = f"{'':>9}{'':>6}{'':>6}"
         if creature is not None:
             e = rotation_errors(rig, creature.transforms, creature.joint_parents, creature.skin_indices,

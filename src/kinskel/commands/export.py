@@ -17,7 +17,7 @@ rotations fitted to the animation; --free-bones: every bone its own rigid motion
 blended across the motion boundaries and fitted to the animation (at most 4 per vertex). Joints are
 oriented along their bones (Y toward the bone's end, X its bend axis) and named by place in the tree
 (root, spine_K, limbN_K, with _L/_R where the shape is mirror-symmetric); --helper-bones K adds up to
-K joints (helper_1..) where the residual is largest, fitted with the rest. Write it as a .glb (mesh,
+K joints (helper_1..) where the residual is largest, fitted with the rest (auto: those the data needs). Write it as a .glb (mesh,
 skin, animation; Blender, three.js and game engines load it), a .bvh (the skeleton's motion alone), an
 .fbx (armature, skin, baked animation, for Unity, Unreal and Maya; made by Blender's bpy) or a
 .usd/.usda/.usdc/.usdz (UsdSkel; needs usd-core), and print how well the rig reproduces the
@@ -38,7 +38,8 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--helper-bones", type=_count, default=0, metavar="K",
                         help="add up to K helper bones where the skeleton's parts cannot explain the surface "
                              "(a skirt, a belly), named helper_1.., each a joint under the bone it moves "
-                             "with (default 0)")
+                             "with (default 0); 'auto': as many (up to 4) as the data shows a need for, "
+                             "each kept only if it explains a set share of what a skeleton bone does")
     parser.add_argument("--pivots", choices=("determined", "fitted", "centres"), default="determined",
                         help="the chain's joints: fitted with the turns along the directions their motion "
                              "determines (default; a hinge's pivot keeps the skeleton's place along its axis), "
@@ -49,13 +50,15 @@ def add_rig_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def _count(text: str) -> int:
-    """An integer >= 0 from the command line, or a one-line error."""
+    """An integer >= 0 (or ``auto``) from the command line, or a one-line error."""
+    if text == "auto":
+        return text
     try:
         value = int(text)
     except ValueError:
         value = -1
     if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 or 'auto', got {text!r}")
     return value
 
 

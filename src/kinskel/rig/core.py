@@ -388,9 +388,13 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         turns, the root's motion and the weights fitted (the joints an animator expects, at 1.2-1.7 times
         the RMS; ``pivot_pull`` is then unused, and with helper bones their pivots stay where they were
         placed).
-    helper_bones : int
+    helper_bones : int or "auto"
         Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
-        largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none).
+        largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none). ``"auto"``: the data
+        decides: up to :data:`~kinskel.rig.helpers.AUTO_HELPERS` are placed, and only those whose
+        estimated gain is at least :data:`~kinskel.rig.helpers.AUTO_GAIN` of what a mean skeleton bone
+        explains are kept (none on a creature skinned from its skeleton, where no second fit is run; on
+        samba's dress, all). ``rig.notes`` says what was kept.
 
     Returns
     -------
@@ -421,7 +425,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
              iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
              pivots_mode=pivots))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
-    hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, int(helper_bones),
+    hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, helper_bones,
                                                               timings, clock)
     transforms, (indices, weights), pivots = fitted[0], _by_weight(fitted[1], fitted[2]), fitted[3]
     times = animation.times if animation.times is not None else np.arange(len(frames)) / float(fps)
@@ -455,26 +459,46 @@ def _fit(animation, rest, frames, notes, smoothing, fit, segments, hierarchy, pi
 
 
 def _check_count(helper_bones) -> None:
+    if isinstance(helper_bones, str) and helper_bones == "auto":
+        return
     if not isinstance(helper_bones, (int, np.integer)) or isinstance(helper_bones, bool) or helper_bones < 0:
-        raise ValueError(f"helper_bones must be an integer >= 0, got {helper_bones!r}")
+        raise ValueError(f"helper_bones must be an integer >= 0 or 'auto', got {helper_bones!r}")
 
 
-def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count: int, timings: dict, clock: float):
+def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count, timings: dict, clock: float):
     """Up to ``count`` helper bones placed on the residual of the ``fitted`` rig (transforms, indices,
     weights, pivots; :func:`kinskel.rig.helpers.place_helpers`), then everything fitted again. Returns the
     hierarchy, segments (n,), the new fit and the helpers' rest ends (H, 3) (as given, and no helpers,
-    for ``count`` 0 or a single frame)."""
-    from .helpers import extend_hierarchy, own_costs, place_helpers, residuals
+    for ``count`` 0 or a single frame, or ``"auto"`` when no candidate is worth a bone)."""
+    from ..geometry import linear_blend_skinning
+    from . import helpers as helper_module
+    from .helpers import extend_hierarchy, own_costs, place_helpers
 
-    animation, rest, frames = parts[:3]
+    animation, rest, frames, notes = parts[:4]
+    auto = isinstance(count, str)
+    count = helper_module.AUTO_HELPERS if auto else int(count)
     if count == 0 or len(frames) < 2:
         return hierarchy, segments, fitted, np.zeros((0, 3))
     transforms, indices, weights, pivots = fitted
+    K = len(hierarchy.parents)
     tracks = track_rows(frames)
-    residual = residuals(rest, frames, indices, weights, transforms)
+    skinned = linear_blend_skinning(rest, indices, weights, transforms)
+    residual = np.sum((skinned - frames) ** 2, axis=(0, 2))
     own = own_costs(rest, tracks, transforms, indices[np.arange(len(rest)), np.argmax(weights, axis=1)])
-    helpers = place_helpers(rest, frames, tracks, residual, own, segments, len(hierarchy.parents),
-                            animation.edges, count)
+    helpers = place_helpers(rest, frames, tracks, residual.copy(), own, segments, K, animation.edges, count)
+    if auto:
+        # a helper earns its bone when it explains a set share of what a skeleton bone explains (the
+        # test and why it is safe: kinskel.rig.helpers.AUTO_GAIN, bone_gain, estimated_gains)
+        bone = helper_module.bone_gain(rest, frames, tracks, float(residual.sum()), K)
+        gains = helper_module.estimated_gains(rest, frames, skinned, residual, helpers, K) / max(bone, 1e-300)
+        keep = (gains >= helper_module.AUTO_GAIN) & (bone > 0)
+        helpers = helper_module.kept_helpers(helpers, keep, segments, K)
+        notes.append(f"helper bones (auto): {int(keep.sum())} of {len(keep)} candidates kept, estimated gains "
+                     f"{', '.join(f'{g:.1e}' for g in gains)} of a mean skeleton bone's (keep >= "
+                     f"{helper_module.AUTO_GAIN:g})")
+        _lap(timings, clock, "helpers")
+        if not keep.any():
+            return hierarchy, segments, fitted, np.zeros((0, 3))
     hierarchy = extend_hierarchy(hierarchy, helpers)
     _lap(timings, clock, "helpers")
     fitted = _fit(*parts, helpers.segments, hierarchy, np.concatenate([pivots, helpers.pivots]), timings,

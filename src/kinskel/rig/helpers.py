@@ -38,7 +38,8 @@ from scipy.spatial import cKDTree
 from ..geometry import linear_blend_skinning
 from .weights import averaging_operator
 
-__all__ = ["Helpers", "place_helpers", "residuals", "rigid_costs", "own_costs", "extend_hierarchy"]
+__all__ = ["Helpers", "place_helpers", "residuals", "rigid_costs", "own_costs", "extend_hierarchy", "bone_gain",
+           "estimated_gains", "kept_helpers"]
 
 HELPER_SHARE = 0.5
 """The largest fraction of a segment that one helper may take (the bone keeps the rest, its core)."""
@@ -57,6 +58,18 @@ MIN_HELPER_VERTICES = 8
 
 SEED_TRIES = 4
 """Most seeds tried per helper asked for."""
+
+AUTO_HELPERS = 4
+"""Most helpers that ``helper_bones="auto"`` places as candidates (:func:`kept_helpers` keeps the worth)."""
+
+AUTO_GAIN = 5e-4
+"""``helper_bones="auto"``: a candidate helper is kept when its estimated gain (:func:`estimated_gains`) is
+at least this fraction of what a mean skeleton bone explains (:func:`bone_gain`). Both are squared
+errors summed over the capture's vertices and frames, so the test is free of its scale, size and length.
+Measured on the ten cases of ``bench/rig.py`` (the first four candidates of each; ratios gain / bone):
+the five generated creatures, skinned from their skeleton, <= 3e-5; CesiumMan <= 1e-4; the Cat and the
+Horse <= 1.2e-4; crane 1.1e-3 - 3.7e-3; samba (the dress) 1.8e-3 - 3.0e-3. 5e-4 sits 4x above the first
+group's largest and 2x below the second's smallest."""
 
 
 @dataclass
@@ -208,3 +221,60 @@ def extend_hierarchy(hierarchy, helpers: Helpers):
                      np.concatenate([hierarchy.heads, none]), np.concatenate([hierarchy.tails, none]),
                      np.concatenate([hierarchy.order, K + np.arange(H)]), hierarchy.root,
                      list(hierarchy.loop_closures), np.concatenate([bodies, bodies.max() + 1 + np.arange(H)]))
+
+
+def bone_gain(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual: float, n_bones: int) -> float:
+    """What a mean skeleton bone explains: the squared error of the best single rigid motion of the whole
+    mesh, less the fitted rig's ``residual`` (summed over vertices and frames), shared among the
+    ``n_bones - 1`` bones beyond the first (0 for fewer than two bones).
+
+    This is the scale of :data:`AUTO_GAIN`'s test. A ratio of residuals alone cannot tell cloth from a
+    close fit: on a creature skinned from its skeleton the rig's residual is near zero everywhere but at
+    a few joints, so any part of it is many times the rest (segment RMS up to 15x the median segment's
+    on the generated ring), while samba's dress, under capture noise of 0.4% of the diagonal everywhere,
+    is 1.8x. Against the motion that the skeleton's articulation explains, the two are four orders of
+    magnitude apart (the rig's whole residual: <= 2e-4 of a mean bone on the generated creatures, 0.19
+    on samba)."""
+    if n_bones < 2:
+        return 0.0
+    from .motion import rigid_fit
+
+    whole = float(np.sum(rigid_costs(rest, tracks, rigid_fit(rest, frames))))
+    return max(whole - float(residual), 0.0) / (n_bones - 1)
+
+
+def estimated_gains(rest: np.ndarray, frames: np.ndarray, skinned: np.ndarray, residual: np.ndarray,
+                    helpers: Helpers, n_bones: int) -> np.ndarray:
+    """(H,) how much every placed helper would lower the squared error (summed over vertices and frames),
+    estimated without a refit: its rigid motion fitted to its vertices (weighted by their ``residual``),
+    and every vertex given the best single blend weight in [0, 1] between the rig's skin ``skinned``
+    (T, n, 3) and that motion. The refit, which also refits the bones and weights around it, gains more
+    (samba, first helper: estimated 1.3% of the error, 27% after the refit), so this is a lower bound
+    used only to tell a helper that moves a surface of its own from one that would fit noise: a rigid
+    motion explains no noise, and one blend weight per vertex takes only about 1 / (3 T) of it."""
+    from .motion import rigid_fit
+
+    gains = np.zeros(len(helpers.parents))
+    for h in range(len(gains)):  # a loop over helpers
+        mine = np.flatnonzero(helpers.segments == n_bones + h)
+        motion = rigid_fit(rest[mine], frames[:, mine], residual[mine] + 1e-300)
+        carried = np.einsum("tab,nb->tna", motion[:, :3, :3], rest[mine]) + motion[:, None, :3, 3]
+        error, step = frames[:, mine] - skinned[:, mine], carried - skinned[:, mine]
+        along = np.einsum("tni,tni->n", step, error)
+        length = np.einsum("tni,tni->n", step, step)
+        blend = np.clip(along / np.maximum(length, 1e-300), 0.0, 1.0)
+        gains[h] = np.sum(2.0 * blend * along - blend ** 2 * length)
+    return gains
+
+
+def kept_helpers(helpers: Helpers, keep: np.ndarray, segments: np.ndarray, n_bones: int) -> Helpers:
+    """``helpers`` with only those where ``keep`` (H,) bool, numbered again in order; the vertices of the
+    others go back to their skeleton bones ``segments`` (n,)."""
+    keep = np.asarray(keep, dtype=bool)
+    numbers = np.full(len(keep), -1, dtype=np.int64)
+    numbers[keep] = n_bones + np.arange(int(keep.sum()))
+    out = np.array(segments, dtype=np.int64)
+    placed = helpers.segments >= n_bones
+    renumbered = numbers[helpers.segments[placed] - n_bones]
+    out[np.flatnonzero(placed)[renumbered >= 0]] = renumbered[renumbered >= 0]
+    return Helpers(helpers.parents[keep], out, helpers.pivots[keep], helpers.tails[keep], helpers.sizes[keep])
