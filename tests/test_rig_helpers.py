@@ -1,6 +1,7 @@
 """Tests of the helper bones (kinskel.rig.helpers): on a generated humanoid whose belly swings as a flap
 that no bone of its skeleton carries, helpers lower the skinning error, sit on the flap, hang from a
-skeleton joint, and survive the round trip through glb and BVH as chain joints."""
+skeleton joint, and survive the round trip through glb and BVH as chain joints; ``helper_bones="auto"``
+adds none to a creature skinned from its skeleton and some to one whose thighs move as a skirt."""
 
 from __future__ import annotations
 
@@ -113,9 +114,68 @@ def test_placement_takes_the_flap_and_caps_what_it_takes_of_a_segment():
     assert np.all(rest[taken, 0] > 2.9)
 
 
+def skirted(animal, degrees: float = 30.0, ripple: float = 0.05, top: float = 1.0, bottom: float = 0.55):
+    """(T, n, 3) the animal's frames with its hips and thighs moved as a skirt, carried by the pelvis: swung
+    about the waist by up to ``degrees``, the more the lower, and rippled (three lobes travelling round,
+    ``ripple`` of the height at the hem); and (n,) bool the skirt's vertices."""
+    rest = animal.vertices[0]
+    depth = np.clip((top - rest[:, 1]) / (top - bottom), 0, 1) * (rest[:, 1] > bottom - 0.15) * (rest[:, 1] < top)
+    skirt = depth > 0
+    centre = rest[skirt].mean(axis=0)
+    hinge = np.array([centre[0], top, centre[2]])
+    T = len(animal.vertices)
+    t = np.arange(T)
+    turn = np.radians(degrees) * np.stack([np.sin(1.3 * t), 0 * t, 0.6 * np.cos(0.9 * t)], axis=1)  # (T, 3)
+    R = Rotation.from_rotvec((turn[:, None, :] * depth[None, :, None]).reshape(-1, 3)).as_matrix()
+    swung = np.einsum("tnab,nb->tna", R.reshape(T, -1, 3, 3), rest - hinge) + hinge
+    angle = np.arctan2(rest[:, 2] - centre[2], rest[:, 0] - centre[0])
+    wave = ripple * depth[None] * np.sin(3 * angle[None] - 1.9 * t[:, None])                      # (T, n)
+    swung += wave[..., None] * np.stack([np.cos(angle), 0 * angle, np.sin(angle)], axis=1)[None]
+    pelvis = animal.transforms[:, animal.joint_names.index("pelvis"), :3, :3]
+    return animal.vertices + np.einsum("tab,tnb->tna", pelvis, swung - rest), skirt
+
+
+def extracted_rigs(vertices, faces, **options):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(vertices, faces)
+    return kr.build_rig(vertices, faces, result), kr.build_rig(vertices, faces, result, **options)
+
+
+def test_auto_adds_no_helper_where_the_skeleton_explains_the_surface():
+    """A creature skinned from its skeleton: every segment's residual is at the rigid parts' level
+    (largest excess ~1e-5 of a mean bone's gain; the belly flap of ``flap_case``, which the blend
+    already follows, 2.1e-4), so no helper and the very rig of ``helper_bones=0``."""
+    animal = generate("humanoid", faces=2000, frames=6, seed=1)
+    base, rig = extracted_rigs(animal.vertices, animal.faces, helper_bones="auto")
+    assert rig.helpers == 0 and rig.n_joints == base.n_joints
+    assert np.array_equal(rig.weights, base.weights) and np.array_equal(rig.transforms, base.transforms)
+    assert any(note.startswith("helper bones (auto): 0,") for note in rig.notes)
+
+
+def test_auto_adds_helpers_where_a_part_moves_as_cloth():
+    """The same creature with a skirt (largest excess 6.9e-3 of a mean bone, against 3e-3 for a helper;
+    seeds 2 and 3: 4.7e-3 and 4.5e-3): helpers on the skirt (4; RMS 0.196 -> 0.142% of the diagonal)."""
+    animal = generate("humanoid", faces=2000, frames=6, seed=1)
+    vertices, skirt = skirted(animal)
+    base, rig = extracted_rigs(vertices, animal.faces, helper_bones="auto")
+    K = base.n_joints
+    assert 1 <= rig.helpers <= helpers.AUTO_HELPERS and rig.n_joints == K + rig.helpers
+    assert np.mean(skirt[rig.segments >= K]) > 0.8
+    assert kr.reconstruction_error(rig, vertices)["rms"] < 0.9 * kr.reconstruction_error(base, vertices)["rms"]
+
+
+def test_auto_count():
+    excess = np.array([0.0, 2.9e-3, 3.0e-3, 7.0e-3])
+    count, loose = helpers.auto_count(excess, 1.0)
+    assert count == 3 and loose.tolist() == [False, False, True, True]
+    assert helpers.auto_count(excess * 10, 1.0)[0] == helpers.AUTO_HELPERS
+    assert helpers.auto_count(excess, 0.0)[0] == 0
+
+
 def test_helper_bones_must_be_a_count(flap_case):
     vertices, faces, _, _, _ = flap_case
-    for bad in (-1, 1.5, True):
+    for bad in (-1, 1.5, True, "many"):
         with pytest.raises(ValueError, match="helper_bones"):
             kr.build_rig(vertices, faces, helper_bones=bad)
 
@@ -133,6 +193,7 @@ def test_cli_export_with_helper_bones(flap_case, tmp_path, capsys):
     assert _cli("export", out, "--format", "bvh", "--helper-bones", "1") == 0
     assert "(1 helper bone)" in capsys.readouterr().out
     assert "JOINT helper_1" in (out / "rig.bvh").read_text()
+    assert _cli("export", out, "--format", "bvh", "--helper-bones", "auto", "--overwrite") == 0
     with pytest.raises(SystemExit):
         _cli("export", out, "--helper-bones", "-2")
     assert "must be an integer >= 0" in capsys.readouterr().err

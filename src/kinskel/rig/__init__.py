@@ -3,7 +3,7 @@
 - :func:`build_rig` turns an extraction result into a :class:`Rig` (bones = skeleton edges), by default a
   kinematic chain (:mod:`kinskel.rig.chain`) with joints oriented along their bones and named by place in
   the tree (:mod:`kinskel.rig.bones`); ``helper_bones=K`` adds up to K joints where the skeleton's parts
-  cannot explain the surface (:mod:`kinskel.rig.helpers`);
+  cannot explain the surface (:mod:`kinskel.rig.helpers`; ``"auto"``: as many as the data shows a need for);
 - :func:`reconstruction_error` measures how well the rig's skinning reproduces the animation;
 - :func:`pose` re-animates the shape with new joint rotations (the paper's Fig. 7);
 - :mod:`kinskel.rig.glb` and :mod:`kinskel.rig.bvh` write the rig as glTF 2.0 binary and BVH (the writers

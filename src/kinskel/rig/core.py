@@ -391,10 +391,11 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     helper_bones : int or "auto"
         Most helper joints (the last ones, ``helper_1``, ...) to add where the fitted rig's residual is
         largest, then fitted with the rest (:mod:`kinskel.rig.helpers`; 0: none). ``"auto"``: the data
-        decides: up to :data:`~kinskel.rig.helpers.AUTO_HELPERS` are placed, and only those whose
-        estimated gain is at least :data:`~kinskel.rig.helpers.AUTO_GAIN` of what a mean skeleton bone
-        explains are kept (none on a creature skinned from its skeleton, where no second fit is run; on
-        samba's dress, all). ``rig.notes`` says what was kept.
+        decides: a segment whose residual beyond the capture's own floor is at least
+        :data:`~kinskel.rig.helpers.AUTO_EXCESS` of what a mean skeleton bone explains gets a helper
+        per such share, up to :data:`~kinskel.rig.helpers.AUTO_HELPERS` in all (none on a creature
+        skinned from its skeleton, and then no second fit; four on samba's dress). ``rig.notes``
+        says how many and why.
 
     Returns
     -------
@@ -469,7 +470,7 @@ def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count, timin
     """Up to ``count`` helper bones placed on the residual of the ``fitted`` rig (transforms, indices,
     weights, pivots; :func:`kinskel.rig.helpers.place_helpers`), then everything fitted again. Returns the
     hierarchy, segments (n,), the new fit and the helpers' rest ends (H, 3) (as given, and no helpers,
-    for ``count`` 0 or a single frame, or ``"auto"`` when no candidate is worth a bone)."""
+    for ``count`` 0 or a single frame, or ``"auto"`` when every segment is rigid)."""
     from ..geometry import linear_blend_skinning
     from . import helpers as helper_module
     from .helpers import extend_hierarchy, own_costs, place_helpers
@@ -484,21 +485,23 @@ def _with_helpers(parts: tuple, fitted: tuple, segments, hierarchy, count, timin
     tracks = track_rows(frames)
     skinned = linear_blend_skinning(rest, indices, weights, transforms)
     residual = np.sum((skinned - frames) ** 2, axis=(0, 2))
-    own = own_costs(rest, tracks, transforms, indices[np.arange(len(rest)), np.argmax(weights, axis=1)])
-    helpers = place_helpers(rest, frames, tracks, residual.copy(), own, segments, K, animation.edges, count)
+    seeds = None
     if auto:
-        # a helper earns its bone when it explains a set share of what a skeleton bone explains (the
-        # test and why it is safe: kinskel.rig.helpers.AUTO_GAIN, bone_gain, estimated_gains)
+        # the data decides: helpers only on segments whose residual beyond the capture's own floor is a set
+        # share of what a skeleton bone explains (the test and why it is safe: kinskel.rig.helpers.AUTO_EXCESS,
+        # bone_gain, excess)
         bone = helper_module.bone_gain(rest, frames, tracks, float(residual.sum()), K)
-        gains = helper_module.estimated_gains(rest, frames, skinned, residual, helpers, K) / max(bone, 1e-300)
-        keep = (gains >= helper_module.AUTO_GAIN) & (bone > 0)
-        helpers = helper_module.kept_helpers(helpers, keep, segments, K)
-        notes.append(f"helper bones (auto): {int(keep.sum())} of {len(keep)} candidates kept, estimated gains "
-                     f"{', '.join(f'{g:.1e}' for g in gains)} of a mean skeleton bone's (keep >= "
-                     f"{helper_module.AUTO_GAIN:g})")
-        _lap(timings, clock, "helpers")
-        if not keep.any():
+        excesses = helper_module.excess(residual, segments, K)
+        count, loose = helper_module.auto_count(excesses, bone)
+        largest = float(np.max(excesses)) / bone if bone > 0 else 0.0
+        notes.append(f"helper bones (auto): {count}, on {int(loose.sum())} segment(s) not rigid (largest excess "
+                     f"{largest:.1e} of a mean bone; a segment is not rigid from {helper_module.AUTO_EXCESS:g})")
+        if count == 0:
+            _lap(timings, clock, "helpers")
             return hierarchy, segments, fitted, np.zeros((0, 3))
+        seeds = loose[segments]
+    own = own_costs(rest, tracks, transforms, indices[np.arange(len(rest)), np.argmax(weights, axis=1)])
+    helpers = place_helpers(rest, frames, tracks, residual, own, segments, K, animation.edges, count, seeds)
     hierarchy = extend_hierarchy(hierarchy, helpers)
     _lap(timings, clock, "helpers")
     fitted = _fit(*parts, helpers.segments, hierarchy, np.concatenate([pivots, helpers.pivots]), timings,

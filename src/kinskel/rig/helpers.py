@@ -20,6 +20,14 @@ the bone initialisation of skinning decompositions (Le & Deng's SSDR, Dem Bones)
 The caller then fits everything again with the helpers as bones (:func:`kinskel.rig.build_rig`): their
 segments start the blend, their rigid fits the motion, and the weights may use them as influences.
 
+How many (``helper_bones="auto"``, :func:`auto_count`): a segment is not rigid when its residual beyond
+the capture's own floor (:func:`excess`: what it would leave at the median vertex's level) is a set share
+(:data:`AUTO_EXCESS`) of what a mean skeleton bone explains (:func:`bone_gain`); it gets one helper per
+share, seeded on it, at most :data:`AUTO_HELPERS` in all. Both sides of the test are squared errors
+summed over the same vertices and frames, so it is free of the capture's scale, size and length; the
+floor makes it blind to noise that lies everywhere, and the bone's gain to a residual that is large
+only next to a near-exact fit (the generated creatures).
+
 In the default kinematic chain a helper is a joint like the others: it only rotates, about a pivot its
 parent carries (fitted, started at the point that the helper and its parent move alike). So its offset
 to its parent is constant, a BVH holds it as rotations (no position channel below the root) and a glb
@@ -39,7 +47,7 @@ from ..geometry import linear_blend_skinning
 from .weights import averaging_operator
 
 __all__ = ["Helpers", "place_helpers", "residuals", "rigid_costs", "own_costs", "extend_hierarchy", "bone_gain",
-           "estimated_gains", "kept_helpers"]
+           "excess", "auto_count"]
 
 HELPER_SHARE = 0.5
 """The largest fraction of a segment that one helper may take (the bone keeps the rest, its core)."""
@@ -60,16 +68,17 @@ SEED_TRIES = 4
 """Most seeds tried per helper asked for."""
 
 AUTO_HELPERS = 4
-"""Most helpers that ``helper_bones="auto"`` places as candidates (:func:`kept_helpers` keeps the worth)."""
+"""Most helpers that ``helper_bones="auto"`` adds (:func:`auto_count`)."""
 
-AUTO_GAIN = 5e-4
-"""``helper_bones="auto"``: a candidate helper is kept when its estimated gain (:func:`estimated_gains`) is
-at least this fraction of what a mean skeleton bone explains (:func:`bone_gain`). Both are squared
-errors summed over the capture's vertices and frames, so the test is free of its scale, size and length.
-Measured on the ten cases of ``bench/rig.py`` (the first four candidates of each; ratios gain / bone):
-the five generated creatures, skinned from their skeleton, <= 3e-5; CesiumMan <= 1e-4; the Cat and the
-Horse <= 1.2e-4; crane 1.1e-3 - 3.7e-3; samba (the dress) 1.8e-3 - 3.0e-3. 5e-4 sits 4x above the first
-group's largest and 2x below the second's smallest."""
+AUTO_EXCESS = 3e-3
+"""``helper_bones="auto"``: a segment is not rigid when its residual beyond the level of the capture's
+rigid parts (:func:`excess`) is at least this fraction of what a mean skeleton bone explains
+(:func:`bone_gain`), and it gets a helper for every such share (:func:`auto_count`). Measured on the ten
+cases of ``bench/rig.py`` (the largest segment's excess, in mean bones): the five generated creatures,
+skinned from their skeleton, <= 1.2e-4 (ring 9.9e-5, quadruped 4.3e-5); CesiumMan 2.0e-4; the Horse
+4.1e-4; the Cat 1.5e-3; crane 4.7e-3; samba's dress 8.0e-2. On a generated humanoid whose thighs swing
+and ripple as a skirt (30 degrees and 5% of the height, 6 frames; tests/test_rig_helpers.py) 4.5e-3 -
+6.9e-3 over three seeds (3 - 4 helpers, RMS x0.73 - 0.81); its belly flap, which the blend follows, 2.1e-4. 3e-3 sits 2x above the Cat and 25x above the generated creatures."""
 
 
 @dataclass
@@ -119,7 +128,8 @@ def own_costs(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, bone
 
 
 def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual: np.ndarray,
-                  own: np.ndarray, segments: np.ndarray, n_bones: int, edges: np.ndarray, count: int) -> Helpers:
+                  own: np.ndarray, segments: np.ndarray, n_bones: int, edges: np.ndarray, count: int,
+                  seeds: np.ndarray | None = None) -> Helpers:
     """Up to ``count`` helper bones where the skinning residual is largest (see the module docstring).
 
     Parameters
@@ -129,6 +139,7 @@ def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, resi
     own : (n,) every vertex's cost under its largest weight's bone alone (:func:`own_costs`)
     segments : (n,) int, the bone of every vertex (0 .. n_bones - 1); edges : (E, 2) mesh edges
     count : int >= 0, most helpers
+    seeds : (n,) bool, optional, the vertices where a helper may be seeded (its vertices may reach past)
 
     Returns
     -------
@@ -153,6 +164,8 @@ def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, resi
         for _ in range(SEED_SMOOTHING):
             score = smooth @ score
         score[held] = -np.inf
+        if seeds is not None:
+            score[~seeds] = -np.inf
         seed = int(np.argmax(score))
         if not score[seed] > 0:
             break
@@ -223,18 +236,18 @@ def extend_hierarchy(hierarchy, helpers: Helpers):
                      list(hierarchy.loop_closures), np.concatenate([bodies, bodies.max() + 1 + np.arange(H)]))
 
 
+
 def bone_gain(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual: float, n_bones: int) -> float:
-    """What a mean skeleton bone explains: the squared error of the best single rigid motion of the whole
-    mesh, less the fitted rig's ``residual`` (summed over vertices and frames), shared among the
+    """What a mean skeleton bone explains: the squared error (summed over vertices and frames) of the best
+    single rigid motion of the whole mesh, less the fitted rig's ``residual``, shared among the
     ``n_bones - 1`` bones beyond the first (0 for fewer than two bones).
 
-    This is the scale of :data:`AUTO_GAIN`'s test. A ratio of residuals alone cannot tell cloth from a
-    close fit: on a creature skinned from its skeleton the rig's residual is near zero everywhere but at
-    a few joints, so any part of it is many times the rest (segment RMS up to 15x the median segment's
-    on the generated ring), while samba's dress, under capture noise of 0.4% of the diagonal everywhere,
-    is 1.8x. Against the motion that the skeleton's articulation explains, the two are four orders of
-    magnitude apart (the rig's whole residual: <= 2e-4 of a mean bone on the generated creatures, 0.19
-    on samba)."""
+    The scale of :data:`AUTO_EXCESS`'s test. A ratio of residuals alone cannot tell cloth from a close
+    fit: on a creature skinned from its skeleton the rig's residual is near zero but at a few joints, so
+    a segment's RMS is up to 15x the median segment's (the generated ring; the hand 8x), while samba's
+    dress, under capture noise of about 0.4% of the diagonal everywhere, is 1.8x. Against the motion
+    the skeleton's articulation explains they are far apart: the rig's whole residual is <= 2e-4 of a
+    mean bone on the generated creatures and 0.19 on samba."""
     if n_bones < 2:
         return 0.0
     from .motion import rigid_fit
@@ -243,38 +256,29 @@ def bone_gain(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual
     return max(whole - float(residual), 0.0) / (n_bones - 1)
 
 
-def estimated_gains(rest: np.ndarray, frames: np.ndarray, skinned: np.ndarray, residual: np.ndarray,
-                    helpers: Helpers, n_bones: int) -> np.ndarray:
-    """(H,) how much every placed helper would lower the squared error (summed over vertices and frames),
-    estimated without a refit: its rigid motion fitted to its vertices (weighted by their ``residual``),
-    and every vertex given the best single blend weight in [0, 1] between the rig's skin ``skinned``
-    (T, n, 3) and that motion. The refit, which also refits the bones and weights around it, gains more
-    (samba, first helper: estimated 1.3% of the error, 27% after the refit), so this is a lower bound
-    used only to tell a helper that moves a surface of its own from one that would fit noise: a rigid
-    motion explains no noise, and one blend weight per vertex takes only about 1 / (3 T) of it."""
-    from .motion import rigid_fit
-
-    gains = np.zeros(len(helpers.parents))
-    for h in range(len(gains)):  # a loop over helpers
-        mine = np.flatnonzero(helpers.segments == n_bones + h)
-        motion = rigid_fit(rest[mine], frames[:, mine], residual[mine] + 1e-300)
-        carried = np.einsum("tab,nb->tna", motion[:, :3, :3], rest[mine]) + motion[:, None, :3, 3]
-        error, step = frames[:, mine] - skinned[:, mine], carried - skinned[:, mine]
-        along = np.einsum("tni,tni->n", step, error)
-        length = np.einsum("tni,tni->n", step, step)
-        blend = np.clip(along / np.maximum(length, 1e-300), 0.0, 1.0)
-        gains[h] = np.sum(2.0 * blend * along - blend ** 2 * length)
-    return gains
+def excess(residual: np.ndarray, segments: np.ndarray, n_bones: int) -> np.ndarray:
+    """(K,) every segment's squared residual beyond the level of the capture's rigid parts: its sum of
+    ``residual`` (n,) less its vertex count times the median vertex's segment mean (the median over the
+    vertices of their segment's mean residual), at least 0. The level is the capture's own floor (noise,
+    skin that slides, blending at the joints): a segment at it is explained by the skeleton as well as
+    the rest are. As long as cloth covers less than half of the surface the level is that of the rigid
+    parts; beyond, the level is the cloth's and the test adds fewer helpers, not more."""
+    sizes = np.bincount(segments, minlength=n_bones).astype(np.float64)
+    sums = np.bincount(segments, weights=residual, minlength=n_bones)
+    mean = sums / np.maximum(sizes, 1.0)
+    order = np.argsort(mean)
+    cumulative = np.cumsum(sizes[order])
+    level = mean[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])]
+    return np.maximum(sums - sizes * level, 0.0)
 
 
-def kept_helpers(helpers: Helpers, keep: np.ndarray, segments: np.ndarray, n_bones: int) -> Helpers:
-    """``helpers`` with only those where ``keep`` (H,) bool, numbered again in order; the vertices of the
-    others go back to their skeleton bones ``segments`` (n,)."""
-    keep = np.asarray(keep, dtype=bool)
-    numbers = np.full(len(keep), -1, dtype=np.int64)
-    numbers[keep] = n_bones + np.arange(int(keep.sum()))
-    out = np.array(segments, dtype=np.int64)
-    placed = helpers.segments >= n_bones
-    renumbered = numbers[helpers.segments[placed] - n_bones]
-    out[np.flatnonzero(placed)[renumbered >= 0]] = renumbered[renumbered >= 0]
-    return Helpers(helpers.parents[keep], out, helpers.pivots[keep], helpers.tails[keep], helpers.sizes[keep])
+def auto_count(excesses: np.ndarray, bone: float) -> tuple[int, np.ndarray]:
+    """``helper_bones="auto"``: the number of helpers and (K,) bool the segments that are not rigid, from
+    every segment's :func:`excess` and a mean bone's gain (:func:`bone_gain`): a segment whose excess
+    is at least :data:`AUTO_EXCESS` of a bone gets one helper per such share, at most
+    :data:`AUTO_HELPERS` in all (0 when ``bone`` is 0: nothing to compare with)."""
+    if not bone > 0:
+        return 0, np.zeros(len(excesses), dtype=bool)
+    share = np.asarray(excesses) / (AUTO_EXCESS * bone)
+    loose = share >= 1.0
+    return int(min(AUTO_HELPERS, np.sum(np.floor(share[loose])))), loose
