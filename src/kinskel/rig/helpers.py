@@ -78,7 +78,11 @@ cases of ``bench/rig.py`` (the largest segment's excess, in mean bones): the fiv
 skinned from their skeleton, <= 1.2e-4 (ring 9.9e-5, quadruped 4.3e-5); CesiumMan 2.0e-4; the Horse
 4.1e-4; the Cat 1.5e-3; crane 4.7e-3; samba's dress 8.0e-2. On a generated humanoid whose thighs swing
 and ripple as a skirt (30 degrees and 5% of the height, 6 frames; tests/test_rig_helpers.py) 4.5e-3 -
-6.9e-3 over three seeds (3 - 4 helpers, RMS x0.73 - 0.81); its belly flap, which the blend follows, 2.1e-4. 3e-3 sits 2x above the Cat and 25x above the generated creatures."""
+6.9e-3 over three seeds (3 - 4 helpers, RMS x0.73 - 0.81); its belly flap, which the blend follows, 2.1e-4.
+Generated creatures under white vertex noise of 0.1% of the diagonal <= 2.8e-4; of 0.5% (samba's level)
+5e-4 - 5.7e-3 (one helper in one case of six, where the noisy fit of a segment is also furthest from the
+noise-free truth, which the helper brings it closer to). 3e-3 sits 2x above the Cat and 25x above the
+generated creatures."""
 
 
 @dataclass
