@@ -20,6 +20,14 @@ the bone initialisation of skinning decompositions (Le & Deng's SSDR, Dem Bones)
 The caller then fits everything again with the helpers as bones (:func:`kinskel.rig.build_rig`): their
 segments start the blend, their rigid fits the motion, and the weights may use them as influences.
 
+How many (``helper_bones="auto"``, :func:`auto_count`): a segment is not rigid when its residual beyond
+the capture's own floor (:func:`excess`: what it would leave at the median vertex's level) is a set share
+(:data:`AUTO_EXCESS`) of what a mean skeleton bone explains (:func:`bone_gain`); it gets one helper per
+share, seeded on it, at most :data:`AUTO_HELPERS` in all. Both sides of the test are squared errors
+summed over the same vertices and frames, so it is free of the capture's scale, size and length; the
+floor makes it blind to noise that lies everywhere, and the bone's gain to a residual that is large
+only next to a near-exact fit (the generated creatures).
+
 In the default kinematic chain a helper is a joint like the others: it only rotates, about a pivot its
 parent carries (fitted, started at the point that the helper and its parent move alike). So its offset
 to its parent is constant, a BVH holds it as rotations (no position channel below the root) and a glb
@@ -38,7 +46,8 @@ from scipy.spatial import cKDTree
 from ..geometry import linear_blend_skinning
 from .weights import averaging_operator
 
-__all__ = ["Helpers", "place_helpers", "residuals", "rigid_costs", "own_costs", "extend_hierarchy"]
+__all__ = ["Helpers", "place_helpers", "residuals", "rigid_costs", "own_costs", "extend_hierarchy", "bone_gain",
+           "excess", "auto_count"]
 
 HELPER_SHARE = 0.5
 """The largest fraction of a segment that one helper may take (the bone keeps the rest, its core)."""
@@ -57,6 +66,23 @@ MIN_HELPER_VERTICES = 8
 
 SEED_TRIES = 4
 """Most seeds tried per helper asked for."""
+
+AUTO_HELPERS = 4
+"""Most helpers that ``helper_bones="auto"`` adds (:func:`auto_count`)."""
+
+AUTO_EXCESS = 3e-3
+"""``helper_bones="auto"``: a segment is not rigid when its residual beyond the level of the capture's
+rigid parts (:func:`excess`) is at least this fraction of what a mean skeleton bone explains
+(:func:`bone_gain`), and it gets a helper for every such share (:func:`auto_count`). Measured on the ten
+cases of ``bench/rig.py`` (the largest segment's excess, in mean bones): the five generated creatures,
+skinned from their skeleton, <= 1.2e-4 (ring 9.9e-5, quadruped 4.3e-5); CesiumMan 2.0e-4; the Horse
+4.1e-4; the Cat 1.5e-3; crane 4.7e-3; samba's dress 8.0e-2. On a generated humanoid whose thighs swing
+and ripple as a skirt (30 degrees and 5% of the height, 6 frames; tests/test_rig_helpers.py) 4.5e-3 -
+6.9e-3 over three seeds (3 - 4 helpers, RMS x0.73 - 0.81); its belly flap, which the blend follows, 2.1e-4.
+Generated creatures under white vertex noise of 0.1% of the diagonal <= 2.8e-4; of 0.5% (samba's level)
+5e-4 - 5.7e-3 (one helper in one case of six, where the noisy fit of a segment is also furthest from the
+noise-free truth, which the helper brings it closer to). 3e-3 sits 2x above the Cat and 25x above the
+generated creatures."""
 
 
 @dataclass
@@ -106,7 +132,8 @@ def own_costs(rest: np.ndarray, tracks: np.ndarray, transforms: np.ndarray, bone
 
 
 def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual: np.ndarray,
-                  own: np.ndarray, segments: np.ndarray, n_bones: int, edges: np.ndarray, count: int) -> Helpers:
+                  own: np.ndarray, segments: np.ndarray, n_bones: int, edges: np.ndarray, count: int,
+                  seeds: np.ndarray | None = None) -> Helpers:
     """Up to ``count`` helper bones where the skinning residual is largest (see the module docstring).
 
     Parameters
@@ -116,6 +143,7 @@ def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, resi
     own : (n,) every vertex's cost under its largest weight's bone alone (:func:`own_costs`)
     segments : (n,) int, the bone of every vertex (0 .. n_bones - 1); edges : (E, 2) mesh edges
     count : int >= 0, most helpers
+    seeds : (n,) bool, optional, the vertices where a helper may be seeded (its vertices may reach past)
 
     Returns
     -------
@@ -140,6 +168,8 @@ def place_helpers(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, resi
         for _ in range(SEED_SMOOTHING):
             score = smooth @ score
         score[held] = -np.inf
+        if seeds is not None:
+            score[~seeds] = -np.inf
         seed = int(np.argmax(score))
         if not score[seed] > 0:
             break
@@ -208,3 +238,51 @@ def extend_hierarchy(hierarchy, helpers: Helpers):
                      np.concatenate([hierarchy.heads, none]), np.concatenate([hierarchy.tails, none]),
                      np.concatenate([hierarchy.order, K + np.arange(H)]), hierarchy.root,
                      list(hierarchy.loop_closures), np.concatenate([bodies, bodies.max() + 1 + np.arange(H)]))
+
+
+
+def bone_gain(rest: np.ndarray, frames: np.ndarray, tracks: np.ndarray, residual: float, n_bones: int) -> float:
+    """What a mean skeleton bone explains: the squared error (summed over vertices and frames) of the best
+    single rigid motion of the whole mesh, less the fitted rig's ``residual``, shared among the
+    ``n_bones - 1`` bones beyond the first (0 for fewer than two bones).
+
+    The scale of :data:`AUTO_EXCESS`'s test. A ratio of residuals alone cannot tell cloth from a close
+    fit: on a creature skinned from its skeleton the rig's residual is near zero but at a few joints, so
+    a segment's RMS is up to 15x the median segment's (the generated ring; the hand 8x), while samba's
+    dress, under capture noise of about 0.4% of the diagonal everywhere, is 1.8x. Against the motion
+    the skeleton's articulation explains they are far apart: the rig's whole residual is <= 2e-4 of a
+    mean bone on the generated creatures and 0.19 on samba."""
+    if n_bones < 2:
+        return 0.0
+    from .motion import rigid_fit
+
+    whole = float(np.sum(rigid_costs(rest, tracks, rigid_fit(rest, frames))))
+    return max(whole - float(residual), 0.0) / (n_bones - 1)
+
+
+def excess(residual: np.ndarray, segments: np.ndarray, n_bones: int) -> np.ndarray:
+    """(K,) every segment's squared residual beyond the level of the capture's rigid parts: its sum of
+    ``residual`` (n,) less its vertex count times the median vertex's segment mean (the median over the
+    vertices of their segment's mean residual), at least 0. The level is the capture's own floor (noise,
+    skin that slides, blending at the joints): a segment at it is explained by the skeleton as well as
+    the rest are. As long as cloth covers less than half of the surface the level is that of the rigid
+    parts; beyond, the level is the cloth's and the test adds fewer helpers, not more."""
+    sizes = np.bincount(segments, minlength=n_bones).astype(np.float64)
+    sums = np.bincount(segments, weights=residual, minlength=n_bones)
+    mean = sums / np.maximum(sizes, 1.0)
+    order = np.argsort(mean)
+    cumulative = np.cumsum(sizes[order])
+    level = mean[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])]
+    return np.maximum(sums - sizes * level, 0.0)
+
+
+def auto_count(excesses: np.ndarray, bone: float) -> tuple[int, np.ndarray]:
+    """``helper_bones="auto"``: the number of helpers and (K,) bool the segments that are not rigid, from
+    every segment's :func:`excess` and a mean bone's gain (:func:`bone_gain`): a segment whose excess
+    is at least :data:`AUTO_EXCESS` of a bone gets one helper per such share, at most
+    :data:`AUTO_HELPERS` in all (0 when ``bone`` is 0: nothing to compare with)."""
+    if not bone > 0:
+        return 0, np.zeros(len(excesses), dtype=bool)
+    share = np.asarray(excesses) / (AUTO_EXCESS * bone)
+    loose = share >= 1.0
+    return int(min(AUTO_HELPERS, np.sum(np.floor(share[loose])))), loose
