@@ -90,18 +90,33 @@ def mirror_planes(vertices: np.ndarray) -> list:
     diagonal = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
     _, _, axes = np.linalg.svd(vertices - centre, full_matrices=False)
     tree = cKDTree(vertices)
-    # a median within the tolerance has both its middle distances under twice the tolerance: the search
-    # need not look further (a reflected point with no vertex that near counts as infinitely far), and
-    # the scores it keeps are the same; a plane that does not map the shape onto itself costs less
-    bound = 2.0 * MIRROR_TOLERANCE * diagonal * (1.0 + 1e-9) + 1e-300
     found = []
     for normal in axes:  # three candidate planes
         reflected = vertices - 2.0 * ((vertices - centre) @ normal)[:, None] * normal
-        # nearest points: the same on any threads
-        score = float(np.median(tree.query(reflected, workers=-1, distance_upper_bound=bound)[0]))
+        score = _median_distance(tree, reflected, MIRROR_TOLERANCE * diagonal)
         if score <= MIRROR_TOLERANCE * diagonal:
             found.append((score, centre, normal * np.sign(normal[np.argmax(np.abs(normal))])))
     return [(centre, normal) for _, centre, normal in sorted(found, key=lambda f: f[0])]
+
+
+def _median_distance(tree, points: np.ndarray, tolerance: float) -> float:
+    """The median distance of ``points`` (n, 3) to their nearest point of ``tree`` where it is at most
+    ``tolerance``; some value over ``tolerance`` (possibly inf) where it is not. A search bounded at
+    ``tolerance`` finds the exact distances of the points that near (the nearest points: the same on any
+    threads); the median is theirs when over half of the points are found, and over ``tolerance`` when
+    under half are; only in between (half of them, exactly) does a search bounded at twice the tolerance
+    decide, which finds both middle distances of a median within it. Bounded at twice the tolerance
+    from the start, the search cost two to three times as much (a reflected point off the surface looks
+    at every vertex within the bound)."""
+    n = len(points)
+    bound = tolerance * (1.0 + 1e-9) + 1e-300
+    distances = tree.query(points, workers=-1, distance_upper_bound=bound)[0]
+    near = int(np.count_nonzero(distances <= bound))
+    if 2 * near < n:  # both middle distances over the tolerance
+        return np.inf
+    if near <= n // 2:  # the upper middle distance unknown: bounded further
+        distances = tree.query(points, workers=-1, distance_upper_bound=2.0 * tolerance * (1.0 + 1e-9) + 1e-300)[0]
+    return float(np.median(distances))
 
 
 def _limbs(parents: np.ndarray, heads_nodes: np.ndarray, tails_nodes: np.ndarray, order: np.ndarray,
