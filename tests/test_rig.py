@@ -232,6 +232,35 @@ def test_rig_kernels_can_be_cached_on_disk(rigged):
                   if any(o.library.has_dynamic_globals for o in value.overloads.values())]
     assert not uncachable
 
+
+def test_mirror_scores_match_a_search_bounded_at_twice_the_tolerance():
+    """:func:`kinskel.rig.bones._median_distance` gives the median of the distances a search bounded at twice
+    the tolerance finds wherever that median is within the tolerance, and a value over it elsewhere,
+    including where exactly half of the points lie within the tolerance."""
+    from scipy.spatial import cKDTree
+
+    from kinskel.rig.bones import _median_distance
+
+    rng = np.random.default_rng(0)
+    surface = rng.normal(size=(400, 3))
+    tree = cKDTree(surface)
+    cases = [surface + rng.normal(scale=s, size=surface.shape) for s in (0.0, 0.01, 0.05, 0.2, 1.0)]
+    # 200 points on the surface and 200 off it by 1.5 tolerances (under twice it): exactly half within
+    tolerance = 0.05
+    off = surface[200:] + np.array([0.0, 0.0, 1.0]) * 1.5 * tolerance
+    far = np.linalg.norm(surface[:, None] - off[None], axis=-1).min(axis=0) > tolerance * 1.01
+    cases.append(np.concatenate([surface[:200], off[far]]))
+    cases.append(np.concatenate([surface[:int(far.sum())], off[far]]))
+    for points in cases:
+        bound = 2.0 * tolerance * (1.0 + 1e-9) + 1e-300
+        reference = float(np.median(tree.query(points, distance_upper_bound=bound)[0]))
+        score = _median_distance(tree, points, tolerance)
+        if reference <= tolerance:
+            assert score == reference
+        else:
+            assert score > tolerance
+
+
 def test_rig_shapes_and_rest(rigged):
     creature, _, rig = rigged
     T, J = creature.n_frames, rig.n_joints
