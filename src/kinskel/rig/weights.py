@@ -748,11 +748,11 @@ def _rechosen_rows(rest, tracks, rows, S, C, candidates, kept_indices, kept_prio
             add_moments(Q, A, p, tracks[i], indices[i], weights[i])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def over_relaxed_rows(indices, weights, old_weights, over):  # pragma: no cover - compiled
     """:func:`_over_relax` of every row of ``weights`` (n, k), in place, against ``old_weights`` on the same
-    ``indices``."""
-    for i in range(len(indices)):
+    ``indices`` (rows in parallel: each its own)."""
+    for i in numba.prange(len(indices)):
         _over_relax(indices[i], weights[i], indices[i], old_weights[i], over)
 
 
