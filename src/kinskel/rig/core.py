@@ -150,6 +150,24 @@ test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.34
 0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
 rounds) stopped early: 0.427 with 4 helpers."""
 
+HELPER_SAMPLED_ROUNDS = 60
+"""The fit with helper bones on a capture long enough for its frame sample (:data:`HELPER_SAMPLE_FRAMES`):
+its first 60 rounds fit the sample only (every other one refitting the weights without a re-choice, as
+the skeleton rig's sampled rounds do), then :data:`HELPER_FULL_ROUNDS` fit all frames (no convergence
+test). Against :data:`HELPER_ROUNDS` on all frames (RMS % of the diagonal, the helper fit's CPU; branch
+helperfit13, docs/history.md): samba with 4 / 8 / 16 helpers 0.3826 / 0.3516 / 0.3148 -> 0.3795 / 0.3480
+/ 0.3132 in about half the time or less; 45 sampled rounds and 15 on all frames 0.3815 (4 helpers)."""
+
+HELPER_FULL_ROUNDS = 10
+"""Rounds on all frames after :data:`HELPER_SAMPLED_ROUNDS`."""
+
+HELPER_SAMPLE_FRAMES = 40
+"""Least frames of the sample of the fit with helper bones (every ``T // 40``-th frame; none below 80
+frames, which then runs :data:`HELPER_ROUNDS` on all frames). Samba's every 4th frame (44) fits as well
+as all; its every 5th (35) made it 0.3817 -> 0.3977% RMS (40 sampled rounds, 20 on all frames), every 7th
+(25, the skeleton rig's :data:`SAMPLE_FRAMES`) 0.4032 (30 + 30); the Horse's every other of 49 frames
+(8 helpers) 0.0639 -> 0.0654 (30 + 30)."""
+
 PIVOT_MODES = ("determined", "fitted", "centres")
 """``pivots`` of :func:`build_rig`, the chain's rest pivots:
 
@@ -524,7 +542,9 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     options = {key: fit[key] for key in ("sweeps", "ridge", "anchor", "tolerance")}
     if options["sweeps"] is None:
         options["sweeps"] = CHAIN_SWEEPS
-    rounds = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"]
+    rounds, sampled = HELPER_ROUNDS if fit["iterations"] is None else fit["iterations"], 0
+    if fit["iterations"] is None and _frame_sample(len(frames), HELPER_SAMPLE_FRAMES) is not None:
+        rounds, sampled = HELPER_SAMPLED_ROUNDS + HELPER_FULL_ROUNDS, HELPER_SAMPLED_ROUNDS
     home = None
     if fit.get("pivots_mode") == "centres":  # held pivots stay where they are
         home = (np.array(pivots), np.inf)
@@ -532,7 +552,8 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
         home = (np.array(pivots), 0.0, determined_basis(start, hierarchy.parents))
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
                       iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
-                      min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, **options)
+                      min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, sampled_rounds=sampled,
+                      sample_frames=HELPER_SAMPLE_FRAMES, **options)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -718,7 +739,7 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0,
-               home=None, alternate: bool = False):
+               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
@@ -726,7 +747,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none);
     ``sampled_rounds``: the first rounds that fit only a sample of the frames (:func:`_frame_sample`; only
     when the weights are re-chosen among ``candidates`` and the fit has more rounds, and its test comes
-    later, than these; 0: none);
+    later, than these; 0: none), at least ``sample_frames`` of them;
     ``alternate``: every other round refits the weights on their influences instead of re-choosing them
     (:data:`ALTERNATE_RECHOICE`; the sampled rounds do so in any case), and the convergence test compares a
     round with the one two rounds back.
@@ -739,7 +760,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     full = (frames, tracks, anchored, sums)
     sample = None
     if refine and candidates is not None and 0 < sampled_rounds < min(iterations, min_rounds):
-        sample = _frame_sample(T)
+        sample = _frame_sample(T, sample_frames)
     if sample is not None:
         first, transforms = transforms, transforms[sample]
         frames, tracks, anchored, sums = _sampled(full, sample)
@@ -847,10 +868,10 @@ def _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridg
     return new, skinning_moments(rest, tracks, indices, new, transforms.shape[1])  # of the relaxed weights
 
 
-def _frame_sample(T: int) -> np.ndarray | None:
-    """(S,) every ``T // SAMPLE_FRAMES``-th of ``T`` frames, from the first (at least :data:`SAMPLE_FRAMES`
-    of them), or None when that would not leave out every other frame."""
-    stride = T // SAMPLE_FRAMES
+def _frame_sample(T: int, least: int = SAMPLE_FRAMES) -> np.ndarray | None:
+    """(S,) every ``T // least``-th of ``T`` frames, from the first (at least ``least`` of them, by default
+    :data:`SAMPLE_FRAMES`), or None when that would not leave out every other frame."""
+    stride = T // least
     return np.arange(0, T, stride) if stride >= 2 else None
 
 
