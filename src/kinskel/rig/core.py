@@ -143,22 +143,24 @@ INFLUENCE_REACH = 4
 the bones that carry a vertex (:func:`kinskel.rig.weights.rechosen_weights`)."""
 
 HELPER_ROUNDS = 60
-"""Rounds of the chain fit with helper bones (started from the skeleton rig's fit), all of them: no
+"""Rounds of the chain fit with helper bones (started from the skeleton rig's fit) on a capture too short
+for its frame sample (:data:`HELPER_SAMPLED_ROUNDS`), all of them: no
 convergence test, as a round's gain wanders and the fit with helpers still descends when the test stops
 it. On samba (28 bones + 4 / 8 / 16 helpers, % of the diagonal; Dem Bones 0.423 / 0.389 / 0.341): the
 test after 22-30 rounds 0.431 / 0.398 / 0.349, 40-50 rounds 0.424 / 0.390 / 0.340, 60 rounds 0.415 /
 0.383, 80 rounds 0.411 / 0.379 (at a third more time). The test with a tolerance of 0.2% (up to 80
 rounds) stopped early: 0.427 with 4 helpers."""
 
-HELPER_SAMPLED_ROUNDS = 60
+HELPER_SAMPLED_ROUNDS = 80
 """The fit with helper bones on a capture long enough for its frame sample (:data:`HELPER_SAMPLE_FRAMES`):
-its first 60 rounds fit the sample only (every other one refitting the weights without a re-choice, as
+its first 80 rounds fit the sample only (every other one refitting the weights without a re-choice, as
 the skeleton rig's sampled rounds do), then :data:`HELPER_FULL_ROUNDS` fit all frames (no convergence
-test). Against :data:`HELPER_ROUNDS` on all frames (RMS % of the diagonal, the helper fit's CPU; branch
-helperfit13, docs/history.md): samba with 4 / 8 / 16 helpers 0.3826 / 0.3516 / 0.3148 -> 0.3795 / 0.3480
-/ 0.3132 in about half the time or less; 45 sampled rounds and 15 on all frames 0.3815 (4 helpers)."""
+test). Against :data:`HELPER_ROUNDS` on all frames (RMS % of the diagonal; branch helperfit13,
+docs/history.md): samba with 4 / 16 helpers 0.3826 / 0.3148 -> 0.3781 / 0.3103, crane (1) 0.4207 ->
+0.4198, in about half the rig's time. Samba with 4 helpers, sampled + full rounds: 40 + 5 0.3914, 45 +
+15 0.3815, 50 + 10 0.3833, 60 + 5 0.3810, 60 + 10 0.3795, 80 + 5 0.3781 (as dear as 60 + 10)."""
 
-HELPER_FULL_ROUNDS = 10
+HELPER_FULL_ROUNDS = 5
 """Rounds on all frames after :data:`HELPER_SAMPLED_ROUNDS`."""
 
 HELPER_SAMPLE_FRAMES = 40
@@ -367,7 +369,9 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
         fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
         then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs
-        :data:`HELPER_ROUNDS` rounds, all of them. 0: the segments' own rigid fits and one weight fit.
+        :data:`HELPER_ROUNDS` rounds, all of them (on a capture of 80 frames or more
+        :data:`HELPER_SAMPLED_ROUNDS` on a frame sample, then :data:`HELPER_FULL_ROUNDS` on all frames).
+        0: the segments' own rigid fits and one weight fit.
     sweeps : int, optional
         Passes over the bones per bone-motion update for free bones (default 1); for the chain, most
         rotation steps per frame and update after the joint step (default 3; a frame stops earlier when
