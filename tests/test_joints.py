@@ -223,6 +223,54 @@ def test_a_hinges_axis_crosses_its_limb_at_the_chords_middle():
     assert chords.middle(np.array([3.0, 0.0, -1.5]), across, longest=2.5) is None
 
 
+def test_a_hinge_at_a_limb_root_sits_where_its_axis_meets_the_limbs_own_chords():
+    from meshes import implicit_mesh
+
+    from kinskel.joints import Chords, _chord_bone, chord_anchor
+    # a body (a ball of radius 2 about (-1.4, 0, 0)) and a limb of radius 0.5 along x whose bone starts
+    # at the origin, 0.6 limb radii inside the body's surface (as kinskel.synth_random's limb roots)
+    def field(p):
+        body = np.linalg.norm(p - [-1.4, 0.0, 0.0], axis=1) - 2.0
+        x = np.clip(p[:, 0], 0.0, 4.0)
+        limb = np.linalg.norm(p - np.stack([x, 0 * x, 0 * x], 1), axis=1) - 0.5
+        return np.minimum(body, limb)
+    points, faces = implicit_mesh(field, (-3.6, -2.2, -2.2), (4.7, 2.2, 2.2), 0.06)
+    chords = Chords(points, faces)
+    limb = points[:, 0] > 0.9                    # the limb beyond the node's contour where it leaves the body
+    body = ~limb
+    barycenter = np.array([0.9, 0.0, 0.0])
+    hinge = np.array([0.4, 1.0, 0.0]) / np.linalg.norm([0.4, 1.0, 0.0])  # 68 degrees from the bone
+    c = 1.2 * hinge                              # the motion leaves the pivot free along the axis
+    anchor = chord_anchor(chords, c, hinge, [limb, body], points, barycenter, rho=1.0)
+    assert np.linalg.norm(anchor) < 0.03         # on the bone's line at the joint (the mesh's facets)
+    # the chord along the axis through the joint runs through the body, and its middle is off the bone
+    middle = chords.middle(0.2 * hinge, hinge, longest=10.0)
+    assert np.linalg.norm(middle) > 0.4
+    # a joint in a waist between two wider tubes is left to the chord across the waist: the tubes
+    # beside it are not its limb (a spine's joint between two blobs)
+    def waist(p):
+        x = np.clip(p[:, 0], -2.0, 2.0)
+        neck = np.linalg.norm(p - np.stack([x, 0 * x, 0 * x], 1), axis=1) - 0.3
+        x = np.where(p[:, 0] < 0, np.clip(p[:, 0], -3.5, -0.9), np.clip(p[:, 0], 0.9, 3.5))
+        parts = np.linalg.norm(p - np.stack([x, 0 * x, 0 * x], 1), axis=1) - 0.7
+        return np.minimum(neck, parts)
+    points, faces = implicit_mesh(waist, (-4.4, -0.9, -0.9), (4.4, 0.9, 0.9), 0.04)
+    chords = Chords(points, faces)
+    sides = [points[:, 0] < -0.3, points[:, 0] > 0.3]
+    hinge, c = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.1])
+    for side in sides:  # each side is a tube of its own
+        toward = points[side].mean(axis=0) - c
+        assert _chord_bone(chords, c, hinge, toward - (toward @ hinge) * hinge, 1.0) is not None
+    assert chord_anchor(chords, c, hinge, sides, points, np.zeros(3), rho=1.0) is None
+    # a joint inside a limb, whose own chord along the axis is a cross-section of the tubes beside it,
+    # is left to that chord's middle (no line carried back from farther out)
+    points, faces = _closed_tube(length=8.0, radius=0.5, rings=161)
+    sides = [points[:, 0] < 3.5, points[:, 0] > 4.5]
+    c = np.array([4.0, 0.1, 0.2])
+    assert chord_anchor(Chords(points, faces), c, hinge, sides, points, np.array([4.0, 0.0, 0.0]),
+                        rho=0.5) is None
+
+
 def test_a_point_is_inside_a_limb_when_its_line_leaves_the_surface_first():
     from kinskel.joints import Chords
     points, faces = _closed_tube()

@@ -30,7 +30,7 @@ from ._fits import batches, kabsch_rotations
 from .geometry import _cross, components, kabsch_sums, point_major, row_norms, sorted_unique
 
 __all__ = ["joint_centre", "refine_joints", "rotation_range", "rotation_noise", "free_direction",
-           "limb_anchor", "LimbAnchors", "Chords", "zone_vertices"]
+           "limb_anchor", "chord_anchor", "LimbAnchors", "Chords", "zone_vertices"]
 
 
 _FRAMES_PER_BLOCK = 256
@@ -556,10 +556,144 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     return np.mean(np.asarray(feet)[tubes], axis=0)
 
 
+_BONE_CHORDS = (1.5, 2.0, 2.5)
+"""Where :func:`chord_anchor` crosses a limb: lines along the hinge's axis this many limb radii out from
+the joint along the bone. A limb's root lies 0.25-0.8 radii inside the body and its surface leaves the
+body's blend within about a radius more, so from 1.5 radii the lines cross the limb's own tube; its
+first bone is at least 2.5 radii long past the body (kinskel.synth_random's limbs, as real rigs)."""
+
+
+def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray,
+                 barycenter: np.ndarray, rho: float, weights: np.ndarray | None = None, min_points: int = 12,
+                 reach: float = _BONE_REACH):
+    """Where on a hinge's axis the joint lies, from the chords of the limbs beside it: None where no
+    side is a tube that lines along the axis cross.
+
+    A bone runs along the middle of its limb and its joint is on it. The motion fixes the pivot in the
+    plane of the bend only: ``c + s axis`` holds the joint for one ``s``. A line parallel to the axis
+    through ``c + u d`` (``d`` the side's bone direction, across the axis) crosses the limb's tube, and
+    the middle of its chord is where it passes nearest the bone (a round tube is symmetric about its
+    axis): a point of the bone's line where it crosses the bone, the point nearest it where it misses
+    a little. Two such middles :data:`_BONE_CHORDS` limb radii out from the joint are two points of the
+    bone's line, and the joint is where the axis meets that line (:func:`_foot`). The limb's own shape,
+    past the blend where it leaves the body, places a limb's root, whose contour takes in the body and
+    whose barycenter and chord along the axis lie off the bone (:func:`_chord_bone`).
+
+    A side counts when it is no wider than :data:`_WIDER` times the contour (a body beside a limb's
+    root, a blob beside a waist, is wider than the contour across the limb); the joint is the mean
+    over the sides that count of the narrowest's foot and those within :data:`_TUBES` of its radius
+    (a joint inside a limb has two; a limb's root one).
+
+    Parameters
+    ----------
+    chords : Chords of the surface; c : (3,) the joint centre the motion determined; axis : (3,) unit,
+    its free direction; sides : list of (n,) bool, the vertices of each side; rest : (n, 3);
+    barycenter : (3,) and rho : the node's contour barycenter and radius; weights : (n,) float,
+    optional, what each vertex stands for; min_points : a side with fewer vertices in reach gives none
+    """
+    feet, radii = [], []
+    for members in sides:
+        index = np.flatnonzero(members)
+        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
+        if len(index) < min_points:
+            continue
+        w = np.ones(len(index)) if weights is None else weights[index]
+        toward = (w @ rest[index]) / w.sum() - c
+        bone = _chord_bone(chords, c, axis, toward - (toward @ axis) * axis, rho)
+        if bone is not None and bone[1] <= _WIDER * rho:
+            feet.append(bone[0])
+            radii.append(bone[1])
+    if not feet:
+        return None
+    radii = np.asarray(radii)
+    # the joint's own chord along the axis: where it is a cross-section of the narrowest tube beside
+    # it (within the tubes' spread) the joint is inside that limb and the chord's middle places it
+    # directly (LimbAnchors._along_axis), without carrying the tube's line back to it; where it is
+    # narrower, the joint sits in a waist between wider parts (a spine's joint between two blobs),
+    # which are not its limb. Only a chord through a body (a limb's root) or none leaves it to the tubes
+    span = chords.span(c, axis, 4.0 * rho)
+    if span is not None and 0.5 * (span[0] - span[1]) <= (1.0 + _TUBE) * radii.min():
+        return None
+    return np.mean(np.asarray(feet)[radii <= _TUBES * radii.min()], axis=0)
+
+
+_WIDER = 1.1
+"""A side's tube places a hinge (:func:`chord_anchor`) when its radius is at most this many contour
+radii: a contour across a limb has the limb's radius (within the chords' spread), and a side much
+wider than the contour is a body or a blob, not the limb the joint is in."""
+
+_LATERAL = (-0.5, 0.0, 0.5)
+"""The lines of :func:`_chord_bone` at each of :data:`_BONE_CHORDS`: this many limb radii to the side of
+the bone's line, across the axis and the bone."""
+
+_SCAN = 12
+"""Probes of :func:`_chord_bone`'s first radius: lines along the axis every quarter contour radius out
+along the side, up to 3 radii."""
+
+
+def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
+    """``(foot (3,), radius)``: where the axis meets the bone of the tube that lies from ``c`` along
+    ``toward`` (across ``axis``), from chords along the axis (:func:`chord_anchor`), and the tube's
+    radius; None where the chords there do not cross one straight tube.
+
+    The radius starts as the least half-chord among the probes every quarter of ``rho`` out (up to
+    3 ``rho``) whose next probe agrees within :data:`_TUBE` (a run of the limb's tube: the body beside a
+    limb's root gives longer chords, a tip's cap a run too short); the chords at :data:`_BONE_CHORDS`
+    radii then give the radius again, and the bone's direction, until the radius settles."""
+    length = float(np.linalg.norm(toward))
+    if not length > 0:
+        return None
+    d = toward / length
+    halves = np.full(_SCAN, np.nan)
+    for k in range(_SCAN):  # a loop over a few probes
+        span = chords.span(c + 0.25 * (k + 1) * rho * d, axis, 4.0 * rho)
+        if span is not None:
+            halves[k] = 0.5 * (span[0] - span[1])
+    with np.errstate(invalid="ignore"):
+        run = np.abs(halves[:-1] / halves[1:] - 1.0) <= _TUBE
+    if not run.any():
+        return None
+    r = float(halves[:-1][run].min())
+    for _ in range(3):  # the radius and the bone's direction from the chords themselves
+        lateral = np.cross(axis, d)
+        middles, spans = [], []
+        for k in _BONE_CHORDS:
+            # three lines across the tube at each place, the middle one through the bone's line and two
+            # half a radius to either side of it: their chords' middles lie at the bone's place along
+            # the axis, and their mean weighs the surface's noise down
+            place = []
+            for e in _LATERAL:
+                point = c + k * r * d + e * r * lateral
+                span = chords.span(point, axis, 4.0 * r)
+                if span is None:
+                    return None
+                place.append(point + 0.5 * (span[0] + span[1]) * axis)
+                if e == 0.0:
+                    spans.append(0.5 * (span[0] - span[1]))
+            middles.append(np.mean(place, axis=0))
+        if max(spans) > (1.0 + _TUBE) * min(spans):
+            return None
+        radius = float(np.mean(spans))
+        middles = np.asarray(middles)
+        centre = middles.mean(axis=0)
+        _, _, principal = np.linalg.svd(middles - centre)
+        step = principal[0] if principal[0] @ d > 0 else -principal[0]
+        across = step - (step @ axis) * axis  # the bone's direction across the axis
+        settled = abs(radius / r - 1.0) <= _TUBE
+        r = radius
+        if settled:
+            foot = _foot(c, axis, centre, step)
+            return None if foot is None else (foot, radius)
+        if float(np.linalg.norm(across)) > 0:
+            d = across / float(np.linalg.norm(across))
+    return None
+
+
 class LimbAnchors:
-    """Joint centres at the motion nodes of one skeleton, a hinge's free coordinate taken from the
-    middle of its axis's chord across the limb, else from the bones of the node's sides
-    (:func:`limb_anchor`), else from the contour's barycenter (:func:`joint_centre`).
+    """Joint centres at the motion nodes of one skeleton, a hinge's free coordinate taken (on a final
+    skeleton) from the chords of the limbs beside it (:func:`chord_anchor`), else from the middle of
+    its axis's chord across the limb, else from the bones of the node's sides (:func:`limb_anchor`),
+    else from the contour's barycenter (:func:`joint_centre`).
 
     Parameters
     ----------
@@ -651,8 +785,15 @@ class LimbAnchors:
 
     def _along_axis(self, node, c, positions, axis, sides, rho, fit, bones: bool):
         """``(c, positions)`` of :meth:`centre` with a hinge's free coordinate along ``axis`` taken
-        from the bones (``bones``) or the rings of f, then the chord's middle; ``fit`` (anchor ->
-        :func:`joint_centre`'s answer) fits the centre nearest an anchor."""
+        (``bones``) from the limbs' chords (:func:`chord_anchor`) or else the bones, or (while the
+        tests run) the rings of f, then the chord's middle; ``fit`` (anchor -> :func:`joint_centre`'s
+        answer) fits the centre nearest an anchor."""
+        if bones and self.chords is not None:
+            anchor = chord_anchor(self.chords, c, axis, sides, self.rest, node.positions[0], rho, self.weights,
+                                  self.min_points)
+            if anchor is not None:
+                c, positions, _ = fit(anchor)
+                return self._inside(node, c, positions)
         if bones:
             anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
         else:
@@ -872,6 +1013,26 @@ class Chords:
         if front - back > longest:
             return None
         return point + 0.5 * (front + back) * direction
+
+    def span(self, point: np.ndarray, direction: np.ndarray, reach: float):
+        """``(front, back)``, ``front > back``: where the line ``point + s direction`` (unit) enters
+        the surface (``s = back``) and leaves it next (``s = front``), for the stretch inside that holds
+        ``point`` or else lies nearest it, within ``reach`` either side; None where the line crosses
+        nothing there, or the crossings about that stretch do not alternate (a fold, an open end)."""
+        t, faces = self._crossings(point, direction, reach)
+        if len(t) < 2:
+            return None
+        order = np.argsort(t)
+        t, faces = t[order], faces[order]
+        a, b, c = (self.rest[faces[:, j]] for j in range(3))
+        leaves = (_cross(b - a, c - a) @ direction) * self.orientation > 0
+        # the stretches inside: an entry followed by an exit
+        inside = np.flatnonzero(~leaves[:-1] & leaves[1:])
+        if not len(inside):
+            return None
+        gap = np.maximum(np.maximum(t[inside], -t[inside + 1]), 0.0)  # 0 for the stretch that holds it
+        k = inside[np.argmin(gap)]
+        return float(t[k + 1]), float(t[k])
 
 
 _LARGE_FACES = 0.01
