@@ -606,15 +606,17 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
     if not feet:
         return None
     radii = np.asarray(radii)
-    # the joint's own chord along the axis: where it is a cross-section of the narrowest tube beside
-    # it (within the tubes' spread) the joint is inside that limb and the chord's middle places it
-    # directly (LimbAnchors._along_axis), without carrying the tube's line back to it; where it is
-    # narrower, the joint sits in a waist between wider parts (a spine's joint between two blobs),
-    # which are not its limb. Only a chord through a body (a limb's root) or none leaves it to the tubes
+    tubes = radii <= _TUBES * radii.min()
+    # the joint's own chord along the axis: where it is a cross-section of a tube beside it (within
+    # the tubes' spread; a limb tapers, so of the widest that counts) the joint is inside that limb and
+    # the chord's middle places it directly (LimbAnchors._along_axis), without carrying the tube's line
+    # back to it; where it is narrower, the joint sits in a waist between wider parts (a spine's joint
+    # between two blobs), which are not its limb. Only a chord through a body (a limb's root), or none,
+    # leaves the joint to the tubes
     span = chords.span(c, axis, 4.0 * rho)
-    if span is not None and 0.5 * (span[0] - span[1]) <= (1.0 + _TUBE) * radii.min():
+    if span is not None and 0.5 * (span[0] - span[1]) <= (1.0 + _TUBE) * radii[tubes].max():
         return None
-    return np.mean(np.asarray(feet)[radii <= _TUBES * radii.min()], axis=0)
+    return np.mean(np.asarray(feet)[tubes], axis=0)
 
 
 _WIDER = 1.1
