@@ -180,9 +180,15 @@ def test_a_hinge_at_a_limb_root_follows_the_bone(monkeypatch):
     # random creature 16 (tuning seed): limb1_0 is a hinge whose joint lies inside the body, its node's
     # contour a limb's radius or more out along the limb; the foot of the perpendicular from the
     # contour's barycenter put the joint 4.1% of the height from it, the bones of the node's sides
-    # (joints.limb_anchor) put it where the axis meets the limb's bone
+    # (joints.limb_anchor) put it where the axis meets the limb's bone, and so do the chords across the
+    # limb's tube beside it (joints.chord_anchor, which comes first), each without the other
     from kinskel import joints
     animation = synth.generate_random(16)
+    assert _root_error(animation, "limb1_0") < 2.0
+    monkeypatch.setattr(joints, "limb_anchor", lambda *args, **kwargs: None)
+    assert _root_error(animation, "limb1_0") < 2.0
+    monkeypatch.undo()
+    monkeypatch.setattr(joints, "chord_anchor", lambda *args, **kwargs: None)
     assert _root_error(animation, "limb1_0") < 2.0
     monkeypatch.setattr(joints, "limb_anchor", lambda *args, **kwargs: None)
     assert _root_error(animation, "limb1_0") > 3.0
