@@ -263,14 +263,14 @@ def test_a_hinge_at_a_limb_root_sits_where_its_axis_meets_the_limbs_own_chords()
         assert _chord_bone(chords, c, hinge, toward - (toward @ hinge) * hinge, 1.0) is not None
     assert chord_anchor(chords, c, hinge, sides, points, np.zeros(3), rho=1.0) is None
     # a joint inside a limb, whose own chord along the axis is a cross-section of the tubes beside it,
-    # is where the tubes' lines meet the axis (on the bone)
+    # is left to that chord's middle (no line carried back from farther out)
     points, faces = _closed_tube(length=8.0, radius=0.5, rings=161)
     sides = [points[:, 0] < 3.5, points[:, 0] > 4.5]
     c = np.array([4.0, 0.1, 0.2])
-    anchor = chord_anchor(Chords(points, faces), c, hinge, sides, points, np.array([4.0, 0.0, 0.0]), rho=0.5)
-    np.testing.assert_allclose(anchor, [4.0, 0.1, 0.0], atol=1e-6)
-    # a joint in the bulge of a blend (a ball of 1.3 limb radii about it) is left to its own chord's
-    # middle: the tubes' lines near it bend into the blend
+    assert chord_anchor(Chords(points, faces), c, hinge, sides, points, np.array([4.0, 0.0, 0.0]),
+                        rho=0.5) is None
+    # and so is a joint in the bulge of a blend inside a limb (a ball of 1.3 limb radii about it): the
+    # tubes' lines near it bend into the blend
     def bulge(p):
         x = np.clip(p[:, 0], 0.0, 8.0)
         limb = np.linalg.norm(p - np.stack([x, 0 * x, 0 * x], 1), axis=1) - 0.5

@@ -636,35 +636,25 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
         return None
     radii = np.asarray(radii)
     tubes = radii <= _TUBES * radii.min()
-    # the joint's own chord along the axis. A cross-section of the tubes beside it (between _WAIST of
-    # the narrowest and _SECTION of the widest that count) is a joint inside a limb whose tubes run
-    # straight to it: their lines place it, where the chord's middle is off by the rounding of the
-    # limb's centreline at a bent joint. A longer chord, up to _BULGE of the widest with two tubes
-    # (inside a limb) or 1 + _TUBE with one, is the blend's bulge at a joint: its middle places the
-    # joint (LimbAnchors._along_axis), the tubes' lines near it bend into the blend. A narrower one is
-    # a waist between wider parts (a spine's joint between two blobs), which are not its limb: the
-    # middle too. Only a chord through a body (a limb's root), or none, leaves the joint to the tubes
+    # the joint's own chord along the axis: where it is a cross-section of a tube beside it (within
+    # the tubes' spread; a limb tapers, so of the widest that counts) the joint is inside that limb and
+    # the chord's middle places it directly (LimbAnchors._along_axis), without carrying the tube's line
+    # back to it; so too where it is the bulge of a blend inside a limb (two tubes counted, up to
+    # _BULGE of the widest: the tubes' lines near it bend into the blend); where it is narrower, the
+    # joint sits in a waist between wider parts (a spine's joint between two blobs), which are not its
+    # limb. Only a chord through a body (a limb's root), or none, leaves the joint to the tubes
     span = chords.span(c, axis, 4.0 * rho)
-    if span is not None:
-        half, widest = 0.5 * (span[0] - span[1]), radii[tubes].max()
-        section = _WAIST * radii[tubes].min() <= half <= _SECTION * widest
-        if not section and half <= (_BULGE if tubes.sum() > 1 else 1.0 + _TUBE) * widest:
-            return None
+    if span is not None and 0.5 * (span[0] - span[1]) <= (_BULGE if tubes.sum() > 1 else 1.0 + _TUBE) * \
+            radii[tubes].max():
+        return None
     return np.mean(np.asarray(feet)[tubes], axis=0)
 
 
-_SECTION = 1.1
-"""The joint's own half-chord along a hinge's axis is a cross-section of the tubes beside it
-(:func:`chord_anchor`) up to this many times the widest's radius (tuning seeds 0:40 and 100:140: the
-tubes builder's joints inside limbs 0.85-1.1, the implicit builder's blends 1.1-1.4)."""
-
-_WAIST = 0.9
-"""... and from this many times the narrowest's: a shorter chord is a waist between wider parts."""
-
 _BULGE = 1.4
-"""A joint inside a limb (two tubes counted, :func:`chord_anchor`) is in the blend's bulge up to this
-many times the widest tube's radius (the implicit builder's 1.1-1.4); a limb's root, whose chord
-crosses the body, is at 1.3-5."""
+"""A joint inside a limb (two tubes counted, :func:`chord_anchor`) is in the bulge of the limb's blend
+while its own half-chord along the axis is at most this many times the widest tube's radius (tuning
+seeds 0:40 and 100:140: the implicit builder's joints 1.1-1.4, where the chord's middle is better than
+the tubes; a limb's root, one tube and a chord across the body, 1.3-5)."""
 
 
 _WIDER = 1.1
