@@ -676,8 +676,8 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
         return None
     d = toward / length
     halves = np.full(_SCAN, np.nan)
-    for k in range(_SCAN):  # a loop over a few probes
-        span = chords.span(c + 0.25 * (k + 1) * rho * d, axis, 4.0 * rho)
+    probes = c + np.array([0.25 * (k + 1) * rho for k in range(_SCAN)])[:, None] * d
+    for k, span in enumerate(chords.spans(probes, axis, 4.0 * rho)):  # all the probes in one query
         if span is not None:
             halves[k] = 0.5 * (span[0] - span[1])
     with np.errstate(invalid="ignore"):
@@ -688,14 +688,15 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     for _ in range(3):  # the radius and the bone's direction from the chords themselves
         lateral = np.cross(axis, d)
         middles, spans = [], []
+        # three lines across the tube at each place, the middle one through the bone's line and two
+        # half a radius to either side of it: their chords' middles lie at the bone's place along the
+        # axis, and their mean weighs the surface's noise down (the nine lines in one query)
+        points = [c + k * r * d + e * r * lateral for k in _BONE_CHORDS for e in _LATERAL]
+        found = iter(zip(points, chords.spans(np.array(points), axis, 4.0 * r)))
         for k in _BONE_CHORDS:
-            # three lines across the tube at each place, the middle one through the bone's line and two
-            # half a radius to either side of it: their chords' middles lie at the bone's place along
-            # the axis, and their mean weighs the surface's noise down
             place = []
             for e in _LATERAL:
-                point = c + k * r * d + e * r * lateral
-                span = chords.span(point, axis, 4.0 * r)
+                point, span = next(found)
                 if span is None:
                     return None
                 place.append(point + 0.5 * (span[0] + span[1]) * axis)
@@ -1108,7 +1109,65 @@ class Chords:
         the surface (``s = back``) and leaves it next (``s = front``), for the stretch inside that holds
         ``point`` or else lies nearest it, within ``reach`` either side; None where the line crosses
         nothing there, or the crossings about that stretch do not alternate (a fold, an open end)."""
-        t, faces = self._crossings(point, direction, reach)
+        return self._stretch(*self._crossings(point, direction, reach), direction)
+
+    def spans(self, points: np.ndarray, direction: np.ndarray, reach: float) -> list:
+        """:meth:`span` of the lines ``points[k] + s direction`` (``points`` (L, 3), one unit
+        ``direction`` and ``reach`` for all), in one pass: the faces near every line gathered at once
+        and the line-triangle tests of all of them together; the same answers as :meth:`span` line by
+        line, to the bit (each line's candidate faces in the same order, every product per face; only
+        the products with ``direction``, whose sums BLAS may order by a row's place in the array, and
+        the sorts stay per line, on arrays laid out as :meth:`span` lays them out)."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        lines, m = len(points), len(self.faces)
+        count = int(min(np.ceil(2.0 * reach / self._cell), 4096)) + 1
+        along = np.linspace(-reach, reach, count)
+        probes = points[:, None, :] + (along[:, None] * direction)[None]  # (L, count, 3)
+        # the faces near every line (:meth:`_near_faces`), each line's cubes told apart by a key per line
+        cube = np.floor((probes.reshape(-1, 3) - self._low) / self._cell).astype(np.int64)
+        around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
+        line = np.repeat(np.arange(lines), count * len(_NEIGHBOURS))
+        inside = ((around >= 0) & (around < self._shape)).all(axis=1)
+        cubes = int(np.prod(self._shape))
+        keyed = sorted_unique(line[inside] * cubes + self._key(around[inside]))
+        owner, keys = np.divmod(keyed, cubes)
+        if self._cube_start is not None:
+            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
+        else:
+            begin = np.searchsorted(self._cube_keys, keys)
+            end = np.searchsorted(self._cube_keys, keys, side="right")
+        near = np.concatenate([self._cube_face[_runs(begin, end)], np.tile(self._large, lines)])
+        owner = np.concatenate([np.repeat(owner, end - begin), np.repeat(np.arange(lines), len(self._large))])
+        # the bounding balls' test of :meth:`_crossings`, face by face
+        centroid = self._balls[0]
+        w = [x[near] - y[owner] for x, y in zip(centroid, points.T)]
+        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
+        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        off_line = square - along_line * along_line / float(direction @ direction)
+        kept = off_line <= self._reach2[near] + 1e-9 * square
+        pair = np.sort(owner[kept] * max(m, 1) + near[kept])  # by line, then face: each line's sorted faces
+        owner, near = np.divmod(pair, max(m, 1))
+        a, e1, e2 = (x[near] for x in self._triangles)
+        p = _cross(direction, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = np.abs(det) > 1e-300
+        inv = 1.0 / np.where(ok, det, 1.0)
+        s = points[owner] - a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = _cross(s, e1)
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        bounds = np.searchsorted(owner, np.arange(lines + 1))
+        answers = []
+        for k in range(lines):  # a loop over the few lines: the products with direction, the sorts
+            lo, hi = bounds[k], bounds[k + 1]
+            v = (q[lo:hi].copy() @ direction) * inv[lo:hi]
+            crossed = ok[lo:hi] & (u[lo:hi] >= 0) & (v >= 0) & (u[lo:hi] + v <= 1)
+            answers.append(self._stretch(t[lo:hi][crossed], self.faces[near[lo:hi][crossed]], direction))
+        return answers
+
+    def _stretch(self, t: np.ndarray, faces: np.ndarray, direction: np.ndarray):
+        """:meth:`span`'s answer from the crossings ``t`` of its line and the faces (k, 3) crossed
+        there."""
         if len(t) < 2:
             return None
         order = np.argsort(t)
@@ -1122,7 +1181,6 @@ class Chords:
         gap = np.maximum(np.maximum(t[inside], -t[inside + 1]), 0.0)  # 0 for the stretch that holds it
         k = inside[np.argmin(gap)]
         return float(t[k + 1]), float(t[k])
-
 
 _LARGE_FACES = 0.01
 """The fraction of faces, those of the largest bounding balls, that :class:`Chords` does not hash but
