@@ -960,6 +960,7 @@ class Chords:
         self._corners = None
         self._bounds = None
         self._longest_edge = None
+        self._cubes = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -1113,40 +1114,55 @@ class Chords:
 
     def spans(self, points: np.ndarray, direction: np.ndarray, reach: float) -> list:
         """:meth:`span` of the lines ``points[k] + s direction`` (``points`` (L, 3), one unit
-        ``direction`` and ``reach`` for all), in one pass: the faces near every line gathered at once
-        and the line-triangle tests of all of them together; the same answers as :meth:`span` line by
-        line, to the bit (each line's candidate faces in the same order, every product per face; only
-        the products with ``direction``, whose sums BLAS may order by a row's place in the array, and
-        the sorts stay per line, on arrays laid out as :meth:`span` lays them out)."""
+        ``direction`` and ``reach`` for all), in one pass: the same answers as :meth:`span` line by
+        line, to the bit.
+
+        The faces near all the lines are gathered once (the cubes about all their probe points) and
+        each line keeps those :meth:`_crossings` would offer it (a face whose cube is next to one of its
+        own probes' cubes, or a large one) whose bounding ball it passes; the line-triangle tests run on
+        all the pairs together, face by face as :meth:`_crossings` runs them, and the crossings are
+        sorted by line and place. Three steps of :meth:`span` are sums BLAS may order by a row's place
+        in an array (the products with ``direction``) or a sort that may order ties either way: where
+        a sum's sign is not certain (within 1e-12 of its terms' size) or a line crosses two faces at
+        the same place, that line is answered by :meth:`span`'s own steps."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        lines, m = len(points), len(self.faces)
+        direction = np.asarray(direction, dtype=np.float64)
+        lines = len(points)
         count = int(min(np.ceil(2.0 * reach / self._cell), 4096)) + 1
         along = np.linspace(-reach, reach, count)
-        probes = points[:, None, :] + (along[:, None] * direction)[None]  # (L, count, 3)
-        # the faces near every line (:meth:`_near_faces`), each line's cubes told apart by a key per line
-        cube = np.floor((probes.reshape(-1, 3) - self._low) / self._cell).astype(np.int64)
-        around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
-        line = np.repeat(np.arange(lines), count * len(_NEIGHBOURS))
-        inside = ((around >= 0) & (around < self._shape)).all(axis=1)
-        cubes = int(np.prod(self._shape))
-        keyed = sorted_unique(line[inside] * cubes + self._key(around[inside]))
-        owner, keys = np.divmod(keyed, cubes)
+        probes = points[:, None, :] + (along[:, None] * direction)[None]  # (L, count, 3), as _crossings
+        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
+        # every cube next to a probe's of any line, and the faces hashed there
+        low = cube.reshape(-1, 3).min(axis=0) - 1
+        size = cube.reshape(-1, 3).max(axis=0) + 2 - low
+        shifted = cube.reshape(-1, 3) - low
+        probe_cubes = sorted_unique((shifted[:, 0] * size[1] + shifted[:, 1]) * size[2] + shifted[:, 2])
+        rows = np.stack([probe_cubes // (size[1] * size[2]), probe_cubes // size[2] % size[1],
+                         probe_cubes % size[2]], axis=1) + low
+        around = (rows[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
+        around = around[((around >= 0) & (around < self._shape)).all(axis=1)]
+        keys = sorted_unique(self._key(around))
         if self._cube_start is not None:
             begin, end = self._cube_start[keys], self._cube_start[keys + 1]
         else:
             begin = np.searchsorted(self._cube_keys, keys)
             end = np.searchsorted(self._cube_keys, keys, side="right")
-        near = np.concatenate([self._cube_face[_runs(begin, end)], np.tile(self._large, lines)])
-        owner = np.concatenate([np.repeat(owner, end - begin), np.repeat(np.arange(lines), len(self._large))])
-        # the bounding balls' test of :meth:`_crossings`, face by face
+        union = np.sort(np.concatenate([self._cube_face[_runs(begin, end)], self._large]))
+        # the bounding balls' test of _crossings, for every line and face (elementwise: the same values)
+        owner = np.repeat(np.arange(lines), len(union))
+        near = np.tile(union, lines)
         centroid = self._balls[0]
         w = [x[near] - y[owner] for x, y in zip(centroid, points.T)]
         along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
         square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
         off_line = square - along_line * along_line / float(direction @ direction)
-        kept = off_line <= self._reach2[near] + 1e-9 * square
-        pair = np.sort(owner[kept] * max(m, 1) + near[kept])  # by line, then face: each line's sorted faces
-        owner, near = np.divmod(pair, max(m, 1))
+        kept = np.flatnonzero(off_line <= self._reach2[near] + 1e-9 * square)
+        owner, near = owner[kept], near[kept]
+        # of those, the faces _crossings offers the line: a large face, or one whose cube is next to
+        # the cube of one of the line's probes
+        gap = np.abs(self._face_cubes[near][:, None, :] - cube[owner]).max(axis=2)
+        offered = (gap <= 1).any(axis=1) | self._is_large[near]
+        owner, near = owner[offered], near[offered]  # by line, then face: each line's faces as offered
         a, e1, e2 = (x[near] for x in self._triangles)
         p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
@@ -1156,14 +1172,46 @@ class Chords:
         u = np.einsum("ij,ij->i", s, p) * inv
         q = _cross(s, e1)
         t = np.einsum("ij,ij->i", e2, q) * inv
+        terms = q * direction
+        v = (terms[:, 0] + terms[:, 1] + terms[:, 2]) * inv
+        slack = 1e-12 * np.abs(terms).sum(axis=1) * np.abs(inv)
+        crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
+        unsure = ok & (u >= 0) & ((np.abs(v) <= slack) | (np.abs(u + v - 1.0) <= 2.0 * slack + 1e-15))
+        # the crossings, sorted by line and place; which way each face turns along the line
+        k = np.flatnonzero(crossed)
+        k = k[np.lexsort((t[k], owner[k]))]
+        line, place = owner[k], t[k]
+        normal = _cross(e1[k], e2[k]) * direction
+        turn = normal[:, 0] + normal[:, 1] + normal[:, 2]
+        unsure[k[np.abs(turn) <= 1e-12 * np.abs(normal).sum(axis=1)]] = True
+        same = (line[1:] == line[:-1])
+        unsure[k[1:][same & (place[1:] == place[:-1])]] = True
+        leaves = turn * self.orientation > 0
+        # the stretches inside (an entry, then an exit of the same line), the nearest one per line
+        inside = np.flatnonzero(same & ~leaves[:-1] & leaves[1:])
+        gap = np.maximum(np.maximum(place[inside], -place[inside + 1]), 0.0)
+        first = inside[np.lexsort((inside, gap, line[inside]))]
+        first = first[np.concatenate([[True], line[first][1:] != line[first][:-1]])] if len(first) else first
+        answers = [None] * lines
+        for i in first:
+            answers[line[i]] = (float(place[i + 1]), float(place[i]))
         bounds = np.searchsorted(owner, np.arange(lines + 1))
-        answers = []
-        for k in range(lines):  # a loop over the few lines: the products with direction, the sorts
-            lo, hi = bounds[k], bounds[k + 1]
-            v = (q[lo:hi].copy() @ direction) * inv[lo:hi]
-            crossed = ok[lo:hi] & (u[lo:hi] >= 0) & (v >= 0) & (u[lo:hi] + v <= 1)
-            answers.append(self._stretch(t[lo:hi][crossed], self.faces[near[lo:hi][crossed]], direction))
+        for j in np.unique(owner[unsure]):  # the lines whose answer is not certain: as span answers
+            lo, hi = bounds[j], bounds[j + 1]
+            exact = (q[lo:hi].copy() @ direction) * inv[lo:hi]
+            hit = ok[lo:hi] & (u[lo:hi] >= 0) & (exact >= 0) & (u[lo:hi] + exact <= 1)
+            answers[j] = self._stretch(t[lo:hi][hit], self.faces[near[lo:hi][hit]], direction)
         return answers
+
+    @property
+    def _face_cubes(self) -> np.ndarray:
+        """(m, 3) int: the cube of every face's centroid, as the grid hashes it (also for the large
+        faces, which it does not hash: :attr:`_is_large`)."""
+        if self._cubes is None:
+            self._cubes = np.floor((self._balls[0].T - self._low) / self._cell).astype(np.int64)
+            self._is_large = np.zeros(len(self.faces), dtype=bool)
+            self._is_large[self._large] = True
+        return self._cubes
 
     def _stretch(self, t: np.ndarray, faces: np.ndarray, direction: np.ndarray):
         """:meth:`span`'s answer from the crossings ``t`` of its line and the faces (k, 3) crossed
