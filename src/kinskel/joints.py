@@ -620,7 +620,7 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
     barycenter : (3,) and rho : the node's contour barycenter and radius; weights : (n,) float,
     optional, what each vertex stands for; min_points : a side with fewer vertices in reach gives none
     """
-    feet, radii = [], []
+    towards = []
     for members in sides:
         index = np.flatnonzero(members)
         index = index[row_norms(rest[index] - barycenter) <= reach * rho]
@@ -628,7 +628,17 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
             continue
         w = np.ones(len(index)) if weights is None else weights[index]
         toward = (w @ rest[index]) / w.sum() - c
-        bone = _chord_bone(chords, c, axis, toward - (toward @ axis) * axis, rho)
+        towards.append(toward - (toward @ axis) * axis)
+    # every side's first probes (:func:`_chord_bone`) in one query
+    probes = [_scan_points(c, toward, rho) for toward in towards]
+    scans = chords.spans(np.concatenate([p for p in probes if p is not None]), axis, 4.0 * rho) \
+        if any(p is not None for p in probes) else []
+    feet, radii = [], []
+    for toward, points in zip(towards, probes):
+        if points is None:
+            continue
+        bone = _chord_bone(chords, c, axis, toward, rho, scans[:_SCAN])
+        scans = scans[_SCAN:]
         if bone is not None and bone[1] <= _WIDER * rho:
             feet.append(bone[0])
             radii.append(bone[1])
@@ -662,7 +672,17 @@ _SCAN = 12
 along the side, up to 3 radii."""
 
 
-def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
+def _scan_points(c: np.ndarray, toward: np.ndarray, rho: float):
+    """(:data:`_SCAN`, 3): the points of :func:`_chord_bone`'s first probes, every quarter of ``rho``
+    out from ``c`` along ``toward``; None where ``toward`` is 0."""
+    length = float(np.linalg.norm(toward))
+    if not length > 0:
+        return None
+    return c + np.array([0.25 * (k + 1) * rho for k in range(_SCAN)])[:, None] * (toward / length)
+
+
+def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float,
+                scan: list | None = None):
     """``(foot (3,), radius)``: where the axis meets the bone of the tube that lies from ``c`` along
     ``toward`` (across ``axis``), from chords along the axis (:func:`chord_anchor`), and the tube's
     radius; None where the chords there do not cross one straight tube.
@@ -670,14 +690,16 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     The radius starts as the least half-chord among the probes every quarter of ``rho`` out (up to
     3 ``rho``) whose next probe agrees within :data:`_TUBE` (a run of the limb's tube: the body beside a
     limb's root gives longer chords, a tip's cap a run too short); the chords at :data:`_BONE_CHORDS`
-    radii then give the radius again, and the bone's direction, until the radius settles."""
+    radii then give the radius again, and the bone's direction, until the radius settles. ``scan``: the
+    :meth:`Chords.spans` of those probes (:func:`_scan_points`), when at hand."""
     length = float(np.linalg.norm(toward))
     if not length > 0:
         return None
     d = toward / length
     halves = np.full(_SCAN, np.nan)
-    probes = c + np.array([0.25 * (k + 1) * rho for k in range(_SCAN)])[:, None] * d
-    for k, span in enumerate(chords.spans(probes, axis, 4.0 * rho)):  # all the probes in one query
+    if scan is None:
+        scan = chords.spans(_scan_points(c, toward, rho), axis, 4.0 * rho)
+    for k, span in enumerate(scan):
         if span is not None:
             halves[k] = 0.5 * (span[0] - span[1])
     with np.errstate(invalid="ignore"):
