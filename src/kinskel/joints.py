@@ -629,16 +629,8 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
         w = np.ones(len(index)) if weights is None else weights[index]
         toward = (w @ rest[index]) / w.sum() - c
         towards.append(toward - (toward @ axis) * axis)
-    # every side's first probes (:func:`_chord_bone`) in one query
-    probes = [_scan_points(c, toward, rho) for toward in towards]
-    scans = chords.spans(np.concatenate([p for p in probes if p is not None]), axis, 4.0 * rho) \
-        if any(p is not None for p in probes) else []
     feet, radii = [], []
-    for toward, points in zip(towards, probes):
-        if points is None:
-            continue
-        bone = _chord_bone(chords, c, axis, toward, rho, scans[:_SCAN])
-        scans = scans[_SCAN:]
+    for bone in _chord_bones(chords, c, axis, towards, rho):  # the sides' chords in the same queries
         if bone is not None and bone[1] <= _WIDER * rho:
             feet.append(bone[0])
             radii.append(bone[1])
@@ -681,8 +673,7 @@ def _scan_points(c: np.ndarray, toward: np.ndarray, rho: float):
     return c + np.array([0.25 * (k + 1) * rho for k in range(_SCAN)])[:, None] * (toward / length)
 
 
-def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float,
-                scan: list | None = None):
+def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
     """``(foot (3,), radius)``: where the axis meets the bone of the tube that lies from ``c`` along
     ``toward`` (across ``axis``), from chords along the axis (:func:`chord_anchor`), and the tube's
     radius; None where the chords there do not cross one straight tube.
@@ -690,16 +681,46 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     The radius starts as the least half-chord among the probes every quarter of ``rho`` out (up to
     3 ``rho``) whose next probe agrees within :data:`_TUBE` (a run of the limb's tube: the body beside a
     limb's root gives longer chords, a tip's cap a run too short); the chords at :data:`_BONE_CHORDS`
-    radii then give the radius again, and the bone's direction, until the radius settles. ``scan``: the
-    :meth:`Chords.spans` of those probes (:func:`_scan_points`), when at hand."""
+    radii then give the radius again, and the bone's direction, until the radius settles."""
+    return _chord_bones(chords, c, axis, [toward], rho)[0]
+
+
+def _chord_bones(chords: "Chords", c: np.ndarray, axis: np.ndarray, towards: list, rho: float) -> list:
+    """:func:`_chord_bone` of every side that lies from ``c`` along ``towards[k]``, their lines in the
+    same :meth:`Chords.spans` queries: every side's first probes in one, then every round's lines of
+    the sides still settling."""
+    answers, live = [None] * len(towards), {}
+    for k, toward in enumerate(towards):
+        steps = _bone_steps(c, axis, toward, rho)
+        try:
+            live[k] = (steps, next(steps))
+        except StopIteration as stop:
+            answers[k] = stop.value
+    while live:  # a loop over the rounds (at most 4)
+        order = list(live)
+        points = np.concatenate([live[k][1][0] for k in order])
+        reach = np.concatenate([np.full(len(live[k][1][0]), live[k][1][1]) for k in order])
+        found = chords.spans(points, axis, reach)
+        for k in order:
+            steps, (asked, _) = live[k]
+            part, found = found[:len(asked)], found[len(asked):]
+            try:
+                live[k] = (steps, steps.send(part))
+            except StopIteration as stop:
+                answers[k] = stop.value
+                del live[k]
+    return answers
+
+
+def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
+    """:func:`_chord_bone` as steps: yields ``(points (L, 3), reach)``, the lines along ``axis`` it
+    asks about, is sent their :meth:`Chords.spans`, and returns the answer."""
     length = float(np.linalg.norm(toward))
     if not length > 0:
         return None
     d = toward / length
     halves = np.full(_SCAN, np.nan)
-    if scan is None:
-        scan = chords.spans(_scan_points(c, toward, rho), axis, 4.0 * rho)
-    for k, span in enumerate(scan):
+    for k, span in enumerate((yield _scan_points(c, toward, rho), 4.0 * rho)):
         if span is not None:
             halves[k] = 0.5 * (span[0] - span[1])
     with np.errstate(invalid="ignore"):
@@ -714,7 +735,7 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
         # half a radius to either side of it: their chords' middles lie at the bone's place along the
         # axis, and their mean weighs the surface's noise down (the nine lines in one query)
         points = [c + k * r * d + e * r * lateral for k in _BONE_CHORDS for e in _LATERAL]
-        found = iter(zip(points, chords.spans(np.array(points), axis, 4.0 * r)))
+        found = iter(zip(points, (yield np.array(points), 4.0 * r)))
         for k in _BONE_CHORDS:
             place = []
             for e in _LATERAL:
@@ -1136,8 +1157,8 @@ class Chords:
 
     def spans(self, points: np.ndarray, direction: np.ndarray, reach: float) -> list:
         """:meth:`span` of the lines ``points[k] + s direction`` (``points`` (L, 3), one unit
-        ``direction`` and ``reach`` for all), in one pass: the same answers as :meth:`span` line by
-        line, to the bit.
+        ``direction`` for all, ``reach`` one for all or (L,) one a line), in one pass: the same answers
+        as :meth:`span` line by line, to the bit.
 
         The faces near all the lines are gathered once (the cubes about all their probe points) and
         each line keeps those :meth:`_crossings` would offer it (a face whose cube is next to one of its
@@ -1150,9 +1171,15 @@ class Chords:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         direction = np.asarray(direction, dtype=np.float64)
         lines = len(points)
-        count = int(min(np.ceil(2.0 * reach / self._cell), 4096)) + 1
-        along = np.linspace(-reach, reach, count)
-        probes = points[:, None, :] + (along[:, None] * direction)[None]  # (L, count, 3), as _crossings
+        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (lines,))
+        counts = np.minimum(np.ceil(2.0 * reach / self._cell), 4096).astype(np.int64) + 1
+        probes = np.empty((lines, int(counts.max(initial=1)), 3))  # (L, count, 3), as _crossings
+        for value in sorted_unique(reach):  # a loop over the few reaches
+            rows = np.flatnonzero(reach == value)
+            count = int(counts[rows[0]])
+            along = np.linspace(-value, value, count)
+            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
+            probes[rows, count:] = probes[rows, count - 1:count]  # the last probe again: its cubes
         cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
         # every cube next to a probe's of any line, and the faces hashed there
         low = cube.reshape(-1, 3).min(axis=0) - 1
