@@ -1209,8 +1209,13 @@ class Chords:
         owner, near = owner[kept], near[kept]
         # of those, the faces _crossings offers the line: a large face, or one whose cube is next to
         # the cube of one of the line's probes
-        gap = np.abs(self._face_cubes[near][:, None, :] - cube[owner]).max(axis=2)
-        offered = (gap <= 1).any(axis=1) | self._is_large[near]
+        face_cubes, offered = self._face_cubes, np.zeros(0, dtype=bool)
+        block = max(1, (1 << 20) // cube.shape[1])  # pairs at a time: at most a million probes' cubes
+        for start in range(0, len(near), block):  # one block but for long lines on a fine mesh
+            pairs = slice(start, start + block)
+            gap = np.abs(face_cubes[near[pairs]][:, None, :] - cube[owner[pairs]]).max(axis=2)
+            offered = np.concatenate([offered, (gap <= 1).any(axis=1)])
+        offered |= self._is_large[near]
         owner, near = owner[offered], near[offered]  # by line, then face: each line's faces as offered
         a, e1, e2 = (x[near] for x in self._triangles)
         p = _cross(direction, e2)
