@@ -620,7 +620,7 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
     barycenter : (3,) and rho : the node's contour barycenter and radius; weights : (n,) float,
     optional, what each vertex stands for; min_points : a side with fewer vertices in reach gives none
     """
-    feet, radii = [], []
+    towards = []
     for members in sides:
         index = np.flatnonzero(members)
         index = index[row_norms(rest[index] - barycenter) <= reach * rho]
@@ -628,7 +628,9 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
             continue
         w = np.ones(len(index)) if weights is None else weights[index]
         toward = (w @ rest[index]) / w.sum() - c
-        bone = _chord_bone(chords, c, axis, toward - (toward @ axis) * axis, rho)
+        towards.append(toward - (toward @ axis) * axis)
+    feet, radii = [], []
+    for bone in _chord_bones(chords, c, axis, towards, rho):  # the sides' chords in the same queries
         if bone is not None and bone[1] <= _WIDER * rho:
             feet.append(bone[0])
             radii.append(bone[1])
@@ -671,6 +673,15 @@ _SCAN = 12
 along the side, up to 3 radii."""
 
 
+def _scan_points(c: np.ndarray, toward: np.ndarray, rho: float):
+    """(:data:`_SCAN`, 3): the points of :func:`_chord_bone`'s first probes, every quarter of ``rho``
+    out from ``c`` along ``toward``; None where ``toward`` is 0."""
+    length = float(np.linalg.norm(toward))
+    if not length > 0:
+        return None
+    return c + np.array([0.25 * (k + 1) * rho for k in range(_SCAN)])[:, None] * (toward / length)
+
+
 def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
     """``(foot (3,), radius)``: where the axis meets the bone of the tube that lies from ``c`` along
     ``toward`` (across ``axis``), from chords along the axis (:func:`chord_anchor`), and the tube's
@@ -680,13 +691,45 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     3 ``rho``) whose next probe agrees within :data:`_TUBE` (a run of the limb's tube: the body beside a
     limb's root gives longer chords, a tip's cap a run too short); the chords at :data:`_BONE_CHORDS`
     radii then give the radius again, and the bone's direction, until the radius settles."""
+    return _chord_bones(chords, c, axis, [toward], rho)[0]
+
+
+def _chord_bones(chords: "Chords", c: np.ndarray, axis: np.ndarray, towards: list, rho: float) -> list:
+    """:func:`_chord_bone` of every side that lies from ``c`` along ``towards[k]``, their lines in the
+    same :meth:`Chords.spans` queries: every side's first probes in one, then every round's lines of
+    the sides still settling."""
+    answers, live = [None] * len(towards), {}
+    for k, toward in enumerate(towards):
+        steps = _bone_steps(c, axis, toward, rho)
+        try:
+            live[k] = (steps, next(steps))
+        except StopIteration as stop:
+            answers[k] = stop.value
+    while live:  # a loop over the rounds (at most 4)
+        order = list(live)
+        points = np.concatenate([live[k][1][0] for k in order])
+        reach = np.concatenate([np.full(len(live[k][1][0]), live[k][1][1]) for k in order])
+        found = chords.spans(points, axis, reach)
+        for k in order:
+            steps, (asked, _) = live[k]
+            part, found = found[:len(asked)], found[len(asked):]
+            try:
+                live[k] = (steps, steps.send(part))
+            except StopIteration as stop:
+                answers[k] = stop.value
+                del live[k]
+    return answers
+
+
+def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
+    """:func:`_chord_bone` as steps: yields ``(points (L, 3), reach)``, the lines along ``axis`` it
+    asks about, is sent their :meth:`Chords.spans`, and returns the answer."""
     length = float(np.linalg.norm(toward))
     if not length > 0:
         return None
     d = toward / length
     halves = np.full(_SCAN, np.nan)
-    for k in range(_SCAN):  # a loop over a few probes
-        span = chords.span(c + 0.25 * (k + 1) * rho * d, axis, 4.0 * rho)
+    for k, span in enumerate((yield _scan_points(c, toward, rho), 4.0 * rho)):
         if span is not None:
             halves[k] = 0.5 * (span[0] - span[1])
     with np.errstate(invalid="ignore"):
@@ -697,14 +740,15 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     for _ in range(3):  # the radius and the bone's direction from the chords themselves
         lateral = np.cross(axis, d)
         middles, spans = [], []
+        # three lines across the tube at each place, the middle one through the bone's line and two
+        # half a radius to either side of it: their chords' middles lie at the bone's place along the
+        # axis, and their mean weighs the surface's noise down (the nine lines in one query)
+        points = [c + k * r * d + e * r * lateral for k in _BONE_CHORDS for e in _LATERAL]
+        found = iter(zip(points, (yield np.array(points), 4.0 * r)))
         for k in _BONE_CHORDS:
-            # three lines across the tube at each place, the middle one through the bone's line and two
-            # half a radius to either side of it: their chords' middles lie at the bone's place along
-            # the axis, and their mean weighs the surface's noise down
             place = []
             for e in _LATERAL:
-                point = c + k * r * d + e * r * lateral
-                span = chords.span(point, axis, 4.0 * r)
+                point, span = next(found)
                 if span is None:
                     return None
                 place.append(point + 0.5 * (span[0] + span[1]) * axis)
@@ -968,6 +1012,7 @@ class Chords:
         self._corners = None
         self._bounds = None
         self._longest_edge = None
+        self._cubes = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -1117,7 +1162,123 @@ class Chords:
         the surface (``s = back``) and leaves it next (``s = front``), for the stretch inside that holds
         ``point`` or else lies nearest it, within ``reach`` either side; None where the line crosses
         nothing there, or the crossings about that stretch do not alternate (a fold, an open end)."""
-        t, faces = self._crossings(point, direction, reach)
+        return self._stretch(*self._crossings(point, direction, reach), direction)
+
+    def spans(self, points: np.ndarray, direction: np.ndarray, reach: float) -> list:
+        """:meth:`span` of the lines ``points[k] + s direction`` (``points`` (L, 3), one unit
+        ``direction`` for all, ``reach`` one for all or (L,) one a line), in one pass: the same answers
+        as :meth:`span` line by line, to the bit.
+
+        The faces near all the lines are gathered once (the cubes about all their probe points) and
+        each line keeps those :meth:`_crossings` would offer it (a face whose cube is next to one of its
+        own probes' cubes, or a large one) whose bounding ball it passes; the line-triangle tests run on
+        all the pairs together, face by face as :meth:`_crossings` runs them, and the crossings are
+        sorted by line and place. Three steps of :meth:`span` are sums BLAS may order by a row's place
+        in an array (the products with ``direction``) or a sort that may order ties either way: where
+        a sum's sign is not certain (within 1e-12 of its terms' size) or a line crosses two faces at
+        the same place, that line is answered by :meth:`span`'s own steps."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        direction = np.asarray(direction, dtype=np.float64)
+        lines = len(points)
+        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (lines,))
+        counts = np.minimum(np.ceil(2.0 * reach / self._cell), 4096).astype(np.int64) + 1
+        probes = np.empty((lines, int(counts.max(initial=1)), 3))  # (L, count, 3), as _crossings
+        for value in sorted_unique(reach):  # a loop over the few reaches
+            rows = np.flatnonzero(reach == value)
+            count = int(counts[rows[0]])
+            along = np.linspace(-value, value, count)
+            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
+            probes[rows, count:] = probes[rows, count - 1:count]  # the last probe again: its cubes
+        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
+        # every cube next to a probe's of any line, and the faces hashed there
+        low = cube.reshape(-1, 3).min(axis=0) - 1
+        size = cube.reshape(-1, 3).max(axis=0) + 2 - low
+        shifted = cube.reshape(-1, 3) - low
+        probe_cubes = sorted_unique((shifted[:, 0] * size[1] + shifted[:, 1]) * size[2] + shifted[:, 2])
+        rows = np.stack([probe_cubes // (size[1] * size[2]), probe_cubes // size[2] % size[1],
+                         probe_cubes % size[2]], axis=1) + low
+        around = (rows[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
+        around = around[((around >= 0) & (around < self._shape)).all(axis=1)]
+        keys = sorted_unique(self._key(around))
+        if self._cube_start is not None:
+            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
+        else:
+            begin = np.searchsorted(self._cube_keys, keys)
+            end = np.searchsorted(self._cube_keys, keys, side="right")
+        union = np.sort(np.concatenate([self._cube_face[_runs(begin, end)], self._large]))
+        # the bounding balls' test of _crossings, for every line and face (elementwise: the same values)
+        owner = np.repeat(np.arange(lines), len(union))
+        near = np.tile(union, lines)
+        centroid = self._balls[0]
+        w = [x[near] - y[owner] for x, y in zip(centroid, points.T)]
+        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
+        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+        off_line = square - along_line * along_line / float(direction @ direction)
+        kept = np.flatnonzero(off_line <= self._reach2[near] + 1e-9 * square)
+        owner, near = owner[kept], near[kept]
+        # of those, the faces _crossings offers the line: a large face, or one whose cube is next to
+        # the cube of one of the line's probes
+        face_cubes, offered = self._face_cubes, np.zeros(0, dtype=bool)
+        block = max(1, (1 << 20) // cube.shape[1])  # pairs at a time: at most a million probes' cubes
+        for start in range(0, len(near), block):  # one block but for long lines on a fine mesh
+            pairs = slice(start, start + block)
+            gap = np.abs(face_cubes[near[pairs]][:, None, :] - cube[owner[pairs]]).max(axis=2)
+            offered = np.concatenate([offered, (gap <= 1).any(axis=1)])
+        offered |= self._is_large[near]
+        owner, near = owner[offered], near[offered]  # by line, then face: each line's faces as offered
+        a, e1, e2 = (x[near] for x in self._triangles)
+        p = _cross(direction, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = np.abs(det) > 1e-300
+        inv = 1.0 / np.where(ok, det, 1.0)
+        s = points[owner] - a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = _cross(s, e1)
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        terms = q * direction
+        v = (terms[:, 0] + terms[:, 1] + terms[:, 2]) * inv
+        slack = 1e-12 * np.abs(terms).sum(axis=1) * np.abs(inv)
+        crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
+        unsure = ok & (u >= 0) & ((np.abs(v) <= slack) | (np.abs(u + v - 1.0) <= 2.0 * slack + 1e-15))
+        # the crossings, sorted by line and place; which way each face turns along the line
+        k = np.flatnonzero(crossed)
+        k = k[np.lexsort((t[k], owner[k]))]
+        line, place = owner[k], t[k]
+        normal = _cross(e1[k], e2[k]) * direction
+        turn = normal[:, 0] + normal[:, 1] + normal[:, 2]
+        unsure[k[np.abs(turn) <= 1e-12 * np.abs(normal).sum(axis=1)]] = True
+        same = (line[1:] == line[:-1])
+        unsure[k[1:][same & (place[1:] == place[:-1])]] = True
+        leaves = turn * self.orientation > 0
+        # the stretches inside (an entry, then an exit of the same line), the nearest one per line
+        inside = np.flatnonzero(same & ~leaves[:-1] & leaves[1:])
+        gap = np.maximum(np.maximum(place[inside], -place[inside + 1]), 0.0)
+        first = inside[np.lexsort((inside, gap, line[inside]))]
+        first = first[np.concatenate([[True], line[first][1:] != line[first][:-1]])] if len(first) else first
+        answers = [None] * lines
+        for i in first:
+            answers[line[i]] = (float(place[i + 1]), float(place[i]))
+        bounds = np.searchsorted(owner, np.arange(lines + 1))
+        for j in np.unique(owner[unsure]):  # the lines whose answer is not certain: as span answers
+            lo, hi = bounds[j], bounds[j + 1]
+            exact = (q[lo:hi].copy() @ direction) * inv[lo:hi]
+            hit = ok[lo:hi] & (u[lo:hi] >= 0) & (exact >= 0) & (u[lo:hi] + exact <= 1)
+            answers[j] = self._stretch(t[lo:hi][hit], self.faces[near[lo:hi][hit]], direction)
+        return answers
+
+    @property
+    def _face_cubes(self) -> np.ndarray:
+        """(m, 3) int: the cube of every face's centroid, as the grid hashes it (also for the large
+        faces, which it does not hash: :attr:`_is_large`)."""
+        if self._cubes is None:
+            self._cubes = np.floor((self._balls[0].T - self._low) / self._cell).astype(np.int64)
+            self._is_large = np.zeros(len(self.faces), dtype=bool)
+            self._is_large[self._large] = True
+        return self._cubes
+
+    def _stretch(self, t: np.ndarray, faces: np.ndarray, direction: np.ndarray):
+        """:meth:`span`'s answer from the crossings ``t`` of its line and the faces (k, 3) crossed
+        there."""
         if len(t) < 2:
             return None
         order = np.argsort(t)
@@ -1131,7 +1292,6 @@ class Chords:
         gap = np.maximum(np.maximum(t[inside], -t[inside + 1]), 0.0)  # 0 for the stretch that holds it
         k = inside[np.argmin(gap)]
         return float(t[k + 1]), float(t[k])
-
 
 _LARGE_FACES = 0.01
 """The fraction of faces, those of the largest bounding balls, that :class:`Chords` does not hash but
