@@ -1117,7 +1117,17 @@ def articulations(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, f: 
     # the joints of the final skeleton follow the bones (joints.limb_anchor); the tests and merges above
     # place hinges by the rings of f: with the bones there, two nodes of distinct joints moved to one
     # place and were merged (Cheburashka poses-3 lost 2 of its 4 joints found, CesiumMan 1 of 10)
-    return build(state[2], bones=True)
+    final = build(state[2], bones=True)
+    # but the bones may move a node onto another's centre (a spurious node beside a limb's root, moved
+    # along its hinge's axis by joints.chord_anchor onto the root's joint: tuning seeds 109, 179 and 190,
+    # 3.6-10% of the height moved, 0.12-0.69% apart after): two centres that coincide within
+    # _SAME_PIVOT contour radii are one joint wherever the nodes sit, and the worse fit goes
+    for _ in range(4):
+        losers = _coincident_losers(final[0], search.shared.radius, final[2])
+        if not losers:
+            break
+        final = build(order(np.delete(final[2], losers)), bones=True)
+    return final
 
 
 class _Search:
@@ -1360,6 +1370,29 @@ def _best_fits(skeleton, pairs, losers, boundaries, motions: dict) -> dict:
             k = min(fitted, key=lambda k: nodes[k].fit_residual)
             best[int(boundaries[keep])] = motions[nodes[k].id]
     return best
+
+
+def _coincident_losers(skeleton, radius: np.ndarray, boundaries: np.ndarray) -> list:
+    """Indices into ``boundaries`` of the motion nodes to drop from ``skeleton`` (the final one, hinges
+    placed by the bones): of each pair whose joint centres (fitted, else the barycenters), averaged over
+    the frames, lie within :data:`_SAME_PIVOT` of the smaller of their contour radii, the one without a
+    fit, else of the higher fit residual (the closest pairs first)."""
+    nodes = skeleton.motion_nodes
+    if len(nodes) < 2:
+        return []
+    centre = np.stack([node.joint_positions if node.joint_positions is not None else node.positions
+                       for node in nodes])  # (M, frames, 3)
+    gap = np.linalg.norm(centre[:, None] - centre[None], axis=3).mean(2)
+    rho = radius[boundaries]
+    first, second = np.triu_indices(len(nodes), k=1)
+    close = gap[first, second] < _SAME_PIVOT * np.minimum(rho[first], rho[second])
+    score = [(node.joint_positions is not None,
+              -node.fit_residual if node.fit_residual is not None else -np.inf) for node in nodes]
+    drop = set()
+    for i, j in sorted(zip(first[close].tolist(), second[close].tolist()), key=lambda p: gap[p]):
+        if i not in drop and j not in drop:
+            drop.add(j if score[i] >= score[j] else i)
+    return sorted(drop)
 
 
 def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
