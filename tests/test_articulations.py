@@ -267,3 +267,26 @@ def test_runs_of_segments_through_nodes_of_degree_two():
     motion = np.array([False, True, False, False, False, False])
     assert articulations._chains(edges, motion) == [([1, 2], [1, 2, 3])]
     assert articulations._chains(edges, np.ones(6, dtype=bool)) == []
+
+
+def test_coincident_losers_drops_the_worse_fit_of_a_pair_on_one_pivot():
+    """After the final placement, two motion nodes whose centres coincide within half the smaller
+    contour radius are one joint: the one of higher fit residual goes (tuning seeds 109, 179, 190),
+    a node without a fit before any fitted one; nodes a radius apart are both kept."""
+    from types import SimpleNamespace
+
+    from kinskel.skeleton import SkeletonNode
+
+    frames = np.zeros((3, 1, 3))
+
+    def node(i, x, residual):
+        at = frames[:, 0] + [x, 0.0, 0.0]
+        return SkeletonNode(id=i, kind="motion", positions=at + [0.0, 5.0, 0.0],
+                            joint_positions=at, fit_residual=residual)
+
+    radius = np.ones(4)
+    boundaries = np.arange(4)
+    nodes = [node(0, 0.0, 0.2), node(1, 0.1, 0.1), node(2, 3.0, 0.1), node(3, 4.2, 0.3)]
+    assert articulations._coincident_losers(SimpleNamespace(motion_nodes=nodes), radius, boundaries) == [0]
+    nodes[1] = SkeletonNode(id=1, kind="motion", positions=nodes[0].joint_positions + [0.1, 0.0, 0.0])
+    assert articulations._coincident_losers(SimpleNamespace(motion_nodes=nodes), radius, boundaries) == [1]
