@@ -23,6 +23,7 @@ it, too little relative motion) is rejected and the node keeps only its barycent
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -1012,7 +1013,6 @@ class Chords:
         self._corners = None
         self._bounds = None
         self._longest_edge = None
-        self._cubes = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -1020,21 +1020,29 @@ class Chords:
         extent = float(np.ptp(self.rest, axis=0).max(initial=0.0)) if len(self.rest) else 0.0
         cut = float(np.quantile(radius, 1.0 - _LARGE_FACES)) if m else 0.0
         self._cell = max(2.0 * cut, 1e-12 * extent, 1e-300)
-        large = radius > 0.5 * self._cell
-        self._large = np.flatnonzero(large)
-        hashed = np.flatnonzero(~large)
+        self._is_large = radius > 0.5 * self._cell
+        self._large = np.flatnonzero(self._is_large)
+        hashed = np.flatnonzero(~self._is_large)
         self._low = centroid.min(axis=1) if m else np.zeros(3)
-        cube = np.floor((centroid[:, hashed].T - self._low) / self._cell).astype(np.int64)
+        self._face_cubes = np.floor((centroid.T - self._low) / self._cell).astype(np.int64)  # (m, 3)
+        cube = self._face_cubes[hashed]
         self._shape = cube.max(axis=0, initial=0) + 1
-        keys = self._key(cube)
+        # the cubes keyed in a grid two cubes wider on every side (a probe's cube, clipped to one cube
+        # outside the grid, and its neighbours have keys), the faces in the order of their keys
+        self._padded = self._shape + 4
+        keys = self._key(cube + 2)
         order = np.argsort(keys, kind="stable")
         self._cube_face, self._cube_keys = hashed[order], keys[order]
-        # where every cube's faces begin in that order (a lookup instead of two searches a line), when
+        self._around = self._key(_NEIGHBOURS)  # (27,): from a cube's key to its own and its neighbours'
+        # where every cube's faces begin in that order (a lookup instead of two searches a cube), when
         # the grid has no more cubes than a few per face
-        cubes = int(np.prod(self._shape))
+        cubes = int(np.prod(self._padded))
         self._cube_start = np.searchsorted(self._cube_keys, np.arange(cubes + 1)) \
-            if cubes <= 4 * max(m, 1) else None
-        self._reach2 = (1.01 * radius) ** 2  # the bounding balls' test below, as it squares them
+            if cubes <= 8 * max(m, 1) + 4096 else None
+        # the bounding balls' test of :meth:`_hits` (squared), with a margin far above the rounding of
+        # a distance between points of the surface's size
+        scale = extent + (float(np.abs(self.rest).max()) if len(self.rest) else 0.0)
+        self._passes = (1.01 * radius + 1e-9 * scale) ** 2
 
     @property
     def longest_edge(self) -> float:
@@ -1046,38 +1054,21 @@ class Chords:
         return self._longest_edge
 
     def _key(self, cube: np.ndarray) -> np.ndarray:
-        return (cube[..., 0] * self._shape[1] + cube[..., 1]) * self._shape[2] + cube[..., 2]
-
-    def _near_faces(self, points: np.ndarray, ordered: bool = True) -> np.ndarray:
-        """The faces whose centroid is in the cubes of ``points`` (k, 3) or next to them, and the
-        largest faces, as unique indices (sorted unless ``ordered`` is False): with points a cube apart
-        at most along a line, every face the line crosses between them (a hashed face lies within half
-        a cube of its centroid)."""
-        cube = np.floor((points - self._low) / self._cell).astype(np.int64)
-        around = (cube[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
-        inside = ((around >= 0) & (around < self._shape)).all(axis=1)
-        keys = sorted_unique(self._key(around[inside]))
-        if self._cube_start is not None:
-            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
-        else:
-            begin = np.searchsorted(self._cube_keys, keys)
-            end = np.searchsorted(self._cube_keys, keys, side="right")
-        # each hashed face is in one cube: no face twice
-        faces = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
-        return np.sort(faces) if ordered else faces
+        """The keys of cubes ``cube`` (..., 3) in the padded grid (shifted two cubes: 0 is two cubes
+        before the grid)."""
+        return (cube[..., 0] * self._padded[1] + cube[..., 1]) * self._padded[2] + cube[..., 2]
 
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
         the surface at its nearest crossing ahead (the face there turns outward along it), by the
         faces' orientation (outward where the enclosed volume is positive); None when it crosses
         nothing within ``reach``."""
-        t, faces = self._crossings(point, direction, reach, behind=False)
+        _, t, _, turn = self._hits(point, direction, reach, behind=False)
         ahead = (t > 0) & (t <= reach)
         if not ahead.any():
             return None
         k = np.flatnonzero(ahead)[np.argmin(t[ahead])]
-        a, b, c = (self.rest[faces[k, j]] for j in range(3))
-        return bool(_cross(b - a, c - a) @ direction * self.orientation > 0)
+        return bool(turn[k] * self.orientation > 0)
 
     @property
     def orientation(self) -> float:
@@ -1091,35 +1082,96 @@ class Chords:
         self._orientation = 1.0 if np.einsum("ij,ij->", a, np.cross(b, c)) >= 0 else -1.0
 
     def _crossings(self, point, direction, reach: float, behind: bool = True):
-        """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces for t
-        within ``reach`` (ahead only unless ``behind``; Moller-Trumbore on all of them at once), and
-        those faces."""
-        # the faces near the segment only: a face it crosses has its vertices within an edge of the
-        # crossing, so within two edges (a cube) of the nearest of points a cube apart along it
-        count = int(min(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096)) + 1
-        along = np.linspace(-reach if behind else 0.0, reach, count)
-        near = self._near_faces(point + along[:, None] * direction, ordered=False)
-        # a face the line crosses lies within its bounding ball of the crossing: the faces whose ball
-        # the line misses (with a margin far above rounding) are left out before the full test, and
-        # the few left put in order (each face's test is its own: the same faces as sorting first)
-        centroid = self._balls[0]
-        w = [x[near] - float(y) for x, y in zip(centroid, point)]  # per coordinate: 1-D passes
-        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
-        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-        off_line = square - along_line * along_line / float(direction @ direction)
-        near = np.sort(near[off_line <= self._reach2[near] + 1e-9 * square])
+        """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces
+        (:meth:`_hits`, in order along it), and those faces."""
+        _, t, face, _ = self._hits(point, direction, reach, behind)
+        return t, self.faces[face]
+
+    def _hits(self, points: np.ndarray, direction: np.ndarray, reach, behind: bool = True):
+        """``(line, t, face, turn)``, each (k,): where the lines ``points[j] + t direction``
+        (``points`` (L, 3) or one point, one ``direction`` for all) cross the faces, sorted by line,
+        then place, then face; ``turn``, the crossed face's normal along ``direction`` (a sum of three
+        products, as every test here takes it).
+
+        A line's crossings are those within ``reach`` (one for all or (L,) one a line) either side
+        (ahead only unless ``behind``), and farther out those of the faces the grid offers it: a large
+        face (:data:`_LARGE_FACES`), or one whose cube is next to the cube of one of its probes, points
+        a cube apart at most from ``-reach`` (or 0) to ``reach`` (a face it crosses has its vertices
+        within an edge of the crossing, so within two edges, a cube, of the nearest probe). The faces
+        hashed in the cubes of every line's probes and next to them, and the large ones, are tested:
+        first their bounding balls against the lines across ``direction`` (the lines are
+        parallel: points in a plane), then Moller-Trumbore on the pairs left, the grid's rule on the
+        pairs that cross."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        direction = np.asarray(direction, dtype=np.float64)
+        lines = len(points)
+        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (lines,))
+        counts = np.minimum(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096).astype(np.int64) + 1
+        probes = np.empty((lines, int(counts.max(initial=1)), 3))  # (L, count, 3)
+        for value in sorted_unique(reach):  # a loop over the few reaches
+            rows = np.flatnonzero(reach == value)
+            count = int(counts[rows[0]])
+            along = np.linspace(-value if behind else 0.0, value, count)
+            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
+            probes[rows, count:] = probes[rows, count - 1:count]  # the last probe again: its cubes
+        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
+        # the faces hashed in every cube next to a probe's of any line (a probe's cube clipped to one
+        # cube outside the grid: the same cubes inside it), and the large faces
+        keys = (self._key(np.clip(cube.reshape(-1, 3), -1, self._shape) + 2)[:, None] + self._around).ravel()
+        if self._cube_start is not None:
+            taken = np.zeros(len(self._cube_start) - 1, dtype=bool)
+            taken[keys] = True
+            keys = np.flatnonzero(taken)
+            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
+        else:
+            keys = sorted_unique(keys)
+            begin = np.searchsorted(self._cube_keys, keys)
+            end = np.searchsorted(self._cube_keys, keys, side="right")
+        near = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
+        # the bounding balls the lines pass (with a margin far above rounding), in the plane across
+        # the lines: a face a line crosses holds the crossing within its ball
+        across = self._across(direction)
+        centroid = across @ self._balls[0][:, near]  # (2, N)
+        spot = points @ across.T  # (L, 2)
+        off = (centroid[0][None] - spot[:, :1]) ** 2 + (centroid[1][None] - spot[:, 1:]) ** 2
+        owner, k = np.nonzero(off <= self._passes[near])
+        near = near[k]
+        # Moller-Trumbore on those pairs (elementwise, a row's values whatever rows are beside it)
         a, e1, e2 = (x[near] for x in self._triangles)
         p = _cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
         inv = 1.0 / np.where(ok, det, 1.0)
-        s = point - a
+        s = points[owner] - a
         u = np.einsum("ij,ij->i", s, p) * inv
         q = _cross(s, e1)
-        v = (q @ direction) * inv
-        t = np.einsum("ij,ij->i", e2, q) * inv
-        crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-        return t[crossed], self.faces[near[crossed]]
+        terms = q * direction
+        v = (terms[:, 0] + terms[:, 1] + terms[:, 2]) * inv
+        k = np.flatnonzero(ok & (u >= 0) & (v >= 0) & (u + v <= 1))
+        # of the crossings, those of the faces the grid offers the line
+        gap = np.abs(self._face_cubes[near[k]][:, None, :] - cube[owner[k]]).max(axis=2)
+        k = k[(gap <= 1).any(axis=1) | self._is_large[near[k]]]
+        t = np.einsum("ij,ij->i", e2[k], q[k]) * inv[k]
+        order = np.lexsort((near[k], t, owner[k]))
+        k, t = k[order], t[order]
+        normal = _cross(e1[k], e2[k]) * direction
+        return owner[k], t, near[k], normal[:, 0] + normal[:, 1] + normal[:, 2]
+
+    @staticmethod
+    def _across(direction: np.ndarray) -> np.ndarray:
+        """(2, 3): two orthonormal directions across ``direction`` (scalar arithmetic: one line)."""
+        x, y, z = (float(value) for value in direction)
+        if abs(x) <= abs(y) and abs(x) <= abs(z):  # direction x the axis it is least along
+            first = (0.0, z, -y)
+        elif abs(y) <= abs(z):
+            first = (-z, 0.0, x)
+        else:
+            first = (y, -x, 0.0)
+        size = math.sqrt(first[0] ** 2 + first[1] ** 2 + first[2] ** 2)
+        first = tuple(value / size for value in first)
+        second = (y * first[2] - z * first[1], z * first[0] - x * first[2], x * first[1] - y * first[0])
+        size = math.sqrt(second[0] ** 2 + second[1] ** 2 + second[2] ** 2)
+        return np.array([first, tuple(value / size for value in second)])
 
     @property
     def _balls(self):
@@ -1162,136 +1214,25 @@ class Chords:
         the surface (``s = back``) and leaves it next (``s = front``), for the stretch inside that holds
         ``point`` or else lies nearest it, within ``reach`` either side; None where the line crosses
         nothing there, or the crossings about that stretch do not alternate (a fold, an open end)."""
-        return self._stretch(*self._crossings(point, direction, reach), direction)
+        return self.spans(point, direction, reach)[0]
 
-    def spans(self, points: np.ndarray, direction: np.ndarray, reach: float) -> list:
+    def spans(self, points: np.ndarray, direction: np.ndarray, reach) -> list:
         """:meth:`span` of the lines ``points[k] + s direction`` (``points`` (L, 3), one unit
-        ``direction`` for all, ``reach`` one for all or (L,) one a line), in one pass: the same answers
-        as :meth:`span` line by line, to the bit.
-
-        The faces near all the lines are gathered once (the cubes about all their probe points) and
-        each line keeps those :meth:`_crossings` would offer it (a face whose cube is next to one of its
-        own probes' cubes, or a large one) whose bounding ball it passes; the line-triangle tests run on
-        all the pairs together, face by face as :meth:`_crossings` runs them, and the crossings are
-        sorted by line and place. Three steps of :meth:`span` are sums BLAS may order by a row's place
-        in an array (the products with ``direction``) or a sort that may order ties either way: where
-        a sum's sign is not certain (within 1e-12 of its terms' size) or a line crosses two faces at
-        the same place, that line is answered by :meth:`span`'s own steps."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        direction = np.asarray(direction, dtype=np.float64)
-        lines = len(points)
-        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (lines,))
-        counts = np.minimum(np.ceil(2.0 * reach / self._cell), 4096).astype(np.int64) + 1
-        probes = np.empty((lines, int(counts.max(initial=1)), 3))  # (L, count, 3), as _crossings
-        for value in sorted_unique(reach):  # a loop over the few reaches
-            rows = np.flatnonzero(reach == value)
-            count = int(counts[rows[0]])
-            along = np.linspace(-value, value, count)
-            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
-            probes[rows, count:] = probes[rows, count - 1:count]  # the last probe again: its cubes
-        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
-        # every cube next to a probe's of any line, and the faces hashed there
-        low = cube.reshape(-1, 3).min(axis=0) - 1
-        size = cube.reshape(-1, 3).max(axis=0) + 2 - low
-        shifted = cube.reshape(-1, 3) - low
-        probe_cubes = sorted_unique((shifted[:, 0] * size[1] + shifted[:, 1]) * size[2] + shifted[:, 2])
-        rows = np.stack([probe_cubes // (size[1] * size[2]), probe_cubes // size[2] % size[1],
-                         probe_cubes % size[2]], axis=1) + low
-        around = (rows[:, None, :] + _NEIGHBOURS[None]).reshape(-1, 3)
-        around = around[((around >= 0) & (around < self._shape)).all(axis=1)]
-        keys = sorted_unique(self._key(around))
-        if self._cube_start is not None:
-            begin, end = self._cube_start[keys], self._cube_start[keys + 1]
-        else:
-            begin = np.searchsorted(self._cube_keys, keys)
-            end = np.searchsorted(self._cube_keys, keys, side="right")
-        union = np.sort(np.concatenate([self._cube_face[_runs(begin, end)], self._large]))
-        # the bounding balls' test of _crossings, for every line and face (elementwise: the same values)
-        owner = np.repeat(np.arange(lines), len(union))
-        near = np.tile(union, lines)
-        centroid = self._balls[0]
-        w = [x[near] - y[owner] for x, y in zip(centroid, points.T)]
-        along_line = w[0] * float(direction[0]) + w[1] * float(direction[1]) + w[2] * float(direction[2])
-        square = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-        off_line = square - along_line * along_line / float(direction @ direction)
-        kept = np.flatnonzero(off_line <= self._reach2[near] + 1e-9 * square)
-        owner, near = owner[kept], near[kept]
-        # of those, the faces _crossings offers the line: a large face, or one whose cube is next to
-        # the cube of one of the line's probes
-        face_cubes, offered = self._face_cubes, np.zeros(0, dtype=bool)
-        block = max(1, (1 << 20) // cube.shape[1])  # pairs at a time: at most a million probes' cubes
-        for start in range(0, len(near), block):  # one block but for long lines on a fine mesh
-            pairs = slice(start, start + block)
-            gap = np.abs(face_cubes[near[pairs]][:, None, :] - cube[owner[pairs]]).max(axis=2)
-            offered = np.concatenate([offered, (gap <= 1).any(axis=1)])
-        offered |= self._is_large[near]
-        owner, near = owner[offered], near[offered]  # by line, then face: each line's faces as offered
-        a, e1, e2 = (x[near] for x in self._triangles)
-        p = _cross(direction, e2)
-        det = np.einsum("ij,ij->i", e1, p)
-        ok = np.abs(det) > 1e-300
-        inv = 1.0 / np.where(ok, det, 1.0)
-        s = points[owner] - a
-        u = np.einsum("ij,ij->i", s, p) * inv
-        q = _cross(s, e1)
-        t = np.einsum("ij,ij->i", e2, q) * inv
-        terms = q * direction
-        v = (terms[:, 0] + terms[:, 1] + terms[:, 2]) * inv
-        slack = 1e-12 * np.abs(terms).sum(axis=1) * np.abs(inv)
-        crossed = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-        unsure = ok & (u >= 0) & ((np.abs(v) <= slack) | (np.abs(u + v - 1.0) <= 2.0 * slack + 1e-15))
-        # the crossings, sorted by line and place; which way each face turns along the line
-        k = np.flatnonzero(crossed)
-        k = k[np.lexsort((t[k], owner[k]))]
-        line, place = owner[k], t[k]
-        normal = _cross(e1[k], e2[k]) * direction
-        turn = normal[:, 0] + normal[:, 1] + normal[:, 2]
-        unsure[k[np.abs(turn) <= 1e-12 * np.abs(normal).sum(axis=1)]] = True
-        same = (line[1:] == line[:-1])
-        unsure[k[1:][same & (place[1:] == place[:-1])]] = True
+        ``direction`` for all, ``reach`` one for all or (L,) one a line), in one query
+        (:meth:`_hits`): each line's stretches inside (an entry, then an exit), the nearest one."""
+        lines = len(np.asarray(points).reshape(-1, 3))
+        line, place, _, turn = self._hits(points, direction, reach)
         leaves = turn * self.orientation > 0
-        # the stretches inside (an entry, then an exit of the same line), the nearest one per line
+        same = line[1:] == line[:-1]
         inside = np.flatnonzero(same & ~leaves[:-1] & leaves[1:])
-        gap = np.maximum(np.maximum(place[inside], -place[inside + 1]), 0.0)
+        gap = np.maximum(np.maximum(place[inside], -place[inside + 1]), 0.0)  # 0: the stretch holds it
         first = inside[np.lexsort((inside, gap, line[inside]))]
         first = first[np.concatenate([[True], line[first][1:] != line[first][:-1]])] if len(first) else first
         answers = [None] * lines
-        for i in first:
+        for i in first.tolist():  # a loop over the lines
             answers[line[i]] = (float(place[i + 1]), float(place[i]))
-        bounds = np.searchsorted(owner, np.arange(lines + 1))
-        for j in np.unique(owner[unsure]):  # the lines whose answer is not certain: as span answers
-            lo, hi = bounds[j], bounds[j + 1]
-            exact = (q[lo:hi].copy() @ direction) * inv[lo:hi]
-            hit = ok[lo:hi] & (u[lo:hi] >= 0) & (exact >= 0) & (u[lo:hi] + exact <= 1)
-            answers[j] = self._stretch(t[lo:hi][hit], self.faces[near[lo:hi][hit]], direction)
         return answers
 
-    @property
-    def _face_cubes(self) -> np.ndarray:
-        """(m, 3) int: the cube of every face's centroid, as the grid hashes it (also for the large
-        faces, which it does not hash: :attr:`_is_large`)."""
-        if self._cubes is None:
-            self._cubes = np.floor((self._balls[0].T - self._low) / self._cell).astype(np.int64)
-            self._is_large = np.zeros(len(self.faces), dtype=bool)
-            self._is_large[self._large] = True
-        return self._cubes
-
-    def _stretch(self, t: np.ndarray, faces: np.ndarray, direction: np.ndarray):
-        """:meth:`span`'s answer from the crossings ``t`` of its line and the faces (k, 3) crossed
-        there."""
-        if len(t) < 2:
-            return None
-        order = np.argsort(t)
-        t, faces = t[order], faces[order]
-        a, b, c = (self.rest[faces[:, j]] for j in range(3))
-        leaves = (_cross(b - a, c - a) @ direction) * self.orientation > 0
-        # the stretches inside: an entry followed by an exit
-        inside = np.flatnonzero(~leaves[:-1] & leaves[1:])
-        if not len(inside):
-            return None
-        gap = np.maximum(np.maximum(t[inside], -t[inside + 1]), 0.0)  # 0 for the stretch that holds it
-        k = inside[np.argmin(gap)]
-        return float(t[k + 1]), float(t[k])
 
 _LARGE_FACES = 0.01
 """The fraction of faces, those of the largest bounding balls, that :class:`Chords` does not hash but
