@@ -1013,6 +1013,7 @@ class Chords:
         self._corners = None
         self._bounds = None
         self._longest_edge = None
+        self._rows = self._cross_rows = None
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -1040,9 +1041,9 @@ class Chords:
         self._cube_start = np.searchsorted(self._cube_keys, np.arange(cubes + 1)) \
             if cubes <= 8 * max(m, 1) + 4096 else None
         # the bounding balls' test of :meth:`_hits` (squared), with a margin far above the rounding of
-        # a distance between points of the surface's size
+        # squares of the surface's size
         scale = extent + (float(np.abs(self.rest).max()) if len(self.rest) else 0.0)
-        self._passes = (1.01 * radius + 1e-9 * scale) ** 2
+        self._passes = (1.01 * radius + 1e-6 * scale) ** 2
 
     @property
     def longest_edge(self) -> float:
@@ -1104,17 +1105,8 @@ class Chords:
         pairs that cross."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         direction = np.asarray(direction, dtype=np.float64)
-        lines = len(points)
-        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (lines,))
-        counts = np.minimum(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096).astype(np.int64) + 1
-        probes = np.empty((lines, int(counts.max(initial=1)), 3))  # (L, count, 3)
-        for value in sorted_unique(reach):  # a loop over the few reaches
-            rows = np.flatnonzero(reach == value)
-            count = int(counts[rows[0]])
-            along = np.linspace(-value if behind else 0.0, value, count)
-            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
-            probes[rows, count:] = probes[rows, count - 1:count]  # the last probe again: its cubes
-        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)
+        probes = self._probes(points, direction, reach, behind)
+        cube = np.floor((probes - self._low) / self._cell).astype(np.int64)  # (L, count, 3)
         # the faces hashed in every cube next to a probe's of any line (a probe's cube clipped to one
         # cube outside the grid: the same cubes inside it), and the large faces
         keys = (self._key(np.clip(cube.reshape(-1, 3), -1, self._shape) + 2)[:, None] + self._around).ravel()
@@ -1128,34 +1120,64 @@ class Chords:
             begin = np.searchsorted(self._cube_keys, keys)
             end = np.searchsorted(self._cube_keys, keys, side="right")
         near = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
-        # the bounding balls the lines pass (with a margin far above rounding), in the plane across
-        # the lines: a face a line crosses holds the crossing within its ball
+        # the bounding balls the lines pass, in the plane across the lines (a face a line crosses holds
+        # the crossing within its ball): |c|^2 - 2 c.s + |s|^2 about the first line, with a margin far
+        # above the rounding of those terms (1e-6 of the surface's size, :attr:`_passes`)
         across = self._across(direction)
-        centroid = across @ self._balls[0][:, near]  # (2, N)
-        spot = points @ across.T  # (L, 2)
-        off = (centroid[0][None] - spot[:, :1]) ** 2 + (centroid[1][None] - spot[:, 1:]) ** 2
-        owner, k = np.nonzero(off <= self._passes[near])
+        spot = (points - points[0]) @ across.T  # (L, 2)
+        centroid = across @ (self._balls[0][:, near] - points[0][:, None])  # (2, N)
+        room = self._passes[near] - (centroid[0] * centroid[0] + centroid[1] * centroid[1])
+        off = (-2.0 * spot) @ centroid
+        off += (spot[:, 0] * spot[:, 0] + spot[:, 1] * spot[:, 1])[:, None]
+        owner, k = np.nonzero(off <= room)
         near = near[k]
         # Moller-Trumbore on those pairs (elementwise, a row's values whatever rows are beside it)
-        a, e1, e2 = (x[near] for x in self._triangles)
-        p = _cross(direction, e2)
+        a, e1, e2 = np.take(self._corner_rows, near, axis=1)
+        x, y, z = (float(value) for value in direction)
+        p = np.empty_like(e2)
+        np.subtract(y * e2[:, 2], z * e2[:, 1], out=p[:, 0])
+        np.subtract(z * e2[:, 0], x * e2[:, 2], out=p[:, 1])
+        np.subtract(x * e2[:, 1], y * e2[:, 0], out=p[:, 2])
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
         inv = 1.0 / np.where(ok, det, 1.0)
-        s = points[owner] - a
+        s = np.take(points, owner, axis=0) - a
         u = np.einsum("ij,ij->i", s, p) * inv
         q = _cross(s, e1)
-        terms = q * direction
-        v = (terms[:, 0] + terms[:, 1] + terms[:, 2]) * inv
-        k = np.flatnonzero(ok & (u >= 0) & (v >= 0) & (u + v <= 1))
+        v = (q[:, 0] * x + q[:, 1] * y + q[:, 2] * z) * inv
+        ok &= u >= 0
+        ok &= v >= 0
+        ok &= u + v <= 1
+        k = np.flatnonzero(ok)
         # of the crossings, those of the faces the grid offers the line
-        gap = np.abs(self._face_cubes[near[k]][:, None, :] - cube[owner[k]]).max(axis=2)
-        k = k[(gap <= 1).any(axis=1) | self._is_large[near[k]]]
+        face = near[k]
+        gap = np.abs(self._face_cubes[face][:, None, :] - cube[owner[k]]).max(axis=2)
+        kept = (gap <= 1).any(axis=1) | self._is_large[face]
+        k, face = k[kept], face[kept]
         t = np.einsum("ij,ij->i", e2[k], q[k]) * inv[k]
-        order = np.lexsort((near[k], t, owner[k]))
-        k, t = k[order], t[order]
-        normal = _cross(e1[k], e2[k]) * direction
-        return owner[k], t, near[k], normal[:, 0] + normal[:, 1] + normal[:, 2]
+        line = owner[k]
+        order = np.lexsort((face, t, line))
+        face = face[order]
+        normal = self._normals[face]
+        return line[order], t[order], face, normal[:, 0] * x + normal[:, 1] * y + normal[:, 2] * z
+
+    def _probes(self, points: np.ndarray, direction: np.ndarray, reach, behind: bool) -> np.ndarray:
+        """(L, count, 3): :meth:`_hits`' probes of every line, ``count`` a cube apart at most from
+        ``-reach`` (or 0) to ``reach``; a line of fewer has its last again."""
+        if np.ndim(reach) == 0:  # one reach for all
+            count = min(math.ceil((2.0 if behind else 1.0) * float(reach) / self._cell), 4096) + 1
+            along = np.linspace(-float(reach) if behind else 0.0, float(reach), count)
+            return points[:, None, :] + (along[:, None] * direction)[None]
+        reach = np.broadcast_to(np.asarray(reach, dtype=np.float64), (len(points),))
+        counts = np.minimum(np.ceil((2.0 if behind else 1.0) * reach / self._cell), 4096).astype(np.int64) + 1
+        probes = np.empty((len(points), int(counts.max(initial=1)), 3))
+        for value in sorted_unique(reach):  # a loop over the few reaches
+            rows = np.flatnonzero(reach == value)
+            count = int(counts[rows[0]])
+            along = np.linspace(-value if behind else 0.0, value, count)
+            probes[rows, :count] = points[rows][:, None, :] + (along[:, None] * direction)[None]
+            probes[rows, count:] = probes[rows, count - 1:count]
+        return probes
 
     @staticmethod
     def _across(direction: np.ndarray) -> np.ndarray:
@@ -1195,6 +1217,20 @@ class Chords:
             if self._orientation is None:  # the line tests ask for it: from the corners at hand
                 self._orient(a, b, c)
         return self._corners
+
+    @property
+    def _corner_rows(self) -> np.ndarray:
+        """(3, m, 3): :attr:`_triangles` stacked (one gather of the three for a line's faces)."""
+        if self._rows is None:
+            self._rows = np.stack(self._triangles)
+        return self._rows
+
+    @property
+    def _normals(self) -> np.ndarray:
+        """(m, 3): every face's (b - a) x (c - a), in frame 0."""
+        if self._cross_rows is None:
+            self._cross_rows = _cross(*self._triangles[1:])
+        return self._cross_rows
 
     def middle(self, point: np.ndarray, direction: np.ndarray, longest: float):
         """(3,): the middle of the chord that the line ``point + s direction`` (unit) cuts from the
