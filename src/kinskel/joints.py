@@ -631,7 +631,10 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
         toward = (w @ rest[index]) / w.sum() - c
         towards.append(toward - (toward @ axis) * axis)
     feet, radii = [], []
-    for bone in _chord_bones(chords, c, axis, towards, rho):  # the sides' chords in the same queries
+    # the sides' chords and the joint's own (below) in the same queries
+    *bones, span = _in_step(chords, axis, [_bone_steps(c, axis, toward, rho) for toward in towards] +
+                            [_own_chord(c, rho)])
+    for bone in bones:
         if bone is not None and bone[1] <= _WIDER * rho:
             feet.append(bone[0])
             radii.append(bone[1])
@@ -646,7 +649,6 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
     # _BULGE of the widest: the tubes' lines near it bend into the blend); where it is narrower, the
     # joint sits in a waist between wider parts (a spine's joint between two blobs), which are not its
     # limb. Only a chord through a body (a limb's root), or none, leaves the joint to the tubes
-    span = chords.span(c, axis, 4.0 * rho)
     if span is not None and 0.5 * (span[0] - span[1]) <= (_BULGE if tubes.sum() > 1 else 1.0 + _TUBE) * \
             radii[tubes].max():
         return None
@@ -692,18 +694,18 @@ def _chord_bone(chords: "Chords", c: np.ndarray, axis: np.ndarray, toward: np.nd
     3 ``rho``) whose next probe agrees within :data:`_TUBE` (a run of the limb's tube: the body beside a
     limb's root gives longer chords, a tip's cap a run too short); the chords at :data:`_BONE_CHORDS`
     radii then give the radius again, and the bone's direction, until the radius settles."""
-    return _chord_bones(chords, c, axis, [toward], rho)[0]
+    return _in_step(chords, axis, [_bone_steps(c, axis, toward, rho)])[0]
 
 
-def _chord_bones(chords: "Chords", c: np.ndarray, axis: np.ndarray, towards: list, rho: float) -> list:
-    """:func:`_chord_bone` of every side that lies from ``c`` along ``towards[k]``, their lines in the
-    same :meth:`Chords.spans` queries: every side's first probes in one, then every round's lines of
-    the sides still settling."""
-    answers, live = [None] * len(towards), {}
-    for k, toward in enumerate(towards):
-        steps = _bone_steps(c, axis, toward, rho)
+def _in_step(chords: "Chords", axis: np.ndarray, steps: list) -> list:
+    """The answers of the generators ``steps`` (:func:`_bone_steps`, :func:`_own_chord`), which yield
+    the lines along ``axis`` they ask about ``(points (L, 3), reach)``, are sent their
+    :meth:`Chords.spans` and return their answer: run in step, every round's lines of all those still
+    asking in one query (the sides' first probes in one, then the rounds of the sides still settling)."""
+    answers, live = [None] * len(steps), {}
+    for k, step in enumerate(steps):
         try:
-            live[k] = (steps, next(steps))
+            live[k] = (step, next(step))
         except StopIteration as stop:
             answers[k] = stop.value
     while live:  # a loop over the rounds (at most 4)
@@ -712,14 +714,20 @@ def _chord_bones(chords: "Chords", c: np.ndarray, axis: np.ndarray, towards: lis
         reach = np.concatenate([np.full(len(live[k][1][0]), live[k][1][1]) for k in order])
         found = chords.spans(points, axis, reach)
         for k in order:
-            steps, (asked, _) = live[k]
+            step, (asked, _) = live[k]
             part, found = found[:len(asked)], found[len(asked):]
             try:
-                live[k] = (steps, steps.send(part))
+                live[k] = (step, step.send(part))
             except StopIteration as stop:
                 answers[k] = stop.value
                 del live[k]
     return answers
+
+
+def _own_chord(c: np.ndarray, rho: float):
+    """The joint's own chord for :func:`chord_anchor` as a step of :func:`_in_step`: the
+    :meth:`Chords.span` of the line along the axis through ``c``, within 4 ``rho``."""
+    return (yield c[None], 4.0 * rho)[0]
 
 
 def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float):
