@@ -1033,6 +1033,7 @@ class Chords:
         self._large = np.flatnonzero(self._is_large)
         hashed = np.flatnonzero(~self._is_large)
         self._low = centroid.min(axis=1) if m else np.zeros(3)
+        self._centres = np.ascontiguousarray(centroid.T)  # (m, 3): a row a face, for one gather of rows
         self._face_cubes = np.floor((centroid.T - self._low) / self._cell).astype(np.int64)  # (m, 3)
         cube = self._face_cubes[hashed]
         self._shape = cube.max(axis=0, initial=0) + 1
@@ -1127,18 +1128,18 @@ class Chords:
             keys = sorted_unique(keys)
             begin = np.searchsorted(self._cube_keys, keys)
             end = np.searchsorted(self._cube_keys, keys, side="right")
-        near = np.concatenate([self._cube_face[_runs(begin, end)], self._large])
+        near = np.concatenate([np.take(self._cube_face, _runs(begin, end)), self._large])
         # the bounding balls the lines pass, in the plane across the lines (a face a line crosses holds
         # the crossing within its ball): |c|^2 - 2 c.s + |s|^2 about the first line, with a margin far
         # above the rounding of those terms (1e-6 of the surface's size, :attr:`_passes`)
-        across = self._across(direction)
-        spot = (points - points[0]) @ across.T  # (L, 2)
-        centroid = across @ (self._balls[0][:, near] - points[0][:, None])  # (2, N)
-        room = self._passes[near] - (centroid[0] * centroid[0] + centroid[1] * centroid[1])
-        off = (-2.0 * spot) @ centroid
+        across = self._across(direction).T  # (3, 2)
+        spot = (points - points[0]) @ across  # (L, 2)
+        centroid = (np.take(self._centres, near, axis=0) - points[0]) @ across  # (N, 2)
+        room = np.take(self._passes, near) - (centroid[:, 0] * centroid[:, 0] + centroid[:, 1] * centroid[:, 1])
+        off = (-2.0 * spot) @ centroid.T
         off += (spot[:, 0] * spot[:, 0] + spot[:, 1] * spot[:, 1])[:, None]
-        owner, k = np.nonzero(off <= room)
-        near = near[k]
+        owner, k = np.divmod(np.flatnonzero(off <= room), len(near))  # (a 2-D nonzero is slower)
+        near = np.take(near, k)
         # Moller-Trumbore on those pairs (elementwise, a row's values whatever rows are beside it)
         a, e1, e2 = np.take(self._corner_rows, near, axis=1)
         x, y, z = (float(value) for value in direction)
