@@ -318,6 +318,21 @@ def test_a_line_test_finds_every_face_the_line_crosses_within_reach():
         assert np.all(np.isin(np.round(t[crossed], 9), np.round(found, 9)))
 
 
+def test_a_line_query_answers_alike_with_or_without_the_grids_start_table():
+    from kinskel.joints import Chords
+    # a grid with more cubes than a few per face finds a cube's faces by searching (no start table)
+    points, faces = _closed_tube(rings=121)
+    table, search = Chords(points, faces), Chords(points, faces)
+    search._cube_start = None
+    rng = np.random.default_rng(3)
+    across = np.array([0.0, 0.0, 1.0])
+    for _ in range(20):
+        lines = rng.uniform([-1.0, -1.5, -1.5], [7.0, 1.5, 1.5], size=(6, 3))
+        reach = rng.uniform(0.3, 4.0, size=6)
+        assert table.spans(lines, across, reach) == search.spans(lines, across, reach)
+    assert table.spans(np.zeros((0, 3)), across, 1.0) == []
+
+
 def test_refine_joints_reuses_the_centres_of_unchanged_nodes(monkeypatch):
     from kinskel.joints import LimbAnchors, RigidFits, refine_joints
     anim = synth.generate("snake", faces=3000, frames=8, seed=0)

@@ -1114,6 +1114,8 @@ class Chords:
         pairs that cross."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         direction = np.asarray(direction, dtype=np.float64)
+        if not len(points):
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0)
         probes = self._probes(points, direction, reach, behind)
         cube = np.floor((probes - self._low) / self._cell).astype(np.int64)  # (L, count, 3)
         # the faces hashed in every cube next to a probe's of any line (a probe's cube clipped to one
