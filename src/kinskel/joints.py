@@ -1022,6 +1022,7 @@ class Chords:
         self._bounds = None
         self._longest_edge = None
         self._rows = self._cross_rows = None
+        self._last_across = (None, None)
         # the faces hashed by the cube of their centroid (a grid, not a KD-tree: scipy.spatial costs a
         # new process 0.07-0.09 s to import), cubes twice as wide as all but the largest of the faces'
         # bounding balls; those few (:data:`_LARGE_FACES`) are offered to every line
@@ -1037,13 +1038,14 @@ class Chords:
         self._face_cubes = np.floor((centroid.T - self._low) / self._cell).astype(np.int64)  # (m, 3)
         cube = self._face_cubes[hashed]
         self._shape = cube.max(axis=0, initial=0) + 1
-        # the cubes keyed in a grid two cubes wider on every side (a probe's cube, clipped to one cube
-        # outside the grid, and its neighbours have keys), the faces in the order of their keys
-        self._padded = self._shape + 4
-        keys = self._key(cube + 2)
+        # the cubes keyed in a grid three cubes wider on every side (a probe's cube, clipped to two
+        # cubes outside the grid, and its neighbours have keys), the faces in the order of their keys
+        self._padded = self._shape + 6
+        self._strides = np.array([self._padded[1] * self._padded[2], self._padded[2], 1])
+        keys = (cube + 3) @ self._strides
         order = np.argsort(keys, kind="stable")
         self._cube_face, self._cube_keys = hashed[order], keys[order]
-        self._around = self._key(_NEIGHBOURS)  # (27,): from a cube's key to its own and its neighbours'
+        self._around = (_NEIGHBOURS + 3) @ self._strides  # (27,): from a cube to its and its neighbours' keys
         # where every cube's faces begin in that order (a lookup instead of two searches a cube), when
         # the grid has no more cubes than a few per face
         cubes = int(np.prod(self._padded))
@@ -1063,22 +1065,17 @@ class Chords:
                                            for k in range(3))) if len(self.faces) else 0.0
         return self._longest_edge
 
-    def _key(self, cube: np.ndarray) -> np.ndarray:
-        """The keys of cubes ``cube`` (..., 3) in the padded grid (shifted two cubes: 0 is two cubes
-        before the grid)."""
-        return (cube[..., 0] * self._padded[1] + cube[..., 1]) * self._padded[2] + cube[..., 2]
-
     def inside(self, point: np.ndarray, direction: np.ndarray, reach: float):
         """Whether ``point`` is inside the surface: the line through it along ``direction`` leaves
         the surface at its nearest crossing ahead (the face there turns outward along it), by the
         faces' orientation (outward where the enclosed volume is positive); None when it crosses
         nothing within ``reach``."""
-        _, t, _, turn = self._hits(point, direction, reach, behind=False)
+        _, t, face = self._hits(point, direction, reach, behind=False)
         ahead = (t > 0) & (t <= reach)
         if not ahead.any():
             return None
         k = np.flatnonzero(ahead)[np.argmin(t[ahead])]
-        return bool(turn[k] * self.orientation > 0)
+        return bool(self._turns(face[k:k + 1], direction)[0] * self.orientation > 0)
 
     @property
     def orientation(self) -> float:
@@ -1094,14 +1091,13 @@ class Chords:
     def _crossings(self, point, direction, reach: float, behind: bool = True):
         """``(t (k,), faces (k, 3))``: where the line ``point + t direction`` crosses the faces
         (:meth:`_hits`, in order along it), and those faces."""
-        _, t, face, _ = self._hits(point, direction, reach, behind)
+        _, t, face = self._hits(point, direction, reach, behind)
         return t, self.faces[face]
 
     def _hits(self, points: np.ndarray, direction: np.ndarray, reach, behind: bool = True):
-        """``(line, t, face, turn)``, each (k,): where the lines ``points[j] + t direction``
-        (``points`` (L, 3) or one point, one ``direction`` for all) cross the faces, sorted by line,
-        then place, then face; ``turn``, the crossed face's normal along ``direction`` (a sum of three
-        products, as every test here takes it).
+        """``(line, t, face)``, each (k,): where the lines ``points[j] + t direction`` (``points``
+        (L, 3) or one point, one ``direction`` for all) cross the faces, sorted by line, then place,
+        then face (:meth:`_turns`: which way each turns along the lines).
 
         A line's crossings are those within ``reach`` (one for all or (L,) one a line) either side
         (ahead only unless ``behind``), and farther out those of the faces the grid offers it: a large
@@ -1111,16 +1107,18 @@ class Chords:
         hashed in the cubes of every line's probes and next to them, and the large ones, are tested:
         first their bounding balls against the lines across ``direction`` (the lines are
         parallel: points in a plane), then Moller-Trumbore on the pairs left, the grid's rule on the
-        pairs that cross."""
+        pairs that cross (of more than one line: one line's faces are those the grid offers it)."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         direction = np.asarray(direction, dtype=np.float64)
         if not len(points):
-            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0)
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
         probes = self._probes(points, direction, reach, behind)
         cube = np.floor((probes - self._low) / self._cell).astype(np.int64)  # (L, count, 3)
-        # the faces hashed in every cube next to a probe's of any line (a probe's cube clipped to one
-        # cube outside the grid: the same cubes inside it), and the large faces
-        keys = (self._key(np.clip(cube.reshape(-1, 3), -1, self._shape) + 2)[:, None] + self._around).ravel()
+        # the faces hashed in every cube next to a probe's of any line (a probe's cube clipped to two
+        # cubes outside the grid, whose neighbours are outside it too), and the large faces: for one
+        # line, the faces the grid offers it
+        keys = ((np.minimum(np.maximum(cube.reshape(-1, 3), -2), self._shape + 1) @ self._strides)[:, None]
+                + self._around).ravel()
         if self._cube_start is not None:
             taken = np.zeros(len(self._cube_start) - 1, dtype=bool)
             taken[keys] = True
@@ -1134,13 +1132,19 @@ class Chords:
         # the bounding balls the lines pass, in the plane across the lines (a face a line crosses holds
         # the crossing within its ball): |c|^2 - 2 c.s + |s|^2 about the first line, with a margin far
         # above the rounding of those terms (1e-6 of the surface's size, :attr:`_passes`)
-        across = self._across(direction).T  # (3, 2)
-        spot = (points - points[0]) @ across  # (L, 2)
-        centroid = (np.take(self._centres, near, axis=0) - points[0]) @ across  # (N, 2)
+        across = self._across(direction)  # (3, 2)
+        origin = points[0] @ across
+        spot = points @ across - origin  # (L, 2)
+        centroid = np.take(self._centres, near, axis=0) @ across - origin  # (N, 2)
         room = np.take(self._passes, near) - (centroid[:, 0] * centroid[:, 0] + centroid[:, 1] * centroid[:, 1])
         off = (-2.0 * spot) @ centroid.T
         off += (spot[:, 0] * spot[:, 0] + spot[:, 1] * spot[:, 1])[:, None]
-        owner, k = np.divmod(np.flatnonzero(off <= room), len(near))  # (a 2-D nonzero is slower)
+        lines = len(points)
+        if lines > 1:
+            owner, k = np.divmod(np.flatnonzero(off <= room), len(near))  # (a 2-D nonzero is slower)
+        else:
+            k = np.flatnonzero(off[0] <= room)
+            owner = np.zeros(len(k), dtype=np.int64)
         near = np.take(near, k)
         # Moller-Trumbore on those pairs (elementwise, a row's values whatever rows are beside it)
         a, e1, e2 = np.take(self._corner_rows, near, axis=1)
@@ -1152,7 +1156,7 @@ class Chords:
         det = np.einsum("ij,ij->i", e1, p)
         ok = np.abs(det) > 1e-300
         inv = 1.0 / np.where(ok, det, 1.0)
-        s = np.take(points, owner, axis=0) - a
+        s = (np.take(points, owner, axis=0) if lines > 1 else points[0]) - a
         u = np.einsum("ij,ij->i", s, p) * inv
         q = _cross(s, e1)
         v = (q[:, 0] * x + q[:, 1] * y + q[:, 2] * z) * inv
@@ -1160,17 +1164,21 @@ class Chords:
         ok &= v >= 0
         ok &= u + v <= 1
         k = np.flatnonzero(ok)
-        # of the crossings, those of the faces the grid offers the line
         face = near[k]
-        gap = np.abs(self._face_cubes[face][:, None, :] - cube[owner[k]]).max(axis=2)
-        kept = (gap <= 1).any(axis=1) | self._is_large[face]
-        k, face = k[kept], face[kept]
+        if lines > 1:  # of the crossings, those of the faces the grid offers the line
+            gap = np.abs(self._face_cubes[face][:, None, :] - cube[owner[k]]).max(axis=2)
+            kept = (gap <= 1).any(axis=1) | self._is_large[face]
+            k, face = k[kept], face[kept]
         t = np.einsum("ij,ij->i", e2[k], q[k]) * inv[k]
         line = owner[k]
         order = np.lexsort((face, t, line))
-        face = face[order]
+        return line[order], t[order], face[order]
+
+    def _turns(self, face: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """(k,): the normals of the faces ``face`` along ``direction`` (a sum of three products)."""
         normal = self._normals[face]
-        return line[order], t[order], face, normal[:, 0] * x + normal[:, 1] * y + normal[:, 2] * z
+        x, y, z = (float(value) for value in direction)
+        return normal[:, 0] * x + normal[:, 1] * y + normal[:, 2] * z
 
     def _probes(self, points: np.ndarray, direction: np.ndarray, reach, behind: bool) -> np.ndarray:
         """(L, count, 3): :meth:`_hits`' probes of every line, ``count`` a cube apart at most from
@@ -1190,9 +1198,17 @@ class Chords:
             probes[rows, count:] = probes[rows, count - 1:count]
         return probes
 
+    def _across(self, direction: np.ndarray) -> np.ndarray:
+        """(3, 2): two orthonormal directions across ``direction`` (scalar arithmetic: one line), kept
+        for the last direction asked (a node's queries run along its axis)."""
+        key = direction.tobytes()
+        if self._last_across[0] != key:
+            self._last_across = (key, self._plane(direction))
+        return self._last_across[1]
+
     @staticmethod
-    def _across(direction: np.ndarray) -> np.ndarray:
-        """(2, 3): two orthonormal directions across ``direction`` (scalar arithmetic: one line)."""
+    def _plane(direction: np.ndarray) -> np.ndarray:
+        """:meth:`_across` computed."""
         x, y, z = (float(value) for value in direction)
         if abs(x) <= abs(y) and abs(x) <= abs(z):  # direction x the axis it is least along
             first = (0.0, z, -y)
@@ -1204,7 +1220,7 @@ class Chords:
         first = tuple(value / size for value in first)
         second = (y * first[2] - z * first[1], z * first[0] - x * first[2], x * first[1] - y * first[0])
         size = math.sqrt(second[0] ** 2 + second[1] ** 2 + second[2] ** 2)
-        return np.array([first, tuple(value / size for value in second)])
+        return np.array([first, tuple(value / size for value in second)]).T
 
     @property
     def _balls(self):
@@ -1268,8 +1284,8 @@ class Chords:
         ``direction`` for all, ``reach`` one for all or (L,) one a line), in one query
         (:meth:`_hits`): each line's stretches inside (an entry, then an exit), the nearest one."""
         lines = len(np.asarray(points).reshape(-1, 3))
-        line, place, _, turn = self._hits(points, direction, reach)
-        leaves = turn * self.orientation > 0
+        line, place, face = self._hits(points, direction, reach)
+        leaves = self._turns(face, direction) * self.orientation > 0
         same = line[1:] == line[:-1]
         inside = np.flatnonzero(same & ~leaves[:-1] & leaves[1:])
         gap = np.maximum(np.maximum(place[inside], -place[inside + 1]), 0.0)  # 0: the stretch holds it
@@ -1292,7 +1308,8 @@ _NEIGHBOURS = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).
 def _runs(begin: np.ndarray, end: np.ndarray) -> np.ndarray:
     """The indices ``begin[k] .. end[k] - 1`` of every run k, concatenated (no loop over the runs)."""
     size = end - begin
-    return np.repeat(begin - np.concatenate([[0], np.cumsum(size)[:-1]]), size) + np.arange(size.sum())
+    offsets = np.cumsum(size)  # where each run ends in the concatenation
+    return np.repeat(begin - offsets + size, size) + np.arange(offsets[-1] if len(offsets) else 0)
 
 
 def centre_disagreement(R1, t1, R2, t2, c) -> float:
