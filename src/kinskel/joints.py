@@ -746,28 +746,25 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
     if not run.any():
         return None
     r = float(halves[:-1][run].min())
+    ax, ay, az = (float(value) for value in axis)
     for _ in range(3):  # the radius and the bone's direction from the chords themselves
-        lateral = np.cross(axis, d)
-        middles, spans = [], []
+        dx, dy, dz = (float(value) for value in d)
+        lateral = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])  # axis x d
         # three lines across the tube at each place, the middle one through the bone's line and two
         # half a radius to either side of it: their chords' middles lie at the bone's place along the
         # axis, and their mean weighs the surface's noise down (the nine lines in one query)
-        points = [c + k * r * d + e * r * lateral for k in _BONE_CHORDS for e in _LATERAL]
-        found = iter(zip(points, (yield np.array(points), 4.0 * r)))
-        for k in _BONE_CHORDS:
-            place = []
-            for e in _LATERAL:
-                point, span = next(found)
-                if span is None:
-                    return None
-                place.append(point + 0.5 * (span[0] + span[1]) * axis)
-                if e == 0.0:
-                    spans.append(0.5 * (span[0] - span[1]))
-            middles.append(np.mean(place, axis=0))
+        points = ((c + np.array([k * r for k in _BONE_CHORDS])[:, None] * d)[:, None, :] +
+                  (np.array([e * r for e in _LATERAL])[:, None] * lateral)[None]).reshape(-1, 3)
+        found = yield points, 4.0 * r
+        if any(span is None for span in found):
+            return None
+        ends = np.array(found)  # (9, 2): (front, back) of every line
+        middles = (points + (0.5 * (ends[:, 0] + ends[:, 1]))[:, None] * axis).reshape(
+            len(_BONE_CHORDS), len(_LATERAL), 3).mean(axis=1)
+        spans = [0.5 * (front - back) for front, back in found[_LATERAL.index(0.0)::len(_LATERAL)]]
         if max(spans) > (1.0 + _TUBE) * min(spans):
             return None
         radius = float(np.mean(spans))
-        middles = np.asarray(middles)
         centre = middles.mean(axis=0)
         _, _, principal = np.linalg.svd(middles - centre)
         step = principal[0] if principal[0] @ d > 0 else -principal[0]
