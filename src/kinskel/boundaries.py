@@ -21,7 +21,8 @@ articulation of each branch (:func:`_split_at_node`).
 
 Noise on the vertices makes narrow bumps in the profiles, one or two contours wide, where an
 articulation's bending zone spans about a limb's width: a Gaussian along the profile, applied before the
-peaks are looked for, removes the former and keeps the latter.
+peaks are looked for, removes the former and keeps the latter. Noise also raises every contour's mean
+L_d by the same amount, which the profiles take off before their root (:data:`NOISE_QUANTILE`).
 
 Cost: a loop over the arcs of the (small) graph, each a 1-D peak search. The smoothing and the peak
 search are a few lines of numpy (:func:`smooth_profile`, :func:`prominent_peaks`) that give exactly what
@@ -35,7 +36,21 @@ import numpy as np
 
 from .reeb import ReebGraph
 
-__all__ = ["motion_boundaries", "smooth_profile", "prominent_peaks"]
+__all__ = ["motion_boundaries", "smooth_profile", "prominent_peaks", "NOISE_QUANTILE"]
+
+NOISE_QUANTILE = 0.1
+"""The quantile of the contours' mean L_d (over the arcs looked along) taken for the noise's share of every
+contour's, and taken off every contour before the profiles' root. Noise independent of the motion on
+every vertex and frame adds its own variance to each edge's length variance, 2 sigma^2 (T - 1) for any
+edge, long or short (:func:`kinskel.deviation.edge_length_deviation`): L_d = motion's + noise's. The
+root of the sum shows a joint whose length changes s^2 are small beside the noise's n^2 as
+sqrt(s^2 + n^2) - n ~ s^2 / (2 n) above the rigid parts' contours, not s: the noise flattens weak
+peaks against strong ones by a factor s / (2 n), and the prominence test, a fraction of the range,
+drops them. The rigid parts' contours hold the noise's share alone; a tenth of the contours at the
+least is taken to be rigid, the convention of the articulation tests' noise floor
+(:func:`kinskel.articulations._noise_floor`, on the vertices). Without noise the floor is the rigid
+parts' L_d, about 0, and the profiles do not change (tuning seeds 200-299 noise-free: the same nodes on
+every seed); with noise of 0.1% of the diagonal, 8 more joints and 4 more extra nodes on those seeds."""
 
 
 def smooth_profile(values: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
@@ -171,8 +186,10 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, diameter: 
     if not live.any():
         return np.zeros(0, dtype=np.int64)
     # L_d is a square of lengths: joints that bend a little score orders of magnitude below those that
-    # bend a lot. Its root (an RMS length change) keeps them comparable.
-    root = np.sqrt(np.maximum(contour_deviation, 0.0))
+    # bend a lot. Its root (an RMS length change) keeps them comparable, once the noise's share, which
+    # adds to every contour alike, is taken off (:data:`NOISE_QUANTILE`).
+    floor = float(np.quantile(contour_deviation[live], NOISE_QUANTILE))
+    root = np.sqrt(np.maximum(contour_deviation - max(floor, 0.0), 0.0))
     values = root[live]
     spread = float(values.max() - values.min())
     if not np.isfinite(spread) or spread <= 0:
