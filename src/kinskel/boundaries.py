@@ -22,7 +22,7 @@ articulation of each branch (:func:`_split_at_node`).
 Noise on the vertices makes narrow bumps in the profiles, one or two contours wide, where an
 articulation's bending zone spans about a limb's width: a Gaussian along the profile, applied before the
 peaks are looked for, removes the former and keeps the latter. Noise also raises every contour's mean
-L_d by the same amount, which the profiles take off before their root (:data:`NOISE_QUANTILE`).
+L_d by the same amount, which the profiles take off before their root (:func:`noise_share`).
 
 Cost: a loop over the arcs of the (small) graph, each a 1-D peak search. The smoothing and the peak
 search are a few lines of numpy (:func:`smooth_profile`, :func:`prominent_peaks`) that give exactly what
@@ -36,21 +36,26 @@ import numpy as np
 
 from .reeb import ReebGraph
 
-__all__ = ["motion_boundaries", "smooth_profile", "prominent_peaks", "NOISE_QUANTILE"]
+__all__ = ["motion_boundaries", "smooth_profile", "prominent_peaks", "noise_share"]
 
-NOISE_QUANTILE = 0.1
-"""The quantile of the contours' mean L_d (over the arcs looked along) taken for the noise's share of every
-contour's, and taken off every contour before the profiles' root. Noise independent of the motion on
-every vertex and frame adds its own variance to each edge's length variance, 2 sigma^2 (T - 1) for any
-edge, long or short (:func:`kinskel.deviation.edge_length_deviation`): L_d = motion's + noise's. The
-root of the sum shows a joint whose length changes s^2 are small beside the noise's n^2 as
-sqrt(s^2 + n^2) - n ~ s^2 / (2 n) above the rigid parts' contours, not s: the noise flattens weak
-peaks against strong ones by a factor s / (2 n), and the prominence test, a fraction of the range,
-drops them. The rigid parts' contours hold the noise's share alone; a tenth of the contours at the
-least is taken to be rigid, the convention of the articulation tests' noise floor
-(:func:`kinskel.articulations._noise_floor`, on the vertices). Without noise the floor is the rigid
-parts' L_d, about 0, and the profiles do not change (tuning seeds 200-299 noise-free: the same nodes on
-every seed); with noise of 0.1% of the diagonal, 8 more joints and 4 more extra nodes on those seeds."""
+
+def noise_share(contour_deviation: np.ndarray) -> float:
+    """What the profiles take off every contour's mean L_d (``contour_deviation``, the contours looked
+    along) before their root: the noise's share, at most, the lowest contour's mean.
+    Noise independent of the motion on every vertex and frame adds its own variance to each edge's length
+    variance, 2 sigma^2 (T - 1) for any edge, long or short (:func:`kinskel.deviation.edge_length_deviation`):
+    every contour's mean L_d is the motion's share plus the same noise share. The root of the sum shows a
+    joint whose length changes s^2 are small beside the noise's n^2 as sqrt(s^2 + n^2) - n ~ s^2 / (2 n)
+    above the rigid parts' contours, not s: the noise flattens weak peaks against strong ones by s / (2 n),
+    and the prominence test, a fraction of the range, drops them. The lowest contour's mean bounds the noise
+    share from above (it holds that share and a motion's, none or more), so taking it off takes no
+    contour's motion share below the lowest's; without noise it is about 0 on any shape with a rigid
+    contour, and the profiles do not change. A higher estimate of the share (the contours' 10th percentile,
+    0.92 of the bench's 2 sigma^2 (T - 1) on tuning seeds 213, 239, 269, against 0.77-0.88 for the lowest)
+    took off a wide blend's noise-free floor (seed 100: 1.7% of its largest mean, its joint moved 1.4%) and,
+    under noise, clipped contours to 0, whose roots' scatter moved peaks: seeds 100-199 with noise lost 6
+    joints and gained 8 extra nodes."""
+    return max(float(contour_deviation.min()), 0.0) if len(contour_deviation) else 0.0
 
 
 def smooth_profile(values: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
@@ -187,8 +192,8 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, diameter: 
         return np.zeros(0, dtype=np.int64)
     # L_d is a square of lengths: joints that bend a little score orders of magnitude below those that
     # bend a lot. Its root (an RMS length change) keeps them comparable, once the noise's share, which
-    # adds to every contour alike, is taken off (:data:`NOISE_QUANTILE`).
-    floor = float(np.quantile(contour_deviation[live], NOISE_QUANTILE))
+    # adds to every contour alike, is taken off (:func:`noise_share`).
+    floor = noise_share(contour_deviation[live])
     root = np.sqrt(np.maximum(contour_deviation - max(floor, 0.0), 0.0))
     values = root[live]
     spread = float(values.max() - values.min())
