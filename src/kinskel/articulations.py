@@ -442,9 +442,7 @@ def split_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface, 
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
     edges, segments = ctx.edges, ctx.segments
-    # per-coordinate noise: a rigid edge's length varies by about 2 sigma^2 per frame under noise, and
-    # L_d (the variance measure) sums that over the frames; its low quantile is the rigid parts'
-    ctx.noise_variance = _noise_floor(deviation, ctx.weights, ctx.shared) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_variance(deviation, positions.shape[0], ctx)
     bending = ctx.bending
     order = np.argsort(segments, kind="stable")
     starts = np.searchsorted(segments[order], np.arange(len(edges) + 1))
@@ -501,7 +499,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     noise_z = NOISE_Z if noise_z is None else noise_z
     ctx, skeleton = _context(reeb, boundaries, surface, f, contour_deviation, deviation, embedded,
                              1.0, 2.0, min_angle, min_points, shared)
-    ctx.noise_variance = _noise_floor(deviation, ctx.weights, ctx.shared) / (2.0 * max(positions.shape[0], 1))
+    ctx.noise_variance = _noise_variance(deviation, positions.shape[0], ctx)
     searched = ctx.shared.searched
     new, changed = {}, {}
     taken = set(boundaries.tolist())
@@ -645,7 +643,7 @@ def _hidden_part(ctx: _Context, members: np.ndarray, barycenter: np.ndarray, rho
     whole, lower, upper = _kabsch_errors(rest[members], moved, above, below, (above, below), weights=w)
     split = lower + upper
     mass = above if w is None else np.concatenate([[0.0], np.cumsum(w)])[above]
-    floor = 3.0 * ctx.noise_variance * mass * moved.shape[1]
+    floor = _residual_floor(ctx.noise_variance, mass, moved.shape[1])
     ratio = (split - floor) / np.maximum(whole - floor, 1e-300)
     best = int(np.argmin(ratio))
     if not ratio[best] < _HIDDEN_EXPLAINED or not whole[best] > floor[best]:
@@ -818,8 +816,8 @@ def _best_cut(ctx: _Context, members: np.ndarray, position: np.ndarray, ids: np.
     split = left + right
     best = int(np.argmin(split))
     # the cut must explain most of the segment's departure from one rigid motion beyond what noise
-    # leaves (3 sigma^2 per point and frame): a segment that bends all along (no rigid parts) is not cut
-    floor = 3.0 * ctx.noise_variance * (len(members) if w is None else float(w.sum())) * moved.shape[1]
+    # leaves (:func:`_residual_floor`): a segment that bends all along (no rigid parts) is not cut
+    floor = _residual_floor(ctx.noise_variance, len(members) if w is None else float(w.sum()), moved.shape[1])
     if not split[best] - floor < _EXPLAINED * (whole - floor):
         return None
     lower, upper = members[:below[best]], members[below[best]:]
@@ -1406,6 +1404,27 @@ def _losers(skeleton, pairs, boundaries, contour_deviation) -> list:
         score_j = (nodes[j].joint_positions is not None, contour_deviation[boundaries[j]])
         drop.add(j if score_i >= score_j else i)
     return sorted(drop)
+
+
+def _noise_variance(deviation: np.ndarray, n_frames: int, ctx) -> float:
+    """sigma^2, the per-coordinate variance of noise independent on every vertex and frame, from the
+    rigid parts' L_d (:func:`_noise_floor`): a rigid edge's length varies by 2 sigma^2 under such noise
+    (sigma^2 from each end, along the edge), and L_d (the variance measure) sums the squared departures
+    from the mean over the frames, 2 sigma^2 (T - 1) in expectation (tuning seeds 213, 239, 269 with
+    noise of 0.1% of the diagonal: 0.74-0.78 of the bench's sigma^2, the 10th percentile of per-vertex
+    sums that scatter as chi^2 with a few tens of degrees of freedom; 0.70-0.74 with T for T - 1)."""
+    return _noise_floor(deviation, ctx.weights, ctx.shared) / (2.0 * max(n_frames - 1, 1))
+
+
+def _residual_floor(noise_variance: float, mass: float, frames: int) -> float:
+    """The sum of squared residuals that noise of per-coordinate variance ``noise_variance`` leaves in
+    the best rigid motions of points of total weight ``mass`` from the rest frame to ``frames`` test
+    frames (:func:`_kabsch_errors`): the rest positions are frame 0, noisy themselves, so a point's
+    residual in a moving frame is the sum of both frames' noise, 3 (sigma^2 + sigma^2) over its three
+    coordinates, and frame 0's is none: 6 sigma^2 mass (frames - 1). (Counting 3 sigma^2 a point and
+    frame, with frame 0 among them, took noise for signal: tuning seeds 200-299 with noise, 5 joints
+    fewer, 3 extra nodes fewer.)"""
+    return 6.0 * noise_variance * mass * max(frames - 1, 0)
 
 
 def _noise_floor(deviation: np.ndarray, weights=None, shared=None) -> float:
