@@ -11,6 +11,7 @@ import pytest
 import kinskel
 from kinskel import articulations, synth
 from kinskel.evaluate import evaluate
+from kinskel.articulations import _kabsch_errors
 from kinskel.joints import rotation_range
 
 
@@ -290,3 +291,27 @@ def test_coincident_losers_drops_the_worse_fit_of_a_pair_on_one_pivot():
     assert articulations._coincident_losers(SimpleNamespace(motion_nodes=nodes), radius, boundaries) == [0]
     nodes[1] = SkeletonNode(id=1, kind="motion", positions=nodes[0].joint_positions + [0.1, 0.0, 0.0])
     assert articulations._coincident_losers(SimpleNamespace(motion_nodes=nodes), radius, boundaries) == [1]
+
+
+
+def test_the_residual_floor_is_what_noise_leaves_a_rigid_part():
+    # a rigid part turning over 20 frames, every frame (the rest, frame 0, too) with Gaussian noise of
+    # sigma per coordinate, as the benchmark adds it: its best rigid motions leave summed squared
+    # residuals of 6 sigma^2 a point and moving frame (both frames' noise), the tests' floor; the 3
+    # sigma^2 a point and frame counted before was 0.53 of it
+    rng = np.random.default_rng(11)
+    points, frames, sigma = 400, 20, 0.01
+    rest = rng.normal(size=(points, 3)) * [1.0, 0.4, 0.2]
+    angles = np.radians(np.linspace(0.0, 40.0, frames))
+    c, s = np.cos(angles), np.sin(angles)
+    R = np.zeros((frames, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    moved = np.einsum("tij,nj->nti", R, rest) + rng.normal(scale=sigma, size=(points, frames, 3))
+    moved[:, 0] = rest = rest + rng.normal(scale=sigma, size=rest.shape)  # frame 0 is the rest
+    error = float(_kabsch_errors(rest, moved, np.array([points]))[0][0])
+    floor = articulations._residual_floor(sigma ** 2, points, frames)
+    assert abs(error / floor - 1.0) < 0.05, (error, floor)
+    # and sigma^2 from the rigid parts' L_d: 2 sigma^2 (T - 1) a rigid edge in expectation
+    ctx = type("Ctx", (), {"weights": None, "shared": None})()
+    assert articulations._noise_variance(np.full(50, 2.0 * sigma ** 2 * (frames - 1)), frames, ctx) == \
+        pytest.approx(sigma ** 2)
