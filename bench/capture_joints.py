@@ -493,7 +493,14 @@ def study(name: str) -> tuple:
     diagonal = float(np.linalg.norm(np.ptp(V[0], axis=0)))
     limbs = find_limbs(result, V, diagonal)
     found: dict = {}
-    rows = [measure(result, V, joint, limbs, found, diagonal) for joint in STUDIES[name]]
+    rows = []
+    for joint in STUDIES[name]:
+        # the studies name their cuts' bounds by the limbs' motion nodes counted from the tip: where
+        # the extraction now puts more nodes on a limb, a study's interval may hold no two parts
+        try:
+            rows.append(measure(result, V, joint, limbs, found, diagonal))
+        except ValueError as error:
+            print(f"capture_joints: {name}: row left out: {error}", file=sys.stderr)
     return result, V, limbs, rows, diagonal, data["faces"]
 
 
