@@ -748,21 +748,14 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
         run = np.abs(halves[:-1] / halves[1:] - 1.0) <= _TUBE
     if not run.any():
         return None
-    index = np.flatnonzero(run)
-    narrowest = int(index[np.argmin(halves[:-1][index])])
-    r = float(halves[narrowest])
-    # the run of that tube starts past the body's blend: a cone's narrowest chords are far out, and
-    # lines at a few of their radii from the joint would cross the blend, not the limb
-    breaks = np.flatnonzero(~run[:narrowest])
-    start = 0.25 * (int(breaks[-1]) + 2 if len(breaks) else 1) * rho
+    r = float(halves[:-1][run].min())
     places, offsets = np.array(_BONE_CHORDS), np.array(_LATERAL)
     side = offsets != 0.0
     for _ in range(_ROUNDS):  # the radius and the bone's direction from the chords themselves
         lateral = np.cross(axis, d)
         # three lines across the tube at each place, the middle one through the bone's line and two
         # half a radius to either side of it (the nine lines in one query)
-        out = max(places[0] * r, start) + (places - places[0]) * r  # the places' distances out
-        points = ((c + out[:, None] * d)[:, None, :] +
+        points = ((c + (places * r)[:, None] * d)[:, None, :] +
                   ((offsets * r)[:, None] * lateral)[None]).reshape(-1, 3)
         found = yield points, 4.0 * r
         hit = np.array([span is not None for span in found]).reshape(len(places), len(offsets))
@@ -782,7 +775,7 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
         if abs(radii[0] - 2.0 * radii[1] + radii[2]) > _TUBE * radii[1]:
             return None
         along = np.nanmean(np.where(hit, middle, np.nan), axis=1)
-        bone = c + out[:, None] * d + e0[:, None] * lateral + along[:, None] * axis
+        bone = c + (places * r)[:, None] * d + e0[:, None] * lateral + along[:, None] * axis
         radius = float(radii.mean())
         centre = bone.mean(axis=0)
         _, _, principal = np.linalg.svd(bone - centre)
