@@ -301,8 +301,8 @@ def test_a_tapering_limbs_root_sits_where_its_axis_meets_the_cones_chords():
     c = 0.6 * hinge                              # a root radius off along the axis
     anchor = chord_anchor(chords, c, hinge, [limb, ~limb], points, np.array([0.9, 0.0, 0.0]), rho=1.0)
     assert anchor is not None and np.linalg.norm(anchor) < 0.03
-    # a first direction off the bone (16 degrees, across the axis): the side lines' half-chords
-    # re-aim the lines at the bone
+    # a first direction 16 degrees off the bone (across the axis) gives the same foot (the probes still
+    # cross the cone; 20 degrees and more leave it within the first scan, which is not re-aimed)
     bone = np.array([1.0, 0.0, 0.0])
     off = np.cos(np.radians(16.0)) * bone + np.sin(np.radians(16.0)) * np.cross(hinge, bone)
     found = _chord_bone(chords, c, hinge, off, 1.0)
