@@ -766,16 +766,20 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
         half, middle = 0.5 * (ends[..., 0] - ends[..., 1]), 0.5 * (ends[..., 0] + ends[..., 1])
         # a round tube's section across its bone: a line at e across it has the half-chord
         # sqrt(R^2 - (e - e0)^2) about the bone's place e0, and its middle at the bone's place along
-        # the axis; so the side lines' half-chords place the bone across (a line that misses has none)
+        # the axis; where a side line misses (no chord: h = 0) the lines are off the bone, and the side
+        # lines' half-chords re-aim the next round at it (a limb's section next to its root is not round
+        # enough to place the bone across it where every line crosses the tube)
         known = np.where(hit, half, 0.0)[:, side] ** 2 * np.sign(offsets[side])
-        e0 = np.clip(known.sum(axis=1) / (2.0 * r * np.abs(offsets[side]).sum()), -r, r)
-        radii = np.sqrt(half[:, ~side][:, 0] ** 2 + e0 ** 2)  # the section's radius at each place
-        # a tube or a cone (a tapering limb): the radii linear in the distance out (the places are
-        # evenly spaced); the body beside a limb's root widens the nearest section (a knee, not a line)
-        if abs(radii[0] - 2.0 * radii[1] + radii[2]) > _TUBE * radii[1]:
+        e0 = 0.0 if hit.all() else np.clip(known.sum(axis=1) / (2.0 * r * np.abs(offsets[side]).sum()), -r, r)
+        radii = half[:, ~side][:, 0]  # the half-chords through the bone's line
+        # a tube (the radii within _TUBE of each other) or a cone (a tapering limb: the radii linear in
+        # the distance out, the places evenly spaced); the body beside a limb's root widens the nearest
+        # section (a knee, not a line)
+        if radii.max() > (1.0 + _TUBE) * radii.min() and \
+                abs(radii[0] - 2.0 * radii[1] + radii[2]) > _TUBE * radii[1]:
             return None
         along = np.nanmean(np.where(hit, middle, np.nan), axis=1)
-        bone = c + (places * r)[:, None] * d + e0[:, None] * lateral + along[:, None] * axis
+        bone = c + (places * r)[:, None] * d + np.reshape(e0, (-1, 1)) * lateral + along[:, None] * axis
         radius = float(radii.mean())
         centre = bone.mean(axis=0)
         _, _, principal = np.linalg.svd(bone - centre)
