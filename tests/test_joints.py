@@ -281,36 +281,6 @@ def test_a_hinge_at_a_limb_root_sits_where_its_axis_meets_the_limbs_own_chords()
                         rho=0.65) is None
 
 
-def test_a_tapering_limbs_root_sits_where_its_axis_meets_the_cones_chords():
-    from meshes import implicit_mesh
-
-    from kinskel.joints import Chords, _chord_bone, chord_anchor
-    # a body (a ball of radius 2 about (-1.4, 0, 0)) and a cone along x whose bone starts at the
-    # origin, its radius 0.6 there narrowing to 0.3 at x = 2 (a short tapering limb, capped): its
-    # chords along a hinge's axis shrink steadily out along it (by more than _TUBE over the lines'
-    # places), and their middles still lie on its bone
-    def field(p):
-        body = np.linalg.norm(p - [-1.4, 0.0, 0.0], axis=1) - 2.0
-        x = np.clip(p[:, 0], 0.0, 2.0)
-        limb = np.linalg.norm(p - np.stack([x, 0 * x, 0 * x], 1), axis=1) - (0.6 - 0.15 * x)
-        return np.minimum(body, limb)
-    points, faces = implicit_mesh(field, (-3.6, -2.2, -2.2), (2.6, 2.2, 2.2), 0.04)
-    chords = Chords(points, faces)
-    limb = points[:, 0] > 0.9
-    hinge = np.array([0.0, 1.0, 0.0])
-    c = 0.6 * hinge                              # a root radius off along the axis
-    anchor = chord_anchor(chords, c, hinge, [limb, ~limb], points, np.array([0.9, 0.0, 0.0]), rho=1.0)
-    assert anchor is not None and np.linalg.norm(anchor) < 0.03
-    # a first direction 16 degrees off the bone (across the axis) gives the same foot (the probes still
-    # cross the cone; 20 degrees and more leave it within the first scan, which is not re-aimed)
-    bone = np.array([1.0, 0.0, 0.0])
-    off = np.cos(np.radians(16.0)) * bone + np.sin(np.radians(16.0)) * np.cross(hinge, bone)
-    found = _chord_bone(chords, c, hinge, off, 1.0)
-    assert found is not None and np.linalg.norm(found[0]) < 0.03
-    # the body beside the limb's root is no cone: lines out across the body give no bone
-    assert _chord_bone(chords, c, hinge, -bone, 1.0) is None
-
-
 def test_a_point_is_inside_a_limb_when_its_line_leaves_the_surface_first():
     from kinskel.joints import Chords
     points, faces = _closed_tube()

@@ -671,9 +671,6 @@ _LATERAL = (-0.5, 0.0, 0.5)
 """The lines of :func:`_chord_bone` at each of :data:`_BONE_CHORDS`: this many limb radii to the side of
 the bone's line, across the axis and the bone."""
 
-_ROUNDS = 3
-"""Rounds of :func:`_bone_steps`'s lines before it gives up on a side whose radius does not settle."""
-
 _SCAN = 12
 """Probes of :func:`_chord_bone`'s first radius: lines along the axis every quarter contour radius out
 along the side, up to 3 radii."""
@@ -749,43 +746,30 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
     if not run.any():
         return None
     r = float(halves[:-1][run].min())
-    places, offsets = np.array(_BONE_CHORDS), np.array(_LATERAL)
-    side = offsets != 0.0
-    for _ in range(_ROUNDS):  # the radius and the bone's direction from the chords themselves
-        lateral = np.cross(axis, d)
+    ax, ay, az = (float(value) for value in axis)
+    for _ in range(3):  # the radius and the bone's direction from the chords themselves
+        dx, dy, dz = (float(value) for value in d)
+        lateral = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx])  # axis x d
         # three lines across the tube at each place, the middle one through the bone's line and two
-        # half a radius to either side of it (the nine lines in one query)
-        points = ((c + (places * r)[:, None] * d)[:, None, :] +
-                  ((offsets * r)[:, None] * lateral)[None]).reshape(-1, 3)
+        # half a radius to either side of it: their chords' middles lie at the bone's place along the
+        # axis, and their mean weighs the surface's noise down (the nine lines in one query)
+        points = ((c + np.array([k * r for k in _BONE_CHORDS])[:, None] * d)[:, None, :] +
+                  (np.array([e * r for e in _LATERAL])[:, None] * lateral)[None]).reshape(-1, 3)
         found = yield points, 4.0 * r
-        hit = np.array([span is not None for span in found]).reshape(len(places), len(offsets))
-        if not hit[:, ~side].all():
+        if any(span is None for span in found):
             return None
-        ends = np.array([(np.nan, np.nan) if span is None else span for span in found]).reshape(
-            len(places), len(offsets), 2)
-        half, middle = 0.5 * (ends[..., 0] - ends[..., 1]), 0.5 * (ends[..., 0] + ends[..., 1])
-        # a round tube's section across its bone: a line at e across it has the half-chord
-        # sqrt(R^2 - (e - e0)^2) about the bone's place e0, and its middle at the bone's place along
-        # the axis; where a side line misses (no chord: h = 0) the lines are off the bone, and the side
-        # lines' half-chords re-aim the next round at it (a limb's section next to its root is not round
-        # enough to place the bone across it where every line crosses the tube)
-        known = np.where(hit, half, 0.0)[:, side] ** 2 * np.sign(offsets[side])
-        e0 = 0.0 if hit.all() else np.clip(known.sum(axis=1) / (2.0 * r * np.abs(offsets[side]).sum()), -r, r)
-        radii = half[:, ~side][:, 0]  # the half-chords through the bone's line
-        # a tube (the radii within _TUBE of each other) or a cone (a tapering limb: the radii linear in
-        # the distance out, the places evenly spaced); the body beside a limb's root widens the nearest
-        # section (a knee, not a line)
-        if radii.max() > (1.0 + _TUBE) * radii.min() and \
-                abs(radii[0] - 2.0 * radii[1] + radii[2]) > _TUBE * radii[1]:
+        ends = np.array(found)  # (9, 2): (front, back) of every line
+        middles = (points + (0.5 * (ends[:, 0] + ends[:, 1]))[:, None] * axis).reshape(
+            len(_BONE_CHORDS), len(_LATERAL), 3).mean(axis=1)
+        spans = [0.5 * (front - back) for front, back in found[_LATERAL.index(0.0)::len(_LATERAL)]]
+        if max(spans) > (1.0 + _TUBE) * min(spans):
             return None
-        along = np.nanmean(np.where(hit, middle, np.nan), axis=1)
-        bone = c + (places * r)[:, None] * d + np.reshape(e0, (-1, 1)) * lateral + along[:, None] * axis
-        radius = float(radii.mean())
-        centre = bone.mean(axis=0)
-        _, _, principal = np.linalg.svd(bone - centre)
+        radius = float(np.mean(spans))
+        centre = middles.mean(axis=0)
+        _, _, principal = np.linalg.svd(middles - centre)
         step = principal[0] if principal[0] @ d > 0 else -principal[0]
         across = step - (step @ axis) * axis  # the bone's direction across the axis
-        settled = abs(radius / r - 1.0) <= _TUBE and hit.all()
+        settled = abs(radius / r - 1.0) <= _TUBE
         r = radius
         if settled:
             foot = _foot(c, axis, centre, step)
