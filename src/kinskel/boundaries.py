@@ -194,7 +194,7 @@ def motion_boundaries(reeb: ReebGraph, contour_deviation: np.ndarray, diameter: 
     # bend a lot. Its root (an RMS length change) keeps them comparable, once the noise's share, which
     # adds to every contour alike, is taken off (:func:`noise_share`).
     floor = noise_share(contour_deviation[live])
-    root = np.sqrt(np.maximum(contour_deviation - max(floor, 0.0), 0.0))
+    root = np.sqrt(np.maximum(contour_deviation - floor, 0.0))
     values = root[live]
     spread = float(values.max() - values.min())
     if not np.isfinite(spread) or spread <= 0:
