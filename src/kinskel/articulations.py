@@ -320,7 +320,8 @@ def _bending_contour(ctx: _Context, node: int, edge: int, rho: float):
     return int(ids[near][np.argmax(ctx.contour_deviation[ids[near]])])
 
 
-def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None) -> list[tuple[int, int]]:
+def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None,
+                  motion_of=None) -> list[tuple[int, int]]:
     """Pairs (i, j) of indices into ``boundaries`` whose motion nodes are one articulation for the data.
 
     Any two motion nodes whose joint centres (fitted, else the barycenters) lie within
@@ -333,6 +334,11 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
     With ``ctx`` (the tests' record, :func:`_context`), also the pairs whose centres lie closer than a
     contour's diameter when the part between them is nowhere rigid (:func:`_one_bend`): a wide blend's two
     peaks can lie that far apart, and a short bone between two real joints can be as short.
+
+    With ``motion_of`` (node, contour -> the rigid motions ``(R1, t1, R2, t2)`` of its joint fit's two
+    parts, or None), the last two rules spare a pair whose motions need two pivots
+    (:func:`_two_pivots`): next to a junction a contour encircles the body, and two limbs' roots lie
+    closer than its radius.
     """
     motion_nodes = skeleton.motion_nodes
     if len(motion_nodes) < 2:
@@ -366,9 +372,40 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
             width = min(rho[i], rho[j])
             one_bend = share and ctx is not None and gap < 2.0 * width and \
                 _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i], centre[j], rho[i], rho[j])
-            if gap < _SAME_PIVOT * width or (share and gap < width) or one_bend:
+            if gap < _SAME_PIVOT * width or ((share and gap < width) or one_bend) and not (
+                    motion_of is not None and _two_pivots(motion_of, motion_nodes, boundaries, centre, i, j)):
                 pairs.add((i, j))
     return sorted(pairs)
+
+
+def _two_pivots(motion_of, nodes, boundaries, centre: np.ndarray, i: int, j: int) -> bool:
+    """Whether motion nodes ``i`` and ``j`` turn about two pivots: each node's joint centre carries its
+    own two parts to one place (residual r, :func:`kinskel.joints.centre_disagreement`), and the other
+    node's centre leaves at least :data:`_TWO_PIVOTS` times r. One joint read twice (a wide blend's two
+    peaks, a spurious node beside a joint) gives two fits of the same two bodies, or a fit whose own
+    centre explains its parts no better than the other's: either way one pivot serves both.
+    ``motion_of`` (node, contour) gives a node's fitted motions or None; a node without them (or whose
+    motions do not give its residual back: they are another build's) says nothing, and the pair merges."""
+    for k, other in ((i, j), (j, i)):
+        node = nodes[k]
+        motion = motion_of(node, int(boundaries[k]))
+        if motion is None or node.fit_residual is None or node.joint_positions is None:
+            return False
+        own = centre_disagreement(*motion, centre[k])
+        if abs(own - node.fit_residual) > 1e-6 * max(own, node.fit_residual) + 1e-12 * np.abs(centre[k]).max():
+            return False
+        if centre_disagreement(*motion, centre[other]) < _TWO_PIVOTS * own:
+            return False
+    return True
+
+
+_TWO_PIVOTS = 40.0
+"""How many times its own residual the other node's centre must leave on a node's two parts, for two
+nodes that bound one rigid part to be two joints (:func:`_two_pivots`). Chosen on tuning seeds with
+merges across a body (0-79, 100-199, 200-299, 500-599): of 9 such merges of two distinct joints,
+the smaller ratio of the pair was 0.6-7 for three (seed 21: limbs turning alike about one axis),
+39-2300 for the others; of 21 right merges 0-38 (the highest where one node's centre lies 7-17% of the
+height from any joint)."""
 
 
 _SAME_PIVOT = 0.5
@@ -1221,7 +1258,8 @@ def _merge_doubled(state, build, order, record, radius, contour_deviation, parts
     merged = False
     for _ in range(4):  # each round merges the closest pairs; a chain of three takes two rounds
         skeleton, segments, boundaries = state
-        pairs = doubled_pairs(skeleton, radius, boundaries, record(state))
+        pairs = doubled_pairs(skeleton, radius, boundaries, record(state),
+                              lambda node, contour: motions.get(node.id, parts.get(contour)))
         if not pairs:
             break
         losers = _losers(skeleton, pairs, boundaries, contour_deviation)
