@@ -28,7 +28,9 @@ articulation *is*: **two parts that each move rigidly, but not together**.
    dropped.
 4. **One node per joint** (:func:`doubled_pairs`). Two motion nodes that bound the same rigid part with
    joint centres closer than a contour radius are merged; so are two nodes of one limb closer than a
-   contour's diameter when the part between them has no rigid vertex (a wide blend read twice).
+   contour's diameter when the part between them has no rigid vertex (a wide blend read twice); but
+   not two whose fitted motions need a pivot each (:func:`_two_pivots`: two limbs' roots on one body,
+   closer than the contour that encircles it next to the junction).
 
 A node added by 1 or 2 takes its joint centre from the two parts its test separated
 (:func:`kinskel.joints.joint_centre`): where the contours of f do not follow the articulation (a hip),
@@ -401,11 +403,16 @@ def _two_pivots(motion_of, nodes, boundaries, centre: np.ndarray, i: int, j: int
 
 _TWO_PIVOTS = 40.0
 """How many times its own residual the other node's centre must leave on a node's two parts, for two
-nodes that bound one rigid part to be two joints (:func:`_two_pivots`). Chosen on tuning seeds with
-merges across a body (0-79, 100-199, 200-299, 500-599): of 9 such merges of two distinct joints,
-the smaller ratio of the pair was 0.6-7 for three (seed 21: limbs turning alike about one axis),
-39-2300 for the others; of 21 right merges 0-38 (the highest where one node's centre lies 7-17% of the
-height from any joint)."""
+nodes that bound one rigid part to be two joints (:func:`_two_pivots`). Of the merges that share a
+part on tuning seeds 0-79, 100-199, 200-299 and 500-599 (noise-free, 10 that took two distinct joints),
+the pair's smaller ratio was 49-2300 for five (seeds 2, 43, 266, 292, 560), 39 for one (seed 266's
+limb4_0, still merged), 0.6-3.3 for three (seed 21, whose limbs turn alike) and one node had no fit;
+a one-bend merge of two limb joints (266) gave 1.8e11. Of the right ones, 0-13, and 36-38 where one
+node's centre lies 7-17% of the height from every joint (a misplaced node whose motion does need a
+pivot of its own; right merges seen on those seeds' pairs). The window is narrow: 25 kept such nodes
+(seeds 150 and 294: 3 joints lost, 4 extra nodes), 64 merged seed 292's limb3_0 again. Under noise the
+residuals hold the noise and the ratios fall to 3-17 for right and wrong merges alike: the rule then
+leaves every merge to the rules above (the noisy figures did not move)."""
 
 
 _SAME_PIVOT = 0.5
