@@ -113,6 +113,54 @@ def test_a_merged_joint_keeps_the_better_fit_of_its_pair(monkeypatch):
     assert evaluate(_extract(animation).skeleton, animation).joint_positions.recall < 1.0
 
 
+def test_two_limb_roots_on_one_body_are_not_merged(monkeypatch):
+    # random creature 2 (tuning seed): limb0_0 and limb1_0 are roots on one body whose contour next to
+    # the junction is 17% of the height in radius, 0.91 of it apart; each node's fit places its joint
+    # within 1.6%, and each centre leaves on the other's parts over 1000 times that node's own residual
+    # (articulations._two_pivots): without it the pair was merged and limb0_0 lost
+    animation = synth.generate_random(2)
+    fitted = evaluate(_extract(animation).skeleton, animation).joint_positions
+    assert fitted.recall == 1.0 and fitted.precision == 1.0
+    monkeypatch.setattr(articulations, "_two_pivots", lambda *args: False)
+    assert evaluate(_extract(animation).skeleton, animation).joint_positions.recall < 1.0
+
+
+def test_two_pivots_tells_two_joints_from_one_read_twice():
+    """Two nodes each turning a part about its own pivot, 1 apart, are two joints; two fits about one
+    pivot (the second centre moved along the hinge's axis) and a fit whose own centre explains its
+    parts no better than the other's (mixed parts) are one."""
+    from types import SimpleNamespace
+
+    from kinskel.joints import centre_disagreement
+
+    angles = np.radians(np.linspace(0.0, 40.0, 8))
+    cos, sin = np.cos(angles), np.sin(angles)
+    turn = np.zeros((len(angles), 3, 3))
+    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = cos, -sin, sin, cos, 1.0
+    still = (np.repeat(np.eye(3)[None], len(angles), axis=0), np.zeros((len(angles), 3)))
+
+    def about(pivot, wobble=0.0):  # a part turning about the z axis through ``pivot``
+        pivot = np.asarray(pivot, dtype=float)
+        t = pivot - np.einsum("tij,j->ti", turn, pivot)
+        t[:, 2] += wobble * np.sin(np.arange(len(angles)))
+        return (*still, turn, t)
+
+    def node(motion, centre):
+        residual = centre_disagreement(*motion, centre)
+        return SimpleNamespace(fit_residual=residual, joint_positions=np.asarray(centre)[None])
+
+    def two(motion_i, centre_i, motion_j, centre_j):
+        motions = {0: motion_i, 1: motion_j}
+        centre = np.array([centre_i, centre_j], dtype=float)
+        nodes = [node(motion_i, centre[0]), node(motion_j, centre[1])]
+        return articulations._two_pivots(lambda n, contour: motions[contour], nodes, np.arange(2), centre, 0, 1)
+
+    wobble = 1e-4  # a residual of its own, as a real fit leaves
+    assert two(about([0, 0, 0], wobble), [0, 0, 0], about([1, 0, 0], wobble), [1, 0, 0])
+    assert not two(about([0, 0, 0], wobble), [0, 0, 0], about([0, 0, 0], wobble), [0, 0, 0.8])
+    assert not two(about([0, 0, 0], wobble), [0, 0, 0], about([1, 0, 0], 0.2), [1, 0, 0])
+
+
 def test_a_node_whose_parts_cannot_be_fitted_is_no_articulation():
     # random creature 19 (tuning seed): a node next to a maximum of f, whose short side has too few
     # vertices for a fit, has no measured bend; nothing says the surface bends there
