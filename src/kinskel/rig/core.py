@@ -111,6 +111,37 @@ SAMPLE_FRAMES = 24
 (the generated creatures' 24 frames, the Cat's 10). With 8 sampled rounds, 16 (samba's every tenth
 frame) made samba's RMS 2% worse (0.513), 12 (every 14th) 1.4% worse (0.510)."""
 
+MID_STRIDE = 2
+"""A capture whose chain-fit sample (:data:`SAMPLED_ROUNDS`) takes every 3rd frame or fewer (samba, crane: every 7th
+of 175) fits :data:`MID_SAMPLED_ROUNDS` rounds on it, then up to :data:`MID_ROUNDS` on every ``MID_STRIDE``-th frame,
+then :data:`MID_FULL_ROUNDS` on all frames. A round on every other frame costs 0.6 of a round on all frames (samba
+0.13 against 0.22 s of CPU) and gains as much, once the frames left out start from both their neighbours' fits
+(:func:`_carried` with ``blend``: from the nearest one, samba's objective jumped 6.5% on to all frames, 0.4352 ->
+0.4637; from both, not at all); the 7th-frame sample's rounds cost 0.06 s but lose part of their gain at the
+switch (its weights and pivots fit those 25 frames). 0: the schedule of :data:`SAMPLED_ROUNDS` and
+:data:`CHAIN_ROUNDS`."""
+
+MID_SAMPLED_ROUNDS = 8
+"""Rounds on the first sample in the schedule of :data:`MID_STRIDE`."""
+
+MID_ROUNDS = 14
+"""Most rounds on every :data:`MID_STRIDE`-th frame; the convergence test (two rounds of that stage) may end
+them earlier, and the fit then goes on to all frames."""
+
+MID_FULL_ROUNDS = 2
+"""Rounds on all frames at the end of the schedule of :data:`MID_STRIDE`."""
+
+MID_ANCHOR = 0.1
+"""In the schedule of :data:`MID_STRIDE`, the anchor's share after the first sample (``anchor`` of
+:func:`build_rig` times this), whose re-draws (:data:`ANCHOR_REDRAW`) then come only where the frames
+change: the anchor holds a bone to its segment while the weights settle, and later holds back the fit of
+the dress (samba 10 + 12 + 2 rounds: 0.4422 -> 0.4383% RMS; 0.3 0.4394, 0.03 0.4364, 0 0.4364 with the
+over-relaxation below)."""
+
+MID_OVER_RELAXATION = 0.85
+""":data:`OVER_RELAXATION` in the schedule of :data:`MID_STRIDE` (samba 10 + 12 + 2 rounds with
+:data:`MID_ANCHOR`: 0.7 0.4383, 0.85 0.4362, 0.95 0.4377, 1.0 without the anchor's change 0.4444)."""
+
 SCHUR_REFRESH = 4
 """The pivots' reduced matrix (:func:`kinskel.rig.joint.joint_chain`, its dearest part) is formed anew
 every this many rounds of the chain fit, and in between kept from the last one (the weights change little
@@ -362,7 +393,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, :data:`CHAIN_ROUNDS` or :data:`UNSAMPLED_ROUNDS` for the chain, which stops
+        for free bones, :data:`CHAIN_ROUNDS` or :data:`UNSAMPLED_ROUNDS` for the chain (a long capture
+        whose sample is every 3rd frame or fewer: the schedule of :data:`MID_STRIDE`), which stops
         earlier, after at least :data:`MIN_ROUNDS`, when two rounds lower the skinning error by less than
         ``tolerance`` each, relative, as every other round refits the weights without a re-choice,
         :data:`ALTERNATE_RECHOICE`).
@@ -591,9 +623,13 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     given. Returns (transforms, indices, weights, pivots)."""
     if sweeps is None:
         sweeps = CHAIN_SWEEPS if chain else 1
+    sampled_rounds, mid = SAMPLED_ROUNDS, 0
     if iterations is None:
-        sampled = _frame_sample(len(frames)) is not None
-        iterations = (CHAIN_ROUNDS if sampled else UNSAMPLED_ROUNDS) if chain else FREE_ROUNDS
+        sample = _frame_sample(len(frames))
+        iterations = (CHAIN_ROUNDS if sample is not None else UNSAMPLED_ROUNDS) if chain else FREE_ROUNDS
+        if chain and sample is not None and MID_STRIDE and sample[1] - sample[0] > MID_STRIDE:
+            sampled_rounds, mid = MID_SAMPLED_ROUNDS, MID_STRIDE
+            iterations = MID_SAMPLED_ROUNDS + MID_ROUNDS + MID_FULL_ROUNDS
     moving = len(frames) > 1
     home = pivots  # the skeleton's joints, before the free fit's joint centres move them
     if prepared is None and moving and (refine or chain):
@@ -619,8 +655,8 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
     return _fit_chain(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots,
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
-                      sampled_rounds=SAMPLED_ROUNDS, home=(np.array(home), np.inf if pivots_mode == "centres" else pivot_pull, basis),
-                      alternate=ALTERNATE_RECHOICE)
+                      sampled_rounds=sampled_rounds, home=(np.array(home), np.inf if pivots_mode == "centres" else pivot_pull, basis),
+                      alternate=ALTERNATE_RECHOICE, mid_stride=mid)
 
 
 def determined_basis(transforms: np.ndarray, parents: np.ndarray, regularization: float = 1e-2) -> np.ndarray:
@@ -743,7 +779,7 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0,
-               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES):
+               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES, mid_stride: int = 0):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
@@ -754,7 +790,11 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     later, than these; 0: none), at least ``sample_frames`` of them;
     ``alternate``: every other round refits the weights on their influences instead of re-choosing them
     (:data:`ALTERNATE_RECHOICE`; the sampled rounds do so in any case), and the convergence test compares a
-    round with the one two rounds back.
+    round with the one two rounds back;
+    ``mid_stride``: where the sample's stride is larger, the sampled rounds go on to every ``mid_stride``-th
+    frame, then the last :data:`MID_FULL_ROUNDS` of ``iterations`` (or the two after the convergence test
+    passes on that stage) to all frames, with the anchor and over-relaxation of :data:`MID_ANCHOR` and
+    :data:`MID_OVER_RELAXATION` (:data:`MID_STRIDE`); 0: none.
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
@@ -768,6 +808,11 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     if sample is not None:
         first, transforms = transforms, transforms[sample]
         frames, tracks, anchored, sums = _sampled(full, sample)
+    mid = None  # the second sample (MID_STRIDE)
+    if sample is not None and mid_stride and sample[1] - sample[0] > mid_stride:
+        mid = np.arange(0, T, mid_stride)
+    staged = mid is not None
+    relaxation, first_switch, end = MID_OVER_RELAXATION if staged else OVER_RELAXATION, sampled_rounds, max(iterations, 1)
     if start is not None:
         indices, weights = start
         moments = skinning_moments(rest, tracks, indices, weights, K)
@@ -780,36 +825,54 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     loose = _not_rigid(full[1], segments, core, own_Q, own_A) if refine and ANCHOR_REDRAW else None
     support = np.full((len(rest), OFFERED * MAX_INFLUENCES), -1, dtype=np.int64)  # the wide fits' last supports
     for round_ in range(max(iterations, 1)):  # alternate: the chain's motion under the weights, then weights
-        if sample is not None and round_ == sampled_rounds:  # on to all frames
-            frames, tracks, anchored, sums = full
-            transforms = chain_transforms(_carried(first, transforms, sample), hierarchy.parents, hierarchy.order,
-                                          pivots)
+        if round_ >= end:
+            break
+        switch = sample is not None and round_ == sampled_rounds
+        if switch:  # on to all frames, or first to every mid_stride-th
+            carried = chain_transforms(_carried(first, transforms, sample, blend=staged), hierarchy.parents,
+                                       hierarchy.order, pivots)
+            if mid is not None:
+                first, sample, sampled_rounds, mid = carried, mid, end - MID_FULL_ROUNDS, None
+                frames, tracks, anchored, sums = _sampled(full, sample)
+                transforms = carried[sample]
+            else:
+                frames, tracks, anchored, sums = full
+                transforms = carried
             moments = skinning_moments(rest, tracks, indices, weights, K)
-            schur = None
+            schur, history = None, []  # the test compares rounds on the same frames
         if round_ % SCHUR_REFRESH == 0:
             schur = None
+        late = staged and round_ >= first_switch  # the anchor's share lowered, re-drawn only where the frames change
         if (loose is not None and loose.any() and round_ >= ANCHOR_REDRAW and
-                (round_ % ANCHOR_REDRAW == 0 or round_ == sampled_rounds)):  # borders that follow the weights
+                ((round_ % ANCHOR_REDRAW == 0 and not late) or switch)):  # borders that follow the weights
             anchored = _drawn_anchors(rest, tracks, indices, weights, loose, (own_Q, own_A), anchor,
                                       None if tracks is full[1] else sample)
+            if late:
+                anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
+        elif switch and late:
+            anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
         objective = float(objective.sum())
         span = 2 if alternate else 1  # rounds with and without a re-choice gain unevenly: test a pair of them
-        if not refine or (round_ >= min_rounds and len(history) >= span and
-                          objective > (1.0 - tolerance) ** span * history[-span]):  # converged
+        converged = not refine or (round_ >= min_rounds and len(history) >= span and
+                                   objective > (1.0 - tolerance) ** span * history[-span])
+        if converged and staged and tracks is not full[1]:  # on a sample: on to all frames for the last rounds
+            if round_ + 1 < sampled_rounds:
+                sampled_rounds, end = round_ + 1, round_ + 1 + MID_FULL_ROUNDS
+        elif converged:
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
         history.append(objective)
         # the last round's weights are the fit: no motion update follows them
-        over = OVER_RELAXATION if OVER_START <= round_ < iterations - 1 else 0.0
+        over = relaxation if OVER_START <= round_ < end - 1 else 0.0
         refit = alternate or (sample is not None and round_ < sampled_rounds)
         if candidates is not None and refit and round_ % 2:
             # a round's re-choice is dear next to its motion: every other one refits the weights (the last
             # round's without their moments, which no motion update reads)
             weights, moments = _refit_round(rest, frames, tracks, transforms, indices, prior, weights, ridge, over,
-                                            round_ < iterations - 1)
+                                            round_ < end - 1)
         elif candidates is not None:
             # on offer stay the influences the weights use (a re-choice that dropped one would undo part of
             # the last weight fit) and the blend's (each bone its own segment's vertices, which the Cat's
@@ -888,15 +951,26 @@ def _sampled(full: tuple, sample: np.ndarray) -> tuple:
             (n, frame_sums[sample], squares[sample]))
 
 
-def _carried(first: np.ndarray, fitted: np.ndarray, sample: np.ndarray) -> np.ndarray:
+def _carried(first: np.ndarray, fitted: np.ndarray, sample: np.ndarray, blend: bool = False) -> np.ndarray:
     """(T, K, 4, 4) the motion ``first`` (T, K, 4, 4) with the frames ``sample`` (S,) replaced by their
     fit ``fitted`` (S, K, 4, 4), and every other frame moved as the fit moved the nearest sampled one
-    (``fitted_s first_s^-1 first_t`` per bone)."""
+    (``fitted_s first_s^-1 first_t`` per bone); with ``blend``, as it moved the sampled frames on either
+    side, weighted by the nearness (the rotations' blend made a rotation again by its polar factor)."""
     frame = np.arange(len(first))
     after = np.minimum(np.searchsorted(sample, frame), len(sample) - 1)
     before = np.maximum(after - 1, 0)
-    nearest = np.where(frame - sample[before] < sample[after] - frame, before, after)
-    out = (fitted @ np.linalg.inv(first[sample]))[nearest] @ first
+    change = fitted @ np.linalg.inv(first[sample])
+    if blend:
+        gap = np.maximum(sample[after] - sample[before], 1)
+        alpha = np.clip((frame - sample[before]) / gap, 0.0, 1.0)[:, None, None, None]
+        out = (1.0 - alpha) * (change[before] @ first) + alpha * (change[after] @ first)
+        u, _, vt = np.linalg.svd(out[..., :3, :3])
+        u[..., :, 2] *= np.sign(np.linalg.det(u @ vt))[..., None]
+        out[..., :3, :3] = u @ vt
+        out[..., 3, :] = first[..., 3, :]
+    else:
+        nearest = np.where(frame - sample[before] < sample[after] - frame, before, after)
+        out = change[nearest] @ first
     out[sample] = fitted
     return out
 
