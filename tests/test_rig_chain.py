@@ -681,6 +681,63 @@ def test_frames_left_out_of_the_sample_move_as_the_fit_moved_the_nearest_sampled
     assert np.allclose(out, turn[nearest] @ first)
 
 
+
+def test_frames_left_out_of_the_sample_blend_the_moves_of_both_neighbours():
+    from kinskel.rig import core
+
+    rng = np.random.default_rng(5)
+    T, K = 9, 2
+    first = np.tile(np.eye(4), (T, K, 1, 1))
+    first[..., :3, :3] = Rotation.random(T * K, random_state=rng).as_matrix().reshape(T, K, 3, 3)
+    first[..., :3, 3] = rng.normal(size=(T, K, 3))
+    sample = np.array([0, 4, 8])
+    same = np.tile(np.eye(4), (K, 1, 1))
+    same[:, :3, :3] = Rotation.random(K, random_state=rng).as_matrix()
+    same[:, :3, 3] = rng.normal(size=(K, 3))
+    out = core._carried(first, same @ first[sample], sample, blend=True)  # one move everywhere: carried exactly
+    assert np.allclose(out, same @ first)
+    turn = np.tile(np.eye(4), (3, K, 1, 1))
+    turn[..., :3, 3] = rng.normal(size=(3, K, 3))                            # moves that only shift
+    out = core._carried(first, turn @ first[sample], sample, blend=True)
+    assert np.allclose(out[sample], turn @ first[sample])
+    assert np.allclose(out[..., :3, :3], first[..., :3, :3])
+    alpha = np.array([0, 0.25, 0.5, 0.75, 0, 0.25, 0.5, 0.75, 0])[:, None, None]
+    before, after = np.array([0, 0, 0, 0, 1, 1, 1, 1, 2]), np.array([0, 1, 1, 1, 1, 2, 2, 2, 2])
+    shift = (1 - alpha) * turn[before, :, :3, 3] + alpha * turn[after, :, :3, 3]
+    assert np.allclose(out[..., :3, 3], first[..., :3, 3] + shift)
+    assert np.allclose(out[..., 3, :], [0, 0, 0, 1])
+
+
+def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(monkeypatch):
+    """A generated creature of 72 frames (its sample every 3rd frame): the staged schedule of MID_STRIDE
+    (8 rounds on 24 frames, then on 36, the last 2 on all 72), a true chain, and an RMS within a few percent
+    of the fit on all frames in every round."""
+    from kinskel.rig import core
+
+    animal = generate("snake", faces=1200, frames=3 * core.SAMPLE_FRAMES, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(animal.vertices, animal.faces)
+    calls = []
+    motion = core._chain_motion
+    monkeypatch.setattr(core, "_chain_motion", lambda transforms, *rest: calls.append(len(transforms))
+                        or motion(transforms, *rest))
+    staged = kr.build_rig(animal.vertices, animal.faces, result)
+    T = len(animal.vertices)
+    first, middle = core.MID_SAMPLED_ROUNDS, T // core.MID_STRIDE
+    assert calls[:first] == [core.SAMPLE_FRAMES] * first
+    assert 1 <= calls.count(middle) <= core.MID_ROUNDS and calls[first:first + calls.count(middle)] == [middle] * calls.count(middle)
+    assert calls[first + calls.count(middle):] == [T] * core.MID_FULL_ROUNDS
+    monkeypatch.setattr(core, "SAMPLED_ROUNDS", 0)
+    monkeypatch.setattr(core, "MID_STRIDE", 0)
+    plain = kr.build_rig(animal.vertices, animal.faces, result)
+    d = diagonal(animal.vertices)
+    local = staged.local_matrices[..., :3, 3]
+    joints = staged.parents >= 0
+    assert staged.n_frames == T and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
+    errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (staged, plain)]
+    assert errors[0] < 1.05 * errors[1]
+
 def test_a_chain_fit_whose_early_rounds_sample_the_frames_fits_as_well_as_one_on_all(monkeypatch):
     """A generated creature of 48 frames (the sample: every other one for the first rounds): the same
     true chain, and within a few percent of the RMS of the fit on all frames in every round."""
