@@ -803,7 +803,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     blend = (indices, prior)
     full = (frames, tracks, anchored, sums)
     sample = None
-    if refine and candidates is not None and 0 < sampled_rounds < min(iterations, min_rounds):
+    if refine and candidates is not None and 0 < sampled_rounds < (iterations if mid_stride else min(iterations, min_rounds)):
         sample = _frame_sample(T, sample_frames)
     if sample is not None:
         first, transforms = transforms, transforms[sample]
@@ -858,7 +858,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
         converged = not refine or (round_ >= min_rounds and len(history) >= span and
                                    objective > (1.0 - tolerance) ** span * history[-span])
         if converged and staged and tracks is not full[1]:  # on a sample: on to all frames for the last rounds
-            if round_ + 1 < sampled_rounds:
+            if mid is None and round_ + 1 < sampled_rounds:  # (the first sample's rounds all run)
                 sampled_rounds, end = round_ + 1, round_ + 1 + MID_FULL_ROUNDS
         elif converged:
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
