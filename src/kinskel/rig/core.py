@@ -119,7 +119,10 @@ then :data:`MID_FULL_ROUNDS` on all frames. A round on every other frame costs 0
 (:func:`_carried` with ``blend``: from the nearest one, samba's objective jumped 6.5% on to all frames, 0.4352 ->
 0.4637; from both, not at all); the 7th-frame sample's rounds cost 0.06 s but lose part of their gain at the
 switch (its weights and pivots fit those 25 frames). 0: the schedule of :data:`SAMPLED_ROUNDS` and
-:data:`CHAIN_ROUNDS`."""
+:data:`CHAIN_ROUNDS`, which the first fit of a rig with helper bones keeps: started from the staged fit, whose
+bones the lowered anchor lets drift further from their segments, samba's fit with 4 / 8 helpers ended at
+0.3810 / 0.3384% RMS against 0.3608 / 0.3277 (0.3667 with 4 helpers and the anchor and over-relaxation
+left as they were)."""
 
 MID_SAMPLED_ROUNDS = 8
 """Rounds on the first sample in the schedule of :data:`MID_STRIDE`."""
@@ -478,7 +481,7 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
     _lap(timings, clock, "hierarchy")
     parts = (animation, rest, frames, notes, smoothing, dict(chain=chain, refine=refine, sweeps=sweeps,
              iterations=iterations, ridge=ridge, anchor=anchor, tolerance=tolerance, pivot_pull=pivot_pull,
-             pivots_mode=pivots))
+             pivots_mode=pivots, staged=isinstance(helper_bones, (int, np.integer)) and helper_bones == 0))
     fitted = _fit(*parts, segments, hierarchy, node_rest[hierarchy.heads], timings)
     hierarchy, segments, fitted, helper_tails = _with_helpers(parts, fitted, segments, hierarchy, helper_bones,
                                                               timings, clock)
@@ -616,18 +619,19 @@ def _start(animation, rest, frames, segments, hierarchy, notes, K: int, smoothin
 
 def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hierarchy, pivots, *, chain, refine,
                 sweeps, iterations, ridge, anchor, tolerance, candidates, pivot_pull=0.0, prepared=None,
-                pivots_mode="fitted"):
+                pivots_mode="fitted", staged=True):
     """The bone motion and the weights of :func:`build_rig` from the segments' rigid fits ``transforms``
     and the blended ``weights``: free bones, or the chain (started from the free fit's joint centres;
     its influences re-chosen among ``candidates`` (n, K)); ``prepared``: :func:`_prepared`, made here if not
-    given. Returns (transforms, indices, weights, pivots)."""
+    given; ``staged``: the chain's schedule of :data:`MID_STRIDE` where it applies (False: the one of
+    :data:`SAMPLED_ROUNDS`). Returns (transforms, indices, weights, pivots)."""
     if sweeps is None:
         sweeps = CHAIN_SWEEPS if chain else 1
     sampled_rounds, mid = SAMPLED_ROUNDS, 0
     if iterations is None:
         sample = _frame_sample(len(frames))
         iterations = (CHAIN_ROUNDS if sample is not None else UNSAMPLED_ROUNDS) if chain else FREE_ROUNDS
-        if chain and sample is not None and MID_STRIDE and sample[1] - sample[0] > MID_STRIDE:
+        if chain and staged and sample is not None and MID_STRIDE and sample[1] - sample[0] > MID_STRIDE:
             sampled_rounds, mid = MID_SAMPLED_ROUNDS, MID_STRIDE
             iterations = MID_SAMPLED_ROUNDS + MID_ROUNDS + MID_FULL_ROUNDS
     moving = len(frames) > 1
