@@ -161,6 +161,26 @@ def test_two_pivots_tells_two_joints_from_one_read_twice():
     assert not two(about([0, 0, 0], wobble), [0, 0, 0], about([1, 0, 0], 0.2), [1, 0, 0])
 
 
+def test_two_exact_fits_of_one_hinge_are_one_pivot():
+    # two nodes whose fits leave no residual at all (rigid parts, no noise) and whose centres both lie
+    # on one hinge's axis: the other centre leaves 0 too, which is no evidence of a second pivot
+    from types import SimpleNamespace
+
+    from kinskel.joints import centre_disagreement
+
+    angles = np.radians(np.linspace(0.0, 40.0, 8))
+    turn = np.zeros((len(angles), 3, 3))  # about the z axis, its column and row exact
+    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = (
+        np.cos(angles), -np.sin(angles), np.sin(angles), np.cos(angles), 1.0)
+    still = (np.repeat(np.eye(3)[None], len(angles), axis=0), np.zeros((len(angles), 3)))
+    for pivot in ([0.0, 0.0, 0.0], [0.0, 0.0, 0.3]):
+        motion = (*still, turn, np.asarray(pivot) - turn @ np.asarray(pivot))
+        centre = np.array([pivot, [0.0, 0.0, 0.8]])
+        nodes = [SimpleNamespace(fit_residual=centre_disagreement(*motion, c), joint_positions=c[None])
+                 for c in centre]
+        assert not articulations._two_pivots(lambda node, contour: motion, nodes, np.arange(2), centre, 0, 1)
+
+
 def test_a_node_whose_parts_cannot_be_fitted_is_no_articulation():
     # random creature 19 (tuning seed): a node next to a maximum of f, whose short side has too few
     # vertices for a fit, has no measured bend; nothing says the surface bends there

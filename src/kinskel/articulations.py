@@ -396,7 +396,9 @@ def _two_pivots(motion_of, nodes, boundaries, centre: np.ndarray, i: int, j: int
         own = centre_disagreement(*motion, centre[k])
         if abs(own - node.fit_residual) > 1e-6 * max(own, node.fit_residual) + 1e-12 * np.abs(centre[k]).max():
             return False
-        if centre_disagreement(*motion, centre[other]) < _TWO_PIVOTS * own:
+        # beyond round-off: an exact fit leaves r = 0, and 0 = 40 * 0 says nothing (one hinge's axis)
+        scale = max(np.abs(centre).max(), np.abs(motion[1]).max(), np.abs(motion[3]).max())
+        if centre_disagreement(*motion, centre[other]) <= _TWO_PIVOTS * own + 1e-9 * scale:
             return False
     return True
 
