@@ -181,6 +181,35 @@ def test_two_exact_fits_of_one_hinge_are_one_pivot():
         assert not articulations._two_pivots(lambda node, contour: motion, nodes, np.arange(2), centre, 0, 1)
 
 
+def test_two_pivots_says_nothing_for_a_node_without_its_own_fit():
+    # a node with no fitted motions, no residual, or motions that do not give its residual back (another
+    # build's): the rule spares nothing, and the pair is left to the merge rules
+    from types import SimpleNamespace
+
+    from kinskel.joints import centre_disagreement
+
+    angles = np.radians(np.linspace(0.0, 40.0, 8))
+    turn = np.zeros((len(angles), 3, 3))
+    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = (
+        np.cos(angles), -np.sin(angles), np.sin(angles), np.cos(angles), 1.0)
+    still = (np.repeat(np.eye(3)[None], len(angles), axis=0), np.zeros((len(angles), 3)))
+    wobble = 1e-4 * np.sin(np.arange(len(angles)))[:, None] * [0.0, 0.0, 1.0]
+    centre = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    motions = [(*still, turn, c - turn @ c + wobble) for c in centre]
+    residuals = [centre_disagreement(*m, c) for m, c in zip(motions, centre)]
+
+    def two(motion_of, residual=residuals, joints=(True, True)):
+        nodes = [SimpleNamespace(fit_residual=r, joint_positions=c[None] if joint else None)
+                 for r, c, joint in zip(residual, centre, joints)]
+        return articulations._two_pivots(motion_of, nodes, np.arange(2), centre, 0, 1)
+
+    assert two(lambda node, contour: motions[contour])                              # two pivots
+    assert not two(lambda node, contour: motions[contour] if contour == 0 else None)
+    assert not two(lambda node, contour: motions[contour], residual=[residuals[0], None])
+    assert not two(lambda node, contour: motions[contour], joints=(True, False))
+    assert not two(lambda node, contour: motions[contour], residual=[residuals[0], 2.0 * residuals[1]])
+
+
 def test_a_node_whose_parts_cannot_be_fitted_is_no_articulation():
     # random creature 19 (tuning seed): a node next to a maximum of f, whose short side has too few
     # vertices for a fit, has no measured bend; nothing says the surface bends there
