@@ -728,6 +728,13 @@ def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(mon
     assert calls[:first] == [core.SAMPLE_FRAMES] * first
     assert 1 <= calls.count(middle) <= core.MID_ROUNDS and calls[first:first + calls.count(middle)] == [middle] * calls.count(middle)
     assert calls[first + calls.count(middle):] == [T] * core.MID_FULL_ROUNDS
+    calls.clear()  # a test that passes at once on the second sample moves on to all frames there
+    kr.build_rig(animal.vertices, animal.faces, result, tolerance=1.0)
+    assert calls == ([core.SAMPLE_FRAMES] * first + [middle] * (core.MIN_ROUNDS + 1 - first) +
+                     [T] * core.MID_FULL_ROUNDS)
+    calls.clear()  # given rounds: the schedule of SAMPLED_ROUNDS
+    kr.build_rig(animal.vertices, animal.faces, result, iterations=core.MIN_ROUNDS)
+    assert calls == [core.SAMPLE_FRAMES] * core.SAMPLED_ROUNDS + [T] * (core.MIN_ROUNDS - core.SAMPLED_ROUNDS)
     monkeypatch.setattr(core, "SAMPLED_ROUNDS", 0)
     monkeypatch.setattr(core, "MID_STRIDE", 0)
     plain = kr.build_rig(animal.vertices, animal.faces, result)

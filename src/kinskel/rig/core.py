@@ -396,11 +396,13 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         the blended segmentation); otherwise keep the blended segmentation.
     iterations : int, optional
         With ``refine``: most rounds of alternating updates of the bone motion and the weights (default 8
-        for free bones, :data:`CHAIN_ROUNDS` or :data:`UNSAMPLED_ROUNDS` for the chain (a long capture
-        whose sample is every 3rd frame or fewer: the schedule of :data:`MID_STRIDE`), which stops
+        for free bones, :data:`CHAIN_ROUNDS` or :data:`UNSAMPLED_ROUNDS` for the chain, which stops
         earlier, after at least :data:`MIN_ROUNDS`, when two rounds lower the skinning error by less than
         ``tolerance`` each, relative, as every other round refits the weights without a re-choice,
-        :data:`ALTERNATE_RECHOICE`).
+        :data:`ALTERNATE_RECHOICE`). By default a long capture whose sample is every 3rd frame or fewer
+        has the chain fit the schedule of :data:`MID_STRIDE` instead (there the test moves the fit on to
+        all frames for :data:`MID_FULL_ROUNDS` more rounds), unless ``helper_bones`` is not 0; a given
+        ``iterations`` keeps the schedule of :data:`SAMPLED_ROUNDS`.
         Free bones: a rigid Gauss-Seidel pass over the bones against the skinning objective under the
         fitted weights; the chain: a joint step of its rotations and pivots (:mod:`kinskel.rig.joint`),
         then rotation steps (:mod:`kinskel.rig.newton`); with helper bones the chain's second fit runs
@@ -452,7 +454,8 @@ def build_rig(animation_or_vertices, faces=None, result=None, *, skeleton=None, 
         :data:`~kinskel.rig.helpers.AUTO_EXCESS` of what a mean skeleton bone explains gets a helper
         per such share, up to :data:`~kinskel.rig.helpers.AUTO_HELPERS` in all (none on a creature
         skinned from its skeleton, and then no second fit; four on samba's dress). ``rig.notes``
-        says how many and why.
+        says how many and why. Not 0 (``"auto"`` too, even where it adds none): the first chain fit
+        keeps the schedule of :data:`SAMPLED_ROUNDS` (not that of :data:`MID_STRIDE`).
 
     Returns
     -------
@@ -790,15 +793,16 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     ``prepared``: :func:`_prepared`, made here if not given;
     ``min_rounds``: rounds before the convergence test may stop the fit (``iterations`` or more: none);
     ``sampled_rounds``: the first rounds that fit only a sample of the frames (:func:`_frame_sample`; only
-    when the weights are re-chosen among ``candidates`` and the fit has more rounds, and its test comes
-    later, than these; 0: none), at least ``sample_frames`` of them;
+    when the weights are re-chosen among ``candidates`` and the fit has more rounds, and (without
+    ``mid_stride``) its test comes later, than these; 0: none), at least ``sample_frames`` of them;
     ``alternate``: every other round refits the weights on their influences instead of re-choosing them
     (:data:`ALTERNATE_RECHOICE`; the sampled rounds do so in any case), and the convergence test compares a
     round with the one two rounds back;
     ``mid_stride``: where the sample's stride is larger, the sampled rounds go on to every ``mid_stride``-th
-    frame, then the last :data:`MID_FULL_ROUNDS` of ``iterations`` (or the two after the convergence test
-    passes on that stage) to all frames, with the anchor and over-relaxation of :data:`MID_ANCHOR` and
-    :data:`MID_OVER_RELAXATION` (:data:`MID_STRIDE`); 0: none.
+    frame, then the last :data:`MID_FULL_ROUNDS` of ``iterations`` (or the :data:`MID_FULL_ROUNDS` after
+    the convergence test passes on that stage; on the first sample it is not heeded) to all frames, with
+    the anchor and over-relaxation of :data:`MID_ANCHOR` and :data:`MID_OVER_RELAXATION` (:data:`MID_STRIDE`);
+    0: none.
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
