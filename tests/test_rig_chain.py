@@ -681,7 +681,6 @@ def test_frames_left_out_of_the_sample_move_as_the_fit_moved_the_nearest_sampled
     assert np.allclose(out, turn[nearest] @ first)
 
 
-
 def test_frames_left_out_of_the_sample_blend_the_moves_of_both_neighbours():
     from kinskel.rig import core
 
@@ -726,8 +725,9 @@ def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(mon
     T = len(animal.vertices)
     first, middle = core.MID_SAMPLED_ROUNDS, T // core.MID_STRIDE
     assert calls[:first] == [core.SAMPLE_FRAMES] * first
-    assert 1 <= calls.count(middle) <= core.MID_ROUNDS and calls[first:first + calls.count(middle)] == [middle] * calls.count(middle)
-    assert calls[first + calls.count(middle):] == [T] * core.MID_FULL_ROUNDS
+    on_middle = calls.count(middle)
+    assert 1 <= on_middle <= core.MID_ROUNDS and calls[first:first + on_middle] == [middle] * on_middle
+    assert calls[first + on_middle:] == [T] * core.MID_FULL_ROUNDS
     calls.clear()  # a test that passes at once on the second sample moves on to all frames there
     kr.build_rig(animal.vertices, animal.faces, result, tolerance=1.0)
     assert calls == ([core.SAMPLE_FRAMES] * first + [middle] * (core.MIN_ROUNDS + 1 - first) +
@@ -744,6 +744,7 @@ def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(mon
     assert staged.n_frames == T and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
     errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (staged, plain)]
     assert errors[0] < 1.05 * errors[1]
+
 
 def test_a_chain_fit_whose_early_rounds_sample_the_frames_fits_as_well_as_one_on_all(monkeypatch):
     """A generated creature of 48 frames (the sample: every other one for the first rounds): the same

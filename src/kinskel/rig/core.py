@@ -811,7 +811,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     blend = (indices, prior)
     full = (frames, tracks, anchored, sums)
     sample = None
-    if refine and candidates is not None and 0 < sampled_rounds < (iterations if mid_stride else min(iterations, min_rounds)):
+    last_sampled = iterations if mid_stride else min(iterations, min_rounds)  # (a staged test moves on, no stop)
+    if refine and candidates is not None and 0 < sampled_rounds < last_sampled:
         sample = _frame_sample(T, sample_frames)
     if sample is not None:
         first, transforms = transforms, transforms[sample]
@@ -820,7 +821,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     if sample is not None and mid_stride and sample[1] - sample[0] > mid_stride:
         mid = np.arange(0, T, mid_stride)
     staged = mid is not None
-    relaxation, first_switch, end = MID_OVER_RELAXATION if staged else OVER_RELAXATION, sampled_rounds, max(iterations, 1)
+    relaxation = MID_OVER_RELAXATION if staged else OVER_RELAXATION
+    first_switch, end = sampled_rounds, max(iterations, 1)  # end: moved earlier when a staged test passes
     if start is not None:
         indices, weights = start
         moments = skinning_moments(rest, tracks, indices, weights, K)
@@ -855,9 +857,7 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                 ((round_ % ANCHOR_REDRAW == 0 and not late) or switch)):  # borders that follow the weights
             anchored = _drawn_anchors(rest, tracks, indices, weights, loose, (own_Q, own_A), anchor,
                                       None if tracks is full[1] else sample)
-            if late:
-                anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
-        elif switch and late:
+        if switch and late:  # (late rounds re-draw only at a switch)
             anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
