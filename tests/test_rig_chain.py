@@ -707,6 +707,24 @@ def test_frames_left_out_of_the_sample_blend_the_moves_of_both_neighbours():
     assert np.allclose(out[..., 3, :], [0, 0, 0, 1])
 
 
+def test_frames_left_out_of_the_sample_blend_turns_into_a_turn_between_their_neighbours():
+    # the sampled frames' fits turn about one axis by 0, 40 and 80 degrees: a frame halfway between two
+    # turns halfway (the polar factor of the blend), every carried frame a rotation
+    from kinskel.rig import core
+
+    T, sample = 9, np.array([0, 4, 8])
+    first = np.tile(np.eye(4), (T, 1, 1, 1))
+    first[..., :3, 3] = np.random.default_rng(6).normal(size=(T, 1, 3))
+    turns = Rotation.from_rotvec(np.radians([0.0, 40.0, 80.0])[:, None] * [0.0, 0.0, 1.0]).as_matrix()
+    fitted = first[sample].copy()
+    fitted[:, 0, :3, :3] = turns
+    out = core._carried(first, fitted, sample, blend=True)[:, 0, :3, :3]
+    assert np.allclose(out @ out.transpose(0, 2, 1), np.eye(3)) and np.allclose(np.linalg.det(out), 1.0)
+    angles = np.degrees(Rotation.from_matrix(out).as_rotvec()[:, 2])
+    assert np.allclose(angles[[0, 2, 4, 6, 8]], [0.0, 20.0, 40.0, 60.0, 80.0])
+    assert np.all(np.diff(angles) > 0)
+
+
 def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(monkeypatch):
     """A generated creature of 72 frames (its sample every 3rd frame): the staged schedule of MID_STRIDE
     (8 rounds on 24 frames, then on 36, the last 2 on all 72), a true chain, and an RMS within a few percent
