@@ -374,7 +374,9 @@ def doubled_pairs(skeleton, radius: np.ndarray, boundaries: np.ndarray, ctx=None
             width = min(rho[i], rho[j])
             one_bend = share and ctx is not None and gap < 2.0 * width and \
                 _one_bend(ctx, motion_nodes[i], motion_nodes[j], centre[i], centre[j], rho[i], rho[j])
-            if gap < _SAME_PIVOT * width or ((share and gap < width) or one_bend) and not (
+            if gap < _SAME_PIVOT * width:
+                pairs.add((i, j))
+            elif ((share and gap < width) or one_bend) and not (
                     motion_of is not None and _two_pivots(motion_of, motion_nodes, boundaries, centre, i, j)):
                 pairs.add((i, j))
     return sorted(pairs)
