@@ -1346,8 +1346,9 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
                fits=None, reach=None, min_angle: float = 5.0):
     """Motion nodes added by the junction and split tests may take their joint centre and bend from the
     two parts that the test separated (the segments on either side of their contour may not be those
-    parts, where the contours of f do not follow the articulation): they do when those parts carry
-    their centre to the same place more closely than the segments do (:func:`centre_disagreement`).
+    parts, where the contours of f do not follow the articulation): they do when those parts place
+    their centre nearer their pivot than the segments do theirs (:func:`_closer_to_pivot`: the centre
+    disagreement over the turn), keeping the segments' bend where the segments' disagreement is lower.
     ``motions`` (dict, optional): node id -> the motions of its segments' fit; the nodes given a
     centre here are taken out. ``fits`` (RigidFits, optional): where the parts' bend and disagreement
     are kept for the next rounds (:meth:`kinskel.joints.RigidFits.relative`).
@@ -1384,14 +1385,34 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
             continue
         turn, residual = (rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c)) if fits is None \
             else fits.relative(R1, t1, R2, t2, c)
-        if int(contour) not in hidden and node.joint_positions is not None and \
-                node.fit_residual is not None and node.fit_residual <= residual:
+        own = int(contour) not in hidden and node.joint_positions is not None and \
+            node.fit_residual is not None
+        if own and node.bend is not None and _closer_to_pivot(node.fit_residual, node.bend, residual, turn):
             continue
         fitted[node.id] = positions
-        bends[node.id] = (turn, node.bend_noise or 0.0, residual)
+        if own and node.fit_residual <= residual:
+            # the node keeps its segments' bend and residual, which the drop and merge rules read as
+            # before: taken with the centre, the parts' larger turn kept nodes that the segments show
+            # not to turn (seeds 200-299: 17 -> 20 extra nodes noise-free, 36 -> 42 with noise)
+            bends[node.id] = (node.bend, node.bend_noise or 0.0, node.fit_residual)
+        else:
+            bends[node.id] = (turn, node.bend_noise or 0.0, residual)
         if motions is not None:
             motions.pop(node.id, None)
     return skeleton.with_joints(fitted, bends) if fitted else skeleton
+
+
+def _closer_to_pivot(residual_a: float, turn_a: float, residual_b: float, turn_b: float) -> bool:
+    """Whether fit a's centre lies nearer its parts' pivot than fit b's does, from each fit's centre
+    disagreement (:func:`kinskel.joints.centre_disagreement`, a length) and the turn of its parts
+    (degrees). A point r off the pivot of two motions whose relative rotation is phi is carried apart
+    by about 2 r sin(phi / 2), so the disagreement over sin(turn / 2) is (twice) that distance. The
+    raw disagreements are not comparable between fits that turn by different amounts: two motions
+    that barely turn carry every point to about the same place, and a node's segments, blended
+    mixtures of its bones beside a wide blend, won over the test's rigid parts whenever they turned
+    less (seed 642 with noise: its segments turned 3.8 degrees, the test's parts 25.4)."""
+    return residual_a * np.sin(np.radians(min(turn_b, 180.0)) / 2) <= \
+        residual_b * np.sin(np.radians(min(turn_a, 180.0)) / 2)
 
 
 def _best_fits(skeleton, pairs, losers, boundaries, motions: dict) -> dict:
