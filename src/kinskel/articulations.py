@@ -1420,9 +1420,9 @@ def _best_fits(skeleton, pairs, losers, boundaries, motions: dict) -> dict:
     segments (``motions``, node id -> the sides' motions; lower :func:`centre_disagreement`). Both
     nodes saw the same two bodies turn about one pivot; once one goes, the kept node's segments reach
     into the other's bending zone and its next fit may be worse than either of theirs
-    (:func:`_part_fits` keeps whichever agrees better). A test's parts (a hidden part, a junction's
-    collars) are not offered: they agree on a centre more closely than the segments, and place it
-    worse (tuning seed 32)."""
+    (:func:`_part_fits` keeps whichever puts its centre nearer its pivot). A test's parts (a hidden
+    part, a junction's collars) are not offered: they agree on a centre more closely than the
+    segments, and place it worse (tuning seed 32)."""
     nodes, lost = skeleton.motion_nodes, set(losers)
     best = {}
     for i, j in pairs:
