@@ -731,14 +731,7 @@ def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(mon
     of the fit on all frames in every round."""
     from kinskel.rig import core
 
-    animal = generate("snake", faces=1200, frames=3 * core.SAMPLE_FRAMES, seed=3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        result = kinskel.extract(animal.vertices, animal.faces)
-    calls = []
-    motion = core._chain_motion
-    monkeypatch.setattr(core, "_chain_motion", lambda transforms, *rest: calls.append(len(transforms))
-                        or motion(transforms, *rest))
+    animal, result, calls = _counted_snake(monkeypatch, 3 * core.SAMPLE_FRAMES)
     staged = kr.build_rig(animal.vertices, animal.faces, result)
     T = len(animal.vertices)
     first, middle = core.MID_SAMPLED_ROUNDS, T // core.MID_STRIDE
@@ -755,13 +748,7 @@ def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(mon
     assert calls == [core.SAMPLE_FRAMES] * core.SAMPLED_ROUNDS + [T] * (core.MIN_ROUNDS - core.SAMPLED_ROUNDS)
     monkeypatch.setattr(core, "SAMPLED_ROUNDS", 0)
     monkeypatch.setattr(core, "MID_STRIDE", 0)
-    plain = kr.build_rig(animal.vertices, animal.faces, result)
-    d = diagonal(animal.vertices)
-    local = staged.local_matrices[..., :3, 3]
-    joints = staged.parents >= 0
-    assert staged.n_frames == T and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
-    errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (staged, plain)]
-    assert errors[0] < 1.05 * errors[1]
+    _assert_a_chain_as_close(staged, kr.build_rig(animal.vertices, animal.faces, result), animal)
 
 
 def test_a_chain_fit_whose_early_rounds_sample_the_frames_fits_as_well_as_one_on_all(monkeypatch):
@@ -769,22 +756,36 @@ def test_a_chain_fit_whose_early_rounds_sample_the_frames_fits_as_well_as_one_on
     true chain, and within a few percent of the RMS of the fit on all frames in every round."""
     from kinskel.rig import core
 
-    animal = generate("snake", faces=1200, frames=2 * core.SAMPLE_FRAMES, seed=3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        result = kinskel.extract(animal.vertices, animal.faces)
-    calls = []
-    sampled_motion = core._chain_motion
-    monkeypatch.setattr(core, "_chain_motion", lambda transforms, *rest: calls.append(len(transforms))
-                        or sampled_motion(transforms, *rest))
+    animal, result, calls = _counted_snake(monkeypatch, 2 * core.SAMPLE_FRAMES)
     sampled = kr.build_rig(animal.vertices, animal.faces, result)
     T = len(animal.vertices)
     assert calls[:core.SAMPLED_ROUNDS] == [core.SAMPLE_FRAMES] * core.SAMPLED_ROUNDS and set(calls[core.SAMPLED_ROUNDS:]) == {T}
     monkeypatch.setattr(core, "SAMPLED_ROUNDS", 0)
-    plain = kr.build_rig(animal.vertices, animal.faces, result)
+    _assert_a_chain_as_close(sampled, kr.build_rig(animal.vertices, animal.faces, result), animal)
+
+
+def _counted_snake(monkeypatch, frames: int):
+    """A generated snake of ``frames`` frames, its extraction, and a list that records the number of
+    frames of every chain-motion update of the rigs built after this call."""
+    from kinskel.rig import core
+
+    animal = generate("snake", faces=1200, frames=frames, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(animal.vertices, animal.faces)
+    calls = []
+    motion = core._chain_motion
+    monkeypatch.setattr(core, "_chain_motion", lambda transforms, *rest: calls.append(len(transforms))
+                        or motion(transforms, *rest))
+    return animal, result, calls
+
+
+def _assert_a_chain_as_close(rig, plain, animal):
+    """``rig`` is a true chain over all of ``animal``'s frames (constant offsets below the root) and its
+    RMS within 5% of ``plain``'s (the fit on all frames in every round)."""
     d = diagonal(animal.vertices)
-    local = sampled.local_matrices[..., :3, 3]
-    joints = sampled.parents >= 0
-    assert sampled.n_frames == T and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
-    errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (sampled, plain)]
+    local = rig.local_matrices[..., :3, 3]
+    joints = rig.parents >= 0
+    assert rig.n_frames == len(animal.vertices) and np.abs(local[:, joints] - local[:1, joints]).max() < 1e-6 * d
+    errors = [kr.reconstruction_error(r, animal.vertices)["rms"] for r in (rig, plain)]
     assert errors[0] < 1.05 * errors[1]
