@@ -662,18 +662,22 @@ def test_the_frame_sample_keeps_at_least_its_count_and_leaves_out_every_other_fr
         assert sample[-1] + stride >= T
 
 
+def _random_moves(rng, T: int, K: int) -> np.ndarray:
+    """(T, K, 4, 4) random rigid motions: rotations uniform over SO(3), translations normal."""
+    moves = np.tile(np.eye(4), (T, K, 1, 1))
+    moves[..., :3, :3] = Rotation.random(T * K, random_state=rng).as_matrix().reshape(T, K, 3, 3)
+    moves[..., :3, 3] = rng.normal(size=(T, K, 3))
+    return moves
+
+
 def test_frames_left_out_of_the_sample_move_as_the_fit_moved_the_nearest_sampled_frame():
     from kinskel.rig import core
 
     rng = np.random.default_rng(4)
     T, K = 9, 3
-    first = np.tile(np.eye(4), (T, K, 1, 1))
-    first[..., :3, :3] = Rotation.random(T * K, random_state=rng).as_matrix().reshape(T, K, 3, 3)
-    first[..., :3, 3] = rng.normal(size=(T, K, 3))
+    first = _random_moves(rng, T, K)
     sample = np.array([0, 4, 8])
-    turn = np.tile(np.eye(4), (3, K, 1, 1))
-    turn[..., :3, :3] = Rotation.random(3 * K, random_state=rng).as_matrix().reshape(3, K, 3, 3)
-    turn[..., :3, 3] = rng.normal(size=(3, K, 3))
+    turn = _random_moves(rng, 3, K)
     fitted = turn @ first[sample]
     out = core._carried(first, fitted, sample)
     assert np.allclose(out[sample], fitted)
@@ -686,9 +690,7 @@ def test_frames_left_out_of_the_sample_blend_the_moves_of_both_neighbours():
 
     rng = np.random.default_rng(5)
     T, K = 9, 2
-    first = np.tile(np.eye(4), (T, K, 1, 1))
-    first[..., :3, :3] = Rotation.random(T * K, random_state=rng).as_matrix().reshape(T, K, 3, 3)
-    first[..., :3, 3] = rng.normal(size=(T, K, 3))
+    first = _random_moves(rng, T, K)
     sample = np.array([0, 4, 8])
     same = np.tile(np.eye(4), (K, 1, 1))
     same[:, :3, :3] = Rotation.random(K, random_state=rng).as_matrix()
