@@ -54,8 +54,9 @@ from scipy.sparse.csgraph import dijkstra
 
 from .geometry import _unique_inverse, components, kabsch_trace, row_norms, sorted_quantiles, sorted_unique
 from .joints import (Chords, LimbAnchors, RigidFits, _point_residuals, _Points, _rigid_pieces, _runs,
-                     centre_disagreement, joint_centre, on_edges, refine_joints, RIGID_FACTOR,
-                     median, rigid_part, rotation_range, sampled_frames, weighted_quantile, zone_vertices)
+                     centre_disagreement, joint_centre, least_disagreement, on_edges, refine_joints,
+                     RIGID_FACTOR, median, rigid_part, rotation_range, sampled_frames, weighted_quantile,
+                     zone_vertices)
 from .reeb import ReebGraph
 from .skeleton import Embedder
 from .surface import Surface
@@ -1366,10 +1367,21 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
     segments turn, or could not be fitted, keeps the test above: there the far centre was as often a
     collar's blend (tuning seeds: 10 extra nodes; the hand-built quadruped: 2, at 5.8 degrees)."""
     fitted, bends = {}, {}
+    extent = None
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
             continue
         R1, t1, R2, t2 = parts[int(contour)]
+        own = int(contour) not in hidden and node.joint_positions is not None and \
+            node.fit_residual is not None
+        if own and node.bend is not None and anchors is not None:
+            # the node keeps its segments' fit (below) when it is the closer to its pivot even against
+            # the least disagreement the parts allow (least_disagreement): then their centre, the costly
+            # part of this test, is not placed
+            extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0))) if extent is None else extent
+            least = least_disagreement(R1, t1, R2, t2, float(np.linalg.norm(node.positions[0])) + extent)
+            if _closer_to_pivot(node.fit_residual, node.bend, max(least, 0.0), rotation_range(R1, R2)):
+                continue
         noise = np.radians(node.bend_noise or 0.0)
         # the pivot's point nearest the contour: a hinge's placement along its axis (by the rings of f
         # in the tests, by the bones at the end) says nothing of whether the parts turn about this
@@ -1389,8 +1401,6 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
             continue
         turn, residual = (rotation_range(R1, R2), centre_disagreement(R1, t1, R2, t2, c)) if fits is None \
             else fits.relative(R1, t1, R2, t2, c)
-        own = int(contour) not in hidden and node.joint_positions is not None and \
-            node.fit_residual is not None
         if own and node.bend is not None and _closer_to_pivot(node.fit_residual, node.bend, residual, turn):
             continue
         fitted[node.id] = positions

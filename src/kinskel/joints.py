@@ -1316,6 +1316,31 @@ def centre_disagreement(R1, t1, R2, t2, c) -> float:
     return float(np.sqrt((gap ** 2).sum(axis=1).mean()))
 
 
+def least_disagreement(R1, t1, R2, t2, reach: float) -> float:
+    """A lower bound of :func:`centre_disagreement` ``(R1, t1, R2, t2, c)`` over every centre ``c`` no
+    farther than ``reach`` from the origin, as that function computes it (its rounding allowed for): the
+    RMS of the least-squares residual of ``(R1_t - R2_t) c = t2_t - t1_t`` over all of space.
+
+    A fit that a choice drops whenever its disagreement exceeds a bound, or whose rival wins whenever
+    it does, need not place its centre (a hinge's placement along its axis, the costly part of a fit)
+    where this bound decides already. The residual is that of ``t2 - t1`` off the span of an
+    orthonormal basis of the columns of the stacked ``R1_t - R2_t`` (a QR factorisation: no division
+    by the normal matrix's small eigenvalues, which a hinge's axis has; where the columns are
+    dependent the span holds theirs, so the bound only gets lower)."""
+    A = (R1 - R2).reshape(-1, 3)
+    b = (t2 - t1).reshape(-1)
+    basis = np.linalg.qr(A)[0]
+    off = b - basis @ (basis.T @ b)
+    frames = max(len(R1), 1)
+    value = math.sqrt(float(off @ off) / frames)
+    # the rounding of both computations: a few units of the last place of the terms' sizes, those of
+    # the motions themselves (centre_disagreement adds t1 and t2 to the products one at a time, and a
+    # rotation's entries are at most 1); 1e-9 of them is seven orders of magnitude beyond it
+    scale = math.sqrt(float((t1 * t1).sum()) / frames) + math.sqrt(float((t2 * t2).sum()) / frames) + \
+        6.0 * reach
+    return (1.0 - 1e-9) * value - 1e-9 * scale
+
+
 def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list[np.ndarray]:
     """For each skeleton edge at motion node ``node``: the edges whose segments move with it.
 
@@ -1469,8 +1494,12 @@ def refine_joints(skeleton, segments: np.ndarray, vertices: np.ndarray, f: np.nd
                           min_points, deviation, weights)
         # a node whose near parts turn by less than a half of its sides' turn keeps its sides' fit
         # whatever its near centre: that centre is not placed (the costly part of a fit)
+        # and one whose near parts disagree on any centre by more than its sides' fit does (a lower
+        # bound, least_disagreement) keeps its sides' fit too: that centre is not placed either
         more, more_bends, found_near = fit(near, least_turn={node.id: _NEAR_TURN * found[node.id][2]
-                                                            for node, _ in near})
+                                                            for node, _ in near},
+                                           beaten={node.id: bends[node.id][2] for node, _ in near
+                                                   if node.id in fitted})
         for node, _ in near:  # a node whose near points give no centre keeps its sides' one
             if node.id in more and (node.id not in fitted or more_bends[node.id][2] <= bends[node.id][2]):
                 # the node's bend and residual stay its sides': near points carry the centre to one
@@ -1505,19 +1534,27 @@ def _node_uses(sides, ball, bending, f, node_f: float, zone: float, min_points: 
 
 
 def _fit_centres(chosen: list, fits: "RigidFits", anchors: "LimbAnchors", radius: dict, regularization: float,
-                 max_shift: float, least_turn: dict | None = None):
+                 max_shift: float, least_turn: dict | None = None, beaten: dict | None = None):
     """The joint centres of ``chosen`` (a list of (node, [side 1's points, side 2's points])), their
     sides' motions fitted in one batch: ``(fitted, bends, found)``, node id -> its positions (T, 3)
     where the centre is accepted (inside the surface, within ``max_shift`` contour radii of the
     barycenter), node id -> (turn, its noise, residual) and node id -> (c (3,), the sides' motions
     (R1, t1, R2, t2), their turn) for every node; ``least_turn`` (node id -> degrees), optional: a node
-    whose sides turn by less is left out of all three."""
+    whose sides turn by less is left out of all three; ``beaten`` (node id -> a residual), optional: so
+    is a node whose residual would exceed that one whatever its centre (:func:`least_disagreement`)."""
     fits.prefetch([use for _, uses in chosen for use in uses], with_noise=True)
     fitted, bends, found = {}, {}, {}
+    extent = None
     for node, uses in chosen:
         (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         if least_turn is not None and rotation_range(R1, R2) < least_turn[node.id]:
             continue  # the turn that fits.relative gives below, before the centre it would cost
+        if beaten is not None and node.id in beaten:
+            if extent is None:
+                extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0)))
+            reach = float(np.linalg.norm(node.positions[0])) + extent
+            if least_disagreement(R1, t1, R2, t2, reach) > beaten[node.id]:
+                continue  # the residual that fits.relative gives below would exceed it
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
         turn, residual = fits.relative(R1, t1, R2, t2, c)
         bends[node.id] = (turn, float(np.degrees(np.hypot(noise1, noise2))), residual)
