@@ -540,7 +540,7 @@ def _foot(c: np.ndarray, axis: np.ndarray, point: np.ndarray, direction: np.ndar
 
 def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, barycenter: np.ndarray,
                 rho: float, weights: np.ndarray | None = None, min_points: int = 12,
-                reach: float = _BONE_REACH):
+                reach: float = _BONE_REACH, stats: list | None = None):
     """Where on a hinge's axis the joint lies: the mean, over the node's sides, of the point of the line
     ``c + s axis`` nearest the side's bone (the line from the node's contour barycenter to the barycenter
     of the side's vertices within ``reach`` contour radii); None where no side gives one.
@@ -560,30 +560,55 @@ def limb_anchor(c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray, 
     rest : (n, 3); barycenter : (3,) and rho : the node's contour barycenter and radius
     weights : (n,) float, optional, what each vertex stands for (:func:`weighted_quantile`)
     min_points : a side with fewer vertices in reach gives no bone
+    stats : list, optional, :func:`_side_stats` of these sides (the same arguments), if at hand
     """
+    if stats is None:
+        stats = _side_stats(sides, rest, barycenter, rho, weights, min_points, reach)
     feet, spread = [], []
+    for side in stats:
+        if side is None or side[1] is None:
+            continue
+        foot = _foot(c, axis, barycenter, side[1])
+        if foot is None:
+            continue
+        feet.append(foot)
+        spread.append(side[2])
+    if not feet:
+        return None
+    tubes = np.asarray(spread) <= _TUBES * min(spread)
+    return np.mean(np.asarray(feet)[tubes], axis=0)
+
+
+def _side_stats(sides: list, rest: np.ndarray, barycenter: np.ndarray, rho: float,
+                weights: np.ndarray | None = None, min_points: int = 12, reach: float = _BONE_REACH) -> list:
+    """What :func:`limb_anchor` and :func:`chord_anchor` read of each side, whatever the motions: None
+    where fewer than ``min_points`` of its vertices lie within ``reach`` contour radii ``rho`` of the
+    ``barycenter``, else ``(mean (3,), direction (3,), spread)``: their (weighted) barycenter, the unit
+    direction from the node's barycenter to it (None, with the spread, where they coincide) and how far
+    the side is from a tube about that line (the spread of its distances from it over their mean). A
+    node's every centre (its sides', its near points', a test's parts') asks again."""
+    stats = []
     for members in sides:
         index = np.flatnonzero(members)
         offset = rest[index] - barycenter
         near = row_norms(offset) <= reach * rho
         index, offset = index[near], offset[near]
         if len(index) < min_points:
+            stats.append(None)
             continue
         w = np.ones(len(index)) if weights is None else weights[index]
-        toward = (w @ rest[index]) / w.sum() - barycenter
+        mean = (w @ rest[index]) / w.sum()
+        toward = mean - barycenter
         length = float(np.linalg.norm(toward))
-        foot = _foot(c, axis, barycenter, toward / length) if length > 0 else None
-        if foot is None:
+        if not length > 0:
+            stats.append((mean, None, None))
             continue
         # how far the side is from a tube about the line: the spread of its distances from it
         distance = row_norms(offset - np.outer(offset @ toward, toward) / length ** 2)
-        mean = float(w @ distance) / w.sum()
-        feet.append(foot)
-        spread.append(np.sqrt(float(w @ (distance - mean) ** 2) / w.sum()) / max(mean, 1e-300))
-    if not feet:
-        return None
-    tubes = np.asarray(spread) <= _TUBES * min(spread)
-    return np.mean(np.asarray(feet)[tubes], axis=0)
+        middle = float(w @ distance) / w.sum()
+        stats.append((mean, toward / length,
+                      np.sqrt(float(w @ (distance - middle) ** 2) / w.sum()) / max(middle, 1e-300)))
+    return stats
 
 
 _BONE_CHORDS = (1.5, 2.0, 2.5)
@@ -595,7 +620,7 @@ first bone is at least 2.5 radii long past the body (kinskel.synth_random's limb
 
 def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list, rest: np.ndarray,
                  barycenter: np.ndarray, rho: float, weights: np.ndarray | None = None, min_points: int = 12,
-                 reach: float = _BONE_REACH):
+                 reach: float = _BONE_REACH, stats: list | None = None):
     """Where on a hinge's axis the joint lies, from the chords of the limbs beside it: None where no
     side is a tube that lines along the axis cross.
 
@@ -619,16 +644,16 @@ def chord_anchor(chords: "Chords", c: np.ndarray, axis: np.ndarray, sides: list,
     chords : Chords of the surface; c : (3,) the joint centre the motion determined; axis : (3,) unit,
     its free direction; sides : list of (n,) bool, the vertices of each side; rest : (n, 3);
     barycenter : (3,) and rho : the node's contour barycenter and radius; weights : (n,) float,
-    optional, what each vertex stands for; min_points : a side with fewer vertices in reach gives none
+    optional, what each vertex stands for; min_points : a side with fewer vertices in reach gives none;
+    stats : list, optional, :func:`_side_stats` of these sides (the same arguments), if at hand
     """
+    if stats is None:
+        stats = _side_stats(sides, rest, barycenter, rho, weights, min_points, reach)
     towards = []
-    for members in sides:
-        index = np.flatnonzero(members)
-        index = index[row_norms(rest[index] - barycenter) <= reach * rho]
-        if len(index) < min_points:
+    for side in stats:
+        if side is None:
             continue
-        w = np.ones(len(index)) if weights is None else weights[index]
-        toward = (w @ rest[index]) / w.sum() - c
+        toward = side[0] - c
         towards.append(toward - (toward @ axis) * axis)
     feet, radii = [], []
     # the sides' chords and the joint's own (below) in the same queries
@@ -848,8 +873,12 @@ class LimbAnchors:
             return self._centre(node, R1, t1, R2, t2, regularization, noise)
         sides, packed = self._side_record(node)
         held = (R1, t1, R2, t2, self.rest, self.f, self.weights, self.chords)
-        key = (*map(id, held), self.bones, regularization, float(noise), node.positions[0].tobytes(), float(node.f),
-               self._rho(node), *packed)
+        # the bones place a hinge only (a free axis, a contour radius): every other centre is the same
+        # with or without them, and the final skeleton's finds the tests' in the memo
+        hinge = self._rho(node) is not None and \
+            free_direction(R1, R2, regularization, noise, self.system(R1, t1, R2, t2)) is not None
+        key = (*map(id, held), self.bones and hinge, regularization, float(noise), node.positions[0].tobytes(),
+               float(node.f), self._rho(node), *packed)
         if key not in self.memo:
             self.memo[key] = (held, *self._centre(node, R1, t1, R2, t2, regularization, noise, sides))
         _, c, positions = self.memo[key]
@@ -905,14 +934,21 @@ class LimbAnchors:
         tests run) the rings of f, then the chord's middle; ``fit`` (anchor -> :func:`joint_centre`'s
         answer) fits the centre nearest an anchor; ``motions`` (R1, t1, R2, t2) place the centre kept
         in every frame."""
+        if bones:  # the sides' stats once per node and radius: its every centre reads them
+            key = ("stats", node.id, float(rho))
+            if key not in self._side_memo:
+                self._side_memo[key] = _side_stats(sides, self.rest, node.positions[0], rho, self.weights,
+                                                   self.min_points)
+            stats = self._side_memo[key]
         if bones and self.chords is not None:
             anchor = chord_anchor(self.chords, c, axis, sides, self.rest, node.positions[0], rho, self.weights,
-                                  self.min_points)
+                                  self.min_points, stats=stats)
             if anchor is not None:
                 c = fit(anchor)[0]
                 return self._inside(node, c, centre_positions(*motions, c))
         if bones:
-            anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points)
+            anchor = limb_anchor(c, axis, sides, self.rest, node.positions[0], rho, self.weights, self.min_points,
+                                 stats=stats)
         else:
             anchor = _ring_anchor(c, axis, sides, self.rest, self.f, node.f, node.positions[0], rho,
                                  weights=self.weights, lines=self._lines(node, rho))
