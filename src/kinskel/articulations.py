@@ -1379,7 +1379,9 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
             # the least disagreement the parts allow (least_disagreement): then their centre, the costly
             # part of this test, is not placed
             extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0))) if extent is None else extent
-            least = least_disagreement(R1, t1, R2, t2, float(np.linalg.norm(node.positions[0])) + extent)
+            far = float(np.linalg.norm(node.positions[0])) + extent
+            least = least_disagreement(R1, t1, R2, t2, far) if fits is None else \
+                fits.least_disagreement(R1, t1, R2, t2, far)
             if _closer_to_pivot(node.fit_residual, node.bend, max(least, 0.0), rotation_range(R1, R2)):
                 continue
         noise = np.radians(node.bend_noise or 0.0)

@@ -209,6 +209,14 @@ class RigidFits:
                                    centre_disagreement(R1, t1, R2, t2, c))
         return self._relative[key][1:]
 
+    def least_disagreement(self, R1, t1, R2, t2, reach: float) -> float:
+        """:func:`least_disagreement` of two motions, its terms kept under the motions (by identity, as
+        :meth:`relative` keeps its answers): every round's tests offer their nodes the same parts."""
+        key = ("least", id(R1), id(t1), id(R2), id(t2))
+        if key not in self._relative:
+            self._relative[key] = ((R1, t1, R2, t2), *_least_terms(R1, t1, R2, t2))
+        return _least_bound(*self._relative[key][1:], reach)
+
     def prefetch(self, indexes, with_noise: bool = False) -> None:
         """Fit, all at once, the point sets of ``indexes`` (an iterable of (k,) int) not fitted yet
         (or fitted without the noise ``with_noise`` asks for)."""
@@ -1363,18 +1371,27 @@ def least_disagreement(R1, t1, R2, t2, reach: float) -> float:
     orthonormal basis of the columns of the stacked ``R1_t - R2_t`` (a QR factorisation: no division
     by the normal matrix's small eigenvalues, which a hinge's axis has; where the columns are
     dependent the span holds theirs, so the bound only gets lower)."""
+    return _least_bound(*_least_terms(R1, t1, R2, t2), reach)
+
+
+def _least_terms(R1, t1, R2, t2) -> tuple[float, float]:
+    """``(the residual's RMS, the RMS sizes of t1 and t2 summed)``: :func:`least_disagreement` before
+    its allowance for rounding, which the centre's reach sets."""
     A = (R1 - R2).reshape(-1, 3)
     b = (t2 - t1).reshape(-1)
     basis = np.linalg.qr(A)[0]
     off = b - basis @ (basis.T @ b)
     frames = max(len(R1), 1)
-    value = math.sqrt(float(off @ off) / frames)
-    # the rounding of both computations: a few units of the last place of the terms' sizes, those of
-    # the motions themselves (centre_disagreement adds t1 and t2 to the products one at a time, and a
-    # rotation's entries are at most 1); 1e-9 of them is seven orders of magnitude beyond it
-    scale = math.sqrt(float((t1 * t1).sum()) / frames) + math.sqrt(float((t2 * t2).sum()) / frames) + \
-        6.0 * reach
-    return (1.0 - 1e-9) * value - 1e-9 * scale
+    return (math.sqrt(float(off @ off) / frames),
+            math.sqrt(float((t1 * t1).sum()) / frames) + math.sqrt(float((t2 * t2).sum()) / frames))
+
+
+def _least_bound(value: float, sizes: float, reach: float) -> float:
+    """:func:`least_disagreement` from :func:`_least_terms`: the rounding of both computations is a few
+    units of the last place of the terms' sizes, those of the motions themselves (centre_disagreement
+    adds t1 and t2 to the products one at a time, and a rotation's entries are at most 1); 1e-9 of
+    them is seven orders of magnitude beyond it."""
+    return (1.0 - 1e-9) * value - 1e-9 * (sizes + 6.0 * reach)
 
 
 def _rigid_sides(edges: np.ndarray, motion: np.ndarray, node: int, piece=None) -> list[np.ndarray]:
@@ -1589,7 +1606,7 @@ def _fit_centres(chosen: list, fits: "RigidFits", anchors: "LimbAnchors", radius
             if extent is None:
                 extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0)))
             reach = float(np.linalg.norm(node.positions[0])) + extent
-            if least_disagreement(R1, t1, R2, t2, reach) > beaten[node.id]:
+            if fits.least_disagreement(R1, t1, R2, t2, reach) > beaten[node.id]:
                 continue  # the residual that fits.relative gives below would exceed it
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
         turn, residual = fits.relative(R1, t1, R2, t2, c)
