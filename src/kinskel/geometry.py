@@ -11,7 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
+
+from . import _scipy  # noqa: F401  (before scipy.sparse: its shim without numpy's unused submodules)
+import scipy.sparse as sp  # noqa: E402
 from scipy.sparse.csgraph import connected_components
 
 from ._fits import kabsch_rotations
