@@ -7,7 +7,7 @@ import kinskel
 from kinskel import synth
 from kinskel.evaluate import evaluate
 from kinskel.geometry import rigid_motions
-from kinskel.joints import joint_centre
+from kinskel.joints import centre_disagreement, joint_centre, least_disagreement
 
 
 def _rotation(axis, angle):
@@ -433,3 +433,41 @@ def test_a_limb_roots_chord_is_bounded_by_the_limb_not_its_wider_contour():
     scores = evaluate(result.skeleton, anim).joint_positions
     root = next(joint for joint in scores.joints if joint.name == "limb1_0")
     assert root.node is not None and root.distance_error < 1.0
+
+
+def _turning(rng, frames, angle, axis=None):
+    """(R (T, 3, 3), t (T, 3)): rotations by up to ``angle`` radians about ``axis`` (random ones if None)
+    and random translations."""
+    R = np.empty((frames, 3, 3))
+    for k in range(frames):
+        a = rng.normal(size=3) if axis is None else np.asarray(axis, dtype=float)
+        a /= np.linalg.norm(a)
+        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        phi = angle * rng.uniform(-1, 1)
+        R[k] = np.eye(3) + np.sin(phi) * K + (1 - np.cos(phi)) * K @ K
+    return R, rng.normal(size=(frames, 3))
+
+
+@pytest.mark.parametrize("case", ["general", "hinge", "rigid", "still"])
+def test_least_disagreement_bounds_every_centre(case):
+    # the bound that lets a losing fit skip its centre: never above centre_disagreement at any centre
+    # within its reach, for general motions, a hinge (a free axis), an exact pivot and parts that do
+    # not move apart at all (disagreements of rounding size)
+    rng = np.random.default_rng(7)
+    frames = 20
+    if case == "general":
+        (R1, t1), (R2, t2) = _turning(rng, frames, 0.5), _turning(rng, frames, 0.5)
+    else:
+        R1, t1 = _turning(rng, frames, 0.4, axis=[0, 0, 1] if case == "hinge" else None)
+        R2 = np.repeat(np.eye(3)[None], frames, axis=0) if case != "still" else R1.copy()
+        pivot = np.array([0.3, -1.2, 2.0])
+        t2 = t1 + np.einsum("tij,j->ti", R1 - R2, pivot)  # both carry the pivot to one place
+        if case == "still":
+            t2 = t1.copy()
+    for c in [np.zeros(3), np.array([0.3, -1.2, 2.0]), rng.normal(size=3) * 3, np.array([0.3, -1.2, 7.5])]:
+        assert least_disagreement(R1, t1, R2, t2, float(np.linalg.norm(c))) <= centre_disagreement(R1, t1, R2, t2, c)
+    if case == "general":  # and it is the least: no centre does better than the least-squares one
+        A, b = (R1 - R2).reshape(-1, 3), (t2 - t1).reshape(-1)
+        best = np.linalg.lstsq(A, b, rcond=None)[0]
+        assert centre_disagreement(R1, t1, R2, t2, best) == pytest.approx(
+            least_disagreement(R1, t1, R2, t2, float(np.linalg.norm(best))), rel=1e-6)
