@@ -150,3 +150,16 @@ def test_extracting_an_npz_from_the_command_line_reads_it_with_the_npz_module_al
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.stdout.splitlines()[-1:] == ["MODULES 0"], proc.stdout + proc.stderr
     assert (tmp_path / "out" / "segments.obj").is_file()
+
+
+def test_scipy_sparse_comes_without_numpy_testing_and_its_shim_keeps_every_name():
+    # kinskel._scipy builds scipy's array-API clone of numpy without numpy's unused lazy submodules
+    # (numpy.testing pulls in unittest); the clone still finds them on first use
+    script = (f"import sys\nsys.path.insert(0, {SRC!r})\nimport kinskel.geometry\n"
+              "print('BEFORE', *(m for m in ('numpy.testing', 'numpy.f2py', 'unittest') if m in sys.modules))\n"
+              "import numpy, scipy._lib.array_api_compat.numpy as shim\n"
+              "print('AFTER', shim.testing is numpy.testing, shim.f2py is numpy.f2py, shim.mean is numpy.mean)")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    lines = dict(line.split(" ", 1) if " " in line else (line, "") for line in proc.stdout.splitlines())
+    assert lines.get("BEFORE", "missing") == "", proc.stdout + proc.stderr
+    assert lines.get("AFTER") == "True True True", proc.stdout + proc.stderr
