@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..animation import as_animation
 from .._fits import kabsch_rotations
@@ -134,6 +135,26 @@ them earlier, and the fit then goes on to all frames."""
 MID_FULL_ROUNDS = 2
 """Rounds on all frames at the end of the schedule of :data:`MID_STRIDE`."""
 
+MOTION_OVER = 0.7
+"""How far every round of a chain fit steps the chain's motion past its update, as the weights' updates are
+stepped past theirs (:data:`OVER_RELAXATION`; from round :data:`OVER_START`, not in the last round nor
+where the frames change): every bone's world rotation turned on by 0.7 times the turn the update gave it,
+the pivots and the root's pivot moved on by 0.7 times their move (:func:`_over_relaxed_motion`). The
+weights and the motion each settle within a round, but the pair creeps along a valley (samba: 6 more
+motion updates under the same weights gained 0.3%, 3 more re-choices under the same motion 0.1%,
+branch samba13e), so main's 8 + 14 + 2 rounds left samba at 0.4473% RMS, where 8 + 60 + 4 rounds reach
+0.4242; stepped on, 8 + 40 + 2 reach 0.4073. A round whose objective rose over the last one's (the step
+overshot) is not extrapolated, and does not count as converged for the convergence test (without that
+guard, 0.8 made samba's objective zig-zag and the staged test move on after 16 rounds: 0.4465). RMS % of
+the diagonal, 0 -> 0.6 / 0.7 / 0.8 (without the guard; samba and crane with :data:`MID_OVER_RELAXATION` 0.85):
+samba 0.4473 -> 0.4354 / 0.4298 / 0.4310, crane 0.4402 -> 0.4375 / 0.4370 / 0.4363, Horse 0.0970 ->
+0.0929 / 0.0925 / 0.0921, CesiumMan 0.0740 -> 0.0648 / 0.0646 / 0.0640, Cat 0.2214 -> 0.2115 / 0.2110 /
+0.2109, hand 0.00862 -> 0.00791 / 0.00780 / 0.00774, humanoid 0.00697 -> 0.00648 / 0.00643 / 0.00639,
+quadruped 0.01251 -> 0.01221 / 0.01215 / 0.01205, snake 0.01636 -> 0.01605 / 0.01601 / 0.01589, ring
+0.00686 -> 0.00665 / 0.00662 / 0.00661. The second fit of a rig with helper bones steps on by as much
+(samba 4 / 8 helpers 0.3789 -> 0.3773 / 0.3373 -> 0.3379, Horse 0.0731 -> 0.0690 / 0.0623 -> 0.0584).
+0: none."""
+
 MID_ANCHOR = 0.1
 """In the schedule of :data:`MID_STRIDE`, the anchor's share after the first sample (``anchor`` of
 :func:`build_rig` times this), whose re-draws (:data:`ANCHOR_REDRAW`) then come only where the frames
@@ -141,9 +162,13 @@ change: the anchor holds a bone to its segment while the weights settle, and lat
 the dress (samba 10 + 12 + 2 rounds: 0.4422 -> 0.4383% RMS; 0.3 0.4394, 0.03 0.4364, 0 0.4364 with the
 over-relaxation below)."""
 
-MID_OVER_RELAXATION = 0.85
+MID_OVER_RELAXATION = 1.0
 """:data:`OVER_RELAXATION` in the schedule of :data:`MID_STRIDE` (samba 10 + 12 + 2 rounds with
-:data:`MID_ANCHOR`: 0.7 0.4383, 0.85 0.4362, 0.95 0.4377, 1.0 without the anchor's change 0.4444)."""
+:data:`MID_ANCHOR`: 0.7 0.4383, 0.85 0.4362, 0.95 0.4377, 1.0 without the anchor's change 0.4444). With
+the motion stepped on too (:data:`MOTION_OVER` 0.6 / 0.7 / 0.8), 8 + 14 + 2 rounds: 0.85 samba -- /
+0.4298 / --, 0.95 0.4321 / 0.4288 / 0.4250, 1.0 0.4280 / 0.4241 / 0.4281 (crane 0.4373 / 0.4371 / 0.4362);
+the rounds about it with 1.0 and 0.7: 8 + 12 / 13 / 15 / 16 + 2 0.4287 / 0.4261 / 0.4222 / 0.4212, 7 /
+9 / 10 + 14 + 2 0.4272 / 0.4341 / 0.4305."""
 
 SCHUR_REFRESH = 4
 """The pivots' reduced matrix (:func:`kinskel.rig.joint.joint_chain`, its dearest part) is formed anew
@@ -595,7 +620,7 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
                       iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
                       min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, sampled_rounds=sampled,
-                      sample_frames=HELPER_SAMPLE_FRAMES, **options)
+                      sample_frames=HELPER_SAMPLE_FRAMES, motion_over=MOTION_OVER, **options)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -663,7 +688,7 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
                       sampled_rounds=sampled_rounds, home=(np.array(home), np.inf if pivots_mode == "centres" else pivot_pull, basis),
-                      alternate=ALTERNATE_RECHOICE, mid_stride=mid)
+                      alternate=ALTERNATE_RECHOICE, mid_stride=mid, motion_over=MOTION_OVER)
 
 
 def determined_basis(transforms: np.ndarray, parents: np.ndarray, regularization: float = 1e-2) -> np.ndarray:
@@ -786,7 +811,8 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0,
-               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES, mid_stride: int = 0):
+               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES, mid_stride: int = 0,
+               motion_over: float = 0.0):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
@@ -802,7 +828,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     frame, then the last :data:`MID_FULL_ROUNDS` of ``iterations`` (or the :data:`MID_FULL_ROUNDS` after
     the convergence test passes on that stage; on the first sample it is not heeded) to all frames, with
     the anchor and over-relaxation of :data:`MID_ANCHOR` and :data:`MID_OVER_RELAXATION` (:data:`MID_STRIDE`);
-    0: none.
+    0: none;
+    ``motion_over``: how far each round's chain motion is stepped past its update (:data:`MOTION_OVER`; 0: not).
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
@@ -859,12 +886,16 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                                       None if tracks is full[1] else sample)
         if switch and late:  # (late rounds re-draw only at a switch)
             anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
+        before = (transforms, pivots)
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
         objective = float(objective.sum())
         span = 2 if alternate else 1  # rounds with and without a re-choice gain unevenly: test a pair of them
         converged = not refine or (round_ >= min_rounds and len(history) >= span and
                                    objective > (1.0 - tolerance) ** span * history[-span])
+        overshot = motion_over > 0 and bool(history) and objective > history[-1]
+        if overshot:  # the motion stepped past its fit too far: no convergence, and this round as fitted
+            converged = False
         if converged and staged and tracks is not full[1]:  # on a sample: on to all frames for the last rounds
             if mid is None and round_ + 1 < sampled_rounds:  # (the first sample's rounds all run)
                 sampled_rounds, end = round_ + 1, round_ + 1 + MID_FULL_ROUNDS
@@ -872,6 +903,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
+        if motion_over > 0 and OVER_START <= round_ < end - 1 and not switch and not overshot:
+            transforms, pivots = _over_relaxed_motion(before, (transforms, pivots), motion_over, hierarchy)
         history.append(objective)
         # the last round's weights are the fit: no motion update follows them
         over = relaxation if OVER_START <= round_ < end - 1 else 0.0
@@ -894,6 +927,24 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _over_relaxed_motion(before: tuple, after: tuple, beta: float, hierarchy) -> tuple:
+    """The chain motion ``after`` (transforms (T, K, 4, 4), pivots (K, 3)) stepped ``beta`` past its change
+    from ``before``: every bone's world rotation turned on by ``beta`` times its turn, the root's translation
+    and the pivots moved on by ``beta`` times their move, then made a chain again."""
+    (M0, p0), (M1, p1) = before, after
+    R0, R1 = M0[..., :3, :3], M1[..., :3, :3]
+    turn = Rotation.from_matrix((R1 @ np.swapaxes(R0, -1, -2)).reshape(-1, 3, 3)).as_rotvec()
+    step = Rotation.from_rotvec(beta * turn).as_matrix().reshape(R1.shape)
+    out = np.array(M1)
+    out[..., :3, :3] = step @ R1
+    root = hierarchy.root
+    pivots = p1 + beta * (p1 - p0)
+    x0 = M0[:, root, :3, :3] @ p0[root] + M0[:, root, :3, 3]   # the root's pivot carried
+    x1 = M1[:, root, :3, :3] @ p1[root] + M1[:, root, :3, 3]
+    out[:, root, :3, 3] = x1 + beta * (x1 - x0) - out[:, root, :3, :3] @ pivots[root]
+    return chain_transforms(out, hierarchy.parents, hierarchy.order, pivots), pivots
 
 
 def _not_rigid(tracks, segments, core, Q, A) -> np.ndarray:
