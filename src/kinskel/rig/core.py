@@ -32,13 +32,17 @@ the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in ha
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 18
+CHAIN_ROUNDS = 14
 """Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`), each round a pass over the
 vertices (the weights) plus a joint step of the chain's rotations and pivots and rotation steps, on the
 moments. The alternation of weights and motion still gains 0.5-1% per round after 18 on the Horse, the
 Cat, samba and CesiumMan, but with the joint steps (:mod:`kinskel.rig.joint`) 18 rounds reach a lower
-RMS than 23-30 rounds of the alternating rotation and pivot fits did. An animation too short for the
-frame sample runs :data:`UNSAMPLED_ROUNDS`."""
+RMS than 23-30 rounds of the alternating rotation and pivot fits did. With the motion stepped past each
+update (:data:`MOTION_OVER`), 14 rounds fit as well as 18 did without (RMS % of the diagonal, 18 before
+-> 18 / 16 / 14 / 13 now: Horse 0.0970 -> 0.0925 / 0.0941 / 0.0963 / 0.0972, CesiumMan 0.0740 -> 0.0646 /
+0.0660 / 0.0675 / 0.0683) in 0.72-0.81 of the rig's CPU (in one process, alternated); samba's and crane's
+staged schedule (:data:`MID_STRIDE`) does not use it. An animation too short for the frame sample runs
+:data:`UNSAMPLED_ROUNDS`."""
 
 UNSAMPLED_ROUNDS = 20
 """Most rounds of the chain fit of an animation too short for the frame sample (:data:`SAMPLE_FRAMES`):
@@ -47,7 +51,13 @@ fit's dearest part, 20 of its rounds cost less than the 18 that all re-chose (Ca
 rig CPU x0.73-0.88) and fit better (Cat 0.2275 -> 0.2241% RMS, quadruped 0.01254 -> 0.01247, ring
 0.00692 -> 0.00685 at 18 -> 20). On a sampled capture the two more rounds would fit all frames, whose
 motion steps cost more than the halved re-choices save (samba's rig 6-13% more CPU with 20, for 0.504
--> 0.497)."""
+-> 0.497). With the motion stepped on (:data:`MOTION_OVER`), fewer rounds fit as well as 20 did without
+(20 before -> 20 / 18 / 16 / 14 now: Cat 0.2214 -> 0.2110 / 0.2125 / 0.2147 / 0.2188, hand 0.00862 ->
+0.00780 / 0.00794 / 0.00815 / 0.00835, humanoid 0.00697 -> 0.00643 / 0.00651 / 0.00660 / 0.00673,
+quadruped 0.01251 -> 0.01215 / 0.01218 / 0.01225 / 0.01235, ring 0.00686 -> 0.00662 / 0.00667 / 0.00673
+/ 0.00683, in 0.67-0.83 of the rig's CPU at 14), but a rig with helper bones places them on the first
+fit's residual, and at 14 or 16 rounds the generated humanoid's skirt held 0.79 of its helpers' vertices
+(test_rig_helpers, 0.8 wanted): kept at 20."""
 
 ALTERNATE_RECHOICE = True
 """Every other round of the skeleton rig's chain fit refits the weights on the influences they
