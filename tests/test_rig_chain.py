@@ -727,6 +727,49 @@ def test_frames_left_out_of_the_sample_blend_turns_into_a_turn_between_their_nei
     assert np.all(np.diff(angles) > 0)
 
 
+def test_a_turn_stepped_on_is_the_turn_scaled_about_its_own_axis():
+    from kinskel.rig import core
+
+    rng = np.random.default_rng(7)
+    R0 = Rotation.random(20, random_state=rng).as_matrix()
+    turn = rng.normal(size=(20, 3)) * rng.uniform(0.0, 1.0, size=(20, 1))   # turns of up to about 100 degrees
+    turn[0] = 0.0                                                            # and none
+    R1 = Rotation.from_rotvec(turn).as_matrix() @ R0
+    for beta in (0.0, 0.7, 1.0):
+        expected = Rotation.from_rotvec((1.0 + beta) * turn).as_matrix() @ R0
+        assert np.allclose(core._turned_on(R0, R1, beta), expected)
+
+
+def test_the_chain_motion_stepped_past_its_update_stays_a_chain():
+    """:func:`kinskel.rig.core._over_relaxed_motion`: with a step of 0 the update itself; with 1 the
+    update's change twice (rotations, pivots, the root's pivot), and every pivot carried by its parent."""
+    from kinskel.rig import core
+    from kinskel.rig.chain import chain_transforms
+    from kinskel.rig.hierarchy import Hierarchy
+
+    rng = np.random.default_rng(8)
+    T, parents = 5, np.array([-1, 0, 1, 1])
+    hierarchy = Hierarchy(parents, np.arange(4), np.arange(4), np.arange(4), 0)
+    pivots = rng.normal(size=(4, 3))
+    before = chain_transforms(_random_moves(rng, T, 4), parents, hierarchy.order, pivots)
+    moved = pivots + 0.01 * rng.normal(size=(4, 3))
+    change = np.tile(np.eye(4), (T, 4, 1, 1))
+    change[..., :3, :3] = Rotation.from_rotvec(0.05 * rng.normal(size=(T * 4, 3))).as_matrix().reshape(T, 4, 3, 3)
+    change[..., :3, 3] = 0.01 * rng.normal(size=(T, 4, 3))
+    after = chain_transforms(change @ before, parents, hierarchy.order, moved)
+    same, kept = core._over_relaxed_motion((before, pivots), (after, moved), 0.0, hierarchy)
+    assert np.allclose(same, after) and np.allclose(kept, moved)
+    out, stepped = core._over_relaxed_motion((before, pivots), (after, moved), 1.0, hierarchy)
+    assert np.allclose(stepped, 2 * moved - pivots)
+    R0, R1 = before[..., :3, :3], after[..., :3, :3]
+    assert np.allclose(out[..., :3, :3], R1 @ np.swapaxes(R0, -1, -2) @ R1)
+    carried = lambda M, p: np.einsum("tab,b->ta", M[..., :3, :3], p) + M[..., :3, 3]  # noqa: E731
+    assert np.allclose(carried(out[:, 0], stepped[0]),
+                       2 * carried(after[:, 0], moved[0]) - carried(before[:, 0], pivots[0]))
+    for j in (1, 2, 3):  # every pivot where its parent carries it
+        assert np.allclose(carried(out[:, j], stepped[j]), carried(out[:, parents[j]], stepped[j]))
+
+
 def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(monkeypatch):
     """A generated creature of 72 frames (its sample every 3rd frame): the staged schedule of MID_STRIDE
     (8 rounds on 24 frames, then on 36, the last 2 on all 72), a true chain, and an RMS within a few percent

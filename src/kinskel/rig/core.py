@@ -6,7 +6,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..animation import as_animation
 from .._fits import kabsch_rotations
@@ -944,17 +943,30 @@ def _over_relaxed_motion(before: tuple, after: tuple, beta: float, hierarchy) ->
     from ``before``: every bone's world rotation turned on by ``beta`` times its turn, the root's translation
     and the pivots moved on by ``beta`` times their move, then made a chain again."""
     (M0, p0), (M1, p1) = before, after
-    R0, R1 = M0[..., :3, :3], M1[..., :3, :3]
-    turn = Rotation.from_matrix((R1 @ np.swapaxes(R0, -1, -2)).reshape(-1, 3, 3)).as_rotvec()
-    step = Rotation.from_rotvec(beta * turn).as_matrix().reshape(R1.shape)
     out = np.array(M1)
-    out[..., :3, :3] = step @ R1
+    out[..., :3, :3] = _turned_on(M0[..., :3, :3], M1[..., :3, :3], beta)
     root = hierarchy.root
     pivots = p1 + beta * (p1 - p0)
     x0 = M0[:, root, :3, :3] @ p0[root] + M0[:, root, :3, 3]   # the root's pivot carried
     x1 = M1[:, root, :3, :3] @ p1[root] + M1[:, root, :3, 3]
     out[:, root, :3, 3] = x1 + beta * (x1 - x0) - out[:, root, :3, :3] @ pivots[root]
     return chain_transforms(out, hierarchy.parents, hierarchy.order, pivots), pivots
+
+
+def _turned_on(R0: np.ndarray, R1: np.ndarray, beta: float) -> np.ndarray:
+    """(..., 3, 3) the rotations ``R1`` turned on by ``beta`` times their turn from ``R0``: ``exp(beta log(R1
+    R0^T)) R1`` (the turn's angle and axis from its trace and skew part, Rodrigues' formula back; a
+    turn under half a circle, as a round's is)."""
+    D = R1 @ np.swapaxes(R0, -1, -2)
+    w = 0.5 * np.stack([D[..., 2, 1] - D[..., 1, 2], D[..., 0, 2] - D[..., 2, 0], D[..., 1, 0] - D[..., 0, 1]], -1)
+    sine = np.linalg.norm(w, axis=-1)
+    angle = beta * np.arctan2(sine, 0.5 * (np.trace(D, axis1=-2, axis2=-1) - 1.0))
+    axis = w / np.where(sine > 1e-300, sine, 1.0)[..., None]
+    K = np.zeros(D.shape)
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = axis[..., 2], -axis[..., 1], axis[..., 0]
+    step = np.eye(3) + np.sin(angle)[..., None, None] * K + (1.0 - np.cos(angle))[..., None, None] * (K @ K)
+    return step @ R1
 
 
 def _not_rigid(tracks, segments, core, Q, A) -> np.ndarray:
