@@ -31,13 +31,17 @@ the Cat: 10 steps give 0.1114 and 0.2643% RMS, 3 steps 0.1104 and 0.2618%, in ha
 FREE_ROUNDS = 8
 """Rounds of the free fit (the default for free bones, and the chain fit's start)."""
 
-CHAIN_ROUNDS = 18
+CHAIN_ROUNDS = 14
 """Most rounds of the chain fit (see ``iterations`` of :func:`build_rig`), each round a pass over the
 vertices (the weights) plus a joint step of the chain's rotations and pivots and rotation steps, on the
 moments. The alternation of weights and motion still gains 0.5-1% per round after 18 on the Horse, the
 Cat, samba and CesiumMan, but with the joint steps (:mod:`kinskel.rig.joint`) 18 rounds reach a lower
-RMS than 23-30 rounds of the alternating rotation and pivot fits did. An animation too short for the
-frame sample runs :data:`UNSAMPLED_ROUNDS`."""
+RMS than 23-30 rounds of the alternating rotation and pivot fits did. With the motion stepped past each
+update (:data:`MOTION_OVER`), 14 rounds fit as well as 18 did without (RMS % of the diagonal, 18 before
+-> 18 / 16 / 14 / 13 now: Horse 0.0970 -> 0.0925 / 0.0941 / 0.0963 / 0.0972, CesiumMan 0.0740 -> 0.0646 /
+0.0660 / 0.0675 / 0.0683) in 0.72-0.81 of the rig's CPU (in one process, alternated); samba's and crane's
+staged schedule (:data:`MID_STRIDE`) does not use it. An animation too short for the frame sample runs
+:data:`UNSAMPLED_ROUNDS`."""
 
 UNSAMPLED_ROUNDS = 20
 """Most rounds of the chain fit of an animation too short for the frame sample (:data:`SAMPLE_FRAMES`):
@@ -46,7 +50,13 @@ fit's dearest part, 20 of its rounds cost less than the 18 that all re-chose (Ca
 rig CPU x0.73-0.88) and fit better (Cat 0.2275 -> 0.2241% RMS, quadruped 0.01254 -> 0.01247, ring
 0.00692 -> 0.00685 at 18 -> 20). On a sampled capture the two more rounds would fit all frames, whose
 motion steps cost more than the halved re-choices save (samba's rig 6-13% more CPU with 20, for 0.504
--> 0.497)."""
+-> 0.497). With the motion stepped on (:data:`MOTION_OVER`), fewer rounds fit as well as 20 did without
+(20 before -> 20 / 18 / 16 / 14 now: Cat 0.2214 -> 0.2110 / 0.2125 / 0.2147 / 0.2188, hand 0.00862 ->
+0.00780 / 0.00794 / 0.00815 / 0.00835, humanoid 0.00697 -> 0.00643 / 0.00651 / 0.00660 / 0.00673,
+quadruped 0.01251 -> 0.01215 / 0.01218 / 0.01225 / 0.01235, ring 0.00686 -> 0.00662 / 0.00667 / 0.00673
+/ 0.00683, in 0.67-0.83 of the rig's CPU at 14), but a rig with helper bones places them on the first
+fit's residual, and at 14 or 16 rounds the generated humanoid's skirt held 0.79 of its helpers' vertices
+(test_rig_helpers, 0.8 wanted): kept at 20."""
 
 ALTERNATE_RECHOICE = True
 """Every other round of the skeleton rig's chain fit refits the weights on the influences they
@@ -134,6 +144,26 @@ them earlier, and the fit then goes on to all frames."""
 MID_FULL_ROUNDS = 2
 """Rounds on all frames at the end of the schedule of :data:`MID_STRIDE`."""
 
+MOTION_OVER = 0.7
+"""How far every round of a chain fit steps the chain's motion past its update, as the weights' updates are
+stepped past theirs (:data:`OVER_RELAXATION`; from round :data:`OVER_START`, not in the last round nor
+where the frames change): every bone's world rotation turned on by 0.7 times the turn the update gave it,
+the pivots and the root's pivot moved on by 0.7 times their move (:func:`_over_relaxed_motion`). The
+weights and the motion each settle within a round, but the pair creeps along a valley (samba: 6 more
+motion updates under the same weights gained 0.3%, 3 more re-choices under the same motion 0.1%,
+branch samba13e), so main's 8 + 14 + 2 rounds left samba at 0.4473% RMS, where 8 + 60 + 4 rounds reach
+0.4242; stepped on, 8 + 40 + 2 reach 0.4073. A round whose objective rose over the last one's (the step
+overshot) is not extrapolated, and does not count as converged for the convergence test (without that
+guard, 0.8 made samba's objective zig-zag and the staged test move on after 16 rounds: 0.4465). RMS % of
+the diagonal, 0 -> 0.6 / 0.7 / 0.8 (without the guard; samba and crane with :data:`MID_OVER_RELAXATION` 0.85):
+samba 0.4473 -> 0.4354 / 0.4298 / 0.4310, crane 0.4402 -> 0.4375 / 0.4370 / 0.4363, Horse 0.0970 ->
+0.0929 / 0.0925 / 0.0921, CesiumMan 0.0740 -> 0.0648 / 0.0646 / 0.0640, Cat 0.2214 -> 0.2115 / 0.2110 /
+0.2109, hand 0.00862 -> 0.00791 / 0.00780 / 0.00774, humanoid 0.00697 -> 0.00648 / 0.00643 / 0.00639,
+quadruped 0.01251 -> 0.01221 / 0.01215 / 0.01205, snake 0.01636 -> 0.01605 / 0.01601 / 0.01589, ring
+0.00686 -> 0.00665 / 0.00662 / 0.00661. The second fit of a rig with helper bones steps on by as much
+(samba 4 / 8 helpers 0.3789 -> 0.3773 / 0.3373 -> 0.3379, Horse 0.0731 -> 0.0690 / 0.0623 -> 0.0584).
+0: none."""
+
 MID_ANCHOR = 0.1
 """In the schedule of :data:`MID_STRIDE`, the anchor's share after the first sample (``anchor`` of
 :func:`build_rig` times this), whose re-draws (:data:`ANCHOR_REDRAW`) then come only where the frames
@@ -141,9 +171,13 @@ change: the anchor holds a bone to its segment while the weights settle, and lat
 the dress (samba 10 + 12 + 2 rounds: 0.4422 -> 0.4383% RMS; 0.3 0.4394, 0.03 0.4364, 0 0.4364 with the
 over-relaxation below)."""
 
-MID_OVER_RELAXATION = 0.85
+MID_OVER_RELAXATION = 1.0
 """:data:`OVER_RELAXATION` in the schedule of :data:`MID_STRIDE` (samba 10 + 12 + 2 rounds with
-:data:`MID_ANCHOR`: 0.7 0.4383, 0.85 0.4362, 0.95 0.4377, 1.0 without the anchor's change 0.4444)."""
+:data:`MID_ANCHOR`: 0.7 0.4383, 0.85 0.4362, 0.95 0.4377, 1.0 without the anchor's change 0.4444). With
+the motion stepped on too (:data:`MOTION_OVER` 0.6 / 0.7 / 0.8), 8 + 14 + 2 rounds: 0.85 samba -- /
+0.4298 / --, 0.95 0.4321 / 0.4288 / 0.4250, 1.0 0.4280 / 0.4241 / 0.4281 (crane 0.4373 / 0.4371 / 0.4362);
+the rounds about it with 1.0 and 0.7: 8 + 12 / 13 / 15 / 16 + 2 0.4287 / 0.4261 / 0.4222 / 0.4212, 7 /
+9 / 10 + 14 + 2 0.4272 / 0.4341 / 0.4305."""
 
 SCHUR_REFRESH = 4
 """The pivots' reduced matrix (:func:`kinskel.rig.joint.joint_chain`, its dearest part) is formed anew
@@ -595,7 +629,7 @@ def _warm_chain(rest, frames, transforms, blend_indices, blend, segments, core, 
     return _fit_chain(rest, frames, start, blend_indices, blend, segments, core, hierarchy, pivots,
                       iterations=rounds, refine=True, candidates=wide, start=warm[1:], prepared=prepared, home=home,
                       min_rounds=rounds if fit["iterations"] is None else MIN_ROUNDS, sampled_rounds=sampled,
-                      sample_frames=HELPER_SAMPLE_FRAMES, **options)
+                      sample_frames=HELPER_SAMPLE_FRAMES, motion_over=MOTION_OVER, **options)
 
 
 def _by_weight(indices: np.ndarray, weights: np.ndarray):
@@ -663,7 +697,7 @@ def _fit_motion(rest, frames, transforms, indices, weights, segments, core, hier
                       iterations=iterations if refine else 0, sweeps=sweeps, ridge=ridge, anchor=anchor,
                       refine=refine, tolerance=tolerance, candidates=candidates, prepared=prepared,
                       sampled_rounds=sampled_rounds, home=(np.array(home), np.inf if pivots_mode == "centres" else pivot_pull, basis),
-                      alternate=ALTERNATE_RECHOICE, mid_stride=mid)
+                      alternate=ALTERNATE_RECHOICE, mid_stride=mid, motion_over=MOTION_OVER)
 
 
 def determined_basis(transforms: np.ndarray, parents: np.ndarray, regularization: float = 1e-2) -> np.ndarray:
@@ -786,7 +820,8 @@ def _fit_weights_and_motion(rest, frames, transforms, indices, prior, segments, 
 def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarchy, pivots, *,
                iterations: int, sweeps: int, ridge: float, anchor: float, refine: bool, tolerance: float,
                candidates=None, start=None, prepared=None, min_rounds: int = MIN_ROUNDS, sampled_rounds: int = 0,
-               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES, mid_stride: int = 0):
+               home=None, alternate: bool = False, sample_frames: int = SAMPLE_FRAMES, mid_stride: int = 0,
+               motion_over: float = 0.0):
     """:func:`_fit_weights_and_motion` for a chain motion: rounds of the chain's rotations and pivots
     together (:func:`_chain_motion`) and the weights; without ``refine`` the weights stay ``prior``;
     ``start``: the weights to start from (indices, weights (n, 4)) instead of a fit on ``indices``;
@@ -802,7 +837,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
     frame, then the last :data:`MID_FULL_ROUNDS` of ``iterations`` (or the :data:`MID_FULL_ROUNDS` after
     the convergence test passes on that stage; on the first sample it is not heeded) to all frames, with
     the anchor and over-relaxation of :data:`MID_ANCHOR` and :data:`MID_OVER_RELAXATION` (:data:`MID_STRIDE`);
-    0: none.
+    0: none;
+    ``motion_over``: how far each round's chain motion is stepped past its update (:data:`MOTION_OVER`; 0: not).
     Returns (transforms, indices, weights, pivots)."""
     T, K = transforms.shape[:2]
     tracks, (own_Q, own_A) = prepared or _prepared(rest, frames, segments, core, K)
@@ -859,12 +895,16 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
                                       None if tracks is full[1] else sample)
         if switch and late:  # (late rounds re-draw only at a switch)
             anchored = (MID_ANCHOR * anchored[0], MID_ANCHOR * anchored[1])
+        before = (transforms, pivots)
         transforms, pivots, objective, schur = _chain_motion(transforms, moments, anchored, hierarchy, pivots, sums,
                                                              sweeps, schur, home)
         objective = float(objective.sum())
         span = 2 if alternate else 1  # rounds with and without a re-choice gain unevenly: test a pair of them
         converged = not refine or (round_ >= min_rounds and len(history) >= span and
                                    objective > (1.0 - tolerance) ** span * history[-span])
+        overshot = motion_over > 0 and bool(history) and objective > history[-1]
+        if overshot:  # the motion stepped past its fit too far: no convergence, and this round as fitted
+            converged = False
         if converged and staged and tracks is not full[1]:  # on a sample: on to all frames for the last rounds
             if mid is None and round_ + 1 < sampled_rounds:  # (the first sample's rounds all run)
                 sampled_rounds, end = round_ + 1, round_ + 1 + MID_FULL_ROUNDS
@@ -872,6 +912,8 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             if refine and candidates is not None:  # the weights fitted to the motion, not stepped past it
                 weights = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge, tracks=tracks)
             break
+        if motion_over > 0 and OVER_START <= round_ < end - 1 and not switch and not overshot:
+            transforms, pivots = _over_relaxed_motion(before, (transforms, pivots), motion_over, hierarchy)
         history.append(objective)
         # the last round's weights are the fit: no motion update follows them
         over = relaxation if OVER_START <= round_ < end - 1 else 0.0
@@ -894,6 +936,37 @@ def _fit_chain(rest, frames, transforms, indices, prior, segments, core, hierarc
             weights, moments = refine_weights(rest, frames, transforms, indices, prior, ridge=ridge,
                                               tracks=tracks, moments=True)
     return transforms, indices, weights, pivots
+
+
+def _over_relaxed_motion(before: tuple, after: tuple, beta: float, hierarchy) -> tuple:
+    """The chain motion ``after`` (transforms (T, K, 4, 4), pivots (K, 3)) stepped ``beta`` past its change
+    from ``before``: every bone's world rotation turned on by ``beta`` times its turn, the root's translation
+    and the pivots moved on by ``beta`` times their move, then made a chain again."""
+    (M0, p0), (M1, p1) = before, after
+    out = np.array(M1)
+    out[..., :3, :3] = _turned_on(M0[..., :3, :3], M1[..., :3, :3], beta)
+    root = hierarchy.root
+    pivots = p1 + beta * (p1 - p0)
+    x0 = M0[:, root, :3, :3] @ p0[root] + M0[:, root, :3, 3]   # the root's pivot carried
+    x1 = M1[:, root, :3, :3] @ p1[root] + M1[:, root, :3, 3]
+    out[:, root, :3, 3] = x1 + beta * (x1 - x0) - out[:, root, :3, :3] @ pivots[root]
+    return chain_transforms(out, hierarchy.parents, hierarchy.order, pivots), pivots
+
+
+def _turned_on(R0: np.ndarray, R1: np.ndarray, beta: float) -> np.ndarray:
+    """(..., 3, 3) the rotations ``R1`` turned on by ``beta`` times their turn from ``R0``: ``exp(beta log(R1
+    R0^T)) R1`` (the turn's angle and axis from its trace and skew part, Rodrigues' formula back; a
+    turn under half a circle, as a round's is)."""
+    D = R1 @ np.swapaxes(R0, -1, -2)
+    w = 0.5 * np.stack([D[..., 2, 1] - D[..., 1, 2], D[..., 0, 2] - D[..., 2, 0], D[..., 1, 0] - D[..., 0, 1]], -1)
+    sine = np.linalg.norm(w, axis=-1)
+    angle = beta * np.arctan2(sine, 0.5 * (np.trace(D, axis1=-2, axis2=-1) - 1.0))
+    axis = w / np.where(sine > 1e-300, sine, 1.0)[..., None]
+    K = np.zeros(D.shape)
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = axis[..., 2], -axis[..., 1], axis[..., 0]
+    step = np.eye(3) + np.sin(angle)[..., None, None] * K + (1.0 - np.cos(angle))[..., None, None] * (K @ K)
+    return step @ R1
 
 
 def _not_rigid(tracks, segments, core, Q, A) -> np.ndarray:
