@@ -740,6 +740,24 @@ def test_a_turn_stepped_on_is_the_turn_scaled_about_its_own_axis():
         assert np.allclose(core._turned_on(R0, R1, beta), expected)
 
 
+def test_a_half_turn_whose_axis_the_skew_part_cannot_tell_is_not_stepped_on():
+    # at half a circle the turn's skew part vanishes and its sign is rounding: the axis read from it is
+    # noise, and 0.7 of a half turn about it threw the bone to an arbitrary rotation (review17)
+    from kinskel.rig import core
+
+    rng = np.random.default_rng(9)
+    R0 = Rotation.random(50, random_state=rng).as_matrix()
+    axis = rng.normal(size=(50, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    R1 = Rotation.from_rotvec(np.pi * axis).as_matrix() @ R0
+    assert np.allclose(core._turned_on(R0, R1, 0.7), R1)
+    # a turn just short of it still has its axis, and is stepped on
+    turn = (np.pi - 1e-3) * axis
+    R1 = Rotation.from_rotvec(turn).as_matrix() @ R0
+    expected = Rotation.from_rotvec(1.7 * turn).as_matrix() @ R0
+    assert np.allclose(core._turned_on(R0, R1, 0.7), expected, atol=1e-9)
+
+
 def test_the_chain_motion_stepped_past_its_update_stays_a_chain():
     """:func:`kinskel.rig.core._over_relaxed_motion`: with a step of 0 the update itself; with 1 the
     update's change twice (rotations, pivots, the root's pivot), and every pivot carried by its parent."""

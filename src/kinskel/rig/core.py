@@ -953,6 +953,11 @@ def _over_relaxed_motion(before: tuple, after: tuple, beta: float, hierarchy) ->
     return chain_transforms(out, hierarchy.parents, hierarchy.order, pivots), pivots
 
 
+_HALF_TURN_SINE = 1e-6
+"""The sine of a turn past a quarter circle below which :func:`_turned_on` reads no axis from it (the axis'
+error is the rounding, about 1e-16, over it)."""
+
+
 def _turned_on(R0: np.ndarray, R1: np.ndarray, beta: float) -> np.ndarray:
     """(..., 3, 3) the rotations ``R1`` turned on by ``beta`` times their turn from ``R0``: ``exp(beta log(R1
     R0^T)) R1`` (the turn's angle and axis from its trace and skew part, Rodrigues' formula back; a
@@ -960,7 +965,10 @@ def _turned_on(R0: np.ndarray, R1: np.ndarray, beta: float) -> np.ndarray:
     D = R1 @ np.swapaxes(R0, -1, -2)
     w = 0.5 * np.stack([D[..., 2, 1] - D[..., 1, 2], D[..., 0, 2] - D[..., 2, 0], D[..., 1, 0] - D[..., 0, 1]], -1)
     sine = np.linalg.norm(w, axis=-1)
-    angle = beta * np.arctan2(sine, 0.5 * (np.trace(D, axis1=-2, axis2=-1) - 1.0))
+    cosine = 0.5 * (np.trace(D, axis1=-2, axis2=-1) - 1.0)
+    # about half a circle the skew part vanishes, and the axis read from it is the rounding over the sine:
+    # such a turn is not stepped on (at exactly half a circle 0.7 of it about that axis was arbitrary)
+    angle = beta * np.where((cosine < 0.0) & (sine < _HALF_TURN_SINE), 0.0, np.arctan2(sine, cosine))
     axis = w / np.where(sine > 1e-300, sine, 1.0)[..., None]
     K = np.zeros(D.shape)
     K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
