@@ -163,3 +163,17 @@ def test_scipy_sparse_comes_without_numpy_testing_and_its_shim_keeps_every_name(
     lines = dict(line.split(" ", 1) if " " in line else (line, "") for line in proc.stdout.splitlines())
     assert lines.get("BEFORE", "missing") == "", proc.stdout + proc.stderr
     assert lines.get("AFTER") == "True True True", proc.stdout + proc.stderr
+
+
+def test_numpys_namespace_is_as_it_was_after_scipy_sparse_comes_in_lean():
+    # kinskel._scipy narrows numpy's __all__ and dir for the moment of the shim's import only: numpy's
+    # own star import and dir list every submodule again afterwards, and a scipy imported first is left alone
+    script = (f"import sys\nsys.path.insert(0, {SRC!r})\nimport numpy\n"
+              "names, listed, lister = set(dir(numpy)), numpy.__all__, numpy.__dir__\n"
+              "{}import kinskel.geometry\n"
+              "star = {{}}\nexec('from numpy import *', star)\n"
+              "print('SAME', numpy.__all__ is listed and numpy.__dir__ is lister and set(dir(numpy)) == names,"
+              " all(n in star for n in ('testing', 'random', 'ma', 'polynomial', 'f2py')))")
+    for first in ("", "import scipy.sparse\n"):
+        proc = subprocess.run([sys.executable, "-c", script.format(first)], capture_output=True, text=True)
+        assert proc.stdout.splitlines()[-1:] == ["SAME True True"], proc.stdout + proc.stderr
