@@ -471,3 +471,30 @@ def test_least_disagreement_bounds_every_centre(case):
         best = np.linalg.lstsq(A, b, rcond=None)[0]
         assert centre_disagreement(R1, t1, R2, t2, best) == pytest.approx(
             least_disagreement(R1, t1, R2, t2, float(np.linalg.norm(best))), rel=1e-6)
+
+
+def test_skipping_the_centres_that_least_disagreement_rules_out_changes_no_skeleton(monkeypatch):
+    # the bound only spares the centres whose fit must lose: with it never ruling anything out (every
+    # centre placed and weighed, as before the bound) the skeleton is the same to the bit (review17)
+    import warnings
+
+    from kinskel import articulations, joints
+
+    animal = synth.generate("humanoid", faces=2000, frames=8, seed=2)
+    calls = []
+    bound = joints.RigidFits.least_disagreement
+    monkeypatch.setattr(joints.RigidFits, "least_disagreement",
+                        lambda self, *args: calls.append(1) or bound(self, *args))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        skipping = kinskel.extract(animal.vertices, animal.faces).skeleton
+        monkeypatch.setattr(joints.RigidFits, "least_disagreement", lambda self, *args: -np.inf)
+        monkeypatch.setattr(articulations, "least_disagreement", lambda *args: -np.inf)
+        placing = kinskel.extract(animal.vertices, animal.faces).skeleton
+    assert calls  # the bound was asked
+    assert len(skipping.nodes) == len(placing.nodes)
+    for a, b in zip(skipping.nodes, placing.nodes):
+        assert np.array_equal(a.positions, b.positions)
+        assert (a.joint_positions is None) == (b.joint_positions is None)
+        if a.joint_positions is not None:
+            assert np.array_equal(a.joint_positions, b.joint_positions)
