@@ -788,6 +788,38 @@ def test_the_chain_motion_stepped_past_its_update_stays_a_chain():
         assert np.allclose(carried(out[:, j], stepped[j]), carried(out[:, parents[j]], stepped[j]))
 
 
+def test_a_round_whose_objective_rose_is_neither_stepped_on_nor_taken_for_converged(monkeypatch):
+    """The guard of MOTION_OVER: a chain fit round whose objective rose over the last one's is not stepped
+    past its update (the step overshot), nor does the convergence test stop the fit on it; the next round
+    steps again (review17: nothing tested the guard)."""
+    from kinskel.rig import core
+
+    snake = generate("snake", faces=1500, frames=5, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = kinskel.extract(snake.vertices, snake.faces)
+    rounds, stepped, raised = [0], [], 6
+    motion, over, fit_chain = core._chain_motion, core._over_relaxed_motion, core._fit_chain
+
+    def chain_motion(*args):
+        transforms, pivots, objective, schur = motion(*args)
+        rounds[0] += 1
+        return transforms, pivots, objective * (10.0 if rounds[0] == raised + 1 else 1.0), schur
+
+    def over_relaxed(*args):
+        stepped.append(rounds[0] - 1)
+        return over(*args)
+
+    def short_fit(*args, **options):  # 9 rounds, the convergence test from the first
+        return fit_chain(*args, **{**options, "iterations": 9, "min_rounds": 0})
+    monkeypatch.setattr(core, "_chain_motion", chain_motion)
+    monkeypatch.setattr(core, "_over_relaxed_motion", over_relaxed)
+    monkeypatch.setattr(core, "_fit_chain", short_fit)
+    # tolerance 0: a round converges when its objective is above the one two rounds back, as the raised one is
+    kr.build_rig(snake.vertices, snake.faces, result, tolerance=0.0)
+    assert rounds[0] == 9 and stepped == [core.OVER_START, 5, 7]
+
+
 def test_a_long_capture_fits_a_sparse_sample_then_every_other_frame_then_all(monkeypatch):
     """A generated creature of 72 frames (its sample every 3rd frame): the staged schedule of MID_STRIDE
     (8 rounds on 24 frames, then on 36, the last 2 on all 72), a true chain, and an RMS within a few percent
