@@ -525,7 +525,8 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
     therefore cut by its geodesic distance from the node instead of by f (:func:`_hidden_part`): the
     cut whose two rigid fits best explain a window as deep again beyond it, the window's points then
     assigned to the motion that carries them better. The part is kept when it is longer than
-    :data:`_MIN_PART` of its own widths, the fits explain its window (:data:`_HIDDEN_EXPLAINED`) and it
+    :data:`_MIN_PART` of its own widths (from the node's centre, or between its two pivots:
+    :func:`_between_pivots`), the fits explain its window (:data:`_HIDDEN_EXPLAINED`) and it
     turns against the rest by ``min_angle`` and ``noise_z`` standard errors. Its node takes the contour
     of the side nearest its joint centre (the contours do not follow it; the joint centre is what
     places it) and the node whose side it was is fitted again without it.
@@ -570,10 +571,14 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
                 searched.update(_fitted_together(ctx.fits, {key: _hidden_part(ctx, *args[:3], surface.edges,
                                                                               noise_z)}))
             found = _hidden_found(searched, key, args)
+            other = None
+            if found is None and searched[key] is not None:
+                found, other = _between_pivots(ctx, searched[key], sides[1 - s][1], centre, contour, args[2])
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
-            other = _side_fit(ctx, sides[1 - s][1], centre, ctx.radius[contour])
+            if other is None:
+                other = _side_fit(ctx, sides[1 - s][1], centre, ctx.radius[contour])
             cut = _nearest_contour(ctx, sides[s][1], joint, taken)
             if cut is None or other is None:
                 continue
@@ -592,6 +597,30 @@ def _hidden_found(searched: dict, key, args):
     if found is None or np.linalg.norm(found[0] - args[3]) < _MIN_PART * args[2]:
         return None
     return found
+
+
+def _between_pivots(ctx: _Context, found, other_side: np.ndarray, centre: np.ndarray, contour: int,
+                    width: float):
+    """``(found, other)``: a hidden part that :func:`_hidden_found` finds too short, measured from its
+    node's centre, kept (``found``, else None) when it is :data:`_MIN_PART` widths ``width`` long between
+    its own two pivots: its joint with the rest of its side, and the node's pivot refitted between the part
+    and the node's other side ``other_side`` (its motion ``other``, :func:`_side_fit`, None where too few
+    vertices are left). The node's own centre is fitted to a side that holds the part: where the part is a
+    bone, a node placed in the middle of it (a limb's root inside the body, whose first contours lie past
+    the joint, and the limb's next joint each read half) is as near the part's joint as a bending zone would
+    be; once the part is out the node turns about its own joint, a bone's length away (tuning seed 787:
+    limb2_0 found 1.1% of the height off, 7.4% from the node, which then fitted limb2_1)."""
+    joint, (_, _, RH, tH) = found
+    if np.linalg.norm(joint - centre) < _SAME_PIVOT * width:
+        # the part's joint is the node's own (one articulation, as :func:`doubled_pairs` says): the part
+        # is the node's bending zone, and a pivot refitted to it is none (tuning seed 8 at 6000 faces:
+        # limb0_0's node, 0.4 widths from the part's joint, refitted 14% away)
+        return None, None
+    other = _side_fit(ctx, other_side, centre, ctx.radius[contour])
+    if other is None:
+        return None, None
+    pivot = joint_centre(RH, tH, *other, centre, with_positions=False)[0]
+    return (found if np.linalg.norm(pivot - joint) >= _MIN_PART * width else None), other
 
 
 def _hidden_searches(ctx: _Context, skeleton, boundaries: np.ndarray, noise_z: float) -> list:
