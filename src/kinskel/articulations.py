@@ -574,7 +574,7 @@ def hidden_boundaries(reeb: ReebGraph, boundaries: np.ndarray, surface: Surface,
             found = _hidden_found(searched, key, args)
             other = None
             if found is None and searched[key] is not None:
-                found, other = _between_pivots(ctx, searched[key], sides[1 - s][1], centre, contour, args[2])
+                found, other = _between_pivots(ctx, searched[key], sides[1 - s][1], centre, contour, *args[1:3])
             if found is None:
                 continue
             joint, (RT, tT, RH, tH) = found
@@ -601,7 +601,7 @@ def _hidden_found(searched: dict, key, args):
 
 
 def _between_pivots(ctx: _Context, found, other_side: np.ndarray, centre: np.ndarray, contour: int,
-                    width: float):
+                    barycenter: np.ndarray, width: float):
     """``(found, other)``: a hidden part that :func:`_hidden_found` finds too short, measured from its
     node's centre, kept (``found``, else None) when it is :data:`_MIN_PART` widths ``width`` long between
     its own two pivots: its joint with the rest of its side, and the node's pivot refitted between the part
@@ -610,9 +610,14 @@ def _between_pivots(ctx: _Context, found, other_side: np.ndarray, centre: np.nda
     bone, a node placed in the middle of it (a limb's root inside the body, whose first contours lie past
     the joint, and the limb's next joint each read half) is as near the part's joint as a bending zone would
     be; once the part is out the node turns about its own joint, a bone's length away (tuning seed 787:
-    limb2_0 found 1.1% of the height off, 7.4% from the node, which then fitted limb2_1)."""
+    limb2_0 found 1.1% of the height off, 7.4% from the node, which then fitted limb2_1). The part must
+    also be as long from the node's contour ``barycenter``, where the search measured it from: a part
+    that ends within a bending zone's length of the contour is that zone, wherever a refit puts the
+    pivot (the Cat's nearly rigid head took three nodes without this; crane's fig.-left elbow, 2.4 widths
+    from its node's contour and 1.7 from its centre, is kept)."""
     joint, (_, _, RH, tH) = found
-    if np.linalg.norm(joint - centre) < _SAME_PIVOT * width:
+    if np.linalg.norm(joint - centre) < _SAME_PIVOT * width or \
+            np.linalg.norm(joint - barycenter) < _MIN_PART * width:
         # the part's joint is the node's own (one articulation, as :func:`doubled_pairs` says): the part
         # is the node's bending zone, and a pivot refitted to it is none (tuning seed 8 at 6000 faces:
         # limb0_0's node, 0.4 widths from the part's joint, refitted 14% away)
