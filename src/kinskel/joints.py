@@ -797,7 +797,7 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
         # something else, the body's blend beside a limb's root lying deep inside the body, and its
         # chord's middle is far along the axis: the place takes the mean of the lines that cross the
         # tube (tuning seed 737's limb0_0: 2.7 contour radii inside the body, one side line's
-        # half-chord 2.6 times the middle's: its fitted centre 9.7% of the height off, 0.19% without the line)
+        # half-chord 2.6 times the middle's, the foot 9.7% of the height off, 0.1% without it)
         halves = (0.5 * (ends[:, 0] - ends[:, 1])).reshape(len(_BONE_CHORDS), len(_LATERAL))
         across_tube = halves <= (1.0 + _TUBE) * halves[:, _LATERAL.index(0.0)][:, None]
         middles = (points + (0.5 * (ends[:, 0] + ends[:, 1]))[:, None] * axis).reshape(
