@@ -792,17 +792,8 @@ def _bone_steps(c: np.ndarray, axis: np.ndarray, toward: np.ndarray, rho: float)
         if any(span is None for span in found):
             return None
         ends = np.array(found)  # (9, 2): (front, back) of every line
-        # a line half a radius off the bone's line, through the same round tube, has a chord shorter
-        # than the middle line's (sqrt(1 - 0.25) of it); one longer by more than _TUBE runs through
-        # something else, the body's blend beside a limb's root lying deep inside the body, and its
-        # chord's middle is far along the axis: the place takes the mean of the lines that cross the
-        # tube (tuning seed 737's limb0_0: 2.7 contour radii inside the body, one side line's
-        # half-chord 2.6 times the middle's, the foot 9.7% of the height off, 0.1% without it)
-        halves = (0.5 * (ends[:, 0] - ends[:, 1])).reshape(len(_BONE_CHORDS), len(_LATERAL))
-        across_tube = halves <= (1.0 + _TUBE) * halves[:, _LATERAL.index(0.0)][:, None]
         middles = (points + (0.5 * (ends[:, 0] + ends[:, 1]))[:, None] * axis).reshape(
-            len(_BONE_CHORDS), len(_LATERAL), 3)
-        middles = (middles * across_tube[..., None]).sum(axis=1) / across_tube.sum(axis=1)[:, None]
+            len(_BONE_CHORDS), len(_LATERAL), 3).mean(axis=1)
         spans = [0.5 * (front - back) for front, back in found[_LATERAL.index(0.0)::len(_LATERAL)]]
         if max(spans) > (1.0 + _TUBE) * min(spans):
             return None
