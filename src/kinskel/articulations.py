@@ -1401,7 +1401,6 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
     segments turn, or could not be fitted, keeps the test above: there the far centre was as often a
     collar's blend (tuning seeds: 10 extra nodes; the hand-built quadruped: 2, at 5.8 degrees)."""
     fitted, bends = {}, {}
-    extent = None
     for node, contour in zip(skeleton.motion_nodes, boundaries):
         if int(contour) not in parts:
             continue
@@ -1412,8 +1411,7 @@ def _part_fits(skeleton, boundaries, parts: dict, radius, hidden=frozenset(), an
             # the node keeps its segments' fit (below) when it is the closer to its pivot even against
             # the least disagreement the parts allow (least_disagreement): then their centre, the costly
             # part of this test, is not placed
-            extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0))) if extent is None else extent
-            far = float(np.linalg.norm(node.positions[0])) + extent
+            far = anchors.reach(node)
             least = least_disagreement(R1, t1, R2, t2, far) if fits is None else \
                 fits.least_disagreement(R1, t1, R2, t2, far)
             if _closer_to_pivot(node.fit_residual, node.bend, max(least, 0.0), rotation_range(R1, R2)):

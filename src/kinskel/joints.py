@@ -847,6 +847,14 @@ class LimbAnchors:
         self.memo = memo
         # node id -> (its sides, their bytes), ("limb", node id) -> its limb radius: fixed by the skeleton
         self._side_memo: dict = {}
+        self._extent: float | None = None
+
+    def reach(self, node) -> float:
+        """How far from the origin a centre of ``node`` may lie, for :func:`least_disagreement`'s
+        allowance: its barycenter's distance plus the rest shape's extent."""
+        if self._extent is None:
+            self._extent = float(np.linalg.norm(np.ptp(self.rest, axis=0)))
+        return float(np.linalg.norm(node.positions[0])) + self._extent
 
     def _rho(self, node):
         if node.id not in self.radius:
@@ -1597,17 +1605,13 @@ def _fit_centres(chosen: list, fits: "RigidFits", anchors: "LimbAnchors", radius
     is a node whose residual would exceed that one whatever its centre (:func:`least_disagreement`)."""
     fits.prefetch([use for _, uses in chosen for use in uses], with_noise=True)
     fitted, bends, found = {}, {}, {}
-    extent = None
     for node, uses in chosen:
         (R1, t1, noise1), (R2, t2, noise2) = (fits.motions(use, with_noise=True) for use in uses)
         if least_turn is not None and rotation_range(R1, R2) < least_turn[node.id]:
             continue  # the turn that fits.relative gives below, before the centre it would cost
-        if beaten is not None and node.id in beaten:
-            if extent is None:
-                extent = float(np.linalg.norm(np.ptp(anchors.rest, axis=0)))
-            reach = float(np.linalg.norm(node.positions[0])) + extent
-            if fits.least_disagreement(R1, t1, R2, t2, reach) > beaten[node.id]:
-                continue  # the residual that fits.relative gives below would exceed it
+        if beaten is not None and node.id in beaten and \
+                fits.least_disagreement(R1, t1, R2, t2, anchors.reach(node)) > beaten[node.id]:
+            continue  # the residual that fits.relative gives below would exceed it
         c, positions = anchors.centre(node, R1, t1, R2, t2, regularization, float(np.hypot(noise1, noise2)))
         turn, residual = fits.relative(R1, t1, R2, t2, c)
         bends[node.id] = (turn, float(np.degrees(np.hypot(noise1, noise2))), residual)
